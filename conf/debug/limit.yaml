@@ -1,0 +1,11 @@
+# @package _global_
+# A short but complete run: few batches per epoch, two epochs, checkpoints and logging on.
+# python run.py debug=limit
+task_name: debug
+trainer:
+  accelerator: cpu
+  devices: 1
+  max_epochs: 2
+  limit_train_batches: 4
+  limit_val_batches: 2
+  limit_test_batches: 2

@@ -1,0 +1,20 @@
+"""gala-exp entry point: `python run.py experiment=stage1` (see README and conf/config.yaml)."""
+
+import os
+from pathlib import Path
+
+import hydra
+from omegaconf import DictConfig
+
+os.environ.setdefault("GALA_ROOT", str(Path(__file__).resolve().parent))
+
+
+@hydra.main(version_base="1.3", config_path="conf", config_name="config")
+def main(cfg: DictConfig) -> dict:
+    from gala_exp.train import main as run
+
+    return run(cfg)
+
+
+if __name__ == "__main__":
+    main()

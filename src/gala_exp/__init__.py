@@ -1,0 +1,3 @@
+"""gala-exp: GALA — geometry-aware latent action models for cross-embodiment VLA pretraining."""
+
+__version__ = "0.1.0"

@@ -1,0 +1,184 @@
+"""Area-weighted surface sampling of fixed-topology triangle meshes and point-set resampling (App. A).
+
+Everything is batched over B meshes that share one face array (MANO's 778 vertices / 1538 faces, or a robot link's
+mesh), runs on the vertices' device, and draws all randomness from an optional ``torch.Generator`` so that a seed
+fixes the result.
+"""
+
+from __future__ import annotations
+
+import torch
+
+__all__ = ["resample", "sample_surface", "triangle_areas"]
+
+
+def _check_mesh(vertices: torch.Tensor, faces: torch.Tensor) -> None:
+    if not isinstance(vertices, torch.Tensor) or not isinstance(faces, torch.Tensor):
+        raise TypeError("vertices and faces must be torch.Tensor")
+    if vertices.ndim < 2 or vertices.shape[-1] != 3 or not vertices.is_floating_point():
+        raise ValueError(f"vertices must be a float tensor of shape (..., V, 3), got {tuple(vertices.shape)} "
+                         f"{vertices.dtype}")
+    if faces.ndim != 2 or faces.shape[1] != 3 or faces.is_floating_point() or faces.dtype == torch.bool:
+        raise ValueError(f"faces must be an integer tensor of shape (F, 3), got {tuple(faces.shape)} {faces.dtype}")
+    if faces.numel() and (int(faces.min()) < 0 or int(faces.max()) >= vertices.shape[-2]):
+        raise ValueError(f"faces index vertices outside [0, {vertices.shape[-2]}): "
+                         f"range [{int(faces.min())}, {int(faces.max())}]")
+
+
+def triangle_areas(vertices: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
+    """Area of every face.
+
+    Args:
+        vertices: (..., V, 3) float (typically (B, V, 3)).
+        faces: (F, 3) integer vertex indices, shared by the batch.
+
+    Returns:
+        (..., F) areas, in the vertices' dtype.
+    """
+    _check_mesh(vertices, faces)
+    faces = faces.to(device=vertices.device, dtype=torch.long)
+    v0, v1, v2 = (vertices[..., faces[:, k], :] for k in range(3))
+    return 0.5 * torch.linalg.vector_norm(torch.linalg.cross(v1 - v0, v2 - v0, dim=-1), dim=-1)
+
+
+def sample_surface(
+    vertices: torch.Tensor,
+    faces: torch.Tensor,
+    n: int,
+    generator: torch.Generator | None = None,
+    *,
+    return_faces: bool = False,
+) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
+    """Sample points uniformly on the surface of B meshes of one topology (App. A-a).
+
+    Faces are drawn with replacement with probability proportional to their area (``torch.multinomial``, per batch
+    element), then a point uniformly inside the face: with u, v ~ U(0, 1), ``p = (1 - √u) a + √u (1 - v) b + √u v c``
+    (taking √u makes the density uniform over the triangle instead of crowding vertex ``a``).
+
+    Args:
+        vertices: (B, V, 3) float.
+        faces: (F, 3) integer, shared by the batch.
+        n: points per mesh.
+        generator: optional ``torch.Generator`` on the vertices' device.
+        return_faces: also return the face id of every point.
+
+    Returns:
+        points: (B, n, 3) in the vertices' dtype; differentiable with respect to ``vertices`` (the face choice and
+            barycentric coordinates are constants). A mesh whose total area is 0 or non-finite (an invalid hand
+            stored as all-zero vertices) gives all-zero points.
+        face_ids: (B, n) int64, only if ``return_faces`` (0 for such meshes).
+    """
+    _check_mesh(vertices, faces)
+    if vertices.ndim != 3:
+        raise ValueError(f"vertices must have shape (B, V, 3), got {tuple(vertices.shape)}")
+    if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+        raise ValueError(f"n must be a non-negative int, got {n!r}")
+    if faces.shape[0] == 0:
+        raise ValueError("faces is empty: nothing to sample from")
+    B = vertices.shape[0]
+    device = vertices.device
+    faces = faces.to(device=device, dtype=torch.long)
+
+    with torch.no_grad():
+        # Probabilities in at least float32: multinomial is not implemented for every half type.
+        areas = triangle_areas(vertices.detach(), faces).to(torch.promote_types(vertices.dtype, torch.float32))
+        total = areas.sum(dim=-1)
+        ok = torch.isfinite(total) & (total > 0)  # (B,)
+        # Degenerate rows get uniform weights so that multinomial has a valid distribution; masked below.
+        weights = torch.where(ok[:, None], areas, torch.ones_like(areas))
+        if n == 0 or B == 0:
+            face_ids = torch.zeros(B, n, dtype=torch.long, device=device)
+        else:
+            face_ids = torch.multinomial(weights, n, replacement=True, generator=generator)
+        face_ids = torch.where(ok[:, None], face_ids, torch.zeros_like(face_ids))
+        uv = torch.rand(B, n, 2, generator=generator, device=device, dtype=weights.dtype)
+        su = uv[..., 0].sqrt()
+        bary = torch.stack((1.0 - su, su * (1.0 - uv[..., 1]), su * uv[..., 1]), dim=-1).to(vertices.dtype)
+
+    safe = torch.where(ok[:, None, None], vertices, torch.zeros_like(vertices))
+    corners = faces[face_ids]  # (B, n, 3) vertex ids
+    tri = torch.gather(safe, 1, corners.reshape(B, -1, 1).expand(-1, -1, 3)).reshape(B, n, 3, 3)
+    points = (bary[..., None] * tri).sum(dim=-2)
+    if return_faces:
+        return points, face_ids
+    return points
+
+
+def _farthest_point_indices(points: torch.Tensor, n: int, start: torch.Tensor) -> torch.Tensor:
+    """(B, n) indices of greedy farthest point sampling from ``start`` (B,); ties go to the lowest index."""
+    B, M, _ = points.shape
+    rows = torch.arange(B, device=points.device)
+    idx = torch.empty(B, n, dtype=torch.long, device=points.device)
+    dist = torch.full((B, M), float("inf"), dtype=points.dtype, device=points.device)
+    current = start
+    for i in range(n):
+        idx[:, i] = current
+        d = (points - points[rows, current][:, None, :]).pow(2).sum(dim=-1)
+        dist = torch.minimum(dist, d)
+        current = dist.argmax(dim=-1)
+    return idx
+
+
+def resample(
+    points: torch.Tensor,
+    n: int,
+    method: str = "random",
+    generator: torch.Generator | None = None,
+    *,
+    return_indices: bool = False,
+) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
+    """Resample B point sets of M points to n points each (App. A-b: "resample ... to N = 1024 points").
+
+    Methods:
+        ``"random"``: a uniformly random subset without replacement when M >= n. When M < n every input point is
+            kept once and the n - M extra points are drawn with replacement, so that no input point is lost.
+        ``"fps"``: greedy farthest point sampling (squared Euclidean distance), started at an index drawn from
+            ``generator``, or at index 0 without one. Needs n <= M. O(n M) per set, a Python loop over n.
+
+    Args:
+        points: (B, M, 3) float (any last dim works).
+        n: points to keep.
+        method: ``"random"`` or ``"fps"``.
+        generator: optional ``torch.Generator`` on the points' device.
+        return_indices: also return the (B, n) int64 indices into M.
+
+    Returns:
+        (B, n, D) gathered from ``points`` (differentiable), and the indices if ``return_indices``.
+    """
+    if not isinstance(points, torch.Tensor) or points.ndim != 3:
+        raise ValueError(f"points must be a tensor of shape (B, M, D), got {getattr(points, 'shape', points)!r}")
+    if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+        raise ValueError(f"n must be a non-negative int, got {n!r}")
+    B, M, D = points.shape
+    device = points.device
+    if M == 0 and n > 0:
+        raise ValueError("cannot resample from an empty point set (M = 0)")
+
+    with torch.no_grad():
+        if method == "random":
+            if M >= n:
+                # A random permutation per row (argsort of uniform noise), truncated.
+                idx = torch.rand(B, M, generator=generator, device=device).argsort(dim=-1)[:, :n]
+            else:
+                extra = torch.randint(0, M, (B, n - M), generator=generator, device=device)
+                idx = torch.cat((torch.arange(M, device=device).expand(B, M), extra), dim=1)
+                perm = torch.rand(B, n, generator=generator, device=device).argsort(dim=-1)
+                idx = torch.gather(idx, 1, perm)
+        elif method == "fps":
+            if n > M:
+                raise ValueError(f"fps cannot pick n={n} distinct points from M={M}; use method='random'")
+            if n == 0:
+                idx = torch.zeros(B, 0, dtype=torch.long, device=device)
+            else:
+                if generator is None:
+                    start = torch.zeros(B, dtype=torch.long, device=device)
+                else:
+                    start = torch.randint(0, M, (B,), generator=generator, device=device)
+                idx = _farthest_point_indices(points.detach(), n, start)
+        else:
+            raise ValueError(f"unknown resample method {method!r}; expected 'random' or 'fps'")
+
+    out = torch.gather(points, 1, idx[..., None].expand(-1, -1, D))
+    if return_indices:
+        return out, idx
+    return out

@@ -1,0 +1,56 @@
+"""train.main: dispatch to the task, metrics.json on success and on failure."""
+
+import json
+
+import pytest
+
+from gala_exp import train
+
+
+def ok_task(cfg):
+    return {"loss": 0.5, "n": 3}, "/some/ckpt"
+
+
+def failing_task(cfg):
+    raise RuntimeError("boom at step 3")
+
+
+def test_main_writes_metrics_json(cfg_factory, tmp_path):
+    cfg = cfg_factory()
+    cfg.task = {"_target_": "test_train_main.ok_task", "_partial_": True}
+    metrics = train.main(cfg)
+    assert metrics == {"loss": 0.5, "n": 3}
+    record = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert record["status"] == "ok"
+    assert record["metrics"] == {"loss": 0.5, "n": 3}
+    assert record["seed"] == 42
+    assert record["checkpoint"] == "/some/ckpt"
+    assert "git_sha" in record and "overrides" in record
+
+
+def test_failed_task_is_recorded_then_raised(cfg_factory, tmp_path):
+    cfg = cfg_factory(["seed=43"])
+    cfg.task = {"_target_": "test_train_main.failing_task", "_partial_": True}
+    with pytest.raises(RuntimeError, match="boom"):
+        train.main(cfg)
+    record = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert record["status"] == "failed"
+    assert record["seed"] == 43
+    assert "boom at step 3" in record["error"]
+
+
+def test_non_finite_metrics_stay_visible(cfg_factory, tmp_path):
+    cfg = cfg_factory()
+    path = train.write_metrics(tmp_path / "m", {"a": float("nan"), "b": 1.0}, cfg)
+    record = json.loads(path.read_text())  # valid JSON despite the NaN
+    assert record["metrics"] == {"a": "nan", "b": 1.0}
+
+
+def test_resolve_ckpt_path(tmp_path):
+    assert train.resolve_ckpt_path(None, tmp_path) is None
+    assert train.resolve_ckpt_path("last", tmp_path) is None  # nothing saved yet: start fresh
+    (tmp_path / "checkpoints").mkdir()
+    (tmp_path / "checkpoints" / "last.ckpt").write_bytes(b"x")
+    assert train.resolve_ckpt_path("last", tmp_path).endswith("last.ckpt")
+    with pytest.raises(FileNotFoundError, match="nope.ckpt"):
+        train.resolve_ckpt_path(str(tmp_path / "nope.ckpt"), tmp_path)
