@@ -23,3 +23,4 @@ detect_anomaly: false
 fast_dev_run: false
 overfit_batches: 0.0
 enable_progress_bar: true
+use_distributed_sampler: false  # our samplers shard by rank themselves (data/sampler.py); Lightning must not wrap them

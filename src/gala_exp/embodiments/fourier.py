@@ -1,0 +1,74 @@
+"""Fourier GR-1 hands (RoboCasa-GR1 / GR00T): ``gr1_fourier``.
+
+State (GR00T's 44-d ``observation.state``, sliced by ``meta/modality.json``)::
+
+    [0:7]   left_arm      [7:13]  left_hand (6)     [13:19] left_leg    [19:22] neck
+    [22:29] right_arm     [29:35] right_hand (6)    [35:41] right_leg   [41:44] waist
+
+Each hand is six actuated values in robosuite's actuator grouping: ``[pinky, ring, middle, index, thumb bend,
+thumb rotation]`` (the order the Fourier/Inspire 6-DoF hand controllers use). robosuite's ``FourierLeftHand`` /
+``FourierRightHand`` (``fourier_{left,right}_hand.xml``) have 11 joints per hand; ``format_action`` copies the six
+values onto the 11 actuators with indices ``[0, 0, 1, 1, 2, 2, 3, 3, 4, 4, 5]`` (actuators listed pinky
+intermediate/proximal, ring, middle, index, thumb distal, thumb pitch, thumb yaw). Re-indexed into the MJCF's joint
+order::
+
+    thumb_proximal_yaw  <- 5    thumb_proximal_pitch <- 4    thumb_distal <- 4
+    index_proximal      <- 3    index_intermediate   <- 3
+    middle_proximal     <- 2    middle_intermediate  <- 2
+    ring_proximal       <- 1    ring_intermediate    <- 1
+    pinky_proximal      <- 0    pinky_intermediate   <- 0
+
+*Reading*: the six state values are joint angles (rad) of the driving joints, copied onto their coupled joints as
+robosuite copies the commands; no rescaling. ``tests/embodiments/test_registry.py`` re-derives the index table from
+robosuite's own ``format_action`` and the MJCF actuator list.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from gala_exp.embodiments.registry import Embodiment, hand_rotation, robosuite_gripper_text
+from gala_exp.geometry.end_effector import EndEffector
+
+__all__ = ["ACTUATED_TO_JOINT", "FACTORIES", "HAND_SLICES", "MODEL_FILES", "make"]
+
+MODEL_FILES = {"left": "fourier_left_hand.xml", "right": "fourier_right_hand.xml"}
+#: GR00T modality.json slices of the 44-d state.
+HAND_SLICES = {"left": slice(7, 13), "right": slice(29, 35)}
+#: For each of the 11 MJCF joints (in joint_names order), which of the 6 actuated values drives it.
+ACTUATED_TO_JOINT = (5, 4, 4, 3, 3, 2, 2, 1, 1, 0, 0)
+_PREFIX = {"left": "L", "right": "R"}
+STATE_LAYOUT = ("44-d GR00T GR-1 state: left_hand = [7:13], right_hand = [29:35], 6 actuated values each "
+                "[pinky, ring, middle, index, thumb bend, thumb rotation] (rad); the rest (arms, legs, neck, waist) "
+                "unused")
+
+
+def mcp_links(side: str) -> tuple[str, ...]:
+    p = _PREFIX[side]
+    return tuple(f"{p}_{f}_proximal_link" for f in ("index", "middle", "ring", "pinky"))
+
+
+def _end_effector(side: str) -> EndEffector:
+    text, base = robosuite_gripper_text(MODEL_FILES[side])
+    return EndEffector.from_mjcf(text, base_dir=base)
+
+
+def _native(state: torch.Tensor) -> dict[str, torch.Tensor]:
+    return {side: state[:, sl] for side, sl in HAND_SLICES.items()}
+
+
+def _joints(state: torch.Tensor) -> dict[str, torch.Tensor]:
+    return {side: hand[:, list(ACTUATED_TO_JOINT)] for side, hand in _native(state).items()}
+
+
+def make() -> Embodiment:
+    return Embodiment(
+        name="gr1_fourier", kind="dexterous", sides=("left", "right"), state_dims=(44,), native_dim=6,
+        state_layout=STATE_LAYOUT,
+        models={s: f"robosuite Fourier{s.capitalize()}Hand ({f})" for s, f in MODEL_FILES.items()},
+        joints_fn=_joints, native_fn=_native, end_effector_fn=_end_effector,
+        rotation_fn=lambda side, ee: hand_rotation(ee, mcp_links(side)),
+    )
+
+
+FACTORIES = (make,)
