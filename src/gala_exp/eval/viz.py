@@ -15,7 +15,7 @@ import torch
 log = logging.getLogger(__name__)
 
 # Canonical-frame axes (DESIGN §3): fingers +y, thumb side +x, palm +z (right) / -z (left).
-_VIEW = dict(elev=20.0, azim=-60.0)
+_VIEW = dict(elev=25.0, azim=-65.0)
 
 
 def _plt():
@@ -27,21 +27,28 @@ def _plt():
     return plt
 
 
-def scatter_cloud(ax, points: np.ndarray, *, color=None, title: str | None = None, size: float = 1.5,
-                  limits: float | None = None) -> None:
-    """Draw one cloud `points: (N, 3)` on a 3-D axis with equal aspect (colour by height when not given)."""
+def scatter_cloud(ax, points: np.ndarray, *, color=None, title: str | None = None, size: float = 2.0,
+                  center: np.ndarray | None = None, half: float | None = None) -> None:
+    """Draw one cloud `points: (N, 3)` on a 3-D axis with equal aspect, coloured along +y (the finger axis).
+
+    `center`/`half` fix the box (a cube of half-width `half`), so clouds of one row share a scale.
+    """
     pts = np.asarray(points, dtype=np.float32)
     c = color if color is not None else pts[:, 1]
     ax.scatter(pts[:, 0], pts[:, 1], pts[:, 2], s=size, c=c, cmap=None if color is not None else "viridis",
                depthshade=False, linewidths=0)
-    lim = limits if limits is not None else float(np.abs(pts).max() or 1.0) * 1.05
-    ax.set_xlim(-lim, lim), ax.set_ylim(-lim * 0.3, lim * 1.7), ax.set_zlim(-lim, lim)
+    lo, hi = pts.min(0), pts.max(0)
+    center = (lo + hi) / 2 if center is None else center
+    half = float((hi - lo).max() / 2 * 1.1 or 1.0) if half is None else half
+    for setter, c0 in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), center):
+        setter(c0 - half, c0 + half)
     ax.set_box_aspect((1, 1, 1))
     ax.view_init(**_VIEW)
-    ax.set_xlabel("x", labelpad=-12), ax.set_ylabel("y", labelpad=-12), ax.set_zlabel("z", labelpad=-12)
-    ax.tick_params(labelsize=5, pad=-4)
+    ax.set_xticklabels([]), ax.set_yticklabels([]), ax.set_zticklabels([])
+    ax.set_xlabel("x", labelpad=-14, fontsize=7), ax.set_ylabel("y", labelpad=-14, fontsize=7)
+    ax.set_zlabel("z", labelpad=-14, fontsize=7)
     if title:
-        ax.set_title(title, fontsize=7)
+        ax.set_title(title, fontsize=7, pad=0)
 
 
 def _interp_configs(limits: torch.Tensor, num: int) -> tuple[torch.Tensor, np.ndarray]:
@@ -115,16 +122,21 @@ def plot_rows(rows, out: str | Path, *, title: str | None = None, skipped=()) ->
     ncols = max(len(cells) for _, cells in rows)
     fig = plt.figure(figsize=(2.1 * ncols + 1.2, 2.1 * len(rows) + 0.6), dpi=110)
     for r, (label, cells) in enumerate(rows):
-        lim = max(float(np.abs(c).max()) for _, c in cells) * 1.05 or 1.0
+        allpts = np.concatenate([c for _, c in cells])
+        lo, hi = allpts.min(0), allpts.max(0)
+        center, half = (lo + hi) / 2, float((hi - lo).max() / 2 * 1.05 or 1.0)
         for c, (caption, cloud) in enumerate(cells):
             ax = fig.add_subplot(len(rows), ncols, r * ncols + c + 1, projection="3d")
-            scatter_cloud(ax, cloud, title=caption, limits=lim)
+            scatter_cloud(ax, cloud, title=caption, center=center, half=half)
             if c == 0:
                 ax.text2D(-0.25, 0.5, label, transform=ax.transAxes, rotation=90, va="center", ha="center",
                           fontsize=8, fontweight="bold")
     note = title or "canonical frame: fingers +y, thumb side +x, palm +z (right) / -z (left); metres"
     if skipped:
-        note += "\nnot drawn: " + "; ".join(f"{n} ({why})" for n, why in skipped)
+        import textwrap
+
+        why = "; ".join(f"{n}: {reason}" for n, reason in skipped)
+        note += "\n" + "\n".join(textwrap.wrap("not drawn — " + why, width=110))
     fig.suptitle(note, fontsize=8)
     fig.tight_layout(rect=(0.02, 0, 1, 0.97))
     out = Path(out)
