@@ -94,6 +94,9 @@ class PairAugment:
         Returns:
             R: (batch, hands, 3, 3) rotations; s: (batch, hands) scales; t: (batch, hands, 3) translations.
         """
+        for name, v in (("batch", batch), ("hands", hands)):
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ValueError(f"PairAugment.sample: {name} must be a non-negative int, got {v!r}")
         if device is None and generator is not None:
             device = generator.device
         # One float32 draw (every backend has it), so a seed gives the same transforms whatever ``dtype`` is asked

@@ -6,13 +6,15 @@ Convention: the **sum of the two directional means of squared nearest-neighbour 
 
 (no square root, no factor 1/2), per sample, then reduced over the valid samples.
 
-Memory: the nearest-neighbour search runs without autograd over chunks of ``chunk_size`` rows of ``a``; each chunk
-materialises one (B, chunk, M) distance block and updates a running (B, M) column minimum, so the peak extra
-memory is one block of ``B * chunk_size * M`` floats (float32 at least; plus O(B (N + M)) for indices and minima) instead of the
-``B * N * M`` of ``torch.cdist`` (which autograd then keeps alive for the backward pass). The loss is then recomputed
-with autograd on the selected pairs only, ``|a_i - b_nn(i)|²``, which is exactly the gradient of the min (away from
-ties, where the min has no gradient anyway). B=64, N=M=1024, chunk 256: 64 MiB of float32 per block vs 256 MiB
-for the full matrix (and cdist's autograd graph holds more).
+Memory: the nearest-neighbour search runs without autograd, once per direction, over chunks of ``chunk_size``
+query rows. Each step materialises one (B, chunk, M) block of squared distances (a single batched matrix product of
+lifted coordinates) and keeps only its row minima, so the peak extra memory is one block of at most
+``B * chunk_size * max(N, M)`` floats (float32 at least; on the CPU the block is also split along the batch to stay
+in cache) plus O(B (N + M)) indices, instead of the ``B * N * M`` matrix of ``torch.cdist``, which autograd then
+keeps alive for the backward pass next to its gradient. B=64, N=M=1024, chunk 256: at most 64 MiB per block vs
+256 MiB per full matrix. The loss is then recomputed with autograd on the selected pairs only,
+``|a_i - b_nn(i)|²``, which is exactly the gradient of the min (away from ties, where the min is not
+differentiable anyway).
 """
 
 from __future__ import annotations
@@ -24,45 +26,60 @@ __all__ = ["chamfer_distance", "nearest_neighbors"]
 _REDUCTIONS = ("mean", "sum", "none")
 
 
+#: On the CPU a distance block is also split along the batch so that it holds at most this many entries (4 MiB of
+#: float32): blocks that stay in cache make the search ~3x faster than one (64, 256, 1024) block. Other devices take
+#: the whole batch per block.
+_CPU_BLOCK_ELEMENTS = 1 << 20
+
+
+def _lifted(x: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Lift (B, N, D) and (B, M, D) to D + 2 dims so that one matrix product gives squared distances:
+    ``[-2x, 1, |x|²] · [y, |y|², 1] = |x - y|²``."""
+    x2 = x.pow(2).sum(dim=-1, keepdim=True)
+    y2 = y.pow(2).sum(dim=-1, keepdim=True)
+    return torch.cat((-2.0 * x, torch.ones_like(x2), x2), dim=-1), torch.cat((y, y2, torch.ones_like(y2)), dim=-1)
+
+
+def _argmin_rows(x: torch.Tensor, y: torch.Tensor, chunk_size: int) -> torch.Tensor:
+    """(B, N) index of the nearest y for every x, one (b, chunk, M) block of squared distances at a time."""
+    B, N, _ = x.shape
+    M = y.shape[1]
+    xl, yl = _lifted(x, y)
+    yt = yl.transpose(1, 2)
+    out = torch.empty(B, N, dtype=torch.long, device=x.device)
+    group = max(1, _CPU_BLOCK_ELEMENTS // (min(chunk_size, N) * M)) if x.device.type == "cpu" else B
+    for g in range(0, B, group):
+        for start in range(0, N, chunk_size):
+            block = torch.bmm(xl[g : g + group, start : start + chunk_size], yt[g : g + group])
+            # min(dim=-1) returns the first minimal index, and is faster than argmin on the CPU.
+            out[g : g + group, start : start + chunk_size] = block.min(dim=-1).indices
+    return out
+
+
 @torch.no_grad()
 def nearest_neighbors(
     a: torch.Tensor, b: torch.Tensor, chunk_size: int = 256
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Indices of nearest neighbours in both directions, chunked over the rows of ``a``.
+    """Indices of nearest neighbours (squared Euclidean distance) in both directions, chunked.
 
     Args:
         a: (B, N, D); b: (B, M, D).
-        chunk_size: rows of ``a`` per distance block.
+        chunk_size: query rows per distance block; a block holds at most B * chunk_size * max(N, M) entries.
 
     Returns:
         nn_ab: (B, N) int64, index into b of each a_i's nearest point; nn_ba: (B, M) int64, the reverse.
         Ties go to the lowest index.
     """
-    # The search needs more precision than bf16/fp16 and must not be autocast down to it: squared distances by
-    # the expansion |x|² + |y|² - 2 x·y lose digits, so compute in >= float32 and about a common centre.
+    if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1:
+        raise ValueError(f"chunk_size must be a positive int, got {chunk_size!r}")
+    # The search needs more precision than bf16/fp16 and must not be autocast down to it; and since
+    # |x|² + |y|² - 2 x·y cancels digits far from the origin, both clouds are first moved to a common centre.
     dtype = torch.promote_types(a.dtype, torch.float32)
     with torch.autocast(device_type=a.device.type, enabled=False):
         centre = a.mean(dim=1, keepdim=True, dtype=dtype)
         a = a.to(dtype) - centre
         b = b.to(dtype) - centre
-        B, N, _ = a.shape
-        M = b.shape[1]
-        a2 = a.pow(2).sum(dim=-1)  # (B, N)
-        b2 = b.pow(2).sum(dim=-1)  # (B, M)
-        bt = b.transpose(1, 2)
-        nn_ab = torch.empty(B, N, dtype=torch.long, device=a.device)
-        best_ba = torch.full((B, M), float("inf"), dtype=dtype, device=a.device)
-        nn_ba = torch.zeros(B, M, dtype=torch.long, device=a.device)
-        for start in range(0, N, chunk_size):
-            stop = min(start + chunk_size, N)
-            # (B, c, M) squared distances |a|² + |b|² - 2 a·b, built in place: one block alive at a time.
-            block = torch.bmm(a[:, start:stop], bt).mul_(-2.0).add_(a2[:, start:stop, None]).add_(b2[:, None, :])
-            nn_ab[:, start:stop] = block.argmin(dim=2)
-            col_val, col_idx = block.min(dim=1)  # (B, M)
-            better = col_val < best_ba  # strict: earlier chunks win ties, as argmin over the whole column would
-            best_ba = torch.where(better, col_val, best_ba)
-            nn_ba = torch.where(better, col_idx + start, nn_ba)
-    return nn_ab, nn_ba
+        return _argmin_rows(a, b, chunk_size), _argmin_rows(b, a, chunk_size)
 
 
 def chamfer_distance(
@@ -80,7 +97,7 @@ def chamfer_distance(
         b: (B, M, D) float, same dtype and device, e.g. the target goal cloud.
         mask: (B,) bool; False entries contribute nothing to the value or the gradient (they are never read, so
             even NaN there is harmless). ``None``: all valid.
-        chunk_size: rows of ``a`` per distance block during the search (peak ~ B * chunk_size * M floats).
+        chunk_size: query rows per distance block during the search (peak <= B * chunk_size * max(N, M) floats).
         reduction: ``"mean"`` over valid samples, ``"sum"`` over valid samples, or ``"none"``.
 
     Returns:
@@ -108,7 +125,7 @@ def chamfer_distance(
         if not isinstance(mask, torch.Tensor) or mask.shape != (B,) or mask.dtype != torch.bool:
             raise ValueError(f"mask must be a bool tensor of shape ({B},), got {getattr(mask, 'dtype', type(mask))} "
                              f"{tuple(getattr(mask, 'shape', ()))}")
-        keep = mask.to(a.device).nonzero().squeeze(-1)
+        keep = mask.to(a.device).nonzero().squeeze(-1)  # one host sync on accelerators
         # Only valid samples enter the computation: masked ones get exactly zero gradient and cannot leak NaN.
         av, bv = a.index_select(0, keep), b.index_select(0, keep)
     else:

@@ -211,14 +211,14 @@ def canonicalize(
     convention = convention.to(device=points.device, dtype=points.dtype)
 
     R, origin, valid = palm_frame(keypoints.to(points.dtype), eps=eps)
-    finite_pts = torch.isfinite(points)
-    # A hand with a non-finite point is invalid as a whole rather than silently patched.
-    valid = valid & finite_pts.all(dim=-1).all(dim=-1)
+    # A hand with a non-finite point is invalid as a whole rather than silently patched. (NaN and inf survive the
+    # sum, so one reduction checks every coordinate.)
+    valid = valid & torch.isfinite(points.sum(dim=(-1, -2)))
     # Row-vector form of C R^T (p - w): (p - w)^T R C^T. Non-finite entries are zeroed first so that no inf/NaN
-    # reaches the graph (masking the result alone would still back-propagate 0 * NaN).
-    d = torch.where(finite_pts, points, torch.zeros_like(points)) - origin[..., None, :]
+    # reaches the graph (masking the result alone would still back-propagate 0 * NaN into R).
+    d = torch.nan_to_num(points, nan=0.0, posinf=0.0, neginf=0.0) - origin[..., None, :]
     local = d @ (R @ convention.transpose(-1, -2))
-    local = torch.where(valid[..., None, None], local, torch.zeros_like(local))
+    local = torch.where(valid[..., None, None], local, 0.0)
     if return_valid:
         return local, valid
     return local

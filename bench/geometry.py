@@ -1,0 +1,384 @@
+"""Geometry benchmarks: batched torch paths against the naive per-frame ones (App. A).
+
+    /work/main/.venv/bin/python bench/geometry.py            # full run, ~1-2 min on 2 CPU cores
+    /work/main/.venv/bin/python bench/geometry.py --quick    # smoke mode, a few seconds
+
+1. human hand clouds: canonicalize + area-weighted sampling of 1,000 frames of a 778-vertex / 1538-face mesh with
+   21 keypoints, batched, vs per frame numpy canonicalisation + ``trimesh.sample.sample_surface`` (goal >= 5x).
+2. chamfer: forward + backward at B=64, N=M=1024, chunked ``chamfer_distance`` vs dense ``torch.cdist``; time and
+   peak memory (the analytic size of the largest intermediate, and the max-RSS growth of a fresh subprocess).
+3. robot end-effector clouds: batched ``EndEffector.point_cloud`` for 1,000 configurations vs per frame FK +
+   trimesh sampling of every posed link (goal >= 50x), and single-core frames/s. Skipped with a message when
+   ``gala_exp.embodiments`` is not available.
+
+Prints a table and writes bench/results/geometry.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import trimesh
+
+from gala_exp.geometry import canonicalize, chamfer_distance, sample_surface
+
+RESULTS = Path(__file__).resolve().parent / "results" / "geometry.json"
+N_POINTS = 1024
+
+
+def timeit(fn, repeats: int, warmup: bool = True) -> float:
+    """Median wall time of ``repeats`` calls (after one untimed warm-up call unless ``warmup`` is False)."""
+    if warmup:
+        fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+# --- 1. human hand clouds ----------------------------------------------------------------------------------------
+
+
+def hand_like_mesh() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A mitten-shaped, wrist-open tube with MANO's counts (778 vertices, 1538 faces), plus 21 rest keypoints.
+
+    A disk-topology mesh with b boundary vertices has F = 2V - b - 2 faces, so MANO's 778/1538 means a 16-vertex
+    wrist opening: 48 rings of 16 vertices, a pole closing the fingertip end (769 / 1520), then 9 faces split in
+    three (+1 vertex, +2 faces each).
+    """
+    rings, seg = 48, 16
+    ys = np.linspace(0.0, 0.18, rings)  # metres, wrist to fingertips
+    ang = np.linspace(0, 2 * np.pi, seg, endpoint=False)
+    taper = 1.0 - 0.5 * (ys / ys[-1]) ** 4  # rounded towards the tips
+    verts = [
+        np.stack((0.042 * t * np.cos(ang), np.full(seg, y), 0.014 * t * np.sin(ang)), axis=1)
+        for y, t in zip(ys, taper)
+    ]
+    verts = np.concatenate(verts + [np.array([[0.0, 0.19, 0.0]])])
+    faces = []
+    for r in range(rings - 1):
+        for s in range(seg):
+            a, b = r * seg + s, r * seg + (s + 1) % seg
+            faces += [(a, b, b + seg), (a, b + seg, a + seg)]
+    pole = len(verts) - 1
+    top = (rings - 1) * seg
+    faces += [(top + s, top + (s + 1) % seg, pole) for s in range(seg)]
+    faces = [list(f) for f in faces]
+    verts = list(verts)
+    for k in range(9):  # split faces spread over the palm
+        f = faces[100 + 150 * k]
+        c = len(verts)
+        verts.append(np.mean([verts[i] for i in f], axis=0))
+        a, b, d = f
+        faces[100 + 150 * k] = [a, b, c]
+        faces += [[b, d, c], [d, a, c]]
+    verts, faces = np.array(verts), np.array(faces, dtype=np.int64)
+    mesh = trimesh.Trimesh(verts, faces, process=False)
+    assert (len(mesh.vertices), len(mesh.faces)) == (778, 1538) and mesh.is_winding_consistent
+
+    kp = np.zeros((21, 3))
+    kp[1:5] = [(0.02, 0.02, 0.0), (0.035, 0.04, 0.0), (0.045, 0.06, 0.0), (0.05, 0.08, 0.0)]  # thumb
+    for finger, x in enumerate((0.027, 0.009, -0.009, -0.027)):  # index .. pinky MCP row
+        for j in range(4):
+            kp[5 + 4 * finger + j] = (x, 0.09 + 0.03 * j, 0.0)
+    return verts, faces, kp
+
+
+def pose_frames(verts: np.ndarray, kp: np.ndarray, frames: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Per-frame deformation (a curl growing towards the fingertips) and a random rigid motion; float32."""
+    rng = np.random.default_rng(seed)
+    pts = np.concatenate((verts, kp))[None].repeat(frames, 0)  # (F, 778 + 21, 3)
+    curl = rng.uniform(0.0, 1.2, frames)[:, None]
+    theta = curl * (pts[..., 1] / 0.19) ** 2
+    y, z = pts[..., 1].copy(), pts[..., 2].copy()
+    pts[..., 1] = y * np.cos(theta) - z * np.sin(theta)
+    pts[..., 2] = y * np.sin(theta) + z * np.cos(theta)
+    q, r = np.linalg.qr(rng.normal(size=(frames, 3, 3)))
+    q *= np.sign(np.diagonal(r, axis1=1, axis2=2))[:, None, :]
+    q[np.linalg.det(q) < 0, :, 0] *= -1
+    pts = pts @ q.transpose(0, 2, 1) + rng.normal(scale=0.3, size=(frames, 1, 3))
+    return pts[:, :778].astype(np.float32), pts[:, 778:].astype(np.float32)
+
+
+def palm_frame_numpy(kp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 15-16 for one hand, the way a per-frame script would write it."""
+
+    def unit(v):
+        return v / np.linalg.norm(v)
+
+    y_t = unit(kp[[5, 9, 13, 17]].mean(0) - kp[0])
+    x_t = unit(kp[5] - kp[17])
+    z = unit(np.cross(x_t, y_t))
+    x = unit(np.cross(y_t, z))
+    y = unit(np.cross(z, x))
+    return np.stack((x, y, z), axis=1), kp[0]
+
+
+def bench_human(frames: int, repeats: int) -> dict:
+    verts, faces, kp = hand_like_mesh()
+    v, k = pose_frames(verts, kp, frames)
+    faces_t = torch.from_numpy(faces)
+    v_t, k_t = torch.from_numpy(v), torch.from_numpy(k)
+
+    def naive(process: bool = False):
+        rng = np.random.default_rng(0)
+        out = []
+        for i in range(frames):
+            R, o = palm_frame_numpy(k[i])
+            mesh = trimesh.Trimesh((v[i] - o) @ R, faces, process=process)
+            out.append(trimesh.sample.sample_surface(mesh, N_POINTS, seed=rng)[0])
+        return out
+
+    def batched():
+        gen = torch.Generator().manual_seed(0)
+        return sample_surface(canonicalize(v_t, k_t), faces_t, N_POINTS, generator=gen)
+
+    # The two paths agree in distribution; check one frame's cloud against the naive one by mean and extent.
+    a, b = naive()[0], batched()[0].numpy()
+    assert np.allclose(a.mean(0), b.mean(0), atol=5e-3) and np.allclose(np.ptp(a, 0), np.ptp(b, 0), atol=1e-2)
+
+    # The naive path without trimesh's mesh processing (the fair baseline, used for the ratios) and with the
+    # default Trimesh(...) constructor (process=True merges vertices etc. on every frame).
+    t_naive = timeit(naive, max(1, repeats // 2), warmup=False)  # already warm: it ran once above
+    t_naive_default = timeit(lambda: naive(process=True), max(1, repeats // 2), warmup=False)
+    t_batched = timeit(batched, repeats)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        t_batched_1 = timeit(batched, repeats)
+    finally:
+        torch.set_num_threads(threads)
+    return {
+        "frames": frames, "vertices": 778, "faces": 1538, "points": N_POINTS, "torch_threads": threads,
+        "naive_frames_per_s": frames / t_naive,
+        "naive_process_true_frames_per_s": frames / t_naive_default,
+        "batched_frames_per_s": frames / t_batched,
+        "batched_1thread_frames_per_s": frames / t_batched_1,
+        "speedup": t_naive / t_batched,
+        "speedup_1thread": t_naive / t_batched_1,
+        "speedup_1thread_vs_process_true": t_naive_default / t_batched_1,
+        "goal": 5.0,
+    }
+
+
+# --- 2. chamfer ---------------------------------------------------------------------------------------------------
+
+
+def chamfer_worker(method: str, B: int, N: int, repeats: int, threads: int) -> None:
+    """Runs in a fresh subprocess: prints JSON with the time and the max-RSS growth of one forward + backward."""
+    torch.set_num_threads(threads)
+    gen = torch.Generator().manual_seed(0)
+    a = torch.randn(B, N, 3, generator=gen, requires_grad=True)
+    b = torch.randn(B, N, 3, generator=gen)
+    torch.randn(8, 8) @ torch.randn(8, 8)  # load kernels before the baseline
+
+    def step():
+        if method == "chunked":
+            loss = chamfer_distance(a, b)
+        else:
+            d = torch.cdist(a, b).pow(2)
+            loss = (d.min(dim=2).values.mean(1) + d.min(dim=1).values.mean(1)).mean()
+        loss.backward()
+        a.grad = None
+        return loss.item()
+
+    # Peak RSS growth of one step. Linux: reset the high-water mark to the current RSS (clear_refs 5), so that
+    # transient peaks during imports do not hide the step's; elsewhere fall back to ru_maxrss.
+    try:
+        Path("/proc/self/clear_refs").write_text("5")
+        rss0, how = _proc_status_kib("VmRSS"), "VmHWM - VmRSS"
+    except OSError:
+        rss0, how = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, "ru_maxrss"  # KiB on Linux
+    value = step()
+    rss1 = _proc_status_kib("VmHWM") if how.startswith("VmHWM") else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    seconds = timeit(step, repeats)
+    print(json.dumps({"method": method, "rss_delta_bytes": (rss1 - rss0) * 1024, "rss_measure": how,
+                      "seconds": seconds, "value": value}))
+
+
+def _proc_status_kib(field: str) -> int:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith(field + ":"):
+            return int(line.split()[1])
+    raise OSError(f"{field} not in /proc/self/status")
+
+
+def bench_chamfer(B: int, N: int, repeats: int, chunk: int = 256) -> dict:
+    out = {"B": B, "N": N, "M": N, "chunk_size": chunk, "dtype": "float32"}
+    # Largest single intermediate: one (B, chunk, M) block vs cdist's full (B, N, M) matrix (its pow(2) copy and
+    # the backward's gradient matrices are of the same size).
+    out["analytic_peak_block_bytes"] = {"chunked": B * min(chunk, N) * N * 4, "cdist": B * N * N * 4}
+    thread_counts = sorted({1, torch.get_num_threads()})
+    for threads in thread_counts:
+        for method in ("chunked", "cdist"):
+            proc = subprocess.run(
+                [sys.executable, __file__, "--_chamfer-worker", method, str(B), str(N), str(repeats), str(threads)],
+                capture_output=True, text=True, check=True,
+            )
+            out[f"{method}_{threads}t"] = r = json.loads(proc.stdout.strip().splitlines()[-1])
+        assert abs(r["value"] - out[f"chunked_{threads}t"]["value"]) < 1e-4 * abs(r["value"])
+        out[f"speedup_{threads}t"] = out[f"cdist_{threads}t"]["seconds"] / out[f"chunked_{threads}t"]["seconds"]
+    out["threads"] = thread_counts
+    # Memory does not depend on the thread count; report the single-thread processes.
+    out["rss_ratio"] = out["cdist_1t"]["rss_delta_bytes"] / max(out["chunked_1t"]["rss_delta_bytes"], 1)
+    return out
+
+
+# --- 3. robot end-effector clouds ----------------------------------------------------------------------------------
+
+
+def bench_robot(frames: int, repeats: int, embodiment: str = "gr1_fourier", side: str = "left") -> dict:
+    try:
+        from gala_exp.embodiments import get
+    except ImportError as e:
+        msg = f"skipped: gala_exp.embodiments is not importable yet ({e})"
+        print(f"[robot] {msg}")
+        return {"skipped": msg}
+    try:
+        ee = get(embodiment).end_effectors[side]
+    except Exception as e:  # the registry is being written in parallel; report, do not crash the other sections
+        msg = f"skipped: get({embodiment!r}).end_effectors[{side!r}] failed: {type(e).__name__}: {e}"
+        print(f"[robot] {msg}")
+        return {"skipped": msg}
+
+    limits = torch.as_tensor(ee.joint_limits, dtype=torch.float32)
+    lo = torch.where(torch.isfinite(limits[:, 0]), limits[:, 0], torch.full_like(limits[:, 0], -np.pi))
+    hi = torch.where(torch.isfinite(limits[:, 1]), limits[:, 1], torch.full_like(limits[:, 1], np.pi))
+    gen = torch.Generator().manual_seed(0)
+    q = lo + (hi - lo) * torch.rand(frames, len(ee.joint_names), generator=gen)
+
+    meshes = list(ee.link_meshes)
+    areas = np.array([m.area if m is not None and len(m.faces) else 0.0 for m in meshes])
+    # Points per link in proportion to area (largest remainder), N in total.
+    share = N_POINTS * areas / areas.sum()
+    counts = np.floor(share).astype(int)
+    counts[np.argsort(share - counts)[::-1][: N_POINTS - counts.sum()]] += 1
+
+    def naive():
+        rng = np.random.default_rng(0)
+        clouds = []
+        for i in range(frames):
+            T = ee.link_transforms(q[i : i + 1])[0].detach().cpu().numpy()  # (L, 4, 4)
+            parts = []
+            for m, T_l, n_l in zip(meshes, T, counts):
+                if n_l == 0:
+                    continue
+                posed = m.copy()
+                posed.apply_transform(T_l)
+                parts.append(trimesh.sample.sample_surface(posed, int(n_l), seed=rng)[0])
+            clouds.append(np.concatenate(parts))
+        return clouds
+
+    def batched():
+        with torch.no_grad():
+            return ee.point_cloud(q)
+
+    cloud = batched()
+    assert tuple(cloud.shape) == (frames, N_POINTS, 3), cloud.shape
+    t_naive = timeit(naive, 1, warmup=False)  # ~20 ms a frame: one pass is long enough to time
+    t_batched = timeit(batched, repeats)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        t_one = timeit(batched, repeats)
+    finally:
+        torch.set_num_threads(threads)
+    return {
+        "embodiment": embodiment, "side": side, "frames": frames, "joints": len(ee.joint_names),
+        "links": len(ee.link_names), "points": N_POINTS, "torch_threads": threads,
+        "naive_frames_per_s": frames / t_naive,
+        "batched_frames_per_s": frames / t_batched,
+        "batched_1core_frames_per_s": frames / t_one,
+        "speedup": t_naive / t_batched,
+        "speedup_1core": t_naive / t_one,
+        "goal": 50.0,
+    }
+
+
+# --- main --------------------------------------------------------------------------------------------------------
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="small sizes, one repeat: a smoke test")
+    parser.add_argument("--_chamfer-worker", nargs=5, help=argparse.SUPPRESS)  # METHOD B N REPEATS THREADS
+    args = parser.parse_args()
+    if args._chamfer_worker:
+        method, B, N, repeats, threads = args._chamfer_worker
+        chamfer_worker(method, int(B), int(N), int(repeats), int(threads))
+        return
+
+    frames, repeats = (100, 1) if args.quick else (1000, 5)
+    B, N = (8, 256) if args.quick else (64, 1024)
+    load_before = os.getloadavg()
+    results = {
+        "quick": args.quick,
+        "machine": {"platform": platform.platform(), "cpus": torch.get_num_threads(), "torch": torch.__version__,
+                    "device": "cpu"},
+    }
+    results["human_hand"] = human = bench_human(frames, repeats)
+    results["chamfer"] = ch = bench_chamfer(B, N, repeats)
+    results["robot_end_effector"] = robot = bench_robot(frames, repeats)
+    # Torch with every core collapses when another process holds one (OpenMP threads wait for each other), while
+    # the naive paths are single-threaded: the 1-thread rows are the like-for-like ratios on a shared machine.
+    results["machine"]["loadavg_1min_before_after"] = [load_before[0], os.getloadavg()[0]]
+
+    rows = [
+        ("human hand: naive per frame (numpy + trimesh)", f"{human['naive_frames_per_s']:.0f} frames/s",
+         "Trimesh(process=False)"),
+        ("human hand: naive, Trimesh(...) default process=True",
+         f"{human['naive_process_true_frames_per_s']:.0f} frames/s", ""),
+        ("human hand: batched canonicalize + sample_surface, 1 thread",
+         f"{human['batched_1thread_frames_per_s']:.0f} frames/s",
+         f"{human['speedup_1thread']:.1f}x (goal >= 5x); {human['speedup_1thread_vs_process_true']:.1f}x vs "
+         "process=True"),
+        (f"human hand: batched, {human['torch_threads']} threads", f"{human['batched_frames_per_s']:.0f} frames/s",
+         f"{human['speedup']:.1f}x"),
+    ]
+    for threads in ch["threads"]:
+        c, d = ch[f"chunked_{threads}t"], ch[f"cdist_{threads}t"]
+        rows += [
+            (f"chamfer B={B} N=M={N} fwd+bwd, {threads} thread(s): torch.cdist", f"{d['seconds'] * 1e3:.0f} ms",
+             f"largest tensor {ch['analytic_peak_block_bytes']['cdist'] / 2**20:.0f} MiB, "
+             f"peak RSS +{d['rss_delta_bytes'] / 2**20:.0f} MiB"),
+            (f"chamfer, {threads} thread(s): chunked (chunk {ch['chunk_size']})", f"{c['seconds'] * 1e3:.0f} ms",
+             f"largest block <= {ch['analytic_peak_block_bytes']['chunked'] / 2**20:.0f} MiB, "
+             f"peak RSS +{c['rss_delta_bytes'] / 2**20:.0f} MiB; {ch[f'speedup_{threads}t']:.1f}x faster"),
+        ]
+    rows.append(("chamfer: peak RSS growth, cdist / chunked", f"{ch['rss_ratio']:.1f}x", ""))
+    if "skipped" in robot:
+        rows.append(("robot end effector", "skipped", robot["skipped"]))
+    else:
+        rows += [
+            (f"robot {robot['embodiment']}/{robot['side']}: naive per frame (FK + trimesh)",
+             f"{robot['naive_frames_per_s']:.0f} frames/s", ""),
+            ("robot: batched point_cloud, 1 core", f"{robot['batched_1core_frames_per_s']:.0f} frames/s",
+             f"{robot['speedup_1core']:.1f}x (goal >= 50x)"),
+            (f"robot: batched point_cloud, {robot['torch_threads']} threads",
+             f"{robot['batched_frames_per_s']:.0f} frames/s", f"{robot['speedup']:.1f}x"),
+        ]
+    w = max(len(r[0]) for r in rows)
+    print(f"{'benchmark':<{w}}  {'result':>16}  ratio / notes")
+    for name, value, note in rows:
+        print(f"{name:<{w}}  {value:>16}  {note}")
+    print(f"load average (1 min) before/after: {load_before[0]:.2f} / {os.getloadavg()[0]:.2f} on "
+          f"{os.cpu_count()} CPUs; multi-thread rows are unreliable when it exceeds ~1 on a 2-CPU machine")
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    RESULTS.write_text(json.dumps(results, indent=2) + "\n")
+    print(f"wrote {RESULTS}")
+
+
+if __name__ == "__main__":
+    main()
