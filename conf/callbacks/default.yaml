@@ -14,3 +14,6 @@ rich_progress_bar:
 lr_monitor:
   _target_: pytorch_lightning.callbacks.LearningRateMonitor
   logging_interval: step
+reconstruction_figure:     # recon.png after each validation (start, goal, predicted goal per hand)
+  _target_: gala_exp.callbacks.ReconstructionFigure
+  dirpath: ${paths.output_dir}

@@ -1,0 +1,10 @@
+# VQ-VAE codebook: nearest code, straight-through, commitment, dead-code restart. The model sets its size.
+_target_: gala_exp.models.components.quantizer.VectorQuantizer
+num_codes: 16                   # K; the model file sets 16 (visual) / 8 (geometric), Table VI
+dim: 128                        # code dimension = latent dimension (Table VI); the model file sets ${..latent_dim}
+commitment: ${oc.select:stage.loss_weights.commitment,0.25}  # beta, Table VI 0.25 (stage 1 sets it)
+dead_code_threshold: 100        # *reading*: steps without use before a code is re-initialised
+restart: true                   # dead-code restart from current encoder outputs (rank 0's under DDP)
+ema: false                      # true: EMA codebook updates instead of the codebook loss
+ema_decay: 0.99                 # only with ema: true
+init_from_data: true            # first training batch initialises the codes (uniform init fails to separate)

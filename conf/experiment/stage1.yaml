@@ -1,0 +1,31 @@
+# @package _global_
+# Stage 1 on the embedded mini corpus, on CPU, in minutes: the main job of a fresh checkout.
+#   python run.py experiment=stage1                      # GALA
+#   python run.py experiment=stage1 model=metis          # any of gala | gala_wo_pc | opfa | metis | native_kinematics
+# Makes the mini corpus under ${paths.data_dir}/mini if it is absent, trains, validates (collapse diagnostics:
+# Chamfer of the prediction vs copy-the-start vs shuffled codes; codebook perplexity), checkpoints
+# (checkpoints/last.ckpt; resume with `hydra.run.dir=<run dir> ckpt_path=last`), writes metrics.json and
+# recon.png. Smaller than the paper on purpose: 256 points per hand, 96x96 images, conv_small encoder
+# (experiment=stage1_paper has every Table VI value).
+defaults:
+  - override /data: mini
+  - override /stage: stage1
+  - override /trainer: cpu
+task_name: stage1
+stage:
+  optimizer:
+    lr: 1.0e-3               # the mini run is ~100x shorter than 35,000 steps: a larger step size (Table VI: 1e-4)
+data:
+  batch_size: 16
+  num_points: 256
+trainer:
+  max_steps: 1500
+  max_epochs: -1
+  val_check_interval: 250    # steps between validations
+  check_val_every_n_epoch: null
+  limit_val_batches: 8
+  gradient_clip_val: ${stage.gradient_clip_val}
+  log_every_n_steps: 25
+callbacks:
+  model_checkpoint:
+    every_n_train_steps: 250

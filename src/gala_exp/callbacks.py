@@ -1,0 +1,58 @@
+"""Lightning callbacks of the framework: reconstruction pictures written as PNG and sent to the loggers."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+import pytorch_lightning as pl
+
+log = logging.getLogger(__name__)
+
+
+class ReconstructionFigure(pl.Callback):
+    """After each validation, draw `pl_module.reconstruction_figure(batch)` for the first validation batch.
+
+    Writes `<dirpath>/recon.png` (the latest) and `<dirpath>/recon/step<step>.png` (history), and hands the same
+    figure to every logger that takes images (TensorBoard `add_figure`, W&B `log_image`). Only rank 0 draws.
+    """
+
+    def __init__(self, dirpath: str | Path, *, keep_history: bool = True) -> None:
+        self.dirpath = Path(dirpath)
+        self.keep_history = keep_history
+        self._batch: Any = None
+
+    def on_validation_batch_end(self, trainer, pl_module, outputs, batch, batch_idx, dataloader_idx=0) -> None:
+        if batch_idx == 0 and dataloader_idx == 0 and trainer.is_global_zero:
+            self._batch = batch
+
+    def on_validation_epoch_end(self, trainer, pl_module) -> None:
+        if self._batch is None or trainer.sanity_checking or not trainer.is_global_zero:
+            return
+        if not hasattr(pl_module, "reconstruction_figure"):
+            return
+        import matplotlib
+
+        matplotlib.use("Agg", force=True)
+        import matplotlib.pyplot as plt
+
+        fig = pl_module.reconstruction_figure(self._batch)
+        self._batch = None
+        step = trainer.global_step
+        fig.suptitle(f"{fig._suptitle.get_text() + ' — ' if fig._suptitle else ''}step {step}", fontsize=9)
+        self.dirpath.mkdir(parents=True, exist_ok=True)
+        fig.savefig(self.dirpath / "recon.png", dpi=100)
+        if self.keep_history:
+            (self.dirpath / "recon").mkdir(exist_ok=True)
+            fig.savefig(self.dirpath / "recon" / f"step{step:07d}.png", dpi=80)
+        for logger in trainer.loggers:
+            experiment = getattr(logger, "experiment", None)
+            try:
+                if hasattr(experiment, "add_figure"):  # TensorBoard
+                    experiment.add_figure("val/reconstruction", fig, global_step=step, close=False)
+                elif hasattr(logger, "log_image"):  # W&B
+                    logger.log_image(key="val/reconstruction", images=[str(self.dirpath / "recon.png")], step=step)
+            except Exception as exc:  # a logger failing to take a picture must not stop training
+                log.warning("could not log the reconstruction figure to %s: %s", type(logger).__name__, exc)
+        plt.close(fig)

@@ -1,0 +1,376 @@
+"""The fine-grained motion probe (App. B, eq. 20-22; DESIGN §8): a small MLP on frozen post-quantisation latents.
+
+::
+
+    state (B, 21) ─ LN ─ Linear(21, 128) ─ GELU ───────────────────────────────┐
+    visual X_v (B, 4, 128) ─ LN(128) ─ vec ─ Linear(512, 256) ─ GELU ──────────┤  concat (B, d_in)
+    hand stream X_m (B, T_m, D_m) ─ LN(D_m) ─ vec ─ Linear(T_m D_m, 256) ─ GELU ┤      │
+    ... one independent branch per stream (eq. 20) ─────────────────────────────┘      ▼
+                    head: Linear(d_in, 256) ─ GELU ─ Dropout(0.1) ─ Linear(256, 18)  (eq. 21)  -> ŷ (standardised)
+
+    y = [dp (0:3) | dr (3:6) | dq_finger (6:18)]   metres | rotation vector (rad) | rad (padded to 12)
+
+Streams per method (:func:`streams_for`; App. B):
+
+    gala               visual (4, 128); its one shared bimanual geometric latent (4, 128) fed to BOTH hand slots
+                       ``left`` and ``right`` (*reading*: the same tensor twice, DESIGN §8)
+    gala_wo_pc         visual (4, 128) only
+    opfa               GALA w/o PC's visual latent (4, 128), matched by sample id, + four (1, 1024) streams
+                       ``left_start``, ``right_start``, ``left_goal``, ``right_goal``
+    metis              visual (4, 128), ``left`` (4, 128), ``right`` (4, 128)
+    native_kinematics  as metis
+
+Targets are standardised per dimension with a mean and std computed on the valid training entries only
+(:class:`TargetNormalizer`, buffers of the LightningModule, so a checkpoint carries them). The loss (eq. 22) sums
+over the pos / rot / finger blocks a masked Smooth-L1 mean over that block's valid (sample, dimension) entries.
+Test metrics are in physical units after de-standardisation: wrist position error (m, Euclidean norm), rotation
+error (degrees, geodesic angle between exp(dr̂) and exp(dr)) and finger error (rad, mean absolute error over valid
+finger dimensions).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import pytorch_lightning as pl
+import torch
+from torch import Tensor, nn
+from torch.nn import functional as F
+from torchmetrics import Metric
+
+from gala_exp.geometry.rotations import geodesic_angle, rotvec_to_matrix
+
+__all__ = [
+    "BLOCKS",
+    "METHODS",
+    "MotionProbe",
+    "MotionProbeModule",
+    "StreamBranch",
+    "TargetNormalizer",
+    "block_sums",
+    "entry_mask",
+    "motion_error_sums",
+    "probe_loss",
+    "streams_for",
+]
+
+#: The five probed representations, in the paper's table order (Table IV / App. B).
+METHODS = ("gala", "gala_wo_pc", "opfa", "metis", "native_kinematics")
+#: Target blocks of y (18,): wrist translation, wrist rotation vector, finger articulation (up to 12 dims).
+BLOCKS: dict[str, slice] = {"pos": slice(0, 3), "rot": slice(3, 6), "finger": slice(6, 18)}
+TARGET_DIM = 18
+STATE_DIM = 21
+HAND_SLOTS = ("left", "right")
+OPFA_STREAMS = ("left_start", "right_start", "left_goal", "right_goal")
+
+
+def streams_for(method: str, *, num_tokens: int = 4, dim: int = 128, opfa_dim: int = 1024
+                ) -> dict[str, tuple[int, int]]:
+    """The probe's input streams for ``method``: ``{name: (T_m, D_m)}`` in concatenation order (after the state).
+
+    Args:
+        method: one of :data:`METHODS`.
+        num_tokens, dim: the visual and hand latents' token count and width (App. B: 4 x 128).
+        opfa_dim: the width of one OPFA post-quantisation embedding (App. B: 1024).
+    """
+    if method not in METHODS:
+        raise ValueError(f"unknown probe method {method!r}; choose one of {METHODS}")
+    streams = {"visual": (num_tokens, dim)}
+    if method == "opfa":
+        streams.update({name: (1, opfa_dim) for name in OPFA_STREAMS})
+    elif method != "gala_wo_pc":  # gala (shared latent, twice), metis, native_kinematics
+        streams.update({name: (num_tokens, dim) for name in HAND_SLOTS})
+    return streams
+
+
+class StreamBranch(nn.Module):
+    """Eq. 20: ``h = GELU(W vec(LN(X)))``.  X: (B, T, D) -> h: (B, out_dim); LN over D, then flatten T x D."""
+
+    def __init__(self, num_tokens: int, dim: int, out_dim: int = 256) -> None:
+        super().__init__()
+        self.shape = (int(num_tokens), int(dim))
+        self.norm = nn.LayerNorm(dim)
+        self.proj = nn.Linear(num_tokens * dim, out_dim)
+
+    def forward(self, x: Tensor) -> Tensor:
+        if x.ndim != 3 or tuple(x.shape[1:]) != self.shape:
+            raise ValueError(f"stream must be (B, {self.shape[0]}, {self.shape[1]}), got {tuple(x.shape)}")
+        return F.gelu(self.proj(self.norm(x).flatten(1)))
+
+
+class MotionProbe(nn.Module):
+    """App. B's probe network (eq. 20-21); predicts the *standardised* 18-d target.
+
+    Args:
+        stream_shapes: ``{name: (T_m, D_m)}``, e.g. :func:`streams_for`; concatenated in this order after the state.
+        state_dim: the current state's width (App. B: 21).
+        branch_dim: width of each stream branch (256). state_hidden: the state branch's width (128).
+        head_hidden: the head's hidden width (256). out_dim: the target's width (18). dropout: in the head (0.1).
+
+    ``forward(state (B, state_dim), streams {name: (B, T_m, D_m)}) -> (B, out_dim)``.
+    """
+
+    def __init__(self, stream_shapes: Mapping[str, Sequence[int]], state_dim: int = STATE_DIM, branch_dim: int = 256,
+                 state_hidden: int = 128, head_hidden: int = 256, out_dim: int = TARGET_DIM,
+                 dropout: float = 0.1) -> None:
+        super().__init__()
+        shapes = {str(k): tuple(int(s) for s in v) for k, v in stream_shapes.items()}
+        for name, shape in shapes.items():
+            if len(shape) != 2 or min(shape) < 1:
+                raise ValueError(f"stream {name!r}: shape must be (T_m, D_m) with positive sizes, got {shape}")
+        self.stream_shapes = shapes
+        self.state_dim = int(state_dim)
+        self.branches = nn.ModuleDict({n: StreamBranch(t, d, branch_dim) for n, (t, d) in shapes.items()})
+        self.state_encoder = nn.Sequential(nn.LayerNorm(state_dim), nn.Linear(state_dim, state_hidden), nn.GELU())
+        self.d_in = state_hidden + branch_dim * len(shapes)
+        self.head = nn.Sequential(nn.Linear(self.d_in, head_hidden), nn.GELU(), nn.Dropout(dropout),
+                                  nn.Linear(head_hidden, out_dim))
+
+    def forward(self, state: Tensor, streams: Mapping[str, Tensor]) -> Tensor:
+        missing = [n for n in self.branches if n not in streams]
+        if missing:
+            raise KeyError(f"MotionProbe: missing input stream(s) {missing}; expects {list(self.branches)}")
+        if state.ndim != 2 or state.shape[1] != self.state_dim:
+            raise ValueError(f"state must be (B, {self.state_dim}), got {tuple(state.shape)}")
+        h = [self.state_encoder(state)] + [branch(streams[n]) for n, branch in self.branches.items()]
+        return self.head(torch.cat(h, dim=-1))
+
+
+# ---------------------------------------------------------------------------------------------------- targets
+def entry_mask(motion_mask: Tensor, motion_dim_mask: Tensor | None = None) -> Tensor:
+    """Per-entry validity (B, 18) bool: the block mask (B, 3) spread over its dims, AND the per-dim mask (B, 18).
+
+    A missing ``motion_dim_mask`` means every dim of a valid block counts.
+    """
+    if motion_mask.ndim != 2 or motion_mask.shape[1] != len(BLOCKS):
+        raise ValueError(f"motion_mask must be (B, {len(BLOCKS)}), got {tuple(motion_mask.shape)}")
+    widths = torch.tensor([s.stop - s.start for s in BLOCKS.values()], device=motion_mask.device)
+    m = motion_mask.bool().repeat_interleave(widths, dim=1)
+    if motion_dim_mask is not None:
+        if motion_dim_mask.shape != m.shape:
+            raise ValueError(f"motion_dim_mask must be {tuple(m.shape)}, got {tuple(motion_dim_mask.shape)}")
+        m = m & motion_dim_mask.bool()
+    return m
+
+
+class TargetNormalizer(nn.Module):
+    """Per-dimension standardisation ``ỹ = (y - mean) / std`` with statistics of valid training entries only.
+
+    Buffers (carried by the state dict): ``mean`` (D,), ``std`` (D,), ``count`` (D,) valid entries used.
+    *Reading*: std is the population std (ddof = 0); a dimension with no valid entry, or with std < ``min_std``,
+    keeps mean 0 / std 1 there (nothing to standardise, and no division by ~0).
+    """
+
+    def __init__(self, dim: int = TARGET_DIM, min_std: float = 1e-6) -> None:
+        super().__init__()
+        self.min_std = float(min_std)
+        self.register_buffer("mean", torch.zeros(dim))
+        self.register_buffer("std", torch.ones(dim))
+        self.register_buffer("count", torch.zeros(dim, dtype=torch.long))
+        self.register_buffer("fitted", torch.zeros((), dtype=torch.bool))
+
+    @torch.no_grad()
+    def fit(self, targets: Tensor, mask: Tensor) -> "TargetNormalizer":
+        """targets (N, D) float, mask (N, D) bool (:func:`entry_mask`) — statistics over the masked entries."""
+        if targets.shape != mask.shape or targets.ndim != 2 or targets.shape[1] != self.mean.shape[0]:
+            raise ValueError(f"targets and mask must both be (N, {self.mean.shape[0]}), got "
+                             f"{tuple(targets.shape)} and {tuple(mask.shape)}")
+        y = targets.double()
+        m = mask.bool()
+        if not bool(torch.isfinite(y[m]).all()):
+            raise ValueError("non-finite values among the valid training targets")
+        n = m.sum(0)
+        mean = torch.where(m, y, torch.zeros_like(y)).sum(0) / n.clamp_min(1)
+        var = torch.where(m, (y - mean) ** 2, torch.zeros_like(y)).sum(0) / n.clamp_min(1)
+        std = var.sqrt()
+        usable = (n > 0) & (std >= self.min_std)
+        self.mean.copy_(torch.where(n > 0, mean, torch.zeros_like(mean)).to(self.mean))
+        self.std.copy_(torch.where(usable, std, torch.ones_like(std)).to(self.std))
+        self.count.copy_(n)
+        self.fitted.fill_(True)
+        return self
+
+    def normalize(self, y: Tensor) -> Tensor:
+        return (y - self.mean) / self.std
+
+    def denormalize(self, y: Tensor) -> Tensor:
+        return y * self.std + self.mean
+
+
+# ---------------------------------------------------------------------------------------------------- loss (eq. 22)
+def block_sums(pred: Tensor, target: Tensor, mask: Tensor, beta: float = 1.0) -> tuple[Tensor, Tensor]:
+    """Per block b: (sum of m * SmoothL1(pred, target) over the block's entries, number of valid entries).
+
+    pred, target: (B, 18) standardised; mask: (B, 18) bool.  Returns two (3,) tensors in BLOCKS order.
+    """
+    pred = pred.float()
+    # Masked entries may hold anything (even NaN): give them zero error and zero gradient, not 0 * NaN.
+    target = torch.where(mask, target.float(), pred.detach())
+    err = F.smooth_l1_loss(pred, target, reduction="none", beta=beta)
+    err = torch.where(mask, err, torch.zeros_like(err))
+    num = torch.stack([err[:, s].sum() for s in BLOCKS.values()])
+    den = torch.stack([mask[:, s].sum() for s in BLOCKS.values()]).to(num)
+    return num, den
+
+
+def probe_loss(pred: Tensor, target: Tensor, mask: Tensor, beta: float = 1.0) -> tuple[Tensor, dict[str, Tensor]]:
+    """Eq. 22: ``sum_b  sum_i m_ib SmoothL1(ŷ_ib, ỹ_ib) / sum_i m_ib``; a block with no valid entry adds 0.
+
+    *Reading*: within a block the Smooth-L1 (``beta``, torch's default 1) is averaged over the valid (sample,
+    dimension) entries, so a finger block with 1 valid dim (a gripper) and one with 12 weigh per entry.
+    pred, target: (B, 18) standardised; mask: (B, 18) bool.  Returns (loss, {block: its term}).
+    """
+    num, den = block_sums(pred, target, mask, beta)
+    terms = num / den.clamp_min(1.0)  # den == 0 -> num == 0 -> term 0, never NaN
+    return terms.sum(), dict(zip(BLOCKS, terms.unbind()))
+
+
+# ---------------------------------------------------------------------------------------------------- metrics
+def motion_error_sums(pred: Tensor, target: Tensor, mask: Tensor) -> dict[str, Tensor]:
+    """Physical-unit error sums over a batch (pred, target: (B, 18) de-standardised; mask: (B, 18) bool).
+
+    - position: over samples whose 3 position dims are valid, the Euclidean norm of the dp error (m);
+    - rotation: over samples whose 3 rotation dims are valid, the geodesic angle between exp(dr̂) and exp(dr) (deg);
+    - finger: over every valid finger entry, the absolute error (rad).
+
+    Returns 0-d float64 tensors ``pos_sum, pos_n, rot_sum, rot_n, finger_sum, finger_n``.
+    """
+    p, r, f = BLOCKS["pos"], BLOCKS["rot"], BLOCKS["finger"]
+    pred, target = pred.double(), target.double()
+    pos_ok, rot_ok, fin_ok = mask[:, p].all(1), mask[:, r].all(1), mask[:, f]
+    pos_err = torch.linalg.vector_norm(pred[:, p] - target[:, p], dim=1)
+    zero = torch.zeros_like(pos_err)
+    rot_err = torch.rad2deg(geodesic_angle(rotvec_to_matrix(pred[:, r]), rotvec_to_matrix(target[:, r])))
+    fin_err = (pred[:, f] - target[:, f]).abs()
+    return {
+        "pos_sum": torch.where(pos_ok, pos_err, zero).sum(), "pos_n": pos_ok.sum().double(),
+        "rot_sum": torch.where(rot_ok, rot_err, zero).sum(), "rot_n": rot_ok.sum().double(),
+        "finger_sum": torch.where(fin_ok, fin_err, torch.zeros_like(fin_err)).sum(), "finger_n": fin_ok.sum().double(),
+    }
+
+
+class _Sums(Metric):
+    """Named float64 sums reduced across processes (DDP-correct epoch totals)."""
+
+    full_state_update = False
+
+    def __init__(self, names: Sequence[str], shape: tuple[int, ...] = ()) -> None:
+        super().__init__()
+        self.names = tuple(names)
+        for n in self.names:
+            self.add_state(n, default=torch.zeros(shape, dtype=torch.float64), dist_reduce_fx="sum")
+
+    def update(self, **values: Tensor) -> None:
+        for n in self.names:
+            setattr(self, n, getattr(self, n) + values[n].detach().to(torch.float64))
+
+    def compute(self) -> dict[str, Tensor]:
+        return {n: getattr(self, n) for n in self.names}
+
+
+_ERROR_SUMS = ("pos_sum", "pos_n", "rot_sum", "rot_n", "finger_sum", "finger_n")
+
+
+def _ratio(num: Tensor, den: Tensor) -> float:
+    """num / den as a float; NaN where nothing was valid (reported, never hidden as 0)."""
+    return float(num / den) if float(den) > 0 else math.nan
+
+
+# ---------------------------------------------------------------------------------------------------- Lightning
+class MotionProbeModule(pl.LightningModule):
+    """Trains :class:`MotionProbe` on cached embeddings (App. B protocol; hyper-parameters from conf/probe/app_b.yaml).
+
+    Batches (from ``gala_exp.models.probe.embeddings.CachedEmbeddings``)::
+
+        streams          {name: (B, T_m, D_m) float32}    as ``stream_shapes``
+        state            (B, 21) float32, state_mask (B, 21) bool   (invalid entries are zeroed here)
+        motion_target    (B, 18) float32 physical units, motion_mask (B, 3) bool, motion_dim_mask (B, 18) bool
+
+    Call :meth:`fit_normalizer` on the training targets before ``Trainer.fit`` (an unfitted normaliser is an
+    error). Logged: ``train/loss``, ``val/loss`` (eq. 22 over the whole validation set, from epoch sums, so it does
+    not depend on how the set is batched) and its block terms; test: ``test/pos_err_m``, ``test/rot_err_deg``,
+    ``test/finger_err_rad`` and the counts behind them, also kept in :attr:`test_results`.
+    """
+
+    def __init__(self, stream_shapes: Mapping[str, Sequence[int]], method: str | None = None,
+                 state_dim: int = STATE_DIM, branch_dim: int = 256, state_hidden: int = 128, head_hidden: int = 256,
+                 out_dim: int = TARGET_DIM, dropout: float = 0.1, lr: float = 1e-3, weight_decay: float = 1e-4,
+                 smooth_l1_beta: float = 1.0) -> None:
+        super().__init__()
+        if out_dim != TARGET_DIM:
+            raise ValueError(f"out_dim must be {TARGET_DIM} (the pos/rot/finger blocks of App. B), got {out_dim}")
+        stream_shapes = {str(k): [int(s) for s in v] for k, v in stream_shapes.items()}
+        self.save_hyperparameters({
+            "stream_shapes": stream_shapes, "method": method, "state_dim": state_dim, "branch_dim": branch_dim,
+            "state_hidden": state_hidden, "head_hidden": head_hidden, "out_dim": out_dim, "dropout": dropout,
+            "lr": lr, "weight_decay": weight_decay, "smooth_l1_beta": smooth_l1_beta,
+        })
+        self.probe = MotionProbe(stream_shapes, state_dim, branch_dim, state_hidden, head_hidden, out_dim, dropout)
+        self.normalizer = TargetNormalizer(out_dim)
+        self.lr, self.weight_decay, self.beta = float(lr), float(weight_decay), float(smooth_l1_beta)
+        self.val_sums = _Sums(("num", "den"), shape=(len(BLOCKS),))
+        self.test_sums = _Sums((*_ERROR_SUMS, "n"))
+        self.test_results: dict[str, float] = {}
+
+    def fit_normalizer(self, motion_target: Tensor, motion_mask: Tensor, motion_dim_mask: Tensor | None) -> None:
+        """Standardisation statistics from the training split's valid entries: (N, 18), (N, 3), (N, 18)."""
+        self.normalizer.fit(motion_target, entry_mask(motion_mask, motion_dim_mask))
+
+    def forward(self, state: Tensor, streams: Mapping[str, Tensor], state_mask: Tensor | None = None) -> Tensor:
+        """-> (B, 18) prediction in physical units."""
+        return self.normalizer.denormalize(self._predict(state, streams, state_mask))
+
+    def _predict(self, state: Tensor, streams: Mapping[str, Tensor], state_mask: Tensor | None) -> Tensor:
+        if state_mask is not None:
+            state = torch.where(state_mask.bool(), state, torch.zeros_like(state))
+        return self.probe(state, streams)
+
+    def _pass(self, batch: Mapping[str, Any]) -> tuple[Tensor, Tensor, Tensor]:
+        if not bool(self.normalizer.fitted):
+            raise RuntimeError("MotionProbeModule: call fit_normalizer(...) on the training targets first")
+        mask = entry_mask(batch["motion_mask"], batch.get("motion_dim_mask"))
+        target = self.normalizer.normalize(batch["motion_target"])
+        pred = self._predict(batch["state"], batch["streams"], batch.get("state_mask"))
+        return pred, target, mask
+
+    def training_step(self, batch: Mapping[str, Any], batch_idx: int) -> Tensor:
+        pred, target, mask = self._pass(batch)
+        loss, terms = probe_loss(pred, target, mask, self.beta)
+        B = pred.shape[0]
+        self.log("train/loss", loss, on_step=True, on_epoch=True, prog_bar=True, batch_size=B)
+        self.log_dict({f"train/loss_{k}": v for k, v in terms.items()}, on_step=False, on_epoch=True, batch_size=B)
+        return loss
+
+    def validation_step(self, batch: Mapping[str, Any], batch_idx: int) -> None:
+        pred, target, mask = self._pass(batch)
+        num, den = block_sums(pred, target, mask, self.beta)
+        self.val_sums.update(num=num, den=den)
+
+    def on_validation_epoch_end(self) -> None:
+        s = self.val_sums.compute()
+        terms = (s["num"] / s["den"].clamp_min(1.0)).float()
+        self.log("val/loss", terms.sum(), prog_bar=True)
+        self.log_dict({f"val/loss_{k}": v for k, v in zip(BLOCKS, terms.unbind())})
+        self.val_sums.reset()
+
+    def test_step(self, batch: Mapping[str, Any], batch_idx: int) -> None:
+        pred, _, mask = self._pass(batch)
+        sums = motion_error_sums(self.normalizer.denormalize(pred), batch["motion_target"], mask)
+        self.test_sums.update(**sums, n=pred.new_tensor(float(pred.shape[0])))
+
+    def on_test_epoch_end(self) -> None:
+        s = self.test_sums.compute()
+        self.test_results = {
+            "pos_err_m": _ratio(s["pos_sum"], s["pos_n"]),
+            "rot_err_deg": _ratio(s["rot_sum"], s["rot_n"]),
+            "finger_err_rad": _ratio(s["finger_sum"], s["finger_n"]),
+            "n_test": int(s["n"]), "n_test_wrist": int(s["pos_n"]), "n_test_finger_entries": int(s["finger_n"]),
+        }
+        self.log_dict({f"test/{k}": float(v) for k, v in self.test_results.items()})
+        self.test_sums.reset()
+
+    def configure_optimizers(self) -> torch.optim.Optimizer:
+        # App. B: AdamW, lr 1e-3, weight decay 1e-4 (on every parameter; the appendix names no exclusions).
+        return torch.optim.AdamW(self.probe.parameters(), lr=self.lr, weight_decay=self.weight_decay)

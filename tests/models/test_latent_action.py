@@ -1,0 +1,410 @@
+"""LatentActionModule: the five configs (GALA and its four ablations) on contract batches (DESIGN §3)."""
+
+from __future__ import annotations
+
+import copy
+import math
+from functools import partial
+from pathlib import Path
+
+import hydra
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from hydra.core.global_hydra import GlobalHydra
+from hydra.errors import ConfigCompositionException
+
+from gala_exp.models.components.decoders import VisualDecoder
+from gala_exp.models.components.points import PointNetEncoder
+from gala_exp.models.components.quantizer import VectorQuantizer
+from gala_exp.models.components.transformer import SpatioTemporalTransformer
+from gala_exp.models.components.visual import ConvSmall, DINOv2
+from gala_exp.models.latent_action.module import LatentActionModule
+
+CONF = Path(__file__).resolve().parents[2] / "conf"
+VARIANTS = ["gala", "gala_wo_pc", "opfa", "metis", "native_kinematics"]
+DATA = {"num_views": 1, "num_points": 256, "num_keypoints": 21, "native_dim": 24, "num_embodiments": 3}
+GEOMETRIC_INPUT = {"gala": "points", "opfa": "points", "metis": "keypoints", "native_kinematics": "native"}
+MASK_OF = {"points": "points_mask", "keypoints": "keypoints_mask", "native": "native_mask"}
+# Steps are called directly here, outside a Trainer, where Lightning warns that self.log has nowhere to go.
+pytestmark = pytest.mark.filterwarnings("ignore:.*reference is not registered on the model yet")
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    """Small models on a shared 2-core machine: two intra-op threads spin on each other (measured 2-6 s per
+    training step instead of 0.15 s with one), so these tests run single-threaded and restore the setting."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def _compose_standalone(overrides: list[str], tmp_path: Path):
+    """Compose conf/model + conf/stage through a minimal primary config that puts conf/ on the search path."""
+    primary = tmp_path / "primary"
+    primary.mkdir(exist_ok=True)
+    data = ", ".join(f"{k}: {v}" for k, v in DATA.items())
+    (primary / "config.yaml").write_text(
+        "defaults:\n  - _self_\n  - model: gala\n  - stage: stage1\n"
+        f"hydra:\n  searchpath:\n    - file://{CONF}\ndata: {{{data}}}\n"
+    )
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(config_dir=str(primary), version_base="1.3"):
+            return compose(config_name="config", overrides=overrides)
+    finally:
+        GlobalHydra.instance().clear()
+
+
+def compose_model_cfg(name: str, tmp_path: Path, overrides=()):
+    """The composed config for model=<name>: the real conf/config.yaml when it composes, with data sizes forced."""
+    ov = [f"model={name}", *overrides]
+    if (CONF / "config.yaml").exists():
+        from conftest import compose_config
+
+        try:
+            return compose_config([*ov, *(f"++data.{k}={v}" for k, v in DATA.items())], tmp_path=tmp_path)
+        except ConfigCompositionException:
+            pass  # the entry config is not complete yet (e.g. conf/data/ still empty): compose ours alone
+    return _compose_standalone(ov, tmp_path)
+
+
+def build(name: str, tmp_path: Path, overrides=()) -> LatentActionModule:
+    torch.manual_seed(0)
+    return hydra.utils.instantiate(compose_model_cfg(name, tmp_path, overrides).model)
+
+
+def make_batch(B=4, V=1, H=64, W=64, N=256, K=21, J=24, seed=0) -> dict:
+    """A batch following DESIGN §3, with some invalid hands (zeros, mask False) and one missing image."""
+    g = torch.Generator().manual_seed(seed)
+    invalid = torch.ones(B, 2, 2, dtype=torch.bool)
+    invalid[1, 0, 1] = False  # right hand missing at the start only
+    invalid[2, :, 0] = False  # left hand missing in both frames
+    invalid[3, 1, 1] = False  # right hand missing at the goal
+    image_mask = torch.ones(B, V, dtype=torch.bool)
+    image_mask[3, 0] = False
+    image = torch.randint(0, 256, (B, 2, V, 3, H, W), dtype=torch.uint8, generator=g)
+    image[~image_mask[:, None].expand(B, 2, V)] = 0
+
+    def hands(*shape):
+        x = torch.randn(B, 2, 2, *shape, generator=g) * 0.5
+        return torch.where(invalid.reshape(B, 2, 2, *([1] * len(shape))), x, torch.zeros(()))
+
+    return {
+        "image": image, "image_mask": image_mask,
+        "points": hands(N, 3), "points_mask": invalid.clone(),
+        "keypoints": hands(K, 3), "keypoints_mask": invalid.clone(),
+        "native": hands(J), "native_mask": invalid.clone(),
+        "state": torch.randn(B, 21, generator=g), "state_mask": torch.ones(B, dtype=torch.bool),
+        "motion_target": torch.zeros(B, 18), "motion_mask": torch.zeros(B, 3, dtype=torch.bool),
+        "embodiment": torch.tensor([0, 1, 2, 0])[:B], "dataset": torch.zeros(B, dtype=torch.long),
+        "episode": torch.arange(B), "frame": torch.zeros(B, dtype=torch.long), "task": torch.zeros(B, dtype=torch.long),
+        "language": ["pick the cube"] * B,
+    }
+
+
+# ------------------------------------------------------------------------------------------------ configs
+def test_model_configs_share_one_schema_and_carry_table_vi(tmp_path):
+    cfgs = {name: compose_model_cfg(name, tmp_path) for name in VARIANTS}
+    keys = {name: set(cfg.model.keys()) for name, cfg in cfgs.items()}
+    assert all(k == keys["gala"] for k in keys.values()), keys
+    m, s = cfgs["gala"].model, cfgs["gala"].stage
+    assert (m.transformer.num_visual_queries, m.transformer.num_geometric_queries, m.latent_dim) == (4, 4, 128)
+    assert (m.visual_codebook.num_codes, m.geometric_codebook.num_codes) == (16, 8)
+    assert m.visual_codebook.commitment == m.geometric_codebook.commitment == 0.25
+    assert cfgs["opfa"].model.geometric_codebook.num_codes == 8
+    assert s.optimizer._target_ == "torch.optim.AdamW"
+    assert (s.optimizer.lr, s.optimizer.weight_decay) == (1e-4, 1e-2)
+    lw = s.loss_weights
+    assert (lw.chamfer, lw.forward, lw.backward, lw.commitment) == (1.0, 1.0, 1.0, 0.25)
+    assert (s.augment.rot_deg, list(s.augment.scale), s.augment.trans) == (5.0, [0.97, 1.03], 0.01)
+    assert (s.batch_size, s.num_gpus, s.effective_batch_size) == (8, 8, 64)
+    assert (s.precision, s.gradient_clip_val, s.max_steps) == ("bf16-mixed", 0.1, 35000)
+    # the data sizes come in through interpolations
+    assert (m.num_points, m.num_views) == (DATA["num_points"], DATA["num_views"])
+
+
+def test_encoder_swaps_compose(tmp_path):
+    cfg = compose_model_cfg("gala", tmp_path, ["encoder/points@model.point_encoder=point_transformer",
+                                                "encoder/visual@model.visual_encoder=dinov2"])
+    assert cfg.model.point_encoder._target_.endswith("PointTransformerEncoder")
+    assert cfg.model.visual_encoder._target_.endswith("DINOv2") and cfg.model.visual_encoder.frozen
+
+
+# ------------------------------------------------------------------------------------------------ contract
+def _expected_encode_shapes(name: str, B: int) -> dict[str, tuple[int, ...]]:
+    vis = {"visual": (B, 4, 128), "visual_indices": (B, 4), "visual_mask": (B,)}
+    if name == "gala":
+        return {**vis, "geometric": (B, 4, 128), "geometric_indices": (B, 4), "geometric_mask": (B,)}
+    if name == "gala_wo_pc":
+        return vis
+    if name == "opfa":
+        return {"geometric": (B, 2, 2, 1024), "geometric_indices": (B, 2, 2, 8), "geometric_mask": (B, 2, 2)}
+    per_hand = {f"{h}{s}": shape for h in ("left", "right")
+                for s, shape in (("", (B, 4, 128)), ("_indices", (B, 4)), ("_mask", (B,)))}
+    return {**vis, **per_hand, "geometric": (B, 2, 4, 128), "geometric_indices": (B, 2, 4),
+            "geometric_mask": (B, 2)}
+
+
+@pytest.mark.parametrize("name", VARIANTS)
+def test_contract_batch_trains_encodes_and_draws(name, tmp_path):
+    model = build(name, tmp_path)
+    batch = make_batch()
+    loss = model.training_step(batch, 0)
+    assert loss.ndim == 0 and torch.isfinite(loss)
+    loss.backward()
+    grads = [p.grad for p in model.parameters() if p.requires_grad]
+    assert any(g is not None and g.abs().sum() > 0 for g in grads)
+
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    enc = model.encode(batch)
+    assert {k: tuple(v.shape) for k, v in enc.items()} == _expected_encode_shapes(name, 4)
+    for k, v in model.state_dict().items():  # encoding never updates codebooks or usage counters
+        assert torch.equal(v, before[k]), k
+    spec = model.latent_spec()
+    assert all(tuple(enc[k].shape[1:]) == shape for k, shape in spec.items())
+    tokens = model.tokenize(batch)
+    assert set(tokens) == ({"geometric"} if name == "opfa" else {"visual"} | ({"geometric"} if name != "gala_wo_pc"
+                                                                              else set()))
+    if "visual" in enc:  # sample 3 has no image: zero embedding, index -1
+        assert not enc["visual_mask"][3] and (enc["visual_indices"][3] == -1).all()
+        assert torch.equal(enc["visual"][3], torch.zeros(4, 128))
+    if name == "gala":  # every sample has some hand valid in both frames, except none here
+        assert enc["geometric_mask"].tolist() == [True, True, True, True]
+    if name in ("metis", "native_kinematics"):  # per-hand streams: left of sample 2, right of 1 and 3 missing
+        assert enc["left_mask"].tolist() == [True, True, False, True]
+        assert enc["right_mask"].tolist() == [True, False, True, False]
+        assert torch.equal(enc["left"][2], torch.zeros(4, 128))
+    if name == "opfa":
+        assert torch.equal(enc["geometric_mask"], batch["points_mask"])
+        assert (enc["geometric_indices"][~batch["points_mask"]] == -1).all()
+
+    fig = model.reconstruction_figure(batch, num_samples=2)
+    path = tmp_path / f"{name}.png"
+    fig.savefig(path)
+    assert path.stat().st_size > 1000
+    assert len(fig.axes) == (0 if name == "gala_wo_pc" else 4)  # w/o PC: a note, no geometry to draw
+
+
+@pytest.mark.parametrize("name", ["gala", "opfa", "metis", "native_kinematics"])
+def test_invalid_hands_contribute_nothing(name, tmp_path):
+    """Zero gradient into invalid hands' inputs, and whatever they hold (NaN included) changes no loss or gradient."""
+    key = GEOMETRIC_INPUT[name]
+    model = build(name, tmp_path)
+    batch = make_batch()
+    invalid = ~batch[MASK_OF[key]]
+
+    def run(values):
+        m = copy.deepcopy(model)
+        torch.manual_seed(1)  # codebook initialisation draws from the valid latents
+        x = values.clone().requires_grad_(True)
+        loss = m.training_step({**batch, key: x}, 0)
+        loss.backward()
+        return loss.detach(), x.grad, {n: p.grad for n, p in m.named_parameters() if p.grad is not None}
+
+    loss, xgrad, pgrad = run(batch[key])
+    assert torch.equal(xgrad[invalid], torch.zeros_like(xgrad[invalid]))
+    assert xgrad[~invalid].abs().sum() > 0
+    poisoned = batch[key].clone()
+    poisoned[invalid] = float("nan")
+    poisoned[tuple(invalid.nonzero()[0])] = 1e6  # and one slot with huge finite values
+    loss2, xgrad2, pgrad2 = run(poisoned)
+    assert torch.equal(loss2, loss)
+    assert torch.equal(xgrad2, xgrad)
+    assert pgrad2.keys() == pgrad.keys()
+    for n in pgrad:
+        torch.testing.assert_close(pgrad2[n], pgrad[n], rtol=0, atol=0, msg=n)
+
+
+def test_non_finite_loss_raises_naming_term_and_step(tmp_path, monkeypatch):
+    model = build("gala", tmp_path)
+    batch = make_batch()
+    points = batch["points"].clone()
+    points[0, 0, 0, 0, 0] = float("nan")  # a valid hand
+    with pytest.raises(FloatingPointError, match=r"forward/chamfer.*global step 0"):
+        model.training_step({**batch, "points": points}, 0)
+
+    visual_only = build("gala_wo_pc", tmp_path)
+    monkeypatch.setattr(visual_only.visual_decoder, "error",
+                        lambda pred, target, mask: torch.full(mask.shape, float("inf")))
+    with pytest.raises(FloatingPointError, match=r"forward/visual.*backward/visual"):
+        visual_only.training_step(make_batch(), 0)
+
+
+@pytest.mark.parametrize("name", ["gala", "opfa"])
+def test_bf16_autocast_trains_and_encodes_in_float32(name, tmp_path):
+    """The paper trains in bf16-mixed: distances, codes and Chamfer stay float32 inside, embeddings come out float32."""
+    model = build(name, tmp_path)
+    batch = make_batch()
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        loss = model.training_step(batch, 0)
+        enc = model.encode(batch)
+    assert loss.dtype == torch.float32 and torch.isfinite(loss)
+    loss.backward()
+    assert all(v.dtype == torch.float32 for k, v in enc.items() if k in ("visual", "geometric"))
+
+
+# ------------------------------------------------------------------------------------------------ learning
+def _moving_pair(N=64, S=32):
+    """Two samples with the same start and opposite goals, in the images and in both hands' clouds."""
+    base = torch.randn(N, 3, generator=torch.Generator().manual_seed(0)) * 0.5
+    points = torch.zeros(2, 2, 2, N, 3)
+    img = torch.zeros(2, 2, 1, 3, S, S, dtype=torch.uint8)
+    for b, shift in enumerate((0.6, -0.6)):
+        goal = base.clone()
+        goal[goal[:, 0] > 0, 1] += shift  # half the "fingers" move up or down
+        points[b, 0], points[b, 1] = base, goal
+        img[b, 0, 0, :, 12:20, 12:20] = 255
+        cols = slice(20, 28) if shift > 0 else slice(4, 12)  # the square moves right or left
+        img[b, 1, 0, :, 12:20, cols] = 255
+    return {"image": img, "image_mask": torch.ones(2, 1, dtype=torch.bool),
+            "points": points, "points_mask": torch.ones(2, 2, 2, dtype=torch.bool)}
+
+
+def _small_model(geometry: str, lr: float, visual_target_momentum: float | None = 1.0) -> LatentActionModule:
+    torch.manual_seed(0)
+    D = 64
+    points = geometry == "points_shared"
+    return LatentActionModule(
+        geometry,
+        visual_encoder=ConvSmall(32, (16, 32)), point_encoder=PointNetEncoder(64, (32, 64), 4) if points else None,
+        visual_codebook=VectorQuantizer(16, D, dead_code_threshold=50),
+        geometric_codebook=VectorQuantizer(8, D, dead_code_threshold=50) if points else None,
+        transformer=SpatioTemporalTransformer(D, depth=1, num_heads=4),
+        visual_decoder=partial(VisualDecoder, depth=1), latent_dim=D, num_points=64,
+        optimizer=partial(torch.optim.AdamW, lr=lr), visual_target_momentum=visual_target_momentum,
+    )
+
+
+def _train_until(model, batch, done, max_steps: int) -> dict[str, float]:
+    """Train on one fixed batch, checking the collapse diagnostics every 50 steps; stop once ``done(d)``."""
+    opt = model.configure_optimizers()
+
+    def diagnostics():
+        model.eval()
+        d = model._diagnostics(model._transition(batch, update=False, backward=False))
+        model.train()
+        return {k: float(v[m].mean()) for k, (v, m) in d.items()}
+
+    for step in range(max_steps):
+        loss = model.training_step(batch, step)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        if step % 50 == 49 and done(d := diagnostics()):
+            return d
+    return diagnostics()
+
+
+def test_overfit_two_samples_geometric_latent_carries_the_motion():
+    """Only the latent can tell the two samples apart (same start cloud, opposite finger motion): beating the
+    copy-the-start baseline and the shuffled-code decoder by 10x proves the codes carry each sample's motion."""
+
+    def separated(d):
+        return d["chamfer_pred"] < 0.1 * min(d["chamfer_copy"], d["chamfer_shuffled"])
+
+    d = _train_until(_small_model("points_shared", lr=5e-3), _moving_pair(S=16), separated, max_steps=600)
+    assert separated(d), d  # measured: separated by step 150 (pred 0.008, copy 0.157, shuffled 0.41)
+
+
+@pytest.mark.slow
+def test_overfit_two_samples_visual_latent_carries_the_motion_and_targets_do_not_collapse():
+    """The visual branch on a square moving right or left. With targets from the trainable encoder itself the
+    features collapse (the copy baseline shrinks to nothing); with the frozen initial copy they cannot, and the
+    visual latent ends up carrying the motion. ~30 s."""
+    batch = _moving_pair(S=32)
+
+    def separated(d):
+        return d["visual_pred"] < 0.1 * min(d["visual_copy"], d["visual_shuffled"])
+
+    d = _train_until(_small_model("none", lr=3e-3, visual_target_momentum=1.0), batch, separated, max_steps=1000)
+    assert separated(d), d  # measured: separated by step 400 (pred 0.002, copy 0.083, shuffled 0.12)
+
+    model = _small_model("none", lr=3e-3, visual_target_momentum=None)
+    first = _train_until(model, batch, lambda d: True, max_steps=50)
+    later = _train_until(model, batch, lambda d: False, max_steps=300)
+    assert later["visual_copy"] < 0.2 * first["visual_copy"], (first, later)  # collapse, as documented
+
+
+# ------------------------------------------------------------------------------------------------ Lightning
+@pytest.mark.parametrize("name", ["gala", "opfa"])
+def test_lightning_fit_logs_diagnostics_and_checkpoints_strictly(name, tmp_path):
+    import pytorch_lightning as pl
+    from pytorch_lightning.loggers import CSVLogger
+
+    model = build(name, tmp_path, ["model.transformer.depth=1"] if name == "gala" else [])
+    batches = [make_batch(seed=s) for s in range(2)]
+    loader = torch.utils.data.DataLoader(batches, batch_size=None)
+    trainer = pl.Trainer(max_steps=2, limit_val_batches=1, num_sanity_val_steps=0, logger=CSVLogger(tmp_path),
+                         enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
+                         accelerator="cpu", devices=1)
+    trainer.fit(model, loader, loader)
+    logged = set(trainer.logged_metrics)
+    expected = {"val/chamfer_pred", "val/chamfer_copy", "val/chamfer_shuffled", "val/loss",
+                "val/codebook/geometric/perplexity", "val/codebook/geometric/dead_codes"}
+    if name == "gala":
+        expected |= {"val/visual_pred", "val/visual_copy", "val/visual_shuffled", "val/forward/chamfer",
+                     "val/backward/visual", "val/codebook/visual/used_codes"}
+    assert expected <= logged, expected - logged
+    assert all(math.isfinite(float(trainer.logged_metrics[k])) for k in expected)
+
+    ckpt = tmp_path / "model.ckpt"
+    trainer.save_checkpoint(ckpt)
+    fresh = build(name, tmp_path, ["model.transformer.depth=1"] if name == "gala" else [])
+    state = torch.load(ckpt, map_location="cpu", weights_only=True)["state_dict"]
+    fresh.load_state_dict(state, strict=True)
+    model.eval(), fresh.eval()
+    for k, v in model.encode(batches[0]).items():
+        assert torch.equal(fresh.encode(batches[0])[k], v), k
+
+
+# ------------------------------------------------------------------------------------------------ wiring
+def test_frozen_dinov2_stays_out_of_the_optimiser(tmp_path):
+    torch.manual_seed(0)
+    dino = DINOv2("vits14", random_init=True, embed_dim=32, depth=1, num_heads=2, img_size=28)
+    model = LatentActionModule(
+        "none", visual_encoder=dino, visual_codebook=VectorQuantizer(16, 128),
+        transformer=SpatioTemporalTransformer(128, depth=1), visual_decoder=partial(VisualDecoder, depth=1),
+        optimizer=partial(torch.optim.AdamW, lr=1e-4, weight_decay=1e-2), visual_target_momentum=1.0,
+    )
+    assert model.visual_target_encoder is None  # a frozen encoder is its own stop-gradient target
+    opt = model.configure_optimizers()
+    in_opt = {id(p) for group in opt.param_groups for p in group["params"]}
+    assert not in_opt & {id(p) for p in dino.parameters()}
+    assert in_opt == {id(p) for p in model.parameters() if p.requires_grad}
+    assert opt.defaults["lr"] == 1e-4 and opt.defaults["weight_decay"] == 1e-2
+    batch = make_batch(H=28, W=28)
+    assert torch.isfinite(model.training_step(batch, 0))
+
+
+def test_backward_weight_zero_skips_the_reversed_pair(tmp_path, monkeypatch):
+    model = build("gala", tmp_path, ["stage.loss_weights.backward=0.0"])
+    seen: list[str] = []
+    monkeypatch.setattr(model, "log_dict", lambda d, **kw: seen.extend(d))
+    model.training_step(make_batch(), 0)
+    assert any(k.startswith("train/forward/") for k in seen)
+    assert not any(k.startswith("train/backward/") for k in seen)
+
+
+def test_bad_configurations_and_batches_fail_clearly(tmp_path):
+    kw = {"visual_codebook": VectorQuantizer(16, 128), "transformer": SpatioTemporalTransformer(128, depth=1),
+          "visual_decoder": partial(VisualDecoder, depth=1)}
+    with pytest.raises(ValueError, match="per-frame autoencoder"):
+        LatentActionModule("opfa", visual_encoder=ConvSmall(), point_encoder=PointNetEncoder(),
+                           geometric_codebook=VectorQuantizer(8, 128), **kw)
+    with pytest.raises(ValueError, match="unknown loss weight"):
+        LatentActionModule("none", visual_encoder=ConvSmall(), loss_weights={"chamfr": 1.0}, **kw)
+    with pytest.raises(ValueError, match="commitment"):
+        LatentActionModule("none", visual_encoder=ConvSmall(), loss_weights={"commitment": 0.5}, **kw)
+    with pytest.raises(ValueError, match="point_encoder"):
+        LatentActionModule("points_shared", visual_encoder=ConvSmall(), geometric_codebook=VectorQuantizer(8, 128),
+                           **kw)
+    model = build("gala", tmp_path)
+    batch = make_batch(V=2)
+    with pytest.raises(ValueError, match="num_views"):
+        model.training_step(batch, 0)
+    batch = make_batch()
+    del batch["points"]
+    with pytest.raises(KeyError, match="points"):
+        model.training_step(batch, 0)
