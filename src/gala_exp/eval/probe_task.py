@@ -1,0 +1,281 @@
+"""The `probe` task (App. B; DESIGN §8): frozen stage-1 model -> cached embeddings -> trained probe -> test metrics.
+
+``python run.py experiment=probe probe.method=metis probe.stage1_ckpt=logs/stage1/runs/<time>/checkpoints/last.ckpt``
+
+1. If this run directory already holds a ``metrics.json`` with status ok, return it (a re-run sweep resumes: only
+   missing or failed jobs are computed again; ``probe.rerun=true`` forces the work).
+2. Load the frozen stage-1 model of ``probe.method`` (:func:`stage1_sources`): a Lightning checkpoint rebuilt from
+   the config of the run that wrote it, or a zoo entry (``gala_exp.zoo.load``). OPFA also loads GALA w/o PC, whose
+   visual latent it is paired with.
+3. Build ``cfg.data`` with ``stage=probe`` (App. B's train/val/test proportions), no augmentation, and the fixed
+   ``probe.embedding_seed`` for on-device draws, so the three probe seeds share one split and one embedding cache.
+4. Embeddings of every split, computed once per (model, data config, split) and cached
+   (:mod:`gala_exp.models.probe.embeddings`). Rows without any valid target (human hands) are dropped and counted.
+5. Train :class:`~gala_exp.models.probe.module.MotionProbeModule` with Lightning (AdamW, <= 100 epochs, early
+   stopping on ``val/loss``, best checkpoint), balanced sampling, seed ``cfg.seed``; test the best checkpoint.
+
+Returns ``(metrics, best checkpoint path)``; ``train.main`` writes them to ``metrics.json``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import logging
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import hydra
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+log = logging.getLogger(__name__)
+
+__all__ = ["GEOMETRY_OF", "completed_metrics", "load_stage1", "probe", "stage1_sources"]
+
+#: The stage-1 geometry variant (DESIGN §7) each probed method's checkpoint must have.
+GEOMETRY_OF = {"gala": "points_shared", "gala_wo_pc": "none", "opfa": "opfa", "metis": "hand_motion",
+               "native_kinematics": "native"}
+ZOO_PREFIX = "zoo:"
+
+
+# ---------------------------------------------------------------------------------------------------- resume
+def completed_metrics(output_dir: str | Path) -> dict | None:
+    """The record of ``<output_dir>/metrics.json`` if it exists with status ok, else None (unreadable -> None)."""
+    path = Path(output_dir) / "metrics.json"
+    if not path.exists():
+        return None
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        log.warning("%s is unreadable (%s): running the job again", path, exc)
+        return None
+    return record if record.get("status") == "ok" and isinstance(record.get("metrics"), dict) else None
+
+
+# ---------------------------------------------------------------------------------------------------- stage 1
+def stage1_sources(cfg: DictConfig) -> tuple[str, str | None]:
+    """(source of the probed model, source of OPFA's visual partner or None); a source is a path or ``zoo:<name>``.
+
+    The probed model: ``cfg.zoo`` (a zoo entry) if set, else ``probe.stage1_ckpt``, else
+    ``probe.checkpoints[probe.method]``. OPFA's partner: ``probe.visual_ckpt``, else ``probe.checkpoints.gala_wo_pc``.
+    """
+    pc = cfg.probe
+    method = str(pc.method)
+    if method not in GEOMETRY_OF:
+        raise ValueError(f"probe.method must be one of {list(GEOMETRY_OF)}, got {method!r}")
+    table = dict(pc.get("checkpoints") or {})
+    if cfg.get("zoo"):
+        primary = ZOO_PREFIX + str(cfg.zoo)
+    elif pc.get("stage1_ckpt"):
+        primary = str(pc.stage1_ckpt)
+    elif table.get(method):
+        primary = str(table[method])
+    else:
+        raise ValueError(f"no stage-1 model for probe.method={method!r}: set probe.stage1_ckpt=<Lightning ckpt>, "
+                         f"probe.checkpoints.{method}=<ckpt or zoo:name>, or zoo=<entry>")
+    partner = None
+    if method == "opfa":
+        partner = pc.get("visual_ckpt") or table.get("gala_wo_pc")
+        if not partner:
+            raise ValueError("OPFA has no visual latent; App. B pairs it with GALA w/o PC's: set probe.visual_ckpt "
+                             "(or probe.checkpoints.gala_wo_pc) to that checkpoint or zoo:name")
+        partner = str(partner)
+    return primary, partner
+
+
+def _run_config_of(ckpt: Path) -> Path:
+    """The composed config of the run that wrote ``ckpt``: ``<run>/.hydra/config.yaml`` above it (<= 3 levels)."""
+    for parent in list(ckpt.resolve().parents)[:3]:
+        candidate = parent / ".hydra" / "config.yaml"
+        if candidate.exists():
+            return candidate
+    raise FileNotFoundError(f"no .hydra/config.yaml found above {ckpt} to rebuild its model from; pass the stage-1 "
+                            "run's composed config as probe.stage1_config")
+
+
+def load_stage1(source: str, *, config: str | None = None, expect_geometry: str | None = None) -> torch.nn.Module:
+    """A frozen (eval, no grad) stage-1 model from ``zoo:<name>`` or a Lightning checkpoint path.
+
+    A checkpoint is rebuilt from the ``model`` node of its run's composed config (``config``, default: the
+    ``.hydra/config.yaml`` of the run directory above it) and loaded strictly. ``expect_geometry`` checks the
+    variant (e.g. METIS needs ``hand_motion``), so a checkpoint given for the wrong method fails here, by name.
+    """
+    if source.startswith(ZOO_PREFIX):
+        name = source[len(ZOO_PREFIX):]
+        try:
+            zoo = importlib.import_module("gala_exp.zoo")
+        except ModuleNotFoundError as exc:
+            if exc.name != "gala_exp.zoo":  # the zoo exists but one of its own imports is missing: show that
+                raise
+            raise RuntimeError(f"zoo entry {name!r} asked for, but gala_exp.zoo is not available in this checkout; "
+                               "pass a Lightning checkpoint (probe.stage1_ckpt / probe.checkpoints.<method>)") from exc
+        model = zoo.load(name)
+    else:
+        ckpt = Path(source)
+        if not ckpt.exists():
+            raise FileNotFoundError(f"stage-1 checkpoint {ckpt} does not exist")
+        run_cfg = OmegaConf.load(config or _run_config_of(ckpt))
+        if "model" not in run_cfg:
+            raise KeyError(f"the config {config or _run_config_of(ckpt)} has no 'model' node")
+        model = hydra.utils.instantiate(run_cfg.model)
+        state = torch.load(ckpt, map_location="cpu", weights_only=False)  # our own run's checkpoint
+        state = state.get("state_dict", state)
+        model.load_state_dict(state, strict=True)
+    geometry = getattr(getattr(model, "geometry", None), "name", None)
+    if expect_geometry is not None and geometry != expect_geometry:
+        raise ValueError(f"stage-1 model {source!r} has geometry {geometry!r}, but this method needs "
+                         f"{expect_geometry!r}")
+    model.eval()
+    for p in model.parameters():
+        p.requires_grad_(False)
+    return model
+
+
+# ---------------------------------------------------------------------------------------------------- helpers
+def _device(name: str | None) -> torch.device:
+    if name in (None, "auto"):
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
+
+
+def _instantiate_all(nodes: Mapping | None) -> list:
+    return [hydra.utils.instantiate(n) for n in (nodes or {}).values() if n is not None and "_target_" in n]
+
+
+def _drop_untargeted(cache: dict[str, Any], split: str) -> tuple[dict[str, Any], int]:
+    """Rows with no valid target entry (human hands) supervise nothing and are scored nowhere: drop, count, log."""
+    from gala_exp.models.probe.module import entry_mask
+
+    t = cache["targets"]
+    keep = entry_mask(t["motion_mask"], t["motion_dim_mask"]).any(1)
+    dropped = int((~keep).sum())
+    if dropped:
+        log.info("probe %s: %d of %d rows have no valid target (e.g. human hands): not used", split, dropped,
+                 keep.numel())
+        cache = {**cache, "latents": {k: v[keep] for k, v in cache["latents"].items()},
+                 "ids": {k: v[keep] for k, v in cache["ids"].items()},
+                 "targets": {k: v[keep] for k, v in t.items()}}
+    if not bool(keep.any()):
+        raise ValueError(f"probe {split} split: no sample has a valid motion target (App. B needs a full-pose or "
+                         "native-annotated source)")
+    return cache, dropped
+
+
+def build_datamodule(cfg: DictConfig):
+    """``cfg.data`` as the probe's datamodule: stage probe, no augmentation, fixed on-device seed."""
+    overrides: dict[str, Any] = {"stage": "probe", "augment": None}
+    if cfg.probe.get("embedding_seed") is not None and "seed" in cfg.data:
+        overrides["seed"] = int(cfg.probe.embedding_seed)
+    return hydra.utils.instantiate(cfg.data, **overrides)
+
+
+# ---------------------------------------------------------------------------------------------------- the task
+def probe(cfg: DictConfig) -> tuple[dict[str, Any], str | None]:
+    """Train and test App. B's motion probe for ``cfg.probe.method`` (module docstring). -> (metrics, checkpoint)."""
+    import pytorch_lightning as pl
+
+    from gala_exp.data.motion import MOTION_DIM
+    from gala_exp.models.probe.embeddings import (
+        BalancedRowSampler,
+        CachedEmbeddings,
+        assemble_streams,
+        config_digest,
+        extract_split,
+        model_digest,
+    )
+    from gala_exp.models.probe.module import MotionProbeModule, streams_for
+
+    pc = cfg.probe
+    output_dir = Path(cfg.paths.output_dir)
+    done = completed_metrics(output_dir)
+    if done is not None and not pc.get("rerun", False):
+        log.info("probe: %s already holds an ok metrics.json: returning it (probe.rerun=true recomputes)", output_dir)
+        return done["metrics"], done.get("checkpoint")
+
+    method = str(pc.method)
+    primary_src, partner_src = stage1_sources(cfg)
+    encoder = load_stage1(primary_src, config=pc.get("stage1_config"), expect_geometry=GEOMETRY_OF[method])
+    partner = (load_stage1(partner_src, config=pc.get("visual_config"), expect_geometry=GEOMETRY_OF["gala_wo_pc"])
+               if partner_src else None)
+
+    datamodule = build_datamodule(cfg)  # opened only if some split is not cached yet
+    data_node = OmegaConf.to_container(cfg.data, resolve=True)
+    data_node.update(stage="probe", augment=None)
+    if pc.get("embedding_seed") is not None and "seed" in data_node:
+        data_node["seed"] = int(pc.embedding_seed)
+    data_hash = config_digest(data_node)
+    device = _device(pc.get("device", "auto"))
+    dtype = getattr(torch, str(pc.cache.get("dtype", "float32")))
+    cache_kw = dict(cache_dir=pc.cache.dir, data_hash=data_hash, device=device, dtype=dtype,
+                    refresh=bool(pc.cache.get("refresh", False)))
+    hashes = {"primary": model_digest(encoder), "partner": model_digest(partner) if partner is not None else None}
+
+    datasets, dropped = {}, {}
+    for split in ("train", "val", "test"):
+        cache = extract_split(encoder, datamodule, split, model_hash=hashes["primary"], **cache_kw)
+        visual = (extract_split(partner, datamodule, split, model_hash=hashes["partner"], **cache_kw)
+                  if partner is not None else None)
+        streams = assemble_streams(method, cache, visual)  # OPFA: matched by id before any row is dropped
+        cache = {**cache, "latents": streams}
+        cache, dropped[split] = _drop_untargeted(cache, split)
+        datasets[split] = CachedEmbeddings(cache["latents"], cache)
+    del encoder, partner  # the probe never needs them again (free the device for training)
+
+    shapes = datasets["train"].stream_shapes()
+    if list(shapes) != list(streams_for(method)):
+        raise RuntimeError(f"method {method!r}: assembled streams {list(shapes)} != {list(streams_for(method))}")
+    state_width = int(datasets["train"].targets["state"].shape[1])
+    state_dim = pc.model.get("state_dim")
+    if state_dim is None:
+        state_dim = state_width
+    elif int(state_dim) != state_width:
+        raise ValueError(f"probe.model.state_dim={state_dim} (App. B: the 21-d state) but the data's state is "
+                         f"{state_width}-d: set data.state_dim={state_dim} for a {state_dim}-d probe set, or "
+                         "probe.model.state_dim=null to take the data's width")
+    if int(datasets["train"].targets["motion_target"].shape[1]) != MOTION_DIM:
+        raise ValueError(f"motion_target must be {MOTION_DIM}-d")
+
+    # Re-seed: encoding (data loaders, model rebuilds) consumes the global RNG, and whether the embeddings came from
+    # the cache must not change the probe's initialisation or dropout.
+    pl.seed_everything(int(cfg.seed), workers=True)
+    model_kw = {k: v for k, v in OmegaConf.to_container(pc.model, resolve=True).items() if k != "state_dim"}
+    module = MotionProbeModule(shapes, method=method, state_dim=int(state_dim),
+                               **model_kw, **OmegaConf.to_container(pc.optim, resolve=True))
+    t = datasets["train"].targets
+    module.fit_normalizer(t["motion_target"], t["motion_mask"], t["motion_dim_mask"])
+
+    ids = datasets["train"].ids
+    sampler = BalancedRowSampler(ids["dataset"], ids["task"], ids["episode"], seed=int(cfg.seed))
+    batch = int(pc.batch_size)
+    loaders = {"train": datasets["train"].loader(batch, sampler), "val": datasets["val"].loader(batch),
+               "test": datasets["test"].loader(batch)}
+
+    callbacks = _instantiate_all(pc.get("callbacks"))
+    ckpt_cb = next((c for c in callbacks if isinstance(c, pl.callbacks.ModelCheckpoint)), None)
+    if ckpt_cb is None or ckpt_cb.monitor != "val/loss":
+        raise ValueError("probe.callbacks needs a ModelCheckpoint monitoring val/loss (App. B: best checkpoint)")
+    loggers = _instantiate_all(cfg.get("logger"))
+    # The probe is an MLP over cached rows: one device, whatever the trainer group says about data parallelism.
+    # Validation every epoch: early-stopping patience counts epochs (App. B).
+    trainer_kw = dict(max_epochs=int(pc.max_epochs), max_steps=-1, devices=1, num_nodes=1, strategy="auto",
+                      check_val_every_n_epoch=1, val_check_interval=1.0, enable_checkpointing=True)
+    trainer_kw.update(OmegaConf.to_container(pc.trainer, resolve=True) if pc.get("trainer") else {})
+    trainer = hydra.utils.instantiate(cfg.trainer)(callbacks=callbacks, logger=loggers or False, **trainer_kw)
+    for lg in loggers:
+        lg.log_hyperparams({"probe": OmegaConf.to_container(pc, resolve=True), "seed": int(cfg.seed)})
+    trainer.fit(module, train_dataloaders=loaders["train"], val_dataloaders=loaders["val"])
+    best = ckpt_cb.best_model_path or None
+    trainer.test(module, dataloaders=loaders["test"], ckpt_path="best" if best else None, verbose=False)
+
+    best_score = ckpt_cb.best_model_score
+    metrics = {
+        **module.test_results,
+        "best_val_loss": float(best_score) if best_score is not None else float("nan"),
+        "epochs": int(trainer.current_epoch),
+        "n_train": len(datasets["train"]), "n_val": len(datasets["val"]),
+        "n_dropped_no_target": int(sum(dropped.values())),
+    }
+    log.info("probe %s seed %s: %s", method, cfg.seed, metrics)
+    return metrics, best

@@ -1,0 +1,334 @@
+"""Sweep -> table (DESIGN §10): every job's ``metrics.json``, grouped by its overrides minus the seed.
+
+::
+
+    <sweep_dir>/<job>/metrics.json  (+ .hydra/overrides.yaml)  ──collect──> job records (ok | failed | missing)
+        ──aggregate──> one row per group: mean ± sample std (ddof = 1) and n per metric
+        ──write_table──> table.md, table.csv, table.png  (in the sweep dir unless told otherwise)
+
+Nothing is dropped silently: a job directory without ``metrics.json`` (killed, still running) or with status
+``failed`` is a failed record, and a job the sweep's ``multirun.yaml`` asked for but that has no directory at all
+is a ``missing`` record; both are counted per row and listed under the table. A group with one finished job
+has std "n/a" (NaN in the CSV), never a crash.
+
+Rows of a probe sweep are labelled with the paper's method names, in the paper's order (:data:`METHOD_NAMES`).
+
+CLI: ``python -m gala_exp.eval.tables <sweep_dir> [--out DIR] [--metrics a b ...] [--ignore seed ...]``.
+Hydra hook: :class:`TableCallback` under ``hydra.callbacks`` writes the table when a multirun ends
+(``conf/experiment/probe_table.yaml``). Hydra raises before ``on_multirun_end`` when a job failed, so after a
+failure run the CLI (it lists the failed job) or re-run the sweep (finished jobs are skipped).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import logging
+import math
+import statistics
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+log = logging.getLogger(__name__)
+
+__all__ = ["METHOD_NAMES", "JobRecord", "Row", "TableCallback", "aggregate", "collect", "expected_jobs", "main",
+           "write_table"]
+
+METRICS_FILE = "metrics.json"
+#: Probe methods in the paper's row order, with the names the paper's table uses.
+METHOD_NAMES = {"gala": "GALA", "gala_wo_pc": "GALA w/o PC", "opfa": "OPFA", "metis": "METIS",
+                "native_kinematics": "Native Kinematics"}
+METHOD_KEY = "probe.method"
+
+
+@dataclass
+class JobRecord:
+    """One sweep job: ``status`` "ok" | "failed" | "missing"; ``overrides`` as Hydra recorded them ("k=v")."""
+
+    job_dir: str
+    status: str
+    overrides: list[str]
+    seed: Any = None
+    metrics: dict[str, Any] = field(default_factory=dict)
+    error: str | None = None
+
+
+@dataclass
+class Row:
+    """One group of jobs: ``stats[metric] = (mean, std, n)`` over its ok jobs (std NaN when n < 2)."""
+
+    key: tuple[str, ...]
+    label: str
+    stats: dict[str, tuple[float, float, int]]
+    n_ok: int
+    failed: list[JobRecord]
+
+
+# ---------------------------------------------------------------------------------------------------- collect
+def _key(override: str) -> str:
+    return override.split("=", 1)[0]
+
+
+def _read_overrides(job_dir: Path) -> list[str] | None:
+    path = job_dir / ".hydra" / "overrides.yaml"
+    if not path.exists():
+        return None
+    from omegaconf import OmegaConf
+
+    return [str(o) for o in OmegaConf.to_container(OmegaConf.load(path))]
+
+
+def _job_dirs(root: Path) -> Iterable[Path]:
+    """Directories under ``root`` that hold a job (``metrics.json`` or Hydra's ``.hydra/``), not descending into one."""
+    for child in sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")):
+        if (child / METRICS_FILE).exists() or (child / ".hydra").is_dir():
+            yield child
+        else:
+            yield from _job_dirs(child)
+
+
+def expected_jobs(sweep_dir: str | Path) -> list[list[str]] | None:
+    """The override lists of every job the sweep launched, from its ``multirun.yaml`` (None if absent).
+
+    Re-expands the sweep as Hydra's basic sweeper does: ``hydra.sweeper.params`` then the command-line overrides.
+    """
+    path = Path(sweep_dir) / "multirun.yaml"
+    if not path.exists():
+        return None
+    from omegaconf import OmegaConf
+
+    hydra_cfg = OmegaConf.load(path).get("hydra", {})
+    sweeper = hydra_cfg.get("sweeper", {})
+    if not str(sweeper.get("_target_", "BasicSweeper")).endswith("BasicSweeper"):
+        log.info("%s: sweeper %s is not the basic one: missing jobs are not listed", path, sweeper.get("_target_"))
+        return None
+    params = OmegaConf.to_container(sweeper.get("params") or {}, resolve=False)
+    args = [f"{k}={v}" for k, v in params.items()]
+    args += [str(o) for o in OmegaConf.to_container(hydra_cfg.get("overrides", {}).get("task") or [])]
+    try:
+        # Hydra's own expansion (its cartesian product and override precedence), not a re-implementation.
+        from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+        from hydra.core.override_parser.overrides_parser import OverridesParser
+
+        parsed = OverridesParser.create().parse_overrides(args)
+        return [job for batch in BasicSweeper.split_arguments(parsed, None) for job in batch]
+    except Exception as exc:  # a Hydra without these internals, or overrides it cannot parse offline
+        log.warning("could not re-expand the sweep of %s (%s): missing jobs are not listed", path, exc)
+        return None
+
+
+def collect(sweep_dir: str | Path) -> list[JobRecord]:
+    """Every job of a sweep directory as a :class:`JobRecord` (module docstring: ok, failed or missing)."""
+    root = Path(sweep_dir)
+    if not root.is_dir():
+        raise FileNotFoundError(f"sweep directory {root} does not exist")
+    records: list[JobRecord] = []
+    for job in _job_dirs(root):
+        overrides = _read_overrides(job)
+        path = job / METRICS_FILE
+        if not path.exists():
+            records.append(JobRecord(str(job), "failed", overrides or [], error="no metrics.json (killed, or still "
+                                                                                 "running)"))
+            continue
+        try:
+            rec = json.loads(path.read_text())
+        except json.JSONDecodeError as exc:
+            records.append(JobRecord(str(job), "failed", overrides or [], error=f"unreadable metrics.json: {exc}"))
+            continue
+        status = "ok" if rec.get("status") == "ok" else "failed"
+        over = [str(o) for o in rec.get("overrides") or overrides or []]
+        records.append(JobRecord(str(job), status, over, rec.get("seed"), dict(rec.get("metrics") or {}),
+                                 rec.get("error") if status == "failed" else None))
+    expected = expected_jobs(root)
+    if expected is not None:
+        seen = {frozenset(r.overrides) for r in records}
+        for job in expected:
+            if frozenset(job) not in seen:
+                records.append(JobRecord("", "missing", list(job), error="launched by the sweep, no job directory"))
+    if not records:
+        raise FileNotFoundError(f"no job directories (with metrics.json or .hydra/) under {root}")
+    return records
+
+
+# ---------------------------------------------------------------------------------------------------- aggregate
+def _number(value: Any) -> float | None:
+    """A metric value as float: numbers, and the "nan"/"inf" strings train.py writes for non-finite ones."""
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, (int, float)):
+        return float(value)
+    if isinstance(value, str) and value.lower() in ("nan", "inf", "-inf", "+inf"):
+        return float(value)
+    return None
+
+
+def _group_key(overrides: Sequence[str], group_by: Sequence[str] | None, ignore: Sequence[str]) -> tuple[str, ...]:
+    if group_by is not None:
+        wanted = set(group_by)
+        return tuple(sorted(o for o in overrides if _key(o) in wanted))
+    drop = set(ignore)
+    return tuple(sorted(o for o in overrides if _key(o) not in drop))
+
+
+def _labels(keys: Sequence[tuple[str, ...]]) -> dict[tuple[str, ...], str]:
+    """Row labels: the paper's method name, then the overrides that differ between groups."""
+    common = set.intersection(*(set(k) for k in keys)) if keys else set()
+    out = {}
+    for key in keys:
+        method = next((o.split("=", 1)[1] for o in key if _key(o) == METHOD_KEY), None)
+        rest = [o for o in key if o not in common and _key(o) != METHOD_KEY]
+        name = METHOD_NAMES.get(method, method) if method is not None else None
+        label = ", ".join(rest) if rest else ""
+        out[key] = (f"{name} ({label})" if label else name) if name else (label or "all")
+    return out
+
+
+def _order(key: tuple[str, ...], label: str) -> tuple[int, str]:
+    method = next((o.split("=", 1)[1] for o in key if _key(o) == METHOD_KEY), None)
+    rank = list(METHOD_NAMES).index(method) if method in METHOD_NAMES else len(METHOD_NAMES)
+    return rank, label
+
+
+def aggregate(records: Sequence[JobRecord], group_by: Sequence[str] | None = None, *,
+              ignore: Sequence[str] = ("seed",), metrics: Sequence[str] | None = None) -> list[Row]:
+    """Group records and reduce each metric to (mean, sample std with ddof = 1, n) over the group's ok jobs.
+
+    Args:
+        records: from :func:`collect`.
+        group_by: override keys that define a group (e.g. ``["probe.method"]``); None = every override except
+            ``ignore`` (DESIGN §10: "overrides minus seed").
+        ignore: override keys left out of the group key when ``group_by`` is None.
+        metrics: which metrics (default: every numeric metric of any ok job, in first-seen order).
+
+    Returns rows in the paper's method order (then by label). A metric absent from some ok jobs of a group has a
+    smaller n there; a group whose jobs all failed still has a row, with n = 0 and NaN statistics.
+    """
+    groups: dict[tuple[str, ...], list[JobRecord]] = {}
+    for r in records:
+        groups.setdefault(_group_key(r.overrides, group_by, ignore), []).append(r)
+    if metrics is None:
+        names: list[str] = []
+        for r in records:
+            if r.status == "ok":
+                names += [k for k, v in r.metrics.items() if _number(v) is not None and k not in names]
+        metrics = names
+    labels = _labels(list(groups))
+    rows = []
+    for key, members in groups.items():
+        ok = [r for r in members if r.status == "ok"]
+        stats = {}
+        for m in metrics:
+            values = [v for v in (_number(r.metrics.get(m)) for r in ok) if v is not None]
+            finite = all(math.isfinite(v) for v in values)  # a NaN/inf job makes the group's statistics NaN
+            mean = statistics.fmean(values) if values and finite else math.nan
+            std = statistics.stdev(values) if len(values) >= 2 and finite else math.nan
+            stats[m] = (mean, std, len(values))
+        rows.append(Row(key, labels[key], stats, len(ok), [r for r in members if r.status != "ok"]))
+    return sorted(rows, key=lambda row: _order(row.key, row.label))
+
+
+# ---------------------------------------------------------------------------------------------------- write
+def _fmt(x: float) -> str:
+    if math.isnan(x):
+        return "n/a"
+    return f"{x:.4g}"
+
+
+def write_table(rows: Sequence[Row], out_dir: str | Path, *, title: str = "Sweep results") -> dict[str, Path]:
+    """``table.md`` (mean ± std, n per metric, then the failed jobs), ``table.csv`` and ``table.png`` (bars with
+    ±std error bars, one panel per metric) in ``out_dir``. Returns the three paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    metrics = list(dict.fromkeys(m for r in rows for m in r.stats))
+    paths = {"md": out / "table.md", "csv": out / "table.csv", "png": out / "table.png"}
+
+    header = ["Method", "jobs ok", "jobs failed", *metrics]
+    lines = [f"# {title}", "", "Mean ± sample std (ddof = 1) over seeds; (n) = jobs with that metric.", "",
+             "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for r in rows:
+        cells = [f"{_fmt(mean)} ± {_fmt(std)} ({n})" for mean, std, n in (r.stats[m] for m in metrics)]
+        lines.append("| " + " | ".join([r.label, str(r.n_ok), str(len(r.failed)), *cells]) + " |")
+    failed = [(r.label, f) for r in rows for f in r.failed]
+    if failed:
+        lines += ["", "## Failed or missing jobs", ""]
+        lines += [f"- {label}: {f.status} `{f.job_dir or ' '.join(f.overrides)}`" + (f" — {f.error}" if f.error else "")
+                  for label, f in failed]
+    paths["md"].write_text("\n".join(lines) + "\n")
+
+    with paths["csv"].open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["label", "group", "jobs_ok", "jobs_failed",
+                    *[f"{m}_{s}" for m in metrics for s in ("mean", "std", "n")]])
+        for r in rows:
+            w.writerow([r.label, " ".join(r.key), r.n_ok, len(r.failed),
+                        *[v for m in metrics for v in r.stats[m]]])
+
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(max(4.0, 3.2 * len(metrics)), 3.6), layout="constrained")
+    axes = fig.subplots(1, max(1, len(metrics)), squeeze=False)[0]
+    x = list(range(len(rows)))
+    for ax, m in zip(axes, metrics):
+        means = [r.stats[m][0] for r in rows]
+        stds = [0.0 if math.isnan(r.stats[m][1]) else r.stats[m][1] for r in rows]  # n < 2: no error bar
+        ax.bar(x, [0.0 if math.isnan(v) else v for v in means], yerr=stds, capsize=4, color="tab:blue")
+        ax.set_xticks(x, [r.label for r in rows], rotation=30, ha="right", fontsize=8)
+        ax.set_title(m, fontsize=10)
+    fig.suptitle(title, fontsize=10)
+    fig.savefig(paths["png"], dpi=120)
+    return paths
+
+
+# ---------------------------------------------------------------------------------------------------- hooks
+try:
+    from hydra.experimental.callback import Callback as _HydraCallback
+except ImportError:  # pragma: no cover - hydra is a dependency
+    _HydraCallback = object
+
+
+class TableCallback(_HydraCallback):
+    """Hydra callback: when a multirun ends, write the table of its sweep directory there.
+
+    ``hydra.callbacks.<name>: {_target_: gala_exp.eval.tables.TableCallback, metrics: [...], ignore: [seed]}``.
+    """
+
+    def __init__(self, metrics: Sequence[str] | None = None, group_by: Sequence[str] | None = None,
+                 ignore: Sequence[str] = ("seed",), out_dir: str | None = None) -> None:
+        self.metrics = list(metrics) if metrics is not None else None
+        self.group_by = list(group_by) if group_by is not None else None
+        self.ignore = list(ignore)
+        self.out_dir = out_dir
+
+    def on_multirun_end(self, config, **kwargs: Any) -> None:
+        sweep_dir = Path(str(config.hydra.sweep.dir))
+        rows = aggregate(collect(sweep_dir), self.group_by, ignore=self.ignore, metrics=self.metrics)
+        paths = write_table(rows, self.out_dir or sweep_dir, title=str(config.get("task_name") or "sweep"))
+        log.info("sweep table: %s", paths["md"])
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m gala_exp.eval.tables", description=__doc__.split("\n")[0])
+    p.add_argument("sweep_dir", help="a Hydra sweep directory (one subdirectory per job)")
+    p.add_argument("--out", default=None, help="where table.md/csv/png go (default: the sweep directory)")
+    p.add_argument("--metrics", nargs="*", default=None, help="metrics to tabulate (default: all numeric ones)")
+    p.add_argument("--group-by", nargs="*", default=None, help="override keys defining a row (default: all "
+                                                                "overrides minus --ignore)")
+    p.add_argument("--ignore", nargs="*", default=["seed"], help="override keys averaged over (default: seed)")
+    args = p.parse_args(argv)
+    records = collect(args.sweep_dir)
+    rows = aggregate(records, args.group_by, ignore=args.ignore, metrics=args.metrics)
+    paths = write_table(rows, args.out or args.sweep_dir, title=Path(args.sweep_dir).name)
+    print(paths["md"].read_text())
+    bad = sum(r.status != "ok" for r in records)
+    print(f"{len(records)} jobs, {bad} failed or missing; wrote {', '.join(str(p) for p in paths.values())}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

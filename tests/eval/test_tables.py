@@ -1,0 +1,136 @@
+"""Sweep tables (DESIGN §10) from hand-written metrics.json files: mean, ddof=1 std, n, failed and missing jobs."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import statistics
+from pathlib import Path
+
+import pytest
+from omegaconf import OmegaConf
+
+from gala_exp.eval import tables
+from gala_exp.eval.tables import METHOD_NAMES, TableCallback, aggregate, collect, write_table
+from gala_exp.models.probe.module import METHODS
+
+COMMON = ["experiment=probe_table", "probe.checkpoints.gala=/ckpt/g.ckpt"]
+
+
+def _job(sweep: Path, name: str, method: str, seed: int, *, status="ok", metrics=None, write_metrics=True,
+         error=None):
+    d = sweep / name
+    (d / ".hydra").mkdir(parents=True)
+    overrides = [f"probe.method={method}", f"seed={seed}", *COMMON]
+    OmegaConf.save(OmegaConf.create(overrides), d / ".hydra" / "overrides.yaml")
+    if write_metrics:
+        rec = {"status": status, "metrics": metrics or {}, "seed": seed, "overrides": overrides}
+        if error:
+            rec["error"] = error
+        (d / "metrics.json").write_text(json.dumps(rec))
+    return d
+
+
+GALA = {42: (0.010, 5.0, 0.20), 43: (0.012, 6.5, 0.22), 44: (0.017, 5.5, 0.19)}
+METIS = {42: (0.020, 9.0, 0.30), 43: (0.026, 8.0, "nan")}
+
+
+@pytest.fixture
+def sweep(tmp_path):
+    s = tmp_path / "sweep"
+    for seed, (p, r, f) in GALA.items():
+        _job(s, f"gala_seed{seed}", "gala", seed,
+             metrics={"pos_err_m": p, "rot_err_deg": r, "finger_err_rad": f, "n_test": 100, "resumed": False})
+    for seed, (p, r, f) in METIS.items():
+        _job(s, f"metis_seed{seed}", "metis", seed, metrics={"pos_err_m": p, "rot_err_deg": r, "finger_err_rad": f})
+    _job(s, "metis_seed44", "metis", 44, status="failed", error="RuntimeError: boom")
+    _job(s, "opfa_seed42", "opfa", 42, metrics={"pos_err_m": 0.05, "rot_err_deg": 12.0, "finger_err_rad": 0.4})
+    _job(s, "opfa_seed43", "opfa", 43, write_metrics=False)  # killed before it wrote anything
+    (s / ".submitit").mkdir()  # launcher bookkeeping is not a job
+    # the sweep also asked for native_kinematics seed 42, which never got a directory
+    OmegaConf.save(OmegaConf.create({"hydra": {
+        "sweeper": {"params": {"probe.method": "gala,metis,opfa,native_kinematics", "seed": "42,43,44"}},
+        "overrides": {"task": COMMON}}}), s / "multirun.yaml")
+    return s
+
+
+def test_collect_lists_failed_and_missing_jobs(sweep):
+    records = collect(sweep)
+    by = {(r.status, next(o for o in r.overrides if o.startswith("probe.method")),
+           next(o for o in r.overrides if o.startswith("seed"))) for r in records}
+    assert ("failed", "probe.method=metis", "seed=44") in by
+    assert ("failed", "probe.method=opfa", "seed=43") in by       # directory without metrics.json
+    assert ("missing", "probe.method=opfa", "seed=44") in by      # launched, no directory
+    assert ("missing", "probe.method=native_kinematics", "seed=42") in by
+    assert len(records) == 12  # the sweep's 4 x 3 jobs, none dropped
+    assert sum(r.status == "ok" for r in records) == 6
+    failed = next(r for r in records if r.status == "failed" and "seed=44" in r.overrides)
+    assert "boom" in failed.error
+
+
+def test_aggregate_mean_sample_std_and_n(sweep):
+    rows = aggregate(collect(sweep), metrics=["pos_err_m", "rot_err_deg", "finger_err_rad"])
+    assert [r.label for r in rows] == ["GALA", "OPFA", "METIS", "Native Kinematics"]  # the paper's order
+    gala = rows[0]
+    for i, m in enumerate(["pos_err_m", "rot_err_deg", "finger_err_rad"]):
+        values = [GALA[s][i] for s in (42, 43, 44)]
+        mean, std, n = gala.stats[m]
+        assert mean == pytest.approx(statistics.fmean(values)) and n == 3
+        assert std == pytest.approx(statistics.stdev(values))  # ddof = 1
+    metis = rows[2]
+    assert metis.n_ok == 2 and len(metis.failed) == 1
+    assert metis.stats["pos_err_m"][1] == pytest.approx(statistics.stdev([0.020, 0.026]))
+    assert math.isnan(metis.stats["finger_err_rad"][0])  # a non-finite metric stays visible as NaN
+    opfa = rows[1]
+    mean, std, n = opfa.stats["rot_err_deg"]
+    assert (mean, n) == (12.0, 1) and math.isnan(std)  # n = 1: no std, no crash
+    assert {f.status for f in opfa.failed} == {"failed", "missing"}
+    nk = rows[3]
+    assert nk.n_ok == 0 and nk.stats["pos_err_m"][2] == 0 and len(nk.failed) == 3
+
+
+def test_default_metrics_are_the_numeric_ones_and_group_by_keys(sweep):
+    rows = aggregate(collect(sweep))
+    assert list(rows[0].stats) == ["pos_err_m", "rot_err_deg", "finger_err_rad", "n_test"]  # not the bool
+    only = aggregate(collect(sweep), group_by=["probe.method"], metrics=["pos_err_m"])
+    assert [r.key for r in only][:1] == [("probe.method=gala",)]
+
+
+def test_write_table_files(sweep, tmp_path):
+    rows = aggregate(collect(sweep), metrics=["pos_err_m", "rot_err_deg", "finger_err_rad"])
+    paths = write_table(rows, tmp_path / "out", title="probe")
+    md = paths["md"].read_text()
+    assert "| GALA | 3 | 0 |" in md and "n/a" in md and "Failed or missing jobs" in md and "boom" in md
+    with paths["csv"].open() as fh:
+        table = list(csv.DictReader(fh))
+    assert [r["label"] for r in table] == ["GALA", "OPFA", "METIS", "Native Kinematics"]
+    assert float(table[0]["rot_err_deg_std"]) == pytest.approx(statistics.stdev([5.0, 6.5, 5.5]))
+    assert table[0]["rot_err_deg_n"] == "3" and table[1]["rot_err_deg_std"] == "nan"
+    assert paths["png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_cli_and_multirun_callback(sweep, tmp_path, capsys):
+    assert tables.main([str(sweep), "--metrics", "pos_err_m"]) == 0
+    assert "GALA" in capsys.readouterr().out and (sweep / "table.md").exists()
+    cb = TableCallback(metrics=["rot_err_deg"], out_dir=str(tmp_path / "cb"))
+    cb.on_multirun_end(OmegaConf.create({"hydra": {"sweep": {"dir": str(sweep)}}, "task_name": "probe_table"}))
+    assert "rot_err_deg" in (tmp_path / "cb" / "table.md").read_text()
+
+
+def test_plain_sweep_without_method_or_multirun_yaml(tmp_path):
+    s = tmp_path / "s"
+    for i, (lr, seed, loss) in enumerate([(1, 1, 0.5), (1, 2, 0.7), (2, 1, 0.2)]):
+        d = s / str(i)
+        d.mkdir(parents=True)
+        (d / "metrics.json").write_text(json.dumps(
+            {"status": "ok", "metrics": {"loss": loss}, "overrides": [f"lr={lr}", f"seed={seed}"]}))
+    rows = aggregate(collect(s))
+    assert [r.label for r in rows] == ["lr=1", "lr=2"]
+    assert rows[0].stats["loss"] == (pytest.approx(0.6), pytest.approx(statistics.stdev([0.5, 0.7])), 2)
+    with pytest.raises(FileNotFoundError):
+        collect(tmp_path / "nope")
+
+
+def test_method_names_cover_the_probe_methods_in_order():
+    assert list(METHOD_NAMES) == list(METHODS)
