@@ -1,0 +1,11 @@
+# @package _global_
+# Evaluate a zoo entry or a stage-1 checkpoint; metrics go to stdout (a table) and metrics.json. No training.
+# python run.py experiment=eval zoo=gala.mini evaluator=recon
+# python run.py experiment=eval zoo=metis.mini evaluator=motion_probe
+# python run.py experiment=eval ckpt_path=logs/train/runs/<time>/checkpoints/last.ckpt evaluator=recon
+defaults:
+  - /probe: app_b          # the motion_probe evaluator's settings (App. B); unused by recon
+  - /evaluator: recon      # recon | motion_probe
+  - override /task: eval
+task_name: eval
+ckpt_config: null          # ckpt_path only: the run's composed config; null = <run>/.hydra/config.yaml above it
