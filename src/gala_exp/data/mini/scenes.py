@@ -7,7 +7,7 @@ adds what robosuite's models lack for a dataset: a floor, a table and props, a s
 cameras. The models are posed kinematically (qpos + `mj_kinematics`), never simulated, so the joint values a
 dataset stores are exactly the ones rendered.
 
-Rendering cost. robosuite's meshes are heavy for an 96-128 px CPU render (Inspire hand 225k faces, GR1 627k), so
+Rendering cost. robosuite's meshes are heavy for a 96-128 px CPU render (Inspire hand 225k faces, GR1 627k), so
 every mesh above `max_faces` is decimated by vertex clustering (`decimate`) before compiling; at these image sizes
 the ~1-3 mm of simplification is below a pixel. Collision geoms (group 0) and sites are hidden; visual geoms are
 group 1, the scenery group 2 (`SCENERY_GROUP`), which is what lets a test render the background alone.
@@ -23,6 +23,7 @@ dark background would carry no visual signal at 96 px. Geometry is untouched.
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import math
 import os
@@ -30,6 +31,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
@@ -132,16 +134,54 @@ def decimate(vertices: np.ndarray, faces: np.ndarray, max_faces: int) -> tuple[n
     return centroid[used], remap[nf]
 
 
+_DECIMATE_VERSION = 1  # bump when `decimate` changes: the disk cache is keyed on it
+
+
+def _cache_dir() -> Path | None:
+    """Where decimated meshes are kept between runs ($GALA_CACHE_DIR, else ~/.cache/gala_exp), None if unwritable."""
+    base = Path(os.environ.get("GALA_CACHE_DIR") or Path.home() / ".cache" / "gala_exp") / "decimated_meshes"
+    try:
+        base.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return None
+    return base
+
+
 @lru_cache(maxsize=512)
 def _decimated_file(path: str, max_faces: int) -> tuple[str, str, int] | None:
-    """(vertex text, face text, original faces) for a heavy mesh file, None when it is light enough."""
+    """(vertex text, face text, original faces) for a heavy mesh file, None when it is light enough.
+
+    Results are cached on disk keyed by the file's path, size and mtime, the budget and `_DECIMATE_VERSION`:
+    decimating GR1's meshes costs ~1.5 s per scene build otherwise.
+    """
+    st = os.stat(path)
+    key = hashlib.sha1(f"{path}|{st.st_size}|{st.st_mtime_ns}|{max_faces}|{_DECIMATE_VERSION}".encode()).hexdigest()
+    cache = _cache_dir()
+    cached = cache / f"{key}.npz" if cache is not None else None
+    if cached is not None and cached.is_file():
+        try:
+            with np.load(cached) as z:
+                n = int(z["original_faces"])
+                if n <= max_faces:
+                    return None
+                return _fmt(z["vertices"]), " ".join(map(str, z["faces"].reshape(-1).tolist())), n
+        except (OSError, ValueError, KeyError):
+            pass  # unreadable cache entry: recompute (and overwrite it)
     import trimesh
 
     mesh = trimesh.load(path, force="mesh", process=False)
-    if len(mesh.faces) <= max_faces:
-        return None
+    n = len(mesh.faces)
     v, f = decimate(mesh.vertices, mesh.faces, max_faces)
-    return _fmt(v), " ".join(map(str, f.reshape(-1).tolist())), len(mesh.faces)
+    if cached is not None:
+        tmp = cached.with_name(f".{cached.stem}.tmp-{os.getpid()}.npz")
+        try:
+            np.savez(tmp, vertices=v, faces=f, original_faces=np.int64(n))
+            os.replace(tmp, cached)
+        except OSError:
+            tmp.unlink(missing_ok=True)
+    if n <= max_faces:
+        return None
+    return _fmt(v), " ".join(map(str, f.reshape(-1).tolist())), n
 
 
 def lighten_meshes(xml: str, max_faces: int = DEFAULT_MAX_FACES) -> str:
@@ -204,6 +244,8 @@ class Scene:
             end-effector lists follow the embodiment registry's `joint_names` order.
         roots: {side: MuJoCo body name} of each end effector's root body (the registry's root frame).
         free_joints: {side: MuJoCo free joint name} for free-floating wrists.
+        prefixes: {side: name prefix} robosuite put in front of each hand's own names ("gripper0_"), so that
+            `prefixes[side] + name` is the scene's name of a joint or body of the hand's model file.
     """
 
     name: str
@@ -215,6 +257,7 @@ class Scene:
     joints: dict[str, list[str]] = field(default_factory=dict)
     roots: dict[str, str] = field(default_factory=dict)
     free_joints: dict[str, str] = field(default_factory=dict)
+    prefixes: dict[str, str] = field(default_factory=dict)
     _renderer: object = None
     _option: object = None
 
@@ -231,6 +274,11 @@ class Scene:
         self._option = opt
 
     # -- posing ---------------------------------------------------------------------------------------------------
+    def add_joints(self, role: str, names: Sequence[str]) -> None:
+        """Expose MuJoCo joints `names` (in that order) as the group `role` of `set_joints`."""
+        self.joints[role] = list(names)
+        self._qadr[role] = np.array([int(self.model.joint(n).qposadr[0]) for n in names], dtype=np.int64)
+
     def set_joints(self, role: str, values) -> None:
         """Write `values: (n,)` into the qpos of `joints[role]` (in that order)."""
         if role not in self._qadr:
@@ -336,6 +384,7 @@ _SCENERY_ASSETS = """
            width="64" height="64"/>
   <material name="mini_floor" texture="mini_floor" texrepeat="10 10" reflectance="0"/>
   <material name="mini_table" rgba="0.62 0.52 0.40 1" specular="0.1" reflectance="0"/>
+  <material name="mini_table_grey" rgba="0.42 0.47 0.53 1" specular="0.1" reflectance="0"/>
   <material name="mini_red" rgba="0.85 0.20 0.15 1" specular="0.3"/>
   <material name="mini_green" rgba="0.20 0.65 0.30 1" specular="0.3"/>
   <material name="mini_blue" rgba="0.20 0.35 0.85 1" specular="0.3"/>
@@ -344,13 +393,13 @@ _SCENERY_ASSETS = """
 """
 
 
-def _scenery(table_center, table_half, props: Sequence[str] = ()) -> list[str]:
+def _scenery(table_center, table_half, props: Sequence[str] = (), table_material: str = "mini_table") -> list[str]:
     """Floor, a table whose top is at table_center[2] + table_half[2], and prop geoms (MJCF strings)."""
     g = f'group="{SCENERY_GROUP}" contype="0" conaffinity="0"'
     out = [
         f'<geom name="mini_floor" type="plane" size="4 4 0.05" material="mini_floor" {g}/>',
         f'<geom name="mini_table" type="box" pos="{_fmt(table_center)}" size="{_fmt(table_half)}" '
-        f'material="mini_table" {g}/>',
+        f'material="{table_material}" {g}/>',
     ]
     out += [p.replace("/>", f" {g}/>") for p in props]
     return out
@@ -393,6 +442,7 @@ def _compile(name: str, root: ET.Element, cameras: Mapping[str, str], size: tupl
     h, w = size
     model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), w)
     model.vis.global_.offheight = max(int(model.vis.global_.offheight), h)
+    model.vis.quality.offsamples = 0  # no MSAA: 1.5-2x faster on llvmpipe; at 96-128 px the aliasing is mild
     model.vis.headlight.ambient[:] = 0.15
     model.vis.headlight.diffuse[:] = 0.25
     model.vis.headlight.specular[:] = 0.0
@@ -452,9 +502,9 @@ def robotiq_scene(size=(128, 128), *, max_faces: int = DEFAULT_MAX_FACES) -> Sce
         '<geom name="mini_target" type="cylinder" pos="-0.05 0.25 0.802" size="0.06 0.002" material="mini_green"/>',
     ]
     _add(world.worldbody, _scenery((0.0, 0.0, 0.4), (0.45, 0.6, 0.4), props) + _lights())
-    eye = (0.55, 0.62, 1.32)
+    eye = (0.62, 0.70, 1.40)
     _add(world.worldbody, [f'<camera name="mini_exterior_1_left" pos="{_fmt(eye)}" '
-                           f'xyaxes="{look_at(eye, (-0.08, 0.0, 0.98))}" fovy="50"/>'])
+                           f'xyaxes="{look_at(eye, (-0.12, 0.0, 1.02))}" fovy="52"/>'])
     adapter = "gripper0_robotiq_85_adapter_link"
     body = world.worldbody.find(f".//body[@name='{adapter}']")
     # Adapter frame: +z is the approach axis (the fingertips sit at z ~ 0.15), fingers close along y. The camera
@@ -467,7 +517,8 @@ def robotiq_scene(size=(128, 128), *, max_faces: int = DEFAULT_MAX_FACES) -> Sce
     fingers = _joint_names_under(root, adapter)
     cams = {ROBOTIQ_CAMERAS[0]: "mini_exterior_1_left", ROBOTIQ_CAMERAS[1]: "mini_wrist_left"}
     return _compile("robotiq", root, cams, size, max_faces=max_faces,
-                    joints={"arm": arm, "right": fingers}, roots={"right": adapter})
+                    joints={"arm": arm, "right": fingers}, roots={"right": adapter},
+                    prefixes={"right": gripper.naming_prefix})
 
 
 GR1_CAMERAS = ("observation.images.ego_view",)
@@ -496,9 +547,10 @@ def gr1_scene(size=(128, 128), *, max_faces: int = DEFAULT_MAX_FACES) -> Scene:
     props = [
         f'<geom name="mini_can" type="cylinder" pos="0.42 -0.12 {top + 0.06}" size="0.03 0.06" material="mini_red"/>',
         f'<geom name="mini_ball" type="sphere" pos="0.40 0.15 {top + 0.035}" size="0.035" material="mini_yellow"/>',
-        f'<geom name="mini_plate" type="cylinder" pos="0.50 0.0 {top + 0.004}" size="0.09 0.004" material="mini_blue"/>',
+        f'<geom name="mini_plate" type="cylinder" pos="0.50 0.0 {top + 0.004}" size="0.09 0.004" '
+        'material="mini_blue"/>',
     ]
-    _add(world.worldbody, _scenery((0.62, 0.0, top / 2), (0.32, 0.7, top / 2), props) + _lights())
+    _add(world.worldbody, _scenery((0.55, 0.0, top / 2), (0.33, 0.7, top / 2), props) + _lights())
     for hand in hands.values():
         _recolor(world.root, hand.naming_prefix, ("r_", "l_"), (0.30, 0.30, 0.33, 1.0))
     head = world.worldbody.find(".//body[@name='robot0_head_pitch']")
@@ -506,15 +558,16 @@ def gr1_scene(size=(128, 128), *, max_faces: int = DEFAULT_MAX_FACES) -> Scene:
     _add(head, [f'<camera name="mini_ego_view" pos="{_fmt(eye)}" '
                 f'xyaxes="{look_at(eye, eye + np.array([0.6, 0.0, -0.8]))}" fovy="70"/>'])
     root = world.root
-    joints, roots = {}, {}
+    joints, roots, prefixes = {}, {}, {}
     for side, s in (("left", "l"), ("right", "r")):
         joints[f"{side}_arm"] = [f"robot0_{s}_{n}" for n in ("shoulder_pitch", "shoulder_roll", "shoulder_yaw",
                                                              "elbow_pitch", "wrist_yaw", "wrist_roll", "wrist_pitch")]
         hand_root = hands[side].root_body
         joints[side] = _joint_names_under(root, hand_root)
         roots[side] = hand_root
+        prefixes[side] = hands[side].naming_prefix
     return _compile("gr1", root, {GR1_CAMERAS[0]: "mini_ego_view"}, size, max_faces=max_faces,
-                    joints=joints, roots=roots)
+                    joints=joints, roots=roots, prefixes=prefixes)
 
 
 INSPIRE_CAMERAS = ("observation.images.front",)
@@ -542,14 +595,15 @@ def inspire_scene(size=(128, 128), *, max_faces: int = 1500) -> Scene:
     ]
     _add(world.worldbody, _scenery((0.0, 0.0, 0.38), (0.4, 0.5, 0.38), props) + _lights())
     _recolor(world.root, hand.naming_prefix, ("r_",), (0.55, 0.56, 0.60, 1.0))
-    eye = np.array(INSPIRE_WORKSPACE_CENTER) + np.array([0.55, 0.0, 0.22])
+    center = np.asarray(INSPIRE_WORKSPACE_CENTER)
+    eye, target = center + np.array([0.45, 0.0, 0.16]), center + np.array([0.0, 0.0, 0.05])
     _add(world.worldbody, [f'<camera name="mini_front" pos="{_fmt(eye)}" '
-                           f'xyaxes="{look_at(eye, INSPIRE_WORKSPACE_CENTER)}" fovy="50"/>'])
+                           f'xyaxes="{look_at(eye, target)}" fovy="50"/>'])
     root = world.root
     hand_root = hand.root_body
     return _compile("inspire", root, {INSPIRE_CAMERAS[0]: "mini_front"}, size, max_faces=max_faces,
                     joints={"right": _joint_names_under(root, hand_root)}, roots={"right": hand_root},
-                    free_joints={"right": "mini_wrist_free"})
+                    free_joints={"right": "mini_wrist_free"}, prefixes={"right": hand.naming_prefix})
 
 
 #: Where the Inspire wrist moves (world frame, metres): the centre the front camera looks at.
@@ -557,8 +611,8 @@ INSPIRE_WORKSPACE_CENTER = (0.0, 0.0, 1.0)
 
 HUMAN_CAMERAS = ("observation.images.ego_view",)
 #: Human scene: the head camera (egocentric, as in the human videos GALA uses) and the table top height.
-HUMAN_CAMERA_EYE = (0.0, 0.0, 1.30)
-HUMAN_CAMERA_TARGET = (0.36, 0.0, 0.84)
+HUMAN_CAMERA_EYE = (0.08, 0.0, 1.22)
+HUMAN_CAMERA_TARGET = (0.38, 0.0, 0.86)
 
 
 def human_scene(size=(128, 128), *, max_faces: int = DEFAULT_MAX_FACES) -> Scene:
@@ -572,11 +626,11 @@ def human_scene(size=(128, 128), *, max_faces: int = DEFAULT_MAX_FACES) -> Scene
     hands = {side: ProceduralHand(side) for side in ("left", "right")}
     parts = {side: h.mjcf_body(f"{side}_") for side, h in hands.items()}
     props = [
-        '<geom name="mini_ball" type="sphere" pos="0.30 -0.08 0.815" size="0.035" material="mini_red"/>',
-        '<geom name="mini_target" type="cylinder" pos="0.38 0.14 0.782" size="0.05 0.002" material="mini_green"/>',
-        '<geom name="mini_block" type="box" pos="0.22 0.18 0.805" size="0.025 0.025 0.025" material="mini_yellow"/>',
+        '<geom name="mini_ball" type="sphere" pos="0.46 -0.10 0.815" size="0.035" material="mini_red"/>',
+        '<geom name="mini_target" type="cylinder" pos="0.50 0.12 0.782" size="0.05 0.002" material="mini_green"/>',
+        '<geom name="mini_block" type="box" pos="0.30 0.20 0.805" size="0.025 0.025 0.025" material="mini_yellow"/>',
     ]
-    scenery = "\n".join(_scenery((0.35, 0.0, 0.39), (0.35, 0.6, 0.39), props) + _lights())
+    scenery = "\n".join(_scenery((0.40, 0.0, 0.39), (0.35, 0.6, 0.39), props, "mini_table_grey") + _lights())
     assets = "".join(ET.tostring(e, encoding="unicode") for e in ET.fromstring(_SCENERY_ASSETS))
     xml = f"""<mujoco model="mini_human">
   <compiler angle="radian"/>
@@ -586,7 +640,7 @@ def human_scene(size=(128, 128), *, max_faces: int = DEFAULT_MAX_FACES) -> Scene
   <worldbody>
     {scenery}
     <camera name="mini_ego_view" pos="{_fmt(HUMAN_CAMERA_EYE)}"
-            xyaxes="{look_at(HUMAN_CAMERA_EYE, HUMAN_CAMERA_TARGET)}" fovy="62"/>
+            xyaxes="{look_at(HUMAN_CAMERA_EYE, HUMAN_CAMERA_TARGET)}" fovy="52"/>
     {''.join(p.body for p in parts.values())}
   </worldbody>
 </mujoco>"""
@@ -595,7 +649,7 @@ def human_scene(size=(128, 128), *, max_faces: int = DEFAULT_MAX_FACES) -> Scene
     roots = {side: f"{side}_{h.body_names[0]}" for side, h in hands.items()}
     free = {side: f"{side}_wrist_free" for side in hands}
     return _compile("human", root, {HUMAN_CAMERAS[0]: "mini_ego_view"}, size, max_faces=max_faces,
-                    joints=joints, roots=roots, free_joints=free)
+                    joints=joints, roots=roots, free_joints=free, prefixes={s: f"{s}_" for s in hands})
 
 
 SCENE_BUILDERS = {"human": human_scene, "robotiq": robotiq_scene, "gr1": gr1_scene, "inspire": inspire_scene}
