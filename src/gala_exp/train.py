@@ -115,12 +115,33 @@ def _instantiate_dict(nodes: DictConfig | None) -> list:
     return [hydra.utils.instantiate(node) for node in nodes.values() if node is not None and "_target_" in node]
 
 
+def _compatible_callbacks(callbacks: list, *, has_logger: bool, progress_bar: bool) -> list:
+    """Drop the callbacks a configuration combination cannot run, instead of failing at Trainer start-up.
+
+    A learning-rate monitor needs a logger (`logger=none`), and a progress-bar callback contradicts
+    `trainer.enable_progress_bar=false`.
+    """
+    from pytorch_lightning.callbacks import LearningRateMonitor, ProgressBar
+
+    kept = []
+    for cb in callbacks:
+        if isinstance(cb, LearningRateMonitor) and not has_logger:
+            log.info("no logger: dropping %s", type(cb).__name__)
+            continue
+        if isinstance(cb, ProgressBar) and not progress_bar:
+            continue
+        kept.append(cb)
+    return kept
+
+
 def build(cfg: DictConfig):
     """Instantiate data, model, callbacks, logger, trainer — in that order — from their `_target_` nodes."""
     datamodule = hydra.utils.instantiate(cfg.data)
     model = hydra.utils.instantiate(cfg.model)
     callbacks = _instantiate_dict(cfg.get("callbacks"))
     loggers = _instantiate_dict(cfg.get("logger"))
+    callbacks = _compatible_callbacks(callbacks, has_logger=bool(loggers),
+                                      progress_bar=bool(cfg.trainer.get("enable_progress_bar", True)))
     trainer = hydra.utils.instantiate(cfg.trainer)(callbacks=callbacks, logger=loggers or False)
     return datamodule, model, callbacks, loggers, trainer
 

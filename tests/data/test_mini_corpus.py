@@ -1,6 +1,6 @@
 """The embedded mini corpus (gala_exp.data.mini.build): schema, determinism, completeness, vision == geometry.
 
-Fast tests share one tiny corpus (3 episodes per source, 96x96). References are independent of the builder: the
+Fast tests share one tiny corpus (4 episodes per source, 96x96). References are independent of the builder: the
 LeRobot reader, the GR00T reference modality.json, the embodiment registry's own forward kinematics, MuJoCo's
 camera model (`cam_xpos`/`cam_xmat`/`cam_fovy`) and the procedural hand's own FK. The slow test builds the default
 scale and checks the budget claims (`pytest -m slow tests/data/test_mini_corpus.py`).

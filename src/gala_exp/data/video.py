@@ -157,6 +157,9 @@ def encode_video(
             stream = container.add_stream(enc, rate=_fps_fraction(fps))
             stream.width, stream.height, stream.pix_fmt = w, h, pix_fmt
             stream.codec_context.gop_size = gop
+            # One encoder thread: libx264's frame threading makes the output depend on scheduling (measured: 2-4
+            # distinct files from 20 encodings of the same frames), and the mini corpus must be reproducible.
+            stream.codec_context.thread_count = 1
             options = {"crf": str(crf)}
             if enc == "libsvtav1":
                 os.environ.setdefault("SVT_LOG", "1")  # SVT-AV1 prints its banner per encoder otherwise

@@ -105,7 +105,8 @@ SCALES: dict[str, dict[str, SourceSpec]] = {
         "gr1": SourceSpec(40, (56, 72)),
         "inspire": SourceSpec(72, (64, 80)),
     },
-    "tiny": {name: SourceSpec(2, (18, 22), (96, 96)) for name in SOURCES},
+    # >= 4 episodes per source: a probe split needs 3 (train/val/test) and stage 1 keeps 2 for validation.
+    "tiny": {name: SourceSpec(4, (20, 26), (96, 96)) for name in SOURCES},
 }
 
 
