@@ -1,0 +1,187 @@
+# Stage 2 (App. E-b): the 24 RoboCasa GR-1 tabletop teleoperation datasets (LeRobot v2.0, GR00T layout), one
+# source per task, uniform over tasks. Task ids: shared/reference/robocasa_gr1_tabletop_tasks.tsv. Each dataset is
+# expected at $GALA_ROBOCASA_GR1_ROOT/<env id without "gr1_unified/" and "_Env"> (default root
+# ${paths.data_dir}/robocasa_gr1); symlink or override data.sources.<task>.root where your copy differs.
+# GR1ArmsAndWaist: state and action are the arm, hand and waist groups of meta/modality.json (29 of the 44 dims).
+_target_: gala_exp.data.datamodule.GalaDataModule
+stage: stage2              # stage1 | probe | stage2: stage 2 needs actions from every source
+sources:                   # name -> source; container_closing tasks first, then novel_object_transfer (the TSV order)
+  PnPBottleToCabinetClose:
+    embodiment: gr1_fourier
+    root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PnPBottleToCabinetClose_GR1ArmsAndWaistFourierHands
+    cameras: {observation.images.ego_view: 0}
+    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+  PnPCanToDrawerClose:
+    embodiment: gr1_fourier
+    root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PnPCanToDrawerClose_GR1ArmsAndWaistFourierHands
+    cameras: {observation.images.ego_view: 0}
+    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+  PnPCupToDrawerClose:
+    embodiment: gr1_fourier
+    root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PnPCupToDrawerClose_GR1ArmsAndWaistFourierHands
+    cameras: {observation.images.ego_view: 0}
+    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+  PnPMilkToMicrowaveClose:
+    embodiment: gr1_fourier
+    root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PnPMilkToMicrowaveClose_GR1ArmsAndWaistFourierHands
+    cameras: {observation.images.ego_view: 0}
+    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+  PnPPotatoToMicrowaveClose:
+    embodiment: gr1_fourier
+    root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PnPPotatoToMicrowaveClose_GR1ArmsAndWaistFourierHands
+    cameras: {observation.images.ego_view: 0}
+    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+  PnPWineToCabinetClose:
+    embodiment: gr1_fourier
+    root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PnPWineToCabinetClose_GR1ArmsAndWaistFourierHands
+    cameras: {observation.images.ego_view: 0}
+    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+  PosttrainPnPNovelFromCuttingboardToBasketSplitA:
+    embodiment: gr1_fourier
+    root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromCuttingboardToBasketSplitA_GR1ArmsAndWaistFourierHands
+    cameras: {observation.images.ego_view: 0}
+    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+  PosttrainPnPNovelFromCuttingboardToCardboardboxSplitA:
+    embodiment: gr1_fourier
+    root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromCuttingboardToCardboardboxSplitA_GR1ArmsAndWaistFourierHands
+    cameras: {observation.images.ego_view: 0}
+    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+  PosttrainPnPNovelFromCuttingboardToPanSplitA:
+    embodiment: gr1_fourier
+    root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromCuttingboardToPanSplitA_GR1ArmsAndWaistFourierHands
+    cameras: {observation.images.ego_view: 0}
+    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+  PosttrainPnPNovelFromCuttingboardToPotSplitA:
+    embodiment: gr1_fourier
+    root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromCuttingboardToPotSplitA_GR1ArmsAndWaistFourierHands
+    cameras: {observation.images.ego_view: 0}
+    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+  PosttrainPnPNovelFromCuttingboardToTieredbasketSplitA:
+    embodiment: gr1_fourier
+    root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromCuttingboardToTieredbasketSplitA_GR1ArmsAndWaistFourierHands
+    cameras: {observation.images.ego_view: 0}
+    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+  PosttrainPnPNovelFromPlacematToBasketSplitA:
+    embodiment: gr1_fourier
+    root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromPlacematToBasketSplitA_GR1ArmsAndWaistFourierHands
+    cameras: {observation.images.ego_view: 0}
+    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+  PosttrainPnPNovelFromPlacematToBowlSplitA:
+    embodiment: gr1_fourier
+    root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromPlacematToBowlSplitA_GR1ArmsAndWaistFourierHands
+    cameras: {observation.images.ego_view: 0}
+    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+  PosttrainPnPNovelFromPlacematToPlateSplitA:
+    embodiment: gr1_fourier
+    root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromPlacematToPlateSplitA_GR1ArmsAndWaistFourierHands
+    cameras: {observation.images.ego_view: 0}
+    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+  PosttrainPnPNovelFromPlacematToTieredshelfSplitA:
+    embodiment: gr1_fourier
+    root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromPlacematToTieredshelfSplitA_GR1ArmsAndWaistFourierHands
+    cameras: {observation.images.ego_view: 0}
+    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+  PosttrainPnPNovelFromPlateToBowlSplitA:
+    embodiment: gr1_fourier
+    root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromPlateToBowlSplitA_GR1ArmsAndWaistFourierHands
+    cameras: {observation.images.ego_view: 0}
+    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+  PosttrainPnPNovelFromPlateToCardboardboxSplitA:
+    embodiment: gr1_fourier
+    root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromPlateToCardboardboxSplitA_GR1ArmsAndWaistFourierHands
+    cameras: {observation.images.ego_view: 0}
+    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+  PosttrainPnPNovelFromPlateToPanSplitA:
+    embodiment: gr1_fourier
+    root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromPlateToPanSplitA_GR1ArmsAndWaistFourierHands
+    cameras: {observation.images.ego_view: 0}
+    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+  PosttrainPnPNovelFromPlateToPlateSplitA:
+    embodiment: gr1_fourier
+    root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromPlateToPlateSplitA_GR1ArmsAndWaistFourierHands
+    cameras: {observation.images.ego_view: 0}
+    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+  PosttrainPnPNovelFromTrayToCardboardboxSplitA:
+    embodiment: gr1_fourier
+    root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromTrayToCardboardboxSplitA_GR1ArmsAndWaistFourierHands
+    cameras: {observation.images.ego_view: 0}
+    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+  PosttrainPnPNovelFromTrayToPlateSplitA:
+    embodiment: gr1_fourier
+    root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromTrayToPlateSplitA_GR1ArmsAndWaistFourierHands
+    cameras: {observation.images.ego_view: 0}
+    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+  PosttrainPnPNovelFromTrayToPotSplitA:
+    embodiment: gr1_fourier
+    root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromTrayToPotSplitA_GR1ArmsAndWaistFourierHands
+    cameras: {observation.images.ego_view: 0}
+    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+  PosttrainPnPNovelFromTrayToTieredbasketSplitA:
+    embodiment: gr1_fourier
+    root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromTrayToTieredbasketSplitA_GR1ArmsAndWaistFourierHands
+    cameras: {observation.images.ego_view: 0}
+    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+  PosttrainPnPNovelFromTrayToTieredshelfSplitA:
+    embodiment: gr1_fourier
+    root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromTrayToTieredshelfSplitA_GR1ArmsAndWaistFourierHands
+    cameras: {observation.images.ego_view: 0}
+    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+weighting: uniform         # "uniform sampling weights across tasks" (App. E-b): one source per task
+embodiments: [human_hand, robotiq_2f85, gr1_fourier, inspire, panda_gripper, xhand]  # fixed id vocabulary
+num_embodiments: 6         # len(embodiments), for model configs
+image_size: [224, 224]     # [H, W]; the ego_view is recorded at 256x256
+num_views: 1               # the ego_view camera
+num_points: 1024           # points per hand cloud (App. A), for the frozen stage-1 tokenizer
+native_dim: 12             # padded native joint vector per hand (gr1: 6 actuated values)
+state_dim: 29              # left_arm 7 + left_hand 6 + right_arm 7 + right_hand 6 + waist 3
+action_dim: 29             # absolute joint targets, same groups
+action_horizon: 16         # absolute action chunk length (DESIGN §9)
+batch_size: 32             # per GPU (Table VII: 32 x 8 GPUs)
+num_workers: 8             # DataLoader workers (decoding + resizing)
+pin_memory: null           # null: when CUDA is available
+persistent_workers: true   # keep workers (and their open video files) across epochs
+prefetch_factor: 2         # batches prefetched per worker
+seed: ${seed}              # training sampler and on-device draws (resampling, mesh sampling, augmentation)
+split_seed: 42             # episode splits: fixed, so runs with seeds 42/43/44 share one split (App. B, E-b)
+goal_offset_s: 0.8         # goal frame t+k, k = round(0.8 s * fps): 16 steps at 20 fps, 12 at 15 fps
+stride: 1                  # start-frame stride of the training pairs
+eval_stride: 1             # ... of the validation/test pairs
+val_fraction: 0.01         # 1% of each dataset's episodes for validation (App. E-b)
+min_val_episodes: 1        # ... and at least one episode per task
+probe_fractions: [43580, 7008, 6884]  # probe train/val/test proportions (App. B)
+point_scale: 10.0          # clouds in metres x 10: a hand spans about ±1 (DESIGN §3)
+pair_frame: own            # own: each frame in its own wrist/root frame | start: goal in the start's frame
+augment:                   # pair-consistent point-cloud augmentation, training batches only (Table VI); null disables
+  _target_: gala_exp.geometry.augment.PairAugment
+  rot_deg: 5.0
+  scale: [0.97, 1.03]
+  trans: 0.01
+axis_convention: null      # 3x3 fixed axis convention after eq. 16; null = identity
+samples_per_epoch: null    # training draws per epoch; null = the training pair count
+balance: task              # task | episode | pair balancing inside a source
+drop_last: true            # drop the last incomplete training batch
+build_if_missing: false    # real datasets are never built: a missing root is an error at setup()

@@ -1,0 +1,225 @@
+"""On-device point clouds: the collated CPU batch (`collate`) -> the DESIGN §3 batch contract.
+
+Runs in `GalaDataModule.on_after_batch_transfer`, on whatever device the batch is on::
+
+    robots  joints (B,2,2,J) ─ per embodiment present, per side ─> EndEffector.point_cloud  (banks on the device,
+            cached by the registry) ─> resample to N ─> canonical_rotation[side], axis convention ─> x point_scale
+    humans  hand_vertices + hand_keypoints ─ per source topology ─> human_hand.point_cloud_from_mesh (canonicalise
+            by eq. 16, area-weighted sampling of N points) ─> x point_scale
+    both    keypoints (K = 11, `keypoints`) in the same frame; PairAugment on training batches only, one transform
+            per (sample, hand) shared by start and goal and by the keypoints; invalid hands all zero, masks false.
+
+Frames (DESIGN §3, *reading*, `pair_frame`):
+    "own"   each frame's cloud in that frame's own wrist/root frame (default).
+    "start" the goal in the start's frame. Humans: the goal mesh canonicalised with the start's palm frame. Robots:
+            goal root-frame points mapped through the recorded wrist poses, ``x_s = R_t^T (R_g x + p_g - p_t)``
+            (*reading*: the state's wrist pose is the pose of the end effector's root frame); only full-pose
+            sources have them (`motion.wrist_pose_fn`), others raise at setup.
+
+Output keys (B = batch, N = num_points, K = 11, the rest as collated):
+    image (B,2,V,3,H,W) uint8, image_mask (B,V) bool,
+    points (B,2,2,N,3) float32, points_mask (B,2,2) bool,
+    keypoints (B,2,2,K,3) float32, keypoints_mask (B,2,2) bool, keypoints_slot_mask (B,2,2,K) bool (addition),
+    native (B,2,2,Jn) + native_mask (B,2,2), state (B,S) + state_mask (B,S),
+    motion_target (B,18) + motion_mask (B,3) + motion_dim_mask (B,18) (addition),
+    action (B,16,A) + action_mask (B,16,A) (stage 2, DESIGN §9),
+    embodiment, dataset, episode, frame, task (B,) int64, language list[str].
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import torch
+
+from gala_exp.data.keypoints import HUMAN_KEYPOINT_INDICES, NUM_KEYPOINTS, RobotKeypoints, robot_keypoint_spec
+from gala_exp.geometry.augment import PairAugment
+from gala_exp.geometry.hand import AXIS_CONVENTION, canonicalize
+from gala_exp.geometry.mesh_sampling import resample
+
+__all__ = ["CONTRACT_KEYS", "INTERMEDIATE_KEYS", "PAIR_FRAMES", "CloudBuilder"]
+
+PAIR_FRAMES = ("own", "start")
+SIDES = ("left", "right")
+INTERMEDIATE_KEYS = ("joints", "joints_mask", "hand_vertices", "hand_keypoints", "hand_valid", "wrist_pose",
+                     "wrist_pose_mask")
+CONTRACT_KEYS = (
+    "image", "image_mask", "points", "points_mask", "keypoints", "keypoints_mask", "keypoints_slot_mask",
+    "native", "native_mask", "state", "state_mask", "motion_target", "motion_mask", "motion_dim_mask", "action",
+    "action_mask", "embodiment", "dataset", "episode", "frame", "task", "language",
+)
+
+
+class CloudBuilder:
+    """Make the point clouds and keypoints of a collated batch on its device.
+
+    Args:
+        embodiments: the embodiment vocabulary, registry entries in id order (the batch's `embodiment` ids).
+        faces: {dataset id: (F, 3) int64 faces} of every human source (one topology per source).
+        num_points: N.
+        point_scale: clouds and keypoints are metres x this (DESIGN §3: 10).
+        pair_frame: "own" | "start".
+        augment: a PairAugment for training batches, or None.
+        convention: (3, 3) axis convention after eq. 16 / the robot root rotation (default AXIS_CONVENTION).
+        seed: seeds the per-device generator of the training draws (resampling, mesh sampling, augmentation);
+            evaluation batches (``train=False``) draw from a generator re-seeded by their pair ids: deterministic.
+    """
+
+    def __init__(self, embodiments: Sequence, faces: Mapping[int, torch.Tensor], *, num_points: int,
+                 point_scale: float = 10.0, pair_frame: str = "own", augment: PairAugment | None = None,
+                 convention: torch.Tensor | None = None, seed: int = 0) -> None:
+        if pair_frame not in PAIR_FRAMES:
+            raise ValueError(f"pair_frame must be one of {PAIR_FRAMES}, got {pair_frame!r}")
+        if augment is not None and not isinstance(augment, PairAugment):
+            raise TypeError(f"augment must be a PairAugment or None, got {type(augment).__name__}")
+        self.embodiments = list(embodiments)
+        self.faces = {int(k): torch.as_tensor(v, dtype=torch.long) for k, v in faces.items()}
+        self._num_vertices = {k: int(v.max()) + 1 for k, v in self.faces.items()}
+        self.num_points = int(num_points)
+        self.point_scale = float(point_scale)
+        self.pair_frame = pair_frame
+        self.augment = augment
+        self.convention = (AXIS_CONVENTION if convention is None else torch.as_tensor(convention)).float()
+        self.seed = int(seed)
+        self._generators: dict[tuple, torch.Generator] = {}
+        self._keypoints: dict[tuple, RobotKeypoints] = {}
+        self._faces_on: dict[tuple, torch.Tensor] = {}
+
+    # ------------------------------------------------------------------------------------------------ caches
+    def generator(self, device: torch.device, kind: str = "train") -> torch.Generator:
+        """The builder's `kind` ("train" | "eval") generator on `device` (created once, seeded with `seed`)."""
+        device = torch.device(device)
+        if device.type == "cuda" and device.index is None:
+            device = torch.device("cuda", torch.cuda.current_device())
+        key = (device, kind)
+        if key not in self._generators:
+            self._generators[key] = torch.Generator(device=device).manual_seed(self.seed)
+        return self._generators[key]
+
+    def _eval_generator(self, batch: dict[str, Any], device: torch.device) -> torch.Generator:
+        """Re-seeded from the batch's pair ids, so an evaluation batch gets the same clouds every time it is seen
+        (validation metrics do not wobble with the point sampling between epochs)."""
+        ids = (batch["dataset"].cpu().long() * 1_000_003 + batch["episode"].cpu().long()) * 100_003 \
+            + batch["frame"].cpu().long()
+        digest = int(np.random.SeedSequence([self.seed, *ids.tolist()]).generate_state(1)[0])
+        return self.generator(device, "eval").manual_seed(digest)
+
+    def _robot_keypoints(self, emb, side: str, device: torch.device) -> RobotKeypoints:
+        key = (emb.name, side, device)
+        if key not in self._keypoints:
+            ee = emb.end_effector(side, device)
+            self._keypoints[key] = RobotKeypoints(ee, robot_keypoint_spec(emb.name, side, ee.link_names))
+        return self._keypoints[key]
+
+    def _faces(self, dataset: int, device: torch.device) -> torch.Tensor:
+        key = (dataset, device)
+        if key not in self._faces_on:
+            if dataset not in self.faces:
+                raise KeyError(f"no hand-mesh topology registered for dataset id {dataset}; human sources: "
+                               f"{sorted(self.faces)}")
+            self._faces_on[key] = self.faces[dataset].to(device)
+        return self._faces_on[key]
+
+    # ------------------------------------------------------------------------------------------------ the hook
+    @torch.no_grad()
+    def __call__(self, batch: dict[str, Any], *, train: bool) -> dict[str, Any]:
+        """Collated batch (any device) -> the contract (module docstring); `train` enables the augmentation."""
+        missing = [k for k in INTERMEDIATE_KEYS if k not in batch]
+        if missing:
+            raise KeyError(f"CloudBuilder: the batch lacks {missing}; it must come from gala_exp.data.collate")
+        device = batch["joints"].device
+        gen = self.generator(device) if train else self._eval_generator(batch, device)
+        B = batch["joints"].shape[0]
+        N, K = self.num_points, NUM_KEYPOINTS
+        points = torch.zeros(B, 2, 2, N, 3, device=device)
+        points_mask = torch.zeros(B, 2, 2, dtype=torch.bool, device=device)
+        keypoints = torch.zeros(B, 2, 2, K, 3, device=device)
+        slot_mask = torch.zeros(B, 2, 2, K, dtype=torch.bool, device=device)
+
+        emb_ids = batch["embodiment"].to(device)
+        for e in torch.unique(emb_ids).tolist():
+            emb = self.embodiments[e]
+            idx = torch.nonzero(emb_ids == e).squeeze(1)
+            if emb.kind == "human":
+                self._humans(batch, idx, device, gen, points, points_mask, keypoints, slot_mask)
+            else:
+                self._robots(emb, batch, idx, device, gen, points, points_mask, keypoints, slot_mask)
+
+        points = points * self.point_scale
+        keypoints = keypoints * self.point_scale
+        if train and self.augment is not None:
+            R, s, t = self.augment.sample(B, 2, device=device, dtype=points.dtype, generator=gen)
+            points = PairAugment.apply(points, R, s, t)
+            keypoints = PairAugment.apply(keypoints, R, s, t)
+        slot_mask = slot_mask & points_mask[..., None]
+        points = torch.where(points_mask[..., None, None], points, torch.zeros_like(points))
+        keypoints = torch.where(slot_mask[..., None], keypoints, torch.zeros_like(keypoints))
+
+        out = {k: v for k, v in batch.items() if k not in INTERMEDIATE_KEYS}
+        out.update(points=points, points_mask=points_mask, keypoints=keypoints,
+                   keypoints_mask=points_mask.clone(), keypoints_slot_mask=slot_mask)
+        return {k: out[k] for k in CONTRACT_KEYS}
+
+    # ------------------------------------------------------------------------------------------------ humans
+    def _humans(self, batch, idx, device, gen, points, points_mask, keypoints, slot_mask) -> None:
+        from gala_exp.embodiments.human import point_cloud_from_mesh
+
+        C = self.convention.to(device)
+        ds_ids = batch["dataset"].to(device)[idx]
+        for d in torch.unique(ds_ids).tolist():
+            sub = idx[ds_ids == d]
+            faces = self._faces(d, device)
+            nv = self._num_vertices[d]
+            verts = batch["hand_vertices"][sub][..., :nv, :]  # (n, 2, 2, nv, 3)
+            kp = batch["hand_keypoints"][sub]  # (n, 2, 2, 21, 3)
+            valid = batch["hand_valid"][sub]  # (n, 2, 2)
+            if self.pair_frame == "start":
+                ref, ref_valid = kp[:, :1].expand_as(kp), valid[:, :1].expand_as(valid)
+            else:
+                ref, ref_valid = kp, valid
+            n = sub.shape[0]
+            cloud, ok = point_cloud_from_mesh(verts.reshape(n * 4, nv, 3), faces, ref.reshape(n * 4, 21, 3),
+                                              self.num_points, gen, convention=C)
+            good = valid & ref_valid & ok.reshape(n, 2, 2)
+            points[sub] = cloud.reshape(n, 2, 2, self.num_points, 3)
+            points_mask[sub] = good
+            local = canonicalize(kp, ref, C)  # (n, 2, 2, 21, 3); zeros where the reference frame is degenerate
+            keypoints[sub] = local[..., list(HUMAN_KEYPOINT_INDICES), :]
+            slot_mask[sub] = good[..., None].expand(-1, -1, -1, NUM_KEYPOINTS)
+
+    # ------------------------------------------------------------------------------------------------ robots
+    def _robots(self, emb, batch, idx, device, gen, points, points_mask, keypoints, slot_mask) -> None:
+        n = idx.shape[0]
+        joints = batch["joints"][idx]  # (n, 2, 2, J)
+        jmask = batch["joints_mask"][idx]  # (n, 2, 2)
+        C = self.convention.to(device)
+        for side in emb.sides:
+            h = SIDES.index(side)
+            ee = emb.end_effector(side, device)
+            kpf = self._robot_keypoints(emb, side, device)
+            q = joints[:, :, h, : ee.num_joints].reshape(n * 2, ee.num_joints).to(ee.dtype)
+            pts = ee.point_cloud(q, gen)  # (2n, n_points, 3) root frame
+            if pts.shape[1] != self.num_points:
+                pts = resample(pts, self.num_points, "random", gen)
+            kp = kpf(q)  # (2n, K, 3) root frame
+            pts, kp = pts.reshape(n, 2, -1, 3), kp.reshape(n, 2, NUM_KEYPOINTS, 3)
+            valid = jmask[:, :, h]
+            if self.pair_frame == "start":
+                pose = batch["wrist_pose"][idx][:, :, h].to(pts.dtype)  # (n, 2, 4, 4)
+                pmask = batch["wrist_pose_mask"][idx][:, :, h]
+                rel = torch.linalg.solve(pose[:, 0], pose[:, 1])  # T_t^-1 T_g: goal root -> start root
+                pts = torch.cat([pts[:, :1], _transform(rel, pts[:, 1])[:, None]], dim=1)
+                kp = torch.cat([kp[:, :1], _transform(rel, kp[:, 1])[:, None]], dim=1)
+                valid = valid & pmask[:, :1] & pmask
+            R = (C @ emb.canonical_rotation[side].to(device)).to(pts.dtype)
+            points[idx, :, h] = (pts @ R.T).float()
+            keypoints[idx, :, h] = (kp @ R.T).float()
+            points_mask[idx, :, h] = valid
+            slot_mask[idx, :, h] = kpf.slot_mask.to(device)[None, None] & valid[..., None]
+
+
+def _transform(T: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """Apply homogeneous transforms T (n, 4, 4) to points x (n, M, 3)."""
+    return x @ T[:, :3, :3].transpose(-1, -2) + T[:, None, :3, 3]

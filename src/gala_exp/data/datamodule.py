@@ -1,0 +1,484 @@
+"""`GalaDataModule`: the one LightningDataModule for stage 1, the motion probe and stage 2 (DESIGN §2, §3, §6).
+
+::
+
+    sources (LeRobot roots) ──setup()──> PairSource per source: validated metadata, EpisodeTable
+        └─ episode-level splits (stage1/stage2: split_episodes, 1% val, seed 42; probe: probe_split, App. B)
+           └─ PairIndex per (split, source): (episode, t, t+k), k = round(goal_offset_s * fps)
+    train: BalancedPairSampler (source weights x task x episode, DDP-sharded, set_epoch each epoch)
+    val/test: SequentialPairSampler (every pair once, contiguous block per rank)
+        └─ workers: PairSource.sample -> uint8 frames, state/action rows, joint vectors, hand meshes -> collate
+           └─ on_after_batch_transfer (model's device): CloudBuilder -> points, keypoints, masks; PairAugment on
+              training batches only -> the DESIGN §3 batch contract (see `clouds` for every key and shape)
+
+`stage` picks the splits and what is required: "stage1" (train/val), "probe" (train/val/test in App. B's
+proportions), "stage2" (train/val; every source must have actions). The same batch contract comes out of all three.
+
+Nothing is read at construction, so data configs compose and instantiate anywhere; `setup()` opens the sources and
+raises the clear errors (missing roots, Hub ids, unknown embodiments, absent cameras/features).
+
+DDP: the samplers shard by rank themselves (taken from the trainer, else torch.distributed). They are wrapped in
+`RankShardedSampler`, a `DistributedSampler` subclass, so that Lightning's `use_distributed_sampler` (on by default)
+leaves them alone instead of sharding them a second time; Lightning calls `set_epoch` on them at every epoch start
+(`fit_loop` -> `_set_sampler_epoch`), and `train_dataloader()` also sets the trainer's current epoch when it is
+(re)built, so a resumed run continues the right draw. Training shards have equal lengths (the sampler pads the
+epoch); validation shards hold every pair exactly once and so may differ by one sample: reduce validation metrics
+per epoch (Lightning's default for `validation_step` logging), not with per-step `sync_dist`.
+
+Models must not override `on_after_batch_transfer` themselves: Lightning then uses the DataModule's (with a warning),
+which is the one that makes the point clouds.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytorch_lightning as pl
+import torch
+from torch.utils.data import DataLoader, Dataset, DistributedSampler, Sampler
+
+from gala_exp.data.clouds import PAIR_FRAMES, CloudBuilder
+from gala_exp.data.collate import collate
+from gala_exp.data.mixture import WEIGHTINGS, Mixture
+from gala_exp.data.pairs import PairIndex
+from gala_exp.data.sampler import BALANCE_MODES, BalancedPairSampler, SequentialPairSampler, decode_global_ids
+from gala_exp.data.sources import BatchLayout, PairSource, SourceConfig
+from gala_exp.data.splits import PROBE_SPLIT_SAMPLES, probe_split, split_episodes
+from gala_exp.geometry.augment import PairAugment
+
+log = logging.getLogger(__name__)
+
+__all__ = ["DEFAULT_EMBODIMENTS", "STAGES", "GalaDataModule", "PairDataset", "RankShardedSampler"]
+
+STAGES = ("stage1", "probe", "stage2")
+#: The embodiment vocabulary: position = the batch's `embodiment` id. Fixed and shared by every data config so that
+#: ids (and any per-embodiment parameters a model keys on them) mean the same thing whatever the mixture.
+DEFAULT_EMBODIMENTS: tuple[str, ...] = ("human_hand", "robotiq_2f85", "gr1_fourier", "inspire", "panda_gripper",
+                                        "xhand")
+
+
+class PairDataset(Dataset):
+    """Global pair id (ConcatDataset order over the sources, see `sampler`) -> one sample dict.
+
+    Args:
+        sources: the opened sources, in dataset-id order.
+        indices: one PairIndex per source (this split's pairs).
+        layout: the padded widths.
+    """
+
+    def __init__(self, sources: Sequence[PairSource], indices: Sequence[PairIndex], layout: BatchLayout) -> None:
+        if len(sources) != len(indices):
+            raise ValueError(f"PairDataset: {len(sources)} sources but {len(indices)} pair indices")
+        self.sources = list(sources)
+        self.indices = list(indices)
+        self.layout = layout
+        self.offsets = np.concatenate([[0], np.cumsum([len(i) for i in indices])]).astype(np.int64)
+
+    def __len__(self) -> int:
+        return int(self.offsets[-1])
+
+    def locate(self, i: int) -> tuple[int, int, int, int]:
+        """Global id -> (source index, episode id, t, t+k)."""
+        src, pair = decode_global_ids(self.offsets, [int(i)])
+        ep, t, g = self.indices[int(src[0])].decode(pair)
+        return int(src[0]), int(ep[0]), int(t[0]), int(g[0])
+
+    def __getitem__(self, i: int) -> dict[str, Any]:
+        s, ep, t, g = self.locate(i)
+        return self.sources[s].sample(ep, t, g, self.layout)
+
+
+class RankShardedSampler(DistributedSampler):
+    """Marks a sampler that already shards by rank as distributed, so Lightning does not wrap it again.
+
+    Lightning replaces the sampler of every DataLoader that is not a `DistributedSampler` when it runs distributed
+    with `use_distributed_sampler=True` (its default); our samplers shard themselves and must keep their order.
+    Only the type is borrowed: `DistributedSampler.__init__` is not called (it wants a dataset and a process group).
+    """
+
+    def __init__(self, sampler: BalancedPairSampler | SequentialPairSampler) -> None:  # noqa: D107
+        Sampler.__init__(self)
+        self.sampler = sampler
+        self.num_replicas, self.rank = sampler.num_replicas, sampler.rank
+        self.epoch = 0
+        self.shuffle = isinstance(sampler, BalancedPairSampler)
+        self.drop_last = False
+
+    def __iter__(self):
+        return iter(self.sampler)
+
+    def __len__(self) -> int:
+        return len(self.sampler)
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = int(epoch)
+        self.sampler.set_epoch(int(epoch))
+
+
+def _worker_init(_: int) -> None:
+    torch.set_num_threads(1)  # decoding and resizing per sample; many workers x many threads oversubscribe
+
+
+def _int(value, name: str, lo: int = 1) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lo:
+        raise ValueError(f"GalaDataModule: {name} must be an integer >= {lo}, got {value!r}")
+    return int(value)
+
+
+class GalaDataModule(pl.LightningDataModule):
+    """Stage 1 / probe / stage 2 data over a mixture of LeRobot sources (module docstring).
+
+    Args:
+        sources: the sources, a mapping name -> source keys or a list of mappings with "name" (keys:
+            `sources.SourceConfig`: embodiment, root, cameras {video key: view slot}, weight, frames, version,
+            state_key, action_key, fps, hands, state_groups, action_groups).
+        stage: "stage1" | "probe" | "stage2".
+        weighting: "frames" (Table VIII shares; sources without `frames` use their own frame count), "uniform" or
+            "explicit" (`weight`).
+        embodiments: the embodiment vocabulary (ids = positions); every source's embodiment must be in it.
+        num_embodiments: len(embodiments), exposed for model configs; checked when given.
+        image_size: (H, W) every camera is resized to.
+        num_views: V view slots.
+        num_points: N points per hand cloud (1024 in App. A).
+        native_dim, state_dim, action_dim: padded widths of `native`, `state`, `action`.
+        action_horizon: steps of the `action` chunk (16, DESIGN §9).
+        batch_size: per device.
+        num_workers, pin_memory (None: when CUDA is available), persistent_workers, prefetch_factor: DataLoader.
+        seed: the training sampler and the on-device draws (resampling, mesh sampling, augmentation).
+        split_seed: the episode splits (42, App. E-b); kept apart from `seed` so that runs with seeds 42/43/44
+            (App. B) share one split.
+        goal_offset_s: goal frame offset (0.8 s; `pairs`).
+        stride, eval_stride: start-frame stride of the training / validation+test pair indices.
+        val_fraction, min_val_episodes: `split_episodes` (stage 1/2).
+        probe_fractions: `probe_split` train/val/test sizes (App. B's 43,580 / 7,008 / 6,884).
+        point_scale: clouds in metres x this (10).
+        pair_frame: "own" | "start" (DESIGN §3; `clouds`).
+        augment: PairAugment for training batches; None disables.
+        axis_convention: (3, 3) fixed axis convention after eq. 16 (None: identity, `hand.AXIS_CONVENTION`).
+        samples_per_epoch: training draws per epoch over all ranks (None: the training pair count).
+        balance: "task" | "episode" | "pair" (`BalancedPairSampler`).
+        drop_last: drop the last incomplete training batch.
+        build_if_missing: build the embedded mini corpus (`data.mini.build.ensure_corpus`) under the common parent
+            of the source roots when some are missing.
+    """
+
+    def __init__(
+        self,
+        sources: Mapping[str, Mapping] | Sequence[Mapping],
+        *,
+        stage: str = "stage1",
+        weighting: str = "frames",
+        embodiments: Sequence[str] = DEFAULT_EMBODIMENTS,
+        num_embodiments: int | None = None,
+        image_size: Sequence[int] = (96, 96),
+        num_views: int = 1,
+        num_points: int = 1024,
+        native_dim: int = 12,
+        state_dim: int = 44,
+        action_dim: int = 44,
+        action_horizon: int = 16,
+        batch_size: int = 16,
+        num_workers: int = 2,
+        pin_memory: bool | None = None,
+        persistent_workers: bool = True,
+        prefetch_factor: int = 2,
+        seed: int = 42,
+        split_seed: int = 42,
+        goal_offset_s: float = 0.8,
+        stride: int = 1,
+        eval_stride: int = 1,
+        val_fraction: float = 0.01,
+        min_val_episodes: int = 1,
+        probe_fractions: Sequence[float] = PROBE_SPLIT_SAMPLES,
+        point_scale: float = 10.0,
+        pair_frame: str = "own",
+        augment: PairAugment | None = None,
+        axis_convention: Sequence[Sequence[float]] | None = None,
+        samples_per_epoch: int | None = None,
+        balance: str = "task",
+        drop_last: bool = True,
+        build_if_missing: bool = False,
+    ) -> None:
+        super().__init__()
+        if stage not in STAGES:
+            raise ValueError(f"GalaDataModule: stage must be one of {STAGES}, got {stage!r}")
+        if weighting not in WEIGHTINGS:
+            raise ValueError(f"GalaDataModule: weighting must be one of {WEIGHTINGS}, got {weighting!r}")
+        if balance not in BALANCE_MODES:
+            raise ValueError(f"GalaDataModule: balance must be one of {BALANCE_MODES}, got {balance!r}")
+        if pair_frame not in PAIR_FRAMES:
+            raise ValueError(f"GalaDataModule: pair_frame must be one of {PAIR_FRAMES}, got {pair_frame!r}")
+        if augment is not None and not isinstance(augment, PairAugment):
+            raise TypeError(f"GalaDataModule: augment must be a PairAugment or None, got {type(augment).__name__}")
+        self.data_stage = stage
+        self.source_configs = self._parse_sources(sources)
+        self.embodiment_names = tuple(str(e) for e in embodiments)
+        if len(set(self.embodiment_names)) != len(self.embodiment_names):
+            raise ValueError(f"GalaDataModule: embodiments has duplicates: {list(self.embodiment_names)}")
+        if num_embodiments is not None and int(num_embodiments) != len(self.embodiment_names):
+            raise ValueError(f"GalaDataModule: num_embodiments={num_embodiments} but the vocabulary has "
+                             f"{len(self.embodiment_names)} names {list(self.embodiment_names)}")
+        unknown = [c.name for c in self.source_configs if c.spec.embodiment not in self.embodiment_names]
+        if unknown:
+            bad = {n: self.source_configs[[c.name for c in self.source_configs].index(n)].spec.embodiment
+                   for n in unknown}
+            raise KeyError(f"GalaDataModule: sources {bad} use embodiments outside the vocabulary "
+                           f"{list(self.embodiment_names)}; add them to data.embodiments")
+        size = tuple(int(x) for x in image_size)
+        if len(size) != 2 or min(size) < 1:
+            raise ValueError(f"GalaDataModule: image_size must be [H, W] of positive ints, got {image_size!r}")
+        self.image_size = size
+        self.num_views = _int(num_views, "num_views")
+        self.num_points = _int(num_points, "num_points")
+        self.native_dim = _int(native_dim, "native_dim")
+        self.state_dim = _int(state_dim, "state_dim")
+        self.action_dim = _int(action_dim, "action_dim")
+        self.action_horizon = _int(action_horizon, "action_horizon")
+        self.batch_size = _int(batch_size, "batch_size")
+        self.num_workers = _int(num_workers, "num_workers", 0)
+        self.pin_memory = pin_memory
+        self.persistent_workers = bool(persistent_workers)
+        self.prefetch_factor = _int(prefetch_factor, "prefetch_factor")
+        self.seed = _int(seed, "seed", 0)
+        self.split_seed = _int(split_seed, "split_seed", 0)
+        self.goal_offset_s = float(goal_offset_s)
+        self.stride = _int(stride, "stride")
+        self.eval_stride = _int(eval_stride, "eval_stride")
+        self.val_fraction = float(val_fraction)
+        self.min_val_episodes = _int(min_val_episodes, "min_val_episodes")
+        self.probe_fractions = tuple(float(f) for f in probe_fractions)
+        self.point_scale = float(point_scale)
+        if not self.point_scale > 0:
+            raise ValueError(f"GalaDataModule: point_scale must be > 0, got {point_scale!r}")
+        self.pair_frame = pair_frame
+        self.augment = augment
+        self.axis_convention = None if axis_convention is None else torch.as_tensor(
+            [[float(x) for x in row] for row in axis_convention], dtype=torch.float32)
+        if self.axis_convention is not None and self.axis_convention.shape != (3, 3):
+            raise ValueError(f"GalaDataModule: axis_convention must be 3x3, got {tuple(self.axis_convention.shape)}")
+        self.samples_per_epoch = None if samples_per_epoch is None else _int(samples_per_epoch, "samples_per_epoch")
+        self.weighting = weighting
+        self.balance = balance
+        self.drop_last = bool(drop_last)
+        self.build_if_missing = bool(build_if_missing)
+        self.sources: list[PairSource] = []
+        self.indices: dict[str, list[PairIndex]] = {}
+        self.splits: dict[str, dict[str, np.ndarray]] = {}
+        self.datasets: dict[str, PairDataset] = {}
+        self.weights: np.ndarray | None = None
+        self.layout: BatchLayout | None = None
+        self.cloud_builder: CloudBuilder | None = None
+
+    # ------------------------------------------------------------------------------------------------ config
+    @staticmethod
+    def _parse_sources(sources) -> list[SourceConfig]:
+        if isinstance(sources, Mapping):
+            configs = [SourceConfig.from_config(v, name=str(k)) for k, v in sources.items()]
+        elif isinstance(sources, Sequence) and not isinstance(sources, (str, bytes)):
+            configs = [SourceConfig.from_config(v) for v in sources]
+        else:
+            raise ValueError(f"GalaDataModule: sources must be a mapping name -> source or a list of sources, got "
+                             f"{type(sources).__name__}")
+        if not configs:
+            raise ValueError("GalaDataModule: no sources")
+        names = [c.name for c in configs]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ValueError(f"GalaDataModule: duplicate source names {dup}")
+        return configs
+
+    @property
+    def num_embodiments(self) -> int:
+        return len(self.embodiment_names)
+
+    @property
+    def source_names(self) -> tuple[str, ...]:
+        """Source names in dataset-id order (the batch's `dataset` ids)."""
+        return tuple(c.name for c in self.source_configs)
+
+    @property
+    def split_names(self) -> tuple[str, ...]:
+        return ("train", "val", "test") if self.data_stage == "probe" else ("train", "val")
+
+    # ------------------------------------------------------------------------------------------------ setup
+    def prepare_data(self) -> None:
+        """Build the mini corpus if asked and missing (Lightning runs this on one process per node)."""
+        self._build_missing()
+
+    def _build_missing(self) -> None:
+        """`ensure_corpus` under the roots' common parent when a root is missing or the parent is a mini corpus
+        (its `corpus.json`: then a stale or half-built corpus is completed). Roots elsewhere are never touched."""
+        if not self.build_if_missing:
+            return
+        roots = [Path(c.spec.root) for c in self.source_configs if c.spec.root is not None]
+        parents = {r.parent for r in roots}
+        missing = [r for r in roots if not r.exists()]
+        if len(parents) != 1:
+            if missing:
+                raise ValueError(f"build_if_missing: the sources lie under several folders {sorted(map(str, parents))}"
+                                 f"; the mini corpus is built under one root")
+            return
+        root = parents.pop()
+        if not missing and not (root / "corpus.json").is_file():
+            return
+        from gala_exp.data.mini.build import ensure_corpus
+
+        if missing:
+            log.info("building the mini corpus under %s (first use; a few minutes)", root)
+        ensure_corpus(root, seed=0, progress=True)
+
+    def _world(self) -> tuple[int, int]:
+        trainer = getattr(self, "trainer", None)
+        if trainer is not None:
+            return int(trainer.world_size), int(trainer.global_rank)
+        if torch.distributed.is_available() and torch.distributed.is_initialized():
+            return torch.distributed.get_world_size(), torch.distributed.get_rank()
+        return 1, 0
+
+    def setup(self, stage: str | None = None) -> None:
+        """Open the sources, split their episodes and index the pairs (idempotent; `stage` is Lightning's)."""
+        if self.datasets:
+            return
+        world, rank = self._world()
+        if world == 1:
+            self._build_missing()  # outside a trainer nobody calls prepare_data
+        from gala_exp import embodiments as registry
+
+        sources = []
+        for d, cfg in enumerate(self.source_configs):
+            sources.append(PairSource(cfg, dataset_id=d,
+                                      embodiment_id=self.embodiment_names.index(cfg.spec.embodiment)))
+        joint_dim = max([max(s.joint_dims.values()) for s in sources if s.joint_dims] or [1])
+        vertex_dim = max([s.num_vertices for s in sources] or [1]) or 1
+        self.layout = BatchLayout(self.image_size, self.num_views, self.state_dim, self.native_dim,
+                                  self.action_dim, self.action_horizon, joint_dim, vertex_dim)
+        for s in sources:
+            s.check_layout(self.layout, need_action=self.data_stage == "stage2")
+            if self.pair_frame == "start" and s.kind != "human" and not s.full_pose:
+                raise ValueError(
+                    f"pair_frame='start' needs the wrist pose of every robot frame, but source {s.name!r} "
+                    f"({s.embodiment.name}, {s.raw_state_dim}-d state) records none; use pair_frame='own' or a "
+                    f"full-pose source (inspire, xhand with the 21-d layout)")
+        self.sources = sources
+
+        self.splits = {s.name: self._split(s) for s in sources}
+        for split in self.split_names:
+            step = self.stride if split == "train" else self.eval_stride
+            self.indices[split] = [PairIndex(s.table, self.goal_offset_s, stride=step,
+                                             episodes=self.splits[s.name][split]) for s in sources]
+            self.datasets[split] = PairDataset(sources, self.indices[split], self.layout)
+        self._check_leaks()
+
+        specs = [c.spec for c in self.source_configs]
+        if self.weighting == "frames":  # sources without a configured frame count weigh by their own
+            specs = [replace(sp, frames=s.reader.num_frames) if sp.frames is None else sp
+                     for sp, s in zip(specs, sources)]
+        self.weights = np.array(Mixture(specs, weighting=self.weighting).weights, dtype=np.float64)
+
+        faces = {s.dataset_id: torch.as_tensor(s.hands.faces) for s in sources if s.hands is not None}
+        embs = [registry.get(n) if n in {s.embodiment.name for s in sources} else None
+                for n in self.embodiment_names]
+        self.cloud_builder = CloudBuilder(embs, faces, num_points=self.num_points, point_scale=self.point_scale,
+                                          pair_frame=self.pair_frame, augment=self.augment,
+                                          convention=self.axis_convention,
+                                          seed=int(np.random.SeedSequence([self.seed, rank]).generate_state(1)[0]))
+        for split in self.split_names:
+            n = [len(i) for i in self.indices[split]]
+            log.info("%s %s: %d pairs (%s)", self.data_stage, split, sum(n),
+                     ", ".join(f"{s.name}={k}" for s, k in zip(sources, n)))
+
+    def _split(self, source: PairSource) -> dict[str, np.ndarray]:
+        if self.data_stage == "probe":
+            return probe_split(source.table, self.probe_fractions, self.split_seed, goal_offset_s=self.goal_offset_s,
+                               stride=self.stride)
+        out = split_episodes(source.table, self.val_fraction, self.split_seed, self.min_val_episodes)
+        return {"train": out["train"], "val": out["val"]}
+
+    def _check_leaks(self) -> None:
+        """No episode in two splits (the splitters guarantee it; this guards against future edits)."""
+        for name, parts in self.splits.items():
+            seen: dict[int, str] = {}
+            for split, ids in parts.items():
+                for e in ids.tolist():
+                    if e in seen:
+                        raise RuntimeError(f"source {name!r}: episode {e} is in both {seen[e]!r} and {split!r}")
+                    seen[e] = split
+
+    # ------------------------------------------------------------------------------------------------ loaders
+    def _require_setup(self, split: str) -> None:
+        if not self.datasets:
+            self.setup()
+        if split not in self.datasets:
+            raise ValueError(f"stage {self.data_stage!r} has no {split!r} split; splits: {list(self.datasets)}")
+
+    def _loader(self, split: str, sampler: Sampler, *, train: bool) -> DataLoader:
+        workers = self.num_workers
+        pin = torch.cuda.is_available() if self.pin_memory is None else bool(self.pin_memory)
+        return DataLoader(
+            self.datasets[split], batch_size=self.batch_size, sampler=RankShardedSampler(sampler),
+            collate_fn=collate, num_workers=workers, pin_memory=pin, drop_last=train and self.drop_last,
+            persistent_workers=self.persistent_workers and workers > 0, worker_init_fn=_worker_init,
+            prefetch_factor=self.prefetch_factor if workers > 0 else None,
+        )
+
+    def train_sampler(self) -> BalancedPairSampler:
+        """This rank's training sampler (weights of sources without training pairs set to zero, with a warning)."""
+        self._require_setup("train")
+        world, rank = self._world()
+        weights = self.weights.copy()
+        empty = [s.name for s, idx, w in zip(self.sources, self.indices["train"], weights) if len(idx) == 0 and w > 0]
+        if empty:
+            log.warning("sources %s have no training pairs (episodes shorter than k+1 frames?): not sampled", empty)
+            weights[[self.source_names.index(n) for n in empty]] = 0.0
+        if weights.sum() <= 0:
+            raise ValueError(f"no source has training pairs: {self.source_names} (goal_offset_s="
+                             f"{self.goal_offset_s} s may exceed the episodes)")
+        sampler = BalancedPairSampler(self.indices["train"], weights, self.samples_per_epoch, seed=self.seed,
+                                      num_replicas=world, rank=rank, balance=self.balance)
+        trainer = getattr(self, "trainer", None)
+        if trainer is not None:
+            sampler.set_epoch(int(trainer.current_epoch))
+        return sampler
+
+    def eval_sampler(self, split: str) -> SequentialPairSampler:
+        self._require_setup(split)
+        world, rank = self._world()
+        return SequentialPairSampler(self.indices[split], num_replicas=world, rank=rank)
+
+    def train_dataloader(self) -> DataLoader:
+        return self._loader("train", self.train_sampler(), train=True)
+
+    def val_dataloader(self) -> DataLoader:
+        return self._loader("val", self.eval_sampler("val"), train=False)
+
+    def test_dataloader(self) -> DataLoader:
+        """The probe's test split; stage 1/2 have none and test on the validation split."""
+        split = "test" if self.data_stage == "probe" else "val"
+        return self._loader(split, self.eval_sampler(split), train=False)
+
+    # ------------------------------------------------------------------------------------------------ device
+    def make_geometry(self, batch: dict[str, Any], *, train: bool) -> dict[str, Any]:
+        """Collated batch (on any device) -> the DESIGN §3 contract; `train` turns on PairAugment."""
+        if self.cloud_builder is None:
+            self.setup()
+        return self.cloud_builder(batch, train=train)
+
+    def on_after_batch_transfer(self, batch: Any, dataloader_idx: int) -> Any:
+        trainer = getattr(self, "trainer", None)
+        train = bool(trainer is not None and trainer.training)
+        return self.make_geometry(batch, train=train)
+
+    def __str__(self) -> str:
+        # Lightning's __str__ builds every dataloader (which would set up, even build, the corpus): stay inert.
+        return repr(self)
+
+    def __repr__(self) -> str:
+        return (f"GalaDataModule(stage={self.data_stage!r}, sources={list(self.source_names)}, "
+                f"image_size={self.image_size}, num_views={self.num_views}, num_points={self.num_points}, "
+                f"batch_size={self.batch_size})")
+

@@ -1,0 +1,117 @@
+"""The motion probe's target (App. B; DESIGN §8) and the wrist poses it is built from.
+
+    y = [dp (3) | dr (3) | dq_finger (12)]  (18,)        motion_mask (3,) = [pos, rot, finger] block validity
+                                                         motion_dim_mask (18,) = per-dimension validity
+
+- ``dp = R_t^T (p_{t+k} - p_t)`` (metres) and ``dr = log(R_t^T R_{t+k})`` (rotation vector, rad): the wrist's motion
+  in the start wrist frame (*reading*, DESIGN §8). Only a *full-pose* source has them: one whose state records the
+  wrist pose (``wrist_pose_fn`` below).
+- ``dq_finger = q_{t+k} - q_t`` over the embodiment-native joint vectors (``Embodiment.native``), up to 12 dims:
+  a full-pose source gives its motion hand's joints (inspire: the 12 finger joints); a source with only native
+  annotations gives every hand's native values, left then right (gr1_fourier: 6 + 6 actuated values, robotiq: the
+  gripper position), and supervises this block only. Unused finger dims are zero and false in
+  ``motion_dim_mask`` (an addition to the DESIGN §3 contract: the finger block of a 1-d gripper has 11 padded dims).
+- Humans: no target (all masks false).
+
+*Reading*: a bimanual full-pose state supervises one hand, the right one (the paper's probe embodiment, XHand, is a
+single right hand).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+
+from gala_exp.geometry.rotations import matrix_to_rotvec, rot6d_to_matrix
+
+__all__ = [
+    "FINGER_DIMS",
+    "MOTION_DIM",
+    "MOTION_SIDE",
+    "motion_target",
+    "wrist_pose_fn",
+]
+
+MOTION_DIM = 18
+FINGER_DIMS = 12
+#: The hand whose wrist a bimanual full-pose state supervises.
+MOTION_SIDE = "right"
+
+WristPoseFn = Callable[[torch.Tensor], dict]
+
+
+def _pose_21(side: str) -> WristPoseFn:
+    """The full-pose probe layout [0:3] position | [3:9] 6-D rotation (columns) | ... of one hand."""
+
+    def fn(state: torch.Tensor) -> dict:
+        return {side: (rot6d_to_matrix(state[:, 3:9]), state[:, 0:3])}
+
+    return fn
+
+
+def wrist_pose_fn(embodiment: str, state_dim: int, sides: tuple[str, ...]) -> WristPoseFn | None:
+    """The function ``state (T, S) -> {side: (R (T, 3, 3), p (T, 3))}`` of a full-pose source, or None.
+
+    Full-pose layouts: ``inspire`` (21-d right hand or 42-d two hands, its module's ``wrist_pose``) and ``xhand``
+    with the 21-d probe layout. Every other state records no wrist pose.
+    """
+    if embodiment == "inspire":
+        from gala_exp.embodiments.inspire import wrist_pose
+
+        return wrist_pose
+    if embodiment == "xhand" and state_dim == 21:
+        return _pose_21(sides[0])
+    return None
+
+
+def motion_target(
+    native_t: dict[str, torch.Tensor],
+    native_g: dict[str, torch.Tensor],
+    pose_t: dict[str, tuple[torch.Tensor, torch.Tensor]] | None = None,
+    pose_g: dict[str, tuple[torch.Tensor, torch.Tensor]] | None = None,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Targets of a batch of pairs of one source.
+
+    Args:
+        native_t, native_g: {side: (B, Jn)} native joint vectors at the start and the goal (empty for humans).
+        pose_t, pose_g: {side: (R (B, 3, 3), p (B, 3))} wrist poses, or None for a source without them.
+
+    Returns:
+        target: (B, 18) float32, zeros where invalid.
+        block_mask: (B, 3) bool [pos, rot, finger].
+        dim_mask: (B, 18) bool.
+
+    Raises:
+        ValueError: more finger dims than 12.
+    """
+    B = next(iter(native_t.values())).shape[0] if native_t else (
+        next(iter(pose_t.values()))[1].shape[0] if pose_t else 0)
+    target = torch.zeros(B, MOTION_DIM, dtype=torch.float32)
+    dim_mask = torch.zeros(B, MOTION_DIM, dtype=torch.bool)
+    if pose_t:
+        side = MOTION_SIDE if MOTION_SIDE in pose_t else next(iter(pose_t))
+        (R_t, p_t), (R_g, p_g) = pose_t[side], pose_g[side]
+        R_t, p_t, R_g, p_g = (x.double() for x in (R_t, p_t, R_g, p_g))
+        dp = (R_t.transpose(-1, -2) @ (p_g - p_t)[..., None]).squeeze(-1)
+        dr = matrix_to_rotvec(R_t.transpose(-1, -2) @ R_g)
+        target[:, 0:3], target[:, 3:6] = dp.float(), dr.float()
+        dim_mask[:, 0:6] = True
+        sides = [side] if side in native_t else []
+    else:
+        sides = [s for s in ("left", "right") if s in native_t]
+    if sides:
+        dq = torch.cat([(native_g[s] - native_t[s]).float() for s in sides], dim=-1)
+        if dq.shape[-1] > FINGER_DIMS:
+            raise ValueError(f"motion target: {dq.shape[-1]} finger dims from hands {sides}, at most {FINGER_DIMS}")
+        target[:, 6:6 + dq.shape[-1]] = dq
+        dim_mask[:, 6:6 + dq.shape[-1]] = True
+    # a non-finite recording invalidates its block rather than poisoning the loss with NaN
+    finite = torch.isfinite(target)
+    blocks = [slice(0, 3), slice(3, 6), slice(6, 18)]
+    for b in blocks:
+        bad = ~(finite[:, b] | ~dim_mask[:, b]).all(dim=-1)
+        dim_mask[bad, b] = False
+    target = torch.where(dim_mask, target, torch.zeros_like(target))
+    block_mask = torch.stack([dim_mask[:, b].any(dim=-1) for b in blocks], dim=-1)
+    return target, block_mask, dim_mask
