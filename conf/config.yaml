@@ -19,4 +19,5 @@ seed: 42                   # the paper's seeds are 42, 43, 44 (App. B)
 ckpt_path: null            # `last` resumes the run directory's last checkpoint; or a path
 test: false                # run trainer.test after fit
 zoo: null                  # a zoo entry name (`python -m gala_exp.zoo list`) to evaluate instead of training
+torch_threads: null        # intra-op CPU threads for the main process (null: torch's default); DataLoader workers use 1
 task_name: train           # names the run directory under logs/; each experiment sets its own

@@ -1,42 +1,12 @@
-"""Shared test fixtures: compose the real Hydra config with outputs under tmp_path (STYLE.md, l-h-template)."""
+"""Shared fixtures: the real Hydra config with outputs under tmp_path (STYLE.md, lightning-hydra-template)."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
-CONF = REPO / "conf"
-os.environ.setdefault("GALA_ROOT", str(REPO))
-os.environ.setdefault("MUJOCO_GL", "egl")
-os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
-os.environ.setdefault("WANDB_MODE", "offline")  # never the network in tests
-os.environ.setdefault("WANDB_SILENT", "true")
-
-
-def shared_dir() -> Path:
-    """The read-only ../shared folder (specs and reference data) beside the checkout; GALA_SHARED overrides."""
-    env = os.environ.get("GALA_SHARED")
-    return Path(env) if env else REPO.parent / "shared"
-
-
-def compose_config(overrides=(), *, tmp_path: Path, data_dir: Path | None = None):
-    """Compose conf/config.yaml as run.py would, with every output path inside `tmp_path`."""
-    from hydra import compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
-
-    GlobalHydra.instance().clear()
-    paths = [f"paths.output_dir={tmp_path / 'out'}", f"paths.log_dir={tmp_path / 'logs'}",
-             f"paths.work_dir={tmp_path}"]
-    if data_dir is not None:
-        paths.append(f"paths.data_dir={data_dir}")
-    try:
-        with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-            return compose(config_name="config", overrides=[*paths, *overrides])
-    finally:
-        GlobalHydra.instance().clear()
+from gala_testing import compose_config  # also sets the environment every test relies on (GALA_ROOT, MUJOCO_GL, ...)
 
 
 @pytest.fixture
@@ -47,3 +17,16 @@ def cfg_factory(tmp_path):
         return compose_config(overrides, tmp_path=tmp_path, **kw)
 
     return make
+
+
+@pytest.fixture(scope="session")
+def tiny_data_dir(tmp_path_factory) -> Path:
+    """A data dir holding a tiny mini corpus (`mini/`, 4 episodes per source), built once per test session.
+
+    Pass it as `paths.data_dir` with `data.mini_scale=tiny`, so `data=mini` finds a complete corpus of that size.
+    """
+    from gala_exp.data.mini.build import ensure_corpus
+
+    data_dir = tmp_path_factory.mktemp("data")
+    ensure_corpus(data_dir / "mini", seed=0, scale="tiny", progress=False)
+    return data_dir

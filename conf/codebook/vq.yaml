@@ -8,3 +8,5 @@ restart: true                   # dead-code restart from current encoder outputs
 ema: false                      # true: EMA codebook updates instead of the codebook loss
 ema_decay: 0.99                 # only with ema: true
 init_from_data: true            # first training batch initialises the codes (uniform init fails to separate)
+lookup_dim: null                # null: codes looked up in `dim` (the paper). L < dim: factorised codes (Improved VQGAN)
+cosine: false                   # true: l2-normalised (cosine) lookup (Improved VQGAN); false: Euclidean (the paper)

@@ -42,6 +42,7 @@ image_size: [224, 224]     # [H, W] every camera is resized to
 num_views: 2               # view slots: third-person/exterior 0, wrist 1
 num_points: 1024           # points per hand cloud (App. A)
 native_dim: 12             # padded native joint vector per hand (xhand 12, gr1 6, robotiq 1)
+num_keypoints: 11          # hand keypoints per hand (wrist, 5 MCP-level joints, 5 fingertips): METIS input
 state_dim: 44              # padded proprioception (gr1's 44-d is the widest)
 action_dim: 44             # padded action
 action_horizon: 16         # absolute action chunk length (DESIGN §9)
@@ -70,3 +71,5 @@ samples_per_epoch: null    # training draws per epoch; null = the training pair 
 balance: task              # task | episode | pair balancing inside a source
 drop_last: true            # drop the last incomplete training batch
 build_if_missing: false    # real datasets are never built: a missing root is an error at setup()
+mini_scale: default       # only used by build_if_missing
+mini_seed: 0

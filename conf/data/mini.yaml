@@ -26,6 +26,7 @@ image_size: [96, 96]       # [H, W] every camera is resized to (the mini renders
 num_views: 2               # view slots; robotiq fills both, the others slot 0
 num_points: 256            # points per hand cloud; the paper's 1,024 (App. A) is set by experiment=stage1_paper
 native_dim: 12             # padded native joint vector per hand (inspire 12, gr1 6, robotiq 1)
+num_keypoints: 11          # hand keypoints per hand (wrist, 5 MCP-level joints, 5 fingertips): METIS input
 state_dim: 44              # padded proprioception (gr1's 44-d is the widest)
 action_dim: 44             # padded action
 action_horizon: 16         # absolute action chunk length (DESIGN §9)
@@ -54,3 +55,5 @@ samples_per_epoch: null    # training draws per epoch; null = the training pair 
 balance: task              # task | episode | pair balancing inside a source
 drop_last: true            # drop the last incomplete training batch
 build_if_missing: true     # build the mini corpus when its roots are missing
+mini_scale: default       # default | tiny: the size build_if_missing makes (tests use tiny)
+mini_seed: 0              # the corpus generator seed (independent of the training seed)

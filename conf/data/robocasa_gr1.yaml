@@ -157,6 +157,7 @@ image_size: [224, 224]     # [H, W]; the ego_view is recorded at 256x256
 num_views: 1               # the ego_view camera
 num_points: 1024           # points per hand cloud (App. A), for the frozen stage-1 tokenizer
 native_dim: 12             # padded native joint vector per hand (gr1: 6 actuated values)
+num_keypoints: 11          # hand keypoints per hand (wrist, 5 MCP-level joints, 5 fingertips): METIS input
 state_dim: 29              # left_arm 7 + left_hand 6 + right_arm 7 + right_hand 6 + waist 3
 action_dim: 29             # absolute joint targets, same groups
 action_horizon: 16         # absolute action chunk length (DESIGN §9)
@@ -185,3 +186,5 @@ samples_per_epoch: null    # training draws per epoch; null = the training pair 
 balance: task              # task | episode | pair balancing inside a source
 drop_last: true            # drop the last incomplete training batch
 build_if_missing: false    # real datasets are never built: a missing root is an error at setup()
+mini_scale: default       # only used by build_if_missing
+mini_seed: 0

@@ -16,6 +16,7 @@ image_size: [224, 224]     # [H, W] every camera is resized to
 num_views: 2               # third view 0, wrist 1 (App. D)
 num_points: 1024           # points per hand cloud (App. A)
 native_dim: 12             # the XHand's 12 joints
+num_keypoints: 11          # hand keypoints per hand (wrist, 5 MCP-level joints, 5 fingertips): METIS input
 state_dim: 21              # the probe's 21-d state (App. B)
 action_dim: 21             # padded action (unused by the probe)
 action_horizon: 16         # absolute action chunk length (DESIGN §9)
@@ -44,3 +45,5 @@ samples_per_epoch: null    # training draws per epoch; null = the training pair 
 balance: task              # task | episode | pair balancing inside a source
 drop_last: true            # drop the last incomplete training batch
 build_if_missing: false    # a missing root is an error at setup()
+mini_scale: default       # only used by build_if_missing
+mini_seed: 0

@@ -12,20 +12,22 @@ defaults:
   - override /stage: stage1
   - override /trainer: cpu
 task_name: stage1
+torch_threads: 2             # measured on 2 cores: 2 intra-op threads + 1 loader worker is the fastest mix
 stage:
   optimizer:
     lr: 1.0e-3               # the mini run is ~100x shorter than 35,000 steps: a larger step size (Table VI: 1e-4)
 data:
   batch_size: 16
   num_points: 256
+  num_workers: 1
 trainer:
-  max_steps: 1500
+  max_steps: 600
   max_epochs: -1
-  val_check_interval: 250    # steps between validations
+  val_check_interval: 200    # steps between validations
   check_val_every_n_epoch: null
   limit_val_batches: 8
   gradient_clip_val: ${stage.gradient_clip_val}
   log_every_n_steps: 25
 callbacks:
   model_checkpoint:
-    every_n_train_steps: 250
+    every_n_train_steps: 200

@@ -41,7 +41,7 @@ geometry:                       # the geometric stream (the ablation axis)
   chunk_size: 256               # Chamfer nearest-neighbour block size (memory bound)
 num_views: ${data.num_views}    # camera view slots V
 num_points: ${data.num_points}  # points per hand N (Table VI: 1024)
-num_keypoints: ${oc.select:data.num_keypoints,21}  # keypoints per hand K (METIS); 21 = OpenPose until data sets it
+num_keypoints: ${data.num_keypoints}  # keypoints per hand K (METIS): the data config's 11 slots
 native_dim: ${data.native_dim}            # padded native joint vector length J (Native Kinematics)
 num_embodiments: ${data.num_embodiments}  # embodiment ids (Native Kinematics embedding)
 optimizer: ${stage.optimizer}   # _partial_ optimizer from the stage (Table VI: AdamW 1e-4, wd 1e-2)

@@ -32,9 +32,10 @@ STATE = {"robotiq": (8, "float32"), "gr1": (44, "float64"), "inspire": (21, "flo
 
 
 @pytest.fixture(scope="module")
-def tiny(tmp_path_factory) -> Path:
-    root = tmp_path_factory.mktemp("mini_corpus") / "mini"
-    paths = B.ensure_corpus(root, seed=0, scale="tiny", progress=False)
+def tiny(tiny_data_dir) -> Path:
+    """The session's tiny corpus (tests/conftest.py), shared with the stage-1 tests: built once per run."""
+    root = tiny_data_dir / "mini"
+    paths = B.ensure_corpus(root, seed=0, scale="tiny", progress=False)  # complete already: reused as is
     assert paths == {n: root / n for n in B.SOURCES}
     return root
 

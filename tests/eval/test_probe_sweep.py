@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import REPO, compose_config
+from gala_testing import REPO, compose_config
 
 pytestmark = pytest.mark.slow
 

@@ -9,7 +9,7 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
-from conftest import CONF, compose_config
+from gala_testing import CONF, compose_config
 
 # Groups whose options are whole-config overlays (`# @package _global_`) or Hydra's own settings.
 GLOBAL_GROUPS = {"experiment", "debug", "hydra"}

@@ -61,7 +61,7 @@ def compose_model_cfg(name: str, tmp_path: Path, overrides=()):
     """The composed config for model=<name>: the real conf/config.yaml when it composes, with data sizes forced."""
     ov = [f"model={name}", *overrides]
     if (CONF / "config.yaml").exists():
-        from conftest import compose_config
+        from gala_testing import compose_config
 
         try:
             return compose_config([*ov, *(f"++data.{k}={v}" for k, v in DATA.items())], tmp_path=tmp_path)

@@ -22,7 +22,7 @@ import yaml
 from safetensors import safe_open
 from torch import nn
 
-from conftest import REPO, compose_config
+from gala_testing import REPO, compose_config
 from gala_exp import train, zoo
 from gala_exp.eval import evaluate as evaluate_mod
 from gala_exp.eval.recon import ReconEvaluator

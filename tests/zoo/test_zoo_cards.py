@@ -11,7 +11,7 @@ import math
 
 import pytest
 
-from conftest import REPO, compose_config
+from gala_testing import REPO, compose_config
 from gala_exp import train, zoo
 from gala_exp.eval.probe_task import GEOMETRY_OF
 

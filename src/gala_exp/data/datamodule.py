@@ -44,6 +44,7 @@ from torch.utils.data import DataLoader, Dataset, DistributedSampler, Sampler
 
 from gala_exp.data.clouds import PAIR_FRAMES, CloudBuilder
 from gala_exp.data.collate import collate
+from gala_exp.data.keypoints import NUM_KEYPOINTS
 from gala_exp.data.mixture import WEIGHTINGS, Mixture
 from gala_exp.data.pairs import PairIndex
 from gala_exp.data.sampler import BALANCE_MODES, BalancedPairSampler, SequentialPairSampler, decode_global_ids
@@ -165,6 +166,7 @@ class GalaDataModule(pl.LightningDataModule):
         drop_last: drop the last incomplete training batch.
         build_if_missing: build the embedded mini corpus (`data.mini.build.ensure_corpus`) under the common parent
             of the source roots when some are missing.
+        mini_scale, mini_seed: the mini corpus size ("default" | "tiny") and seed that `build_if_missing` makes.
     """
 
     def __init__(
@@ -179,6 +181,7 @@ class GalaDataModule(pl.LightningDataModule):
         num_views: int = 1,
         num_points: int = 1024,
         native_dim: int = 12,
+        num_keypoints: int = NUM_KEYPOINTS,
         state_dim: int = 44,
         action_dim: int = 44,
         action_horizon: int = 16,
@@ -203,8 +206,15 @@ class GalaDataModule(pl.LightningDataModule):
         balance: str = "task",
         drop_last: bool = True,
         build_if_missing: bool = False,
+        mini_scale: str = "default",
+        mini_seed: int = 0,
     ) -> None:
         super().__init__()
+        if num_keypoints != NUM_KEYPOINTS:
+            raise ValueError(f"GalaDataModule: num_keypoints is fixed by the contract's keypoint slots "
+                             f"({NUM_KEYPOINTS}: wrist, 5 MCP-level joints, 5 fingertips), got {num_keypoints}")
+        self.num_keypoints = NUM_KEYPOINTS
+        self.mini_scale, self.mini_seed = str(mini_scale), int(mini_seed)
         if stage not in STAGES:
             raise ValueError(f"GalaDataModule: stage must be one of {STAGES}, got {stage!r}")
         if weighting not in WEIGHTINGS:
@@ -330,7 +340,7 @@ class GalaDataModule(pl.LightningDataModule):
 
         if missing:
             log.info("building the mini corpus under %s (first use; a few minutes)", root)
-        ensure_corpus(root, seed=0, progress=True)
+        ensure_corpus(root, seed=self.mini_seed, scale=self.mini_scale, progress=True)
 
     def _world(self) -> tuple[int, int]:
         trainer = getattr(self, "trainer", None)

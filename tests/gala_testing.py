@@ -1,0 +1,34 @@
+"""Test utilities shared by every test folder: the repository paths and composing the real Hydra config.
+
+A module of its own, not conftest.py: several folders have a conftest.py, and `from conftest import` would pick
+whichever was imported first."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+CONF = REPO / "conf"
+os.environ.setdefault("GALA_ROOT", str(REPO))
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+os.environ.setdefault("WANDB_MODE", "offline")  # never the network in tests
+os.environ.setdefault("WANDB_SILENT", "true")
+
+
+def compose_config(overrides=(), *, tmp_path: Path, data_dir: Path | None = None):
+    """Compose conf/config.yaml as run.py would, with every output path inside `tmp_path`."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    GlobalHydra.instance().clear()
+    paths = [f"paths.output_dir={tmp_path / 'out'}", f"paths.log_dir={tmp_path / 'logs'}",
+             f"paths.work_dir={tmp_path}"]
+    if data_dir is not None:
+        paths.append(f"paths.data_dir={data_dir}")
+    try:
+        with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+            return compose(config_name="config", overrides=[*paths, *overrides])
+    finally:
+        GlobalHydra.instance().clear()
