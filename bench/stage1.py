@@ -78,6 +78,30 @@ def step_time(model, batches, n_steps: int, device: str = "cpu", precision: str 
     return (time.perf_counter() - t0) / n_steps
 
 
+def paper_shapes_on_gpu(models, n_steps: int) -> dict:
+    """`stage1_paper` shapes on one GPU: per-GPU batch 8, 2 views of 224x224, 1,024 points per hand, bf16-mixed,
+    DINOv2-S/14 (randomly initialised: the timing does not depend on the weights), on synthetic contract batches."""
+    import hydra
+
+    sys.path.insert(0, str(REPO / "tests" / "models"))
+    from test_latent_action import make_batch
+
+    out = {"device": torch.cuda.get_device_name(0)}
+    batch = make_batch(B=8, V=2, H=224, W=224, N=1024, K=11, J=12, seed=0)
+    batch = {k: v.cuda() if torch.is_tensor(v) else v for k, v in batch.items()}
+    for name in models:
+        over = ["experiment=stage1_paper", f"model={name}", "model.visual_encoder.weights=null",
+                "model.visual_encoder.random_init=true", "data.num_views=2"]
+        torch.manual_seed(0)
+        model = hydra.utils.instantiate(compose(over).model)
+        model.log = lambda *a, **k: None
+        model.log_dict = lambda *a, **k: None
+        dt = step_time(model, [batch], n_steps, device="cuda", precision="bf16-mixed")
+        out[name] = {"step_s": dt, "samples_per_s": 8 / dt}
+        print(f"GPU {name:<20} {dt * 1e3:8.1f} ms/step  {8 / dt:8.1f} samples/s (batch 8, 1024 pts, bf16)")
+    return out
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true")
@@ -108,7 +132,7 @@ def main(argv=None) -> dict:
         results["models"][name] = {"step_s": dt, "samples_per_s": bs / dt, "steps_per_s": 1 / dt,
                                    "loader_over_step": results["loader_batches_per_s"] * dt}
     if torch.cuda.is_available():
-        from test_latent_action_batches import make_contract_batch  # noqa: F401  (optional helper)
+        results["gpu"] = paper_shapes_on_gpu(models, n_steps)
     print(f"threads={results['threads']} load={results['load_avg'][0]:.1f} batch={bs}")
     print(f"DataModule: {results['loader_batches_per_s']:.2f} batches/s ({results['loader_batches_per_s'] * bs:.0f} samples/s)")
     print(f"{'model':<20}{'step (s)':>10}{'samples/s':>12}{'loader/step':>13}")

@@ -84,3 +84,64 @@ def test_defaults_seed_and_paths(tmp_path):
     assert cfg.seed == 42
     assert cfg.paths.output_dir == str(tmp_path / "out")
     assert cfg.zoo is None
+
+
+@pytest.mark.parametrize("option", _options("data"))
+def test_data_options_instantiate_and_fail_clearly_without_their_roots(option, tmp_path):
+    """Every data config builds a DataModule; a real dataset whose root is absent fails at setup(), naming it."""
+    cfg = compose_config([f"data={option}", "data.build_if_missing=false"], tmp_path=tmp_path,
+                         data_dir=tmp_path / "no_data_here")
+    dm = hydra.utils.instantiate(cfg.data)
+    with pytest.raises((FileNotFoundError, ValueError), match=str(tmp_path / "no_data_here").replace(".", r"\.")
+                       + "|GALA_|root"):
+        dm.setup("fit")
+
+
+@pytest.mark.parametrize("option", _options("model"))
+def test_model_options_instantiate(option, tmp_path):
+    cfg = compose_config([f"model={option}"], tmp_path=tmp_path)
+    model = hydra.utils.instantiate(cfg.model)
+    assert sum(p.numel() for p in model.parameters()) > 0
+
+
+@pytest.mark.parametrize("group,option", [("visual", o) for o in _options("encoder/visual")]
+                         + [("points", o) for o in _options("encoder/points")])
+def test_encoder_options_instantiate_or_say_what_is_missing(group, option, tmp_path, monkeypatch):
+    monkeypatch.delenv("GALA_DINOV2_WEIGHTS", raising=False)
+    key = "visual_encoder" if group == "visual" else "point_encoder"
+    cfg = compose_config([f"encoder/{group}@model.{key}={option}"], tmp_path=tmp_path)
+    node = cfg.model[key]
+    if option == "dinov2":  # frozen DINOv2 needs local weights; nothing is downloaded
+        from hydra.errors import InstantiationException
+
+        with pytest.raises(InstantiationException, match="FileNotFoundError.*dinov2_vits14.*Nothing is downloaded"):
+            hydra.utils.instantiate(node)
+        return
+    assert isinstance(hydra.utils.instantiate(node), torch.nn.Module)
+
+
+@pytest.mark.parametrize("option", _options("evaluator"))
+def test_evaluator_options_instantiate(option, tmp_path):
+    cfg = compose_config(["experiment=eval", f"evaluator={option}"], tmp_path=tmp_path)
+    assert hydra.utils.instantiate(cfg.evaluator) is not None
+
+
+@pytest.mark.parametrize("option", _options("stage") + _options("codebook") + _options("probe"))
+def test_remaining_groups_compose(option, tmp_path):
+    group = next(g for g in ("stage", "codebook", "probe") if (CONF / g / f"{option}.yaml").exists())
+    override = {"stage": f"stage={option}", "codebook": f"codebook@model.geometric_codebook={option}",
+                "probe": f"+probe={option}"}[group]
+    cfg = compose_config([override], tmp_path=tmp_path)
+    OmegaConf.resolve(cfg)
+
+
+@pytest.mark.parametrize("option", _options("hydra/launcher"))
+def test_launcher_options_compose(option, tmp_path):
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=[f"hydra/launcher={option}"], return_hydra_config=True)
+    GlobalHydra.instance().clear()
+    assert "submitit" in cfg.hydra.launcher._target_

@@ -97,7 +97,7 @@ class SourceSpec:
 
 #: Corpus sizes. "default" meets the budgets (>= 32 episodes and >= 4 tasks per source, >= 400 probe test pairs
 #: for inspire, <= 100 MB, <= 6 min on 2 cores; measured: 13.9k frames, 31 MB, ~100 s on 2 busy cores); "tiny"
-#: (2 episodes of ~20 frames per source, 96x96) is for fast tests.
+#: (4 episodes of 20-26 frames per source, 96x96) is for fast tests.
 SCALES: dict[str, dict[str, SourceSpec]] = {
     "default": {
         "human": SourceSpec(36, (48, 64)),
