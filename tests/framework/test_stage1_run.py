@@ -132,3 +132,25 @@ def test_checkpoint_write_is_atomic(tmp_path, monkeypatch):
         cloud_io._atomic_save({"v": torch.arange(1000)}, target)
     monkeypatch.undo()
     assert torch.equal(torch.load(target)["v"], torch.arange(3))
+
+
+@pytest.mark.slow
+def test_ddp_two_cpu_processes_run_stage1(tiny_data_dir, tmp_path):
+    """`trainer=ddp` with 2 CPU processes (gloo) through run.py: Lightning re-launches the script for rank 1."""
+    import os
+    import subprocess
+    import sys
+
+    from gala_testing import REPO
+
+    run_dir = tmp_path / "run"
+    over = [o for o in tiny_overrides(tiny_data_dir) if not o.startswith("paths.")]
+    cmd = [sys.executable, str(REPO / "run.py"), *over, f"paths.data_dir={tiny_data_dir}", "trainer=ddp",
+           "trainer.devices=2", f"hydra.run.dir={run_dir}", f"paths.log_dir={tmp_path / 'logs'}"]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    record = json.loads((run_dir / "metrics.json").read_text())
+    assert record["status"] == "ok" and record["metrics"]["global_step"] == 4
+    ckpt = torch.load(run_dir / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)
+    assert ckpt["global_step"] == 4
