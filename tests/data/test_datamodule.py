@@ -236,18 +236,19 @@ def test_reads_the_dataset_lerobot_wrote(shared):
                                               "observation.images.wrist_left": 1}}},
                        num_views=2, image_size=(48, 80), num_points=64, batch_size=8, num_workers=0, augment=None)
     d.setup()
-    b = d.make_geometry(next(iter(d.val_dataloader())), train=False)
     starts = {e.episode_index: e.dataset_from_index for e in d.sources[0].reader.episodes}
     index = list(expected["index"])
     matched = 0
-    for i in range(len(b["frame"])):  # 8 consecutive frames hold at least one of lerobot's every-7th indices
-        g = starts[int(b["episode"][i])] + int(b["frame"][i])
-        if g in index:
-            j = index.index(g)
-            matched += 1
-            np.testing.assert_allclose(b["state"][i, :8].numpy(), expected["state"][j], atol=1e-6)
-            img = b["image"][i, 0, 0].float().numpy() / 255.0  # (3, 48, 80): no resize at the native size
-            assert np.abs(img - expected["img::observation.images.exterior_1_left"][j]).mean() < 0.02
+    for raw in d.val_dataloader():  # every validation pair once; lerobot's values are for every 7th index
+        b = d.make_geometry(raw, train=False)
+        for i in range(len(b["frame"])):
+            g = starts[int(b["episode"][i])] + int(b["frame"][i])
+            if g in index:
+                j = index.index(g)
+                matched += 1
+                np.testing.assert_allclose(b["state"][i, :8].numpy(), expected["state"][j], atol=1e-6)
+                img = b["image"][i, 0, 0].float().numpy() / 255.0  # (3, 48, 80): no resize at the native size
+                assert np.abs(img - expected["img::observation.images.exterior_1_left"][j]).mean() < 0.02
     assert matched > 0
     assert b["points_mask"][:, :, 1].all() and not b["points_mask"][:, :, 0].any()
 

@@ -209,3 +209,20 @@ def test_sequential_sampler_errors_and_decode():
     assert src.tolist() == [0, 0, 0, 0, 2, 2] and pair.tolist() == [0, 1, 2, 3, 0, 1]
     with pytest.raises(IndexError):
         sampler.decode([6])
+
+
+def test_sequential_sampler_fixed_shuffle_covers_every_pair_once_and_mixes_episodes():
+    tables = [EpisodeTable.from_lengths("a", 20.0, [40] * 6), EpisodeTable.from_lengths("b", 20.0, [30] * 5)]
+    srcs = [PairIndex(t, 0.8) for t in tables]
+    total = sum(len(s) for s in srcs)
+    shards = [SequentialPairSampler(srcs, num_replicas=2, rank=r, shuffle_seed=42) for r in range(2)]
+    ids = np.concatenate([sh.indices() for sh in shards])
+    assert sorted(ids.tolist()) == list(range(total))  # every pair exactly once across ranks
+    again = SequentialPairSampler(srcs, num_replicas=2, rank=0, shuffle_seed=42).indices()
+    np.testing.assert_array_equal(again, shards[0].indices())  # the same order every time
+    # the first batch of 16 comes from many episodes (in id order it would be one episode's consecutive pairs)
+    source, pair = shards[0].decode(shards[0].indices()[:16])
+    episodes = {(int(s), int(srcs[s].decode(np.array([p]))[0][0])) for s, p in zip(source, pair)}
+    assert len(episodes) >= 5
+    plain = SequentialPairSampler(srcs, num_replicas=1, rank=0).indices()
+    np.testing.assert_array_equal(plain, np.arange(total))

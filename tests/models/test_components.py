@@ -213,6 +213,40 @@ def test_nearest_code_is_the_brute_force_argmin_and_loss_is_the_closed_form():
     torch.testing.assert_close(out.loss, expected)
 
 
+def test_cosine_factorised_lookup_is_the_brute_force_max_cosine_and_loss_is_2_minus_2cos():
+    vq = _vq(num_codes=6, dim=5, lookup_dim=3, cosine=True, commitment=0.25)
+    z = torch.randn(40, 5, generator=torch.Generator().manual_seed(2))
+    out = vq(z, update=False)
+    W, b = vq.in_proj.weight.detach(), vq.in_proj.bias.detach()
+    zl = z @ W.T + b  # (40, 3) in the lookup space
+    E = vq.codebook.detach()
+    cos = (zl / zl.norm(dim=1, keepdim=True)) @ (E / E.norm(dim=1, keepdim=True)).T  # (40, 6)
+    best = cos.argmax(dim=1)
+    assert torch.equal(out.indices, best)
+    # |z^ - e^|^2 = 2 - 2 cos for unit vectors; channel mean over L = 3; codebook + beta commitment terms
+    expected = (1 + 0.25) * (2 - 2 * cos.gather(1, best[:, None])).mean() / 3
+    torch.testing.assert_close(out.loss, expected)
+    # the output is the chosen unit code projected back to D = 5
+    e = E[best] / E[best].norm(dim=1, keepdim=True)
+    torch.testing.assert_close(out.quantized, e @ vq.out_proj.weight.detach().T + vq.out_proj.bias.detach())
+
+
+def test_factorised_lookup_passes_gradients_through_both_projections_and_restarts_in_lookup_space():
+    vq = _vq(num_codes=4, dim=6, lookup_dim=2, dead_code_threshold=1, init_from_data=True)
+    vq.train()
+    z = torch.randn(10, 6, requires_grad=True)
+    out = vq(z)
+    # init_from_data: every code is one of the projected inputs (lookup space, L = 2)
+    zl = (z @ vq.in_proj.weight.T + vq.in_proj.bias).detach()
+    d = torch.cdist(vq.codebook.detach(), zl)
+    assert vq.codebook.shape == (4, 2) and bool((d.min(dim=1).values < 1e-6).all())
+    (out.quantized.sum() + out.loss).backward()
+    assert z.grad is not None and z.grad.abs().sum() > 0
+    assert vq.in_proj.weight.grad.abs().sum() > 0 and vq.out_proj.weight.grad.abs().sum() > 0
+    with pytest.raises(ValueError, match="lookup_dim"):
+        VectorQuantizer(4, 6, lookup_dim=7)
+
+
 def test_straight_through_gradient_is_the_identity():
     vq = _vq()
     z = torch.randn(3, 7, 5, requires_grad=True)

@@ -408,3 +408,17 @@ def test_bad_configurations_and_batches_fail_clearly(tmp_path):
     del batch["points"]
     with pytest.raises(KeyError, match="points"):
         model.training_step(batch, 0)
+
+
+def test_shuffle_permutation_borrows_from_another_episode_brute_force():
+    from gala_exp.models.latent_action.module import shuffle_permutation
+
+    g = torch.tensor([4, 4, 4, 7, 7, 9, 9, 9, 9])
+    perm = shuffle_permutation(g, 9)
+    B = 9
+    for i in range(B):  # brute force: the first j after i (cyclically) from another group
+        j = next((i + o) % B for o in range(1, B) if g[(i + o) % B] != g[i])
+        assert int(perm[i]) == j
+    same = shuffle_permutation(torch.zeros(5, dtype=torch.long), 5)  # one group: cyclic shift, still no fixed point
+    assert same.tolist() == [1, 2, 3, 4, 0]
+    assert shuffle_permutation(None, 3).tolist() == [1, 2, 0]

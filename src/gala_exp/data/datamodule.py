@@ -458,7 +458,8 @@ class GalaDataModule(pl.LightningDataModule):
     def eval_sampler(self, split: str) -> SequentialPairSampler:
         self._require_setup(split)
         world, rank = self._world()
-        return SequentialPairSampler(self.indices[split], num_replicas=world, rank=rank)
+        # A fixed seeded order: every pair once, batches mixing sources and episodes (see SequentialPairSampler).
+        return SequentialPairSampler(self.indices[split], num_replicas=world, rank=rank, shuffle_seed=self.split_seed)
 
     def train_dataloader(self) -> DataLoader:
         return self._loader("train", self.train_sampler(), train=True)

@@ -245,7 +245,12 @@ class BalancedPairSampler(Sampler[int]):
 
 
 class SequentialPairSampler(Sampler[int]):
-    """Every pair of every source exactly once, in global-id order, sharded by rank (validation / test).
+    """Every pair of every source exactly once, sharded by rank (validation / test).
+
+    The order is global-id order, or — with `shuffle_seed` — one fixed permutation of the global ids drawn from
+    that seed: the same in every epoch and every run, but with batches that mix sources and episodes. Consecutive
+    pairs of one episode are near-duplicates, so a batch in id order is one slice of one motion: batch statistics
+    (codebook perplexity) and across-batch diagnostics (codes shuffled between samples) would measure nothing.
 
     Rank r of R yields the contiguous block `[floor(r*P/R), floor((r+1)*P/R))` of the P global ids: the blocks are
     disjoint, cover every id, and differ in length by at most one. Nothing is padded, so a metric reduced across
@@ -260,6 +265,7 @@ class SequentialPairSampler(Sampler[int]):
         num_replicas: int | None = None,
         rank: int | None = None,
         pad: bool = False,
+        shuffle_seed: int | None = None,
     ) -> None:
         where = "SequentialPairSampler"
         self.sources = _check_sources(sources, where)
@@ -272,10 +278,15 @@ class SequentialPairSampler(Sampler[int]):
         self.end = (self.rank + 1) * total // self.num_replicas
         self.pad = bool(pad)
         self._len = math.ceil(total / self.num_replicas) if self.pad else self.end - self.begin
+        self.shuffle_seed = None if shuffle_seed is None else int(shuffle_seed)
+        self._order = (None if self.shuffle_seed is None else
+                       np.random.default_rng(self.shuffle_seed).permutation(total).astype(np.int64))
 
     def indices(self) -> np.ndarray:
         """(len(self),) int64 global ids of this rank."""
         ids = np.arange(self.begin, self.end, dtype=np.int64)
+        if self._order is not None:
+            ids = self._order[ids]
         if self.pad and ids.shape[0] < self._len:
             # An empty block (P < R) borrows id 0 so every rank still runs the same number of steps.
             fill = ids if ids.size else np.zeros(1, dtype=np.int64)

@@ -8,6 +8,15 @@ For encoder outputs z and their nearest codes e = E[argmin_k |z - E_k|]::
 With ``ema=True`` the codebook is not learned by gradient but as an exponential moving average of the encoder
 outputs assigned to each code (VQ-VAE-2), and the loss is the commitment term alone.
 
+Code lookup space (Improved VQGAN, Yu et al. 2021; both off by default, the paper's plain VQ-VAE):
+
+- ``lookup_dim`` L < D: factorised codes. z is projected to L by a learned linear map, quantised there against a
+  (K, L) codebook, and the straight-through code is projected back to D. Losses, restarts and EMA live in the
+  L-dimensional space.
+- ``cosine``: z (projected, if factorised) and the codes are l2-normalised before the lookup and the losses, so the
+  nearest code is the one of largest cosine similarity and the loss is ``|ẑ - ê|^2 = 2 - 2 cos``. A latent that is
+  mostly a sample-independent offset cannot then sit close to one code by shrinking its variation's scale.
+
 Masked inputs (e.g. the latent of a sample without a valid hand) are excluded from the loss, the statistics and the
 codebook updates; their output is zero and their index -1.
 
@@ -67,6 +76,8 @@ class VectorQuantizer(nn.Module):
         ema_decay: EMA decay.
         init_from_data: initialise all codes from the first training batch.
         eps: Laplace smoothing of the EMA cluster sizes.
+        lookup_dim: L, the dimension codes are looked up in (None or ``dim``: no projection, the paper's VQ).
+        cosine: l2-normalise inputs and codes before the lookup (cosine-similarity codes).
 
     ``forward(z (..., D), mask (...) bool | None, *, update=None, reduction="mean") -> QuantizerOutput``;
     ``update`` (default ``self.training``) enables usage tracking, restarts and EMA updates.
@@ -83,17 +94,25 @@ class VectorQuantizer(nn.Module):
         ema_decay: float = 0.99,
         init_from_data: bool = True,
         eps: float = 1e-5,
+        lookup_dim: int | None = None,
+        cosine: bool = False,
     ) -> None:
         super().__init__()
         if num_codes < 1 or dim < 1:
             raise ValueError(f"num_codes and dim must be positive, got {num_codes}, {dim}")
         if dead_code_threshold < 1:
             raise ValueError(f"dead_code_threshold must be >= 1, got {dead_code_threshold}")
-        self.num_codes, self.dim = num_codes, dim
+        lookup_dim = dim if lookup_dim is None else int(lookup_dim)
+        if not 1 <= lookup_dim <= dim:
+            raise ValueError(f"lookup_dim must lie in 1..dim={dim}, got {lookup_dim}")
+        self.num_codes, self.dim, self.lookup_dim, self.cosine = num_codes, dim, lookup_dim, bool(cosine)
+        # Factorised codes: learned projections into and out of the lookup space.
+        self.in_proj = nn.Linear(dim, lookup_dim) if lookup_dim != dim else None
+        self.out_proj = nn.Linear(lookup_dim, dim) if lookup_dim != dim else None
         self.commitment = float(commitment)
         self.dead_code_threshold = dead_code_threshold
         self.restart, self.ema, self.ema_decay, self.eps = restart, ema, ema_decay, eps
-        init = torch.empty(num_codes, dim).uniform_(-1.0 / num_codes, 1.0 / num_codes)
+        init = torch.empty(num_codes, lookup_dim).uniform_(-1.0 / num_codes, 1.0 / num_codes)
         if ema:
             self.register_buffer("codebook", init)
             self.register_buffer("ema_count", torch.ones(num_codes))
@@ -104,13 +123,14 @@ class VectorQuantizer(nn.Module):
         self.register_buffer("initialized", torch.tensor(not init_from_data))
 
     def extra_repr(self) -> str:
-        return f"num_codes={self.num_codes}, dim={self.dim}, commitment={self.commitment}, ema={self.ema}"
+        return (f"num_codes={self.num_codes}, dim={self.dim}, lookup_dim={self.lookup_dim}, cosine={self.cosine}, "
+                f"commitment={self.commitment}, ema={self.ema}")
 
     @torch.no_grad()
     def _replace_codes(self, codes: Tensor, candidates: Tensor) -> int:
-        """Overwrite ``codes`` (d,) with rows drawn from ``candidates`` (n, D) (rank 0's, broadcast). Returns d or 0."""
+        """Overwrite ``codes`` (d,) with rows drawn from ``candidates`` (n, L) (rank 0's, broadcast). Returns d or 0."""
         d = codes.numel()
-        new = torch.zeros(d, self.dim, dtype=self.codebook.dtype, device=self.codebook.device)
+        new = torch.zeros(d, self.lookup_dim, dtype=self.codebook.dtype, device=self.codebook.device)
         ok = torch.zeros((), dtype=torch.long, device=self.codebook.device)
         if not _distributed() or dist.get_rank() == 0:
             n = candidates.shape[0]
@@ -130,6 +150,17 @@ class VectorQuantizer(nn.Module):
             self.ema_count[codes] = 1.0
             self.ema_sum[codes] = new
         return d
+
+    def project(self, z: Tensor) -> Tensor:
+        """(..., D) -> (..., L) inputs in the lookup space (projected if factorised, l2-normalised if cosine)."""
+        if self.in_proj is not None:
+            z = self.in_proj(z)
+        return F.normalize(z, dim=-1) if self.cosine else z
+
+    def codes(self) -> Tensor:
+        """(K, L) float32 codes in the lookup space (l2-normalised if cosine)."""
+        c = self.codebook.float()
+        return F.normalize(c, dim=-1) if self.cosine else c
 
     def dead_codes(self) -> Tensor:
         """(K,) bool: codes unused for at least ``dead_code_threshold`` updates."""
@@ -155,7 +186,7 @@ class VectorQuantizer(nn.Module):
         update = self.training if update is None else update
         # Distances and codes in float32 even under bf16 autocast: near-ties between codes need the precision.
         with torch.autocast(device_type=z.device.type, enabled=False):
-            flat = z.reshape(-1, self.dim).float()
+            flat = self.project(z.reshape(-1, self.dim).float())  # (M, L)
             m = mask.reshape(-1)
             valid = flat.detach()[m]
             restarted = 0
@@ -166,7 +197,7 @@ class VectorQuantizer(nn.Module):
                 dead = self.dead_codes().nonzero().squeeze(-1)
                 if dead.numel():
                     restarted = self._replace_codes(dead, valid)
-            codebook = self.codebook.float()
+            codebook = self.codes()
             d = torch.cdist(flat.detach(), codebook.detach(), compute_mode="donot_use_mm_for_euclid_dist")
             idx = d.argmin(dim=1)  # (M,)
             e = F.embedding(idx, codebook)
@@ -178,6 +209,8 @@ class VectorQuantizer(nn.Module):
             zero = torch.zeros((), dtype=per.dtype, device=per.device)
             per = torch.where(m, per, zero)
             quantized = flat + (e - flat).detach()
+            if self.out_proj is not None:
+                quantized = self.out_proj(quantized)
             quantized = torch.where(m[:, None], quantized, zero)
             idx = torch.where(m, idx, torch.full_like(idx, -1))
 
@@ -196,7 +229,7 @@ class VectorQuantizer(nn.Module):
     @torch.no_grad()
     def _update_usage(self, counts: Tensor, z: Tensor, idx: Tensor) -> None:
         """Track usage (all ranks' counts) and, with EMA, move the codes. Mutates ``counts`` to the global counts."""
-        sums = torch.zeros(self.num_codes, self.dim, device=z.device).index_add_(0, idx, z) if self.ema else None
+        sums = torch.zeros(self.num_codes, self.lookup_dim, device=z.device).index_add_(0, idx, z) if self.ema else None
         if _distributed():
             dist.all_reduce(counts)
             if sums is not None:

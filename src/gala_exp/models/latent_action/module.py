@@ -55,7 +55,7 @@ from gala_exp.models.latent_action.geometry_variants import (
     chamfer_per_hand,
 )
 
-__all__ = ["DEFAULT_LOSS_WEIGHTS", "LatentActionModule", "Transition"]
+__all__ = ["DEFAULT_LOSS_WEIGHTS", "LatentActionModule", "Transition", "shuffle_permutation"]
 
 # Table VI: Chamfer 1.0, forward/backward 1.0/1.0. *Reading*: the visual, keypoint, native and VQ weights are 1.0.
 DEFAULT_LOSS_WEIGHTS: dict[str, float] = {
@@ -64,6 +64,34 @@ DEFAULT_LOSS_WEIGHTS: dict[str, float] = {
 # `commitment` may ride along in the same mapping (conf/stage/stage1.yaml keeps all stage-1 weights together);
 # it is applied inside the codebooks, so here it is only checked against them.
 _EXTRA_WEIGHT_KEYS = ("commitment",)
+
+
+def shuffle_permutation(groups: Tensor | None, size: int) -> Tensor:
+    """(B,) int64 derangement for the shuffled-codes diagnostic: sample i borrows the codes of ``perm[i]``.
+
+    Validation batches come in episode order, so a cyclic shift by one mostly pairs consecutive frames of one
+    episode (nearly the same motion) and cannot tell a used latent from an ignored one. Sample i therefore takes the
+    nearest sample after it, cyclically, from another ``groups`` value (e.g. another episode); a sample whose whole
+    batch shares its group falls back to the cyclic shift by one. ``groups`` (B,) int64 or None (cyclic shift).
+    """
+    ar = torch.arange(size, device=groups.device if groups is not None else None)
+    shift1 = torch.roll(ar, -1)
+    if groups is None or size < 2:
+        return shift1
+    offsets = torch.arange(1, size, device=ar.device)  # candidate j = (i + o) % B, nearest first
+    cand = (ar[:, None] + offsets[None]) % size  # (B, B - 1)
+    other = groups[cand] != groups[:, None]
+    first = other.float().argmax(dim=1)  # first True; 0 when none
+    return torch.where(other.any(dim=1), cand[ar, first], shift1)
+
+
+def _diagnostic_groups(batch: Mapping[str, Any]) -> Tensor | None:
+    """(B,) int64 episode identity (dataset, episode) of a batch, or None if the batch does not say."""
+    ep, ds = batch.get("episode"), batch.get("dataset")
+    if not isinstance(ep, Tensor):
+        return None
+    ds = ds if isinstance(ds, Tensor) else torch.zeros_like(ep)
+    return ds.long() * (int(ep.max()) + 1 if ep.numel() else 1) + ep.long()
 
 
 def _masked_mean(x: Tensor, mask: Tensor) -> Tensor:
@@ -429,7 +457,8 @@ class LatentActionModule(pl.LightningModule):
         self.log_dict({f"{stage}/codebook/{cb}/{k}": v.float() for cb, s in stats.items() for k, v in s.items()
                        if k != "restarted" or train}, **kw)
         if not train:
-            diag = self._diagnostics(tr) if self.geometry.transition else self._opfa_diagnostics(out)
+            perm = shuffle_permutation(_diagnostic_groups(batch), B)
+            diag = self._diagnostics(tr, perm) if self.geometry.transition else self._opfa_diagnostics(out, perm)
             metrics = self.diagnostics[stage]
             for name, (values, mask) in diag.items():
                 if bool(mask.any()):
@@ -439,12 +468,13 @@ class LatentActionModule(pl.LightningModule):
 
     # ------------------------------------------------------------------ collapse diagnostics
     @torch.no_grad()
-    def _diagnostics(self, tr: Transition) -> dict[str, tuple[Tensor, Tensor]]:
-        """Forward-direction errors with own, shuffled (cyclic shift by one) and no (copy-the-start) codes."""
+    def _diagnostics(self, tr: Transition, perm: Tensor | None = None) -> dict[str, tuple[Tensor, Tensor]]:
+        """Forward-direction errors with own, shuffled (``perm`` (B,), see :func:`shuffle_permutation`; default a
+        cyclic shift) and no (copy-the-start) codes."""
         B = tr.size
         if B < 2:
             return {}
-        perm = torch.roll(torch.arange(B, device=self.device), 1)
+        perm = shuffle_permutation(None, B).to(self.device) if perm is None else perm.to(self.device)
         out: dict[str, tuple[Tensor, Tensor]] = {}
         if tr.visual is not None:
             src, tgt, vm = tr.vis_src[:B], tr.vis_tgt[:B], tr.view_mask[:B]
@@ -466,13 +496,13 @@ class LatentActionModule(pl.LightningModule):
         return out
 
     @torch.no_grad()
-    def _opfa_diagnostics(self, out: OPFAOutput) -> dict[str, tuple[Tensor, Tensor]]:
-        """OPFA against the goal frame: its own reconstruction, one from another sample's goal codes, and the
-        copy-the-start Chamfer."""
+    def _opfa_diagnostics(self, out: OPFAOutput, perm: Tensor | None = None) -> dict[str, tuple[Tensor, Tensor]]:
+        """OPFA against the goal frame: its own reconstruction, one from another sample's goal codes (``perm``), and
+        the copy-the-start Chamfer."""
         B = out.mask.shape[0]
         if B < 2:
             return {}
-        perm = torch.roll(torch.arange(B, device=self.device), 1)
+        perm = shuffle_permutation(None, B).to(self.device) if perm is None else perm.to(self.device)
         goal_valid = out.mask[:, 1]
         m = goal_valid & out.mask[:, 0] & goal_valid[perm]
         chunk = self.geometry.chunk_size
