@@ -3,4 +3,4 @@
 # Extra arguments are Hydra overrides, e.g. `bash scripts/main.sh model=metis`.
 source "$(dirname "${BASH_SOURCE[0]}")/env.sh"
 cd "$GALA_ROOT"
-exec python run.py experiment=show_embodiments "$@"
+exec python run.py experiment=stage1 "$@"
