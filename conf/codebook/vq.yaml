@@ -10,3 +10,5 @@ ema_decay: 0.99                 # only with ema: true
 init_from_data: true            # first training batch initialises the codes (uniform init fails to separate)
 lookup_dim: null                # null: codes looked up in `dim` (the paper). L < dim: factorised codes (Improved VQGAN)
 cosine: false                   # true: l2-normalised (cosine) lookup (Improved VQGAN); false: Euclidean (the paper)
+entropy_weight: 0.0             # > 0: code-usage (entropy) regulariser, not in the paper (0 = the paper's VQ)
+entropy_temperature: 0.1        # softmax temperature of its soft assignments over squared distances

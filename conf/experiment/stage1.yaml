@@ -13,6 +13,20 @@ defaults:
   - override /trainer: cpu
 task_name: stage1
 torch_threads: 2             # measured on 2 cores: 2 intra-op threads + 1 loader worker is the fastest mix
+# Anti-collapse switches read by conf/model/gala.yaml (absent = the paper's recipe, as in stage1_paper; the other
+# model files ignore them). Measured on this corpus (300 steps, val; helper report 2026-12-14): with them the
+# geometric codes are used (perplexity ~5-7 of 8) and carry the sample's motion (Chamfer pred 0.026 < shuffled
+# 0.038-0.040 < copy 0.039); without them both codebooks sit on one code and pred == shuffled. The visual latent
+# is still unused with them (visual pred == shuffled < copy: the decoder learns the mean motion).
+anti_collapse:
+  motion_tokens: true                # encoder also reads LayerNorm(goal - start) tokens
+  point_decoder_start_tokens: false  # point decoder: latent + start xyz only, so the goal must come via the latent
+  point_decoder_latent_norm: true    # LayerNorm the latent before the point decoder's FiLM MLP
+  cosine_codes: true                 # cosine lookup in both codebooks (Table VI sizes, commitment 0.25 unchanged)
+  dead_code_threshold: 20            # restart unused codes sooner than vq.yaml's 100 (a 300-600 step run)
+  visual_entropy_weight: 0.0         # 0.05 spreads visual codes (perplexity ~14) but they stay unused: pred == shuffled
+  geometric_entropy_weight: 0.0
+  visual_decoder_film: false         # with it (and entropy 0.05) visual pred still == shuffled: not adopted
 stage:
   optimizer:
     lr: 1.0e-3               # the mini run is ~100x shorter than 35,000 steps: a larger step size (Table VI: 1e-4)

@@ -11,12 +11,20 @@ defaults:
 _target_: gala_exp.models.latent_action.module.LatentActionModule  # the stage-1 LightningModule
 latent_dim: 128                 # latent action token dimension (Table VI)
 visual_target_momentum: 1.0     # targets of a trainable encoder: its frozen initial copy (anti-collapse)
+# Anti-collapse switches (not in the paper): read from a top-level `anti_collapse` node, absent = the paper's
+# recipe. conf/experiment/stage1.yaml (the CPU mini run) sets it; stage1_paper does not.
 visual_codebook:                # the visual codebook
   num_codes: 16                 # visual codebook size (Table VI)
   dim: ${..latent_dim}          # codes live in the latent space
+  cosine: ${oc.select:anti_collapse.cosine_codes,false}                 # l2-normalised lookup
+  dead_code_threshold: ${oc.select:anti_collapse.dead_code_threshold,100}  # vq.yaml's 100 unless set
+  entropy_weight: ${oc.select:anti_collapse.visual_entropy_weight,0.0}  # code-usage regulariser
 geometric_codebook:             # the geometric codebook (both hands share it)
   num_codes: 8                  # geometric codebook size (Table VI)
   dim: ${..latent_dim}          # codes live in the latent space
+  cosine: ${oc.select:anti_collapse.cosine_codes,false}                 # l2-normalised lookup
+  dead_code_threshold: ${oc.select:anti_collapse.dead_code_threshold,100}  # vq.yaml's 100 unless set
+  entropy_weight: ${oc.select:anti_collapse.geometric_entropy_weight,0.0}  # code-usage regulariser
 transformer:                    # spatio-temporal transformer over start/goal tokens
   _target_: gala_exp.models.components.transformer.SpatioTemporalTransformer  # learned-query transformer
   dim: ${..latent_dim}          # token width = latent dimension
@@ -27,6 +35,7 @@ transformer:                    # spatio-temporal transformer over start/goal to
   num_geometric_queries: 4      # geometric action tokens (Table VI)
   max_geometric_streams: 2      # room for left/right streams (per-hand variants)
   cross_modal: false            # *reading*: geometric streams do not read image tokens
+  motion_tokens: ${oc.select:anti_collapse.motion_tokens,false}  # true: + LayerNorm(goal - start) tokens
 visual_decoder:                 # start features + visual latent -> goal features
   _target_: gala_exp.models.components.decoders.VisualDecoder  # regression decoder
   _partial_: true               # the module supplies feature_dim, num_views and dim
@@ -34,11 +43,15 @@ visual_decoder:                 # start features + visual latent -> goal feature
   num_heads: 4                  # attention heads
   mlp_ratio: 4.0                # block MLP width / dim
   loss: mse                     # mse | smooth_l1 against stop-gradient goal features
+  film: ${oc.select:anti_collapse.visual_decoder_film,false}  # true: FiLM every patch from LayerNorm(vec(latent))
+  num_latent_tokens: ${..transformer.num_visual_queries}  # Q, read by film
 geometry:                       # the geometric stream (the ablation axis)
   _target_: gala_exp.models.latent_action.geometry_variants.PointsSharedGeometry  # points_shared
   _partial_: true               # the module supplies the sizes
   hidden: 128                   # point decoder width
   chunk_size: 256               # Chamfer nearest-neighbour block size (memory bound)
+  decoder_start_tokens: ${oc.select:anti_collapse.point_decoder_start_tokens,true}  # false: latent + xyz only
+  decoder_latent_norm: ${oc.select:anti_collapse.point_decoder_latent_norm,false}  # true: LayerNorm the latent
 num_views: ${data.num_views}    # camera view slots V
 num_points: ${data.num_points}  # points per hand N (Table VI: 1024)
 num_keypoints: ${data.num_keypoints}  # keypoints per hand K (METIS): the data config's 11 slots

@@ -247,6 +247,38 @@ def test_factorised_lookup_passes_gradients_through_both_projections_and_restart
         VectorQuantizer(4, 6, lookup_dim=7)
 
 
+def test_entropy_regulariser_is_the_closed_form_and_spreads_code_usage():
+    z = torch.randn(30, 5, generator=torch.Generator().manual_seed(3))
+    mask = torch.ones(30, dtype=torch.bool)
+    mask[::7] = False
+    plain = _vq(commitment=0.25)(z, mask, update=False, reduction="none")
+    vq = _vq(commitment=0.25, entropy_weight=0.3, entropy_temperature=0.5)
+    out = vq(z, mask, update=False, reduction="none")
+    # numpy reference: soft assignments over squared distances, per-vector entropy minus the valid-mean's entropy
+    zn, E, mn = z.numpy().astype(np.float64), vq.codebook.detach().numpy().astype(np.float64), mask.numpy()
+    logits = -((zn[:, None] - E[None]) ** 2).sum(-1) / 0.5
+    p = np.exp(logits - logits.max(1, keepdims=True))
+    p /= p.sum(1, keepdims=True)
+    h = -(p * np.log(p)).sum(1)
+    pm = p[mn].mean(0)
+    extra = np.where(mn, 0.3 * (h + (pm * np.log(pm)).sum()), 0.0)
+    torch.testing.assert_close(out.loss - plain.loss, torch.from_numpy(extra).float(), atol=1e-5, rtol=1e-4)
+    assert torch.equal(out.indices, plain.indices)  # the lookup itself is unchanged
+    # behaviour: gradient steps on latents that all sit on one code spread them over several codes
+    vq = VectorQuantizer(4, 2, entropy_weight=1.0, entropy_temperature=0.5, init_from_data=False)
+    with torch.no_grad():
+        vq.codebook.copy_(torch.tensor([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [-1.0, 0.0]]))
+    vq.codebook.requires_grad_(False)
+    lat = (0.05 * torch.randn(64, 2, generator=torch.Generator().manual_seed(4))).requires_grad_(True)
+    assert vq(lat, update=False).indices.unique().numel() == 1
+    opt = torch.optim.SGD([lat], lr=0.5)
+    for _ in range(200):
+        opt.zero_grad()
+        vq(lat, update=False).loss.backward()
+        opt.step()
+    assert vq(lat, update=False).indices.unique().numel() >= 3
+
+
 def test_straight_through_gradient_is_the_identity():
     vq = _vq()
     z = torch.randn(3, 7, 5, requires_grad=True)
@@ -409,6 +441,38 @@ def test_transformer_streams_and_masks_isolate_what_they_should(cross_modal):
     torch.testing.assert_close(va, vb)
 
 
+def test_transformer_motion_tokens_are_normalised_pair_differences():
+    torch.manual_seed(0)
+    tf = SpatioTemporalTransformer(dim=16, depth=1, num_heads=2, num_visual_queries=2, num_geometric_queries=2,
+                                   motion_tokens=True)
+    tokens, mask, time, stream = _context()
+    mask[1, 9] = False  # an invalid goal token: its motion token is invalid too
+    with pytest.raises(ValueError, match="motion_tokens"):  # 4 start and 6 goal tokens cannot pair
+        tf(tokens, mask, time, stream, visual=True, num_geometric_streams=2)
+    # a balanced context: 2 image, 2 left, 1 right tokens per frame; brute force: the k-th start token pairs with
+    # the k-th goal token
+    stream = torch.tensor([0, 0, 0, 0, 1, 1, 1, 1, 2, 2])
+    time = torch.tensor([0, 0, 1, 1, 0, 0, 1, 1, 0, 1])
+    t2, m2, time2, s2 = tf._with_motion(tokens, mask, time, stream)
+    starts, goals = [0, 1, 4, 5, 8], [2, 3, 6, 7, 9]
+    assert t2.shape == (2, 15, 16)
+    for k, (i, j) in enumerate(zip(starts, goals)):
+        d = tokens[:, j] - tokens[:, i]
+        ref = (d - d.mean(-1, keepdim=True)) / torch.sqrt(d.var(-1, unbiased=False, keepdim=True) + 1e-5)
+        torch.testing.assert_close(t2[:, 10 + k], ref, atol=1e-5, rtol=1e-5)  # LayerNorm init: unit gain, no bias
+        assert int(s2[10 + k]) == int(stream[i]) and int(time2[10 + k]) == 2
+        torch.testing.assert_close(m2[:, 10 + k], mask[:, i] & mask[:, j])
+    # the motion tokens make a time-reversed pair read differently even where start/goal embeddings could not
+    vis, geo = tf(tokens, mask, time, stream, visual=True, num_geometric_streams=2)
+    swapped = tokens.clone()
+    for i, j in zip(starts, goals):
+        swapped[:, [i, j]] = tokens[:, [j, i]]
+    vis_r, geo_r = tf(swapped, mask, time, stream, visual=True, num_geometric_streams=2)
+    assert not torch.allclose(vis, vis_r, atol=1e-4)
+    plain = SpatioTemporalTransformer(dim=16, depth=1, num_heads=2, num_visual_queries=2, num_geometric_queries=2)
+    assert plain.time_embed.shape[0] == 2 and plain.motion_norm is None  # the paper's encoder is untouched
+
+
 # ----------------------------------------------------------------------------------------------------- decoders
 def test_visual_decoder_starts_at_copy_baseline_and_masks_views():
     torch.manual_seed(0)
@@ -426,6 +490,28 @@ def test_visual_decoder_starts_at_copy_baseline_and_masks_views():
     torch.testing.assert_close(big, torch.where(mask, torch.full((3, 2), 2.5), torch.zeros(3, 2)))
 
 
+def test_visual_decoder_film_puts_the_latent_on_every_patch():
+    torch.manual_seed(0)
+    start, mask = torch.randn(2, 1, 6, 12), torch.ones(2, 1, dtype=torch.bool)
+    lat_a, lat_b = torch.randn(2, 4, 16), torch.randn(2, 4, 16)
+    dec = VisualDecoder(feature_dim=12, num_views=1, dim=16, depth=1, num_heads=2, film=True, num_latent_tokens=4)
+    torch.testing.assert_close(dec(start, mask, lat_a), start)  # still starts at the copy baseline
+    torch.nn.init.normal_(dec.head[-1].weight, std=0.5)
+    # with no blocks the patches cannot read the latent tokens: any latent dependence is the FiLM path's
+    dec.blocks = torch.nn.ModuleList()
+    torch.testing.assert_close(dec(start, mask, lat_a), dec(start, mask, lat_b))  # zero-initialised FiLM: identity
+    torch.nn.init.normal_(dec.film[-1][-1].weight, std=0.5)
+    assert not torch.allclose(dec(start, mask, lat_a), dec(start, mask, lat_b))
+    # the FiLM input is LayerNorm(vec(latent)): a positive scale and a common shift of the latent change nothing
+    torch.testing.assert_close(dec(start, mask, 5.0 * lat_a - 2.0), dec(start, mask, lat_a), atol=1e-4, rtol=1e-4)
+    plain = VisualDecoder(feature_dim=12, num_views=1, dim=16, depth=1, num_heads=2)
+    torch.nn.init.normal_(plain.head[-1].weight, std=0.5)
+    plain.blocks = torch.nn.ModuleList()
+    torch.testing.assert_close(plain(start, mask, lat_a), plain(start, mask, lat_b))  # no FiLM: no path
+    with pytest.raises(ValueError, match="latent tokens"):
+        dec(start, mask, torch.randn(2, 3, 16))
+
+
 def test_point_decoders_shapes_and_initial_copy():
     torch.manual_seed(0)
     dec = PointOffsetDecoder(token_dim=8, num_tokens=3, latent_dim=16, num_latent_tokens=4, hidden=32)
@@ -438,3 +524,26 @@ def test_point_decoders_shapes_and_initial_copy():
     torch.testing.assert_close(sphere.norm(dim=1), torch.full((200,), 2.0))
     assert abs(float(sphere.mean(0).norm())) < 0.05  # near-uniform: centroid near the centre
     assert math.isclose(float(sphere[:, 2].max()), 2.0 * (1 - 1 / 200), rel_tol=1e-5)
+
+
+def _randomised_offsets(dec: PointOffsetDecoder) -> PointOffsetDecoder:
+    """Give the zero-initialised output layer weights, so the prediction depends on the condition."""
+    last = [m for m in dec.point_out.modules() if isinstance(m, torch.nn.Linear)][-1]
+    torch.nn.init.normal_(last.weight, std=0.5)
+    return dec
+
+
+def test_point_decoder_without_start_tokens_ignores_them_and_latent_norm_is_scale_free():
+    torch.manual_seed(0)
+    start, lat, hand = torch.randn(3, 32, 3), torch.randn(3, 4, 16), torch.tensor([0, 1, 0])
+    tok_a, tok_b = torch.randn(3, 3, 8), 10.0 * torch.randn(3, 3, 8)
+    with_tokens = _randomised_offsets(PointOffsetDecoder(8, 3, 16, 4, hidden=32))
+    assert not torch.allclose(with_tokens(start, tok_a, lat, hand), with_tokens(start, tok_b, lat, hand))
+    dec = _randomised_offsets(PointOffsetDecoder(8, 3, 16, 4, hidden=32, use_start_tokens=False))
+    torch.testing.assert_close(dec(start, tok_a, lat, hand), dec(start, tok_b, lat, hand))
+    assert not torch.allclose(dec(start, tok_a, lat, hand), dec(start, tok_a, torch.randn(3, 4, 16), hand))
+    # LayerNorm of the flattened latent: a positive scale and a common shift of the latent change nothing
+    normed = _randomised_offsets(PointOffsetDecoder(8, 3, 16, 4, hidden=32, latent_norm=True))
+    torch.testing.assert_close(normed(start, tok_a, 7.0 * lat + 3.0, hand), normed(start, tok_a, lat, hand),
+                               atol=1e-4, rtol=1e-4)
+    assert not torch.allclose(with_tokens(start, tok_a, 7.0 * lat + 3.0, hand), with_tokens(start, tok_a, lat, hand))

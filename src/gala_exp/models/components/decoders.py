@@ -44,6 +44,10 @@ class VisualDecoder(nn.Module):
         num_views: V view slots (a learned embedding each).
         dim, depth, num_heads, mlp_ratio: the decoder transformer.
         loss: ``"mse"`` or ``"smooth_l1"`` (beta 1) for :meth:`error`.
+        film: also modulate every patch token by FiLM from ``LayerNorm(vec(latent))`` (off by default: the latent
+            enters only as Q extra tokens; the FiLM MLP's last layer starts at zero). Why: attention may leave Q latent tokens among V * P patch tokens unread,
+            and the shuffled-codes diagnostic then matches the own-codes error; FiLM puts the latent on every patch.
+        num_latent_tokens: Q (only used by ``film``).
 
     ``forward(start (B, V, P, F), view_mask (B, V) bool, latent (B, Q, dim)) -> (B, V, P, F)``.
     """
@@ -57,8 +61,15 @@ class VisualDecoder(nn.Module):
         num_heads: int = 4,
         mlp_ratio: float = 4.0,
         loss: str = "mse",
+        film: bool = False,
+        num_latent_tokens: int = 4,
     ) -> None:
         super().__init__()
+        self.num_latent_tokens = num_latent_tokens
+        # Zero-initialised (adaLN-zero style): FiLM starts as the identity, so it cannot perturb the patch tokens
+        # before the latent means something (a randomly initialised FiLM measured worse than the copy baseline).
+        self.film = _zero_last(nn.Sequential(nn.LayerNorm(num_latent_tokens * dim),
+                                             make_mlp([num_latent_tokens * dim, 2 * dim, 2 * dim]))) if film else None
         if loss not in ("mse", "smooth_l1"):
             raise ValueError(f"loss must be 'mse' or 'smooth_l1', got {loss!r}")
         self.loss = loss
@@ -77,6 +88,11 @@ class VisualDecoder(nn.Module):
             raise ValueError(f"decoder built for {self.num_views} views, got {V}")
         Q = latent.shape[1]
         x = (self.in_proj(start) + self.view_embed[:, None]).reshape(B, V * P, -1)
+        if self.film is not None:
+            if Q != self.num_latent_tokens:
+                raise ValueError(f"decoder built for {self.num_latent_tokens} latent tokens, got {Q}")
+            scale, shift = self.film(latent.flatten(1)).chunk(2, dim=-1)
+            x = x * (1 + scale[:, None]) + shift[:, None]
         seq = torch.cat([latent + self.latent_embed, x], dim=1)
         key_valid = torch.cat([view_mask.new_ones(B, Q), view_mask.repeat_interleave(P, dim=1)], dim=1)
         eye = torch.eye(Q + V * P, dtype=torch.bool, device=start.device)
@@ -107,6 +123,12 @@ class PointOffsetDecoder(nn.Module):
         latent_dim, num_latent_tokens: the latent (Q, D).
         hidden: per-point width.
         num_hands: size of the hand embedding.
+        use_start_tokens: condition on the start-cloud tokens (the default). False: the FiLM condition is the latent
+            and the hand only, so whatever the start tokens could tell about the goal must come through the latent
+            (the start coordinates still enter through the per-point MLP).
+        latent_norm: LayerNorm the flattened latent before the condition MLP (off by default). Codes of a young
+            codebook are near each other and small next to the start tokens; normalising puts the latent's
+            differences at unit scale.
 
     ``forward(start (M, N, 3), start_tokens (M, T, token_dim), latent (M, Q, D), hand (M,) int64) -> (M, N, 3)``.
     """
@@ -119,16 +141,24 @@ class PointOffsetDecoder(nn.Module):
         num_latent_tokens: int = 4,
         hidden: int = 128,
         num_hands: int = 2,
+        use_start_tokens: bool = True,
+        latent_norm: bool = False,
     ) -> None:
         super().__init__()
+        self.use_start_tokens = bool(use_start_tokens)
         self.hand_embed = nn.Embedding(num_hands, hidden)
-        cond_in = num_latent_tokens * latent_dim + num_tokens * token_dim + hidden
+        self.latent_norm = nn.LayerNorm(num_latent_tokens * latent_dim) if latent_norm else None
+        cond_in = num_latent_tokens * latent_dim + (num_tokens * token_dim if use_start_tokens else 0) + hidden
         self.cond = make_mlp([cond_in, 2 * hidden, 2 * hidden])
         self.point_in = make_mlp([3, hidden, hidden])
         self.point_out = _zero_last(nn.Sequential(nn.GELU(), make_mlp([2 * hidden, hidden, 3])))
 
     def forward(self, start: Tensor, start_tokens: Tensor, latent: Tensor, hand: Tensor) -> Tensor:
-        cond = torch.cat([latent.flatten(1), start_tokens.flatten(1), self.hand_embed(hand)], dim=-1)
+        lat = latent.flatten(1)
+        if self.latent_norm is not None:
+            lat = self.latent_norm(lat)
+        parts = [lat, start_tokens.flatten(1)] if self.use_start_tokens else [lat]
+        cond = torch.cat([*parts, self.hand_embed(hand)], dim=-1)
         scale, shift = self.cond(cond).chunk(2, dim=-1)
         h = self.point_in(start) * (1 + scale[:, None]) + shift[:, None]
         g = h.amax(dim=1, keepdim=True).expand_as(h)

@@ -17,6 +17,12 @@ Code lookup space (Improved VQGAN, Yu et al. 2021; both off by default, the pape
   nearest code is the one of largest cosine similarity and the loss is ``|ẑ - ê|^2 = 2 - 2 cos``. A latent that is
   mostly a sample-independent offset cannot then sit close to one code by shrinking its variation's scale.
 
+Code-usage regulariser (off by default, not in the paper): with ``entropy_weight`` w > 0 and soft assignments
+p_i = softmax(-|z_i - E_k|^2 / tau) over the codes (gradient into z only), every valid vector's loss gains
+``w * (H(p_i) - H(mean_j p_j))``, the mean over the valid vectors of the call: confident per-vector assignments and
+a spread-out batch usage (the entropy loss of MAGVIT / MaskGIT-style tokenisers). Why: a collapsed encoder puts
+every latent on one code, and the nearest-code losses alone never push it off.
+
 Masked inputs (e.g. the latent of a sample without a valid hand) are excluded from the loss, the statistics and the
 codebook updates; their output is zero and their index -1.
 
@@ -78,6 +84,7 @@ class VectorQuantizer(nn.Module):
         eps: Laplace smoothing of the EMA cluster sizes.
         lookup_dim: L, the dimension codes are looked up in (None or ``dim``: no projection, the paper's VQ).
         cosine: l2-normalise inputs and codes before the lookup (cosine-similarity codes).
+        entropy_weight, entropy_temperature: the code-usage regulariser's w (0: off) and tau.
 
     ``forward(z (..., D), mask (...) bool | None, *, update=None, reduction="mean") -> QuantizerOutput``;
     ``update`` (default ``self.training``) enables usage tracking, restarts and EMA updates.
@@ -96,8 +103,14 @@ class VectorQuantizer(nn.Module):
         eps: float = 1e-5,
         lookup_dim: int | None = None,
         cosine: bool = False,
+        entropy_weight: float = 0.0,
+        entropy_temperature: float = 0.1,
     ) -> None:
         super().__init__()
+        if entropy_weight < 0 or entropy_temperature <= 0:
+            raise ValueError(f"entropy_weight must be >= 0 and entropy_temperature > 0, got {entropy_weight}, "
+                             f"{entropy_temperature}")
+        self.entropy_weight, self.entropy_temperature = float(entropy_weight), float(entropy_temperature)
         if num_codes < 1 or dim < 1:
             raise ValueError(f"num_codes and dim must be positive, got {num_codes}, {dim}")
         if dead_code_threshold < 1:
@@ -124,7 +137,7 @@ class VectorQuantizer(nn.Module):
 
     def extra_repr(self) -> str:
         return (f"num_codes={self.num_codes}, dim={self.dim}, lookup_dim={self.lookup_dim}, cosine={self.cosine}, "
-                f"commitment={self.commitment}, ema={self.ema}")
+                f"commitment={self.commitment}, ema={self.ema}, entropy_weight={self.entropy_weight}")
 
     @torch.no_grad()
     def _replace_codes(self, codes: Tensor, candidates: Tensor) -> int:
@@ -206,6 +219,8 @@ class VectorQuantizer(nn.Module):
                 per = self.commitment * commit
             else:
                 per = (flat.detach() - e).pow(2).mean(-1) + self.commitment * commit
+            if self.entropy_weight > 0 and bool(m.any()):
+                per = per + self.entropy_weight * self._entropy_terms(flat, codebook.detach(), m)
             zero = torch.zeros((), dtype=per.dtype, device=per.device)
             per = torch.where(m, per, zero)
             quantized = flat + (e - flat).detach()
@@ -225,6 +240,15 @@ class VectorQuantizer(nn.Module):
             }
         loss = per.reshape(lead) if reduction == "none" else per.sum() / m.sum().clamp_min(1)
         return QuantizerOutput(quantized.reshape(z.shape).to(z.dtype), idx.reshape(lead), loss, stats)
+
+    def _entropy_terms(self, flat: Tensor, codebook: Tensor, m: Tensor) -> Tensor:
+        """(M,) per-vector ``H(p_i) - H(mean over valid j of p_j)``; ``flat`` (M, L), ``codebook`` (K, L), ``m`` (M,)."""
+        logits = -(flat[:, None, :] - codebook[None]).pow(2).sum(-1) / self.entropy_temperature  # (M, K)
+        logp = logits.log_softmax(-1)
+        per_vector = -(logp.exp() * logp).sum(-1)
+        mean_p = logp.exp()[m].mean(0)
+        batch = -(mean_p * mean_p.clamp_min(1e-12).log()).sum()
+        return per_vector - batch
 
     @torch.no_grad()
     def _update_usage(self, counts: Tensor, z: Tensor, idx: Tensor) -> None:

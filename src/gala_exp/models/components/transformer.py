@@ -194,6 +194,11 @@ class SpatioTemporalTransformer(nn.Module):
         num_visual_queries, num_geometric_queries: latent action tokens per stream (Table VI: 4 and 4).
         max_geometric_streams: how many geometric streams the stream embedding has room for.
         cross_modal: geometric tokens and queries may also attend to the image tokens (one way).
+        motion_tokens: also feed the motion explicitly: one extra token per start/goal token pair,
+            ``LayerNorm(goal - start)`` with a third time embedding, in the pair's stream. Off (the paper's
+            encoder) by default. Why: start and goal tokens of a short transition are nearly equal, so the
+            queries' outputs hardly differ across samples; the normalised difference carries the motion (and its
+            sign, so a time-reversed pair reads differently) at unit scale.
     """
 
     def __init__(
@@ -206,14 +211,17 @@ class SpatioTemporalTransformer(nn.Module):
         num_geometric_queries: int = 4,
         max_geometric_streams: int = 2,
         cross_modal: bool = False,
+        motion_tokens: bool = False,
     ) -> None:
         super().__init__()
         self.dim = dim
+        self.motion_tokens = bool(motion_tokens)
         self.num_visual_queries = num_visual_queries
         self.num_geometric_queries = num_geometric_queries
         self.max_geometric_streams = max_geometric_streams
         self.cross_modal = cross_modal
-        self.time_embed = nn.Parameter(torch.empty(2, dim))  # start | goal
+        self.time_embed = nn.Parameter(torch.empty(3 if motion_tokens else 2, dim))  # start | goal (| motion)
+        self.motion_norm = nn.LayerNorm(dim) if motion_tokens else None
         self.stream_embed = nn.Parameter(torch.empty(1 + max_geometric_streams, dim))  # modality and hand stream
         self.visual_queries = nn.Parameter(torch.empty(num_visual_queries, dim))
         self.geometric_queries = nn.Parameter(torch.empty(num_geometric_queries, dim))
@@ -233,6 +241,16 @@ class SpatioTemporalTransformer(nn.Module):
         eye = torch.eye(stream.numel(), dtype=torch.bool, device=stream.device)
         # The diagonal keeps every row non-empty (an invalid token reads itself; nobody reads it).
         return (same[None] & key_valid[:, None, :]) | eye[None]
+
+    def _with_motion(self, tokens: Tensor, mask: Tensor, time: Tensor, stream: Tensor):
+        """Append ``LayerNorm(goal - start)`` tokens (time index 2). The i-th start token of the sequence pairs with
+        its i-th goal token (the layout the module builds); -> tokens (B, L + L0, D), mask, time, stream."""
+        i0, i1 = (time == 0).nonzero().squeeze(1), (time == 1).nonzero().squeeze(1)
+        if i0.numel() != i1.numel() or not bool((stream[i0] == stream[i1]).all()):
+            raise ValueError("motion_tokens needs as many start as goal tokens, paired in order within each stream")
+        diff = self.motion_norm(tokens[:, i1] - tokens[:, i0])
+        return (torch.cat([tokens, diff], 1), torch.cat([mask, mask[:, i0] & mask[:, i1]], 1),
+                torch.cat([time, torch.full_like(time[i0], 2)]), torch.cat([stream, stream[i0]]))
 
     def forward(
         self,
@@ -263,6 +281,9 @@ class SpatioTemporalTransformer(nn.Module):
             raise ValueError(f"{S} geometric streams but max_geometric_streams={self.max_geometric_streams}")
         if L and (int(stream.max()) > S or int(stream.min()) < 0):
             raise ValueError(f"token streams must lie in 0..{S}, got {stream.unique().tolist()}")
+        if self.motion_tokens:
+            tokens, mask, time, stream = self._with_motion(tokens, mask, time, stream)
+            L = tokens.shape[1]
         x = tokens + self.time_embed[time] + self.stream_embed[stream]
         q_parts, q_stream = [], []
         if visual:

@@ -213,6 +213,8 @@ class PointsSharedGeometry(GeometryVariant):
         sizes: needs ``point_dim``, ``point_tokens``.
         hidden: width of the point decoder.
         chunk_size: Chamfer nearest-neighbour block size.
+        decoder_start_tokens, decoder_latent_norm: :class:`PointOffsetDecoder`'s ``use_start_tokens`` /
+            ``latent_norm`` (defaults True / False: the decoder as built for the paper recipe).
     """
 
     name = "points_shared"
@@ -222,7 +224,8 @@ class PointsSharedGeometry(GeometryVariant):
     uses_point_encoder = True
     plot = "points"
 
-    def __init__(self, sizes: GeometrySizes, hidden: int = 128, chunk_size: int = 256) -> None:
+    def __init__(self, sizes: GeometrySizes, hidden: int = 128, chunk_size: int = 256,
+                 decoder_start_tokens: bool = True, decoder_latent_norm: bool = False) -> None:
         super().__init__(sizes)
         if sizes.point_dim is None or sizes.point_tokens is None:
             raise ValueError(f"geometry {self.name!r} needs a point_encoder (point_dim / point_tokens unset)")
@@ -230,7 +233,8 @@ class PointsSharedGeometry(GeometryVariant):
         self.proj = nn.Linear(sizes.point_dim, sizes.dim)
         self.hand_embed = nn.Parameter(torch.empty(2, sizes.dim))
         nn.init.trunc_normal_(self.hand_embed, std=0.02)
-        self.decoder = PointOffsetDecoder(sizes.point_dim, sizes.point_tokens, sizes.dim, sizes.num_queries, hidden)
+        self.decoder = PointOffsetDecoder(sizes.point_dim, sizes.point_tokens, sizes.dim, sizes.num_queries, hidden,
+                                          use_start_tokens=decoder_start_tokens, latent_norm=decoder_latent_norm)
 
     def frames(self, batch: Mapping[str, Any], point_encoder: nn.Module | None) -> FrameSet:
         pts = _require(batch, "points", 5)
