@@ -9,6 +9,18 @@ import pytest
 from gala_testing import compose_config  # also sets the environment every test relies on (GALA_ROOT, MUJOCO_GL, ...)
 
 
+@pytest.fixture(scope="module")
+def one_thread():
+    """Single-threaded torch for a module of small-model tests, restored afterwards: on a shared 2-core machine two
+    intra-op threads spin on each other (measured 2-6 s per training step instead of 0.15 s with one)."""
+    import torch
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
 @pytest.fixture
 def cfg_factory(tmp_path):
     """`cfg_factory(["model=metis", ...])` -> a composed DictConfig writing only under tmp_path."""

@@ -15,14 +15,8 @@ from gala_exp.models.components.transformer import SpatioTemporalTransformer
 from gala_exp.models.components.visual import ConvSmall, DINOv2, imagenet_normalize
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """Small models on a shared 2-core machine: two intra-op threads spin on each other (measured 2-6 s per
-    training step instead of 0.15 s with one), so these tests run single-threaded and restore the setting."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+# Small models: single-threaded (see the `one_thread` fixture in tests/conftest.py).
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def _images(b=2, h=64, w=64, seed=0):

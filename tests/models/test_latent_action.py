@@ -27,17 +27,9 @@ DATA = {"num_views": 1, "num_points": 256, "num_keypoints": 21, "native_dim": 24
 GEOMETRIC_INPUT = {"gala": "points", "opfa": "points", "metis": "keypoints", "native_kinematics": "native"}
 MASK_OF = {"points": "points_mask", "keypoints": "keypoints_mask", "native": "native_mask"}
 # Steps are called directly here, outside a Trainer, where Lightning warns that self.log has nowhere to go.
-pytestmark = pytest.mark.filterwarnings("ignore:.*reference is not registered on the model yet")
-
-
-@pytest.fixture(autouse=True, scope="module")
-def _one_thread():
-    """Small models on a shared 2-core machine: two intra-op threads spin on each other (measured 2-6 s per
-    training step instead of 0.15 s with one), so these tests run single-threaded and restore the setting."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+# Small models run single-threaded (the `one_thread` fixture in tests/conftest.py).
+pytestmark = [pytest.mark.filterwarnings("ignore:.*reference is not registered on the model yet"),
+              pytest.mark.usefixtures("one_thread")]
 
 
 def _compose_standalone(overrides: list[str], tmp_path: Path):
