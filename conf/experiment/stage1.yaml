@@ -13,11 +13,14 @@ defaults:
   - override /trainer: cpu
 task_name: stage1
 torch_threads: 2             # measured on 2 cores: 2 intra-op threads + 1 loader worker is the fastest mix
-# Anti-collapse switches read by conf/model/gala.yaml (absent = the paper's recipe, as in stage1_paper; the other
-# model files ignore them). Measured on this corpus (300 steps, val; helper report 2026-12-14): with them the
-# geometric codes are used (perplexity ~5-7 of 8) and carry the sample's motion (Chamfer pred 0.026 < shuffled
-# 0.038-0.040 < copy 0.039); without them both codebooks sit on one code and pred == shuffled. The visual latent
-# is still unused with them (visual pred == shuffled < copy: the decoder learns the mean motion).
+# Anti-collapse switches read by every conf/model file (absent = the paper's recipe, as in stage1_paper). Measured
+# on this corpus (val, 300-600 steps, 2026-12-14): without them both codebooks sit on one code and pred == shuffled.
+# With them GALA's geometric codes are used (perplexity ~6 of 8) and carry the sample's motion (Chamfer pred 0.019
+# < shuffled 0.038 < copy 0.039). The visual latent is the hard part: with a trainable ConvSmall (targets from its
+# frozen initial copy) the visual codebook sits on one code even with FiLM, an entropy regulariser, a per-patch
+# decoder or a continuous (unquantised) latent; a frozen ConvSmall (as the paper freezes DINOv2) spreads the codes
+# (perplexity ~10 of 16) but its latent lowers the error only ~1-2% below shuffled codes: random-conv feature changes
+# are high-dimensional (the top 16 principal components explain 16% of their variance on val).
 anti_collapse:
   motion_tokens: true                # encoder also reads LayerNorm(goal - start) tokens
   point_decoder_start_tokens: false  # point decoder: latent + start xyz only, so the goal must come via the latent
@@ -27,6 +30,7 @@ anti_collapse:
   visual_entropy_weight: 0.0         # 0.05 spreads visual codes (perplexity ~14) but they stay unused: pred == shuffled
   geometric_entropy_weight: 0.0
   visual_decoder_film: false         # with it (and entropy 0.05) visual pred still == shuffled: not adopted
+  visual_encoder_frozen: true        # ConvSmall frozen at its (seeded) random init: targets = its own features
 stage:
   optimizer:
     lr: 1.0e-3               # the mini run is ~100x shorter than 35,000 steps: a larger step size (Table VI: 1e-4)

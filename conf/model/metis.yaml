@@ -13,9 +13,15 @@ visual_target_momentum: 1.0     # targets of a trainable encoder: its frozen ini
 visual_codebook:                # the visual codebook
   num_codes: 16                 # visual codebook size (Table VI)
   dim: ${..latent_dim}          # codes live in the latent space
+  cosine: ${oc.select:anti_collapse.cosine_codes,false}                 # l2-normalised lookup
+  dead_code_threshold: ${oc.select:anti_collapse.dead_code_threshold,100}  # vq.yaml's 100 unless set
+  entropy_weight: ${oc.select:anti_collapse.visual_entropy_weight,0.0}  # code-usage regulariser
 geometric_codebook:             # the geometric codebook (both hands share it)
   num_codes: 8                  # geometric codebook size (Table VI)
   dim: ${..latent_dim}          # codes live in the latent space
+  cosine: ${oc.select:anti_collapse.cosine_codes,false}                 # l2-normalised lookup
+  dead_code_threshold: ${oc.select:anti_collapse.dead_code_threshold,100}  # vq.yaml's 100 unless set
+  entropy_weight: ${oc.select:anti_collapse.geometric_entropy_weight,0.0}  # code-usage regulariser
 transformer:                    # spatio-temporal transformer over start/goal tokens
   _target_: gala_exp.models.components.transformer.SpatioTemporalTransformer  # learned-query transformer
   dim: ${..latent_dim}          # token width = latent dimension
@@ -26,6 +32,7 @@ transformer:                    # spatio-temporal transformer over start/goal to
   num_geometric_queries: 4      # geometric action tokens (Table VI)
   max_geometric_streams: 2      # room for left/right streams (per-hand variants)
   cross_modal: false            # *reading*: geometric streams do not read image tokens
+  motion_tokens: ${oc.select:anti_collapse.motion_tokens,false}  # true: + LayerNorm(goal - start) tokens
 visual_decoder:                 # start features + visual latent -> goal features
   _target_: gala_exp.models.components.decoders.VisualDecoder  # regression decoder
   _partial_: true               # the module supplies feature_dim, num_views and dim
@@ -33,6 +40,8 @@ visual_decoder:                 # start features + visual latent -> goal feature
   num_heads: 4                  # attention heads
   mlp_ratio: 4.0                # block MLP width / dim
   loss: mse                     # mse | smooth_l1 against stop-gradient goal features
+  film: ${oc.select:anti_collapse.visual_decoder_film,false}  # true: FiLM every patch from LayerNorm(vec(latent))
+  num_latent_tokens: ${..transformer.num_visual_queries}  # Q, read by film
 geometry:                       # the geometric stream (the ablation axis)
   _target_: gala_exp.models.latent_action.geometry_variants.HandMotionGeometry  # hand_motion
   _partial_: true               # the module supplies the sizes
