@@ -165,6 +165,17 @@ def resolve_ckpt_path(ckpt_path: str | None, output_dir: Path) -> str | None:
     return ckpt_path
 
 
+def _log_collapse_checks(metrics: dict) -> None:
+    """Log whether the latent carries the motion (gala_exp.eval.collapse), when the run validated."""
+    from gala_exp.eval.collapse import collapse_checks, format_checks
+
+    try:
+        checks = collapse_checks({k: float(v) for k, v in metrics.items() if k.startswith("val/")})
+    except ValueError:  # no diagnostics (no validation ran) or non-finite ones: nothing to judge
+        return
+    log.info("%s", format_checks(checks))
+
+
 def fit(cfg: DictConfig) -> tuple[dict, str | None]:
     """The `fit` task: train, validate, checkpoint, optionally test. Returns (metrics, best or last checkpoint)."""
     output_dir = Path(cfg.paths.output_dir)
@@ -177,6 +188,7 @@ def fit(cfg: DictConfig) -> tuple[dict, str | None]:
         trainer.test(model=model, datamodule=datamodule, ckpt_path=None)
         metrics.update(trainer.callback_metrics)
     metrics["global_step"] = trainer.global_step
+    _log_collapse_checks(metrics)
     checkpoint = None
     if trainer.checkpoint_callback is not None:
         checkpoint = trainer.checkpoint_callback.best_model_path or trainer.checkpoint_callback.last_model_path or None

@@ -655,6 +655,7 @@ def publish(model: torch.nn.Module, *, name: str, description: str, overrides: I
     try:
         save_file(state, str(tmp_weights), metadata={"zoo_name": name, "arch": arch, "code_version": code_version,
                                                      "format": "pt"})
+        os.chmod(tmp_weights, 0o644)  # safetensors writes owner-only; a published file is for everyone to read
         raw["weights"].update(sha256=_file_sha256(tmp_weights), size=tmp_weights.stat().st_size)
         c = Card.from_dict(raw, source=f"{name} (publish)", stem=name, path=card_file)  # every field checked
         rebuild = " ".join(c.config.overrides) or "<overrides>"

@@ -1,0 +1,112 @@
+"""Does the latent carry each sample's motion? The stage-1 collapse checks (DESIGN §7, the stage-1 issue).
+
+From the validation diagnostics a run logs (``val/<metric>_{pred,copy,shuffled}`` and
+``val/codebook/<book>/perplexity``), one :class:`Check` per criterion:
+
+- ``<metric>: pred < copy``: the decoder's error with the sample's own codes is at least ``margin`` (relative)
+  below the copy-the-start baseline;
+- ``<metric>: pred < shuffled``: ... and at least ``margin`` below the same decoder fed another episode's codes
+  (``pred ≈ shuffled`` is collapse: the decoder ignores the codes and predicts the mean motion);
+- ``<book> perplexity``: at least :data:`MIN_PERPLEXITY` codes' worth of usage (3 of 16 visual, 2 of 8 geometric).
+
+``margin`` makes "clearly below" a number: 5% by default. The Chamfer resampling noise floor at 256 points is about
+0.008, far below the gaps a used geometric latent shows (pred ~0.02 against copy ~0.04).
+
+``python -m gala_exp.eval.collapse <run dir or metrics.json> ...`` prints the table for finished runs.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+__all__ = ["DEFAULT_MARGIN", "MIN_PERPLEXITY", "Check", "collapse_checks", "format_checks", "main"]
+
+#: Minimum codebook perplexity per codebook (the stage-1 issue: 3 of 16 visual codes, 2 of 8 geometric codes).
+MIN_PERPLEXITY: dict[str, float] = {"visual": 3.0, "geometric": 2.0}
+#: "Clearly below": pred must be at least this fraction below copy and shuffled.
+DEFAULT_MARGIN = 0.05
+_ERROR_METRICS = ("visual", "chamfer", "keypoints", "native")
+
+
+@dataclass(frozen=True)
+class Check:
+    """One criterion: ``value`` compared with ``threshold`` (``value < threshold`` or, for perplexity, ``>=``)."""
+
+    name: str
+    value: float
+    threshold: float
+    passed: bool
+
+    def __str__(self) -> str:
+        op = ">=" if "perplexity" in self.name else "<"
+        return f"{'PASS' if self.passed else 'FAIL'}  {self.name}: {self.value:.4g} {op} {self.threshold:.4g}"
+
+
+def collapse_checks(metrics: Mapping[str, float], *, prefix: str = "val/", margin: float = DEFAULT_MARGIN,
+                    min_perplexity: Mapping[str, float] | None = None) -> list[Check]:
+    """Every check the logged ``metrics`` allow (a branch a model lacks adds none). Raises ValueError if the
+    metrics hold no diagnostics at all (a run that never validated) or a value is not finite."""
+    if not 0.0 <= margin < 1.0:
+        raise ValueError(f"margin must lie in [0, 1), got {margin}")
+    floors = {**MIN_PERPLEXITY, **dict(min_perplexity or {})}
+    checks: list[Check] = []
+
+    def value(key: str) -> float:
+        v = float(metrics[key])
+        if v != v or v in (float("inf"), float("-inf")):
+            raise ValueError(f"{key} is {v}: the run's diagnostics are not finite")
+        return v
+
+    for name in _ERROR_METRICS:
+        keys = [f"{prefix}{name}_{k}" for k in ("pred", "copy", "shuffled")]
+        if not all(k in metrics for k in keys):
+            continue
+        pred, copy, shuffled = (value(k) for k in keys)
+        for what, ref in (("copy", copy), ("shuffled", shuffled)):
+            bound = (1.0 - margin) * ref
+            checks.append(Check(f"{name}: pred < {what}", pred, bound, pred < bound))
+    for book, floor in floors.items():
+        key = f"{prefix}codebook/{book}/perplexity"
+        if key in metrics:
+            v = value(key)
+            checks.append(Check(f"{book} perplexity", v, float(floor), v >= floor))
+    if not checks:
+        raise ValueError(f"no collapse diagnostics under {prefix!r} (keys like {prefix}visual_pred): did the run "
+                         "validate?")
+    return checks
+
+
+def format_checks(checks: Sequence[Check], margin: float = DEFAULT_MARGIN) -> str:
+    """The checks as lines, with the margin stated."""
+    head = f"latent checks (pred at least {margin:.0%} below copy and shuffled; codebook perplexity floors):"
+    return "\n".join([head, *(f"  {c}" for c in checks)])
+
+
+def _load(path: Path) -> Mapping[str, float]:
+    file = path / "metrics.json" if path.is_dir() else path
+    if not file.exists():
+        raise FileNotFoundError(f"{file} does not exist (give a run directory or its metrics.json)")
+    record = json.loads(file.read_text())
+    return record.get("metrics", record)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """CLI: the checks of each run given; exit status 1 if any check fails."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args:
+        print("usage: python -m gala_exp.eval.collapse <run dir | metrics.json> ...", file=sys.stderr)
+        return 2
+    ok = True
+    for arg in args:
+        checks = collapse_checks(_load(Path(arg)))
+        print(f"{arg}\n{format_checks(checks)}")
+        ok &= all(c.passed for c in checks)
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

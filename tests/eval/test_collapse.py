@@ -1,0 +1,63 @@
+"""The stage-1 collapse checks on hand-written diagnostics: which pass, which fail, and the bad inputs."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from gala_exp.eval.collapse import collapse_checks, main
+
+
+def _gala(**over):
+    m = {"val/visual_pred": 0.019, "val/visual_copy": 0.032, "val/visual_shuffled": 0.0192,
+         "val/chamfer_pred": 0.019, "val/chamfer_copy": 0.039, "val/chamfer_shuffled": 0.038,
+         "val/codebook/visual/perplexity": 1.0, "val/codebook/geometric/perplexity": 5.8, "val/loss": 0.1}
+    m.update(over)
+    return m
+
+
+def test_each_criterion_against_its_threshold():
+    checks = {c.name: c for c in collapse_checks(_gala())}
+    assert set(checks) == {"visual: pred < copy", "visual: pred < shuffled", "chamfer: pred < copy",
+                           "chamfer: pred < shuffled", "visual perplexity", "geometric perplexity"}
+    assert checks["visual: pred < copy"].passed and checks["chamfer: pred < shuffled"].passed
+    # 0.019 vs 0.0192: 1% below shuffled, not the 5% "clearly below"
+    assert not checks["visual: pred < shuffled"].passed
+    assert math.isclose(checks["visual: pred < shuffled"].threshold, 0.95 * 0.0192)
+    assert not checks["visual perplexity"].passed and checks["geometric perplexity"].passed
+    # the margin is a parameter: with none, 1% below is below
+    assert {c.name: c.passed for c in collapse_checks(_gala(), margin=0.0)}["visual: pred < shuffled"]
+
+
+def test_a_model_without_a_branch_gets_no_checks_for_it():
+    wo_pc = {k: v for k, v in _gala().items() if "chamfer" not in k and "geometric" not in k}
+    names = [c.name for c in collapse_checks(wo_pc)]
+    assert names == ["visual: pred < copy", "visual: pred < shuffled", "visual perplexity"]
+    metis = {"val/keypoints_pred": 1.0, "val/keypoints_copy": 2.0, "val/keypoints_shuffled": 2.0}
+    assert [c.passed for c in collapse_checks(metis)] == [True, True]
+
+
+def test_no_diagnostics_or_non_finite_values_are_errors():
+    with pytest.raises(ValueError, match="no collapse diagnostics"):
+        collapse_checks({"val/loss": 1.0})
+    with pytest.raises(ValueError, match="val/visual_pred is nan"):
+        collapse_checks(_gala(**{"val/visual_pred": float("nan")}))
+    with pytest.raises(ValueError, match="margin"):
+        collapse_checks(_gala(), margin=1.5)
+
+
+def test_cli_exit_status_follows_the_checks(tmp_path, capsys):
+    good = tmp_path / "good"
+    good.mkdir()
+    passing = _gala(**{"val/visual_pred": 0.010, "val/codebook/visual/perplexity": 6.0})
+    (good / "metrics.json").write_text(json.dumps({"status": "ok", "metrics": passing}))
+    assert main([str(good)]) == 0
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"metrics": _gala()}))
+    assert main([str(good), str(bad)]) == 1
+    out = capsys.readouterr().out
+    assert "FAIL  visual: pred < shuffled" in out and "PASS  chamfer: pred < copy" in out
+    with pytest.raises(FileNotFoundError, match="metrics.json"):
+        main([str(tmp_path / "missing")])
