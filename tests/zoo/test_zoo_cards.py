@@ -16,9 +16,9 @@ from gala_exp import train, zoo
 from gala_exp.eval.probe_task import GEOMETRY_OF
 
 REPO_ZOO = REPO / "zoo"
-#: The entries the repository ships. The lead fills this in once they are published, e.g.
-#: ("gala.mini", "gala_wo_pc.mini", "metis.mini", "native_kinematics.mini", "opfa.mini").
-EXPECTED_CARDS: tuple[str, ...] = ()
+#: The entries the repository ships (zoo/README.md: one rebuild command each).
+EXPECTED_CARDS: tuple[str, ...] = ("gala.mini", "gala_wo_pc.mini", "metis.mini", "native_kinematics.mini",
+                                   "opfa.mini")
 CARDS = zoo.list(zoo_dir=REPO_ZOO)
 NO_CARDS = "no cards published yet (zoo/ is empty; publish with `python run.py experiment=zoo_publish model=<arch>`)"
 #: (rel_tol, abs_tol) per evaluator for re-measured card metrics. recon is a deterministic pass (fixed batch order,

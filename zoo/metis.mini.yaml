@@ -1,0 +1,254 @@
+# Zoo card, written by gala_exp.zoo.publish (zoo/README.md); edit nothing by hand: rebuild with
+#   python run.py experiment=zoo_publish model=metis
+card_version: 1
+name: metis.mini
+description: Stage-1 metis latent action model trained on the embedded mini corpus (CPU recipe)
+arch: metis
+tag: mini
+config:
+  overrides: [experiment=zoo_publish, model=metis]
+  resolved:
+    visual_encoder:
+      _target_: gala_exp.models.components.visual.ConvSmall
+      out_dim: 128
+      channels: [32, 64, 128, 128]
+      weights: null
+      frozen: true
+    visual_codebook:
+      _target_: gala_exp.models.components.quantizer.VectorQuantizer
+      num_codes: 16
+      dim: 128
+      commitment: 0.25
+      dead_code_threshold: 20
+      restart: true
+      ema: false
+      ema_decay: 0.99
+      init_from_data: true
+      lookup_dim: null
+      cosine: true
+      entropy_weight: 0.0
+      entropy_temperature: 0.1
+    geometric_codebook:
+      _target_: gala_exp.models.components.quantizer.VectorQuantizer
+      num_codes: 8
+      dim: 128
+      commitment: 0.25
+      dead_code_threshold: 20
+      restart: true
+      ema: false
+      ema_decay: 0.99
+      init_from_data: true
+      lookup_dim: null
+      cosine: true
+      entropy_weight: 0.0
+      entropy_temperature: 0.1
+    _target_: gala_exp.models.latent_action.module.LatentActionModule
+    latent_dim: 128
+    point_encoder: null
+    visual_target_momentum: 1.0
+    transformer:
+      _target_: gala_exp.models.components.transformer.SpatioTemporalTransformer
+      dim: 128
+      depth: 4
+      num_heads: 4
+      mlp_ratio: 4.0
+      num_visual_queries: 4
+      num_geometric_queries: 4
+      max_geometric_streams: 2
+      cross_modal: false
+      motion_tokens: true
+    visual_decoder:
+      _target_: gala_exp.models.components.decoders.VisualDecoder
+      _partial_: true
+      depth: 2
+      num_heads: 4
+      mlp_ratio: 4.0
+      loss: mse
+      film: false
+      num_latent_tokens: 4
+    geometry:
+      _target_: gala_exp.models.latent_action.geometry_variants.HandMotionGeometry
+      _partial_: true
+      hidden: 256
+    num_views: 2
+    num_points: 256
+    num_keypoints: 11
+    native_dim: 12
+    num_embodiments: 6
+    optimizer:
+      _target_: torch.optim.AdamW
+      _partial_: true
+      lr: 0.001
+      weight_decay: 0.01
+    scheduler: null
+    loss_weights:
+      forward: 1.0
+      backward: 1.0
+      chamfer: 1.0
+      visual: 1.0
+      keypoints: 1.0
+      native: 1.0
+      vq: 1.0
+      commitment: 0.25
+    figure_samples: 3
+weights:
+  file: metis.mini.safetensors
+  sha256: 5728bc505c600cfa612211c637fec711174372d53bd1ceec3c56b01648008323
+  size: 7045006
+  format: safetensors
+data:
+  dataset: mini
+  seed: 42
+  steps: 600
+  overrides: []
+code_version: 404549e60365d63570549eeed5a6b145f31c6329
+metrics:
+- name: loss
+  value: 0.05640675500035286
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: forward/visual
+  value: 0.020077764987945557
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: forward/vq_visual
+  value: 0.00014789517445024103
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: forward/keypoints
+  value: 0.00560526829212904
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: forward/vq_geometric
+  value: 0.0020415526814758778
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: backward/visual
+  value: 0.020438507199287415
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: backward/vq_visual
+  value: 0.00015259288193192333
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: backward/keypoints
+  value: 0.005689648445695639
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: backward/vq_geometric
+  value: 0.002253526821732521
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: codebook/visual/perplexity
+  value: 10.555253982543945
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: codebook/visual/used_codes
+  value: 12.77550983428955
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: codebook/visual/dead_codes
+  value: 0.0
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: codebook/geometric/perplexity
+  value: 6.089384078979492
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: codebook/geometric/used_codes
+  value: 7.959183692932129
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: codebook/geometric/dead_codes
+  value: 0.0
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: visual_pred
+  value: 0.02022411674261093
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: visual_copy
+  value: 0.03097359649837017
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: visual_shuffled
+  value: 0.0208724532276392
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: keypoints_pred
+  value: 0.005208088085055351
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: keypoints_copy
+  value: 0.02758650667965412
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: keypoints_shuffled
+  value: 0.04883141815662384
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+license: Apache-2.0
+paper: 'GALA: geometry-aware latent actions for cross-embodiment VLA pretraining (appendix: App. E-a, Table VI)'

@@ -1,0 +1,256 @@
+# Zoo card, written by gala_exp.zoo.publish (zoo/README.md); edit nothing by hand: rebuild with
+#   python run.py experiment=zoo_publish model=native_kinematics
+card_version: 1
+name: native_kinematics.mini
+description: Stage-1 native_kinematics latent action model trained on the embedded mini corpus (CPU recipe)
+arch: native_kinematics
+tag: mini
+config:
+  overrides: [experiment=zoo_publish, model=native_kinematics]
+  resolved:
+    visual_encoder:
+      _target_: gala_exp.models.components.visual.ConvSmall
+      out_dim: 128
+      channels: [32, 64, 128, 128]
+      weights: null
+      frozen: true
+    visual_codebook:
+      _target_: gala_exp.models.components.quantizer.VectorQuantizer
+      num_codes: 16
+      dim: 128
+      commitment: 0.25
+      dead_code_threshold: 20
+      restart: true
+      ema: false
+      ema_decay: 0.99
+      init_from_data: true
+      lookup_dim: null
+      cosine: true
+      entropy_weight: 0.0
+      entropy_temperature: 0.1
+    geometric_codebook:
+      _target_: gala_exp.models.components.quantizer.VectorQuantizer
+      num_codes: 8
+      dim: 128
+      commitment: 0.25
+      dead_code_threshold: 20
+      restart: true
+      ema: false
+      ema_decay: 0.99
+      init_from_data: true
+      lookup_dim: null
+      cosine: true
+      entropy_weight: 0.0
+      entropy_temperature: 0.1
+    _target_: gala_exp.models.latent_action.module.LatentActionModule
+    latent_dim: 128
+    point_encoder: null
+    visual_target_momentum: 1.0
+    transformer:
+      _target_: gala_exp.models.components.transformer.SpatioTemporalTransformer
+      dim: 128
+      depth: 4
+      num_heads: 4
+      mlp_ratio: 4.0
+      num_visual_queries: 4
+      num_geometric_queries: 4
+      max_geometric_streams: 2
+      cross_modal: false
+      motion_tokens: true
+    visual_decoder:
+      _target_: gala_exp.models.components.decoders.VisualDecoder
+      _partial_: true
+      depth: 2
+      num_heads: 4
+      mlp_ratio: 4.0
+      loss: mse
+      film: false
+      num_latent_tokens: 4
+    geometry:
+      _target_: gala_exp.models.latent_action.geometry_variants.NativeGeometry
+      _partial_: true
+      hidden: 256
+      tokens_per_frame: 2
+      embodiment_dim: 32
+    num_views: 2
+    num_points: 256
+    num_keypoints: 11
+    native_dim: 12
+    num_embodiments: 6
+    optimizer:
+      _target_: torch.optim.AdamW
+      _partial_: true
+      lr: 0.001
+      weight_decay: 0.01
+    scheduler: null
+    loss_weights:
+      forward: 1.0
+      backward: 1.0
+      chamfer: 1.0
+      visual: 1.0
+      keypoints: 1.0
+      native: 1.0
+      vq: 1.0
+      commitment: 0.25
+    figure_samples: 3
+weights:
+  file: native_kinematics.mini.safetensors
+  sha256: c5cc7aa5f34a97dd63fccbc6996565b6f6b308b57744609271ccab7c8f223bd9
+  size: 7337258
+  format: safetensors
+data:
+  dataset: mini
+  seed: 42
+  steps: 600
+  overrides: []
+code_version: 404549e60365d63570549eeed5a6b145f31c6329
+metrics:
+- name: loss
+  value: 0.06224435567855835
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: forward/visual
+  value: 0.020190762355923653
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: forward/vq_visual
+  value: 6.894984107930213e-05
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: forward/native
+  value: 0.010594391264021397
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: forward/vq_geometric
+  value: 0.00023233435058500618
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: backward/visual
+  value: 0.020543837919831276
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: backward/vq_visual
+  value: 6.958699668757617e-05
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: backward/native
+  value: 0.010304982773959637
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: backward/vq_geometric
+  value: 0.0002395102201262489
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: codebook/visual/perplexity
+  value: 10.281198501586914
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: codebook/visual/used_codes
+  value: 13.0
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: codebook/visual/dead_codes
+  value: 0.0
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: codebook/geometric/perplexity
+  value: 5.896838665008545
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: codebook/geometric/used_codes
+  value: 7.163265228271484
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: codebook/geometric/dead_codes
+  value: 0.0
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: visual_pred
+  value: 0.020336506888270378
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: visual_copy
+  value: 0.03097359649837017
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: visual_shuffled
+  value: 0.020785564556717873
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: native_pred
+  value: 0.009437295608222485
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: native_copy
+  value: 0.053611207753419876
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: native_shuffled
+  value: 0.060594476759433746
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+license: Apache-2.0
+paper: 'GALA: geometry-aware latent actions for cross-embodiment VLA pretraining (appendix: App. E-a, Table VI)'

@@ -1,0 +1,141 @@
+# Zoo card, written by gala_exp.zoo.publish (zoo/README.md); edit nothing by hand: rebuild with
+#   python run.py experiment=zoo_publish model=opfa
+card_version: 1
+name: opfa.mini
+description: Stage-1 opfa latent action model trained on the embedded mini corpus (CPU recipe)
+arch: opfa
+tag: mini
+config:
+  overrides: [experiment=zoo_publish, model=opfa]
+  resolved:
+    point_encoder:
+      _target_: gala_exp.models.components.points.PointNetEncoder
+      out_dim: 128
+      num_tokens: 8
+      hidden: [64, 128, 256]
+      pooling: max
+      num_heads: 4
+    geometric_codebook:
+      _target_: gala_exp.models.components.quantizer.VectorQuantizer
+      num_codes: 8
+      dim: 128
+      commitment: 0.25
+      dead_code_threshold: 20
+      restart: true
+      ema: false
+      ema_decay: 0.99
+      init_from_data: true
+      lookup_dim: null
+      cosine: true
+      entropy_weight: 0.0
+      entropy_temperature: 0.1
+    _target_: gala_exp.models.latent_action.module.LatentActionModule
+    latent_dim: 128
+    visual_target_momentum: null
+    visual_encoder: null
+    visual_codebook: null
+    transformer: null
+    visual_decoder: null
+    geometry:
+      _target_: gala_exp.models.latent_action.geometry_variants.OPFAGeometry
+      _partial_: true
+      hidden: 128
+      chunk_size: 256
+    num_views: 2
+    num_points: 256
+    num_keypoints: 11
+    native_dim: 12
+    num_embodiments: 6
+    optimizer:
+      _target_: torch.optim.AdamW
+      _partial_: true
+      lr: 0.001
+      weight_decay: 0.01
+    scheduler: null
+    loss_weights:
+      forward: 1.0
+      backward: 1.0
+      chamfer: 1.0
+      visual: 1.0
+      keypoints: 1.0
+      native: 1.0
+      vq: 1.0
+      commitment: 0.25
+    figure_samples: 3
+weights:
+  file: opfa.mini.safetensors
+  sha256: 5ba2bc3e849adc16bf8d8bdddd3e24f9091aea5cb53f214aed48d70a10305ceb
+  size: 2632393
+  format: safetensors
+data:
+  dataset: mini
+  seed: 42
+  steps: 600
+  overrides: []
+code_version: 404549e60365d63570549eeed5a6b145f31c6329
+metrics:
+- name: loss
+  value: 0.017716843634843826
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: recon/chamfer
+  value: 0.016408903524279594
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: vq_geometric
+  value: 0.0013079378986731172
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: codebook/geometric/perplexity
+  value: 6.360229969024658
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: codebook/geometric/used_codes
+  value: 7.63265323638916
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: codebook/geometric/dead_codes
+  value: 0.0
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: chamfer_pred
+  value: 0.01523370947688818
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: chamfer_copy
+  value: 0.028391361236572266
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+- name: chamfer_shuffled
+  value: 0.041032880544662476
+  evaluator: recon
+  protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
+    size, global seed 42'
+  seeds: [42]
+  split: val
+license: Apache-2.0
+paper: 'GALA: geometry-aware latent actions for cross-embodiment VLA pretraining (appendix: App. E-a, Table VI)'
