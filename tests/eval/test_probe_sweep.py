@@ -31,27 +31,26 @@ def _run(args, cwd: Path, timeout: int = 600) -> subprocess.CompletedProcess:
 
 def _common(tmp_path: Path) -> list[str]:
     args = [f"paths.data_dir={tmp_path / 'data'}", f"paths.log_dir={tmp_path / 'logs'}", "data.num_workers=0",
-            "data.batch_size=4"]
+            "data.batch_size=4", "data.mini_scale=tiny", "torch_threads=1"]
     cfg = compose_config([], tmp_path=tmp_path)
     if "num_keypoints" not in cfg.data:  # the model configs read it; K = 11 robot/human keypoints (data/clouds.py)
         args.append("model.num_keypoints=11")
     return args
 
 
-def _build_small_corpus(root: Path, monkeypatch) -> None:
-    """The mini corpus at a test size with >= 3 episodes per source: the probe needs train, val and test episodes
-    (and stage 1 keeps 2 for validation). Built in-process (workers=1), so the registered scale is seen."""
+def _build_small_corpus(root: Path) -> None:
+    """The tiny mini corpus (4 episodes per source: the probe needs train, val and test episodes, and stage 1
+    keeps 2 for validation). Its manifest says `tiny`, and every job below passes data.mini_scale=tiny: a job
+    asking for another scale would rebuild the corpus at that scale (the default one: minutes)."""
     from gala_exp.data.mini import build
 
-    monkeypatch.setitem(build.SCALES, "probe_sweep_test",
-                        {name: build.SourceSpec(4, (18, 22), (96, 96)) for name in build.SOURCES})
-    build.ensure_corpus(root, seed=0, scale="probe_sweep_test", progress=False, workers=1)
+    build.ensure_corpus(root, seed=0, scale="tiny", progress=False, workers=1)
 
 
-def test_probe_table_sweep_through_submitit_local(tmp_path, monkeypatch):
+def test_probe_table_sweep_through_submitit_local(tmp_path):
     from gala_exp.eval.tables import aggregate, collect
 
-    _build_small_corpus(tmp_path / "data" / "mini", monkeypatch)
+    _build_small_corpus(tmp_path / "data" / "mini")
     common = _common(tmp_path)
     ckpts = {}
     for method in METHODS:
