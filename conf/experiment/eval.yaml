@@ -9,3 +9,6 @@ defaults:
   - override /task: eval
 task_name: eval
 ckpt_config: null          # ckpt_path only: the run's composed config; null = <run>/.hydra/config.yaml above it
+probe:
+  model:
+    state_dim: null        # as experiment=probe: the data's width (the mini corpus pads state to 44-d; App. B: 21)

@@ -387,6 +387,10 @@ def test_eval_and_publish_experiments_compose(tmp_path):
     cfg = compose_config(["experiment=eval", "zoo=gala.mini", "evaluator=motion_probe"], tmp_path=tmp_path)
     assert cfg.evaluator._target_ == "gala_exp.eval.evaluate.MotionProbeEvaluator"
     assert cfg.probe.method == "gala" and cfg.task_name == "eval"
+    # the probe reads the data's state width, as experiment=probe does (the mini corpus pads state to 44-d;
+    # App. B's 21 would refuse every mini-corpus entry)
+    probe_cfg = compose_config(["experiment=probe"], tmp_path=tmp_path)
+    assert cfg.probe.model.state_dim is None and probe_cfg.probe.model.state_dim is None
     cfg = compose_config(["experiment=eval", "zoo=gala.mini"], tmp_path=tmp_path)
     assert cfg.evaluator._target_ == "gala_exp.eval.recon.ReconEvaluator" and cfg.evaluator.split == "val"
     cfg = compose_config(["experiment=zoo_publish", "model=metis", "seed=43"], tmp_path=tmp_path)

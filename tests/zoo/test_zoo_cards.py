@@ -97,3 +97,15 @@ def test_publish_command_then_eval_reproduces(tmp_path, monkeypatch):
     assert card.data["steps"] == 3 and card.metric("chamfer_pred").value == pytest.approx(published["chamfer_pred"])
     measured = _reproduce("gala.mini", "recon", ["evaluator.limit_batches=2"], tmp_path / "eval")
     assert not _compare(card, "recon", measured)
+
+
+@pytest.mark.slow
+def test_motion_probe_eval_straight_from_the_zoo(tmp_path, monkeypatch):
+    """`python run.py experiment=eval zoo=metis.mini evaluator=motion_probe` on the mini corpus (a short probe)."""
+    monkeypatch.delenv("GALA_ZOO", raising=False)
+    if "metis.mini" not in CARDS:
+        pytest.skip(NO_CARDS)
+    measured = _reproduce("metis.mini", "motion_probe", ["data=mini", "probe.max_epochs=2"], tmp_path)
+    for key in ("pos_err_m", "rot_err_deg", "finger_err_rad"):
+        assert math.isfinite(measured[key]) and measured[key] > 0, (key, measured)
+    assert measured["n_test"] > 0 and measured["epochs"] <= 2
