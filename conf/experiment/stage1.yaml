@@ -19,7 +19,7 @@ torch_threads: 2             # measured on 2 cores: 2 intra-op threads + 1 loade
 # < shuffled 0.038 < copy 0.039). The visual latent is the hard part: with a trainable ConvSmall (targets from its
 # frozen initial copy) the visual codebook sits on one code even with FiLM, an entropy regulariser, a per-patch
 # decoder or a continuous (unquantised) latent; a frozen ConvSmall (as the paper freezes DINOv2) spreads the codes
-# (perplexity ~10 of 16) but its latent lowers the error only ~1-2% below shuffled codes: random-conv feature changes
+# (perplexity ~10 of 16) but its latent lowers the error only ~2-4% below shuffled codes: random-conv feature changes
 # are high-dimensional (the top 16 principal components explain 16% of their variance on val).
 anti_collapse:
   motion_tokens: true                # encoder also reads LayerNorm(goal - start) tokens

@@ -49,7 +49,7 @@ def test_visual_codebook_is_used(default_run):
 
 
 @pytest.mark.xfail(strict=True, reason="known open problem (stage-1 issue): on the mini corpus the visual latent "
-                   "lowers the error only ~1-2% below shuffled codes (frozen random ConvSmall features change in "
+                   "lowers the error only ~2-4% below shuffled codes (5% needed) (frozen random ConvSmall features change in "
                    "a high-dimensional way); strict, so the day it passes this marker must go")
 def test_visual_latent_clearly_beats_shuffled_codes(default_run):
     assert default_run["visual: pred < shuffled"].passed, str(default_run["visual: pred < shuffled"])
