@@ -12,8 +12,6 @@ visual_target_momentum: 1.0     # targets of a trainable encoder: its frozen ini
 visual_codebook:                # the visual codebook
   num_codes: 16                 # visual codebook size (Table VI)
   dim: ${..latent_dim}          # codes live in the latent space
-  cosine: ${oc.select:anti_collapse.cosine_codes,false}                 # l2-normalised lookup
-  dead_code_threshold: ${oc.select:anti_collapse.dead_code_threshold,100}  # vq.yaml's 100 unless set
   entropy_weight: ${oc.select:anti_collapse.visual_entropy_weight,0.0}  # code-usage regulariser
 geometric_codebook: null        # no geometric latent
 transformer:                    # spatio-temporal transformer over start/goal tokens

@@ -15,8 +15,6 @@ visual_codebook: null           # no visual latent of its own
 geometric_codebook:             # the per-frame codebook (both hands share it)
   num_codes: 8                  # geometric codebook size (Table VI)
   dim: ${..latent_dim}          # codes live in the latent space
-  cosine: ${oc.select:anti_collapse.cosine_codes,false}                 # l2-normalised lookup
-  dead_code_threshold: ${oc.select:anti_collapse.dead_code_threshold,100}  # vq.yaml's 100 unless set
   entropy_weight: ${oc.select:anti_collapse.geometric_entropy_weight,0.0}  # code-usage regulariser
 transformer: null               # per-frame autoencoder: no spatio-temporal transformer
 visual_decoder: null            # no visual branch
