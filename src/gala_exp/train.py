@@ -171,7 +171,8 @@ def _log_collapse_checks(metrics: dict) -> None:
 
     try:
         checks = collapse_checks({k: float(v) for k, v in metrics.items() if k.startswith("val/")})
-    except ValueError:  # no diagnostics (no validation ran) or non-finite ones: nothing to judge
+    except ValueError as exc:  # no diagnostics (no validation ran) or non-finite ones: say so, judge nothing
+        log.info("latent checks skipped: %s", exc)
         return
     log.info("%s", format_checks(checks))
 

@@ -18,6 +18,7 @@ From the validation diagnostics a run logs (``val/<metric>_{pred,copy,shuffled}`
 from __future__ import annotations
 
 import json
+import math
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -57,7 +58,7 @@ def collapse_checks(metrics: Mapping[str, float], *, prefix: str = "val/", margi
 
     def value(key: str) -> float:
         v = float(metrics[key])
-        if v != v or v in (float("inf"), float("-inf")):
+        if not math.isfinite(v):
             raise ValueError(f"{key} is {v}: the run's diagnostics are not finite")
         return v
 

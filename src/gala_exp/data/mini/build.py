@@ -41,6 +41,7 @@ stored state can reach through `state_to_joints` (a Robotiq inner finger only ev
 
 from __future__ import annotations
 
+import abc
 import contextlib
 import hashlib
 import json
@@ -187,7 +188,7 @@ def _idle_keys(n: int, rng: np.random.Generator) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------------------------
 
 
-class _Source:
+class _Source(abc.ABC):
     """One source: its scene, features and the generator of one episode (subclasses below)."""
 
     name: str = ""
@@ -200,15 +201,17 @@ class _Source:
         self.scene = None
 
     # -- to implement ------------------------------------------------------------------------------------------
+    @abc.abstractmethod
     def tasks(self) -> list[Task]:
-        raise NotImplementedError
+        """The source's tasks."""
 
+    @abc.abstractmethod
     def features(self) -> dict[str, dict]:
-        raise NotImplementedError
+        """LeRobot feature specs of the source's columns and videos."""
 
+    @abc.abstractmethod
     def episode(self, rng: np.random.Generator, task: Task, n: int) -> dict[str, Any]:
         """-> {"frames": {...}, "videos": {...}, "task": str, optional "annotations", "hands", "pose"}."""
-        raise NotImplementedError
 
     # -- shared ------------------------------------------------------------------------------------------------
     def setup(self) -> None:

@@ -166,27 +166,27 @@ class GeometryVariant(nn.Module):
 
     def frames(self, batch: Mapping[str, Any], point_encoder: nn.Module | None) -> FrameSet:
         """Tokens of both frames and hands: (M, 2, H, T, D)."""
-        raise NotImplementedError
+        raise NotImplementedError(f"geometry {self.name!r} has no frames()")
 
     def decode(self, frames: FrameSet, latent: Tensor) -> Tensor:
         """Predict frame 1 of every hand from frame 0 and the quantised latent (M, S, Q, D): (M, H, ...)."""
-        raise NotImplementedError
+        raise NotImplementedError(f"geometry {self.name!r} has no decode()")
 
     def error(self, pred: Tensor, frames: FrameSet) -> Tensor:
         """(M, H) error of ``pred`` against frame 1, 0 where the pair is invalid."""
-        raise NotImplementedError
+        raise NotImplementedError(f"geometry {self.name!r} has no error()")
 
     def copy_error(self, frames: FrameSet) -> Tensor:
         """(M, H) error of the copy-the-start baseline (frame 0 as the prediction of frame 1)."""
-        raise NotImplementedError
+        raise NotImplementedError(f"geometry {self.name!r} has no copy_error()")
 
     def target(self, frames: FrameSet) -> Tensor:
         """Frame-1 values the predictions are compared with, (M, H, ...) (for pictures)."""
-        raise NotImplementedError
+        raise NotImplementedError(f"geometry {self.name!r} has no target()")
 
     def source(self, frames: FrameSet) -> Tensor:
         """Frame-0 values, (M, H, ...) (for pictures)."""
-        raise NotImplementedError
+        raise NotImplementedError(f"geometry {self.name!r} has no source()")
 
     def stream_mask(self, frames: FrameSet) -> Tensor:
         """(M, S) bool: the stream has a target in this transition (else its latent is masked out)."""

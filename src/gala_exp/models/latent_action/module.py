@@ -69,10 +69,10 @@ _EXTRA_WEIGHT_KEYS = ("commitment",)
 def shuffle_permutation(groups: Tensor | None, size: int) -> Tensor:
     """(B,) int64 derangement for the shuffled-codes diagnostic: sample i borrows the codes of ``perm[i]``.
 
-    Validation batches come in episode order, so a cyclic shift by one mostly pairs consecutive frames of one
-    episode (nearly the same motion) and cannot tell a used latent from an ignored one. Sample i therefore takes the
-    nearest sample after it, cyclically, from another ``groups`` value (e.g. another episode); a sample whose whole
-    batch shares its group falls back to the cyclic shift by one. ``groups`` (B,) int64 or None (cyclic shift).
+    Consecutive frames of one episode have nearly the same motion, so borrowing codes from a sample of the same
+    episode (likely for a cyclic shift whenever a batch holds pairs in id order) cannot tell a used latent from an
+    ignored one. Sample i therefore takes the nearest sample after it, cyclically, from another ``groups`` value
+    (e.g. another episode); a sample whose whole batch shares its group falls back to the cyclic shift by one. ``groups`` (B,) int64 or None (cyclic shift).
     """
     ar = torch.arange(size, device=groups.device if groups is not None else None)
     shift1 = torch.roll(ar, -1)
