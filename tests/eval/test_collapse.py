@@ -26,6 +26,9 @@ def test_each_criterion_against_its_threshold():
     # 0.019 vs 0.0192: 1% below shuffled, not the 5% "clearly below"
     assert not checks["visual: pred < shuffled"].passed
     assert math.isclose(checks["visual: pred < shuffled"].threshold, 0.95 * 0.0192)
+    # the printed line names the reference and the margin, not only the bound (0.019 / 0.0192 - 1 = -1.0%)
+    assert str(checks["visual: pred < shuffled"]) == "FAIL  visual: pred < shuffled: 0.019 < 0.95 x 0.0192 (-1.0%)"
+    assert str(checks["geometric perplexity"]) == "PASS  geometric perplexity: 5.8 >= 2"
     assert not checks["visual perplexity"].passed and checks["geometric perplexity"].passed
     # the margin is a parameter: with none, 1% below is below
     assert {c.name: c.passed for c in collapse_checks(_gala(), margin=0.0)}["visual: pred < shuffled"]

@@ -1,4 +1,4 @@
-"""Slow (~10 min on 2 cores): the default `python run.py experiment=stage1` run, then the stage-1 issue's latent
+"""Slow (~9 min on 2 cores): the default `python run.py experiment=stage1` run, then the stage-1 issue's latent
 thresholds on its validation diagnostics (gala_exp.eval.collapse): pred at least 5% below copy-the-start and below
 shuffled codes, codebook perplexity >= 3 of 16 (visual) and >= 2 of 8 (geometric).
 
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from gala_testing import REPO
+from gala_testing import REPO, compose_config
 from gala_exp.eval.collapse import collapse_checks, format_checks
 
 pytestmark = pytest.mark.slow
@@ -31,7 +31,8 @@ def default_run(tmp_path_factory) -> dict:
     assert proc.returncode == 0, proc.stderr[-6000:]
     (metrics,) = logs.glob("stage1/runs/*/metrics.json")
     record = json.loads(metrics.read_text())
-    assert record["status"] == "ok" and record["metrics"]["global_step"] == 600
+    steps = compose_config(["experiment=stage1"], tmp_path=logs).trainer.max_steps
+    assert record["status"] == "ok" and record["metrics"]["global_step"] == steps
     checks = collapse_checks(record["metrics"])
     print(format_checks(checks))
     return {c.name: c for c in checks}
@@ -48,8 +49,5 @@ def test_visual_codebook_is_used(default_run):
     assert default_run["visual: pred < copy"].passed, str(default_run["visual: pred < copy"])
 
 
-@pytest.mark.xfail(strict=True, reason="known open problem (stage-1 issue): on the mini corpus the visual latent "
-                   "lowers the error only ~2-4% below shuffled codes (5% needed) (frozen random ConvSmall features change in "
-                   "a high-dimensional way); strict, so the day it passes this marker must go")
 def test_visual_latent_clearly_beats_shuffled_codes(default_run):
     assert default_run["visual: pred < shuffled"].passed, str(default_run["visual: pred < shuffled"])

@@ -14,6 +14,7 @@ from hydra import compose, initialize_config_dir
 from hydra.core.global_hydra import GlobalHydra
 from hydra.errors import ConfigCompositionException
 
+from gala_testing import compose_config
 from gala_exp.models.components.decoders import VisualDecoder
 from gala_exp.models.components.points import PointNetEncoder
 from gala_exp.models.components.quantizer import VectorQuantizer
@@ -122,6 +123,24 @@ def test_encoder_swaps_compose(tmp_path):
                                                 "encoder/visual@model.visual_encoder=dinov2"])
     assert cfg.model.point_encoder._target_.endswith("PointTransformerEncoder")
     assert cfg.model.visual_encoder._target_.endswith("DINOv2") and cfg.model.visual_encoder.frozen
+
+
+def test_stage1_recipe_freezes_a_five_stage_conv_small_and_others_keep_the_default(tmp_path):
+    from hydra.utils import instantiate
+    from omegaconf import OmegaConf
+
+    def encoder(overrides):
+        cfg = compose_config(overrides, tmp_path=tmp_path)
+        OmegaConf.resolve(cfg)  # what train / the zoo cards do: every interpolation must resolve
+        return instantiate(cfg.model.visual_encoder)
+
+    mini = encoder(["experiment=stage1"])
+    assert mini.frozen and mini.stride == 32 and not any(p.requires_grad for p in mini.parameters())
+    # 96x96 images -> a 3x3 token grid per view
+    assert mini(torch.zeros(2, 3, 96, 96, dtype=torch.uint8)).shape == (2, 9, 128)
+    plain = encoder(["experiment=eval"])  # no anti_collapse node: the encoder config's own defaults
+    assert not plain.frozen and plain.stride == 16
+    assert plain(torch.zeros(1, 3, 96, 96, dtype=torch.uint8)).shape == (1, 36, 128)
 
 
 # ------------------------------------------------------------------------------------------------ contract

@@ -35,16 +35,26 @@ _ERROR_METRICS = ("visual", "chamfer", "keypoints", "native")
 
 @dataclass(frozen=True)
 class Check:
-    """One criterion: ``value`` compared with ``threshold`` (``value < threshold`` or, for perplexity, ``>=``)."""
+    """One criterion: ``value`` compared with ``threshold`` (``value < threshold`` or, for perplexity, ``>=``).
+
+    For the error checks ``threshold = (1 - margin) * reference`` (the copy or shuffled error), and the printed line
+    shows both, e.g. ``pred < shuffled: 0.0210 < 0.95 x 0.0234 (-10.4%)``."""
 
     name: str
     value: float
     threshold: float
     passed: bool
+    reference: float | None = None
+    margin: float | None = None
 
     def __str__(self) -> str:
-        op = ">=" if "perplexity" in self.name else "<"
-        return f"{'PASS' if self.passed else 'FAIL'}  {self.name}: {self.value:.4g} {op} {self.threshold:.4g}"
+        head = f"{'PASS' if self.passed else 'FAIL'}  {self.name}: {self.value:.4g}"
+        if "perplexity" in self.name:
+            return f"{head} >= {self.threshold:.4g}"
+        if self.reference is None or self.margin is None:
+            return f"{head} < {self.threshold:.4g}"
+        change = f"{100.0 * (self.value / self.reference - 1.0):+.1f}%" if self.reference > 0 else "n/a"
+        return f"{head} < {1.0 - self.margin:.2f} x {self.reference:.4g} ({change})"
 
 
 def collapse_checks(metrics: Mapping[str, float], *, prefix: str = "val/", margin: float = DEFAULT_MARGIN,
@@ -69,7 +79,7 @@ def collapse_checks(metrics: Mapping[str, float], *, prefix: str = "val/", margi
         pred, copy, shuffled = (value(k) for k in keys)
         for what, ref in (("copy", copy), ("shuffled", shuffled)):
             bound = (1.0 - margin) * ref
-            checks.append(Check(f"{name}: pred < {what}", pred, bound, pred < bound))
+            checks.append(Check(f"{name}: pred < {what}", pred, bound, pred < bound, reference=ref, margin=margin))
     for book, floor in floors.items():
         key = f"{prefix}codebook/{book}/perplexity"
         if key in metrics:

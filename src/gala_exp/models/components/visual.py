@@ -79,7 +79,8 @@ class ConvSmall(nn.Module):
 
     Args:
         out_dim: token dimension.
-        channels: output channels of each stride-2 stage (``len(channels)`` stages, stride ``2 ** len``).
+        channels: output channels of each stride-2 stage (``len(channels)`` stages, stride ``2 ** len``); None =
+            the default ``(32, 64, 128, 128)`` (what a config without a choice gets).
         weights: optional local state-dict path of this same encoder (strict).
         frozen: freeze the parameters (e.g. a pretrained ConvSmall reused downstream).
 
@@ -89,7 +90,7 @@ class ConvSmall(nn.Module):
     def __init__(
         self,
         out_dim: int = 128,
-        channels: tuple[int, ...] | list[int] = (32, 64, 128, 128),
+        channels: tuple[int, ...] | list[int] | None = (32, 64, 128, 128),
         *,
         weights: str | None = None,
         frozen: bool = False,
@@ -97,6 +98,9 @@ class ConvSmall(nn.Module):
         super().__init__()
         if out_dim % 4:
             raise ValueError(f"out_dim must be divisible by 4 (sine-cosine positions), got {out_dim}")
+        channels = (32, 64, 128, 128) if channels is None else tuple(int(c) for c in channels)
+        if not channels or min(channels) < 1:
+            raise ValueError(f"channels must be a non-empty list of positive widths, got {list(channels)}")
         layers: list[nn.Module] = []
         c_in = 3
         for c in channels:
