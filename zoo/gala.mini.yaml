@@ -1,17 +1,17 @@
 # Zoo card, written by gala_exp.zoo.publish (zoo/README.md); edit nothing by hand: rebuild with
-#   python run.py experiment=zoo_publish model=gala
+#   python run.py experiment=zoo_publish model=gala trainer.enable_progress_bar=false
 card_version: 1
 name: gala.mini
 description: Stage-1 gala latent action model trained on the embedded mini corpus (CPU recipe)
 arch: gala
 tag: mini
 config:
-  overrides: [experiment=zoo_publish, model=gala]
+  overrides: [experiment=zoo_publish, model=gala, trainer.enable_progress_bar=false]
   resolved:
     visual_encoder:
       _target_: gala_exp.models.components.visual.ConvSmall
       out_dim: 128
-      channels: [32, 64, 128, 128]
+      channels: [32, 64, 128, 128, 128]
       weights: null
       frozen: true
     point_encoder:
@@ -102,88 +102,88 @@ config:
     figure_samples: 3
 weights:
   file: gala.mini.safetensors
-  sha256: f7c1a56e4fde6b9734772aee34e33c4f4ccb65cf064898944016fca9f1022bf7
-  size: 8059518
+  sha256: f3b3aeb56ff6b0439d566a61b8d8ada91e81ffb433170cc3710040815c7db7c4
+  size: 8651262
   format: safetensors
 data:
   dataset: mini
   seed: 42
-  steps: 600
+  steps: 1000
   overrides: []
-code_version: 404549e60365d63570549eeed5a6b145f31c6329-dirty
+code_version: 482836e70b91284708607cf7e20a47be55e18173
 metrics:
 - name: loss
-  value: 0.07829557359218597
+  value: 0.07618031650781631
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/visual
-  value: 0.020123930647969246
+  value: 0.020357651636004448
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/vq_visual
-  value: 0.0001848445535870269
+  value: 0.0004487002734094858
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/chamfer
-  value: 0.01885272189974785
+  value: 0.015577229671180248
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/vq_geometric
-  value: 0.0002950724447146058
+  value: 0.0017490297323092818
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/visual
-  value: 0.02018870785832405
+  value: 0.01979185827076435
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/vq_visual
-  value: 0.00022645971330348402
+  value: 0.0005378532805480063
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/chamfer
-  value: 0.01818012073636055
+  value: 0.016148244962096214
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/vq_geometric
-  value: 0.00024371786275878549
+  value: 0.0015697432681918144
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: codebook/visual/perplexity
-  value: 10.026947975158691
+  value: 10.830036163330078
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: codebook/visual/used_codes
-  value: 12.489795684814453
+  value: 13.22449016571045
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
@@ -197,14 +197,14 @@ metrics:
   seeds: [42]
   split: val
 - name: codebook/geometric/perplexity
-  value: 5.570375919342041
+  value: 5.783451557159424
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: codebook/geometric/used_codes
-  value: 7.244897842407227
+  value: 7.040816307067871
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
@@ -218,28 +218,28 @@ metrics:
   seeds: [42]
   split: val
 - name: visual_pred
-  value: 0.020261257886886597
+  value: 0.020479928702116013
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: visual_copy
-  value: 0.03097359649837017
+  value: 0.03217373043298721
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: visual_shuffled
-  value: 0.020805252715945244
+  value: 0.023085573688149452
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: chamfer_pred
-  value: 0.0188897754997015
+  value: 0.015624131076037884
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
@@ -253,7 +253,7 @@ metrics:
   seeds: [42]
   split: val
 - name: chamfer_shuffled
-  value: 0.031263478100299835
+  value: 0.03194248676300049
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'

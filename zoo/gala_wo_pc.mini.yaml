@@ -1,17 +1,17 @@
 # Zoo card, written by gala_exp.zoo.publish (zoo/README.md); edit nothing by hand: rebuild with
-#   python run.py experiment=zoo_publish model=gala_wo_pc
+#   python run.py experiment=zoo_publish model=gala_wo_pc trainer.enable_progress_bar=false
 card_version: 1
 name: gala_wo_pc.mini
 description: Stage-1 gala_wo_pc latent action model trained on the embedded mini corpus (CPU recipe)
 arch: gala_wo_pc
 tag: mini
 config:
-  overrides: [experiment=zoo_publish, model=gala_wo_pc]
+  overrides: [experiment=zoo_publish, model=gala_wo_pc, trainer.enable_progress_bar=false]
   resolved:
     visual_encoder:
       _target_: gala_exp.models.components.visual.ConvSmall
       out_dim: 128
-      channels: [32, 64, 128, 128]
+      channels: [32, 64, 128, 128, 128]
       weights: null
       frozen: true
     visual_codebook:
@@ -79,60 +79,60 @@ config:
     figure_samples: 3
 weights:
   file: gala_wo_pc.mini.safetensors
-  sha256: 8480c6b3d039c9c3030edd9c73587b727bae8096dc82fd23650047b76559e4ee
-  size: 6153681
+  sha256: 1bcbc78ff9f51c51e4e1b1fe79b441149b5ee035a96c142e5f5b119ea64a64fc
+  size: 6745441
   format: safetensors
 data:
   dataset: mini
   seed: 42
-  steps: 600
+  steps: 1000
   overrides: []
-code_version: 404549e60365d63570549eeed5a6b145f31c6329
+code_version: 482836e70b91284708607cf7e20a47be55e18173-dirty
 metrics:
 - name: loss
-  value: 0.04107647389173508
+  value: 0.043157532811164856
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/visual
-  value: 0.019933423027396202
+  value: 0.019786983728408813
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/vq_visual
-  value: 0.0005435413913801312
+  value: 0.002073445823043585
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/visual
-  value: 0.02012544684112072
+  value: 0.019285501912236214
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/vq_visual
-  value: 0.00047406097291968763
+  value: 0.0020115987863391638
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: codebook/visual/perplexity
-  value: 8.247733116149902
+  value: 8.025795936584473
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: codebook/visual/used_codes
-  value: 11.081632614135742
+  value: 10.979591369628906
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
@@ -146,21 +146,21 @@ metrics:
   seeds: [42]
   split: val
 - name: visual_pred
-  value: 0.020069751888513565
+  value: 0.019902843981981277
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: visual_copy
-  value: 0.03097359649837017
+  value: 0.03217373043298721
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: visual_shuffled
-  value: 0.02076108008623123
+  value: 0.023873675614595413
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'

@@ -1,17 +1,17 @@
 # Zoo card, written by gala_exp.zoo.publish (zoo/README.md); edit nothing by hand: rebuild with
-#   python run.py experiment=zoo_publish model=metis
+#   python run.py experiment=zoo_publish model=metis trainer.enable_progress_bar=false
 card_version: 1
 name: metis.mini
 description: Stage-1 metis latent action model trained on the embedded mini corpus (CPU recipe)
 arch: metis
 tag: mini
 config:
-  overrides: [experiment=zoo_publish, model=metis]
+  overrides: [experiment=zoo_publish, model=metis, trainer.enable_progress_bar=false]
   resolved:
     visual_encoder:
       _target_: gala_exp.models.components.visual.ConvSmall
       out_dim: 128
-      channels: [32, 64, 128, 128]
+      channels: [32, 64, 128, 128, 128]
       weights: null
       frozen: true
     visual_codebook:
@@ -93,88 +93,88 @@ config:
     figure_samples: 3
 weights:
   file: metis.mini.safetensors
-  sha256: 5728bc505c600cfa612211c637fec711174372d53bd1ceec3c56b01648008323
-  size: 7045006
+  sha256: ef5db0f3e793c56ec73eb8c183b3892fddc0f8e9cf444ebd72709740a7f6dda1
+  size: 7636766
   format: safetensors
 data:
   dataset: mini
   seed: 42
-  steps: 600
+  steps: 1000
   overrides: []
-code_version: 404549e60365d63570549eeed5a6b145f31c6329
+code_version: 482836e70b91284708607cf7e20a47be55e18173-dirty
 metrics:
 - name: loss
-  value: 0.05640675500035286
+  value: 0.05232028663158417
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/visual
-  value: 0.020077764987945557
+  value: 0.020070718601346016
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/vq_visual
-  value: 0.00014789517445024103
+  value: 0.0004841677437070757
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/keypoints
-  value: 0.00560526829212904
+  value: 0.003957072738558054
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/vq_geometric
-  value: 0.0020415526814758778
+  value: 0.0016333680832758546
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/visual
-  value: 0.020438507199287415
+  value: 0.019709531217813492
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/vq_visual
-  value: 0.00015259288193192333
+  value: 0.0004447117098607123
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/keypoints
-  value: 0.005689648445695639
+  value: 0.004330137278884649
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/vq_geometric
-  value: 0.002253526821732521
+  value: 0.001690576085820794
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: codebook/visual/perplexity
-  value: 10.555253982543945
+  value: 10.048864364624023
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: codebook/visual/used_codes
-  value: 12.77550983428955
+  value: 12.26530647277832
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
@@ -188,14 +188,14 @@ metrics:
   seeds: [42]
   split: val
 - name: codebook/geometric/perplexity
-  value: 6.089384078979492
+  value: 6.525216102600098
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: codebook/geometric/used_codes
-  value: 7.959183692932129
+  value: 8.0
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
@@ -209,28 +209,28 @@ metrics:
   seeds: [42]
   split: val
 - name: visual_pred
-  value: 0.02022411674261093
+  value: 0.02018323726952076
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: visual_copy
-  value: 0.03097359649837017
+  value: 0.03217373043298721
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: visual_shuffled
-  value: 0.0208724532276392
+  value: 0.023458095267415047
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: keypoints_pred
-  value: 0.005208088085055351
+  value: 0.003651712089776993
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
@@ -244,7 +244,7 @@ metrics:
   seeds: [42]
   split: val
 - name: keypoints_shuffled
-  value: 0.04883141815662384
+  value: 0.06484828889369965
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'

@@ -1,17 +1,17 @@
 # Zoo card, written by gala_exp.zoo.publish (zoo/README.md); edit nothing by hand: rebuild with
-#   python run.py experiment=zoo_publish model=native_kinematics
+#   python run.py experiment=zoo_publish model=native_kinematics trainer.enable_progress_bar=false
 card_version: 1
 name: native_kinematics.mini
 description: Stage-1 native_kinematics latent action model trained on the embedded mini corpus (CPU recipe)
 arch: native_kinematics
 tag: mini
 config:
-  overrides: [experiment=zoo_publish, model=native_kinematics]
+  overrides: [experiment=zoo_publish, model=native_kinematics, trainer.enable_progress_bar=false]
   resolved:
     visual_encoder:
       _target_: gala_exp.models.components.visual.ConvSmall
       out_dim: 128
-      channels: [32, 64, 128, 128]
+      channels: [32, 64, 128, 128, 128]
       weights: null
       frozen: true
     visual_codebook:
@@ -95,88 +95,88 @@ config:
     figure_samples: 3
 weights:
   file: native_kinematics.mini.safetensors
-  sha256: c5cc7aa5f34a97dd63fccbc6996565b6f6b308b57744609271ccab7c8f223bd9
-  size: 7337258
+  sha256: e7c9625acbea309d0582ddcacc3d2f4950ef78eb27204eeed6e98d8637ebb21b
+  size: 7929018
   format: safetensors
 data:
   dataset: mini
   seed: 42
-  steps: 600
+  steps: 1000
   overrides: []
-code_version: 404549e60365d63570549eeed5a6b145f31c6329
+code_version: 482836e70b91284708607cf7e20a47be55e18173-dirty
 metrics:
 - name: loss
-  value: 0.06224435567855835
+  value: 0.058596838265657425
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/visual
-  value: 0.020190762355923653
+  value: 0.020412348210811615
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/vq_visual
-  value: 6.894984107930213e-05
+  value: 0.00033083444577641785
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/native
-  value: 0.010594391264021397
+  value: 0.008001896552741528
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/vq_geometric
-  value: 0.00023233435058500618
+  value: 0.000295096542686224
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/visual
-  value: 0.020543837919831276
+  value: 0.02009737677872181
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/vq_visual
-  value: 6.958699668757617e-05
+  value: 0.000289845367660746
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/native
-  value: 0.010304982773959637
+  value: 0.008871969766914845
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/vq_geometric
-  value: 0.0002395102201262489
+  value: 0.0002974701055791229
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: codebook/visual/perplexity
-  value: 10.281198501586914
+  value: 10.5974760055542
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: codebook/visual/used_codes
-  value: 13.0
+  value: 13.306122779846191
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
@@ -190,14 +190,14 @@ metrics:
   seeds: [42]
   split: val
 - name: codebook/geometric/perplexity
-  value: 5.896838665008545
+  value: 5.082952499389648
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: codebook/geometric/used_codes
-  value: 7.163265228271484
+  value: 7.081632614135742
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
@@ -211,28 +211,28 @@ metrics:
   seeds: [42]
   split: val
 - name: visual_pred
-  value: 0.020336506888270378
+  value: 0.020538195967674255
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: visual_copy
-  value: 0.03097359649837017
+  value: 0.03217373043298721
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: visual_shuffled
-  value: 0.020785564556717873
+  value: 0.022922130301594734
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: native_pred
-  value: 0.009437295608222485
+  value: 0.008110623806715012
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
@@ -246,7 +246,7 @@ metrics:
   seeds: [42]
   split: val
 - name: native_shuffled
-  value: 0.060594476759433746
+  value: 0.09804100543260574
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'

@@ -1,12 +1,12 @@
 # Zoo card, written by gala_exp.zoo.publish (zoo/README.md); edit nothing by hand: rebuild with
-#   python run.py experiment=zoo_publish model=opfa
+#   python run.py experiment=zoo_publish model=opfa trainer.enable_progress_bar=false
 card_version: 1
 name: opfa.mini
 description: Stage-1 opfa latent action model trained on the embedded mini corpus (CPU recipe)
 arch: opfa
 tag: mini
 config:
-  overrides: [experiment=zoo_publish, model=opfa]
+  overrides: [experiment=zoo_publish, model=opfa, trainer.enable_progress_bar=false]
   resolved:
     point_encoder:
       _target_: gala_exp.models.components.points.PointNetEncoder
@@ -64,46 +64,46 @@ config:
     figure_samples: 3
 weights:
   file: opfa.mini.safetensors
-  sha256: 5ba2bc3e849adc16bf8d8bdddd3e24f9091aea5cb53f214aed48d70a10305ceb
-  size: 2632393
+  sha256: 226a162540ee95a0751db67a6520472aa3a1928a9e7c9f51d5473c04b3169695
+  size: 2632401
   format: safetensors
 data:
   dataset: mini
   seed: 42
-  steps: 600
+  steps: 1000
   overrides: []
-code_version: 404549e60365d63570549eeed5a6b145f31c6329
+code_version: 482836e70b91284708607cf7e20a47be55e18173-dirty
 metrics:
 - name: loss
-  value: 0.017716843634843826
+  value: 0.017334286123514175
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: recon/chamfer
-  value: 0.016408903524279594
+  value: 0.01573455147445202
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: vq_geometric
-  value: 0.0013079378986731172
+  value: 0.0015997383743524551
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: codebook/geometric/perplexity
-  value: 6.360229969024658
+  value: 6.76155424118042
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: codebook/geometric/used_codes
-  value: 7.63265323638916
+  value: 7.775510311126709
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
@@ -117,7 +117,7 @@ metrics:
   seeds: [42]
   split: val
 - name: chamfer_pred
-  value: 0.01523370947688818
+  value: 0.015162651427090168
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
@@ -131,7 +131,7 @@ metrics:
   seeds: [42]
   split: val
 - name: chamfer_shuffled
-  value: 0.041032880544662476
+  value: 0.04297393932938576
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
