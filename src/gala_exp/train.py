@@ -14,6 +14,7 @@ import math
 import os
 import subprocess
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -25,14 +26,18 @@ log = logging.getLogger(__name__)
 METRICS_FILE = "metrics.json"
 
 
-def git_sha(root: str | os.PathLike | None = None) -> str | None:
-    """The repository's HEAD commit (with `-dirty` when the work tree has changes), or None outside git."""
+def git_sha(root: str | os.PathLike | None = None, paths: Sequence[str] | None = None) -> str | None:
+    """The repository's HEAD commit (with `-dirty` when tracked files have uncommitted changes), or None outside git.
+
+    ``paths``: only changes under these (repository-relative) paths count as dirty, e.g. the code that built a zoo
+    entry (:data:`gala_exp.zoo.CODE_PATHS`), so that entries published one after another do not mark each other
+    dirty. None: any tracked file."""
     root = Path(root or os.environ.get("GALA_ROOT", ".")).resolve()
     try:
         sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True,
                              timeout=10).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
-                               capture_output=True, text=True, check=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", *(paths or [])],
+                               cwd=root, capture_output=True, text=True, check=True, timeout=10).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return None
     return sha + ("-dirty" if dirty else "")

@@ -73,6 +73,8 @@ _ARCH = re.compile(r"^[a-z][a-z0-9_]*$")
 _TAG = re.compile(r"^[a-z0-9][a-z0-9_\-]*(\.[a-z0-9][a-z0-9_\-]*)*$")
 _SHA256 = re.compile(r"^[0-9a-f]{64}$")
 _REPO_ROOT = Path(__file__).resolve().parents[2]  # src/gala_exp/zoo.py -> the checkout (editable install)
+#: What a card's code_version vouches for: uncommitted changes here make it ``<sha>-dirty``.
+CODE_PATHS: tuple[str, ...] = ("src", "conf", "run.py", "pyproject.toml")
 _LIST_LIMIT = 12  # names shown per category in a mismatch message
 
 
@@ -613,7 +615,8 @@ def publish(model: torch.nn.Module, *, name: str, description: str, overrides: I
             stops if it does not build a model with ``model``'s keys and shapes (so every card loads).
         data: ``dataset`` (config name), ``seed``, ``steps`` (+ anything else worth recording).
         metrics: :class:`Metric` or mappings with its fields.
-        code_version: defaults to the checkout's git sha (``-dirty`` with uncommitted changes to tracked files).
+        code_version: defaults to the checkout's git sha (``-dirty`` with uncommitted changes to the code:
+            :data:`CODE_PATHS`; the zoo folder itself and the docs do not count).
 
     Both files are written to temporary names and renamed into place, so a crash never leaves half a file.
     """
@@ -627,7 +630,7 @@ def publish(model: torch.nn.Module, *, name: str, description: str, overrides: I
     if code_version is None:
         from gala_exp.train import git_sha
 
-        code_version = git_sha(_REPO_ROOT) or "unknown"
+        code_version = git_sha(_REPO_ROOT, paths=CODE_PATHS) or "unknown"
         if code_version.endswith("-dirty"):
             log.warning("publishing %s from a checkout with uncommitted changes (code_version %s)", name,
                         code_version)

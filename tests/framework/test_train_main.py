@@ -54,3 +54,27 @@ def test_resolve_ckpt_path(tmp_path):
     assert train.resolve_ckpt_path("last", tmp_path).endswith("last.ckpt")
     with pytest.raises(FileNotFoundError, match="nope.ckpt"):
         train.resolve_ckpt_path(str(tmp_path / "nope.ckpt"), tmp_path)
+
+
+def test_git_sha_marks_dirty_only_for_the_given_paths(tmp_path):
+    import subprocess
+
+    def git(*args):
+        subprocess.run(["git", *args], cwd=tmp_path, check=True, capture_output=True)
+
+    git("init", "-q")
+    (tmp_path / "src").mkdir()
+    (tmp_path / "zoo").mkdir()
+    (tmp_path / "src" / "a.py").write_text("x = 1\n")
+    (tmp_path / "zoo" / "card.yaml").write_text("v: 1\n")
+    git("add", "-A")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "init")
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=tmp_path, capture_output=True, text=True,
+                          check=True).stdout.strip()
+    assert train.git_sha(tmp_path) == head
+    (tmp_path / "zoo" / "card.yaml").write_text("v: 2\n")  # a freshly published entry
+    assert train.git_sha(tmp_path) == head + "-dirty"
+    assert train.git_sha(tmp_path, paths=["src"]) == head
+    (tmp_path / "src" / "a.py").write_text("x = 2\n")  # the code itself
+    assert train.git_sha(tmp_path, paths=["src"]) == head + "-dirty"
+    assert train.git_sha(tmp_path / "src" / "..", paths=["src", "missing_dir"]) == head + "-dirty"
