@@ -134,3 +134,4 @@ def test_plain_sweep_without_method_or_multirun_yaml(tmp_path):
 
 def test_method_names_cover_the_probe_methods_in_order():
     assert list(METHOD_NAMES) == list(METHODS)
+

@@ -2,8 +2,10 @@
 
 ``python run.py experiment=probe probe.method=metis probe.stage1_ckpt=logs/stage1/runs/<time>/checkpoints/last.ckpt``
 
-1. If this run directory already holds a ``metrics.json`` with status ok, return it (a re-run sweep resumes: only
-   missing or failed jobs are computed again; ``probe.rerun=true`` forces the work).
+1. If this run directory already holds a ``metrics.json`` with status ok computed from the same inputs (the probed
+   models' weight digests, the data and probe configs, method and seed: ``probe_inputs.json`` beside it), return it: a re-run
+   sweep resumes, only missing, failed or stale jobs (e.g. a zoo entry republished since) are computed again;
+   ``probe.rerun=true`` forces the work.
 2. Load the frozen stage-1 model of ``probe.method`` (:func:`stage1_sources`): a Lightning checkpoint rebuilt from
    the config of the run that wrote it, or a zoo entry (``gala_exp.zoo.load``). OPFA also loads GALA w/o PC, whose
    visual latent it is paired with.
@@ -32,12 +34,14 @@ from omegaconf import DictConfig, OmegaConf
 
 log = logging.getLogger(__name__)
 
-__all__ = ["GEOMETRY_OF", "completed_metrics", "load_stage1", "probe", "stage1_sources"]
+__all__ = ["GEOMETRY_OF", "INPUTS_FILE", "completed_metrics", "load_stage1", "probe", "resumable", "stage1_sources"]
 
 #: The stage-1 geometry variant (DESIGN §7) each probed method's checkpoint must have.
 GEOMETRY_OF = {"gala": "points_shared", "gala_wo_pc": "none", "opfa": "opfa", "metis": "hand_motion",
                "native_kinematics": "native"}
 ZOO_PREFIX = "zoo:"
+#: Beside a probe job's metrics.json: the digests of what it was computed from (see :func:`resumable`).
+INPUTS_FILE = "probe_inputs.json"
 
 
 # ---------------------------------------------------------------------------------------------------- resume
@@ -52,6 +56,26 @@ def completed_metrics(output_dir: str | Path) -> dict | None:
         log.warning("%s is unreadable (%s): running the job again", path, exc)
         return None
     return record if record.get("status") == "ok" and isinstance(record.get("metrics"), dict) else None
+
+
+def resumable(output_dir: str | Path, inputs: Mapping[str, Any]) -> dict | None:
+    """The finished record of ``output_dir`` if it was computed from exactly ``inputs``, else None (with a log line
+    saying why it is computed again: no result, or a result of other inputs, e.g. a republished zoo entry)."""
+    done = completed_metrics(output_dir)
+    if done is None:
+        return None
+    path = Path(output_dir) / INPUTS_FILE
+    try:
+        stored = json.loads(path.read_text()) if path.exists() else None
+    except (OSError, json.JSONDecodeError):
+        stored = None
+    if stored != json.loads(json.dumps(dict(inputs))):
+        log.info("probe: %s holds a metrics.json of other or unrecorded inputs (stage-1 weights, data or method "
+                 "changed since): computing it again", output_dir)
+        return None
+    log.info("probe: %s already holds an ok metrics.json of the same inputs: returning it (probe.rerun=true "
+             "recomputes)", output_dir)
+    return done
 
 
 # ---------------------------------------------------------------------------------------------------- stage 1
@@ -189,11 +213,6 @@ def probe(cfg: DictConfig) -> tuple[dict[str, Any], str | None]:
 
     pc = cfg.probe
     output_dir = Path(cfg.paths.output_dir)
-    done = completed_metrics(output_dir)
-    if done is not None and not pc.get("rerun", False):
-        log.info("probe: %s already holds an ok metrics.json: returning it (probe.rerun=true recomputes)", output_dir)
-        return done["metrics"], done.get("checkpoint")
-
     method = str(pc.method)
     primary_src, partner_src = stage1_sources(cfg)
     encoder = load_stage1(primary_src, config=pc.get("stage1_config"), expect_geometry=GEOMETRY_OF[method])
@@ -211,6 +230,14 @@ def probe(cfg: DictConfig) -> tuple[dict[str, Any], str | None]:
     cache_kw = dict(cache_dir=pc.cache.dir, data_hash=data_hash, device=device, dtype=dtype,
                     refresh=bool(pc.cache.get("refresh", False)))
     hashes = {"primary": model_digest(encoder), "partner": model_digest(partner) if partner is not None else None}
+    probe_node = {k: v for k, v in OmegaConf.to_container(pc, resolve=True).items() if k not in ("rerun", "cache")}
+    inputs = {"method": method, **hashes, "data": data_hash, "probe": config_digest(probe_node, drop=()),
+              "seed": int(cfg.seed)}
+    done = None if pc.get("rerun", False) else resumable(output_dir, inputs)
+    if done is not None:
+        return done["metrics"], done.get("checkpoint")
+    output_dir.mkdir(parents=True, exist_ok=True)
+    (output_dir / INPUTS_FILE).write_text(json.dumps(inputs, indent=1))
 
     datasets, dropped = {}, {}
     for split in ("train", "val", "test"):
