@@ -4,6 +4,8 @@ defaults:
   - /encoder/visual@visual_encoder: conv_small   # CPU default; dinov2 = the paper's frozen DINOv2
   - /codebook@visual_codebook: vq                # visual codebook (size below)
   - /codebook@geometric_codebook: vq             # geometric codebook (size below)
+  - /transformer@transformer: spatio_temporal    # the spatio-temporal transformer
+  - /decoder/visual@visual_decoder: regression   # start features + latent -> goal features
   - _self_                                       # this file's values win
 
 _target_: gala_exp.models.latent_action.module.LatentActionModule  # the stage-1 LightningModule
@@ -18,26 +20,6 @@ geometric_codebook:             # the geometric codebook (both hands share it)
   num_codes: 8                  # geometric codebook size (Table VI)
   dim: ${..latent_dim}          # codes live in the latent space
   entropy_weight: ${oc.select:anti_collapse.geometric_entropy_weight,0.0}  # code-usage regulariser
-transformer:                    # spatio-temporal transformer over start/goal tokens
-  _target_: gala_exp.models.components.transformer.SpatioTemporalTransformer  # learned-query transformer
-  dim: ${..latent_dim}          # token width = latent dimension
-  depth: 4                      # *reading*: depth not given in the appendix
-  num_heads: 4                  # attention heads (head dim 32)
-  mlp_ratio: 4.0                # block MLP width / dim
-  num_visual_queries: 4         # visual action tokens (Table VI)
-  num_geometric_queries: 4      # geometric action tokens (Table VI)
-  max_geometric_streams: 2      # room for left/right streams (per-hand variants)
-  cross_modal: false            # *reading*: geometric streams do not read image tokens
-  motion_tokens: ${oc.select:anti_collapse.motion_tokens,false}  # true: + LayerNorm(goal - start) tokens
-visual_decoder:                 # start features + visual latent -> goal features
-  _target_: gala_exp.models.components.decoders.VisualDecoder  # regression decoder
-  _partial_: true               # the module supplies feature_dim, num_views and dim
-  depth: 2                      # decoder blocks
-  num_heads: 4                  # attention heads
-  mlp_ratio: 4.0                # block MLP width / dim
-  loss: mse                     # mse | smooth_l1 against stop-gradient goal features
-  film: ${oc.select:anti_collapse.visual_decoder_film,false}  # true: FiLM every patch from LayerNorm(vec(latent))
-  num_latent_tokens: ${..transformer.num_visual_queries}  # Q, read by film
 geometry:                       # the geometric stream (the ablation axis)
   _target_: gala_exp.models.latent_action.geometry_variants.NativeGeometry  # native
   _partial_: true               # the module supplies the sizes

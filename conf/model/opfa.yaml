@@ -2,7 +2,11 @@
 # K = 8 codebook, flattened to the 1024-d embedding, for left/right x start/goal. It has no transition and no
 # visual latent of its own (the probe pairs it with gala_wo_pc's visual latent), so the visual and transformer
 # nodes are null; forward/backward weights do not apply (it is trained by Chamfer + VQ on every frame).
+# The visual encoder entry is in the defaults only so that a recipe swapping the backbone for every model
+# (experiment=stage1_paper: `override /encoder/visual@model.visual_encoder: dinov2`) composes with OPFA too;
+# `visual_encoder: null` below removes it again.
 defaults:
+  - /encoder/visual@visual_encoder: conv_small   # removed below (see above)
   - /encoder/points@point_encoder: pointnet      # pointnet | point_transformer (num_tokens 8 = OPFA's 8 codes)
   - /codebook@geometric_codebook: vq             # geometric codebook (size below)
   - _self_                                       # this file's values win
@@ -10,7 +14,7 @@ defaults:
 _target_: gala_exp.models.latent_action.module.LatentActionModule  # the stage-1 LightningModule
 latent_dim: 128                 # code dimension (App. B: 8 x 128 = 1024)
 visual_target_momentum: null    # no visual branch
-visual_encoder: null            # no visual latent of its own (App. B)
+visual_encoder: null            # no visual latent of its own (App. B): drops the defaults' entry
 visual_codebook: null           # no visual latent of its own
 geometric_codebook:             # the per-frame codebook (both hands share it)
   num_codes: 8                  # geometric codebook size (Table VI)

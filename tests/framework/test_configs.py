@@ -135,6 +135,15 @@ def test_remaining_groups_compose(option, tmp_path):
     OmegaConf.resolve(cfg)
 
 
+@pytest.mark.parametrize("node,group,option", [("transformer", "transformer", o) for o in _options("transformer")]
+                         + [("visual_decoder", "decoder/visual", o) for o in _options("decoder/visual")])
+def test_model_part_options_build_a_model(node, group, option, tmp_path):
+    cfg = compose_config([f"{group}@model.{node}={option}"], tmp_path=tmp_path)
+    OmegaConf.resolve(cfg)  # `..` in the option is the model node
+    model = hydra.utils.instantiate(cfg.model)
+    assert isinstance(getattr(model, node), torch.nn.Module)
+
+
 @pytest.mark.parametrize("option", _options("hydra/launcher"))
 def test_launcher_options_compose(option, tmp_path):
     from hydra import compose, initialize_config_dir
