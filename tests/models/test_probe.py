@@ -406,7 +406,9 @@ def test_digests_see_weights_and_config_not_loader_settings():
 
 
 # ---------------------------------------------------------------------------------------------------- task
-def test_probe_task_returns_an_ok_job_without_recomputing(tmp_path):
+def test_probe_task_checks_its_inputs_before_reusing_a_finished_job(tmp_path):
+    """A finished metrics.json alone is not reused: the job must first say what it would compute from (the reuse
+    rule itself: tests/eval/test_probe_resume.py; the reuse path in a real sweep: tests/eval/test_probe_sweep.py)."""
     from omegaconf import OmegaConf
 
     from gala_exp.eval.probe_task import probe
@@ -414,8 +416,6 @@ def test_probe_task_returns_an_ok_job_without_recomputing(tmp_path):
     (tmp_path / "metrics.json").write_text(json.dumps(
         {"status": "ok", "metrics": {"pos_err_m": 0.01}, "checkpoint": "/c.ckpt"}))
     cfg = OmegaConf.create({"paths": {"output_dir": str(tmp_path)}, "probe": {"method": "no-such-method"}})
-    assert probe(cfg) == ({"pos_err_m": 0.01}, "/c.ckpt")  # the bad method would raise if it ran
-    (tmp_path / "metrics.json").write_text(json.dumps({"status": "failed", "metrics": {}}))
     with pytest.raises(ValueError, match="probe.method"):
         probe(cfg)
 
