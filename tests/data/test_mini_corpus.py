@@ -9,6 +9,7 @@ scale and checks the budget claims (`pytest -m slow tests/data/test_mini_corpus.
 from __future__ import annotations
 
 import json
+import logging
 import shutil
 import time
 from pathlib import Path
@@ -460,3 +461,31 @@ def test_default_scale_budgets(tmp_path):
     test_pairs = len(PairIndex(table, 0.8, episodes=split["test"]))
     print(f"  inspire probe pairs: test {test_pairs}, total {len(PairIndex(table, 0.8))}")
     assert test_pairs >= 400
+
+
+def test_manifest_mismatch_names_what_differs(tiny):
+    manifest = B.load_manifest(tiny)
+    scale, seed = manifest["scale"], manifest["seed"]
+    assert B.manifest_mismatch(manifest, seed, scale) is None  # the corpus asked for
+    assert B.manifest_mismatch(None, seed, scale) is None  # nothing there to replace
+    other = "default" if scale != "default" else "tiny"
+    assert B.manifest_mismatch(manifest, seed, other) == f"scale {scale!r} (wanted {other!r})"
+    both = B.manifest_mismatch(manifest, seed + 1, other)
+    assert both == f"scale {scale!r} (wanted {other!r}), seed {seed!r} (wanted {seed + 1!r})"
+    old = {**manifest, "corpus_version": "0"}
+    assert B.manifest_mismatch(old, seed, scale) == f"corpus_version '0' (wanted {B.CORPUS_VERSION!r})"
+
+
+def test_ensure_warns_before_replacing_another_corpus(tiny, monkeypatch, caplog):
+    manifest = B.load_manifest(tiny)
+    other = "default" if manifest["scale"] != "default" else "tiny"
+
+    def stop(*args, **kwargs):
+        raise RuntimeError("build_corpus reached")
+
+    monkeypatch.setattr(B, "build_corpus", stop)  # nothing is rebuilt: the fixture corpus stays as it is
+    with caplog.at_level(logging.WARNING, logger=B.__name__), pytest.raises(RuntimeError, match="reached"):
+        B.ensure_corpus(tiny, seed=manifest["seed"], scale=other)
+    (record,) = [r for r in caplog.records if "REPLACING" in r.getMessage()]
+    assert record.levelno == logging.WARNING
+    assert f"data.mini_scale={manifest['scale']}" in record.getMessage()

@@ -859,6 +859,16 @@ def _source_ok(root: Path, name: str, spec: SourceSpec, seed: int) -> bool:
             and (name != "human" or (root / name / "hands" / "info.json").is_file()))
 
 
+def manifest_mismatch(manifest: dict | None, seed: int, scale: str) -> str | None:
+    """What makes an existing corpus manifest another corpus than (``seed``, ``scale``, this code version), as a
+    phrase for the log; None when there is no manifest or it matches."""
+    if not manifest:
+        return None
+    wanted = {"scale": scale, "seed": seed, "corpus_version": CORPUS_VERSION}
+    diff = [f"{k} {manifest.get(k)!r} (wanted {v!r})" for k, v in wanted.items() if manifest.get(k) != v]
+    return ", ".join(diff) or None
+
+
 def _manifest_ok(manifest: dict | None, seed: int, scale: str) -> bool:
     return bool(manifest) and manifest.get("corpus_version") == CORPUS_VERSION and manifest.get("seed") == seed \
         and manifest.get("scale") == scale and set(manifest.get("sources", {})) == set(SOURCES)
@@ -983,6 +993,11 @@ def ensure_corpus(root: str | os.PathLike, *, seed: int = 0, scale: str = "defau
     root = Path(root)
     manifest = load_manifest(root)
     if not (_manifest_ok(manifest, seed, scale) and all(_source_ok(root, n, specs[n], seed) for n in SOURCES)):
+        other = manifest_mismatch(manifest, seed, scale)
+        if other:  # a whole other corpus is about to be replaced: minutes of rendering, so say it loudly
+            log.warning("mini corpus at %s was built with %s: REPLACING it (minutes of rendering). To use it as it "
+                        "is, run with data.mini_scale=%s data.mini_seed=%s", root, other, manifest.get("scale"),
+                        manifest.get("seed"))
         log.info("mini corpus at %s is missing or incomplete: building (seed=%s, scale=%s)", root, seed, scale)
         manifest = build_corpus(root, seed=seed, scale=scale, workers=workers, progress=progress)
         if set(manifest["sources"]) != set(SOURCES):
