@@ -3,9 +3,9 @@
 ``python run.py experiment=probe probe.method=metis probe.stage1_ckpt=logs/stage1/runs/<time>/checkpoints/last.ckpt``
 
 1. If this run directory already holds a ``metrics.json`` with status ok computed from the same inputs (the probed
-   models' weight digests, the data and probe configs, method and seed: ``probe_inputs.json`` beside it), return it: a re-run
-   sweep resumes, only missing, failed or stale jobs (e.g. a zoo entry republished since) are computed again;
-   ``probe.rerun=true`` forces the work.
+   models' weight digests, the data and probe configs, method and seed: ``probe_inputs.json`` beside it), return
+   it: a re-run sweep resumes, only missing, failed or stale jobs (e.g. a zoo entry republished since) are
+   computed again; ``probe.rerun=true`` forces the work.
 2. Load the frozen stage-1 model of ``probe.method`` (:func:`stage1_sources`): a Lightning checkpoint rebuilt from
    the config of the run that wrote it, or a zoo entry (``gala_exp.zoo.load``). OPFA also loads GALA w/o PC, whose
    visual latent it is paired with.
@@ -70,8 +70,8 @@ def resumable(output_dir: str | Path, inputs: Mapping[str, Any]) -> dict | None:
     except (OSError, json.JSONDecodeError):
         stored = None
     if stored != json.loads(json.dumps(dict(inputs))):
-        log.info("probe: %s holds a metrics.json of other or unrecorded inputs (stage-1 weights, data or method "
-                 "changed since): computing it again", output_dir)
+        log.info("probe: %s holds a metrics.json of other or unrecorded inputs (stage-1 weights, data or probe "
+                 "config, method or seed changed since): computing it again", output_dir)
         return None
     log.info("probe: %s already holds an ok metrics.json of the same inputs: returning it (probe.rerun=true "
              "recomputes)", output_dir)
@@ -219,16 +219,11 @@ def probe(cfg: DictConfig) -> tuple[dict[str, Any], str | None]:
     partner = (load_stage1(partner_src, config=pc.get("visual_config"), expect_geometry=GEOMETRY_OF["gala_wo_pc"])
                if partner_src else None)
 
-    datamodule = build_datamodule(cfg)  # opened only if some split is not cached yet
     data_node = OmegaConf.to_container(cfg.data, resolve=True)
     data_node.update(stage="probe", augment=None)
     if pc.get("embedding_seed") is not None and "seed" in data_node:
         data_node["seed"] = int(pc.embedding_seed)
     data_hash = config_digest(data_node)
-    device = _device(pc.get("device", "auto"))
-    dtype = getattr(torch, str(pc.cache.get("dtype", "float32")))
-    cache_kw = dict(cache_dir=pc.cache.dir, data_hash=data_hash, device=device, dtype=dtype,
-                    refresh=bool(pc.cache.get("refresh", False)))
     hashes = {"primary": model_digest(encoder), "partner": model_digest(partner) if partner is not None else None}
     probe_node = {k: v for k, v in OmegaConf.to_container(pc, resolve=True).items() if k not in ("rerun", "cache")}
     inputs = {"method": method, **hashes, "data": data_hash, "probe": config_digest(probe_node, drop=()),
@@ -238,6 +233,12 @@ def probe(cfg: DictConfig) -> tuple[dict[str, Any], str | None]:
         return done["metrics"], done.get("checkpoint")
     output_dir.mkdir(parents=True, exist_ok=True)
     (output_dir / INPUTS_FILE).write_text(json.dumps(inputs, indent=1))
+
+    datamodule = build_datamodule(cfg)  # opened only if some split is not cached yet
+    device = _device(pc.get("device", "auto"))
+    dtype = getattr(torch, str(pc.cache.get("dtype", "float32")))
+    cache_kw = dict(cache_dir=pc.cache.dir, data_hash=data_hash, device=device, dtype=dtype,
+                    refresh=bool(pc.cache.get("refresh", False)))
 
     datasets, dropped = {}, {}
     for split in ("train", "val", "test"):

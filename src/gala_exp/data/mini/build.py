@@ -870,8 +870,8 @@ def manifest_mismatch(manifest: dict | None, seed: int, scale: str) -> str | Non
 
 
 def _manifest_ok(manifest: dict | None, seed: int, scale: str) -> bool:
-    return bool(manifest) and manifest.get("corpus_version") == CORPUS_VERSION and manifest.get("seed") == seed \
-        and manifest.get("scale") == scale and set(manifest.get("sources", {})) == set(SOURCES)
+    return bool(manifest) and manifest_mismatch(manifest, seed, scale) is None \
+        and set(manifest.get("sources", {})) == set(SOURCES)
 
 
 #: Relative rendering cost per frame (cameras x scene weight), measured on llvmpipe at 128 px.

@@ -23,10 +23,13 @@ from torch import Tensor, nn
 
 from gala_exp.models.components.transformer import Block
 
-__all__ = ["IMAGENET_MEAN", "IMAGENET_STD", "ConvSmall", "DINOv2", "imagenet_normalize", "sincos_2d"]
+__all__ = ["CONV_SMALL_CHANNELS", "IMAGENET_MEAN", "IMAGENET_STD", "ConvSmall", "DINOv2", "imagenet_normalize",
+           "sincos_2d"]
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
+#: ConvSmall's default stage widths: 4 stride-2 stages, patch stride 16.
+CONV_SMALL_CHANNELS: tuple[int, ...] = (32, 64, 128, 128)
 
 
 def imagenet_normalize(images: Tensor) -> Tensor:
@@ -80,7 +83,7 @@ class ConvSmall(nn.Module):
     Args:
         out_dim: token dimension.
         channels: output channels of each stride-2 stage (``len(channels)`` stages, stride ``2 ** len``); None =
-            the default ``(32, 64, 128, 128)`` (what a config without a choice gets).
+            :data:`CONV_SMALL_CHANNELS` (what a config without a choice gets).
         weights: optional local state-dict path of this same encoder (strict).
         frozen: freeze the parameters (e.g. a pretrained ConvSmall reused downstream).
 
@@ -90,7 +93,7 @@ class ConvSmall(nn.Module):
     def __init__(
         self,
         out_dim: int = 128,
-        channels: tuple[int, ...] | list[int] | None = (32, 64, 128, 128),
+        channels: tuple[int, ...] | list[int] | None = CONV_SMALL_CHANNELS,
         *,
         weights: str | None = None,
         frozen: bool = False,
@@ -98,7 +101,7 @@ class ConvSmall(nn.Module):
         super().__init__()
         if out_dim % 4:
             raise ValueError(f"out_dim must be divisible by 4 (sine-cosine positions), got {out_dim}")
-        channels = (32, 64, 128, 128) if channels is None else tuple(int(c) for c in channels)
+        channels = CONV_SMALL_CHANNELS if channels is None else tuple(int(c) for c in channels)
         if not channels or min(channels) < 1:
             raise ValueError(f"channels must be a non-empty list of positive widths, got {list(channels)}")
         layers: list[nn.Module] = []

@@ -72,7 +72,8 @@ def shuffle_permutation(groups: Tensor | None, size: int) -> Tensor:
     Consecutive frames of one episode have nearly the same motion, so borrowing codes from a sample of the same
     episode (likely for a cyclic shift whenever a batch holds pairs in id order) cannot tell a used latent from an
     ignored one. Sample i therefore takes the nearest sample after it, cyclically, from another ``groups`` value
-    (e.g. another episode); a sample whose whole batch shares its group falls back to the cyclic shift by one. ``groups`` (B,) int64 or None (cyclic shift).
+    (e.g. another episode); a sample whose whole batch shares its group falls back to the cyclic shift by one.
+    ``groups`` (B,) int64 or None (cyclic shift).
     """
     ar = torch.arange(size, device=groups.device if groups is not None else None)
     shift1 = torch.roll(ar, -1)
