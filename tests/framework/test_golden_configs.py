@@ -1,0 +1,77 @@
+"""The house redesign keeps behaviour: every resolved value of the five models under the default, stage1,
+stage1_paper and zoo_publish experiments equals the golden files written before it (tests/artifacts/golden_configs,
+from commit 6eec5d8), up to the renames listed here and nowhere else.
+
+A rename is a moved node or a moved `_target_`: the value a run reads is the same, only its address changed."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+from gala_testing import REPO
+
+sys.path.insert(0, str(REPO / "tests" / "artifacts" / "golden_configs"))
+import make_golden  # noqa: E402
+
+# Dotted config keys that existed before the redesign and are gone now (their values live under a new key, which
+# NEW_KEYS names), and keys that are new. Each entry says where the old value went.
+OLD_KEYS_GONE: dict[str, str] = {}
+NEW_KEYS: dict[str, str] = {}
+# `_target_` strings (and any other string value) that moved: old -> new.
+TARGETS_MOVED: dict[str, str] = {}
+
+
+def _drop(tree: dict, dotted: str) -> None:
+    node = tree
+    *parents, leaf = dotted.split(".")
+    for p in parents:
+        node = node.get(p) if isinstance(node, dict) else None
+        if node is None:
+            return
+    if isinstance(node, dict):
+        node.pop(leaf, None)
+
+
+def _rename_strings(value):
+    if isinstance(value, dict):
+        return {k: _rename_strings(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_rename_strings(v) for v in value]
+    if isinstance(value, str):
+        return TARGETS_MOVED.get(value, value)
+    return value
+
+
+def _diff(a, b, path: str = "") -> list[str]:
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for k in sorted(set(a) | set(b)):
+            where = f"{path}.{k}" if path else k
+            if k not in a:
+                out.append(f"{where}: new key (value {b[k]!r})")
+            elif k not in b:
+                out.append(f"{where}: missing (golden value {a[k]!r})")
+            else:
+                out += _diff(a[k], b[k], where)
+        return out
+    return [] if a == b else [f"{path}: golden {a!r} != now {b!r}"]
+
+
+CASES = [(e, m) for e in make_golden.EXPERIMENTS for m in make_golden.MODELS]
+
+
+@pytest.mark.parametrize(("experiment", "model"), CASES, ids=[f"{e}-{m}" for e, m in CASES])
+def test_resolved_config_matches_golden(experiment, model):
+    golden = json.loads(make_golden.path_of(experiment, model).read_text())
+    now = make_golden.resolved(experiment, model)
+    for key in OLD_KEYS_GONE:
+        _drop(golden, key)
+    for key in NEW_KEYS:
+        _drop(now, key)
+    golden = _rename_strings(golden)
+    diffs = _diff(golden, now)
+    assert not diffs, f"{' '.join(make_golden.overrides(experiment, model))}: " + "; ".join(diffs[:20])
