@@ -273,16 +273,17 @@ def _moving_pair(N=64, S=32):
             "points": points, "points_mask": torch.ones(2, 2, 2, dtype=torch.bool)}
 
 
-def _small_model(geometry: str, lr: float, visual_target_momentum: float | None = 1.0) -> LatentActionModule:
-    torch.manual_seed(0)
+def _small_model(geometry: str, lr: float, visual_target_momentum: float | None = 1.0, *, cosine: bool = False,
+                 motion_tokens: bool = False, seed: int = 0) -> LatentActionModule:
+    torch.manual_seed(seed)
     D = 64
     points = geometry == "points_shared"
     return LatentActionModule(
         geometry,
         visual_encoder=ConvSmall(32, (16, 32)), point_encoder=PointNetEncoder(64, (32, 64), 4) if points else None,
-        visual_codebook=VectorQuantizer(16, D, dead_code_threshold=50),
-        geometric_codebook=VectorQuantizer(8, D, dead_code_threshold=50) if points else None,
-        transformer=SpatioTemporalTransformer(D, depth=1, num_heads=4),
+        visual_codebook=VectorQuantizer(16, D, dead_code_threshold=50, cosine=cosine),
+        geometric_codebook=VectorQuantizer(8, D, dead_code_threshold=50, cosine=cosine) if points else None,
+        transformer=SpatioTemporalTransformer(D, depth=1, num_heads=4, motion_tokens=motion_tokens),
         visual_decoder=partial(VisualDecoder, depth=1), latent_dim=D, num_points=64,
         optimizer=partial(torch.optim.AdamW, lr=lr), visual_target_momentum=visual_target_momentum,
     )
@@ -310,13 +311,28 @@ def _train_until(model, batch, done, max_steps: int) -> dict[str, float]:
 
 def test_overfit_two_samples_geometric_latent_carries_the_motion():
     """Only the latent can tell the two samples apart (same start cloud, opposite finger motion): beating the
-    copy-the-start baseline and the shuffled-code decoder by 10x proves the codes carry each sample's motion."""
+    copy-the-start baseline and the shuffled-code decoder by 10x proves the codes carry each sample's motion.
 
-    def separated(d):
-        return d["chamfer_pred"] < 0.1 * min(d["chamfer_copy"], d["chamfer_shuffled"])
+    With experiment=stage1's cosine codes and motion tokens, and judged after a fixed 300 steps (not at the first
+    check that happens to pass). With the paper's Euclidean lookup and no motion tokens the two samples' codes
+    separate and then merge again on some CPUs and seeds (measured here: ratio 0.11 at step 150, 1.0 from step 200
+    on), the knife's edge that failed on a fresh machine (issue 11)."""
+    _assert_geometric_overfit(seed=0)
 
-    d = _train_until(_small_model("points_shared", lr=5e-3), _moving_pair(S=16), separated, max_steps=600)
-    assert separated(d), d  # measured: separated by step 150 (pred 0.008, copy 0.157, shuffled 0.41)
+
+def _assert_geometric_overfit(seed: int) -> None:
+    d = _train_until(_small_model("points_shared", lr=5e-3, cosine=True, motion_tokens=True, seed=seed),
+                     _moving_pair(S=16), lambda d: False, max_steps=300)
+    # measured, seeds 0-4 x ATEN_CPU_CAPABILITY default/avx2, one thread: pred / min(copy, shuffled) at step 300 is
+    # 0.006-0.010 (worst: seed 3 under avx2, whose codes separated only at step 200), 10x inside the bound
+    assert d["chamfer_pred"] < 0.1 * min(d["chamfer_copy"], d["chamfer_shuffled"]), d
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [1, 2, 3, 4])
+def test_overfit_geometric_latent_holds_for_other_seeds(seed):
+    """The default suite's seed is not a lucky one: the same margin on four more initialisations."""
+    _assert_geometric_overfit(seed)
 
 
 @pytest.mark.slow
