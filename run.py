@@ -6,6 +6,8 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig
 
+import gala_exp.embodiments  # noqa: F401  (registers the ${gala:...} resolver the data configs read)
+
 os.environ.setdefault("GALA_ROOT", str(Path(__file__).resolve().parent))
 
 

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import torch
 
+import gala_exp.embodiments  # noqa: F401  (registers the ${gala:...} resolver the data configs read)
+
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))
 os.environ.setdefault("GALA_ROOT", str(REPO))

@@ -8,6 +8,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import gala_exp.embodiments  # noqa: F401  (registers the ${gala:...} resolver the data configs read)
+
 REPO = Path(__file__).resolve().parents[1]
 CONF = REPO / "conf"
 os.environ.setdefault("GALA_ROOT", str(REPO))

@@ -36,8 +36,8 @@ sources:                   # name -> source (gala_exp.data.sources.SourceConfig)
     frames: 231727
     cameras: {observation.images.third_view: 0}
 weighting: frames          # Table VIII frame shares between sources; task- and episode-balanced inside each
-embodiments: [human_hand, robotiq_2f85, gr1_fourier, inspire, panda_gripper, xhand]  # fixed id vocabulary
-num_embodiments: 6         # len(embodiments), for model configs
+embodiments: ${gala:embodiments}  # the id vocabulary, from the embodiment registry (embodiments.vocabulary())
+num_embodiments: ${gala:num_embodiments}  # len(embodiments), for model configs
 image_size: [224, 224]     # [H, W] every camera is resized to
 num_views: 2               # view slots: third-person/exterior 0, wrist 1
 num_points: 1024           # points per hand cloud (App. A)

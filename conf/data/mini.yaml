@@ -20,8 +20,8 @@ sources:                   # name -> source (gala_exp.data.sources.SourceConfig)
     root: ${paths.data_dir}/mini/inspire
     cameras: {observation.images.front: 0}
 weighting: uniform         # frames | uniform | explicit; the mini sources are sized alike, so each is drawn as often
-embodiments: [human_hand, robotiq_2f85, gr1_fourier, inspire, panda_gripper, xhand]  # fixed id vocabulary
-num_embodiments: 6         # len(embodiments), for model configs
+embodiments: ${gala:embodiments}  # the id vocabulary, from the embodiment registry (embodiments.vocabulary())
+num_embodiments: ${gala:num_embodiments}  # len(embodiments), for model configs
 image_size: [96, 96]       # [H, W] every camera is resized to (the mini renders 128x128)
 num_views: 2               # view slots; robotiq fills both, the others slot 0
 num_points: 256            # points per hand cloud; the paper's 1,024 (App. A) is set by experiment=stage1_paper

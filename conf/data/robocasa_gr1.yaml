@@ -151,8 +151,8 @@ sources:                   # name -> source; container_closing tasks first, then
     state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
     action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
 weighting: uniform         # "uniform sampling weights across tasks" (App. E-b): one source per task
-embodiments: [human_hand, robotiq_2f85, gr1_fourier, inspire, panda_gripper, xhand]  # fixed id vocabulary
-num_embodiments: 6         # len(embodiments), for model configs
+embodiments: ${gala:embodiments}  # the id vocabulary, from the embodiment registry (embodiments.vocabulary())
+num_embodiments: ${gala:num_embodiments}  # len(embodiments), for model configs
 image_size: [224, 224]     # [H, W]; the ego_view is recorded at 256x256
 num_views: 1               # the ego_view camera
 num_points: 1024           # points per hand cloud (App. A), for the frozen stage-1 tokenizer

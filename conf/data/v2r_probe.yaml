@@ -10,8 +10,8 @@ sources:                   # name -> source
     root: ${oc.env:GALA_V2R_PROBE_ROOT,${paths.data_dir}/v2r_probe}
     cameras: {observation.images.third_view: 0, observation.images.wrist: 1}
 weighting: uniform         # one source
-embodiments: [human_hand, robotiq_2f85, gr1_fourier, inspire, panda_gripper, xhand]  # fixed id vocabulary
-num_embodiments: 6         # len(embodiments), for model configs
+embodiments: ${gala:embodiments}  # the id vocabulary, from the embodiment registry (embodiments.vocabulary())
+num_embodiments: ${gala:num_embodiments}  # len(embodiments), for model configs
 image_size: [224, 224]     # [H, W] every camera is resized to
 num_views: 2               # third view 0, wrist 1 (App. D)
 num_points: 1024           # points per hand cloud (App. A)

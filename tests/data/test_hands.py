@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from fixtures.dataset_factories import HUMAN_CAMERA, octahedron_mesh, synthetic_hand_keypoints
-from gala_exp.data.hands import OPENPOSE_HAND_KEYPOINTS, HandSidecar, HandSidecarWriter
+from gala_exp.data.hands import HandSidecar, HandSidecarWriter
 from gala_exp.data.lerobot_io import open_dataset
+from gala_exp.geometry.hand import OPENPOSE_KEYPOINT_NAMES
 
 # Offsets from the wrist below 0.25 m are stored in float16, whose spacing on [0.125, 0.25) is 2**-13: rounding
 # error <= 2**-14 m (61 um), plus float32 rounding of the re-added wrist (< 1e-7 m at 0.6 m).
@@ -39,7 +40,7 @@ def test_round_trip_within_float16(tmp_path):
 
     hs = HandSidecar(tmp_path)
     assert (hs.topology, hs.num_vertices, hs.frame, hs.units) == ("octahedra21", 126, "camera", "m")
-    assert hs.keypoint_names == OPENPOSE_HAND_KEYPOINTS and hs.keypoint_names[9] == "middle_mcp"
+    assert hs.keypoint_names == OPENPOSE_KEYPOINT_NAMES and hs.keypoint_names[9] == "middle_mcp"
     np.testing.assert_array_equal(hs.faces, faces)
     ep = hs.episode(4)
     assert ep["vertices"].dtype == np.float32 and ep["vertices"].shape == (12, 2, 126, 3)

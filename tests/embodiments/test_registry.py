@@ -154,7 +154,7 @@ def test_wrong_state_shapes_are_clear(name):
 def test_register_warns_on_duplicates():
     def make():
         return Embodiment(name="_test_dummy", kind="gripper", sides=("right",), state_dims=(1,), native_dim=1,
-                          state_layout="1-d", joints_fn=lambda s: {"right": s})
+                          state_layout="1-d", joints_fn=lambda s: {"right": s}, native_units=("rad",))
 
     try:
         embodiments.register(make)

@@ -14,7 +14,7 @@ Frames (DESIGN §3, *reading*, `pair_frame`):
     "start" the goal in the start's frame. Humans: the goal mesh canonicalised with the start's palm frame. Robots:
             goal root-frame points mapped through the recorded wrist poses, ``x_s = R_t^T (R_g x + p_g - p_t)``
             (*reading*: the state's wrist pose is the pose of the end effector's root frame); only full-pose
-            sources have them (`motion.wrist_pose_fn`), others raise at setup.
+            sources have them (`Embodiment.has_wrist_pose`), others raise at setup.
 
 Output keys (B = batch, N = num_points, K = 11, the rest as collated):
     image (B,2,V,3,H,W) uint8, image_mask (B,V) bool,
@@ -34,7 +34,9 @@ from typing import Any
 import numpy as np
 import torch
 
-from gala_exp.data.keypoints import HUMAN_KEYPOINT_INDICES, NUM_KEYPOINTS, RobotKeypoints, robot_keypoint_spec
+from gala_exp.batch import SIDES
+from gala_exp.data.keypoints import RobotKeypoints
+from gala_exp.embodiments.keypoints import HUMAN_KEYPOINT_INDICES, NUM_KEYPOINT_SLOTS
 from gala_exp.geometry.augment import PairAugment
 from gala_exp.geometry.hand import AXIS_CONVENTION, canonicalize
 from gala_exp.geometry.mesh_sampling import resample
@@ -42,7 +44,6 @@ from gala_exp.geometry.mesh_sampling import resample
 __all__ = ["CONTRACT_KEYS", "INTERMEDIATE_KEYS", "PAIR_FRAMES", "CloudBuilder"]
 
 PAIR_FRAMES = ("own", "start")
-SIDES = ("left", "right")
 INTERMEDIATE_KEYS = ("joints", "joints_mask", "hand_vertices", "hand_keypoints", "hand_valid", "wrist_pose",
                      "wrist_pose_mask")
 CONTRACT_KEYS = (
@@ -110,7 +111,7 @@ class CloudBuilder:
         key = (emb.name, side, device)
         if key not in self._keypoints:
             ee = emb.end_effector(side, device)
-            self._keypoints[key] = RobotKeypoints(ee, robot_keypoint_spec(emb.name, side, ee.link_names))
+            self._keypoints[key] = RobotKeypoints(ee, emb.keypoint_spec(side, ee.link_names))
         return self._keypoints[key]
 
     def _faces(self, dataset: int, device: torch.device) -> torch.Tensor:
@@ -132,7 +133,7 @@ class CloudBuilder:
         device = batch["joints"].device
         gen = self.generator(device) if train else self._eval_generator(batch, device)
         B = batch["joints"].shape[0]
-        N, K = self.num_points, NUM_KEYPOINTS
+        N, K = self.num_points, NUM_KEYPOINT_SLOTS
         points = torch.zeros(B, 2, 2, N, 3, device=device)
         points_mask = torch.zeros(B, 2, 2, dtype=torch.bool, device=device)
         keypoints = torch.zeros(B, 2, 2, K, 3, device=device)
@@ -187,7 +188,7 @@ class CloudBuilder:
             points_mask[sub] = good
             local = canonicalize(kp, ref, C)  # (n, 2, 2, 21, 3); zeros where the reference frame is degenerate
             keypoints[sub] = local[..., list(HUMAN_KEYPOINT_INDICES), :]
-            slot_mask[sub] = good[..., None].expand(-1, -1, -1, NUM_KEYPOINTS)
+            slot_mask[sub] = good[..., None].expand(-1, -1, -1, NUM_KEYPOINT_SLOTS)
 
     # ------------------------------------------------------------------------------------------------ robots
     def _robots(self, emb, batch, idx, device, gen, points, points_mask, keypoints, slot_mask) -> None:
@@ -204,7 +205,7 @@ class CloudBuilder:
             if pts.shape[1] != self.num_points:
                 pts = resample(pts, self.num_points, "random", gen)
             kp = kpf(q)  # (2n, K, 3) root frame
-            pts, kp = pts.reshape(n, 2, -1, 3), kp.reshape(n, 2, NUM_KEYPOINTS, 3)
+            pts, kp = pts.reshape(n, 2, -1, 3), kp.reshape(n, 2, NUM_KEYPOINT_SLOTS, 3)
             valid = jmask[:, :, h]
             if self.pair_frame == "start":
                 pose = batch["wrist_pose"][idx][:, :, h].to(pts.dtype)  # (n, 2, 4, 4)

@@ -42,14 +42,15 @@ import pytorch_lightning as pl
 import torch
 from torch.utils.data import DataLoader, Dataset, DistributedSampler, Sampler
 
+from gala_exp import embodiments
 from gala_exp.data.clouds import PAIR_FRAMES, CloudBuilder
 from gala_exp.data.collate import collate
-from gala_exp.data.keypoints import NUM_KEYPOINTS
 from gala_exp.data.mixture import WEIGHTINGS, Mixture
 from gala_exp.data.pairs import PairIndex
 from gala_exp.data.sampler import BALANCE_MODES, BalancedPairSampler, SequentialPairSampler, decode_global_ids
 from gala_exp.data.sources import BatchLayout, PairSource, SourceConfig
 from gala_exp.data.splits import PROBE_SPLIT_SAMPLES, probe_split, split_episodes
+from gala_exp.embodiments.keypoints import NUM_KEYPOINT_SLOTS
 from gala_exp.geometry.augment import PairAugment
 
 log = logging.getLogger(__name__)
@@ -57,10 +58,9 @@ log = logging.getLogger(__name__)
 __all__ = ["DEFAULT_EMBODIMENTS", "STAGES", "GalaDataModule", "PairDataset", "RankShardedSampler"]
 
 STAGES = ("stage1", "probe", "stage2")
-#: The embodiment vocabulary: position = the batch's `embodiment` id. Fixed and shared by every data config so that
-#: ids (and any per-embodiment parameters a model keys on them) mean the same thing whatever the mixture.
-DEFAULT_EMBODIMENTS: tuple[str, ...] = ("human_hand", "robotiq_2f85", "gr1_fourier", "inspire", "panda_gripper",
-                                        "xhand")
+#: The embodiment vocabulary: position = the batch's `embodiment` id. The registry's (`embodiments.vocabulary()`, which
+#: the data configs read as `${gala:embodiments}`), so ids mean the same thing whatever the mixture.
+DEFAULT_EMBODIMENTS: tuple[str, ...] = embodiments.vocabulary()
 
 
 class PairDataset(Dataset):
@@ -181,7 +181,7 @@ class GalaDataModule(pl.LightningDataModule):
         num_views: int = 1,
         num_points: int = 1024,
         native_dim: int = 12,
-        num_keypoints: int = NUM_KEYPOINTS,
+        num_keypoints: int = NUM_KEYPOINT_SLOTS,
         state_dim: int = 44,
         action_dim: int = 44,
         action_horizon: int = 16,
@@ -210,10 +210,10 @@ class GalaDataModule(pl.LightningDataModule):
         mini_seed: int = 0,
     ) -> None:
         super().__init__()
-        if num_keypoints != NUM_KEYPOINTS:
+        if num_keypoints != NUM_KEYPOINT_SLOTS:
             raise ValueError(f"GalaDataModule: num_keypoints is fixed by the contract's keypoint slots "
-                             f"({NUM_KEYPOINTS}: wrist, 5 MCP-level joints, 5 fingertips), got {num_keypoints}")
-        self.num_keypoints = NUM_KEYPOINTS
+                             f"({NUM_KEYPOINT_SLOTS}: wrist, 5 MCP-level joints, 5 fingertips), got {num_keypoints}")
+        self.num_keypoints = NUM_KEYPOINT_SLOTS
         self.mini_scale, self.mini_seed = str(mini_scale), int(mini_seed)
         if stage not in STAGES:
             raise ValueError(f"GalaDataModule: stage must be one of {STAGES}, got {stage!r}")

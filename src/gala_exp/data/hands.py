@@ -48,13 +48,14 @@ from typing import Sequence
 
 import numpy as np
 
+from gala_exp.batch import SIDES
+from gala_exp.geometry.hand import NUM_KEYPOINTS, OPENPOSE_KEYPOINT_NAMES
+
 log = logging.getLogger(__name__)
 
 __all__ = [
     "SCHEMA_VERSION",
     "HANDS_DIR",
-    "OPENPOSE_HAND_KEYPOINTS",
-    "HAND_SIDES",
     "HandSidecarWriter",
     "HandSidecar",
 ]
@@ -63,16 +64,6 @@ SCHEMA_VERSION = 1
 SUPPORTED_SCHEMA_VERSIONS = (1,)
 HANDS_DIR = "hands"
 EPISODE_PATH = "hands/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.npz"
-HAND_SIDES = ("left", "right")
-OPENPOSE_HAND_KEYPOINTS = (
-    "wrist",
-    "thumb_cmc", "thumb_mcp", "thumb_ip", "thumb_tip",
-    "index_mcp", "index_pip", "index_dip", "index_tip",
-    "middle_mcp", "middle_pip", "middle_dip", "middle_tip",
-    "ring_mcp", "ring_pip", "ring_dip", "ring_tip",
-    "pinky_mcp", "pinky_pip", "pinky_dip", "pinky_tip",
-)
-NUM_KEYPOINTS = len(OPENPOSE_HAND_KEYPOINTS)
 FRAMES = ("camera", "world")
 _F16_MAX = float(np.finfo(np.float16).max)
 
@@ -136,8 +127,8 @@ class HandSidecarWriter:
             "faces": self.faces.tolist(),
             "num_keypoints": NUM_KEYPOINTS,
             "keypoint_layout": "openpose_hand_21",
-            "keypoint_names": list(OPENPOSE_HAND_KEYPOINTS),
-            "hands": list(HAND_SIDES),
+            "keypoint_names": list(OPENPOSE_KEYPOINT_NAMES),
+            "hands": list(SIDES),
             "frame": frame,
             "units": units,
             "vertex_storage": "float16 offsets from keypoint 0 (wrist)",

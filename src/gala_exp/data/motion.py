@@ -5,7 +5,7 @@
 
 - ``dp = R_t^T (p_{t+k} - p_t)`` (metres) and ``dr = log(R_t^T R_{t+k})`` (rotation vector, rad): the wrist's motion
   in the start wrist frame (*reading*, DESIGN §8). Only a *full-pose* source has them: one whose state records the
-  wrist pose (``wrist_pose_fn`` below).
+  wrist pose (``Embodiment.has_wrist_pose(state_dim)``; the pose itself is ``Embodiment.wrist_pose(state)``).
 - ``dq_finger = q_{t+k} - q_t`` over the embodiment-native joint vectors (``Embodiment.native``), up to 12 dims:
   a full-pose source gives its motion hand's joints (inspire: the 12 finger joints); a source with only native
   annotations gives every hand's native values, left then right (gr1_fourier: 6 + 6 actuated values, robotiq: the
@@ -19,51 +19,22 @@ single right hand).
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import torch
 
-from gala_exp.geometry.rotations import matrix_to_rotvec, rot6d_to_matrix
+from gala_exp.batch import SIDES
+from gala_exp.geometry.rotations import matrix_to_rotvec
 
 __all__ = [
     "FINGER_DIMS",
     "MOTION_DIM",
     "MOTION_SIDE",
     "motion_target",
-    "wrist_pose_fn",
 ]
 
 MOTION_DIM = 18
 FINGER_DIMS = 12
 #: The hand whose wrist a bimanual full-pose state supervises.
 MOTION_SIDE = "right"
-
-WristPoseFn = Callable[[torch.Tensor], dict]
-
-
-def _pose_21(side: str) -> WristPoseFn:
-    """The full-pose probe layout [0:3] position | [3:9] 6-D rotation (columns) | ... of one hand."""
-
-    def fn(state: torch.Tensor) -> dict:
-        return {side: (rot6d_to_matrix(state[:, 3:9]), state[:, 0:3])}
-
-    return fn
-
-
-def wrist_pose_fn(embodiment: str, state_dim: int, sides: tuple[str, ...]) -> WristPoseFn | None:
-    """The function ``state (T, S) -> {side: (R (T, 3, 3), p (T, 3))}`` of a full-pose source, or None.
-
-    Full-pose layouts: ``inspire`` (21-d right hand or 42-d two hands, its module's ``wrist_pose``) and ``xhand``
-    with the 21-d probe layout. Every other state records no wrist pose.
-    """
-    if embodiment == "inspire":
-        from gala_exp.embodiments.inspire import wrist_pose
-
-        return wrist_pose
-    if embodiment == "xhand" and state_dim == 21:
-        return _pose_21(sides[0])
-    return None
-
 
 def motion_target(
     native_t: dict[str, torch.Tensor],
@@ -99,7 +70,7 @@ def motion_target(
         dim_mask[:, 0:6] = True
         sides = [side] if side in native_t else []
     else:
-        sides = [s for s in ("left", "right") if s in native_t]
+        sides = [s for s in SIDES if s in native_t]
     if sides:
         dq = torch.cat([(native_g[s] - native_t[s]).float() for s in sides], dim=-1)
         if dq.shape[-1] > FINGER_DIMS:

@@ -28,13 +28,13 @@ from typing import Any
 import numpy as np
 import torch
 
+from gala_exp.batch import SIDES
 from gala_exp.data.episodes import EpisodeTable
 from gala_exp.data.mixture import SourceSpec
-from gala_exp.data.motion import FINGER_DIMS, MOTION_DIM, motion_target, wrist_pose_fn
+from gala_exp.data.motion import FINGER_DIMS, MOTION_DIM, motion_target
 
 __all__ = ["BatchLayout", "PairSource", "SourceConfig", "resize_frames"]
 
-SIDES = ("left", "right")
 DEFAULT_STATE_KEY = "observation.state"
 DEFAULT_ACTION_KEY = "action"
 _HUB_ID = re.compile(r"^[A-Za-z0-9][\w.-]*/[\w.-]+$")
@@ -201,7 +201,7 @@ class PairSource:
             zero = torch.zeros(1, self.raw_state_dim)
             self.joint_dims = {s: int(q.shape[-1]) for s, q in self.embodiment.state_to_joints(zero).items()}
             self.native_dims = {s: int(q.shape[-1]) for s, q in self.embodiment.native(zero).items()}
-            self._wrist_pose = wrist_pose_fn(self.embodiment.name, self.raw_state_dim, self.embodiment.sides)
+            self._wrist_pose = self._wrist_pose_of(self.embodiment)
         self.full_pose = self._wrist_pose is not None
 
         want_hands = cfg.hands if cfg.hands is not None else self.kind == "human"
@@ -420,7 +420,11 @@ class PairSource:
         self.__dict__.update(state)
         self.embodiment = embodiments.get(self.spec.embodiment)
         if self.kind != "human":
-            self._wrist_pose = wrist_pose_fn(self.embodiment.name, self.raw_state_dim, self.embodiment.sides)
+            self._wrist_pose = self._wrist_pose_of(self.embodiment)
+
+    def _wrist_pose_of(self, emb):
+        """``emb.wrist_pose`` where this source's state width records the wrist pose (a full-pose source), else None."""
+        return emb.wrist_pose if emb.has_wrist_pose(self.raw_state_dim) else None
 
     def __repr__(self) -> str:
         return (f"PairSource({self.name!r}, embodiment={self.embodiment.name!r}, root={str(self.reader.root)!r}, "

@@ -20,13 +20,19 @@ order::
 
 *Reading*: the six state values are joint angles (rad) of the driving joints, copied onto their coupled joints as
 robosuite copies the commands; no rescaling. ``tests/embodiments/test_registry.py`` re-derives the index table from
-robosuite's own ``format_action`` and the MJCF actuator list.
+robosuite's own ``format_action`` and the MJCF actuator list. ``native`` is the six actuated values per hand
+(rad: each drives hinge joints).
+
+Keypoint slots (``L``/``R`` are the model's side prefixes): root | ``L_thumb_proximal_base_link`` (origin) |
+``L_{index,middle,ring,pinky}_proximal_link`` (origin) | ``L_thumb_distal_link`` (tip) |
+``L_{finger}_intermediate_link`` (tip, its last finger links).
 """
 
 from __future__ import annotations
 
 import torch
 
+from gala_exp.embodiments.keypoints import Slot, dexterous_slots
 from gala_exp.embodiments.registry import Embodiment, hand_rotation, robosuite_gripper_text
 from gala_exp.geometry.end_effector import EndEffector
 
@@ -46,6 +52,13 @@ STATE_LAYOUT = ("44-d GR00T GR-1 state: left_hand = [7:13], right_hand = [29:35]
 def mcp_links(side: str) -> tuple[str, ...]:
     p = _PREFIX[side]
     return tuple(f"{p}_{f}_proximal_link" for f in ("index", "middle", "ring", "pinky"))
+
+
+def keypoint_slots(side: str, link_names=None) -> list[Slot]:
+    """The 11 keypoint slots of the ``side`` hand (module docstring)."""
+    p = _PREFIX[side]
+    return dexterous_slots(f"{p}_thumb_proximal_base_link", mcp_links(side), f"{p}_thumb_distal_link",
+                           [f"{p}_{f}_intermediate_link" for f in ("index", "middle", "ring", "pinky")])
 
 
 def _end_effector(side: str) -> EndEffector:
@@ -68,6 +81,7 @@ def make() -> Embodiment:
         models={s: f"robosuite Fourier{s.capitalize()}Hand ({f})" for s, f in MODEL_FILES.items()},
         joints_fn=_joints, native_fn=_native, end_effector_fn=_end_effector,
         rotation_fn=lambda side, ee: hand_rotation(ee, mcp_links(side)),
+        native_units=("rad",) * 6, keypoints_fn=keypoint_slots,
     )
 
 

@@ -16,17 +16,22 @@ the cloud (clouds are in the hand's root frame, DESIGN §3) but feeds the motion
 targets: :func:`wrist_pose`. ``native`` is the same 12 joints. Model: robosuite's ``InspireLeftHand`` /
 ``InspireRightHand`` (``inspire_{left,right}_hand.xml``; 12 joints — robosuite drives them from 6 actuated values,
 but the probe embodiment records all 12), collision meshes (the same STL files as the visual ones, ~110k faces per
-hand).
+hand). ``native_units``: 12 x rad (hinge joints).
+
+Keypoint slots (``l``/``r`` are the model's side prefixes): root | ``l_thumb_proximal_1`` (origin) |
+``l_{index,middle,ring,pinky}_proximal`` (origin) | ``l_thumb_distal`` (tip) | ``l_{finger}_distal`` (tip).
 """
 
 from __future__ import annotations
 
 import torch
 
+from gala_exp.embodiments.keypoints import Slot, dexterous_slots
 from gala_exp.embodiments.registry import Embodiment, hand_rotation, robosuite_gripper_text
 from gala_exp.geometry.end_effector import EndEffector
+from gala_exp.geometry.rotations import rot6d_to_matrix
 
-__all__ = ["FACTORIES", "MODEL_FILES", "make", "rotation_6d_to_matrix", "wrist_pose"]
+__all__ = ["FACTORIES", "MODEL_FILES", "keypoint_slots", "make", "wrist_pose"]
 
 MODEL_FILES = {"left": "inspire_left_hand.xml", "right": "inspire_right_hand.xml"}
 HAND_DIM = 21
@@ -41,6 +46,14 @@ def mcp_links(side: str) -> tuple[str, ...]:
     return tuple(f"{p}_{f}_proximal" for f in ("index", "middle", "ring", "pinky"))
 
 
+def keypoint_slots(side: str, link_names=None) -> list[Slot]:
+    """The 11 keypoint slots of the ``side`` hand (module docstring)."""
+    p = _PREFIX[side]
+    fingers = ("index", "middle", "ring", "pinky")
+    return dexterous_slots(f"{p}_thumb_proximal_1", mcp_links(side), f"{p}_thumb_distal",
+                           [f"{p}_{f}_distal" for f in fingers])
+
+
 def _hands(state: torch.Tensor) -> dict[str, torch.Tensor]:
     if state.shape[1] == HAND_DIM:
         return {"right": state}
@@ -51,19 +64,14 @@ def _joints(state: torch.Tensor) -> dict[str, torch.Tensor]:
     return {side: h[:, 9:21] for side, h in _hands(state).items()}
 
 
-def rotation_6d_to_matrix(r6: torch.Tensor) -> torch.Tensor:
-    """(..., 6) = (first column, second column) -> (..., 3, 3) rotation, by Gram-Schmidt (columns b1, b2, b1 × b2)."""
-    a1, a2 = r6[..., 0:3], r6[..., 3:6]
-    b1 = torch.nn.functional.normalize(a1, dim=-1)
-    b2 = torch.nn.functional.normalize(a2 - (b1 * a2).sum(-1, keepdim=True) * b1, dim=-1)
-    return torch.stack((b1, b2, torch.linalg.cross(b1, b2, dim=-1)), dim=-1)
+def _wrist_pose(state: torch.Tensor) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+    return {side: (rot6d_to_matrix(h[:, 3:9]), h[:, 0:3]) for side, h in _hands(state).items()}
 
 
 def wrist_pose(state: torch.Tensor) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
-    """state (B, 21 | 42) -> {side: (R (B, 3, 3), p (B, 3))}, the wrist pose of each hand present."""
-    emb_check = make()._check_state  # same validation as state_to_joints
-    state = emb_check(state)
-    return {side: (rotation_6d_to_matrix(h[:, 3:9]), h[:, 0:3]) for side, h in _hands(state).items()}
+    """state (B, 21 | 42) -> {side: (R (B, 3, 3), p (B, 3))}, the wrist pose of each hand present (validated as
+    ``state_to_joints`` validates; the same as ``get("inspire").wrist_pose``)."""
+    return make().wrist_pose(state)
 
 
 def _end_effector(side: str) -> EndEffector:
@@ -78,6 +86,8 @@ def make() -> Embodiment:
         models={s: f"robosuite Inspire{s.capitalize()}Hand ({f})" for s, f in MODEL_FILES.items()},
         joints_fn=_joints, native_fn=_joints, end_effector_fn=_end_effector,
         rotation_fn=lambda side, ee: hand_rotation(ee, mcp_links(side)),
+        native_units=("rad",) * NUM_FINGER_JOINTS, keypoints_fn=keypoint_slots,
+        wrist_pose_fn=_wrist_pose, wrist_pose_dims=(HAND_DIM, 2 * HAND_DIM),
     )
 
 

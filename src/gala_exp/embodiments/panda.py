@@ -8,13 +8,18 @@ State (robosuite's Panda proprioception: ``robot0_joint_pos`` then ``robot0_grip
 
 Model: robosuite's ``PandaGripper`` (``panda_gripper.xml``), root body ``right_gripper``; its two slide joints are
 exactly the two reported finger positions, so the map is the identity on ``state[:, 7:9]`` (not clamped: the
-kinematics are valid a little beyond the limits, where noisy recordings may stray).
+kinematics are valid a little beyond the limits, where noisy recordings may stray). ``native`` is the same two finger
+positions (m: slide joints).
+
+Keypoint slots: root | - | - - - - | ``finger_joint1_tip`` (tip) -> thumb_tip | ``finger_joint2_tip`` (tip) ->
+index_tip.
 """
 
 from __future__ import annotations
 
 import torch
 
+from gala_exp.embodiments.keypoints import gripper_slots
 from gala_exp.embodiments.registry import Embodiment, robosuite_gripper_text
 from gala_exp.geometry.end_effector import EndEffector
 
@@ -50,6 +55,7 @@ def make() -> Embodiment:
         state_layout=STATE_LAYOUT, models={"right": f"robosuite PandaGripper ({MODEL_FILE})"},
         joints_fn=_joints, native_fn=_joints, end_effector_fn=_end_effector,
         rotation_fn=lambda side, ee: torch.tensor(CANONICAL_ROTATION),
+        native_units=("m", "m"), keypoints_fn=lambda side, links: gripper_slots(LEFT_JAW[1], RIGHT_JAW[1]),
     )
 
 

@@ -19,8 +19,18 @@ robosuite's "left" jaw — the finger its dexterous hands call the thumb — on 
 :func:`gripper_rotation` in the tests. ``tests/embodiments/test_alignment.py`` compares every robot hand with the
 procedural human hand of the same side.
 
-Public API: :func:`get`, :func:`names`, :func:`register`; shipped entries live one module per family beside this
-one and are loaded on first use.
+Everything embodiment-specific lives on its :class:`Embodiment` (declared by its module beside this one): the state
+-> joints and state -> native maps, the units of each native dimension (``native_units``), the 11 keypoint slots of
+each hand (``keypoint_spec``, see :mod:`gala_exp.embodiments.keypoints`) and, for full-pose layouts, the wrist pose
+(``wrist_pose``). Data and models ask the registry; they never branch on an embodiment's name.
+
+The embodiment id vocabulary is the registration order (:func:`vocabulary`): the shipped entries first, in
+``_BUILTIN_MODULES`` order, then whatever is registered. The data configs read it through the OmegaConf resolver
+``${gala:embodiments}`` / ``${gala:num_embodiments}`` (:func:`register_config_resolver`, run on import of
+:mod:`gala_exp.embodiments`).
+
+Public API: :func:`get`, :func:`names`, :func:`vocabulary`, :func:`register`, :func:`unregister`; shipped entries
+live one module per family beside this one and are loaded on first use.
 """
 
 from __future__ import annotations
@@ -35,10 +45,14 @@ from typing import Callable, Sequence
 
 import torch
 
+from gala_exp.batch import SIDES
+from gala_exp.embodiments.keypoints import Slot, check_slots
 from gala_exp.geometry.end_effector import EndEffector
 
 __all__ = [
+    "JOINT_KIND_UNITS",
     "KINDS",
+    "NATIVE_UNITS",
     "SIDES",
     "Embodiment",
     "get",
@@ -46,15 +60,25 @@ __all__ = [
     "hand_rotation",
     "names",
     "register",
+    "register_config_resolver",
     "robosuite_gripper_file",
     "robosuite_gripper_text",
     "rotation_from_axes",
+    "unregister",
+    "vocabulary",
 ]
 
 KINDS: tuple[str, ...] = ("human", "gripper", "dexterous")
-SIDES: tuple[str, ...] = ("left", "right")
+#: Units a native dimension may have: "rad" (a revolute joint's angle), "m" (a prismatic joint's position) or
+#: "opening" (a normalised gripper command in [0, 1], dimensionless: Robotiq's position, 0 open, 1 closed). Metrics
+#: over native dimensions must not average across units.
+NATIVE_UNITS: tuple[str, ...] = ("rad", "m", "opening")
+#: The unit of a model joint's coordinate, by ``EndEffector.joint_kinds`` (MuJoCo hinge/slide, URDF joint types).
+JOINT_KIND_UNITS: dict[str, str] = {"revolute": "rad", "prismatic": "m"}
 
 JointsFn = Callable[[torch.Tensor], dict]
+WristPoseFn = Callable[[torch.Tensor], dict]
+KeypointsFn = Callable[[str, Sequence[str]], Sequence[Slot]]
 
 
 @dataclass(eq=False)
@@ -74,6 +98,12 @@ class Embodiment:
         end_effector_fn: ``side -> EndEffector`` (called lazily, once per side).
         rotation_fn: ``(side, EndEffector) -> (3, 3)`` rotation from the root frame to the canonical frame
             (called once, when ``canonical_rotation`` is first read).
+        native_units: ``native_dim`` entries of :data:`NATIVE_UNITS`, the unit of each native dimension.
+        keypoints_fn: ``(side, link_names) -> 11 slots`` (:mod:`gala_exp.embodiments.keypoints`), or None for an
+            embodiment without robot keypoints (humans take theirs from the hand sidecar).
+        wrist_pose_fn: ``(B, S) -> {side: (R (B, 3, 3), p (B, 3))}`` on a validated state whose width is in
+            ``wrist_pose_dims``: the wrist pose a full-pose layout records.
+        wrist_pose_dims: the state widths that record the wrist pose (a subset of ``state_dims``).
     """
 
     name: str
@@ -87,6 +117,10 @@ class Embodiment:
     native_fn: JointsFn | None = None
     end_effector_fn: Callable[[str], EndEffector] | None = None
     rotation_fn: Callable[[str, EndEffector], torch.Tensor] | None = None
+    native_units: tuple[str, ...] = ()
+    keypoints_fn: KeypointsFn | None = None
+    wrist_pose_fn: WristPoseFn | None = None
+    wrist_pose_dims: tuple[int, ...] = ()
     _ee: dict | None = field(default=None, init=False, repr=False)
     _rot: dict | None = field(default=None, init=False, repr=False)
     _ee_on: dict = field(default_factory=dict, init=False, repr=False)
@@ -98,6 +132,15 @@ class Embodiment:
         if bad or not self.sides:
             raise ValueError(f"embodiment {self.name!r}: sides must be a non-empty subset of {SIDES}, got "
                              f"{self.sides!r}")
+        units = tuple(self.native_units)
+        if len(units) != self.native_dim or any(u not in NATIVE_UNITS for u in units):
+            raise ValueError(f"embodiment {self.name!r}: native_units must give one of {NATIVE_UNITS} for each of "
+                             f"its {self.native_dim} native dims, got {units!r}")
+        self.native_units = units
+        extra = [d for d in self.wrist_pose_dims if d not in self.state_dims]
+        if extra or (self.wrist_pose_dims and self.wrist_pose_fn is None):
+            raise ValueError(f"embodiment {self.name!r}: wrist_pose_dims {self.wrist_pose_dims} need a wrist_pose_fn "
+                             f"and must be among state_dims {self.state_dims}")
 
     # ------------------------------------------------------------------------------------------------------------
 
@@ -163,6 +206,28 @@ class Embodiment:
         if self.native_fn is None:
             raise ValueError(f"{self.name}: this embodiment has no native joint vector")
         return self.native_fn(self._check_state(state))
+
+    def has_wrist_pose(self, state_dim: int) -> bool:
+        """Whether a ``state_dim``-wide state records the wrist pose (a full-pose layout)."""
+        return int(state_dim) in self.wrist_pose_dims
+
+    def wrist_pose(self, state: torch.Tensor) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+        """state (B, S) -> {side: (R (B, 3, 3), p (B, 3))}, the wrist pose of each hand a full-pose state records."""
+        state = self._check_state(state)
+        if not self.has_wrist_pose(state.shape[1]):
+            raise ValueError(f"{self.name}: a {state.shape[1]}-d state records no wrist pose; full-pose widths: "
+                             f"{list(self.wrist_pose_dims)}. Layout: {self.state_layout}")
+        return self.wrist_pose_fn(state)
+
+    def keypoint_spec(self, side: str, link_names: Sequence[str] | None = None) -> list[Slot]:
+        """The 11 keypoint slots of the ``side`` hand (:mod:`gala_exp.embodiments.keypoints`), checked against
+        ``link_names`` (default: the ``side`` end effector's, which builds it)."""
+        if self.keypoints_fn is None or side not in self.sides:
+            raise KeyError(f"embodiment {self.name!r} has no robot keypoints for side {side!r}; declare keypoints_fn "
+                           f"in its module (sides {list(self.sides)})")
+        if link_names is None:
+            link_names = self.end_effector(side).link_names
+        return check_slots(f"{self.name} ({side})", self.keypoints_fn(side, link_names), link_names)
 
     def point_cloud(self, state: torch.Tensor, generator: torch.Generator | None = None, *,
                     convention: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
@@ -329,7 +394,9 @@ def gripper_rotation(ee: EndEffector, left_links: Sequence[str], right_links: Se
 # The registry.
 
 _REGISTRY: dict[str, Embodiment] = {}
-_BUILTIN_MODULES: tuple[str, ...] = ("human", "robotiq", "panda", "fourier", "inspire", "xhand")
+#: Loaded in this order, which is the id vocabulary's: human_hand, robotiq_2f85, gr1_fourier, inspire, panda_gripper,
+#: xhand (ids 0..5; model parameters keyed on an id keep their meaning only if this order does).
+_BUILTIN_MODULES: tuple[str, ...] = ("human", "robotiq", "fourier", "inspire", "panda", "xhand")
 _builtins_loaded = False
 
 
@@ -361,6 +428,39 @@ def register(embodiment_factory: Callable[[], Embodiment] | Embodiment, *, overw
     """
     _load_builtins()
     return _register(embodiment_factory, overwrite=overwrite)
+
+
+def unregister(name: str) -> Embodiment:
+    """Remove the embodiment registered as ``name`` (its id leaves the vocabulary; later ids shift down). Returns it."""
+    _load_builtins()
+    if name not in _REGISTRY:
+        raise KeyError(f"unregister: no embodiment {name!r}; registered: {sorted(_REGISTRY)}")
+    return _REGISTRY.pop(name)
+
+
+def vocabulary() -> tuple[str, ...]:
+    """The embodiment id vocabulary: registered names in registration order (position = the batch's ``embodiment``
+    id). Replacing an entry (``register(..., overwrite=True)``) keeps its id."""
+    _load_builtins()
+    return tuple(_REGISTRY)
+
+
+def _config_value(key: str):
+    if key == "embodiments":
+        return list(vocabulary())
+    if key == "num_embodiments":
+        return len(vocabulary())
+    raise KeyError(f"${{gala:{key}}}: unknown key; known: embodiments, num_embodiments")
+
+
+def register_config_resolver() -> None:
+    """Register the OmegaConf resolver ``gala`` (``${gala:embodiments}``, ``${gala:num_embodiments}``) once.
+
+    Not cached: a config resolved after a :func:`register` sees the new vocabulary."""
+    from omegaconf import OmegaConf
+
+    if not OmegaConf.has_resolver("gala"):
+        OmegaConf.register_new_resolver("gala", _config_value)
 
 
 def names() -> list[str]:

@@ -26,12 +26,17 @@ second pointing at a file that does not exist; MuJoCo refuses the repeated name,
 memory on load (robosuite does the same when it merges models). The file has no ``<compiler angle>``: alone, MuJoCo
 would read its joint ranges in degrees, while robosuite's world compiles it in radians; it is loaded in radians
 (``registry.robosuite_gripper_text``). Nothing in site-packages is edited.
+
+``native`` is the recorded gripper position itself, ``state[:, 7:8]`` in [0, 1]: its unit is ``"opening"`` (a
+normalised command), not an angle. Keypoint slots: root | - | - - - - | ``left_inner_finger`` (tip) -> thumb_tip |
+``right_inner_finger`` (tip) -> index_tip.
 """
 
 from __future__ import annotations
 
 import torch
 
+from gala_exp.embodiments.keypoints import gripper_slots
 from gala_exp.embodiments.registry import Embodiment, robosuite_gripper_text
 from gala_exp.geometry.end_effector import EndEffector
 
@@ -78,6 +83,8 @@ def make() -> Embodiment:
         state_layout=STATE_LAYOUT, models={"right": f"robosuite Robotiq85Gripper ({MODEL_FILE}, repaired)"},
         joints_fn=_joints, native_fn=_native, end_effector_fn=_end_effector,
         rotation_fn=lambda side, ee: torch.tensor(CANONICAL_ROTATION),
+        native_units=("opening",),
+        keypoints_fn=lambda side, links: gripper_slots("left_inner_finger", "right_inner_finger"),
     )
 
 

@@ -13,7 +13,12 @@ State: the 12 hand joints are the **last 12 entries** of any of these layouts::
     21-d  [0:3] wrist position | [3:9] wrist rotation 6-d | [9:21] hand joints   (the full-pose probe layout)
 
 in the URDF's joint order (its movable ``<joint>`` elements in file order; there must be exactly 12). ``native`` is
-the same 12 values.
+the same 12 values, in rad (the XHand's joints are revolute). The 21-d layout records the wrist pose
+(``wrist_pose``: the 6-d rotation's two columns, then Gram-Schmidt).
+
+Keypoint slots: root | the first/last link whose name contains the finger's keyword (thumb, index, middle|mid,
+ring, pinky|little|small): first -> origin (MCP level), last -> tip (the URDF is the user's, so links are matched by
+name).
 
 Canonical rotation: eq. 16 on the open hand (q = 0 clamped into the limits) with the MCPs taken at the origins of the
 most proximal link whose name contains ``index``, ``middle``/``mid``, ``ring`` and ``pinky``/``little``; pass
@@ -28,16 +33,21 @@ from typing import Sequence
 
 import torch
 
+from gala_exp.embodiments.keypoints import Slot, dexterous_slots
 from gala_exp.embodiments.registry import Embodiment, hand_rotation, register
 from gala_exp.geometry.end_effector import EndEffector
+from gala_exp.geometry.rotations import rot6d_to_matrix
 
-__all__ = ["ENV_VAR", "FACTORIES", "NUM_JOINTS", "find_mcp_links", "make", "register_xhand"]
+__all__ = ["ENV_VAR", "FACTORIES", "NUM_JOINTS", "find_mcp_links", "keypoint_slots", "make", "register_xhand"]
 
 ENV_VAR = "GALA_XHAND_URDF"
 NUM_JOINTS = 12
 SUGGESTED_PATH = "~/.cache/gala_exp/xhand/xhand_right.urdf"
 _FINGER_KEYWORDS = {"index": ("index",), "middle": ("middle", "mid"), "ring": ("ring",),
                     "pinky": ("pinky", "little", "small")}
+_KEYPOINT_KEYWORDS = {"thumb": ("thumb",), **_FINGER_KEYWORDS}
+#: The full-pose probe layout: [0:3] wrist position | [3:9] 6-d wrist rotation | [9:21] hand joints.
+FULL_POSE_DIM = 21
 STATE_LAYOUT = ("12-d hand joints, 18-d [6 xArm joints | 12 hand joints], or 21-d [wrist position 3 | wrist "
                 "rotation 6 | 12 hand joints]; the hand joints are the last 12 entries, in the URDF's joint order")
 
@@ -72,6 +82,19 @@ def find_mcp_links(link_names: Sequence[str]) -> tuple[str, ...]:
     return tuple(found)
 
 
+def keypoint_slots(side: str, link_names: Sequence[str]) -> list[Slot]:
+    """The 11 keypoint slots, matched in ``link_names`` by keyword (module docstring)."""
+    first, last = {}, {}
+    for finger, keys in _KEYPOINT_KEYWORDS.items():
+        hits = [n for n in link_names if any(k in n.lower() for k in keys)]
+        if not hits:
+            raise KeyError(f"xhand keypoints: no link name contains any of {keys} ({finger}); links: "
+                           f"{list(link_names)}")
+        first[finger], last[finger] = hits[0], hits[-1]  # links are in depth-first order: base first
+    fingers = tuple(_FINGER_KEYWORDS)
+    return dexterous_slots(first["thumb"], [first[f] for f in fingers], last["thumb"], [last[f] for f in fingers])
+
+
 def make(path=None, *, mcp_links: Sequence[str] | None = None, canonical_rotation=None,
          side: str = "right") -> Embodiment:
     """The XHand embodiment for the URDF at ``path`` (default: ``$GALA_XHAND_URDF``, read when first built)."""
@@ -91,10 +114,15 @@ def make(path=None, *, mcp_links: Sequence[str] | None = None, canonical_rotatio
     def joints(state: torch.Tensor) -> dict[str, torch.Tensor]:
         return {side: state[:, -NUM_JOINTS:]}
 
+    def wrist_pose(state: torch.Tensor) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+        return {side: (rot6d_to_matrix(state[:, 3:9]), state[:, 0:3])}
+
     return Embodiment(
         name="xhand", kind="dexterous", sides=(side,), state_dims=(12, 18, 21), native_dim=NUM_JOINTS,
         state_layout=STATE_LAYOUT, models={side: str(path) if path else f"${ENV_VAR}"},
         joints_fn=joints, native_fn=joints, end_effector_fn=end_effector, rotation_fn=rotation,
+        native_units=("rad",) * NUM_JOINTS, keypoints_fn=keypoint_slots,
+        wrist_pose_fn=wrist_pose, wrist_pose_dims=(FULL_POSE_DIM,),
     )
 
 

@@ -58,6 +58,8 @@ from typing import Sequence
 import numpy as np
 import torch
 
+from gala_exp.geometry.rotations import quaternion_to_matrix
+
 __all__ = ["MESH_GROUPS", "EndEffector", "clear_cache"]
 
 #: Accepted values of ``mesh_group``.
@@ -108,14 +110,9 @@ def _pose(rot: np.ndarray | None = None, pos: np.ndarray | None = None) -> np.nd
     return T
 
 
-def _quat_to_mat(q: np.ndarray) -> np.ndarray:
-    """(w, x, y, z) quaternion (any norm) -> (3, 3) rotation matrix."""
-    w, x, y, z = np.asarray(q, dtype=np.float64) / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-    ])  # fmt: skip
+def _quat_rotation(q: np.ndarray) -> np.ndarray:
+    """A MuJoCo (w, x, y, z) quaternion (any norm) -> (3, 3) float64 numpy rotation, by ``rotations``' conversion."""
+    return quaternion_to_matrix(torch.as_tensor(np.asarray(q, dtype=np.float64))).numpy()
 
 
 def _rpy_to_mat(rpy: Sequence[float]) -> np.ndarray:
@@ -259,7 +256,7 @@ def _mjcf_tree(text: str, base: Path | None, root: str | None, mesh_group: str) 
     bodies: list[_Body] = []
     for b, i in index.items():
         name = names[b] or f"body{b}"
-        offset = np.eye(4) if b == root_id else _pose(_quat_to_mat(m.body_quat[b]), m.body_pos[b])
+        offset = np.eye(4) if b == root_id else _pose(_quat_rotation(m.body_quat[b]), m.body_pos[b])
         parent = -1 if b == root_id else index[int(m.body_parentid[b])]
         body = _Body(name=name, parent=parent, offset=offset)
         if b != root_id:  # the root's own joints (e.g. a free joint) do not move it relative to itself
@@ -303,7 +300,7 @@ def _mjcf_tree(text: str, base: Path | None, root: str | None, mesh_group: str) 
                                    np.array(m.mesh_face[fa:fa + fn], dtype=np.int64), process=False)
         else:
             mesh = _primitive(type_names[gt], np.array(m.geom_size[g], dtype=np.float64))
-        mesh.apply_transform(_pose(_quat_to_mat(m.geom_quat[g]), m.geom_pos[g]))
+        mesh.apply_transform(_pose(_quat_rotation(m.geom_quat[g]), m.geom_pos[g]))
         body.geoms.append(mesh)
     # Bodies are in pre-order and each body's joints are consecutive, so this is MuJoCo's joint id order.
     return bodies, [j.name for b in bodies for j in b.joints]
@@ -715,6 +712,12 @@ class EndEffector:
     @property
     def num_links(self) -> int:
         return len(self.link_names)
+
+    @property
+    def joint_kinds(self) -> list[str]:
+        """``"revolute"`` (MuJoCo hinge, URDF revolute/continuous: the coordinate is an angle, rad) or ``"prismatic"``
+        (MuJoCo slide, URDF prismatic: a position, m) for each joint, in ``joint_names`` order."""
+        return list(self._kinds)
 
     def __repr__(self) -> str:
         return (f"EndEffector(root={self.root_link!r}, joints={self.num_joints}, links={self.num_links}, "
