@@ -5,7 +5,7 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from gala_exp.geometry.augment import PairAugment, euler_xyz_to_matrix
+from gala_exp.geometry.augment import PairAugment
 
 
 def umeyama(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
@@ -51,12 +51,6 @@ def test_sampled_ranges_match_table_vi():
     assert s.min() >= 0.97 and s.max() <= 1.03 and s.min() < 0.971 and s.max() > 1.029
     assert t.abs().max() <= 0.01 and (t.reshape(-1, 3).max(0).values > 0.0099).all()
     assert (t.reshape(-1, 3).min(0).values < -0.0099).all()
-
-
-def test_euler_convention_matches_scipy():
-    angles = torch.tensor([[0.3, -0.2, 0.7], [-1.0, 0.5, 0.1]], dtype=torch.float64)
-    ref = Rotation.from_euler("xyz", angles.numpy()).as_matrix()
-    np.testing.assert_allclose(euler_xyz_to_matrix(angles).numpy(), ref, atol=1e-14)
 
 
 def test_masked_clouds_stay_exactly_zero():

@@ -131,3 +131,9 @@ def test_bad_shapes_raise():
         rot.matrix_to_rot6d(torch.eye(3), layout="diag")
     with pytest.raises(ValueError, match=r"\(\.\.\., 3, 3\)"):
         rot.matrix_to_rotvec(torch.zeros(3, 4))
+
+
+def test_euler_convention_matches_scipy():
+    angles = torch.tensor([[0.3, -0.2, 0.7], [-1.0, 0.5, 0.1]], dtype=torch.float64)
+    ref = Rotation.from_euler("xyz", angles.numpy()).as_matrix()
+    np.testing.assert_allclose(rot.euler_xyz_to_matrix(angles).numpy(), ref, atol=1e-14)

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import torch
 
+from gala_exp.batch import SIDES
 from gala_exp.embodiments.keypoints import Slot, dexterous_slots
 from gala_exp.embodiments.registry import Embodiment, hand_rotation, robosuite_gripper_text
 from gala_exp.geometry.end_effector import EndEffector
@@ -76,7 +77,7 @@ def _joints(state: torch.Tensor) -> dict[str, torch.Tensor]:
 
 def make() -> Embodiment:
     return Embodiment(
-        name="gr1_fourier", kind="dexterous", sides=("left", "right"), state_dims=(44,), native_dim=6,
+        name="gr1_fourier", kind="dexterous", sides=SIDES, state_dims=(44,), native_dim=6,
         state_layout=STATE_LAYOUT,
         models={s: f"robosuite Fourier{s.capitalize()}Hand ({f})" for s, f in MODEL_FILES.items()},
         joints_fn=_joints, native_fn=_native, end_effector_fn=_end_effector,

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import torch
 
+from gala_exp.batch import SIDES
 from gala_exp.embodiments.registry import Embodiment
 
 __all__ = ["FACTORIES", "HumanHandEmbodiment", "make", "point_cloud_from_mesh"]
@@ -70,7 +71,7 @@ class HumanHandEmbodiment(Embodiment):
 
 def make() -> Embodiment:
     return HumanHandEmbodiment(
-        name="human_hand", kind="human", sides=("left", "right"), state_dims=(), native_dim=0,
+        name="human_hand", kind="human", sides=SIDES, state_dims=(), native_dim=0,
         state_layout="none: human hands have no joint state; clouds come from reconstructed meshes",
         models={"left": "hand reconstruction (MANO mesh)", "right": "hand reconstruction (MANO mesh)"},
     )

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import torch
 
+from gala_exp.batch import SIDES
 from gala_exp.embodiments.keypoints import Slot, dexterous_slots
 from gala_exp.embodiments.registry import Embodiment, hand_rotation, robosuite_gripper_text
 from gala_exp.geometry.end_effector import EndEffector
@@ -81,7 +82,7 @@ def _end_effector(side: str) -> EndEffector:
 
 def make() -> Embodiment:
     return Embodiment(
-        name="inspire", kind="dexterous", sides=("left", "right"), state_dims=(HAND_DIM, 2 * HAND_DIM),
+        name="inspire", kind="dexterous", sides=SIDES, state_dims=(HAND_DIM, 2 * HAND_DIM),
         native_dim=NUM_FINGER_JOINTS, state_layout=STATE_LAYOUT,
         models={s: f"robosuite Inspire{s.capitalize()}Hand ({f})" for s, f in MODEL_FILES.items()},
         joints_fn=_joints, native_fn=_joints, end_effector_fn=_end_effector,

@@ -2,7 +2,7 @@
 pair-consistent augmentation (Table VI) and the masked Chamfer distance. No I/O, no dataset or model code; every
 function is batched, device- and dtype-agnostic."""
 
-from gala_exp.geometry.augment import PairAugment, euler_xyz_to_matrix
+from gala_exp.geometry.augment import PairAugment
 from gala_exp.geometry.chamfer import chamfer_distance, nearest_neighbors
 from gala_exp.geometry.hand import (
     AXIS_CONVENTION,
@@ -18,6 +18,7 @@ from gala_exp.geometry.hand import (
     palm_frame,
 )
 from gala_exp.geometry.mesh_sampling import resample, sample_surface, triangle_areas
+from gala_exp.geometry.rotations import euler_xyz_to_matrix
 
 __all__ = [
     "AXIS_CONVENTION",

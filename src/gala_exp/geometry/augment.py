@@ -19,31 +19,9 @@ import math
 
 import torch
 
-__all__ = ["PairAugment", "euler_xyz_to_matrix"]
+from gala_exp.geometry.rotations import euler_xyz_to_matrix
 
-
-def euler_xyz_to_matrix(angles: torch.Tensor) -> torch.Tensor:
-    """Rotation matrices ``R = Rz(c) @ Ry(b) @ Rx(a)`` (rotate about fixed x, then y, then z: scipy's
-    ``Rotation.from_euler("xyz", ...)``).
-
-    Args:
-        angles: (..., 3) radians (a, b, c).
-
-    Returns:
-        (..., 3, 3).
-    """
-    if angles.shape[-1] != 3:
-        raise ValueError(f"angles must have shape (..., 3), got {tuple(angles.shape)}")
-    c, s = torch.cos(angles), torch.sin(angles)
-    one, zero = torch.ones_like(c[..., 0]), torch.zeros_like(c[..., 0])
-
-    def mat(rows):
-        return torch.stack([torch.stack(r, dim=-1) for r in rows], dim=-2)
-
-    rx = mat([(one, zero, zero), (zero, c[..., 0], -s[..., 0]), (zero, s[..., 0], c[..., 0])])
-    ry = mat([(c[..., 1], zero, s[..., 1]), (zero, one, zero), (-s[..., 1], zero, c[..., 1])])
-    rz = mat([(c[..., 2], -s[..., 2], zero), (s[..., 2], c[..., 2], zero), (zero, zero, one)])
-    return rz @ ry @ rx
+__all__ = ["PairAugment"]
 
 
 def _finite_number(x, name: str) -> float:

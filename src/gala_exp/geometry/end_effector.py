@@ -58,7 +58,7 @@ from typing import Sequence
 import numpy as np
 import torch
 
-from gala_exp.geometry.rotations import quaternion_to_matrix
+from gala_exp.geometry.rotations import euler_xyz_to_matrix, quaternion_to_matrix
 
 __all__ = ["MESH_GROUPS", "EndEffector", "clear_cache"]
 
@@ -115,15 +115,9 @@ def _quat_rotation(q: np.ndarray) -> np.ndarray:
     return quaternion_to_matrix(torch.as_tensor(np.asarray(q, dtype=np.float64))).numpy()
 
 
-def _rpy_to_mat(rpy: Sequence[float]) -> np.ndarray:
-    """URDF roll-pitch-yaw (fixed axes x, y, z): R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    r, p, y = rpy
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])  # fmt: skip
+def _euler_rotation(rpy: Sequence[float]) -> np.ndarray:
+    """URDF roll-pitch-yaw (fixed axes x, y, z: R = Rz(yaw) Ry(pitch) Rx(roll)) -> (3, 3) float64 numpy rotation."""
+    return euler_xyz_to_matrix(torch.as_tensor(np.asarray(rpy, dtype=np.float64))).numpy()
 
 
 def _primitive(kind: str, size: np.ndarray):
@@ -323,7 +317,7 @@ def _urdf_origin(el) -> np.ndarray:
     o = el.find("origin") if el is not None else None
     if o is None:
         return np.eye(4)
-    return _pose(_rpy_to_mat(_floats(o.get("rpy"), 3, (0, 0, 0))), _floats(o.get("xyz"), 3, (0, 0, 0)))
+    return _pose(_euler_rotation(_floats(o.get("rpy"), 3, (0, 0, 0))), _floats(o.get("xyz"), 3, (0, 0, 0)))
 
 
 def _resolve_urdf_mesh(filename: str, base: Path | None) -> Path:

@@ -1,4 +1,5 @@
-"""Rotation conversions the data pipeline needs: 6-D rotations, quaternions, rotation vectors, geodesic angles.
+"""Every rotation conversion of the package: 6-D rotations, quaternions, rotation vectors, Euler angles, geodesic
+angles.
 
 Pure, batched, device- and dtype-agnostic torch; no NaN anywhere (degenerate input is reported through a
 validity mask, never by NaN). Conventions::
@@ -8,6 +9,7 @@ validity mask, never by NaN). Conventions::
                            (pytorch3d stores rows instead; pass `layout="rows"` for that.)
     quaternion (..., 4)  = (w, x, y, z), scalar first, unit norm, returned with w >= 0.
     rotvec     (..., 3)  = angle * axis, angle in [0, pi] (scipy's `as_rotvec`), R = exp([v]_x).
+    euler xyz  (..., 3)  = (a, b, c) about the fixed x, y, z axes: R = Rz(c) Ry(b) Rx(a) (scipy's "xyz", URDF's rpy).
 
 The log map goes through the quaternion (Shepperd's method picks the best-conditioned of four formulas), so it is
 accurate at angles near 0 and near pi, where `acos((tr R - 1) / 2)` loses half its digits.
@@ -18,6 +20,7 @@ from __future__ import annotations
 import torch
 
 __all__ = [
+    "euler_xyz_to_matrix",
     "geodesic_angle",
     "matrix_to_quaternion",
     "matrix_to_rot6d",
@@ -185,3 +188,28 @@ def geodesic_angle(R_a: torch.Tensor, R_b: torch.Tensor) -> torch.Tensor:
     """Geodesic distance on SO(3), the angle of ``R_a^T R_b`` in [0, pi] radians.  (..., 3, 3) x2 -> (...,)."""
     q = matrix_to_quaternion(R_a.transpose(-1, -2) @ R_b)
     return 2.0 * torch.atan2(torch.linalg.vector_norm(q[..., 1:], dim=-1), q[..., 0].abs())
+
+
+# ---------------------------------------------------------------------------------------------------- Euler angles
+def euler_xyz_to_matrix(angles: torch.Tensor) -> torch.Tensor:
+    """Rotation matrices ``R = Rz(c) @ Ry(b) @ Rx(a)`` (rotate about fixed x, then y, then z: scipy's
+    ``Rotation.from_euler("xyz", ...)``).
+
+    Args:
+        angles: (..., 3) radians (a, b, c).
+
+    Returns:
+        (..., 3, 3).
+    """
+    if angles.shape[-1] != 3:
+        raise ValueError(f"angles must have shape (..., 3), got {tuple(angles.shape)}")
+    c, s = torch.cos(angles), torch.sin(angles)
+    one, zero = torch.ones_like(c[..., 0]), torch.zeros_like(c[..., 0])
+
+    def mat(rows):
+        return torch.stack([torch.stack(r, dim=-1) for r in rows], dim=-2)
+
+    rx = mat([(one, zero, zero), (zero, c[..., 0], -s[..., 0]), (zero, s[..., 0], c[..., 0])])
+    ry = mat([(c[..., 1], zero, s[..., 1]), (zero, one, zero), (-s[..., 1], zero, c[..., 1])])
+    rz = mat([(c[..., 2], -s[..., 2], zero), (s[..., 2], c[..., 2], zero), (zero, zero, one)])
+    return rz @ ry @ rx
