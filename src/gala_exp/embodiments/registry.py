@@ -446,8 +446,10 @@ def vocabulary() -> tuple[str, ...]:
 
 
 def _config_value(key: str):
-    if key == "embodiments":
-        return list(vocabulary())
+    from omegaconf import ListConfig
+
+    if key == "embodiments":  # a ListConfig, not a list: OmegaConf.resolve() can only put a container in place
+        return ListConfig(list(vocabulary()))
     if key == "num_embodiments":
         return len(vocabulary())
     raise KeyError(f"${{gala:{key}}}: unknown key; known: embodiments, num_embodiments")
