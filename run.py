@@ -11,7 +11,7 @@ os.environ.setdefault("GALA_ROOT", str(Path(__file__).resolve().parent))
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="config")
 def main(cfg: DictConfig) -> dict:
-    from gala_exp.train import main as run
+    from gala_exp.tasks import main as run
 
     return run(cfg)
 

@@ -1,4 +1,4 @@
-# App. B's fine-grained motion probe on the frozen model (gala_exp.eval.probe_task, settings: the probe group).
+# App. B's fine-grained motion probe on the frozen model (gala_exp.eval.probe, settings: the probe group).
 # python run.py experiment=eval zoo=metis.mini evaluator=motion_probe
 _target_: gala_exp.eval.evaluate.MotionProbeEvaluator
 method: null               # null = the zoo card's arch (gala | gala_wo_pc | opfa | metis | native_kinematics)

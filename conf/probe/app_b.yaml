@@ -1,5 +1,5 @@
 # The fine-grained motion probe, App. B exactly (eq. 20-22 and the optimisation protocol); *reading* = our choice
-# where the appendix is silent (DESIGN §8). Used by task=probe (gala_exp.eval.probe_task.probe).
+# where the appendix is silent (DESIGN §8). Used by task=probe (gala_exp.tasks.probe) and evaluator=motion_probe.
 method: gala               # gala | gala_wo_pc | opfa | metis | native_kinematics (which frozen latents are probed)
 stage1_ckpt: null          # the probed stage-1 Lightning checkpoint (or set zoo=<entry>, or checkpoints.<method>)
 stage1_config: null        # its run's composed config; null = <run>/.hydra/config.yaml above the checkpoint
@@ -15,6 +15,8 @@ seeds: [42, 43, 44]        # App. B: mean and sample std over three fixed seeds 
 embedding_seed: 42         # *reading*: on-device draws (point resampling) for the cached embeddings, fixed so the
                            # three probe seeds share one cache; the seed varies the probe's init, dropout, sampling
 model:                     # eq. 20-21
+  _target_: gala_exp.models.probe.module.MotionProbeModule
+  _partial_: true          # the probe fills in the streams (from the embeddings), method, state width and optim
   state_dim: 21            # the 21-d current robot state; null = the data's padded width (the mini corpus: 44)
   branch_dim: 256          # each latent stream's branch GELU(W vec(LN(X))) -> 256
   state_hidden: 128        # state branch LN - Linear(21, 128) - GELU

@@ -28,3 +28,6 @@ effective_batch_size: 64        # 8 x 8 (Table VI)
 precision: bf16-mixed           # training precision (Table VI)
 gradient_clip_val: 0.1          # gradient-norm clipping (Table VI)
 max_steps: 35000                # training steps; results use this checkpoint (Table VI)
+callbacks:                      # post-fit checks of this stage, added to the run's callbacks by the fit task
+  collapse_checks:              # at the end of fit: does the latent carry the motion? (logged, gala_exp.eval.collapse)
+    _target_: gala_exp.callbacks.CollapseChecks

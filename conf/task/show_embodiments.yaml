@@ -1,5 +1,5 @@
 # Draw every registered embodiment's canonical point cloud at a few joint configurations (and the human hand).
-_target_: gala_exp.eval.viz.show_embodiments
+_target_: gala_exp.tasks.show_embodiments.show_embodiments
 _partial_: true
 names: null                  # null = every registered embodiment that can be built here
 num_configs: 4               # joint configurations per embodiment, from open to closed

@@ -1,4 +1,5 @@
-"""Lightning callbacks of the framework: reconstruction pictures written as PNG and sent to the loggers."""
+"""Lightning callbacks of the framework: reconstruction pictures written as PNG and sent to the loggers, and the
+post-fit checks a stage config chooses (``stage.callbacks``; stage 1: :class:`CollapseChecks`)."""
 
 from __future__ import annotations
 
@@ -56,3 +57,23 @@ class ReconstructionFigure(pl.Callback):
             except Exception as exc:  # a logger failing to take a picture must not stop training
                 log.warning("could not log the reconstruction figure to %s: %s", type(logger).__name__, exc)
         plt.close(fig)
+
+
+class CollapseChecks(pl.Callback):
+    """At the end of fit, log whether the latent carries the motion (:mod:`gala_exp.eval.collapse`).
+
+    Judged from the validation diagnostics the run logged (``val/*`` of ``trainer.callback_metrics``); a run that
+    did not validate (or logged non-finite diagnostics) gets a ``latent checks skipped: <why>`` line instead.
+    Chosen by ``conf/stage/stage1.yaml``'s ``callbacks`` node: the checks are stage 1's, not every fit's.
+    """
+
+    def on_fit_end(self, trainer, pl_module) -> None:
+        from gala_exp.eval.collapse import collapse_checks, format_checks
+
+        metrics = {k: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("val/")}
+        try:
+            checks = collapse_checks(metrics)
+        except ValueError as exc:  # no diagnostics (no validation ran) or non-finite ones: say so, judge nothing
+            log.info("latent checks skipped: %s", exc)
+            return
+        log.info("%s", format_checks(checks))

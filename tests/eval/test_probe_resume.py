@@ -1,4 +1,4 @@
-"""A probe job's resume rule (gala_exp.eval.probe_task.resumable): a finished result is reused only when it was
+"""A probe job's resume rule (gala_exp.eval.probe.resumable): a finished result is reused only when it was
 computed from the same inputs."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ import json
 
 
 def test_a_probe_job_resumes_only_from_a_result_of_the_same_inputs(tmp_path):
-    from gala_exp.eval.probe_task import INPUTS_FILE, resumable
+    from gala_exp.eval.probe import INPUTS_FILE, resumable
 
     inputs = {"method": "gala", "primary": "ab12", "partner": None, "data": "cd34", "probe": "ef56", "seed": 42}
     assert resumable(tmp_path, inputs) is None  # nothing there

@@ -20,9 +20,19 @@ import make_golden  # noqa: E402
 # Dotted config keys that existed before the redesign and are gone now (their values live under a new key, which
 # NEW_KEYS names), and keys that are new. Each entry says where the old value went.
 OLD_KEYS_GONE: dict[str, str] = {}
-NEW_KEYS: dict[str, str] = {}
+NEW_KEYS: dict[str, str] = {
+    # stage 1's post-fit latent checks, hard-coded in train.fit before, are a callback the stage config chooses
+    "stage.callbacks": "the stage's own callbacks (stage1: gala_exp.callbacks.CollapseChecks), added by the fit task",
+}
 # `_target_` strings (and any other string value) that moved: old -> new.
-TARGETS_MOVED: dict[str, str] = {}
+TARGETS_MOVED: dict[str, str] = {
+    # the Hydra tasks, one module each under gala_exp/tasks (issue 12)
+    "gala_exp.train.fit": "gala_exp.tasks.fit.fit",
+    "gala_exp.zoo.publish_task": "gala_exp.tasks.publish.publish",
+    "gala_exp.eval.evaluate.evaluate": "gala_exp.tasks.eval.evaluate",
+    "gala_exp.eval.probe_task.probe": "gala_exp.tasks.probe.probe",
+    "gala_exp.eval.viz.show_embodiments": "gala_exp.tasks.show_embodiments.show_embodiments",
+}
 
 
 def _drop(tree: dict, dotted: str) -> None:

@@ -1,4 +1,4 @@
-"""experiment=show_embodiments: the picture of every embodiment's canonical cloud, through train.main."""
+"""experiment=show_embodiments: the picture of every embodiment's canonical cloud, through gala_exp.tasks.main."""
 
 import json
 
@@ -6,14 +6,14 @@ import numpy as np
 import torch
 from PIL import Image
 
-from gala_exp import embodiments, train
+from gala_exp import embodiments, tasks
 from gala_exp.eval.viz import embodiment_clouds
 
 
 def test_show_embodiments_writes_png_and_metrics(cfg_factory, tmp_path):
     cfg = cfg_factory(["experiment=show_embodiments", "task.names=[robotiq_2f85,human_hand,xhand]",
                        "task.num_configs=2", "task.num_points=256"])
-    metrics = train.main(cfg)
+    metrics = tasks.main(cfg)
     png = tmp_path / "out" / "embodiments.png"
     img = np.asarray(Image.open(png).convert("L"))
     assert img.shape[0] > 200 and img.shape[1] > 200 and img.std() > 5  # a real picture, not blank

@@ -14,7 +14,7 @@ import torch
 from PIL import Image
 
 from gala_testing import compose_config
-from gala_exp import train
+from gala_exp import tasks
 
 MODELS = ["gala", "gala_wo_pc", "opfa", "metis", "native_kinematics"]
 VISUAL = {"gala", "gala_wo_pc", "metis", "native_kinematics"}  # OPFA has no visual latent of its own (App. B)
@@ -54,7 +54,7 @@ class PoisonPoints(pl.Callback):
 @pytest.mark.parametrize("model", MODELS)
 def test_each_model_trains_validates_checkpoints(model, tiny_data_dir, tmp_path):
     cfg = compose_config(tiny_overrides(tiny_data_dir, model=model), tmp_path=tmp_path)
-    train.main(cfg)
+    tasks.main(cfg)
     out = Path(cfg.paths.output_dir)
     record = json.loads((out / "metrics.json").read_text())
     assert record["status"] == "ok" and record["seed"] == 42
@@ -81,13 +81,13 @@ def test_resume_from_last_continues_from_its_step(tiny_data_dir, tmp_path):
     steps = tmp_path / "steps.txt"
     rec = [f"+callbacks.recorder._target_={__name__}.StepRecorder", f"+callbacks.recorder.path={steps}"]
     cfg = compose_config(tiny_overrides(tiny_data_dir, *rec), tmp_path=tmp_path)
-    train.main(cfg)
+    tasks.main(cfg)
     first = [int(s) for s in steps.read_text().split()]
     assert first == [0, 1, 2, 3]
     steps.unlink()
     cfg = compose_config(tiny_overrides(tiny_data_dir, *rec, "ckpt_path=last", "trainer.max_steps=6"),
                          tmp_path=tmp_path)  # the same run directory
-    metrics = train.main(cfg)
+    metrics = tasks.main(cfg)
     assert [int(s) for s in steps.read_text().split()] == [4, 5]  # continued, not restarted
     assert metrics["global_step"] == 6
 
@@ -96,7 +96,7 @@ def test_non_finite_loss_stops_the_run_naming_term_and_step(tiny_data_dir, tmp_p
     poison = [f"+callbacks.poison._target_={__name__}.PoisonPoints", "+callbacks.poison.step=3"]
     cfg = compose_config(tiny_overrides(tiny_data_dir, *poison, "trainer.max_steps=6"), tmp_path=tmp_path)
     with pytest.raises(FloatingPointError, match=r"chamfer.*global step 3"):
-        train.main(cfg)
+        tasks.main(cfg)
     out = Path(cfg.paths.output_dir)
     record = json.loads((out / "metrics.json").read_text())
     assert record["status"] == "failed" and "chamfer" in record["error"]

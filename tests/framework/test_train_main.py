@@ -1,10 +1,12 @@
-"""train.main: dispatch to the task, metrics.json on success and on failure."""
+"""gala_exp.tasks.main: dispatch to the task, metrics.json on success and on failure (gala_exp.tasks.runs)."""
 
 import json
 
 import pytest
 
-from gala_exp import train
+from gala_exp import tasks
+from gala_exp.provenance import git_sha
+from gala_exp.tasks.runs import resolve_ckpt_path, write_metrics
 
 
 def ok_task(cfg):
@@ -18,7 +20,7 @@ def failing_task(cfg):
 def test_main_writes_metrics_json(cfg_factory, tmp_path):
     cfg = cfg_factory()
     cfg.task = {"_target_": "test_train_main.ok_task", "_partial_": True}
-    metrics = train.main(cfg)
+    metrics = tasks.main(cfg)
     assert metrics == {"loss": 0.5, "n": 3}
     record = json.loads((tmp_path / "out" / "metrics.json").read_text())
     assert record["status"] == "ok"
@@ -32,7 +34,7 @@ def test_failed_task_is_recorded_then_raised(cfg_factory, tmp_path):
     cfg = cfg_factory(["seed=43"])
     cfg.task = {"_target_": "test_train_main.failing_task", "_partial_": True}
     with pytest.raises(RuntimeError, match="boom"):
-        train.main(cfg)
+        tasks.main(cfg)
     record = json.loads((tmp_path / "out" / "metrics.json").read_text())
     assert record["status"] == "failed"
     assert record["seed"] == 43
@@ -41,19 +43,19 @@ def test_failed_task_is_recorded_then_raised(cfg_factory, tmp_path):
 
 def test_non_finite_metrics_stay_visible(cfg_factory, tmp_path):
     cfg = cfg_factory()
-    path = train.write_metrics(tmp_path / "m", {"a": float("nan"), "b": 1.0}, cfg)
+    path = write_metrics(tmp_path / "m", {"a": float("nan"), "b": 1.0}, cfg)
     record = json.loads(path.read_text())  # valid JSON despite the NaN
     assert record["metrics"] == {"a": "nan", "b": 1.0}
 
 
 def test_resolve_ckpt_path(tmp_path):
-    assert train.resolve_ckpt_path(None, tmp_path) is None
-    assert train.resolve_ckpt_path("last", tmp_path) is None  # nothing saved yet: start fresh
+    assert resolve_ckpt_path(None, tmp_path) is None
+    assert resolve_ckpt_path("last", tmp_path) is None  # nothing saved yet: start fresh
     (tmp_path / "checkpoints").mkdir()
     (tmp_path / "checkpoints" / "last.ckpt").write_bytes(b"x")
-    assert train.resolve_ckpt_path("last", tmp_path).endswith("last.ckpt")
+    assert resolve_ckpt_path("last", tmp_path).endswith("last.ckpt")
     with pytest.raises(FileNotFoundError, match="nope.ckpt"):
-        train.resolve_ckpt_path(str(tmp_path / "nope.ckpt"), tmp_path)
+        resolve_ckpt_path(str(tmp_path / "nope.ckpt"), tmp_path)
 
 
 def test_git_sha_marks_dirty_only_for_the_given_paths(tmp_path):
@@ -71,10 +73,10 @@ def test_git_sha_marks_dirty_only_for_the_given_paths(tmp_path):
     git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "init")
     head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=tmp_path, capture_output=True, text=True,
                           check=True).stdout.strip()
-    assert train.git_sha(tmp_path) == head
+    assert git_sha(tmp_path) == head
     (tmp_path / "zoo" / "card.yaml").write_text("v: 2\n")  # a freshly published entry
-    assert train.git_sha(tmp_path) == head + "-dirty"
-    assert train.git_sha(tmp_path, paths=["src"]) == head
+    assert git_sha(tmp_path) == head + "-dirty"
+    assert git_sha(tmp_path, paths=["src"]) == head
     (tmp_path / "src" / "a.py").write_text("x = 2\n")  # the code itself
-    assert train.git_sha(tmp_path, paths=["src"]) == head + "-dirty"
-    assert train.git_sha(tmp_path / "src" / "..", paths=["src", "missing_dir"]) == head + "-dirty"
+    assert git_sha(tmp_path, paths=["src"]) == head + "-dirty"
+    assert git_sha(tmp_path / "src" / "..", paths=["src", "missing_dir"]) == head + "-dirty"

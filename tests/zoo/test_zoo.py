@@ -23,8 +23,11 @@ from safetensors import safe_open
 from torch import nn
 
 from gala_testing import REPO, compose_config
-from gala_exp import train, zoo
+from gala_exp import tasks, zoo
 from gala_exp.eval import evaluate as evaluate_mod
+from gala_exp.tasks import eval as eval_task
+from gala_exp.tasks import fit as fit_task
+from gala_exp.tasks.publish import publish as publish_task
 from gala_exp.eval.recon import ReconEvaluator
 
 NAME = "tiny.test"
@@ -355,9 +358,9 @@ class OutputMeanEvaluator:
 def test_eval_task_from_the_zoo(published, zdir, tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("GALA_ZOO", str(zdir))
     cfg = compose_config(["experiment=eval", f"zoo={NAME}"], tmp_path=tmp_path)
-    assert cfg.task._target_ == "gala_exp.eval.evaluate.evaluate"
+    assert cfg.task._target_ == "gala_exp.tasks.eval.evaluate"
     cfg.evaluator = {"_target_": f"{__name__}.OutputMeanEvaluator"}
-    metrics = train.main(cfg)
+    metrics = tasks.main(cfg)
     expected = output_mean(published[0])
     assert metrics["output_mean"] == pytest.approx(expected, abs=1e-7) and metrics["source_is_zoo"] == 1.0
     record = json.loads((tmp_path / "out" / "metrics.json").read_text())
@@ -370,17 +373,17 @@ def test_eval_task_from_the_zoo(published, zdir, tmp_path, monkeypatch, capsys):
 def test_eval_task_needs_exactly_one_model(tmp_path):
     cfg = compose_config(["experiment=eval"], tmp_path=tmp_path)
     with pytest.raises(ValueError, match="nothing to evaluate.*zoo=gala.mini.*ckpt_path="):
-        evaluate_mod.evaluate(cfg)
+        eval_task.evaluate(cfg)
     cfg = compose_config(["experiment=eval", "zoo=gala.mini", "ckpt_path=/x.ckpt"], tmp_path=tmp_path)
     with pytest.raises(ValueError, match="both zoo"):
-        evaluate_mod.evaluate(cfg)
+        eval_task.evaluate(cfg)
 
 
 def test_eval_task_unknown_entry(published, zdir, tmp_path, monkeypatch):
     monkeypatch.setenv("GALA_ZOO", str(zdir))
     cfg = compose_config(["experiment=eval", "zoo=tiny.tst"], tmp_path=tmp_path)
     with pytest.raises(KeyError, match="did you mean 'tiny.test'"):
-        evaluate_mod.evaluate(cfg)
+        eval_task.evaluate(cfg)
 
 
 def test_eval_and_publish_experiments_compose(tmp_path):
@@ -394,12 +397,12 @@ def test_eval_and_publish_experiments_compose(tmp_path):
     cfg = compose_config(["experiment=eval", "zoo=gala.mini"], tmp_path=tmp_path)
     assert cfg.evaluator._target_ == "gala_exp.eval.recon.ReconEvaluator" and cfg.evaluator.split == "val"
     cfg = compose_config(["experiment=zoo_publish", "model=metis", "seed=43"], tmp_path=tmp_path)
-    assert cfg.task._target_ == "gala_exp.zoo.publish_task" and cfg.publish.tag == "mini"
+    assert cfg.task._target_ == "gala_exp.tasks.publish.publish" and cfg.publish.tag == "mini"
     assert cfg.evaluator._target_ == "gala_exp.eval.recon.ReconEvaluator" and cfg.evaluator.seed == 43
 
 
 def test_motion_probe_evaluator_delegates_with_the_zoo_source(published, zdir, tmp_path, monkeypatch):
-    from gala_exp.eval import probe_task
+    from gala_exp.eval import probe as probe_protocol
 
     seen = {}
 
@@ -407,7 +410,7 @@ def test_motion_probe_evaluator_delegates_with_the_zoo_source(published, zdir, t
         seen.update(zoo=cfg.zoo, method=cfg.probe.method, ckpt=cfg.probe.stage1_ckpt, partner=cfg.probe.visual_ckpt)
         return {"pos_err_m": 0.01}, "best.ckpt"
 
-    monkeypatch.setattr(probe_task, "probe", fake_probe)
+    monkeypatch.setattr(probe_protocol, "run_probe", fake_probe)
     monkeypatch.setenv("GALA_ZOO", str(zdir))
     publish_tiny(zdir, name="opfa.test")
     cfg = compose_config(["experiment=eval", "zoo=opfa.test", "evaluator=motion_probe"], tmp_path=tmp_path)
@@ -426,12 +429,12 @@ def test_publish_task_trains_evaluates_and_publishes(zdir, tmp_path, monkeypatch
     trained = tiny_model(seed=7)
     ckpt = tmp_path / "last.ckpt"
     torch.save({"state_dict": trained.state_dict(), "global_step": 11}, ckpt)
-    monkeypatch.setattr(train, "fit", lambda cfg: ({"global_step": 11, "train/loss": 0.1}, str(ckpt)))
+    monkeypatch.setattr(fit_task, "fit", lambda cfg: ({"global_step": 11, "train/loss": 0.1}, str(ckpt)))
     cfg = compose_config(["experiment=zoo_publish", "publish.arch=tiny", "publish.tag=test",
                           "publish.dataset=synthetic", f"publish.zoo_dir={zdir}", "seed=44"], tmp_path=tmp_path)
     cfg.model = resolved()
     cfg.evaluator = {"_target_": f"{__name__}.OutputMeanEvaluator"}
-    metrics, path = zoo.publish_task(cfg)
+    metrics, path = publish_task(cfg)
     expected = output_mean(trained)
     assert metrics["output_mean"] == pytest.approx(expected, abs=1e-7) and metrics["global_step"] == 11
     assert path == str(ckpt)
@@ -501,7 +504,7 @@ def test_stage1_module_round_trip(arch, zdir, tmp_path):
     counters) travel with the parameters, and the variant comes back."""
     import hydra
 
-    from gala_exp.eval.probe_task import GEOMETRY_OF
+    from gala_exp.eval.probe import GEOMETRY_OF
 
     cfg = compose_config([f"model={arch}", "model.latent_dim=32"], tmp_path=tmp_path)
     model = hydra.utils.instantiate(cfg.model)

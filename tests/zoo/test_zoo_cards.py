@@ -12,8 +12,8 @@ import math
 import pytest
 
 from gala_testing import REPO, compose_config
-from gala_exp import train, zoo
-from gala_exp.eval.probe_task import GEOMETRY_OF
+from gala_exp import tasks, zoo
+from gala_exp.eval.probe import GEOMETRY_OF
 
 REPO_ZOO = REPO / "zoo"
 #: The entries the repository ships (zoo/README.md: one rebuild command each).
@@ -51,7 +51,7 @@ def test_card_verifies_and_loads_strictly(name, monkeypatch):
 
 def _reproduce(name: str, evaluator: str, overrides, tmp_path):
     cfg = compose_config(["experiment=eval", f"zoo={name}", f"evaluator={evaluator}", *overrides], tmp_path=tmp_path)
-    return train.main(cfg)
+    return tasks.main(cfg)
 
 
 def _compare(card: zoo.Card, evaluator: str, measured: dict) -> list[str]:
@@ -92,7 +92,7 @@ def test_publish_command_then_eval_reproduces(tmp_path, monkeypatch):
               "evaluator.limit_batches=2"]
     cfg = compose_config(["experiment=zoo_publish", "model=gala", "publish.arch=gala", "publish.dataset=mini",
                           f"publish.zoo_dir={zdir}", *budget], tmp_path=tmp_path / "publish")
-    published = train.main(cfg)
+    published = tasks.main(cfg)
     card = zoo.card("gala.mini", zoo_dir=zdir)
     assert card.data["steps"] == 3 and card.metric("chamfer_pred").value == pytest.approx(published["chamfer_pred"])
     measured = _reproduce("gala.mini", "recon", ["evaluator.limit_batches=2"], tmp_path / "eval")

@@ -1,19 +1,20 @@
-"""The ``eval`` task: measure a zoo entry (or a Lightning checkpoint) without training (DESIGN §10).
+"""Evaluators and their plumbing: measure a zoo entry (or a Lightning checkpoint) without training (DESIGN §10).
 
-::
+The ``eval`` task (:mod:`gala_exp.tasks.eval`) runs them::
+
 
     python run.py experiment=eval zoo=gala.mini evaluator=recon
     python run.py experiment=eval zoo=metis.mini evaluator=motion_probe
     python run.py experiment=eval ckpt_path=logs/train/runs/<time>/checkpoints/last.ckpt evaluator=recon
 
     cfg.zoo ───────► gala_exp.zoo.load (sha256, strict) ──────────────────────────┐
-    cfg.ckpt_path ─► probe_task.load_stage1 (its run's .hydra/config.yaml, strict) ┴─► model (eval)
-        ──► cfg.evaluator(model, cfg, source) ──► {metric: value} ──► table on stdout + metrics.json (train.main)
+    cfg.ckpt_path ─► sources.load_stage1 (its run's .hydra/config.yaml, strict) ───┴─► model (eval)
+        ──► cfg.evaluator(model, cfg, source) ──► {metric: value} ──► table on stdout + metrics.json (tasks.main)
 
 An evaluator is a ``_target_`` node of ``conf/evaluator/``: a callable ``(model, cfg, source) -> {name: float}``
 with a ``name``, the ``split`` it measures and a ``protocol`` sentence — what a zoo card stores next to each
 number (:func:`card_metrics`). ``recon`` is :class:`gala_exp.eval.recon.ReconEvaluator`; ``motion_probe`` is
-:class:`MotionProbeEvaluator` (App. B's probe on the frozen model, through :mod:`gala_exp.eval.probe_task`).
+:class:`MotionProbeEvaluator` (App. B's probe on the frozen model, through :mod:`gala_exp.eval.probe`).
 
 The data come from ``cfg.data``: evaluate a zoo entry on the data it was trained for (its card's ``data``; a
 different data config is allowed, and logged as a warning, since sizes such as ``num_points`` must still agree).
@@ -33,8 +34,8 @@ from omegaconf import DictConfig, open_dict
 
 log = logging.getLogger(__name__)
 
-__all__ = ["ModelSource", "MotionProbeEvaluator", "card_metrics", "evaluate", "format_table", "load_model",
-           "model_source", "run_evaluator"]
+__all__ = ["ModelSource", "MotionProbeEvaluator", "card_metrics", "format_table", "load_model", "model_source",
+           "run_evaluator"]
 
 
 @dataclass(frozen=True)
@@ -68,14 +69,13 @@ def model_source(cfg: DictConfig) -> ModelSource:
 
 
 def load_model(source: ModelSource, cfg: DictConfig | None = None) -> torch.nn.Module:
-    """The model of ``source`` in eval mode: a zoo entry (hash-checked, strict), or a checkpoint rebuilt from its
-    run's composed config (``cfg.ckpt_config`` overrides where that config is) and loaded strictly."""
+    """The model of ``source``, frozen and in eval mode (:func:`gala_exp.eval.sources.load_stage1`): a zoo entry
+    (hash-checked, strict), or a checkpoint rebuilt from its run's composed config (``cfg.ckpt_config`` overrides
+    where that config is) and loaded strictly."""
+    from gala_exp.eval.sources import ZOO_PREFIX, load_stage1
+
     if source.zoo is not None:
-        from gala_exp import zoo
-
-        return zoo.load(source.zoo)
-    from gala_exp.eval.probe_task import load_stage1
-
+        return load_stage1(ZOO_PREFIX + source.zoo)
     config = cfg.get("ckpt_config") if cfg is not None else None
     return load_stage1(str(source.ckpt_path), config=config)
 
@@ -121,39 +121,9 @@ def format_table(metrics: Mapping[str, float], title: str = "") -> str:
     return "\n".join(lines)
 
 
-def _data_choice() -> str | None:
-    try:
-        from hydra.core.hydra_config import HydraConfig
-
-        return HydraConfig.get().runtime.choices.get("data")
-    except ValueError:  # not inside a Hydra job (tests compose configs directly)
-        return None
-
-
-def evaluate(cfg: DictConfig) -> tuple[dict[str, float], str]:
-    """The ``eval`` task (module docstring). Returns (metrics, source label) for ``train.main``'s metrics.json."""
-    import hydra
-
-    source = model_source(cfg)
-    if cfg.get("evaluator") is None:
-        raise ValueError("evaluate: no evaluator configured; add evaluator=recon or evaluator=motion_probe")
-    if source.zoo is not None:
-        from gala_exp import zoo
-
-        card = zoo.card(source.zoo)  # unknown names fail here, with the closest ones, before any work
-        data = _data_choice()
-        if data is not None and data != card.data.get("dataset"):
-            log.warning("evaluating %s (trained on data=%s) on data=%s", card.name, card.data.get("dataset"), data)
-    model = load_model(source, cfg)
-    evaluator = hydra.utils.instantiate(cfg.evaluator)
-    metrics = run_evaluator(evaluator, model, cfg, source)
-    print(format_table(metrics, title=f"{getattr(evaluator, 'name', 'evaluator')} on {source.label}"))
-    return metrics, source.label
-
-
 class MotionProbeEvaluator:
     """App. B's motion probe on the frozen model (``evaluator=motion_probe``): delegates to
-    :func:`gala_exp.eval.probe_task.probe` with the run's ``probe`` group (``experiment=eval`` adds
+    :func:`gala_exp.eval.probe.run_probe` with the run's ``probe`` group (``experiment=eval`` adds
     ``conf/probe/app_b.yaml``), the probed model set to this evaluation's source.
 
     The probe task loads its frozen encoder itself from the same source (``zoo.load`` again for a zoo entry: the
@@ -179,7 +149,7 @@ class MotionProbeEvaluator:
                 "errors of the best-validation checkpoint; one probe seed per run")
 
     def __call__(self, model: torch.nn.Module, cfg: DictConfig, source: ModelSource) -> dict[str, float]:
-        from gala_exp.eval import probe_task
+        from gala_exp.eval import probe as probe_protocol
 
         if cfg.get("probe") is None:
             raise KeyError("evaluator=motion_probe needs the probe group (conf/probe/app_b.yaml); experiment=eval "
@@ -190,12 +160,12 @@ class MotionProbeEvaluator:
 
             card = zoo.card(source.zoo)
         method = self.method or (card.arch if card is not None else str(cfg.probe.method))
-        if method not in probe_task.GEOMETRY_OF:
-            raise ValueError(f"motion_probe: method {method!r} is not one of {list(probe_task.GEOMETRY_OF)}; set "
+        if method not in probe_protocol.GEOMETRY_OF:
+            raise ValueError(f"motion_probe: method {method!r} is not one of {list(probe_protocol.GEOMETRY_OF)}; set "
                              "evaluator.method")
         partner = self.visual_partner or cfg.probe.get("visual_ckpt")
         if method == "opfa" and not partner and card is not None:
-            partner = f"{probe_task.ZOO_PREFIX}gala_wo_pc.{card.tag}"
+            partner = f"{probe_protocol.ZOO_PREFIX}gala_wo_pc.{card.tag}"
         sub = copy.deepcopy(cfg)
         with open_dict(sub):
             sub.zoo = source.zoo
@@ -204,5 +174,5 @@ class MotionProbeEvaluator:
             sub.probe.visual_ckpt = partner
             if source.ckpt_path is not None and cfg.get("ckpt_config"):
                 sub.probe.stage1_config = cfg.ckpt_config
-        metrics, _ = probe_task.probe(sub)
+        metrics, _ = probe_protocol.run_probe(sub)
         return dict(metrics)

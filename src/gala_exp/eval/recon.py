@@ -72,20 +72,21 @@ class ReconEvaluator:
     def make_trainer(self, cfg) -> Any:
         """A one-device Trainer from the run's ``cfg.trainer`` (precision, accelerator), without loggers,
         checkpoints or callbacks: evaluation writes nothing but its metrics."""
-        import hydra
         import pytorch_lightning as pl
+
+        from gala_exp.trainer import build_trainer
 
         # The evaluator alone decides what is measured: the run's trainer/debug settings that would change the
         # batches (limit_*_batches, fast_dev_run, overfit_batches) are overridden, or a card's numbers would mean
         # something else than its protocol says.
         limit = self.limit_batches if self.limit_batches is not None else 1.0
-        kwargs: dict[str, Any] = dict(self.trainer_kwargs)
-        kwargs.update(callbacks=[], logger=False, devices=1, num_nodes=1, strategy="auto", enable_checkpointing=False,
+        kwargs: dict[str, Any] = {k: v for k, v in self.trainer_kwargs.items() if k not in ("callbacks", "logger")}
+        kwargs.update(devices=1, num_nodes=1, strategy="auto", enable_checkpointing=False,
                       enable_model_summary=False, limit_val_batches=limit, limit_test_batches=limit,
                       fast_dev_run=False, overfit_batches=0.0)
         if cfg is not None and cfg.get("trainer") is not None:
-            return hydra.utils.instantiate(cfg.trainer)(**kwargs)
-        return pl.Trainer(accelerator="cpu", **kwargs)
+            return build_trainer(cfg.trainer, callbacks=[], loggers=[], **kwargs)
+        return pl.Trainer(accelerator="cpu", callbacks=[], logger=False, **kwargs)
 
     def evaluate(self, model: torch.nn.Module, datamodule: Any, trainer: Any = None) -> dict[str, float]:
         """Run the split through ``model`` and return ``{metric: value}`` (the ``<split>/`` prefix dropped)."""
@@ -114,7 +115,7 @@ class ReconEvaluator:
         return results
 
     def __call__(self, model: torch.nn.Module, cfg, source: Any = None) -> dict[str, float]:
-        """The eval task's entry (:func:`gala_exp.eval.evaluate.evaluate`): build ``cfg.data``, then evaluate."""
+        """The eval task's entry (:func:`gala_exp.tasks.eval.evaluate`): build ``cfg.data``, then evaluate."""
         import hydra
 
         datamodule = hydra.utils.instantiate(cfg.data)

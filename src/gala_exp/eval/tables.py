@@ -155,7 +155,7 @@ def collect(sweep_dir: str | Path) -> list[JobRecord]:
 
 # ---------------------------------------------------------------------------------------------------- aggregate
 def _number(value: Any) -> float | None:
-    """A metric value as float: numbers, and the "nan"/"inf" strings train.py writes for non-finite ones."""
+    """A metric value as float: numbers, and the "nan"/"inf" strings metrics.json holds for non-finite ones."""
     if isinstance(value, bool):
         return None
     if isinstance(value, (int, float)):

@@ -1,6 +1,8 @@
 """Pictures people would rather look at than read: embodiment point clouds, reconstructions, contact sheets.
 
-Everything here renders with matplotlib's Agg backend (no display needed) and writes PNG files.
+Everything here renders with matplotlib's Agg backend (no display needed) and writes PNG files. The
+``show_embodiments`` task (:mod:`gala_exp.tasks.show_embodiments`) draws with :func:`embodiment_clouds` and
+:func:`plot_rows`.
 """
 
 from __future__ import annotations
@@ -144,14 +146,3 @@ def plot_rows(rows, out: str | Path, *, title: str | None = None, skipped=()) ->
     fig.savefig(out)
     plt.close(fig)
     return out
-
-
-def show_embodiments(cfg, *, names=None, num_configs: int = 4, num_points: int = 1024, seed: int = 42,
-                     out: str = "embodiments.png") -> dict:
-    """The `show_embodiments` task: write a PNG of every embodiment's point cloud at a few configurations."""
-    rows, skipped = embodiment_clouds(names, num_configs=num_configs, num_points=num_points, seed=seed)
-    path = plot_rows(rows, out, skipped=skipped)
-    log.info("wrote %s (%d rows, %d skipped)", path, len(rows), len(skipped))
-    print(f"wrote {path}")
-    return {"figure": str(path), "rows": len(rows), "skipped": [n for n, _ in skipped],
-            "points_per_cloud": int(num_points)}

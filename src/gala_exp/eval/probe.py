@@ -1,27 +1,30 @@
-"""The `probe` task (App. B; DESIGN §8): frozen stage-1 model -> cached embeddings -> trained probe -> test metrics.
+"""App. B's motion probe, end to end (DESIGN §8): frozen stage-1 model -> cached embeddings -> trained probe -> test.
 
+What the ``probe`` task (:mod:`gala_exp.tasks.probe`) and the ``motion_probe`` evaluator
+(:class:`gala_exp.eval.evaluate.MotionProbeEvaluator`) both run: :func:`run_probe`.
 ``python run.py experiment=probe probe.method=metis probe.stage1_ckpt=logs/stage1/runs/<time>/checkpoints/last.ckpt``
 
 1. If this run directory already holds a ``metrics.json`` with status ok computed from the same inputs (the probed
    models' weight digests, the data and probe configs, method and seed: ``probe_inputs.json`` beside it), return
    it: a re-run sweep resumes, only missing, failed or stale jobs (e.g. a zoo entry republished since) are
    computed again; ``probe.rerun=true`` forces the work.
-2. Load the frozen stage-1 model of ``probe.method`` (:func:`stage1_sources`): a Lightning checkpoint rebuilt from
-   the config of the run that wrote it, or a zoo entry (``gala_exp.zoo.load``). OPFA also loads GALA w/o PC, whose
+2. Load the frozen stage-1 model of ``probe.method`` (:func:`stage1_sources`, :func:`gala_exp.eval.sources.load_stage1`):
+   a Lightning checkpoint rebuilt from the config of the run that wrote it, or a zoo entry (``gala_exp.zoo.load``). OPFA also loads GALA w/o PC, whose
    visual latent it is paired with.
 3. Build ``cfg.data`` with ``stage=probe`` (App. B's train/val/test proportions), no augmentation, and the fixed
    ``probe.embedding_seed`` for on-device draws, so the three probe seeds share one split and one embedding cache.
 4. Embeddings of every split, computed once per (model, data config, split) and cached
-   (:mod:`gala_exp.models.probe.embeddings`). Rows without any valid target (human hands) are dropped and counted.
-5. Train :class:`~gala_exp.models.probe.module.MotionProbeModule` with Lightning (AdamW, <= 100 epochs, early
-   stopping on ``val/loss``, best checkpoint), balanced sampling, seed ``cfg.seed``; test the best checkpoint.
+   (:mod:`gala_exp.eval.probe_cache`). Rows without any valid target (human hands) are dropped and counted.
+5. Train the probe ``probe.model`` builds (its ``_target_``: :class:`~gala_exp.models.probe.module.MotionProbeModule`,
+   ``_partial_``: the streams, method and state width come from the embeddings) with Lightning (AdamW, <= 100
+   epochs, early stopping on ``val/loss``, best checkpoint), balanced sampling, seed ``cfg.seed``; test the best
+   checkpoint.
 
-Returns ``(metrics, best checkpoint path)``; ``train.main`` writes them to ``metrics.json``.
+Returns ``(metrics, best checkpoint path)``; ``gala_exp.tasks.main`` writes them to ``metrics.json``.
 """
 
 from __future__ import annotations
 
-import importlib
 import json
 import logging
 from collections.abc import Mapping
@@ -32,14 +35,17 @@ import hydra
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from gala_exp.eval.sources import ZOO_PREFIX, load_stage1
+from gala_exp.trainer import build_trainer, instantiate_nodes
+
 log = logging.getLogger(__name__)
 
-__all__ = ["GEOMETRY_OF", "INPUTS_FILE", "completed_metrics", "load_stage1", "probe", "resumable", "stage1_sources"]
+__all__ = ["GEOMETRY_OF", "INPUTS_FILE", "ZOO_PREFIX", "build_datamodule", "completed_metrics", "resumable", "run_probe",
+           "stage1_sources"]
 
 #: The stage-1 geometry variant (DESIGN §7) each probed method's checkpoint must have.
 GEOMETRY_OF = {"gala": "points_shared", "gala_wo_pc": "none", "opfa": "opfa", "metis": "hand_motion",
                "native_kinematics": "native"}
-ZOO_PREFIX = "zoo:"
 #: Beside a probe job's metrics.json: the digests of what it was computed from (see :func:`resumable`).
 INPUTS_FILE = "probe_inputs.json"
 
@@ -109,63 +115,11 @@ def stage1_sources(cfg: DictConfig) -> tuple[str, str | None]:
     return primary, partner
 
 
-def _run_config_of(ckpt: Path) -> Path:
-    """The composed config of the run that wrote ``ckpt``: ``<run>/.hydra/config.yaml`` above it (<= 3 levels)."""
-    for parent in list(ckpt.resolve().parents)[:3]:
-        candidate = parent / ".hydra" / "config.yaml"
-        if candidate.exists():
-            return candidate
-    raise FileNotFoundError(f"no .hydra/config.yaml found above {ckpt} to rebuild its model from; pass the stage-1 "
-                            "run's composed config as probe.stage1_config")
-
-
-def load_stage1(source: str, *, config: str | None = None, expect_geometry: str | None = None) -> torch.nn.Module:
-    """A frozen (eval, no grad) stage-1 model from ``zoo:<name>`` or a Lightning checkpoint path.
-
-    A checkpoint is rebuilt from the ``model`` node of its run's composed config (``config``, default: the
-    ``.hydra/config.yaml`` of the run directory above it) and loaded strictly. ``expect_geometry`` checks the
-    variant (e.g. METIS needs ``hand_motion``), so a checkpoint given for the wrong method fails here, by name.
-    """
-    if source.startswith(ZOO_PREFIX):
-        name = source[len(ZOO_PREFIX):]
-        try:
-            zoo = importlib.import_module("gala_exp.zoo")
-        except ModuleNotFoundError as exc:
-            if exc.name != "gala_exp.zoo":  # the zoo exists but one of its own imports is missing: show that
-                raise
-            raise RuntimeError(f"zoo entry {name!r} asked for, but gala_exp.zoo is not available in this checkout; "
-                               "pass a Lightning checkpoint (probe.stage1_ckpt / probe.checkpoints.<method>)") from exc
-        model = zoo.load(name)
-    else:
-        ckpt = Path(source)
-        if not ckpt.exists():
-            raise FileNotFoundError(f"stage-1 checkpoint {ckpt} does not exist")
-        run_cfg = OmegaConf.load(config or _run_config_of(ckpt))
-        if "model" not in run_cfg:
-            raise KeyError(f"the config {config or _run_config_of(ckpt)} has no 'model' node")
-        model = hydra.utils.instantiate(run_cfg.model)
-        state = torch.load(ckpt, map_location="cpu", weights_only=False)  # our own run's checkpoint
-        state = state.get("state_dict", state)
-        model.load_state_dict(state, strict=True)
-    geometry = getattr(getattr(model, "geometry", None), "name", None)
-    if expect_geometry is not None and geometry != expect_geometry:
-        raise ValueError(f"stage-1 model {source!r} has geometry {geometry!r}, but this method needs "
-                         f"{expect_geometry!r}")
-    model.eval()
-    for p in model.parameters():
-        p.requires_grad_(False)
-    return model
-
-
 # ---------------------------------------------------------------------------------------------------- helpers
 def _device(name: str | None) -> torch.device:
     if name in (None, "auto"):
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     return torch.device(name)
-
-
-def _instantiate_all(nodes: Mapping | None) -> list:
-    return [hydra.utils.instantiate(n) for n in (nodes or {}).values() if n is not None and "_target_" in n]
 
 
 def _drop_untargeted(cache: dict[str, Any], split: str) -> tuple[dict[str, Any], int]:
@@ -195,13 +149,13 @@ def build_datamodule(cfg: DictConfig):
     return hydra.utils.instantiate(cfg.data, **overrides)
 
 
-# ---------------------------------------------------------------------------------------------------- the task
-def probe(cfg: DictConfig) -> tuple[dict[str, Any], str | None]:
+# ---------------------------------------------------------------------------------------------------- the probe
+def run_probe(cfg: DictConfig) -> tuple[dict[str, Any], str | None]:
     """Train and test App. B's motion probe for ``cfg.probe.method`` (module docstring). -> (metrics, checkpoint)."""
     import pytorch_lightning as pl
 
     from gala_exp.data.motion import MOTION_DIM
-    from gala_exp.models.probe.embeddings import (
+    from gala_exp.eval.probe_cache import (
         BalancedRowSampler,
         CachedEmbeddings,
         assemble_streams,
@@ -209,7 +163,7 @@ def probe(cfg: DictConfig) -> tuple[dict[str, Any], str | None]:
         extract_split,
         model_digest,
     )
-    from gala_exp.models.probe.module import MotionProbeModule, streams_for
+    from gala_exp.models.probe.module import streams_for
 
     pc = cfg.probe
     output_dir = Path(cfg.paths.output_dir)
@@ -268,9 +222,8 @@ def probe(cfg: DictConfig) -> tuple[dict[str, Any], str | None]:
     # Re-seed: encoding (data loaders, model rebuilds) consumes the global RNG, and whether the embeddings came from
     # the cache must not change the probe's initialisation or dropout.
     pl.seed_everything(int(cfg.seed), workers=True)
-    model_kw = {k: v for k, v in OmegaConf.to_container(pc.model, resolve=True).items() if k != "state_dim"}
-    module = MotionProbeModule(shapes, method=method, state_dim=int(state_dim),
-                               **model_kw, **OmegaConf.to_container(pc.optim, resolve=True))
+    module = hydra.utils.instantiate(pc.model)(shapes, method=method, state_dim=int(state_dim),
+                                               **OmegaConf.to_container(pc.optim, resolve=True))
     t = datasets["train"].targets
     module.fit_normalizer(t["motion_target"], t["motion_mask"], t["motion_dim_mask"])
 
@@ -280,17 +233,17 @@ def probe(cfg: DictConfig) -> tuple[dict[str, Any], str | None]:
     loaders = {"train": datasets["train"].loader(batch, sampler), "val": datasets["val"].loader(batch),
                "test": datasets["test"].loader(batch)}
 
-    callbacks = _instantiate_all(pc.get("callbacks"))
+    callbacks = instantiate_nodes(pc.get("callbacks"))
     ckpt_cb = next((c for c in callbacks if isinstance(c, pl.callbacks.ModelCheckpoint)), None)
     if ckpt_cb is None or ckpt_cb.monitor != "val/loss":
         raise ValueError("probe.callbacks needs a ModelCheckpoint monitoring val/loss (App. B: best checkpoint)")
-    loggers = _instantiate_all(cfg.get("logger"))
+    loggers = instantiate_nodes(cfg.get("logger"))
     # The probe is an MLP over cached rows: one device, whatever the trainer group says about data parallelism.
     # Validation every epoch: early-stopping patience counts epochs (App. B).
     trainer_kw = dict(max_epochs=int(pc.max_epochs), max_steps=-1, devices=1, num_nodes=1, strategy="auto",
                       check_val_every_n_epoch=1, val_check_interval=1.0, enable_checkpointing=True)
     trainer_kw.update(OmegaConf.to_container(pc.trainer, resolve=True) if pc.get("trainer") else {})
-    trainer = hydra.utils.instantiate(cfg.trainer)(callbacks=callbacks, logger=loggers or False, **trainer_kw)
+    trainer = build_trainer(cfg.trainer, callbacks=callbacks, loggers=loggers, **trainer_kw)
     for lg in loggers:
         lg.log_hyperparams({"probe": OmegaConf.to_container(pc, resolve=True), "seed": int(cfg.seed)})
     trainer.fit(module, train_dataloaders=loaders["train"], val_dataloaders=loaders["val"])

@@ -1,5 +1,8 @@
 """Frozen stage-1 embeddings for the motion probe: computed once per (model, data, split), cached on disk (App. B).
 
+Here, not in ``models/probe``: this module reads datasets (the data module's splits) and reads and writes cache
+files, and models read neither. What the probe network itself is stays in :mod:`gala_exp.models.probe.module`.
+
 The stage-1 encoders are frozen, so the probe trains on stored post-quantisation latents instead of re-running
 the encoders every epoch::
 

@@ -1,0 +1,60 @@
+"""The Hydra tasks, one module each, and :func:`main`, which runs the configured one.
+
+::
+
+    python run.py ...  ──► main(cfg): seed ──► cfg.task (a `_partial_` node) ──► task(cfg) ──► metrics.json
+
+    fit               gala_exp.tasks.fit               train with Lightning (stage 1), optionally test
+    probe             gala_exp.tasks.probe             App. B's motion probe on a frozen stage-1 model
+    eval              gala_exp.tasks.eval              measure a zoo entry or a checkpoint with cfg.evaluator
+    publish           gala_exp.tasks.publish           fit + evaluate + write a zoo entry
+    make_mini         gala_exp.tasks.make_mini         build the embedded mini corpus
+    show_embodiments  gala_exp.tasks.show_embodiments  a picture of every embodiment's canonical cloud
+
+A task is a function ``(cfg, **its node's keys) -> metrics`` or ``-> (metrics, checkpoint)``; whatever it returns,
+``metrics.json`` records it with the seed, the command-line overrides, the git commit and the checkpoint
+(:mod:`gala_exp.tasks.runs`), on failure too. Tasks are the top layer: they import everything below them, and
+nothing below imports a task.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+
+import hydra
+from omegaconf import DictConfig
+
+from gala_exp.tasks.runs import write_metrics
+
+log = logging.getLogger(__name__)
+
+__all__ = ["main"]
+
+
+def main(cfg: DictConfig) -> dict:
+    """Seed everything, run `cfg.task`, write metrics.json. Returns the metrics dict."""
+    import pytorch_lightning as pl
+
+    output_dir = Path(cfg.paths.output_dir)
+    output_dir.mkdir(parents=True, exist_ok=True)
+    pl.seed_everything(int(cfg.seed), workers=True)
+    if cfg.get("torch_threads"):
+        import torch
+
+        torch.set_num_threads(int(cfg.torch_threads))
+    task = hydra.utils.instantiate(cfg.task)
+    start = time.time()
+    try:
+        result = task(cfg)
+    except BaseException as exc:  # record the failure (sweeps list it as failed), then re-raise
+        write_metrics(output_dir, {}, cfg, status="failed", error=f"{type(exc).__name__}: {exc}",
+                      seconds=time.time() - start)
+        raise
+    metrics, checkpoint = (result or {}), None
+    if isinstance(metrics, tuple):
+        metrics, checkpoint = metrics
+    path = write_metrics(output_dir, metrics, cfg, checkpoint=checkpoint, seconds=time.time() - start)
+    log.info("wrote %s", path)
+    return metrics
