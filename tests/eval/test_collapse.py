@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import json
+import logging
 import math
+from types import SimpleNamespace
 
 import pytest
+import torch
 
-from gala_exp.eval.collapse import collapse_checks, main
+from gala_exp.callbacks import CollapseChecks
+from gala_exp.eval.collapse import collapse_checks, format_checks, main
 
 
 def _gala(**over):
@@ -64,3 +68,20 @@ def test_cli_exit_status_follows_the_checks(tmp_path, capsys):
     assert "FAIL  visual: pred < shuffled" in out and "PASS  chamfer: pred < copy" in out
     with pytest.raises(FileNotFoundError, match="metrics.json"):
         main([str(tmp_path / "missing")])
+
+
+def test_the_callback_logs_the_checks_at_the_end_of_fit(caplog):
+    """Stage 1's post-fit checks (conf/stage/stage1.yaml's callbacks): judged from the run's val/ metrics as Lightning
+    holds them (tensors), logged as the table `python -m gala_exp.eval.collapse` prints."""
+    logged = {k: torch.tensor(v) for k, v in _gala().items()} | {"train/loss": torch.tensor(2.0)}
+    with caplog.at_level(logging.INFO, logger="gala_exp.callbacks"):
+        CollapseChecks().on_fit_end(SimpleNamespace(callback_metrics=logged), None)
+    expected = format_checks(collapse_checks({k: float(v) for k, v in logged.items() if k.startswith("val/")}))
+    assert caplog.messages == [expected]
+    assert expected.startswith("latent checks (") and "FAIL  visual: pred < shuffled" in expected
+    caplog.clear()
+    with caplog.at_level(logging.INFO, logger="gala_exp.callbacks"):  # no validation ran: say so, judge nothing
+        CollapseChecks().on_fit_end(SimpleNamespace(callback_metrics={"train/loss": torch.tensor(2.0)}), None)
+    (message,) = caplog.messages
+    assert message.startswith("latent checks skipped: ")
+

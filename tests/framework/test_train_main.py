@@ -1,5 +1,6 @@
 """gala_exp.tasks.main: dispatch to the task, metrics.json on success and on failure (gala_exp.tasks.runs)."""
 
+import ast
 import json
 
 import pytest
@@ -7,6 +8,7 @@ import pytest
 from gala_exp import tasks
 from gala_exp.provenance import git_sha
 from gala_exp.tasks.runs import resolve_ckpt_path, write_metrics
+from gala_testing import REPO
 
 
 def ok_task(cfg):
@@ -80,3 +82,38 @@ def test_git_sha_marks_dirty_only_for_the_given_paths(tmp_path):
     (tmp_path / "src" / "a.py").write_text("x = 2\n")  # the code itself
     assert git_sha(tmp_path, paths=["src"]) == head + "-dirty"
     assert git_sha(tmp_path / "src" / "..", paths=["src", "missing_dir"]) == head + "-dirty"
+
+
+@pytest.mark.parametrize("callbacks", ["default", "none"])
+def test_stage1_chooses_its_post_fit_checks_and_fit_runs_them(cfg_factory, callbacks):
+    """The collapse checks are stage 1's callback (stage.callbacks), added to the run's own callbacks group."""
+    from gala_exp.callbacks import CollapseChecks
+    from gala_exp.tasks.fit import build
+
+    cfg = cfg_factory([f"callbacks={callbacks}", "logger=none"])
+    assert cfg.stage.callbacks.collapse_checks._target_ == "gala_exp.callbacks.CollapseChecks"
+    _, _, kept, _, trainer = build(cfg)
+    assert [type(c) for c in trainer.callbacks if isinstance(c, CollapseChecks)] == [CollapseChecks]
+    assert sum(isinstance(c, CollapseChecks) for c in kept) == 1
+
+
+def _package_imports(path) -> set[str]:
+    """Every gala_exp module a source file imports, at module level or inside a function."""
+    tree = ast.parse(path.read_text())
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names if a.name.startswith("gala_exp"))
+        elif isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("gala_exp"):
+            out.update([node.module, *(f"{node.module}.{a.name}" for a in node.names)])
+    return out
+
+
+def test_tasks_are_the_top_layer():
+    """Nothing outside gala_exp/tasks imports a task: the tasks import everything below them, never the reverse."""
+    src = REPO / "src" / "gala_exp"
+    upward = {str(p.relative_to(src)): sorted(m for m in _package_imports(p) if m.startswith("gala_exp.tasks"))
+              for p in src.rglob("*.py") if "tasks" not in p.relative_to(src).parts}
+    assert {k: v for k, v in upward.items() if v} == {}
+    assert not (src / "train.py").exists() and not (src / "zoo.py").exists()  # moved, no shims left behind
+

@@ -25,10 +25,10 @@ from torch import nn
 from gala_testing import REPO, compose_config
 from gala_exp import tasks, zoo
 from gala_exp.eval import evaluate as evaluate_mod
+from gala_exp.eval.recon import ReconEvaluator
 from gala_exp.tasks import eval as eval_task
 from gala_exp.tasks import fit as fit_task
 from gala_exp.tasks.publish import publish as publish_task
-from gala_exp.eval.recon import ReconEvaluator
 
 NAME = "tiny.test"
 TARGET = f"{__name__}.NormalisedLinear"
@@ -333,6 +333,21 @@ def test_cli_list_verify_show(published, zdir, capsys):
     assert "FAILED" in capsys.readouterr().out
     assert zoo.main(["--zoo-dir", str(zdir), "show", "tiny.tset"]) == 2
     assert "did you mean 'tiny.test'" in capsys.readouterr().err
+
+
+def test_the_zoo_is_a_leaf_store():
+    """gala_exp/zoo imports no task, no evaluator and no training code (at module level or inside a function): the
+    old zoo.py -> eval/evaluate.py -> eval/probe_task.py -> zoo.py cycle, and zoo.py's import of train.fit, are gone.
+    What it builds models with is gala_exp.models.factory."""
+    import ast
+
+    below = ("gala_exp.zoo", "gala_exp.models.factory", "gala_exp.provenance")
+    for path in sorted((REPO / "src" / "gala_exp" / "zoo").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            for name in names:
+                assert not name.startswith("gala_exp") or name.startswith(below), f"{path.name} imports {name}"
 
 
 def test_python_dash_m_list_on_an_empty_zoo(tmp_path):

@@ -2,13 +2,12 @@
 
 The ``eval`` task (:mod:`gala_exp.tasks.eval`) runs them::
 
-
     python run.py experiment=eval zoo=gala.mini evaluator=recon
     python run.py experiment=eval zoo=metis.mini evaluator=motion_probe
     python run.py experiment=eval ckpt_path=logs/train/runs/<time>/checkpoints/last.ckpt evaluator=recon
 
     cfg.zoo ───────► gala_exp.zoo.load (sha256, strict) ──────────────────────────┐
-    cfg.ckpt_path ─► sources.load_stage1 (its run's .hydra/config.yaml, strict) ───┴─► model (eval)
+    cfg.ckpt_path ─► its run's .hydra/config.yaml + load_checkpoint (strict) ─────┴─► model (frozen, eval)
         ──► cfg.evaluator(model, cfg, source) ──► {metric: value} ──► table on stdout + metrics.json (tasks.main)
 
 An evaluator is a ``_target_`` node of ``conf/evaluator/``: a callable ``(model, cfg, source) -> {name: float}``
@@ -16,8 +15,7 @@ with a ``name``, the ``split`` it measures and a ``protocol`` sentence — what 
 number (:func:`card_metrics`). ``recon`` is :class:`gala_exp.eval.recon.ReconEvaluator`; ``motion_probe`` is
 :class:`MotionProbeEvaluator` (App. B's probe on the frozen model, through :mod:`gala_exp.eval.probe`).
 
-The data come from ``cfg.data``: evaluate a zoo entry on the data it was trained for (its card's ``data``; a
-different data config is allowed, and logged as a warning, since sizes such as ``num_points`` must still agree).
+Both sources go through :func:`gala_exp.eval.sources.load_stage1`, as the motion probe's do.
 """
 
 from __future__ import annotations

@@ -8,9 +8,9 @@ What the ``probe`` task (:mod:`gala_exp.tasks.probe`) and the ``motion_probe`` e
    models' weight digests, the data and probe configs, method and seed: ``probe_inputs.json`` beside it), return
    it: a re-run sweep resumes, only missing, failed or stale jobs (e.g. a zoo entry republished since) are
    computed again; ``probe.rerun=true`` forces the work.
-2. Load the frozen stage-1 model of ``probe.method`` (:func:`stage1_sources`, :func:`gala_exp.eval.sources.load_stage1`):
-   a Lightning checkpoint rebuilt from the config of the run that wrote it, or a zoo entry (``gala_exp.zoo.load``). OPFA also loads GALA w/o PC, whose
-   visual latent it is paired with.
+2. Load the frozen stage-1 model of ``probe.method`` (:func:`stage1_sources`, then
+   :func:`gala_exp.eval.sources.load_stage1`): a Lightning checkpoint rebuilt from the config of the run that wrote
+   it, or a zoo entry (``gala_exp.zoo.load``). OPFA also loads GALA w/o PC, whose visual latent it is paired with.
 3. Build ``cfg.data`` with ``stage=probe`` (App. B's train/val/test proportions), no augmentation, and the fixed
    ``probe.embedding_seed`` for on-device draws, so the three probe seeds share one split and one embedding cache.
 4. Embeddings of every split, computed once per (model, data config, split) and cached
@@ -40,8 +40,8 @@ from gala_exp.trainer import build_trainer, instantiate_nodes
 
 log = logging.getLogger(__name__)
 
-__all__ = ["GEOMETRY_OF", "INPUTS_FILE", "ZOO_PREFIX", "build_datamodule", "completed_metrics", "resumable", "run_probe",
-           "stage1_sources"]
+__all__ = ["GEOMETRY_OF", "INPUTS_FILE", "ZOO_PREFIX", "build_datamodule", "completed_metrics", "resumable",
+           "run_probe", "stage1_sources"]
 
 #: The stage-1 geometry variant (DESIGN §7) each probed method's checkpoint must have.
 GEOMETRY_OF = {"gala": "points_shared", "gala_wo_pc": "none", "opfa": "opfa", "metis": "hand_motion",
