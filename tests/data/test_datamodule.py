@@ -22,7 +22,7 @@ from scipy.spatial.transform import Rotation
 
 from fixtures.dataset_factories import make_droid_v30, make_gr1_v20, make_human_v30, smooth_video
 from gala_exp import embodiments
-from gala_exp.data.clouds import CONTRACT_KEYS
+from gala_exp.batch import BATCH_KEYS, ID_KEYS, SAMPLE_KEYS
 from gala_exp.data.datamodule import GalaDataModule
 from gala_exp.data.hands import HandSidecar
 from gala_exp.data.lerobot_io import LeRobotWriter
@@ -151,8 +151,9 @@ def palm_frame_np(kp):
 # ------------------------------------------------------------------------------------------------------ contract
 def test_batch_contract_keys_shapes_dtypes(dm):
     raw = raw_batches(dm, n=1)[0]
+    assert list(raw) == list(SAMPLE_KEYS)  # the collated CPU batch: gala_exp.batch.SampleBatch
     b = dm.make_geometry(raw, train=True)
-    assert list(b) == list(CONTRACT_KEYS)
+    assert list(b) == list(BATCH_KEYS)  # the contract: gala_exp.batch.Batch
     B, N, K = 16, 256, 11
     expect = {
         "image": ((B, 2, 2, 3, 24, 32), torch.uint8), "image_mask": ((B, 2), torch.bool),
@@ -170,7 +171,7 @@ def test_batch_contract_keys_shapes_dtypes(dm):
         assert b[key].dtype == dtype, key
         if dtype == torch.float32:
             assert torch.isfinite(b[key]).all(), key
-    for key in ("embodiment", "dataset", "episode", "frame", "task"):
+    for key in ID_KEYS:
         assert b[key].shape == (B,) and b[key].dtype == torch.int64
     assert isinstance(b["language"], list) and len(b["language"]) == B
     assert all(isinstance(s, str) and s for s in b["language"])

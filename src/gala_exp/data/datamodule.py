@@ -9,7 +9,7 @@
     val/test: SequentialPairSampler (every pair once, contiguous block per rank)
         └─ workers: PairSource.sample -> uint8 frames, state/action rows, joint vectors, hand meshes -> collate
            └─ on_after_batch_transfer (model's device): CloudBuilder -> points, keypoints, masks; PairAugment on
-              training batches only -> the DESIGN §3 batch contract (see `clouds` for every key and shape)
+              training batches only -> the DESIGN §3 batch contract (`gala_exp.batch.Batch`: every key and shape)
 
 `stage` picks the splits and what is required: "stage1" (train/val), "probe" (train/val/test in App. B's
 proportions), "stage2" (train/val; every source must have actions). The same batch contract comes out of all three.
@@ -42,6 +42,7 @@ import pytorch_lightning as pl
 import torch
 from torch.utils.data import DataLoader, Dataset, DistributedSampler, Sampler
 
+from gala_exp.batch import Batch, SampleBatch
 from gala_exp.data.clouds import PAIR_FRAMES, CloudBuilder
 from gala_exp.data.collate import collate
 from gala_exp.data.keypoints import NUM_KEYPOINTS
@@ -473,7 +474,7 @@ class GalaDataModule(pl.LightningDataModule):
         return self._loader(split, self.eval_sampler(split), train=False)
 
     # ------------------------------------------------------------------------------------------------ device
-    def make_geometry(self, batch: dict[str, Any], *, train: bool) -> dict[str, Any]:
+    def make_geometry(self, batch: SampleBatch, *, train: bool) -> Batch:
         """Collated batch (on any device) -> the DESIGN §3 contract; `train` turns on PairAugment."""
         if self.cloud_builder is None:
             self.setup()
