@@ -20,7 +20,7 @@ from gala_exp.models.components.points import PointNetEncoder
 from gala_exp.models.components.quantizer import VectorQuantizer
 from gala_exp.models.components.transformer import SpatioTemporalTransformer
 from gala_exp.models.components.visual import ConvSmall, DINOv2
-from gala_exp.models.latent_action.module import LatentActionModule
+from gala_exp.models.latent_action.module import LatentActionModule, shuffle_permutation
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
 VARIANTS = ["gala", "gala_wo_pc", "opfa", "metis", "native_kinematics"]
@@ -294,7 +294,8 @@ def _train_until(model, batch, done, max_steps: int) -> dict[str, float]:
 
     def diagnostics():
         model.eval()
-        d = model._diagnostics(model._transition(batch, update=False, backward=False))
+        tr = model.transition(batch, update=False, backward=False)
+        d = model.geometry.diagnostics(model, tr, shuffle_permutation(None, tr.size))
         model.train()
         return {k: float(v[m].mean()) for k, (v, m) in d.items()}
 
@@ -422,8 +423,6 @@ def test_bad_configurations_and_batches_fail_clearly(tmp_path):
 
 
 def test_shuffle_permutation_borrows_from_another_episode_brute_force():
-    from gala_exp.models.latent_action.module import shuffle_permutation
-
     g = torch.tensor([4, 4, 4, 7, 7, 9, 9, 9, 9])
     perm = shuffle_permutation(g, 9)
     B = 9

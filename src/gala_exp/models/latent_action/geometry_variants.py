@@ -32,27 +32,31 @@ from typing import Any, ClassVar, NamedTuple
 import torch
 from torch import Tensor, nn
 
+from gala_exp.batch import SIDES
 from gala_exp.geometry.chamfer import chamfer_distance
 from gala_exp.models.components.decoders import FoldingDecoder, PointOffsetDecoder, ResidualMLPDecoder
 from gala_exp.models.components.quantizer import QuantizerOutput, VectorQuantizer
 
 __all__ = [
     "GEOMETRY_VARIANTS",
-    "HANDS",
+    "FigureData",
     "FrameSet",
     "GeometrySizes",
     "GeometryVariant",
     "HandMotionGeometry",
+    "LatentBranch",
     "NativeGeometry",
     "NoGeometry",
     "OPFAGeometry",
     "OPFAOutput",
+    "PerHandGeometry",
     "PointsSharedGeometry",
+    "Transition",
+    "TransitionGeometry",
     "build_geometry",
     "chamfer_per_hand",
+    "masked_mean",
 ]
-
-HANDS = ("left", "right")
 
 
 @dataclass(frozen=True)
@@ -144,25 +148,121 @@ def chamfer_per_hand(a: Tensor, b: Tensor, mask: Tensor, chunk_size: int) -> Ten
     return cd.reshape(M, H)
 
 
+def masked_mean(x: Tensor, mask: Tensor) -> Tensor:
+    """Mean of ``x`` over ``mask``; 0 (still attached to the graph) when nothing is valid."""
+    x = x.float()
+    return torch.where(mask, x, torch.zeros_like(x)).sum() / mask.sum().clamp_min(1)
+
+
+class FigureData(NamedTuple):
+    """What :meth:`LatentActionModule.reconstruction_figure` draws: ``source``, ``target``, ``pred`` (M, H, ...) (clouds
+    or vectors per hand), ``error`` (M, H), ``valid`` (M, H) bool, ``label`` the name of ``pred`` in the legend."""
+
+    source: Tensor
+    target: Tensor
+    pred: Tensor
+    error: Tensor
+    valid: Tensor
+    label: str
+
+
 class GeometryVariant(nn.Module):
-    """Interface of a transition variant (all but OPFA).
+    """What every variant tells the :class:`~.module.LatentActionModule`; the module has no per-variant code.
 
     Class attributes: ``name`` (config name), ``metric`` (the error's name in logs: ``chamfer``, ``keypoints``,
-    ``native``, or None), ``num_streams`` S, ``hand_stream`` (which stream each hand's tokens belong to),
-    ``transition`` (False: per-frame autoencoder), ``uses_point_encoder``, ``plot`` (``points``, ``vector``, None).
+    ``native``, or None), ``has_geometric_latent`` (needs the geometric codebook), ``uses_point_encoder``, ``plot``
+    (``points``, ``vector``, None).
+
+    The model-facing hooks take ``model``, the LatentActionModule that owns the shared components (encoders,
+    codebooks, transformer, visual decoder, loss weights); a variant never stores it. Two families implement them:
+    :class:`TransitionGeometry` (the latent-action objective on the pair, through the module's transformer) and
+    :class:`OPFAGeometry` (a per-frame autoencoder).
     """
 
     name: ClassVar[str]
     metric: ClassVar[str | None] = None
-    num_streams: ClassVar[int] = 0
-    hand_stream: ClassVar[tuple[int, ...]] = ()
-    transition: ClassVar[bool] = True
+    has_geometric_latent: ClassVar[bool] = False
     uses_point_encoder: ClassVar[bool] = False
     plot: ClassVar[str | None] = None
 
     def __init__(self, sizes: GeometrySizes) -> None:
         super().__init__()
         self.sizes = sizes
+
+    def check_components(self, *, visual: bool, transformer: nn.Module | None, latent_dim: int) -> None:
+        """Raise ValueError when the module's visual branch (``visual``: present) or ``transformer`` do not fit."""
+        raise NotImplementedError(f"geometry {self.name!r} has no check_components()")
+
+    def run(self, model, batch: Mapping[str, Any], *, update: bool, backward: bool, decode: bool = True):
+        """One pass over ``batch`` (``update``: codebook statistics; ``backward``: add the time-reversed pair;
+        ``decode``: also decode and measure the errors) -> the pass's output, which the other hooks read."""
+        raise NotImplementedError(f"geometry {self.name!r} has no run()")
+
+    def losses(self, model, out) -> tuple[Tensor, dict[str, Tensor], dict[str, dict[str, Tensor]]]:
+        """-> (weighted total, named loss terms, codebook statistics per codebook)."""
+        raise NotImplementedError(f"geometry {self.name!r} has no losses()")
+
+    def diagnostics(self, model, out, perm: Tensor) -> dict[str, tuple[Tensor, Tensor]]:
+        """Collapse diagnostics ``{name: (values, mask)}`` with own codes, codes borrowed along ``perm`` (B,) and the
+        copy-the-start baseline; {} for a batch of one."""
+        raise NotImplementedError(f"geometry {self.name!r} has no diagnostics()")
+
+    def embeddings(self, model, batch: Mapping[str, Any]) -> dict[str, Tensor]:
+        """:meth:`LatentActionModule.encode`'s output (see there)."""
+        raise NotImplementedError(f"geometry {self.name!r} has no embeddings()")
+
+    def latent_spec(self, model) -> dict[str, tuple[int, ...]]:
+        """Shape (without the batch axis) of every embedding :meth:`embeddings` returns."""
+        raise NotImplementedError(f"geometry {self.name!r} has no latent_spec()")
+
+    def figure_data(self, model, batch: Mapping[str, Any]) -> FigureData | None:
+        """The clouds or vectors to draw, None when the variant has no geometric stream."""
+        raise NotImplementedError(f"geometry {self.name!r} has no figure_data()")
+
+
+@dataclass
+class LatentBranch:
+    """One latent of a :class:`Transition` (visual or geometric): its codes, validity and decoder error."""
+
+    vq: QuantizerOutput
+    valid: Tensor  # (M,) visual / (M, S) geometric: the latent has a target
+    latent_mask: Tensor  # (M, Q) / (M, S, Q): the same per latent token
+    pred: Tensor | None  # decoder output
+    err: Tensor | None  # (M, V) per view / (M, H) per hand
+    err_mask: Tensor  # where err counts
+
+
+@dataclass
+class Transition:
+    """One transition pass over ``directions`` x ``size`` samples (forward pairs first, then time-reversed ones)."""
+
+    size: int
+    directions: int
+    visual: LatentBranch | None
+    geometric: LatentBranch | None
+    vis_src: Tensor | None  # (M, V, P, F) features of the transition's first frame
+    vis_tgt: Tensor | None  # (M, V, P, F) stop-gradient (target) features of its second frame
+    vis_copy: Tensor | None  # (M, V, P, F) target features of its first frame: the copy-the-start baseline
+    view_mask: Tensor | None  # (M, V)
+    frames: FrameSet | None
+
+
+class TransitionGeometry(GeometryVariant):
+    """A latent-action variant (all but OPFA): per-frame tokens go with the visual tokens through the module's
+    spatio-temporal transformer (:meth:`LatentActionModule.transition`), and the latents decode the other frame.
+
+    Class attributes: ``num_streams`` S (geometric latent streams), ``hand_stream`` (which stream each hand's tokens
+    belong to), ``data_key`` (the ``FrameSet.data`` entry, (M, 2, H, ...), that is decoded and drawn). The
+    per-variant part is the geometric stream: :meth:`frames`, :meth:`decode`, :meth:`error`, ...
+    """
+
+    num_streams: ClassVar[int] = 0
+    hand_stream: ClassVar[tuple[int, ...]] = ()
+    data_key: ClassVar[str | None] = None
+
+    @property
+    def has_geometric_latent(self) -> bool:  # type: ignore[override]
+        return self.num_streams > 0
 
     def frames(self, batch: Mapping[str, Any], point_encoder: nn.Module | None) -> FrameSet:
         """Tokens of both frames and hands: (M, 2, H, T, D)."""
@@ -182,11 +282,11 @@ class GeometryVariant(nn.Module):
 
     def target(self, frames: FrameSet) -> Tensor:
         """Frame-1 values the predictions are compared with, (M, H, ...) (for pictures)."""
-        raise NotImplementedError(f"geometry {self.name!r} has no target()")
+        return frames.data[self.data_key][:, 1]
 
     def source(self, frames: FrameSet) -> Tensor:
         """Frame-0 values, (M, H, ...) (for pictures)."""
-        raise NotImplementedError(f"geometry {self.name!r} has no source()")
+        return frames.data[self.data_key][:, 0]
 
     def stream_mask(self, frames: FrameSet) -> Tensor:
         """(M, S) bool: the stream has a target in this transition (else its latent is masked out)."""
@@ -195,8 +295,134 @@ class GeometryVariant(nn.Module):
                 for k in range(self.num_streams)]
         return torch.stack(cols, dim=1)
 
+    def stream_spec(self, shape: tuple[int, int]) -> dict[str, tuple[int, ...]]:
+        """Shapes of the geometric embeddings, given one stream's latent ``shape`` (Q, D); none here."""
+        return {}
 
-class NoGeometry(GeometryVariant):
+    def stream_embeddings(self, quantized: Tensor, indices: Tensor, valid: Tensor) -> dict[str, Tensor]:
+        """The geometric part of :meth:`embeddings` from ``quantized`` (B, S, Q, D), ``indices`` (B, S, Q),
+        ``valid`` (B, S); none here."""
+        return {}
+
+    # ------------------------------------------------------------------ model-facing hooks
+    def check_components(self, *, visual: bool, transformer: nn.Module | None, latent_dim: int) -> None:
+        if transformer is None:
+            raise ValueError(f"geometry {self.name!r} needs the spatio-temporal transformer")
+        if not visual and self.num_streams == 0:
+            raise ValueError("geometry 'none' without a visual branch leaves nothing to learn")
+        if transformer.dim != latent_dim:
+            raise ValueError(f"transformer.dim {transformer.dim} != latent_dim {latent_dim}")
+        if self.num_streams > transformer.max_geometric_streams:
+            raise ValueError(f"geometry {self.name!r} has {self.num_streams} streams; set the transformer's "
+                             f"max_geometric_streams >= {self.num_streams}")
+
+    def run(self, model, batch: Mapping[str, Any], *, update: bool, backward: bool, decode: bool = True
+            ) -> Transition:
+        return model.transition(batch, update=update, backward=backward, decode=decode)
+
+    def losses(self, model, tr: Transition) -> tuple[Tensor, dict[str, Tensor], dict[str, dict[str, Tensor]]]:
+        w, B = model.loss_weights, tr.size
+        terms: dict[str, Tensor] = {}
+        total = torch.zeros((), device=model.device)
+        directions = [("forward", slice(0, B)), ("backward", slice(B, 2 * B))][: tr.directions]
+        for d, sl in directions:
+            part = torch.zeros((), device=model.device)
+            if tr.visual is not None:
+                terms[f"{d}/visual"] = masked_mean(tr.visual.err[sl], tr.visual.err_mask[sl])
+                terms[f"{d}/vq_visual"] = masked_mean(tr.visual.vq.loss[sl], tr.visual.latent_mask[sl])
+                part = part + w["visual"] * terms[f"{d}/visual"] + w["vq"] * terms[f"{d}/vq_visual"]
+            if tr.geometric is not None:
+                m = self.metric
+                terms[f"{d}/{m}"] = masked_mean(tr.geometric.err[sl], tr.geometric.err_mask[sl])
+                terms[f"{d}/vq_geometric"] = masked_mean(tr.geometric.vq.loss[sl], tr.geometric.latent_mask[sl])
+                part = part + w[m] * terms[f"{d}/{m}"] + w["vq"] * terms[f"{d}/vq_geometric"]
+            total = total + w[d] * part
+        stats = {}
+        if tr.visual is not None:
+            stats["visual"] = tr.visual.vq.stats
+        if tr.geometric is not None:
+            stats["geometric"] = tr.geometric.vq.stats
+        return total, terms, stats
+
+    @torch.no_grad()
+    def diagnostics(self, model, tr: Transition, perm: Tensor) -> dict[str, tuple[Tensor, Tensor]]:
+        """Forward-direction errors with own, shuffled and no (copy-the-start) codes."""
+        B = tr.size
+        if B < 2:
+            return {}
+        perm = perm.to(model.device)
+        out: dict[str, tuple[Tensor, Tensor]] = {}
+        if tr.visual is not None:
+            decoder = model.visual_decoder
+            src, tgt, vm = tr.vis_src[:B], tr.vis_tgt[:B], tr.view_mask[:B]
+            shuffled = decoder(src, vm, tr.visual.vq.quantized[:B][perm])
+            m = vm & tr.visual.valid[:B][perm][:, None]  # entries whose borrowed code is a real one
+            out["visual_pred"] = (tr.visual.err[:B], m)
+            copy_err = decoder.error(tr.vis_copy[:B].float(), tgt.float(), vm)  # in target space
+            out["visual_copy"] = (copy_err, m)
+            out["visual_shuffled"] = (decoder.error(shuffled.float(), tgt.float(), vm), m)
+        if tr.geometric is not None:
+            frames = tr.frames.take(slice(0, B))
+            shuffled = self.decode(frames, tr.geometric.vq.quantized[:B][perm])
+            src_valid = tr.geometric.valid[:B][perm][:, list(self.hand_stream)]  # (B, H)
+            m = frames.pair_mask & src_valid
+            name = self.metric
+            out[f"{name}_pred"] = (tr.geometric.err[:B], m)
+            out[f"{name}_copy"] = (self.copy_error(frames), m)
+            out[f"{name}_shuffled"] = (self.error(shuffled, frames), m)
+        return out
+
+    def embeddings(self, model, batch: Mapping[str, Any]) -> dict[str, Tensor]:
+        tr = self.run(model, batch, update=False, backward=False, decode=False)
+        out: dict[str, Tensor] = {}
+        if tr.visual is not None:
+            out.update(visual=tr.visual.vq.quantized.float(), visual_indices=tr.visual.vq.indices,
+                       visual_mask=tr.visual.valid)
+        if tr.geometric is not None:
+            out.update(self.stream_embeddings(tr.geometric.vq.quantized.float(), tr.geometric.vq.indices,
+                                              tr.geometric.valid))
+        return out
+
+    def latent_spec(self, model) -> dict[str, tuple[int, ...]]:
+        spec: dict[str, tuple[int, ...]] = {}
+        if model.has_visual:
+            spec["visual"] = (model.transformer.num_visual_queries, model.latent_dim)
+        spec.update(self.stream_spec((model.transformer.num_geometric_queries, model.latent_dim)))
+        return spec
+
+    def figure_data(self, model, batch: Mapping[str, Any]) -> FigureData | None:
+        tr = self.run(model, batch, update=False, backward=False)
+        return FigureData(self.source(tr.frames), self.target(tr.frames), tr.geometric.pred, tr.geometric.err,
+                          tr.frames.pair_mask, "predicted goal")
+
+
+class PerHandGeometry(TransitionGeometry):
+    """Per-hand latent streams (METIS, Native Kinematics): S = 2, hand h -> stream h; the two hands share one
+    codebook. Each hand's goal vector ``data[data_key]`` is regressed (masked MSE). Embeddings per side (``left``,
+    ``right``) and stacked (``geometric`` (B, 2, Q, D))."""
+
+    num_streams = 2
+    hand_stream = (0, 1)
+
+    def error(self, pred: Tensor, frames: FrameSet) -> Tensor:
+        return _masked_mse(pred, frames.data[self.data_key][:, 1], frames.pair_mask)
+
+    def copy_error(self, frames: FrameSet) -> Tensor:
+        x = frames.data[self.data_key]
+        return _masked_mse(x[:, 0], x[:, 1], frames.pair_mask)
+
+    def stream_spec(self, shape: tuple[int, int]) -> dict[str, tuple[int, ...]]:
+        return {side: shape for side in SIDES}
+
+    def stream_embeddings(self, quantized: Tensor, indices: Tensor, valid: Tensor) -> dict[str, Tensor]:
+        out: dict[str, Tensor] = {}
+        for h, side in enumerate(SIDES):
+            out.update({side: quantized[:, h], f"{side}_indices": indices[:, h], f"{side}_mask": valid[:, h]})
+        out.update(geometric=quantized, geometric_indices=indices, geometric_mask=valid)
+        return out
+
+
+class NoGeometry(TransitionGeometry):
     """GALA w/o PC: no geometric stream; the model is its visual branch alone."""
 
     name = "none"
@@ -204,8 +430,11 @@ class NoGeometry(GeometryVariant):
     def frames(self, batch: Mapping[str, Any], point_encoder: nn.Module | None) -> FrameSet:
         raise RuntimeError("the 'none' geometry variant has no geometric frames")
 
+    def figure_data(self, model, batch: Mapping[str, Any]) -> None:
+        return None
 
-class PointsSharedGeometry(GeometryVariant):
+
+class PointsSharedGeometry(TransitionGeometry):
     """GALA: both hands' clouds -> one shared bimanual latent; the decoder predicts each hand's goal cloud as offsets
     of its start cloud (Chamfer, masked by validity).
 
@@ -221,6 +450,7 @@ class PointsSharedGeometry(GeometryVariant):
     metric = "chamfer"
     num_streams = 1
     hand_stream = (0, 0)
+    data_key = "points"
     uses_point_encoder = True
     plot = "points"
 
@@ -263,14 +493,14 @@ class PointsSharedGeometry(GeometryVariant):
         pts = frames.data["points"]
         return chamfer_per_hand(pts[:, 0], pts[:, 1], frames.pair_mask, self.chunk_size)
 
-    def source(self, frames: FrameSet) -> Tensor:
-        return frames.data["points"][:, 0]
+    def stream_spec(self, shape: tuple[int, int]) -> dict[str, tuple[int, ...]]:
+        return {"geometric": shape}
 
-    def target(self, frames: FrameSet) -> Tensor:
-        return frames.data["points"][:, 1]
+    def stream_embeddings(self, quantized: Tensor, indices: Tensor, valid: Tensor) -> dict[str, Tensor]:
+        return {"geometric": quantized[:, 0], "geometric_indices": indices[:, 0], "geometric_mask": valid[:, 0]}
 
 
-class HandMotionGeometry(GeometryVariant):
+class HandMotionGeometry(PerHandGeometry):
     """METIS: per-hand latents from the keypoint motion of the pair (one token per keypoint and frame); the decoder
     regresses the goal keypoints of each hand from its start keypoints and its own latent (MSE).
 
@@ -281,8 +511,7 @@ class HandMotionGeometry(GeometryVariant):
 
     name = "hand_motion"
     metric = "keypoints"
-    num_streams = 2
-    hand_stream = (0, 1)
+    data_key = "keypoints"
     plot = "points"
 
     def __init__(self, sizes: GeometrySizes, hidden: int = 256) -> None:
@@ -315,21 +544,9 @@ class HandMotionGeometry(GeometryVariant):
         pred = self.decoder(start.flatten(0, 1).flatten(1).to(lat.dtype), lat.flatten(0, 1), hand.to(lat.dtype))
         return pred.reshape(start.shape)
 
-    def error(self, pred: Tensor, frames: FrameSet) -> Tensor:
-        return _masked_mse(pred, frames.data["keypoints"][:, 1], frames.pair_mask)
-
-    def copy_error(self, frames: FrameSet) -> Tensor:
-        kp = frames.data["keypoints"]
-        return _masked_mse(kp[:, 0], kp[:, 1], frames.pair_mask)
-
-    def source(self, frames: FrameSet) -> Tensor:
-        return frames.data["keypoints"][:, 0]
-
-    def target(self, frames: FrameSet) -> Tensor:
-        return frames.data["keypoints"][:, 1]
 
 
-class NativeGeometry(GeometryVariant):
+class NativeGeometry(PerHandGeometry):
     """Native Kinematics: per-hand latents from each frame's padded native joint vector plus an embodiment embedding
     (``tokens_per_frame`` tokens per frame and hand); the decoder regresses the goal joint vector (MSE).
 
@@ -342,8 +559,7 @@ class NativeGeometry(GeometryVariant):
 
     name = "native"
     metric = "native"
-    num_streams = 2
-    hand_stream = (0, 1)
+    data_key = "native"
     plot = "vector"
 
     def __init__(self, sizes: GeometrySizes, hidden: int = 256, tokens_per_frame: int = 2,
@@ -387,18 +603,6 @@ class NativeGeometry(GeometryVariant):
         cond = torch.cat([emb, hand], dim=-1).flatten(0, 1).to(lat.dtype)
         return self.decoder(start.flatten(0, 1).to(lat.dtype), lat.flatten(0, 1), cond).reshape(start.shape)
 
-    def error(self, pred: Tensor, frames: FrameSet) -> Tensor:
-        return _masked_mse(pred, frames.data["native"][:, 1], frames.pair_mask)
-
-    def copy_error(self, frames: FrameSet) -> Tensor:
-        q = frames.data["native"]
-        return _masked_mse(q[:, 0], q[:, 1], frames.pair_mask)
-
-    def source(self, frames: FrameSet) -> Tensor:
-        return frames.data["native"][:, 0]
-
-    def target(self, frames: FrameSet) -> Tensor:
-        return frames.data["native"][:, 1]
 
 
 class OPFAOutput(NamedTuple):
@@ -431,8 +635,7 @@ class OPFAGeometry(GeometryVariant):
 
     name = "opfa"
     metric = "chamfer"
-    num_streams = 0
-    transition = False
+    has_geometric_latent = True
     uses_point_encoder = True
     plot = "points"
 
@@ -471,6 +674,55 @@ class OPFAGeometry(GeometryVariant):
         error = chamfer_per_hand(recon.flatten(1, 2), pts.flatten(1, 2), mask.flatten(1), self.chunk_size)
         error = error.reshape(B, 2, H)
         return OPFAOutput(vq.quantized, vq.indices, recon, error, mask, pts, vq)
+
+    # ------------------------------------------------------------------ model-facing hooks
+    def check_components(self, *, visual: bool, transformer: nn.Module | None, latent_dim: int) -> None:
+        if visual or transformer is not None:
+            raise ValueError(f"geometry {self.name!r} is a per-frame autoencoder without a visual latent: set "
+                             "visual_encoder, visual_codebook, visual_decoder and transformer to null")
+
+    def run(self, model, batch: Mapping[str, Any], *, update: bool, backward: bool, decode: bool = True
+            ) -> OPFAOutput:
+        """Every frame on its own (``backward`` and ``decode`` do not apply: there is no pair to reverse, and the
+        reconstruction is the objective)."""
+        return self.autoencode(batch, model.point_encoder, model.geometric_codebook, update=update)
+
+    def losses(self, model, out: OPFAOutput) -> tuple[Tensor, dict[str, Tensor], dict[str, dict[str, Tensor]]]:
+        w = model.loss_weights
+        token_mask = out.mask[..., None].expand_as(out.indices)
+        terms = {"recon/chamfer": masked_mean(out.error, out.mask),
+                 "vq_geometric": masked_mean(out.vq.loss, token_mask)}
+        total = w["chamfer"] * terms["recon/chamfer"] + w["vq"] * terms["vq_geometric"]
+        return total, terms, {"geometric": out.vq.stats}
+
+    @torch.no_grad()
+    def diagnostics(self, model, out: OPFAOutput, perm: Tensor) -> dict[str, tuple[Tensor, Tensor]]:
+        """Against the goal frame: its own reconstruction, one from another sample's goal codes (``perm``), and the
+        copy-the-start Chamfer."""
+        B = out.mask.shape[0]
+        if B < 2:
+            return {}
+        perm = perm.to(model.device)
+        goal_valid = out.mask[:, 1]
+        m = goal_valid & out.mask[:, 0] & goal_valid[perm]
+        shuffled = self.decode_codes(out.quantized[:, 1][perm])
+        return {
+            "chamfer_pred": (out.error[:, 1], m),
+            "chamfer_copy": (chamfer_per_hand(out.points[:, 0], out.points[:, 1], m, self.chunk_size), m),
+            "chamfer_shuffled": (chamfer_per_hand(shuffled, out.points[:, 1], m, self.chunk_size), m),
+        }
+
+    def embeddings(self, model, batch: Mapping[str, Any]) -> dict[str, Tensor]:
+        o = self.run(model, batch, update=False, backward=False)
+        return {"geometric": o.quantized.flatten(-2).float(), "geometric_indices": o.indices, "geometric_mask": o.mask}
+
+    def latent_spec(self, model) -> dict[str, tuple[int, ...]]:
+        return {"geometric": (2, 2, self.embedding_dim)}
+
+    def figure_data(self, model, batch: Mapping[str, Any]) -> FigureData:
+        o = self.run(model, batch, update=False, backward=False)
+        return FigureData(o.points[:, 0], o.points[:, 1], o.recon[:, 1], o.error[:, 1], o.mask[:, 1],
+                          "reconstructed goal")
 
 
 GEOMETRY_VARIANTS: dict[str, type[GeometryVariant]] = {

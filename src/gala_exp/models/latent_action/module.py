@@ -17,7 +17,9 @@
     like the forward one, Table VI 1.0 / 1.0, and no constraint ties the two codes).
 
 OPFA (``geometry=opfa``) is a per-frame autoencoder instead: no transformer, no visual branch (the probe pairs it
-with GALA w/o PC's visual latent); see :class:`~.geometry_variants.OPFAGeometry`.
+with GALA w/o PC's visual latent); see :class:`~.geometry_variants.OPFAGeometry`. The module has no per-variant
+code: steps, losses, diagnostics, embeddings and figures go through the variant's hooks
+(:class:`~.geometry_variants.GeometryVariant`), and the transition variants run :meth:`LatentActionModule.transition`.
 
 Loss (per direction d in {forward, backward}, summed with ``loss_weights[d]``)::
 
@@ -36,7 +38,6 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass
 from typing import Any
 
 import pytorch_lightning as pl
@@ -44,18 +45,18 @@ import torch
 from torch import Tensor, nn
 from torchmetrics import MeanMetric
 
-from gala_exp.models.components.quantizer import QuantizerOutput, VectorQuantizer
+from gala_exp.batch import SIDES
+from gala_exp.models.components.quantizer import VectorQuantizer
 from gala_exp.models.latent_action.geometry_variants import (
-    HANDS,
     FrameSet,
     GeometrySizes,
     GeometryVariant,
-    OPFAOutput,
+    LatentBranch,
+    Transition,
     build_geometry,
-    chamfer_per_hand,
 )
 
-__all__ = ["DEFAULT_LOSS_WEIGHTS", "LatentActionModule", "Transition", "shuffle_permutation"]
+__all__ = ["DEFAULT_LOSS_WEIGHTS", "LatentActionModule", "shuffle_permutation"]
 
 # Table VI: Chamfer 1.0, forward/backward 1.0/1.0. *Reading*: the visual, keypoint, native and VQ weights are 1.0.
 DEFAULT_LOSS_WEIGHTS: dict[str, float] = {
@@ -93,37 +94,6 @@ def _diagnostic_groups(batch: Mapping[str, Any]) -> Tensor | None:
         return None
     ds = ds if isinstance(ds, Tensor) else torch.zeros_like(ep)
     return ds.long() * (int(ep.max()) + 1 if ep.numel() else 1) + ep.long()
-
-
-def _masked_mean(x: Tensor, mask: Tensor) -> Tensor:
-    """Mean of ``x`` over ``mask``; 0 (still attached to the graph) when nothing is valid."""
-    x = x.float()
-    return torch.where(mask, x, torch.zeros_like(x)).sum() / mask.sum().clamp_min(1)
-
-
-@dataclass
-class _Branch:
-    vq: QuantizerOutput
-    valid: Tensor  # (M,) visual / (M, S) geometric: the latent has a target
-    latent_mask: Tensor  # (M, Q) / (M, S, Q): the same per latent token
-    pred: Tensor | None  # decoder output
-    err: Tensor | None  # (M, V) per view / (M, H) per hand
-    err_mask: Tensor  # where err counts
-
-
-@dataclass
-class Transition:
-    """One forward pass over ``directions`` x ``size`` samples (forward pairs first, then time-reversed ones)."""
-
-    size: int
-    directions: int
-    visual: _Branch | None
-    geometric: _Branch | None
-    vis_src: Tensor | None  # (M, V, P, F) features of the transition's first frame
-    vis_tgt: Tensor | None  # (M, V, P, F) stop-gradient (target) features of its second frame
-    vis_copy: Tensor | None  # (M, V, P, F) target features of its first frame: the copy-the-start baseline
-    view_mask: Tensor | None  # (M, V)
-    frames: FrameSet | None
 
 
 class LatentActionModule(pl.LightningModule):
@@ -250,25 +220,11 @@ class LatentActionModule(pl.LightningModule):
             raise ValueError(f"geometry {g.name!r} needs a point_encoder")
         if not g.uses_point_encoder and point_encoder is not None:
             raise ValueError(f"geometry {g.name!r} uses no point encoder; set point_encoder to null")
-        needs_geo_codebook = g.num_streams > 0 or not g.transition
-        if needs_geo_codebook and geometric_codebook is None:
+        if g.has_geometric_latent and geometric_codebook is None:
             raise ValueError(f"geometry {g.name!r} needs a geometric_codebook")
-        if not needs_geo_codebook and geometric_codebook is not None:
+        if not g.has_geometric_latent and geometric_codebook is not None:
             raise ValueError(f"geometry {g.name!r} has no geometric latent; set geometric_codebook to null")
-        if g.transition:
-            if transformer is None:
-                raise ValueError(f"geometry {g.name!r} needs the spatio-temporal transformer")
-            if visual_encoder is None and g.num_streams == 0:
-                raise ValueError("geometry 'none' without a visual branch leaves nothing to learn")
-            if transformer.dim != latent_dim:
-                raise ValueError(f"transformer.dim {transformer.dim} != latent_dim {latent_dim}")
-            if g.num_streams > transformer.max_geometric_streams:
-                raise ValueError(f"geometry {g.name!r} has {g.num_streams} streams; set the transformer's "
-                                 f"max_geometric_streams >= {g.num_streams}")
-        else:
-            if any(v is not None for v in (*visual, transformer)):
-                raise ValueError(f"geometry {g.name!r} is a per-frame autoencoder without a visual latent: set "
-                                 "visual_encoder, visual_codebook, visual_decoder and transformer to null")
+        g.check_components(visual=visual_encoder is not None, transformer=transformer, latent_dim=latent_dim)
         for name, cb in (("visual_codebook", visual_codebook), ("geometric_codebook", geometric_codebook)):
             if cb is not None and cb.dim != latent_dim:
                 raise ValueError(f"{name}.dim {cb.dim} != latent_dim {latent_dim}")
@@ -355,8 +311,11 @@ class LatentActionModule(pl.LightningModule):
                     stream.append(torch.full((T,), 1 + self.geometry.hand_stream[h], device=device))
         return torch.cat(tok, 1), torch.cat(msk, 1), torch.cat(time), torch.cat(stream)
 
-    def _transition(self, batch: Mapping[str, Any], *, update: bool, backward: bool,
-                    decode: bool = True) -> Transition:
+    def transition(self, batch: Mapping[str, Any], *, update: bool, backward: bool,
+                   decode: bool = True) -> Transition:
+        """The latent-action pass of a :class:`~.geometry_variants.TransitionGeometry`: visual and geometric tokens of
+        both frames through the transformer, quantised, and (``decode``) decoded into the other frame; ``backward``
+        batches the time-reversed pair behind the forward one."""
         B = self._batch_size(batch)
         feats = targets = view_mask = frames = None
         if self.has_visual:
@@ -384,7 +343,7 @@ class LatentActionModule(pl.LightningModule):
             if decode:
                 pred = self.visual_decoder(src, view_mask, vq.quantized)
                 err = self.visual_decoder.error(pred.float(), tgt.float(), view_mask)
-            vis = _Branch(vq, valid, lmask, pred, err, view_mask)
+            vis = LatentBranch(vq, valid, lmask, pred, err, view_mask)
         if S:
             valid = self.geometry.stream_mask(frames)
             lmask = valid[..., None].expand(-1, -1, g_lat.shape[2])
@@ -393,42 +352,10 @@ class LatentActionModule(pl.LightningModule):
             if decode:
                 pred = self.geometry.decode(frames, vq.quantized)
                 err = self.geometry.error(pred, frames)
-            geo = _Branch(vq, valid, lmask, pred, err, frames.pair_mask)
+            geo = LatentBranch(vq, valid, lmask, pred, err, frames.pair_mask)
         return Transition(B, 2 if backward else 1, vis, geo, src, tgt, copy_src, view_mask, frames)
 
-    # ------------------------------------------------------------------ losses
-    def _transition_losses(self, tr: Transition) -> tuple[Tensor, dict[str, Tensor], dict[str, dict[str, Tensor]]]:
-        w, B = self.loss_weights, tr.size
-        terms: dict[str, Tensor] = {}
-        total = torch.zeros((), device=self.device)
-        directions = [("forward", slice(0, B)), ("backward", slice(B, 2 * B))][: tr.directions]
-        for d, sl in directions:
-            part = torch.zeros((), device=self.device)
-            if tr.visual is not None:
-                terms[f"{d}/visual"] = _masked_mean(tr.visual.err[sl], tr.visual.err_mask[sl])
-                terms[f"{d}/vq_visual"] = _masked_mean(tr.visual.vq.loss[sl], tr.visual.latent_mask[sl])
-                part = part + w["visual"] * terms[f"{d}/visual"] + w["vq"] * terms[f"{d}/vq_visual"]
-            if tr.geometric is not None:
-                m = self.geometry.metric
-                terms[f"{d}/{m}"] = _masked_mean(tr.geometric.err[sl], tr.geometric.err_mask[sl])
-                terms[f"{d}/vq_geometric"] = _masked_mean(tr.geometric.vq.loss[sl], tr.geometric.latent_mask[sl])
-                part = part + w[m] * terms[f"{d}/{m}"] + w["vq"] * terms[f"{d}/vq_geometric"]
-            total = total + w[d] * part
-        stats = {}
-        if tr.visual is not None:
-            stats["visual"] = tr.visual.vq.stats
-        if tr.geometric is not None:
-            stats["geometric"] = tr.geometric.vq.stats
-        return total, terms, stats
-
-    def _opfa_losses(self, out: OPFAOutput) -> tuple[Tensor, dict[str, Tensor], dict[str, dict[str, Tensor]]]:
-        w = self.loss_weights
-        token_mask = out.mask[..., None].expand_as(out.indices)
-        terms = {"recon/chamfer": _masked_mean(out.error, out.mask),
-                 "vq_geometric": _masked_mean(out.vq.loss, token_mask)}
-        total = w["chamfer"] * terms["recon/chamfer"] + w["vq"] * terms["vq_geometric"]
-        return total, terms, {"geometric": out.vq.stats}
-
+    # ------------------------------------------------------------------ steps
     def _check_finite(self, total: Tensor, terms: Mapping[str, Tensor]) -> None:
         named = {**terms, "loss": total}
         values = torch.stack([v.detach().float() for v in named.values()])
@@ -444,12 +371,8 @@ class LatentActionModule(pl.LightningModule):
         B = self._batch_size(batch)
         if train:
             self._update_visual_target()
-        if self.geometry.transition:
-            tr = self._transition(batch, update=train, backward=self.loss_weights["backward"] != 0.0)
-            total, terms, stats = self._transition_losses(tr)
-        else:
-            out = self.geometry.autoencode(batch, self.point_encoder, self.geometric_codebook, update=train)
-            total, terms, stats = self._opfa_losses(out)
+        out = self.geometry.run(self, batch, update=train, backward=self.loss_weights["backward"] != 0.0)
+        total, terms, stats = self.geometry.losses(self, out)
         if train:
             self._check_finite(total, terms)
         kw = {"on_step": train, "on_epoch": not train, "batch_size": B, "sync_dist": not train}
@@ -459,60 +382,13 @@ class LatentActionModule(pl.LightningModule):
                        if k != "restarted" or train}, **kw)
         if not train:
             perm = shuffle_permutation(_diagnostic_groups(batch), B)
-            diag = self._diagnostics(tr, perm) if self.geometry.transition else self._opfa_diagnostics(out, perm)
+            diag = self.geometry.diagnostics(self, out, perm)
             metrics = self.diagnostics[stage]
             for name, (values, mask) in diag.items():
                 if bool(mask.any()):
                     metrics[name].update(values[mask].float())
                     self.log(f"{stage}/{name}", metrics[name], on_step=False, on_epoch=True)
         return total
-
-    # ------------------------------------------------------------------ collapse diagnostics
-    @torch.no_grad()
-    def _diagnostics(self, tr: Transition, perm: Tensor | None = None) -> dict[str, tuple[Tensor, Tensor]]:
-        """Forward-direction errors with own, shuffled (``perm`` (B,), see :func:`shuffle_permutation`; default a
-        cyclic shift) and no (copy-the-start) codes."""
-        B = tr.size
-        if B < 2:
-            return {}
-        perm = shuffle_permutation(None, B).to(self.device) if perm is None else perm.to(self.device)
-        out: dict[str, tuple[Tensor, Tensor]] = {}
-        if tr.visual is not None:
-            src, tgt, vm = tr.vis_src[:B], tr.vis_tgt[:B], tr.view_mask[:B]
-            shuffled = self.visual_decoder(src, vm, tr.visual.vq.quantized[:B][perm])
-            m = vm & tr.visual.valid[:B][perm][:, None]  # entries whose borrowed code is a real one
-            out["visual_pred"] = (tr.visual.err[:B], m)
-            copy_err = self.visual_decoder.error(tr.vis_copy[:B].float(), tgt.float(), vm)  # in target space
-            out["visual_copy"] = (copy_err, m)
-            out["visual_shuffled"] = (self.visual_decoder.error(shuffled.float(), tgt.float(), vm), m)
-        if tr.geometric is not None:
-            frames = tr.frames.take(slice(0, B))
-            shuffled = self.geometry.decode(frames, tr.geometric.vq.quantized[:B][perm])
-            src_valid = tr.geometric.valid[:B][perm][:, list(self.geometry.hand_stream)]  # (B, H)
-            m = frames.pair_mask & src_valid
-            name = self.geometry.metric
-            out[f"{name}_pred"] = (tr.geometric.err[:B], m)
-            out[f"{name}_copy"] = (self.geometry.copy_error(frames), m)
-            out[f"{name}_shuffled"] = (self.geometry.error(shuffled, frames), m)
-        return out
-
-    @torch.no_grad()
-    def _opfa_diagnostics(self, out: OPFAOutput, perm: Tensor | None = None) -> dict[str, tuple[Tensor, Tensor]]:
-        """OPFA against the goal frame: its own reconstruction, one from another sample's goal codes (``perm``), and
-        the copy-the-start Chamfer."""
-        B = out.mask.shape[0]
-        if B < 2:
-            return {}
-        perm = shuffle_permutation(None, B).to(self.device) if perm is None else perm.to(self.device)
-        goal_valid = out.mask[:, 1]
-        m = goal_valid & out.mask[:, 0] & goal_valid[perm]
-        chunk = self.geometry.chunk_size
-        shuffled = self.geometry.decode_codes(out.quantized[:, 1][perm])
-        return {
-            "chamfer_pred": (out.error[:, 1], m),
-            "chamfer_copy": (chamfer_per_hand(out.points[:, 0], out.points[:, 1], m, chunk), m),
-            "chamfer_shuffled": (chamfer_per_hand(shuffled, out.points[:, 1], m, chunk), m),
-        }
 
     # ------------------------------------------------------------------ Lightning hooks
     def training_step(self, batch: Mapping[str, Any], batch_idx: int) -> Tensor:
@@ -537,19 +413,7 @@ class LatentActionModule(pl.LightningModule):
     # ------------------------------------------------------------------ public API (probe, stage 2)
     def latent_spec(self) -> dict[str, tuple[int, ...]]:
         """Shape (without the batch axis) of every embedding :meth:`encode` returns."""
-        spec: dict[str, tuple[int, ...]] = {}
-        D = self.latent_dim
-        if self.has_visual:
-            spec["visual"] = (self.transformer.num_visual_queries, D)
-        g = self.geometry
-        if not g.transition:
-            spec["geometric"] = (2, 2, g.embedding_dim)
-        elif g.num_streams == 1:
-            spec["geometric"] = (self.transformer.num_geometric_queries, D)
-        elif g.num_streams == 2:
-            for hand in HANDS:
-                spec[hand] = (self.transformer.num_geometric_queries, D)
-        return spec
+        return self.geometry.latent_spec(self)
 
     @torch.no_grad()
     def encode(self, batch: Mapping[str, Any]) -> dict[str, Tensor]:
@@ -566,24 +430,7 @@ class LatentActionModule(pl.LightningModule):
         - ``opfa``: ``geometric`` (B, 2, 2, 1024) = (start|goal, left|right, 8 x 128 flattened),
           ``geometric_indices`` (B, 2, 2, 8), ``geometric_mask`` (B, 2, 2).
         """
-        out: dict[str, Tensor] = {}
-        if not self.geometry.transition:
-            o = self.geometry.autoencode(batch, self.point_encoder, self.geometric_codebook, update=False)
-            return {"geometric": o.quantized.flatten(-2).float(), "geometric_indices": o.indices,
-                    "geometric_mask": o.mask}
-        tr = self._transition(batch, update=False, backward=False, decode=False)
-        if tr.visual is not None:
-            out.update(visual=tr.visual.vq.quantized.float(), visual_indices=tr.visual.vq.indices,
-                       visual_mask=tr.visual.valid)
-        if tr.geometric is not None:
-            q, idx, valid = tr.geometric.vq.quantized.float(), tr.geometric.vq.indices, tr.geometric.valid
-            if self.geometry.num_streams == 1:
-                out.update(geometric=q[:, 0], geometric_indices=idx[:, 0], geometric_mask=valid[:, 0])
-            else:
-                for h, hand in enumerate(HANDS):
-                    out.update({hand: q[:, h], f"{hand}_indices": idx[:, h], f"{hand}_mask": valid[:, h]})
-                out.update(geometric=q, geometric_indices=idx, geometric_mask=valid)
-        return out
+        return self.geometry.embeddings(self, batch)
 
     @torch.no_grad()
     def tokenize(self, batch: Mapping[str, Any]) -> dict[str, Tensor]:
@@ -610,25 +457,18 @@ class LatentActionModule(pl.LightningModule):
 
         sub = {k: head(v) for k, v in batch.items()}
         g = self.geometry
-        if g.transition and g.num_streams == 0:
+        data = g.figure_data(self, sub)
+        if data is None:
             fig = Figure(figsize=(4, 2))
             fig.text(0.5, 0.5, f"geometry {g.name!r}: no geometric stream to draw", ha="center", va="center")
             return fig
-        if g.transition:
-            tr = self._transition(sub, update=False, backward=False)
-            src, tgt = g.source(tr.frames), g.target(tr.frames)
-            pred, err, valid = tr.geometric.pred, tr.geometric.err, tr.frames.pair_mask
-            what = "predicted goal"
-        else:
-            o = g.autoencode(sub, self.point_encoder, self.geometric_codebook, update=False)
-            src, tgt, pred, err, valid = o.points[:, 0], o.points[:, 1], o.recon[:, 1], o.error[:, 1], o.mask[:, 1]
-            what = "reconstructed goal"
+        src, tgt, pred, err, valid, what = data
         src, tgt, pred = (x.detach().float().cpu() for x in (src, tgt, pred))
         H = src.shape[1]
         fig = Figure(figsize=(4.0 * H, 3.6 * n))
         for i in range(n):
             for h in range(H):
-                title = f"#{i} {HANDS[h]}: " + (f"{g.metric} {float(err[i, h]):.4g}" if valid[i, h] else "invalid")
+                title = f"#{i} {SIDES[h]}: " + (f"{g.metric} {float(err[i, h]):.4g}" if valid[i, h] else "invalid")
                 if g.plot == "points":
                     ax = fig.add_subplot(n, H, i * H + h + 1, projection="3d")
                     for cloud, colour, label in ((src, "0.6", "start"), (tgt, "tab:blue", "goal"),

@@ -39,7 +39,8 @@ import torch
 from torch import Tensor, nn
 from torch.utils.data import DataLoader, Dataset, Sampler
 
-from gala_exp.models.probe.module import HAND_SLOTS, METHODS, OPFA_STREAMS
+from gala_exp.batch import SIDES as HAND_SLOTS
+from gala_exp.models.probe.module import METHODS, OPFA_STREAMS
 
 log = logging.getLogger(__name__)
 

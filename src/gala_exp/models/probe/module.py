@@ -40,6 +40,7 @@ from torch import Tensor, nn
 from torch.nn import functional as F
 from torchmetrics import Metric
 
+from gala_exp.batch import FRAMES, SIDES
 from gala_exp.geometry.rotations import geodesic_angle, rotvec_to_matrix
 
 __all__ = [
@@ -62,8 +63,8 @@ METHODS = ("gala", "gala_wo_pc", "opfa", "metis", "native_kinematics")
 BLOCKS: dict[str, slice] = {"pos": slice(0, 3), "rot": slice(3, 6), "finger": slice(6, 18)}
 TARGET_DIM = 18
 STATE_DIM = 21
-HAND_SLOTS = ("left", "right")
-OPFA_STREAMS = ("left_start", "right_start", "left_goal", "right_goal")
+#: OPFA's four per-frame, per-hand streams: left_start, right_start, left_goal, right_goal.
+OPFA_STREAMS = tuple(f"{side}_{frame}" for frame in FRAMES for side in SIDES)
 
 
 def streams_for(method: str, *, num_tokens: int = 4, dim: int = 128, opfa_dim: int = 1024
@@ -81,7 +82,7 @@ def streams_for(method: str, *, num_tokens: int = 4, dim: int = 128, opfa_dim: i
     if method == "opfa":
         streams.update({name: (1, opfa_dim) for name in OPFA_STREAMS})
     elif method != "gala_wo_pc":  # gala (shared latent, twice), metis, native_kinematics
-        streams.update({name: (num_tokens, dim) for name in HAND_SLOTS})
+        streams.update({name: (num_tokens, dim) for name in SIDES})
     return streams
 
 
