@@ -422,6 +422,17 @@ def test_bad_configurations_and_batches_fail_clearly(tmp_path):
         model.training_step(batch, 0)
 
 
+def test_every_variant_implements_the_hooks_the_module_calls():
+    """The module has no per-variant code: each variant answers every hook itself (no base-class NotImplemented)."""
+    from gala_exp.models.latent_action.geometry_variants import GEOMETRY_VARIANTS, GeometryVariant
+
+    hooks = ("check_components", "run", "losses", "diagnostics", "embeddings", "latent_spec", "figure_data")
+    for name, cls in GEOMETRY_VARIANTS.items():
+        for hook in hooks:
+            owner = next(k for k in cls.__mro__ if hook in vars(k))
+            assert owner is not GeometryVariant, (name, hook)
+
+
 def test_shuffle_permutation_borrows_from_another_episode_brute_force():
     g = torch.tensor([4, 4, 4, 7, 7, 9, 9, 9, 9])
     perm = shuffle_permutation(g, 9)

@@ -15,6 +15,16 @@ variant (``name``)            geometric stream                                  
 ============================  =====================================================================  ===========
 
 The two hands of a per-hand variant share one codebook (K = 8), like GALA's single geometric codebook.
+
+Each variant also owns what makes it differ at the module level, so `LatentActionModule` has no per-variant code::
+
+    GeometryVariant            hooks the module calls: check_components, run, losses, diagnostics, embeddings,
+    │                          latent_spec, figure_data
+    ├─ TransitionGeometry      the latent-action objective: run = LatentActionModule.transition (visual and
+    │  │                      geometric tokens of the pair through the transformer); none, points_shared
+    │  └─ PerHandGeometry      two per-hand streams regressing a vector per hand; hand_motion, native
+    └─ OPFAGeometry            a per-frame autoencoder: run = its own autoencode (no transformer, no visual branch)
+
 Tensor layout throughout: ``(M, 2, H, ...)`` = (sample, frame start|goal, hand left|right, ...), H = 2.
 
 *Readings* (configurable where it matters): a shared latent is decoded once per hand with a hand embedding; METIS'
