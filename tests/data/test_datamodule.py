@@ -25,7 +25,7 @@ from gala_exp import embodiments
 from gala_exp.data.clouds import CONTRACT_KEYS
 from gala_exp.data.datamodule import GalaDataModule
 from gala_exp.data.hands import HandSidecar
-from gala_exp.data.lerobot_io import LeRobotWriter
+from gala_exp.data.lerobot import LeRobotWriter
 from gala_exp.geometry.augment import PairAugment
 
 CONF = Path(__file__).resolve().parents[2] / "conf" / "data"

@@ -10,7 +10,7 @@ import pytest
 
 from fixtures.dataset_factories import HUMAN_CAMERA, octahedron_mesh, synthetic_hand_keypoints
 from gala_exp.data.hands import OPENPOSE_HAND_KEYPOINTS, HandSidecar, HandSidecarWriter
-from gala_exp.data.lerobot_io import open_dataset
+from gala_exp.data.lerobot import open_dataset
 
 # Offsets from the wrist below 0.25 m are stored in float16, whose spacing on [0.125, 0.25) is 2**-13: rounding
 # error <= 2**-14 m (61 um), plus float32 rounding of the re-added wrist (< 1e-7 m at 0.6 m).

@@ -19,14 +19,14 @@ from fixtures.dataset_factories import (
     make_droid_v30,
     smooth_video,
 )
-from gala_exp.data.lerobot_io import (
+from gala_exp.data.lerobot import (
     DEFAULT_FEATURES,
     LeRobotFormatError,
     LeRobotWriter,
     open_dataset,
     select_groups,
 )
-from gala_exp.data.video import VideoDecodeError, decode_all, decode_frames, encode_video
+from gala_exp.data.lerobot.video import VideoDecodeError, decode_all, decode_frames, encode_video
 
 # lerobot decoded the reference with torchcodec (FFmpeg); we decode with PyAV (FFmpeg). Only the YUV->RGB
 # conversion may differ, by a rounding step: mean |diff| < 1/255 and max |diff| <= 4/255 (measured: 0).
@@ -91,7 +91,7 @@ def test_reference_metadata(reference):
 
 def test_stats_computation_matches_lerobot_on_reference(reference):
     """Our stats formulas (min/max/mean/population std/count, pooled aggregation) against lerobot's stats.json."""
-    from gala_exp.data.lerobot_io import aggregate_stats, compute_episode_stats
+    from gala_exp.data.lerobot import aggregate_stats, compute_episode_stats
 
     root, _ = reference
     ds = open_dataset(root, video_keys=[])
@@ -558,7 +558,7 @@ def test_parquet_image_feature(tmp_path):
 
 def test_av1_writer_round_trip(tmp_path):
     """lerobot's own codec (libsvtav1) when this PyAV build has it."""
-    from gala_exp.data.video import available_codecs
+    from gala_exp.data.lerobot.video import available_codecs
 
     if "av1" not in available_codecs():
         pytest.skip("no AV1 encoder in this PyAV build")

@@ -19,7 +19,7 @@ import pytest
 import torch
 
 from gala_exp.data.hands import HandSidecar
-from gala_exp.data.lerobot_io import open_dataset
+from gala_exp.data.lerobot import open_dataset
 from gala_exp.data.mini import build as B
 
 CAMERAS = {
@@ -286,7 +286,7 @@ def _same_video(a: np.ndarray, b: np.ndarray) -> bool:
 
     The rendered frames are bit-identical (MuJoCo + llvmpipe are deterministic); libx264 with automatic threading
     is not: measured here, 20 encodings of the same frames gave 2-4 different files, differing in ~1% of pixels
-    by a few levels (max ~50). `thread_count = 1` makes it reproducible, but that lives in gala_exp.data.video.
+    by a few levels (max ~50). `thread_count = 1` makes it reproducible, but that lives in gala_exp.data.lerobot.video.
     """
     d = np.abs(a.astype(np.int16) - b.astype(np.int16))
     return a.shape == b.shape and d.mean() < 0.5 and (d > 16).mean() < 0.005

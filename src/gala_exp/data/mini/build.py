@@ -720,7 +720,7 @@ def _build_source(name: str, root: str, seed: int, scale: str, progress: bool, p
     from tqdm.auto import tqdm
 
     from gala_exp.data.hands import HandSidecarWriter
-    from gala_exp.data.lerobot_io import LeRobotWriter
+    from gala_exp.data.lerobot import LeRobotWriter
 
     start = time.time()
     spec = SCALES[scale][name]
@@ -1017,7 +1017,7 @@ def contact_sheet(root: str | os.PathLike, out: str | os.PathLike, *, episodes: 
     of every source: one row per (source, camera, episode)."""
     from PIL import Image, ImageDraw
 
-    from gala_exp.data.lerobot_io import open_dataset
+    from gala_exp.data.lerobot import open_dataset
 
     rows = []
     for name in SOURCES:

@@ -19,10 +19,10 @@ from __future__ import annotations
 import logging
 import os
 from collections import OrderedDict
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
-from typing import Iterable, Sequence
 
 import av
 import numpy as np
@@ -31,15 +31,15 @@ from av.video.reformatter import VideoReformatter
 log = logging.getLogger(__name__)
 
 __all__ = [
-    "VideoDecodeError",
     "ContainerCache",
     "EncodedVideo",
+    "VideoDecodeError",
     "available_codecs",
-    "encoder_name",
-    "encode_video",
     "concat_videos",
-    "decode_frames",
     "decode_all",
+    "decode_frames",
+    "encode_video",
+    "encoder_name",
     "probe_video",
 ]
 
