@@ -37,7 +37,7 @@ def tiny_data_dir(tmp_path_factory) -> Path:
 
     Pass it as `paths.data_dir` with `data.mini_scale=tiny`, so `data=mini` finds a complete corpus of that size.
     """
-    from gala_exp.data.mini.build import ensure_corpus
+    from gala_exp.data.mini.corpus import ensure_corpus
 
     data_dir = tmp_path_factory.mktemp("data")
     ensure_corpus(data_dir / "mini", seed=0, scale="tiny", progress=False)

@@ -1,7 +1,7 @@
 # Build (or reuse) the embedded mini corpus: four LeRobot datasets rendered by MuJoCo (human, robotiq, gr1,
 # inspire) under ${paths.data_dir}/mini, with corpus.json and contact_sheet.png beside them. Returns per-source
-# frames / episodes / tasks / MB / seconds (gala_exp.data.mini.build.make_mini_task).
-_target_: gala_exp.data.mini.build.make_mini_task
+# frames / episodes / tasks / MB / seconds (gala_exp.tasks.make_mini.make_mini_task).
+_target_: gala_exp.tasks.make_mini.make_mini_task
 _partial_: true
 root: ${paths.data_dir}/mini   # where the corpus goes; data=mini reads it from here
 seed: 0                        # corpus seed (not the training seed): same seed -> identical arrays and frames

@@ -1,4 +1,4 @@
-"""The embedded mini corpus (gala_exp.data.mini.build): schema, determinism, completeness, vision == geometry.
+"""The embedded mini corpus (gala_exp.data.mini.corpus and sources/): schema, determinism, completeness, vision == geometry.
 
 Fast tests share one tiny corpus (4 episodes per source, 96x96). References are independent of the builder: the
 LeRobot reader, the GR00T reference modality.json, the embodiment registry's own forward kinematics, MuJoCo's
@@ -20,7 +20,7 @@ import torch
 
 from gala_exp.data.hands import HandSidecar
 from gala_exp.data.lerobot import open_dataset
-from gala_exp.data.mini import build as B
+from gala_exp.data.mini import corpus as B
 
 CAMERAS = {
     "human": ["observation.images.ego_view"],

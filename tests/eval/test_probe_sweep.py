@@ -42,9 +42,9 @@ def _build_small_corpus(root: Path) -> None:
     """The tiny mini corpus (4 episodes per source: the probe needs train, val and test episodes, and stage 1
     keeps 2 for validation). Its manifest says `tiny`, and every job below passes data.mini_scale=tiny: a job
     asking for another scale would rebuild the corpus at that scale (the default one: minutes)."""
-    from gala_exp.data.mini import build
+    from gala_exp.data.mini import corpus
 
-    build.ensure_corpus(root, seed=0, scale="tiny", progress=False, workers=1)
+    corpus.ensure_corpus(root, seed=0, scale="tiny", progress=False, workers=1)
 
 
 def test_probe_table_sweep_through_submitit_local(tmp_path):

@@ -164,7 +164,7 @@ class GalaDataModule(pl.LightningDataModule):
         samples_per_epoch: training draws per epoch over all ranks (None: the training pair count).
         balance: "task" | "episode" | "pair" (`BalancedPairSampler`).
         drop_last: drop the last incomplete training batch.
-        build_if_missing: build the embedded mini corpus (`data.mini.build.ensure_corpus`) under the common parent
+        build_if_missing: build the embedded mini corpus (`data.mini.corpus.ensure_corpus`) under the common parent
             of the source roots when some are missing.
         mini_scale, mini_seed: the mini corpus size ("default" | "tiny") and seed that `build_if_missing` makes.
     """
@@ -336,7 +336,7 @@ class GalaDataModule(pl.LightningDataModule):
         root = parents.pop()
         if not missing and not (root / "corpus.json").is_file():
             return
-        from gala_exp.data.mini.build import ensure_corpus
+        from gala_exp.data.mini.corpus import ensure_corpus
 
         if missing:
             log.info("building the mini corpus under %s (first use; a few minutes)", root)

@@ -8,7 +8,7 @@ Rotations follow the same profile along the geodesic (slerp).
 Hand postures live in a normalised *closure* space u ∈ [0, 1]^6 shared by all hands:
 ``[pinky, ring, middle, index, thumb bend, thumb rotation]`` — robosuite's 6-DoF grouping for the Fourier and
 Inspire hands (`gala_exp.embodiments.fourier`), 0 = open, 1 = closed. Each source maps u to its own joints
-(`build.py`): the Fourier hands take the six values directly, the Inspire hand spreads them over its 12 joints,
+(`sources/`): the Fourier hands take the six values directly, the Inspire hand spreads them over its 12 joints,
 the Robotiq gripper uses the mean finger closure, the procedural human hand blends its named poses. A task
 program (`TASKS`) is a short list of (posture, duration) keyframes with a wrist-motion style; random jitter on
 every keyframe, and postures that visit both ends of u in most tasks, make every joint sweep most of its range
@@ -35,7 +35,6 @@ __all__ = [
     "keyframe_times",
     "min_jerk",
     "posture",
-    "rot6d",
     "tasks_for",
 ]
 
@@ -107,12 +106,6 @@ def interpolate_rotations(times: np.ndarray, rotations: np.ndarray, n_frames: in
     # Re-time each frame onto the uniform slerp clock: keyframe k at k, so frame t sits at seg + s(tau).
     slerp = Slerp(np.arange(len(times), dtype=np.float64), rot)
     return slerp(seg + tau).as_matrix()
-
-
-def rot6d(rotations: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) -> (..., 6): the first two columns, R[:, 0] then R[:, 1] (the registry's 6-D layout)."""
-    r = np.asarray(rotations)
-    return np.concatenate([r[..., :, 0], r[..., :, 1]], axis=-1)
 
 
 def posture(name: str, rng: np.random.Generator | None = None, jitter: float = 0.0) -> np.ndarray:

@@ -69,7 +69,9 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
+from gala_exp.batch import SIDES
 from gala_exp.geometry.hand import OPENPOSE_KEYPOINT_NAMES
+from gala_exp.geometry.rotations import matrix_to_quaternion, quaternion_to_matrix
 
 __all__ = [
     "DIGITS",
@@ -216,25 +218,6 @@ def _rot(axis: str, deg: float) -> np.ndarray:
     return r
 
 
-def _mat_to_quat(r: np.ndarray) -> np.ndarray:
-    """(3, 3) rotation -> (4,) unit quaternion (w, x, y, z), MuJoCo's order; w >= 0."""
-    t = np.trace(r)
-    if t > 0:
-        s = 2.0 * math.sqrt(1.0 + t)
-        q = np.array([0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s])
-    else:
-        i = int(np.argmax(np.diag(r)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * math.sqrt(1.0 + r[i, i] - r[j, j] - r[k, k])
-        q = np.empty(4)
-        q[0] = (r[k, j] - r[j, k]) / s
-        q[1 + i] = 0.25 * s
-        q[1 + j] = (r[j, i] + r[i, j]) / s
-        q[1 + k] = (r[k, i] + r[i, k]) / s
-    q /= np.linalg.norm(q)
-    return q if q[0] >= 0 else -q
-
-
 def _fmt(v) -> str:
     """Numbers for MJCF text, at full double precision so MuJoCo's kinematics match ours to ~1e-15."""
     return " ".join(f"{float(x):.17g}" for x in np.atleast_1d(v))
@@ -269,21 +252,8 @@ def _point_segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) ->
     return np.linalg.norm(points - (a + t[..., None] * d), axis=-1)
 
 
-def _quat_to_mat(quat: torch.Tensor) -> torch.Tensor:
-    """(..., 4) quaternion (w, x, y, z), normalised here -> (..., 3, 3) rotation."""
-    w, x, y, z = (quat / quat.norm(dim=-1, keepdim=True)).unbind(-1)
-    return torch.stack(
-        [
-            1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
-        ],
-        dim=-1,
-    ).reshape(*quat.shape[:-1], 3, 3)
-
-
-@functools.lru_cache(maxsize=None)
-def _unit_hand(side: str, trim_hidden: bool) -> "ProceduralHand":
+@functools.cache
+def _unit_hand(side: str, trim_hidden: bool) -> ProceduralHand:
     return ProceduralHand(side, 1.0, trim_hidden)
 
 
@@ -307,7 +277,7 @@ class ProceduralHand:
     """
 
     def __init__(self, side: str = "right", scale: float = 1.0, trim_hidden: bool = True):
-        if side not in ("right", "left"):
+        if side not in SIDES:
             raise ValueError(f"side must be 'right' or 'left', got {side!r}")
         try:
             ok = math.isfinite(float(scale)) and float(scale) > 0
@@ -571,7 +541,7 @@ class ProceduralHand:
             if rot.shape[-1:] == (4,):
                 if bool((rot.norm(dim=-1) < 1e-12).any()):
                     raise ValueError("wrist quaternion has zero norm")
-                rot = _quat_to_mat(rot)
+                rot = quaternion_to_matrix(rot)
             elif rot.shape[-2:] != (3, 3):
                 raise ValueError(
                     f"wrist rotation must be (..., 3, 3) or a (..., 4) wxyz quaternion, got {tuple(rot.shape)}")
@@ -697,7 +667,7 @@ class ProceduralHand:
                          f'quat="{_fmt(quat)}">', f'{ind}  <freejoint name="{pre}wrist_free"/>']
             else:
                 lines = [f'{ind}<body name="{pre}{self.body_names[b]}" pos="{_fmt(self._body_pos[b])}" '
-                         f'quat="{_fmt(_mat_to_quat(self._body_rot[b]))}">']
+                         f'quat="{_fmt(matrix_to_quaternion(torch.from_numpy(self._body_rot[b])).numpy())}">']
             for j in self._body_joints[b]:
                 lo, hi = self.joint_limits[j] * unit
                 lines.append(f'{ind}  <joint name="{pre}{self.joint_names[j]}" axis="{_fmt(self._axis[j])}" '

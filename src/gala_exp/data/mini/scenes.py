@@ -35,19 +35,21 @@ from pathlib import Path
 
 import numpy as np
 
+from gala_exp.batch import SIDES
+
 log = logging.getLogger(__name__)
 
 __all__ = [
     "SCENERY_GROUP",
+    "SCENE_BUILDERS",
     "Scene",
     "decimate",
-    "look_at",
-    "lighten_meshes",
-    "robotiq_scene",
     "gr1_scene",
-    "inspire_scene",
     "human_scene",
-    "SCENE_BUILDERS",
+    "inspire_scene",
+    "lighten_meshes",
+    "look_at",
+    "robotiq_scene",
 ]
 
 #: geom group of floors, tables and props (robot and hand visuals are group 1, collision geoms group 0).
@@ -57,7 +59,7 @@ DEFAULT_MAX_FACES = 2000
 
 
 def _ensure_gl() -> None:
-    """Default to EGL offscreen rendering unless the caller chose a backend (`build.select_gl_backend` probes EGL,
+    """Default to EGL offscreen rendering unless the caller chose a backend (`gl.select_gl_backend` probes EGL,
     then OSMesa). MuJoCo reads MUJOCO_GL once, when it is first imported, so this runs at import of this module."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
@@ -623,7 +625,7 @@ def human_scene(size=(128, 128), *, max_faces: int = DEFAULT_MAX_FACES) -> Scene
     """
     from gala_exp.data.mini.procedural_hand import ProceduralHand
 
-    hands = {side: ProceduralHand(side) for side in ("left", "right")}
+    hands = {side: ProceduralHand(side) for side in SIDES}
     parts = {side: h.mjcf_body(f"{side}_") for side, h in hands.items()}
     props = [
         '<geom name="mini_ball" type="sphere" pos="0.46 -0.10 0.815" size="0.035" material="mini_red"/>',
