@@ -578,7 +578,7 @@ def test_bad_inputs_give_clear_errors_at_setup(corpus, tmp_path, case):
 def test_build_if_missing_builds_the_mini_corpus_under_the_roots_parent(corpus, tmp_path, monkeypatch):
     import shutil
 
-    from gala_exp.data.mini import corpus
+    from gala_exp.data.mini import corpus as mini_corpus
 
     calls = []
 
@@ -590,7 +590,7 @@ def test_build_if_missing_builds_the_mini_corpus_under_the_roots_parent(corpus, 
         (Path(root) / "corpus.json").write_text("{}")
         return {n: Path(root) / n for n in ("gr1", "human")}
 
-    monkeypatch.setattr(corpus, "ensure_corpus", fake_ensure_corpus)
+    monkeypatch.setattr(mini_corpus, "ensure_corpus", fake_ensure_corpus)
     sources = source_cfg(corpus, ("gr1", "human"))
     for name in sources:
         sources[name]["root"] = str(tmp_path / "mini" / name)
