@@ -25,7 +25,7 @@ from gala_exp import embodiments
 from gala_exp.batch import BATCH_KEYS, ID_KEYS, SAMPLE_KEYS
 from gala_exp.data.datamodule import GalaDataModule
 from gala_exp.data.hands import HandSidecar
-from gala_exp.data.lerobot_io import LeRobotWriter
+from gala_exp.data.lerobot import LeRobotWriter
 from gala_exp.geometry.augment import PairAugment
 
 CONF = Path(__file__).resolve().parents[2] / "conf" / "data"
@@ -579,7 +579,7 @@ def test_bad_inputs_give_clear_errors_at_setup(corpus, tmp_path, case):
 def test_build_if_missing_builds_the_mini_corpus_under_the_roots_parent(corpus, tmp_path, monkeypatch):
     import shutil
 
-    from gala_exp.data.mini import build
+    from gala_exp.data.mini import corpus as mini_corpus
 
     calls = []
 
@@ -591,7 +591,7 @@ def test_build_if_missing_builds_the_mini_corpus_under_the_roots_parent(corpus, 
         (Path(root) / "corpus.json").write_text("{}")
         return {n: Path(root) / n for n in ("gr1", "human")}
 
-    monkeypatch.setattr(build, "ensure_corpus", fake_ensure_corpus)
+    monkeypatch.setattr(mini_corpus, "ensure_corpus", fake_ensure_corpus)
     sources = source_cfg(corpus, ("gr1", "human"))
     for name in sources:
         sources[name]["root"] = str(tmp_path / "mini" / name)

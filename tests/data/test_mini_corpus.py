@@ -1,4 +1,4 @@
-"""The embedded mini corpus (gala_exp.data.mini.build): schema, determinism, completeness, vision == geometry.
+"""The embedded mini corpus (gala_exp.data.mini.corpus and sources/): schema, determinism, completeness, vision == geometry.
 
 Fast tests share one tiny corpus (4 episodes per source, 96x96). References are independent of the builder: the
 LeRobot reader, the GR00T reference modality.json, the embodiment registry's own forward kinematics, MuJoCo's
@@ -19,8 +19,8 @@ import pytest
 import torch
 
 from gala_exp.data.hands import HandSidecar
-from gala_exp.data.lerobot_io import open_dataset
-from gala_exp.data.mini import build as B
+from gala_exp.data.lerobot import open_dataset
+from gala_exp.data.mini import corpus as B
 
 CAMERAS = {
     "human": ["observation.images.ego_view"],
@@ -286,7 +286,7 @@ def _same_video(a: np.ndarray, b: np.ndarray) -> bool:
 
     The rendered frames are bit-identical (MuJoCo + llvmpipe are deterministic); libx264 with automatic threading
     is not: measured here, 20 encodings of the same frames gave 2-4 different files, differing in ~1% of pixels
-    by a few levels (max ~50). `thread_count = 1` makes it reproducible, but that lives in gala_exp.data.video.
+    by a few levels (max ~50). `thread_count = 1` makes it reproducible, but that lives in gala_exp.data.lerobot.video.
     """
     d = np.abs(a.astype(np.int16) - b.astype(np.int16))
     return a.shape == b.shape and d.mean() < 0.5 and (d > 16).mean() < 0.005
