@@ -17,7 +17,7 @@ def make_mini_task(cfg=None, *, root: str, seed: int = 0, scale: str = "default"
 
     Returns metrics: per source `<name>/{episodes, frames, tasks, MB, seconds, built}` — `seconds` is the source's
     recorded build time, `built` 1 if this run (re)built it — and `total/...` sums, plus `total/wall_seconds` of this
-    run. `cfg` (the composed config, passed by `train.main`) is not needed.
+    run. `cfg` (the composed config, passed by `gala_exp.tasks.main`) is not needed.
     """
     t0 = time.time()
     root = Path(root)

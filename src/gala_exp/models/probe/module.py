@@ -283,7 +283,7 @@ def _ratio(num: Tensor, den: Tensor) -> float:
 class MotionProbeModule(pl.LightningModule):
     """Trains :class:`MotionProbe` on cached embeddings (App. B protocol; hyper-parameters from conf/probe/app_b.yaml).
 
-    Batches (from ``gala_exp.models.probe.embeddings.CachedEmbeddings``)::
+    Batches (from ``gala_exp.eval.probe_cache.CachedEmbeddings``)::
 
         streams          {name: (B, T_m, D_m) float32}    as ``stream_shapes``
         state            (B, 21) float32, state_mask (B, 21) bool   (invalid entries are zeroed here)
