@@ -30,7 +30,7 @@ import os
 from collections.abc import Mapping
 from fractions import Fraction
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 import pyarrow as pa
@@ -49,8 +49,31 @@ from gala_exp.data.lerobot.format import SUPPORTED_VERSIONS, EpisodeInfo, LeRobo
 from gala_exp.data.lerobot.stats import STAT_NAMES, stats_to_json
 from gala_exp.data.lerobot.video import concat_videos, encode_video
 
-if TYPE_CHECKING:
-    from gala_exp.data.lerobot.writer import LeRobotWriter
+
+
+class WriterState(Protocol):
+    """What a layout reads of the writer it serves (`LeRobotWriter` is the one implementation): a protocol, so the
+    layouts need not import the writer that imports them."""
+
+    root: Path
+    fps: float
+    robot_type: str | None
+    features: dict[str, dict]
+    video_keys: list[str]
+    tasks: dict[str, int]
+    episode_rows: list[dict]             # one row per finished episode, in order
+    num_frames: int                      # frames written so far
+    video_info: dict[str, dict]          # per camera: the info.json `info` of its first episode
+    scratch: Path                        # the writer's temporary folder inside root
+    chunks_size: int
+    data_files_size_in_mb: float
+    video_files_size_in_mb: float
+    data_limit: float                    # bytes per data file (v3.0 rolling files)
+    video_limit: float                   # bytes per video file (v3.0 rolling files)
+    metadata_buffer_size: int
+    video_codec: str
+    crf: int | None
+    gop: int
 
 __all__ = ["EpisodeSink", "Layout", "V2Layout", "V3Layout", "layout_for"]
 
@@ -100,11 +123,11 @@ class Layout(abc.ABC):
         return "info", info
 
     @abc.abstractmethod
-    def open_sink(self, writer: LeRobotWriter) -> EpisodeSink:
+    def open_sink(self, writer: WriterState) -> EpisodeSink:
         """The sink `writer`'s episodes are written through."""
 
     @abc.abstractmethod
-    def write_metadata(self, writer: LeRobotWriter, stats: dict, features: dict) -> dict:
+    def write_metadata(self, writer: WriterState, stats: dict, features: dict) -> dict:
         """Write the episode table, the task table and the statistics of a finished `writer`; returns the content
         of meta/info.json (written last, by the writer). `features`: info.json's features."""
 
@@ -162,7 +185,7 @@ class V2Layout(Layout):
 
     def write_metadata(self, writer, stats, features):
         meta = writer.root / "meta"
-        rows = writer._episode_rows
+        rows = writer.episode_rows
         n_ep = len(rows)
         atomic_write_jsonl(meta / "episodes.jsonl",
                            ({"episode_index": r["episode_index"], "tasks": r["tasks"], "length": r["length"]}
@@ -178,7 +201,7 @@ class V2Layout(Layout):
             "codebase_version": self.version,
             "robot_type": writer.robot_type,
             "total_episodes": n_ep,
-            "total_frames": writer._num_frames,
+            "total_frames": writer.num_frames,
             "total_tasks": len(writer.tasks),
             "total_videos": n_ep * len(writer.video_keys),
             "total_chunks": (n_ep - 1) // writer.chunks_size + 1,
@@ -194,7 +217,7 @@ class V2Layout(Layout):
 class _V2Sink(EpisodeSink):
     """Each episode in its own parquet and mp4 files, named by its index."""
 
-    def __init__(self, writer: LeRobotWriter, layout: V2Layout):
+    def __init__(self, writer: WriterState, layout: V2Layout):
         self.w, self.layout = writer, layout
 
     def write_episode(self, ep, table, videos):
@@ -204,7 +227,7 @@ class _V2Sink(EpisodeSink):
         for k in w.video_keys:
             out = w.root / self.layout.video_path.format(episode_chunk=chunk, video_key=k, episode_index=ep)
             enc = encode_video(out, videos[k], w.fps, codec=w.video_codec, crf=w.crf, gop=w.gop)
-            w._video_info.setdefault(k, enc.info())
+            w.video_info.setdefault(k, enc.info())
         return {}
 
 
@@ -284,12 +307,12 @@ class V3Layout(Layout):
         self._write_episodes(writer)
         atomic_write_parquet(meta / "tasks.parquet", _tasks_table(writer.tasks))
         atomic_write_json(meta / "stats.json", stats_to_json(stats))
-        n_ep = len(writer._episode_rows)
+        n_ep = len(writer.episode_rows)
         return {
             "codebase_version": self.version,
             "robot_type": writer.robot_type,
             "total_episodes": n_ep,
-            "total_frames": writer._num_frames,
+            "total_frames": writer.num_frames,
             "total_tasks": len(writer.tasks),
             "chunks_size": writer.chunks_size,
             "data_files_size_in_mb": writer.data_files_size_in_mb,
@@ -301,10 +324,10 @@ class V3Layout(Layout):
             "features": features,
         }
 
-    def _write_episodes(self, w: LeRobotWriter) -> None:
+    def _write_episodes(self, w: WriterState) -> None:
         """meta/episodes/chunk-*/file-*.parquet, column for column as lerobot 0.4.4 writes it. Rows are written in
         batches of `metadata_buffer_size`; a batch starts a new file once the current one reaches the data size."""
-        rows = [_episode_meta_row(r) for r in w._episode_rows]
+        rows = [_episode_meta_row(r) for r in w.episode_rows]
         schema = _episode_schema(w)
         chunk, file, current, cur_bytes = 0, 0, [], 0
         files: list[tuple[int, int, list[dict]]] = []
@@ -329,7 +352,7 @@ class V3Layout(Layout):
 class _V3Sink(EpisodeSink):
     """The open data file and, per camera, the episodes waiting to be concatenated into the current mp4."""
 
-    def __init__(self, writer: LeRobotWriter, layout: V3Layout):
+    def __init__(self, writer: WriterState, layout: V3Layout):
         self.w, self.layout = writer, layout
         self._data = {"chunk": 0, "file": 0, "writer": None, "sink": None, "tmp": None, "frames": 0}
         self._vid = {k: {"chunk": 0, "file": 0, "pending": [], "bytes": 0.0, "cursor": Fraction(0)}
@@ -377,7 +400,7 @@ class _V3Sink(EpisodeSink):
         d["writer"].write_table(table)  # one row group per episode: an episode reads without its neighbours
         d["frames"] += n
         return {"data/chunk_index": d["chunk"], "data/file_index": d["file"],
-                "dataset_from_index": w._num_frames, "dataset_to_index": w._num_frames + n}
+                "dataset_from_index": w.num_frames, "dataset_to_index": w.num_frames + n}
 
     def _close_data(self) -> None:
         d = self._data
@@ -389,9 +412,9 @@ class _V3Sink(EpisodeSink):
 
     def _write_video(self, key: str, frames: np.ndarray, ep: int) -> dict:
         v, w = self._vid[key], self.w
-        tmp = w._scratch / f"{key}-{ep:06d}.mp4"
+        tmp = w.scratch / f"{key}-{ep:06d}.mp4"
         enc = encode_video(tmp, frames, w.fps, codec=w.video_codec, crf=w.crf, gop=w.gop)
-        w._video_info.setdefault(key, enc.info())
+        w.video_info.setdefault(key, enc.info())
         if v["pending"] and v["bytes"] + enc.size_bytes >= w.video_limit:
             self._flush_video(key)
             self._next(v)
@@ -429,7 +452,7 @@ def _episode_meta_row(r: dict) -> dict:
     return row
 
 
-def _episode_schema(w: LeRobotWriter) -> pa.Schema:
+def _episode_schema(w: WriterState) -> pa.Schema:
     f = [("episode_index", pa.int64()), ("tasks", pa.list_(pa.string())), ("length", pa.int64()),
          ("data/chunk_index", pa.int64()), ("data/file_index", pa.int64()),
          ("dataset_from_index", pa.int64()), ("dataset_to_index", pa.int64())]

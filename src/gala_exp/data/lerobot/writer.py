@@ -131,13 +131,13 @@ class LeRobotWriter:
         self._auto = {"timestamp", "frame_index", "episode_index", "index", "task_index"}
 
         self.tasks: dict[str, int] = {}
-        self._episode_rows: list[dict] = []
+        self.episode_rows: list[dict] = []
         self._episode_stats: list[dict] = []
-        self._num_frames = 0
-        self._video_info: dict[str, dict] = {}
+        self.num_frames = 0
+        self.video_info: dict[str, dict] = {}
         self._finalized = False
-        self._scratch = self.root / f".writer-tmp-{os.getpid()}"
-        self._scratch.mkdir(parents=True, exist_ok=True)
+        self.scratch = self.root / f".writer-tmp-{os.getpid()}"
+        self.scratch.mkdir(parents=True, exist_ok=True)
         self._sink = self.layout.open_sink(self)  # where episodes go as they are added (rolling files in v3.0)
         from tqdm.auto import tqdm
 
@@ -195,7 +195,7 @@ class LeRobotWriter:
             raise ValueError("add_episode needs task= (a string, or one string per frame)")
         videos = dict(videos or {})
         annotations = dict(annotations or {})
-        ep = len(self._episode_rows)
+        ep = len(self.episode_rows)
         lengths = {len(np.asarray(v)) for v in list(frames.values()) + list(videos.values())}
         if len(lengths) != 1:
             raise ValueError(f"episode {ep}: arrays of different lengths {sorted(lengths)} in frames/videos")
@@ -215,7 +215,7 @@ class LeRobotWriter:
             ep_tasks += [s for s in dict.fromkeys(strings) if s not in ep_tasks]
         fi = np.arange(n, dtype=np.int64)
         auto = {"timestamp": fi / self.fps, "frame_index": fi, "episode_index": np.full(n, ep, np.int64),
-                "index": self._num_frames + fi, "task_index": task_idx}
+                "index": self.num_frames + fi, "task_index": task_idx}
         for k in self.data_keys:
             feat = self.features[k]
             if k in frames:
@@ -247,8 +247,8 @@ class LeRobotWriter:
         table = self._arrow_table(cols)
         row.update(self._sink.write_episode(ep, table, videos))
         row["stats"] = stats
-        self._episode_rows.append(row)
-        self._num_frames += n
+        self.episode_rows.append(row)
+        self.num_frames += n
         self._progress.update(1)
         return ep
 
@@ -292,17 +292,17 @@ class LeRobotWriter:
         """Flush open files and write the metadata (info.json last). Returns the dataset root."""
         if self._finalized:
             return self.root
-        if not self._episode_rows:
+        if not self.episode_rows:
             raise ValueError(f"{self.root}: no episodes were added")
         self._progress.close()
         meta = self.root / "meta"
         feats = self._features_for_info()
-        stats = aggregate_stats([r["stats"] for r in self._episode_rows])
+        stats = aggregate_stats([r["stats"] for r in self.episode_rows])
         self._sink.close()
         info = self.layout.write_metadata(self, stats, feats)
         if self.modality is not None:
             atomic_write_json(meta / "modality.json", self.modality)
-        shutil.rmtree(self._scratch, ignore_errors=True)
+        shutil.rmtree(self.scratch, ignore_errors=True)
         atomic_write_json(meta / "info.json", info)  # last: its presence marks a complete dataset
         self._finalized = True
         return self.root
@@ -311,7 +311,7 @@ class LeRobotWriter:
         """Stop without writing metadata; temporary files are removed (the folder is not a valid dataset)."""
         self._progress.close()
         self._sink.abort()
-        shutil.rmtree(self._scratch, ignore_errors=True)
+        shutil.rmtree(self.scratch, ignore_errors=True)
         self._finalized = True
 
     def _features_for_info(self) -> dict:
@@ -320,7 +320,7 @@ class LeRobotWriter:
             f = dict(f)
             if f["dtype"] == "video":
                 f.setdefault("names", ["height", "width", "channel"])
-                info = dict(self._video_info.get(k, {}))
+                info = dict(self.video_info.get(k, {}))
                 key, value = self.layout.video_info_entry(info)
                 f[key] = value
             else:
