@@ -56,9 +56,18 @@ def test_logger_options(option, tmp_path, monkeypatch):
     monkeypatch.setenv("WANDB_MODE", "offline")
     cfg = compose_config([f"logger={option}"], tmp_path=tmp_path)
     loggers = [hydra.utils.instantiate(node) for node in cfg.logger.values()]
-    for lg in loggers:
-        lg.log_metrics({"x": 1.0}, step=0)
-        lg.finalize("success")
+    try:
+        for lg in loggers:
+            lg.log_metrics({"x": 1.0}, step=0)
+            lg.finalize("success")
+    finally:
+        if option == "wandb":
+            # Lightning's finalize leaves the wandb run open; its wandb-core service then spun at ~95% of a core for
+            # the rest of the pytest process (measured: the suite after this test ran at half speed on 2 cores).
+            import wandb
+
+            wandb.finish()
+            wandb.teardown()
     if option == "wandb":
         assert cfg.logger.wandb.mode == "offline"
         assert list(Path(cfg.paths.output_dir).rglob("offline-run-*")), "wandb wrote no offline run"
