@@ -1,10 +1,13 @@
 """gala-exp entry point: `python run.py experiment=stage1` (see README and conf/config.yaml)."""
 
 import os
+import sys
 from pathlib import Path
 
 import hydra
 from omegaconf import DictConfig
+
+from gala_exp.config import exit_on_moved_overrides  # importing it registers the schemas conf/ names
 
 os.environ.setdefault("GALA_ROOT", str(Path(__file__).resolve().parent))
 
@@ -17,4 +20,5 @@ def main(cfg: DictConfig) -> dict:
 
 
 if __name__ == "__main__":
+    exit_on_moved_overrides(sys.argv[1:])  # before Hydra, which would reject an old key without naming the new one
     main()

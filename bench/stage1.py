@@ -30,6 +30,8 @@ def compose(overrides):
     from hydra import compose as hcompose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
+    import gala_exp.config  # noqa: F401  (registers the structured-config schemas conf/ names)
+
     GlobalHydra.instance().clear()
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
         cfg = hcompose(config_name="config", overrides=[f"paths.output_dir={REPO}/bench/results/tmp",

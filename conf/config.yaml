@@ -2,18 +2,35 @@
 # every group below can be overridden on the command line (`model=metis trainer=gpu seed=43`).
 # Order matters: later entries override earlier ones.
 defaults:
+  # typed root keys (seed, ckpt_path, ...): src/gala_exp/config/schemas.py
+  - root_schema
   - _self_
-  - task: fit              # what run.py does: fit | show_embodiments | make_mini | eval
-  - data: mini             # the embedded mixed-embodiment corpus (made on first use)
-  - model: gala            # gala | gala_wo_pc | opfa | metis | native_kinematics
-  - stage: stage1          # optimiser, loss weights, what is frozen
-  - callbacks: default     # checkpointing (atomic, `last.ckpt`), rich progress bar, reconstruction pictures
-  - logger: csv            # csv | tensorboard | wandb (offline unless WANDB_MODE says otherwise) | none
-  - trainer: cpu           # cpu | gpu | ddp | paper_8gpu
-  - paths: default         # where data, logs and outputs go
-  - hydra: default         # run/sweep directories
-  - experiment: null       # one file per paper table row or tool, e.g. experiment=stage1
-  - debug: null            # fdr | overfit | limit: short CPU runs for debugging
+  # what run.py does: fit | show_embodiments | make_mini | eval
+  - task: fit
+  # the embedded mixed-embodiment corpus (made on first use)
+  - data: mini
+  # gala | gala_wo_pc | opfa | metis | native_kinematics; the ablation axis alone: model/geometry=<variant>
+  - model: gala
+  # optimiser, loss weights, what is frozen
+  - stage: stage1
+  # the stage's switches: stage1_paper (the paper) | stage1_cpu (experiment=stage1's anti-collapse switches)
+  - recipe: stage1_paper
+  # checkpointing (atomic, `last.ckpt`), rich progress bar, reconstruction pictures
+  - callbacks: default
+  # csv | tensorboard | wandb (offline unless WANDB_MODE says otherwise) | none
+  - logger: csv
+  # cpu | gpu | ddp | paper_8gpu
+  - trainer: cpu
+  # where data, logs and outputs go
+  - paths: default
+  # run/sweep directories
+  - hydra: default
+  # one file per paper table row or tool, e.g. experiment=stage1
+  - experiment: null
+  # machine- or user-specific settings in conf/local/default.yaml (untracked; see conf/local/README.md)
+  - optional local: default
+  # default | fdr | overfit | limit: short CPU runs for debugging
+  - debug: null
 
 seed: 42                   # the paper's seeds are 42, 43, 44 (App. B)
 ckpt_path: null            # `last` resumes the run directory's last checkpoint; or a path

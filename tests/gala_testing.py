@@ -17,10 +17,13 @@ os.environ.setdefault("WANDB_MODE", "offline")  # never the network in tests
 os.environ.setdefault("WANDB_SILENT", "true")
 
 
-def compose_config(overrides=(), *, tmp_path: Path, data_dir: Path | None = None):
-    """Compose conf/config.yaml as run.py would, with every output path inside `tmp_path`."""
+def compose_config(overrides=(), *, tmp_path: Path, data_dir: Path | None = None, conf_dir: Path = CONF):
+    """Compose conf/config.yaml as run.py would, with every output path inside `tmp_path`. `conf_dir` is another
+    config tree (a test's edited copy of conf/)."""
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
+
+    import gala_exp.config  # noqa: F401  (as run.py: registers the structured-config schemas conf/ names)
 
     GlobalHydra.instance().clear()
     paths = [f"paths.output_dir={tmp_path / 'out'}", f"paths.log_dir={tmp_path / 'logs'}",
@@ -28,7 +31,7 @@ def compose_config(overrides=(), *, tmp_path: Path, data_dir: Path | None = None
     if data_dir is not None:
         paths.append(f"paths.data_dir={data_dir}")
     try:
-        with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        with initialize_config_dir(config_dir=str(conf_dir), version_base="1.3"):
             return compose(config_name="config", overrides=[*paths, *overrides])
     finally:
         GlobalHydra.instance().clear()

@@ -1,10 +1,10 @@
 # @package _global_
 # A short but complete run: few batches per epoch, two epochs, checkpoints and logging on.
 # python run.py debug=limit
-task_name: debug
+defaults:
+  - default                     # CPU, one device (debug/default.yaml)
+  - override /logger: csv       # logging on again: this run is meant to be read
 trainer:
-  accelerator: cpu
-  devices: 1
   max_epochs: 2
   limit_train_batches: 4
   limit_val_batches: 2

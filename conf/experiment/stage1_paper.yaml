@@ -10,6 +10,7 @@ defaults:
   - override /model: gala
   - override /encoder/visual@model.visual_encoder: dinov2
   - override /stage: stage1
+  - override /recipe: stage1_paper       # every stage-1 switch at the paper's value (the default, stated here)
   - override /trainer: paper_8gpu
 task_name: stage1_paper
 data:

@@ -1,30 +1,8 @@
 # GALA w/o PC (App. B baseline): the visual latent alone; no geometric stream. OPFA's probe rows pair with this
 # model's visual latent (App. B).
 defaults:
-  - /encoder/visual@visual_encoder: conv_small   # CPU default; dinov2 = the paper's frozen DINOv2
-  - /codebook@visual_codebook: vq                # visual codebook (size below)
-  - /transformer@transformer: spatio_temporal    # the spatio-temporal transformer
-  - /decoder/visual@visual_decoder: regression   # start features + latent -> goal features
+  - base                                         # the shared model (model/base.yaml)
+  - override geometry: none                      # visual only
   - _self_                                       # this file's values win
 
-_target_: gala_exp.models.latent_action.module.LatentActionModule  # the stage-1 LightningModule
-latent_dim: 128                 # latent action token dimension (Table VI)
-point_encoder: null             # no point clouds
-visual_target_momentum: 1.0     # targets of a trainable encoder: its frozen initial copy (anti-collapse)
-visual_codebook:                # the visual codebook
-  num_codes: 16                 # visual codebook size (Table VI)
-  dim: ${..latent_dim}          # codes live in the latent space
-  entropy_weight: ${oc.select:anti_collapse.visual_entropy_weight,0.0}  # code-usage regulariser
 geometric_codebook: null        # no geometric latent
-geometry:                       # the geometric stream (the ablation axis)
-  _target_: gala_exp.models.latent_action.geometry_variants.NoGeometry  # none: visual only
-  _partial_: true               # the module supplies the sizes
-num_views: ${data.num_views}    # camera view slots V
-num_points: ${data.num_points}  # points per hand N (Table VI: 1024)
-num_keypoints: ${data.num_keypoints}  # keypoints per hand K (METIS): the data config's 11 slots
-native_dim: ${data.native_dim}            # padded native joint vector length J (Native Kinematics)
-num_embodiments: ${data.num_embodiments}  # embodiment ids (Native Kinematics embedding)
-optimizer: ${stage.optimizer}   # _partial_ optimizer from the stage (Table VI: AdamW 1e-4, wd 1e-2)
-scheduler: ${stage.scheduler}   # optional _partial_ LR scheduler from the stage
-loss_weights: ${stage.loss_weights}  # Chamfer 1.0, forward/backward 1.0/1.0, commitment 0.25 (Table VI)
-figure_samples: 3               # samples in reconstruction_figure

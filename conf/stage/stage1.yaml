@@ -1,7 +1,12 @@
 # Stage 1: latent action pretraining (App. E-a, Table VI). Models read optimizer, scheduler and loss weights
 # through interpolations (model.optimizer: ${stage.optimizer}, ...), so every model/* trains under one recipe.
 # The recipe keys below the loss weights are for the trainer and data configs to read (e.g.
-# trainer.gradient_clip_val: ${stage.gradient_clip_val} in experiment/stage1_paper.yaml).
+# trainer.gradient_clip_val: ${stage.gradient_clip_val} in experiment/stage1_paper.yaml). The switches a recipe
+# turns on or off for this stage are in conf/recipe/stage1_*.yaml.
+defaults:
+  - stage_schema                # the stage's keys and types (gala_exp.config.schemas.StageConfig)
+  - _self_
+
 name: stage1                    # which stage this is
 optimizer:
   _target_: torch.optim.AdamW   # Table VI optimizer

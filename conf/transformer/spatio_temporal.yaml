@@ -10,4 +10,4 @@ num_visual_queries: 4         # visual action tokens (Table VI)
 num_geometric_queries: 4      # geometric action tokens (Table VI)
 max_geometric_streams: 2      # room for left/right streams (per-hand variants)
 cross_modal: false            # *reading*: geometric streams do not read image tokens
-motion_tokens: ${oc.select:anti_collapse.motion_tokens,false}  # true: + LayerNorm(goal - start) tokens
+motion_tokens: ${recipe.motion_tokens}  # true: + LayerNorm(goal - start) tokens

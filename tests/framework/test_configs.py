@@ -12,11 +12,14 @@ from omegaconf import OmegaConf
 from gala_testing import CONF, compose_config
 
 # Groups whose options are whole-config overlays (`# @package _global_`) or Hydra's own settings.
-GLOBAL_GROUPS = {"experiment", "debug", "hydra"}
+GLOBAL_GROUPS = {"experiment", "debug", "hydra", "local"}
+# Files in a group that are the shared part of its options, not options of their own (model/base.yaml leaves the
+# geometry mandatory; every model/<method>.yaml starts from it).
+NOT_OPTIONS = {"model": {"base"}}
 
 
 def _options(group: str) -> list[str]:
-    return sorted(p.stem for p in (CONF / group).glob("*.yaml"))
+    return sorted(p.stem for p in (CONF / group).glob("*.yaml") if p.stem not in NOT_OPTIONS.get(group, ()))
 
 
 def _top_groups() -> list[str]:
@@ -34,6 +37,47 @@ def test_global_overlays_compose(option, tmp_path):
     cfg = compose_config([f"{group}={option}"], tmp_path=tmp_path)
     OmegaConf.resolve(cfg)  # every interpolation resolves
     assert cfg.seed == 42
+
+
+@pytest.mark.parametrize("option", _options("local"))
+def test_local_options_compose(option, tmp_path):
+    cfg = compose_config([f"local={option}"], tmp_path=tmp_path)
+    OmegaConf.resolve(cfg)
+    assert cfg.seed == 42
+
+
+def test_local_default_is_optional_and_merged_after_the_experiment(tmp_path):
+    """conf/local/default.yaml (untracked) is merged when present, after the experiment; absent, nothing changes."""
+    import shutil
+
+    conf = tmp_path / "conf"
+    shutil.copytree(CONF, conf)
+    (conf / "local" / "default.yaml").unlink(missing_ok=True)  # this machine's own, if it has one
+    plain = compose_config(["experiment=stage1"], tmp_path=tmp_path, conf_dir=conf)
+    (conf / "local" / "default.yaml").write_text("# @package _global_\ntorch_threads: 7\n")
+    local = compose_config(["experiment=stage1"], tmp_path=tmp_path, conf_dir=conf)
+    assert (plain.torch_threads, local.torch_threads) == (2, 7)
+    assert compose_config(["experiment=stage1", "~local"], tmp_path=tmp_path, conf_dir=conf).torch_threads == 2
+
+
+def test_debug_options_build_on_debug_default(tmp_path):
+    """debug/default forces one CPU device and no logger; fdr, overfit and limit start from it."""
+    base = compose_config(["debug=default", "trainer=gpu"], tmp_path=tmp_path)
+    assert (base.trainer.accelerator, base.trainer.devices, base.task_name, dict(base.logger)) == ("cpu", 1, "debug",
+                                                                                                    {})
+    for option in ("fdr", "overfit", "limit"):
+        text = (CONF / "debug" / f"{option}.yaml").read_text()
+        assert "\n  - default " in text, f"debug/{option}.yaml does not start from debug/default"
+        cfg = compose_config([f"debug={option}", "trainer=gpu"], tmp_path=tmp_path)
+        assert (cfg.trainer.accelerator, cfg.trainer.devices, cfg.task_name) == ("cpu", 1, "debug")
+    assert "csv" in compose_config(["debug=limit"], tmp_path=tmp_path).logger  # a complete run: logging on
+    assert not compose_config(["debug=fdr"], tmp_path=tmp_path).callbacks  # fast dev run: no checkpoints
+
+
+def test_no_debug_is_the_default(tmp_path):
+    cfg = compose_config([], tmp_path=tmp_path)
+    assert cfg.task_name == "train" and cfg.trainer.accelerator == "cpu" and "csv" in cfg.logger
+    assert cfg.trainer.fast_dev_run is False and cfg.trainer.overfit_batches == 0
 
 
 @pytest.mark.parametrize("option", _options("trainer"))
@@ -148,6 +192,8 @@ def test_model_part_options_build_a_model(node, group, option, tmp_path):
 def test_launcher_options_compose(option, tmp_path):
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
+
+    import gala_exp.config  # noqa: F401  (registers the structured-config schemas conf/ names)
 
     GlobalHydra.instance().clear()
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):

@@ -19,8 +19,18 @@ import make_golden  # noqa: E402
 
 # Dotted config keys that existed before the redesign and are gone now (their values live under a new key, which
 # NEW_KEYS names), and keys that are new. Each entry says where the old value went.
-OLD_KEYS_GONE: dict[str, str] = {}
-NEW_KEYS: dict[str, str] = {}
+OLD_KEYS_GONE: dict[str, str] = {
+    # experiment=stage1's side channel, read through `${oc.select:anti_collapse.<key>,default}`: the same switches are
+    # the recipe group now (conf/recipe/stage1_cpu.yaml), read as `${recipe.<key>}`; the values the model nodes
+    # read are compared above as before.
+    "anti_collapse": "recipe",
+}
+NEW_KEYS: dict[str, str] = {
+    # the recipe group (conf/recipe/), in every run: stage1_paper by default, stage1_cpu under experiment=stage1
+    "recipe": "anti_collapse's switches, with the paper's values where anti_collapse was absent",
+    # the post-fit checks a stage chooses (gala_exp.config.schemas.StageConfig; empty unless the stage names some)
+    "stage.callbacks": "new",
+}
 # `_target_` strings (and any other string value) that moved: old -> new.
 TARGETS_MOVED: dict[str, str] = {}
 

@@ -8,6 +8,19 @@ from omegaconf import OmegaConf
 from gala_testing import compose_config
 
 MODELS = ["gala", "gala_wo_pc", "opfa", "metis", "native_kinematics"]
+# The stage-1 recipe switches at the paper's values (App. E-a, Table VI; DESIGN §7) or off: conf/recipe/stage1_paper.
+PAPER_RECIPE = {
+    "motion_tokens": False,               # the encoder reads start and goal tokens only
+    "point_decoder_start_tokens": True,   # the point decoder reads the start cloud's tokens
+    "point_decoder_latent_norm": False,   # no LayerNorm on the latent
+    "cosine_codes": False,                # Euclidean VQ lookup
+    "dead_code_threshold": 100,           # *reading* (not given); the codebook's own default
+    "visual_entropy_weight": 0.0,         # plain VQ: no code-usage regulariser
+    "geometric_entropy_weight": 0.0,      # plain VQ: no code-usage regulariser
+    "visual_decoder_film": False,         # the latent enters the visual decoder by attention only
+    "visual_encoder_frozen": False,       # conv_small trains (the paper's DINOv2 is frozen by its own file)
+    "visual_encoder_channels": None,      # conv_small's own widths
+}
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -16,6 +29,7 @@ def test_stage1_paper_pins_table_vi(model, tmp_path):
     OmegaConf.resolve(cfg)
     m, t, d = cfg.model, cfg.trainer, cfg.data
     assert "anti_collapse" not in cfg  # the paper recipe: none of the mini corpus's CPU switches
+    assert OmegaConf.to_container(cfg.recipe) == PAPER_RECIPE  # every stage-1 switch at the paper's value or off
     # optimiser and schedule
     assert m.optimizer._target_ == "torch.optim.AdamW"
     assert (m.optimizer.lr, m.optimizer.weight_decay) == (1e-4, 1e-2)

@@ -7,5 +7,5 @@ depth: 2                      # decoder blocks
 num_heads: 4                  # attention heads
 mlp_ratio: 4.0                # block MLP width / dim
 loss: mse                     # mse | smooth_l1 against stop-gradient goal features
-film: ${oc.select:anti_collapse.visual_decoder_film,false}  # true: FiLM every patch from LayerNorm(vec(latent))
+film: ${recipe.visual_decoder_film}  # true: FiLM every patch from LayerNorm(vec(latent))
 num_latent_tokens: ${..transformer.num_visual_queries}  # Q, read by film
