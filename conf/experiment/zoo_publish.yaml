@@ -4,7 +4,7 @@
 # python run.py experiment=zoo_publish model=gala
 # python run.py experiment=zoo_publish model=metis trainer=gpu
 defaults:
-  - stage1                 # the recipe of the entry: experiment=stage1 (mini corpus, CPU, anti-collapse switches)
+  - stage1                 # the recipe of the entry: experiment=stage1 (mini corpus, CPU, recipe=stage1_cpu)
   - /evaluator: recon      # the metrics the card records
   - override /task: publish
 task_name: zoo_publish

@@ -83,7 +83,7 @@ def _select_all(cfg, where):
 def test_every_switch_reaches_its_readers(model, recipe, tmp_path):
     cfg = compose_config([f"model={model}", f"recipe={recipe}"], tmp_path=tmp_path)
     OmegaConf.resolve(cfg)
-    values = _recipe_file_values(recipe)
+    values, read = _recipe_file_values(recipe), set()
     for key, where in READERS.items():
         for node in ((where,) if isinstance(where, str) else where):
             parent, leaf = node.rsplit(".", 1)
@@ -91,7 +91,10 @@ def test_every_switch_reaches_its_readers(model, recipe, tmp_path):
                 continue  # the model has no such part (OPFA's visual nodes, w/o PC's geometric codebook, ...)
             got = OmegaConf.select(cfg, node)
             got = OmegaConf.to_container(got) if OmegaConf.is_config(got) else got
-            assert got == values[key], f"model={model} recipe={recipe}: {node} = {got!r}, recipe.{key} = {values[key]!r}"
+            assert got == values[key], f"model={model} recipe={recipe}: {node} = {got!r}, recipe.{key} = {values[key]}"
+            read.add(key)
+    if model == "gala":  # GALA has every part, so it reads every switch
+        assert read == set(READERS)
 
 
 def test_a_single_switch_overrides_on_the_command_line(tmp_path):
