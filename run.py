@@ -7,8 +7,7 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig
 
-import gala_exp.embodiments  # noqa: F401  (registers the ${gala:...} resolver the data configs read)
-from gala_exp.config import exit_on_moved_overrides  # importing it registers the schemas conf/ names
+from gala_exp.config import exit_on_moved_overrides  # importing it registers what conf/ names (schemas, resolver)
 
 os.environ.setdefault("GALA_ROOT", str(Path(__file__).resolve().parent))
 

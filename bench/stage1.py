@@ -18,7 +18,6 @@ from pathlib import Path
 
 import torch
 
-import gala_exp.embodiments  # noqa: F401  (registers the ${gala:...} resolver the data configs read)
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))
@@ -32,7 +31,7 @@ def compose(overrides):
     from hydra import compose as hcompose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
-    import gala_exp.config  # noqa: F401  (registers the structured-config schemas conf/ names)
+    import gala_exp.config  # noqa: F401  (registers the schemas and the resolver conf/ names)
 
     GlobalHydra.instance().clear()
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):

@@ -8,7 +8,6 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import gala_exp.embodiments  # noqa: F401  (registers the ${gala:...} resolver the data configs read)
 
 REPO = Path(__file__).resolve().parents[1]
 CONF = REPO / "conf"
@@ -25,7 +24,7 @@ def compose_config(overrides=(), *, tmp_path: Path, data_dir: Path | None = None
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
-    import gala_exp.config  # noqa: F401  (as run.py: registers the structured-config schemas conf/ names)
+    import gala_exp.config  # noqa: F401  (as run.py: registers the schemas and the resolver conf/ names)
 
     GlobalHydra.instance().clear()
     paths = [f"paths.output_dir={tmp_path / 'out'}", f"paths.log_dir={tmp_path / 'logs'}",

@@ -75,12 +75,14 @@ def test_a_typo_in_a_stage_file_names_the_key(tmp_path):
 
 
 def test_the_stage_chooses_its_post_fit_callbacks(tmp_path):
-    """`callbacks:` in a stage file is a name -> `_target_` node map (the post-fit checks); empty by default."""
-    assert compose_config([], tmp_path=tmp_path).stage.callbacks == {}
+    """`callbacks:` in a stage file is a name -> `_target_` node map (the post-fit checks; stage1: the latent
+    checks), and a stage may name others."""
+    default = OmegaConf.to_container(compose_config([], tmp_path=tmp_path).stage.callbacks)
+    assert default == {"collapse_checks": {"_target_": "gala_exp.callbacks.CollapseChecks"}}
     conf = _copy_conf(tmp_path)
-    text = (conf / "stage" / "stage1.yaml").read_text()
-    (conf / "stage" / "checked.yaml").write_text(text + "callbacks:\n  check:\n    _target_: builtins.dict\n"
-                                                        "    threshold: 0.5\n")
+    stage = OmegaConf.load(conf / "stage" / "stage1.yaml")
+    stage.callbacks = {"check": {"_target_": "builtins.dict", "threshold": 0.5}}
+    OmegaConf.save(stage, conf / "stage" / "checked.yaml")
     cfg = compose_config(["stage=checked"], tmp_path=tmp_path, conf_dir=conf)
     assert OmegaConf.to_container(cfg.stage.callbacks) == {"check": {"_target_": "builtins.dict", "threshold": 0.5}}
 

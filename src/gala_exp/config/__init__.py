@@ -1,7 +1,10 @@
 """The config layer: structured-config schemas for conf/ (`schemas`) and the command-line keys that moved
-(`legacy`). Importing this package registers the schemas in Hydra's ConfigStore, which conf/'s defaults lists name:
-whatever composes conf/config.yaml (run.py, the tests' compose_config, bench/stage1.py) imports it first."""
+(`legacy`). Importing this package readies everything conf/ names: the schemas in Hydra's ConfigStore (the defaults
+lists name them) and the embodiment registry's `${gala:...}` resolver (the data configs read the id vocabulary
+through it). Whatever composes conf/config.yaml (run.py, the tests' compose_config, bench/stage1.py) imports it
+first, and only it."""
 
+import gala_exp.embodiments  # noqa: F401  (importing it registers the ${gala:...} resolver)
 from gala_exp.config.legacy import MovedOverrideError, check_overrides, exit_on_moved_overrides
 from gala_exp.config.schemas import register_schemas
 

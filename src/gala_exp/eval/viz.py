@@ -14,6 +14,8 @@ from typing import Sequence
 import numpy as np
 import torch
 
+from gala_exp.batch import SIDES
+
 log = logging.getLogger(__name__)
 
 # Canonical-frame axes (DESIGN §3): fingers +y, thumb side +x, palm +z (right) / -z (left).
@@ -102,7 +104,7 @@ def _human_rows(emb, num_configs: int, num_points: int, gen: torch.Generator):
     from gala_exp.data.mini.procedural_hand import ProceduralHand
 
     rows = []
-    for side in ("left", "right"):
+    for side in SIDES:
         hand = ProceduralHand(side=side)
         open_q, fist_q = np.asarray(hand.pose("open")), np.asarray(hand.pose("fist"))
         alphas = np.linspace(0.0, 1.0, num_configs)

@@ -93,7 +93,7 @@ class Human(Source):
         k = len(task.program)
         times = motions.keyframe_times(rng, n, k)
         active = SIDES if task.name == "open_close" else (("right",) if rng.uniform() < 0.6 else ("left",))
-        exit_side = rng.choice(["left", "right"]) if rng.uniform() < 0.3 else None
+        exit_side = rng.choice(list(SIDES)) if rng.uniform() < 0.3 else None
         scene = self.scene
         ext, key = scene.extrinsics(self.cams[0]), self.cams[0]  # fixed camera: one world -> camera transform
         kp_cam = np.zeros((n, 2, 21, 3), dtype=np.float32)
