@@ -1,14 +1,20 @@
 # @package _global_
-# Stage 1 exactly as the paper trains it (App. E-a, Table VI): Table VIII's mixture, frozen DINOv2, 8 GPUs x
-# per-GPU batch 8 = 64, bf16-mixed, gradient clip 0.1, AdamW 1e-4 / wd 1e-2, 35,000 steps, 4 + 4 latent tokens of
-# dim 128, codebooks 16 / 8, commitment 0.25, 1,024 points per hand, Chamfer 1.0, forward/backward 1.0/1.0,
-# rotation ±5°, scale [0.97, 1.03], translation ±0.01.
+# Stage 1 with every Table VI value (App. E-a): Table VIII's mixture, 8 GPUs x per-GPU batch 8 = 64, bf16-mixed,
+# gradient clip 0.1, AdamW 1e-4 / wd 1e-2, 35,000 steps, 4 + 4 latent tokens of dim 128, codebooks 16 / 8,
+# commitment 0.25, 1,024 points per hand, Chamfer 1.0, forward/backward 1.0/1.0, rotation ±5°, scale [0.97, 1.03],
+# translation ±0.01. What the appendix does not give is filled in by *readings*, each labelled where it is set:
+# - *reading*: a frozen DINOv2 ViT-S/14 as the visual encoder (conf/encoder/visual/dinov2.yaml). App. E-a names no
+#   stage-1 visual backbone; the frozen visual encoder of App. E-b / Table VII ("Tune visual encoder: No") is the
+#   stage-2 VLA's, not the latent action model's.
+# - *reading*: dead-code restart and data-dependent codebook init (conf/codebook/vq.yaml `restart`,
+#   `init_from_data`, `dead_code_threshold`): on here too, though the paper describes a plain VQ-VAE codebook.
+#   Nobody can run this experiment here to justify switching them off, so they stay as labelled readings.
 #   python run.py experiment=stage1_paper               # needs the datasets' local roots (conf/data/gala_mixture.yaml)
 #   python run.py experiment=stage1_paper hydra/launcher=submitit_slurm -m   # on a SLURM cluster
 defaults:
   - override /data: gala_mixture
   - override /model: gala
-  - override /encoder/visual@model.visual_encoder: dinov2
+  - override /encoder/visual@model.visual_encoder: dinov2   # *reading*: not given for stage 1 (see above)
   - override /stage: stage1
   - override /recipe: stage1_paper       # every stage-1 switch at the paper's value (the default, stated here)
   - override /trainer: paper_8gpu
