@@ -182,9 +182,9 @@ def _report(lines: Iterable[str]) -> str:
 def test_the_import_graph_was_read():
     edges = import_edges(SRC, PACKAGE)
     modules = module_names(SRC, PACKAGE)
-    assert f"{PACKAGE}.models.latent_action.module" in modules and f"{PACKAGE}.batch" in modules
+    assert f"{PACKAGE}.models.latent_action.geometry_variants" in modules and f"{PACKAGE}.batch" in modules
     # a known edge, so the checks below cannot pass on an empty graph
-    assert any(e.source == f"{PACKAGE}.models.latent_action.module" and e.target == f"{PACKAGE}.batch"
+    assert any(e.source == f"{PACKAGE}.models.latent_action.geometry_variants" and e.target == f"{PACKAGE}.batch"
                for e in edges)
 
 

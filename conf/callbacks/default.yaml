@@ -14,6 +14,7 @@ rich_progress_bar:
 lr_monitor:
   _target_: pytorch_lightning.callbacks.LearningRateMonitor
   logging_interval: step
-reconstruction_figure:     # recon.png after each validation (start, goal, predicted goal per hand)
+reconstruction_figure:     # recon.png after each validation: a row per sample, titled with its source and
+                           # embodiment (names from the datamodule); start | goal | prediction per hand
   _target_: gala_exp.callbacks.ReconstructionFigure
   dirpath: ${paths.output_dir}

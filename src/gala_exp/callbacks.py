@@ -4,6 +4,7 @@ post-fit checks a stage config chooses (``stage.callbacks``; stage 1: :class:`Co
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -17,12 +18,31 @@ class ReconstructionFigure(pl.Callback):
 
     Writes `<dirpath>/recon.png` (the latest) and `<dirpath>/recon/step<step>.png` (history), and hands the same
     figure to every logger that takes images (TensorBoard `add_figure`, W&B `log_image`). Only rank 0 draws.
+
+    Each row of the picture names its sample's source and embodiment. The batch carries ids only, and models do not
+    import the data package that owns the vocabularies, so the names come from here: `embodiment_names` /
+    `source_names` when given, else the datamodule's (`trainer.datamodule.embodiment_names` / `.source_names`,
+    position = id), else the picture shows the ids.
     """
 
-    def __init__(self, dirpath: str | Path, *, keep_history: bool = True) -> None:
+    def __init__(self, dirpath: str | Path, *, keep_history: bool = True,
+                 embodiment_names: Sequence[str] | None = None, source_names: Sequence[str] | None = None) -> None:
         self.dirpath = Path(dirpath)
         self.keep_history = keep_history
+        self.embodiment_names = None if embodiment_names is None else tuple(embodiment_names)
+        self.source_names = None if source_names is None else tuple(source_names)
         self._batch: Any = None
+
+    def names(self, trainer) -> dict[str, tuple[str, ...] | None]:
+        """The vocabularies that name the batch's ids: `embodiment_names`, `source_names` (None where unknown)."""
+        datamodule = getattr(trainer, "datamodule", None)
+
+        def vocabulary(given, attribute):
+            found = given if given is not None else getattr(datamodule, attribute, None)
+            return None if found is None else tuple(str(n) for n in found)
+
+        return {"embodiment_names": vocabulary(self.embodiment_names, "embodiment_names"),
+                "source_names": vocabulary(self.source_names, "source_names")}
 
     def on_validation_batch_end(self, trainer, pl_module, outputs, batch, batch_idx, dataloader_idx=0) -> None:
         if batch_idx == 0 and dataloader_idx == 0 and trainer.is_global_zero:
@@ -38,7 +58,7 @@ class ReconstructionFigure(pl.Callback):
         matplotlib.use("Agg", force=True)
         import matplotlib.pyplot as plt
 
-        fig = pl_module.reconstruction_figure(self._batch)
+        fig = pl_module.reconstruction_figure(self._batch, **self.names(trainer))
         self._batch = None
         step = trainer.global_step
         fig.suptitle(f"{fig._suptitle.get_text() + ' — ' if fig._suptitle else ''}step {step}", fontsize=9)

@@ -195,7 +195,9 @@ def test_contract_batch_trains_encodes_and_draws(name, tmp_path):
     path = tmp_path / f"{name}.png"
     fig.savefig(path)
     assert path.stat().st_size > 1000
-    assert len(fig.axes) == (0 if name == "gala_wo_pc" else 4)  # w/o PC: a note, no geometry to draw
+    # start | goal | prediction per valid hand; sample 1's right hand (no start) is one "not present" panel, except
+    # for OPFA, whose goal-only pair keeps goal and reconstruction; w/o PC: a note, no geometry to draw
+    assert len(fig.axes) == {"gala_wo_pc": 0, "opfa": 12}.get(name, 10)
 
 
 @pytest.mark.parametrize("name", ["gala", "opfa", "metis", "native_kinematics"])

@@ -166,7 +166,9 @@ def masked_mean(x: Tensor, mask: Tensor) -> Tensor:
 
 class FigureData(NamedTuple):
     """What :meth:`LatentActionModule.reconstruction_figure` draws: ``source``, ``target``, ``pred`` (M, H, ...) (clouds
-    or vectors per hand), ``error`` (M, H), ``valid`` (M, H) bool, ``label`` the name of ``pred`` in the legend."""
+    or vectors per hand), ``error`` (M, H), ``valid`` (M, H) bool (the prediction has a target: false draws the hand
+    as absent), ``label`` the name of ``pred`` in the titles, ``source_valid`` (M, H) bool or None (= ``valid``):
+    the start is data (OPFA reconstructs a goal whose start may be absent)."""
 
     source: Tensor
     target: Tensor
@@ -174,6 +176,7 @@ class FigureData(NamedTuple):
     error: Tensor
     valid: Tensor
     label: str
+    source_valid: Tensor | None = None
 
 
 class GeometryVariant(nn.Module):
@@ -732,7 +735,7 @@ class OPFAGeometry(GeometryVariant):
     def figure_data(self, model, batch: Mapping[str, Any]) -> FigureData:
         o = self.run(model, batch, update=False, backward=False)
         return FigureData(o.points[:, 0], o.points[:, 1], o.recon[:, 1], o.error[:, 1], o.mask[:, 1],
-                          "reconstructed goal")
+                          "reconstructed goal", source_valid=o.mask[:, 0])
 
 
 GEOMETRY_VARIANTS: dict[str, type[GeometryVariant]] = {

@@ -37,7 +37,7 @@ baseline (``*_copy``), each over the same entries. A latent that carries the sam
 from __future__ import annotations
 
 import copy
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 
 import pytorch_lightning as pl
@@ -45,7 +45,6 @@ import torch
 from torch import Tensor, nn
 from torchmetrics import MeanMetric
 
-from gala_exp.batch import SIDES
 from gala_exp.models.components.quantizer import VectorQuantizer
 from gala_exp.models.latent_action.geometry_variants import (
     FrameSet,
@@ -440,49 +439,38 @@ class LatentActionModule(pl.LightningModule):
                 if k.endswith("_indices") and k.split("_")[0] in ("visual", "geometric")}
 
     @torch.no_grad()
-    def reconstruction_figure(self, batch: Mapping[str, Any], num_samples: int | None = None):
-        """A matplotlib Figure: per sample (rows) and hand (columns), the start, goal and predicted goal.
+    def reconstruction_figure(self, batch: Mapping[str, Any], num_samples: int | None = None, *,
+                              embodiment_names: Sequence[str] | None = None,
+                              source_names: Sequence[str] | None = None):
+        """A matplotlib Figure: per sample (rows, one per source of the batch first) and hand, the start, goal and
+        predicted goal in panels that share their limits (:mod:`~.figure`); a hand without a valid pair is a
+        labelled empty panel.
 
-        Point variants draw 3D clouds (OPFA: its reconstruction of the goal cloud from the goal's codes); METIS
-        draws keypoints; Native Kinematics plots the joint vectors; ``none`` says it has no geometric stream.
+        ``embodiment_names`` / ``source_names`` name the batch's ``embodiment`` / ``dataset`` ids (the data config's
+        vocabularies: the model has only the ids). Point variants draw 3D clouds (OPFA: its reconstruction of the
+        goal cloud from the goal's codes); METIS draws keypoints; Native Kinematics plots the joint vectors;
+        ``none`` says it has no geometric stream.
         """
         from matplotlib.figure import Figure
 
-        B = self._batch_size(batch)
-        n = max(1, min(num_samples or self.figure_samples, B))
-        def head(v):
-            batched = (isinstance(v, Tensor) and v.ndim > 0 and v.shape[0] == B) or \
-                (isinstance(v, (list, tuple)) and len(v) == B)
-            return v[:n] if batched else v
+        from gala_exp.models.latent_action.figure import draw_reconstruction, figure_rows, row_label
 
-        sub = {k: head(v) for k, v in batch.items()}
+        B = self._batch_size(batch)
+        rows = figure_rows(batch, num_samples or self.figure_samples, B)
+        index = torch.tensor(rows, dtype=torch.long)
+
+        def pick(v):
+            if isinstance(v, Tensor) and v.ndim > 0 and v.shape[0] == B:
+                return v[index.to(v.device)]
+            return [v[i] for i in rows] if isinstance(v, (list, tuple)) and len(v) == B else v
+
+        sub = {k: pick(v) for k, v in batch.items()}
         g = self.geometry
         data = g.figure_data(self, sub)
         if data is None:
             fig = Figure(figsize=(4, 2))
             fig.text(0.5, 0.5, f"geometry {g.name!r}: no geometric stream to draw", ha="center", va="center")
             return fig
-        src, tgt, pred, err, valid, what = data
-        src, tgt, pred = (x.detach().float().cpu() for x in (src, tgt, pred))
-        H = src.shape[1]
-        fig = Figure(figsize=(4.0 * H, 3.6 * n))
-        for i in range(n):
-            for h in range(H):
-                title = f"#{i} {SIDES[h]}: " + (f"{g.metric} {float(err[i, h]):.4g}" if valid[i, h] else "invalid")
-                if g.plot == "points":
-                    ax = fig.add_subplot(n, H, i * H + h + 1, projection="3d")
-                    for cloud, colour, label in ((src, "0.6", "start"), (tgt, "tab:blue", "goal"),
-                                                 (pred, "tab:red", what)):
-                        c = cloud[i, h][:: max(1, cloud.shape[2] // 512)]  # at most ~512 points per cloud
-                        ax.scatter(c[:, 0], c[:, 1], c[:, 2], s=1, c=colour, label=label, depthshade=False)
-                else:
-                    ax = fig.add_subplot(n, H, i * H + h + 1)
-                    for vec, colour, label in ((src, "0.6", "start"), (tgt, "tab:blue", "goal"),
-                                               (pred, "tab:red", what)):
-                        ax.plot(vec[i, h].numpy(), color=colour, marker=".", label=label)
-                    ax.set_xlabel("joint")
-                ax.set_title(title, fontsize=9)
-                if i == 0 and h == 0:
-                    ax.legend(fontsize=7, loc="upper left")
-        fig.tight_layout()
-        return fig
+        labels = [row_label(sub, i, embodiment_names=embodiment_names, source_names=source_names)
+                  for i in range(len(rows))]
+        return draw_reconstruction(data, plot=g.plot, metric=g.metric, rows=labels)
