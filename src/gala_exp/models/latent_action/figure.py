@@ -2,7 +2,7 @@
 
 ::
 
-    ┌ #0  source: mini/human · embodiment: human_hand · episode 3, frame 12 ────────────────────────────┐
+    ┌ #0  source: human · embodiment: human_hand · episode 3, frame 12 ─────────────────────────────────┐
     │ left · start │ left · goal │ left · predicted goal ║ right hand: not present (no valid pair)      │
     └──────────────┴─────────────┴───────────────────────╨──────────────────────────────────────────────┘
 
@@ -10,10 +10,12 @@ The three panels of a hand share one box: the same limits on every axis (a cube 
 clouds, so equal aspect) or, for joint vectors, the same x and y limits, so a reader compares shapes and positions
 directly. A hand without a valid start -> goal pair (``valid`` false: ``points_mask`` / ``keypoints_mask`` /
 ``native_mask`` false in a frame) is one labelled empty panel: the all-zero cloud that stands in for it in the batch
-is not data and is never drawn. Each row names the sample's source (the batch's ``dataset`` id) and embodiment
-(its ``embodiment`` id) through the vocabularies the caller passes: the model knows ids, the data config knows names
-(``GalaDataModule.source_names`` / ``embodiment_names``; :class:`gala_exp.callbacks.ReconstructionFigure` hands them
-over), and a name the caller did not give shows as its id.
+is not data and is never drawn; likewise an absent start of a pair whose goal is drawn (OPFA reconstructs each
+frame alone) is a "start: not present" panel. Each row names the sample's source (the batch's ``dataset`` id)
+and embodiment (its ``embodiment`` id) through the vocabularies the caller passes: the model knows ids, the data
+config knows names (``GalaDataModule.source_names`` / ``embodiment_names``;
+:class:`gala_exp.callbacks.ReconstructionFigure` hands them over), and a name the caller did not give shows as its
+id.
 """
 
 from __future__ import annotations
