@@ -2,9 +2,10 @@
 # the appendix says nothing, a *reading* labelled on its line. The keys are the stage-1 switches the model's parts
 # read (`${recipe.<key>}` in conf/model, conf/codebook, conf/encoder, conf/transformer, conf/decoder);
 # recipe=stage1_cpu turns some of them on for the CPU mini corpus.
-# *reading*, not in the paper, on in this recipe too: the codebooks' dead-code restart and data-dependent init
-# (conf/codebook/vq.yaml `restart`, `init_from_data`, and `dead_code_threshold` below). Nobody can run the paper's
-# scale here to justify switching them off, so they stay on and labelled (tests/framework/test_reading_labels.py).
+# *readings* the appendix does not describe, on in this recipe too: the codebooks' dead-code restart and
+# data-dependent init (conf/codebook/vq.yaml `restart`, `init_from_data`, and `dead_code_threshold` below). Nobody
+# can run the paper's scale here to justify switching them off, so they stay on, labelled
+# (tests/framework/test_reading_labels.py).
 # conf/config.yaml selects this recipe, so `python run.py` and experiment=stage1_paper train the paper's recipe.
 defaults:
   - stage1_schema                      # the stage-1 recipe's keys and types (gala_exp.config.schemas.Stage1Recipe)
