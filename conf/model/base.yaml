@@ -3,7 +3,7 @@
 # only what differs. Composing it alone asks for a geometry (`model/geometry` is mandatory here).
 # The recipe switches (`${recipe.<key>}`) come from conf/recipe/ (recipe=stage1_paper | stage1_cpu).
 defaults:
-  - /encoder/visual@visual_encoder: conv_small   # CPU default; dinov2 = the paper's frozen DINOv2
+  - /encoder/visual@visual_encoder: conv_small   # CPU default; dinov2: frozen DINOv2 (*reading*)
   - /codebook@visual_codebook: vq                # visual codebook (size below)
   - /codebook@geometric_codebook: vq             # geometric codebook (size below)
   - /transformer@transformer: spatio_temporal    # the spatio-temporal transformer

@@ -4,7 +4,7 @@
 # Measured on this corpus (val, 2026-12-14): without the switches both codebooks sit on one code and
 # pred == shuffled. With them GALA's geometric codes are used (perplexity ~6 of 8) and carry the sample's motion
 # (1,000 steps: Chamfer pred 0.016 < shuffled 0.038 < copy 0.039). The visual latent needed two more: a frozen
-# ConvSmall (as the paper freezes DINOv2; a trainable one collapses to one code even with FiLM, an entropy term or an
+# ConvSmall (as stage1_paper freezes DINOv2; a trainable one collapses to one code even with FiLM, an entropy term or an
 # unquantised latent) and a coarser token grid. At patch stride 16 (6x6 tokens) random-conv feature changes are
 # high-dimensional (the top 16 principal components explain 16% of their variance) and the latent stayed 2-4% below
 # shuffled codes after 600 steps; at stride 32 (3x3 tokens per view) GALA's visual pred is 10% below shuffled after

@@ -18,7 +18,7 @@ PAPER_RECIPE = {
     "visual_entropy_weight": 0.0,         # plain VQ: no code-usage regulariser
     "geometric_entropy_weight": 0.0,      # plain VQ: no code-usage regulariser
     "visual_decoder_film": False,         # the latent enters the visual decoder by attention only
-    "visual_encoder_frozen": False,       # conv_small trains (the paper's DINOv2 is frozen by its own file)
+    "visual_encoder_frozen": False,       # conv_small trains (stage1_paper's DINOv2 is frozen by its file)
     "visual_encoder_channels": None,      # conv_small's own widths
 }
 
