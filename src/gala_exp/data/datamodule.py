@@ -25,12 +25,22 @@ leaves them alone instead of sharding them a second time; Lightning calls `set_e
 epoch); validation shards hold every pair exactly once and so may differ by one sample: reduce validation metrics
 per epoch (Lightning's default for `validation_step` logging), not with per-step `sync_dist`.
 
+Resume (`ckpt_path=...`) is exact, also from the middle of an epoch: `state_dict()` (Lightning stores it in the
+checkpoint) records the training epoch, how many training batches of it went through `on_after_batch_transfer` (the
+ones the model consumed: Lightning prefetches the next raw batch, but transfers it only when it runs it) and the
+state of the on-device training generator (point resampling, mesh sampling, augmentation). `load_state_dict` makes
+the resumed epoch's sampler skip the consumed batches and puts the generator back, so steps after a resume see the
+same samples and the same draws as an uninterrupted run. Lightning's own answer for a mid-epoch restart is to start
+the epoch's iteration again from its first batch (with a warning), which repeats the first batches and changes every
+later step.
+
 Models must not override `on_after_batch_transfer` themselves: Lightning then uses the DataModule's (with a warning),
 which is the one that makes the point clouds.
 """
 
 from __future__ import annotations
 
+import itertools
 import logging
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
@@ -110,9 +120,20 @@ class RankShardedSampler(DistributedSampler):
         self.epoch = 0
         self.shuffle = isinstance(sampler, BalancedPairSampler)
         self.drop_last = False
+        self.resume_epoch, self.resume_skip = -1, 0
+
+    def resume_at(self, epoch: int, skip: int) -> None:
+        """Iterating epoch ``epoch`` skips its first ``skip`` ids (consumed before a checkpoint); other epochs are
+        whole. ``__len__`` stays the whole epoch's: Lightning counts the consumed batches itself."""
+        self.resume_epoch, self.resume_skip = int(epoch), int(skip)
 
     def __iter__(self):
+        if self.resume_skip and self.sampler_epoch() == self.resume_epoch:
+            return itertools.islice(iter(self.sampler), self.resume_skip, None)
         return iter(self.sampler)
+
+    def sampler_epoch(self) -> int:
+        return int(getattr(self.sampler, "epoch", self.epoch))
 
     def __len__(self) -> int:
         return len(self.sampler)
@@ -284,6 +305,11 @@ class GalaDataModule(pl.LightningDataModule):
         self.weights: np.ndarray | None = None
         self.layout: BatchLayout | None = None
         self.cloud_builder: CloudBuilder | None = None
+        # resume bookkeeping (state_dict): training batches transferred in `_train_epoch`, the training device, and
+        # what a checkpoint asked to restore before the loader / the generator existed
+        self._train_epoch, self._train_batches = 0, 0
+        self._train_device: torch.device | None = None
+        self._pending_generator: tuple[str, torch.Tensor] | None = None
 
     # ------------------------------------------------------------------------------------------------ config
     @staticmethod
@@ -463,7 +489,10 @@ class GalaDataModule(pl.LightningDataModule):
         return SequentialPairSampler(self.indices[split], num_replicas=world, rank=rank, shuffle_seed=self.split_seed)
 
     def train_dataloader(self) -> DataLoader:
-        return self._loader("train", self.train_sampler(), train=True)
+        loader = self._loader("train", self.train_sampler(), train=True)
+        if self._train_batches:  # resumed mid-epoch (load_state_dict): skip what the checkpointed run consumed
+            loader.sampler.resume_at(self._train_epoch, self._train_batches * self.batch_size)
+        return loader
 
     def val_dataloader(self) -> DataLoader:
         return self._loader("val", self.eval_sampler("val"), train=False)
@@ -483,7 +512,43 @@ class GalaDataModule(pl.LightningDataModule):
     def on_after_batch_transfer(self, batch: Any, dataloader_idx: int) -> Any:
         trainer = getattr(self, "trainer", None)
         train = bool(trainer is not None and trainer.training)
+        if train:
+            self._count_training_batch(int(trainer.current_epoch), batch["joints"].device)
         return self.make_geometry(batch, train=train)
+
+    def _count_training_batch(self, epoch: int, device: torch.device) -> None:
+        if epoch != self._train_epoch:
+            self._train_epoch, self._train_batches = epoch, 0
+        self._train_batches += 1
+        self._train_device = device
+        if self._pending_generator is not None:
+            saved_on, state = self._pending_generator
+            self._pending_generator = None
+            if self.cloud_builder is None:
+                self.setup()
+            if saved_on == str(device):
+                self.cloud_builder.generator(device).set_state(state)
+            else:  # a CPU generator's state means nothing to a CUDA one (and back): the draws restart from the seed
+                log.warning("resumed on %s from a checkpoint whose point draws ran on %s: the training generator "
+                            "restarts from its seed", device, saved_on)
+
+    # ------------------------------------------------------------------------------------------------ resume
+    def state_dict(self) -> dict[str, Any]:
+        """What an exact resume needs (module docstring): the training epoch, its batches consumed so far, and the
+        on-device training generator's state (as a CPU uint8 tensor) with its device."""
+        state: dict[str, Any] = {"train_epoch": self._train_epoch, "train_batches": self._train_batches}
+        if self._train_device is not None and self.cloud_builder is not None:
+            gen = self.cloud_builder.generator(self._train_device)
+            state["generator"] = {"device": str(self._train_device), "state": gen.get_state().cpu()}
+        return state
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`'s: the next training loader skips the consumed batches of the saved epoch;
+        the generator state is applied at the first training batch (when its device is known)."""
+        self._train_epoch = int(state_dict.get("train_epoch", 0))
+        self._train_batches = int(state_dict.get("train_batches", 0))
+        gen = state_dict.get("generator")
+        self._pending_generator = None if gen is None else (str(gen["device"]), gen["state"])
 
     def __str__(self) -> str:
         # Lightning's __str__ builds every dataloader (which would set up, even build, the corpus): stay inert.
