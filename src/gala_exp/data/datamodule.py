@@ -32,7 +32,8 @@ state of the on-device training generator (point resampling, mesh sampling, augm
 the resumed epoch's sampler skip the consumed batches and puts the generator back, so steps after a resume see the
 same samples and the same draws as an uninterrupted run. Lightning's own answer for a mid-epoch restart is to start
 the epoch's iteration again from its first batch (with a warning), which repeats the first batches and changes every
-later step.
+later step. Under DDP Lightning saves rank 0's state only: every rank's sampler position is restored (the batch
+counts are equal), the generator of rank 0 only (the others restart theirs from their seeds, with a warning).
 
 Models must not override `on_after_batch_transfer` themselves: Lightning then uses the DataModule's (with a warning),
 which is the one that makes the point clouds.
@@ -539,7 +540,8 @@ class GalaDataModule(pl.LightningDataModule):
         state: dict[str, Any] = {"train_epoch": self._train_epoch, "train_batches": self._train_batches}
         if self._train_device is not None and self.cloud_builder is not None:
             gen = self.cloud_builder.generator(self._train_device)
-            state["generator"] = {"device": str(self._train_device), "state": gen.get_state().cpu()}
+            state["generator"] = {"device": str(self._train_device), "rank": self._world()[1],
+                                  "state": gen.get_state().cpu()}
         return state
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
@@ -548,7 +550,12 @@ class GalaDataModule(pl.LightningDataModule):
         self._train_epoch = int(state_dict.get("train_epoch", 0))
         self._train_batches = int(state_dict.get("train_batches", 0))
         gen = state_dict.get("generator")
-        self._pending_generator = None if gen is None else (str(gen["device"]), gen["state"])
+        self._pending_generator = None
+        if gen is not None and int(gen.get("rank", 0)) == self._world()[1]:
+            self._pending_generator = (str(gen["device"]), gen["state"])
+        elif gen is not None:  # Lightning saves rank 0's state only; every rank's batch count is the same
+            log.warning("resumed rank %d from rank %d's datamodule state: its point-draw generator restarts from "
+                        "its seed (the sampler position is restored)", self._world()[1], int(gen["rank"]))
 
     def __str__(self) -> str:
         # Lightning's __str__ builds every dataloader (which would set up, even build, the corpus): stay inert.

@@ -356,7 +356,8 @@ class TransitionGeometry(GeometryVariant):
 
     @torch.no_grad()
     def diagnostics(self, model, tr: Transition, perm: Tensor) -> dict[str, tuple[Tensor, Tensor]]:
-        """Forward-direction errors with own, shuffled and no (copy-the-start) codes."""
+        """Forward-direction errors with own, shuffled and no (copy-the-start) codes. The borrowed codes reach the
+        decoder through ``model.decoder_latent``, as the own ones did (a negative control's cut applies to both)."""
         B = tr.size
         if B < 2:
             return {}
@@ -365,7 +366,7 @@ class TransitionGeometry(GeometryVariant):
         if tr.visual is not None:
             decoder = model.visual_decoder
             src, tgt, vm = tr.vis_src[:B], tr.vis_tgt[:B], tr.view_mask[:B]
-            shuffled = decoder(src, vm, tr.visual.vq.quantized[:B][perm])
+            shuffled = decoder(src, vm, model.decoder_latent(tr.visual.vq.quantized[:B][perm], B))
             m = vm & tr.visual.valid[:B][perm][:, None]  # entries whose borrowed code is a real one
             out["visual_pred"] = (tr.visual.err[:B], m)
             copy_err = decoder.error(tr.vis_copy[:B].float(), tgt.float(), vm)  # in target space
@@ -373,7 +374,7 @@ class TransitionGeometry(GeometryVariant):
             out["visual_shuffled"] = (decoder.error(shuffled.float(), tgt.float(), vm), m)
         if tr.geometric is not None:
             frames = tr.frames.take(slice(0, B))
-            shuffled = self.decode(frames, tr.geometric.vq.quantized[:B][perm])
+            shuffled = self.decode(frames, model.decoder_latent(tr.geometric.vq.quantized[:B][perm], B))
             src_valid = tr.geometric.valid[:B][perm][:, list(self.hand_stream)]  # (B, H)
             m = frames.pair_mask & src_valid
             name = self.metric

@@ -32,6 +32,12 @@ Collapse diagnostics (validation and test, DESIGN §7): the decoders' error with
 (``*_pred``), with the codes of another sample of the batch (``*_shuffled``, a cyclic shift) and the copy-the-start
 baseline (``*_copy``), each over the same entries. A latent that carries the sample's motion shows
 ``pred < copy`` and ``pred < shuffled``; ``pred ≈ shuffled`` means the codes are ignored (collapse).
+
+Negative control (``latent_ablation``, a test tool, never set by conf/): ``"zeros"`` feeds every decoder zeros
+instead of its codes, ``"shuffled"`` the codes of another sample of the batch (a fresh random derangement per
+call). Either cuts the latent out of the reconstruction, so the diagnostics must then read ``pred ≈ shuffled`` and
+:func:`gala_exp.eval.collapse.collapse_checks` must fail: the checks are shown to detect an unused latent on the
+real module, not only on made-up numbers.
 """
 
 from __future__ import annotations
@@ -53,10 +59,12 @@ from gala_exp.models.latent_action.geometry_variants import (
     GeometryVariant,
     LatentBranch,
     Transition,
+    TransitionGeometry,
     build_geometry,
 )
 
-__all__ = ["DEFAULT_LOSS_WEIGHTS", "LatentActionModule", "shuffle_permutation"]
+__all__ = ["DEFAULT_LOSS_WEIGHTS", "LATENT_ABLATIONS", "LatentActionModule", "random_derangement",
+           "shuffle_permutation"]
 
 # Table VI: Chamfer 1.0, forward/backward 1.0/1.0. *Reading*: the visual, keypoint, native and VQ weights are 1.0.
 DEFAULT_LOSS_WEIGHTS: dict[str, float] = {
@@ -65,6 +73,19 @@ DEFAULT_LOSS_WEIGHTS: dict[str, float] = {
 # `commitment` may ride along in the same mapping (conf/stage/stage1.yaml keeps all stage-1 weights together);
 # it is applied inside the codebooks, so here it is only checked against them.
 _EXTRA_WEIGHT_KEYS = ("commitment",)
+#: ``latent_ablation`` values: None (the model), or the negative control's cut of the latent (module docstring).
+LATENT_ABLATIONS = (None, "zeros", "shuffled")
+
+
+def random_derangement(size: int, device: torch.device | None = None) -> Tensor:
+    """(size,) int64 permutation without fixed points, drawn from the global torch RNG: a uniformly random
+    ``size``-cycle (sample ``order[k]`` borrows from ``order[k + 1]``). For ``size`` < 2, the identity."""
+    if size < 2:
+        return torch.arange(size, device=device)
+    order = torch.randperm(size, device=device)
+    perm = torch.empty_like(order)
+    perm[order] = torch.roll(order, -1)
+    return perm
 
 
 def shuffle_permutation(groups: Tensor | None, size: int) -> Tensor:
@@ -114,6 +135,9 @@ class LatentActionModule(pl.LightningModule):
         latent_dim: D (Table VI: 128).
         num_views, num_points, num_keypoints, native_dim, num_embodiments: data sizes (the data config's).
         figure_samples: samples drawn by :meth:`reconstruction_figure`.
+        latent_ablation: None, or a negative control's cut of the latent, ``"zeros"`` | ``"shuffled"`` (module
+            docstring; transition variants only). Not a config key: tests pass it to the constructor. It adds no
+            parameter or buffer, so the state_dict is the model's.
     """
 
     def __init__(
@@ -136,6 +160,7 @@ class LatentActionModule(pl.LightningModule):
         num_embodiments: int = 1,
         figure_samples: int = 3,
         visual_target_momentum: float | None = None,
+        latent_ablation: str | None = None,
     ) -> None:
         super().__init__()
         sizes = GeometrySizes(
@@ -151,6 +176,11 @@ class LatentActionModule(pl.LightningModule):
         elif not isinstance(geometry, GeometryVariant):
             geometry = geometry(sizes=sizes)
         self.geometry: GeometryVariant = geometry
+        if latent_ablation not in LATENT_ABLATIONS:
+            raise ValueError(f"latent_ablation must be one of {LATENT_ABLATIONS}, got {latent_ablation!r}")
+        if latent_ablation is not None and not isinstance(geometry, TransitionGeometry):
+            raise ValueError(f"latent_ablation cuts a transition's latent; geometry {geometry.name!r} has none")
+        self.latent_ablation = latent_ablation
         self._validate_components(visual_encoder, point_encoder, visual_codebook, geometric_codebook, transformer,
                                   visual_decoder, latent_dim)
         self.visual_encoder = visual_encoder
@@ -311,6 +341,18 @@ class LatentActionModule(pl.LightningModule):
                     stream.append(torch.full((T,), 1 + self.geometry.hand_stream[h], device=device))
         return torch.cat(tok, 1), torch.cat(msk, 1), torch.cat(time), torch.cat(stream)
 
+    def decoder_latent(self, quantized: Tensor, size: int) -> Tensor:
+        """What a decoder receives for the codes ``quantized`` (n * size, ...): the codes themselves, or with
+        ``latent_ablation`` zeros (``"zeros"``) or, within each block of ``size`` rows (one direction of the
+        batch; a sample must not borrow its own time-reversed code), another sample's codes (``"shuffled"``)."""
+        if self.latent_ablation is None:
+            return quantized
+        if self.latent_ablation == "zeros":
+            return torch.zeros_like(quantized)
+        blocks = quantized.shape[0] // size
+        perm = torch.cat([random_derangement(size, quantized.device) + k * size for k in range(blocks)])
+        return quantized[perm]
+
     def transition(self, batch: Mapping[str, Any], *, update: bool, backward: bool,
                    decode: bool = True) -> Transition:
         """The latent-action pass of a :class:`~.geometry_variants.TransitionGeometry`: visual and geometric tokens of
@@ -341,7 +383,7 @@ class LatentActionModule(pl.LightningModule):
             src, tgt, copy_src = feats[:, 0], targets[:, 1], targets[:, 0]  # targets: stop-gradient (DESIGN §7)
             pred = err = None
             if decode:
-                pred = self.visual_decoder(src, view_mask, vq.quantized)
+                pred = self.visual_decoder(src, view_mask, self.decoder_latent(vq.quantized, B))
                 err = self.visual_decoder.error(pred.float(), tgt.float(), view_mask)
             vis = LatentBranch(vq, valid, lmask, pred, err, view_mask)
         if S:
@@ -350,7 +392,7 @@ class LatentActionModule(pl.LightningModule):
             vq = self.geometric_codebook(g_lat, lmask, update=update, reduction="none")
             pred = err = None
             if decode:
-                pred = self.geometry.decode(frames, vq.quantized)
+                pred = self.geometry.decode(frames, self.decoder_latent(vq.quantized, B))
                 err = self.geometry.error(pred, frames)
             geo = LatentBranch(vq, valid, lmask, pred, err, frames.pair_mask)
         return Transition(B, 2 if backward else 1, vis, geo, src, tgt, copy_src, view_mask, frames)
