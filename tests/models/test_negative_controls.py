@@ -89,8 +89,8 @@ def _assert_controls(seed: int) -> None:
     uncut = _train_and_measure(None, seed)
     assert all(c.passed for c in collapse_checks(uncut)), (uncut, [str(c) for c in collapse_checks(uncut)])
     # measured (seeds 0-2 x ATEN_CPU_CAPABILITY default/avx2, one thread, 300 steps): pred / min(copy, shuffled)
-    # 0.006-0.008 against the checks' 0.95, pred ~0.001 vs copy 0.157 and shuffled ~0.39; geometric perplexity
-    # 2.0-4.0 against its floor 2.0 (the two motions take at least two codes). The codes separate by step 100-200
+    # 0.006-0.009 (worst: seed 2 under the default kernel) against the checks' 0.95, pred 0.001-0.0015 vs copy 0.157
+    # and shuffled ~0.39; geometric perplexity 2.0-4.5 against its floor 2.0 (the two motions take at least two codes). The codes separate by step 100-200
     # (at lr 5e-3 they separated and merged again on seed 0 under the default kernel: hence lr 2e-3 and 300 steps).
     for ablation in ("zeros", "shuffled"):
         cut = _train_and_measure(ablation, seed)
@@ -99,7 +99,7 @@ def _assert_controls(seed: int) -> None:
         pred, shuffled = cut["val/chamfer_pred"], cut["val/chamfer_shuffled"]
         # pred ≈ shuffled: "zeros" feeds both the same zeros (equal by construction); "shuffled" feeds both some
         # other sample's codes, which the decoder has learnt to ignore. Measured (same sweep): the two agree to 4
-        # significant digits (pred 0.090-0.101, |pred / shuffled - 1| < 1e-4), 100x inside the 1% bound, and the
+        # significant digits (pred 0.090-0.124, |pred / shuffled - 1| < 1e-4), 100x inside the 1% bound, and the
         # check "pred < shuffled" needs pred below 0.95 x shuffled.
         assert abs(pred / shuffled - 1.0) < 0.01, (ablation, cut)
 
