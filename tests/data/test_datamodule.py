@@ -388,7 +388,7 @@ def test_augmentation_training_only_and_pair_consistent(corpus):
     torch.testing.assert_close(plain["points"], again["points"], rtol=0, atol=0)  # no augmentation, deterministic
     # Lightning decides: on_after_batch_transfer augments only while the trainer is training
     for training in (False, True):
-        d.trainer = type("T", (), {"training": training})()
+        d.trainer = type("T", (), {"training": training, "current_epoch": 0})()  # what the datamodule reads
         out = d.on_after_batch_transfer(clone(raw), 0)
         same = torch.equal(out["points"], plain["points"])
         assert same is (not training)
