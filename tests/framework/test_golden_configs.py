@@ -40,6 +40,9 @@ TARGETS_MOVED: dict[str, str] = {
     "gala_exp.eval.evaluate.evaluate": "gala_exp.tasks.eval.evaluate",
     "gala_exp.eval.probe_task.probe": "gala_exp.tasks.probe.probe",
     "gala_exp.eval.viz.show_embodiments": "gala_exp.tasks.show_embodiments.show_embodiments",
+    # issue 11 (after the redesign): Lightning's CSVLogger deleted metrics.csv on `ckpt_path=last`; the subclass
+    # keeps the rows before the resume (same arguments, same file otherwise)
+    "pytorch_lightning.loggers.CSVLogger": "gala_exp.loggers.ResumableCSVLogger",
 }
 
 

@@ -8,6 +8,9 @@ its first batch) and the on-device point draws from the generator state they had
 `GalaDataModule.state_dict`). Measured before that fix: the resumed steps 5-6 logged losses 0.1646 and 0.1601
 instead of 0.2629 and 0.1496, and 106 of 132 state_dict tensors differed (by up to 2.7e-3); with the sampler skip
 alone and the generator restarted from its seed, step 5 logged 0.2808 (106 tensors still differed).
+Codebook restarts are on at every step (dead-code threshold 1), so the resumed steps draw replacement codes: they
+come from each quantiser's own generator, whose state the checkpoint carries. Measured before that (the draws came
+from the global torch RNG, which no checkpoint holds): 108 of 132 tensors differed after the resume.
 """
 
 from __future__ import annotations
@@ -29,7 +32,9 @@ def _overrides(data_dir: Path, *extra: str) -> list[str]:
             "data.batch_size=4", "data.num_workers=0", "data.num_points=64", "data.image_size=[48,48]",
             "torch_threads=1", "model.transformer.depth=1", "trainer.max_steps=6", "trainer.val_check_interval=2",
             "trainer.limit_val_batches=1", "trainer.log_every_n_steps=1",
-            "callbacks.model_checkpoint.every_n_train_steps=2", *extra]
+            "callbacks.model_checkpoint.every_n_train_steps=2",
+            # every unused code restarts at every step, so steps 5-6 draw replacement codes after the resume
+            "model.visual_codebook.dead_code_threshold=1", "model.geometric_codebook.dead_code_threshold=1", *extra]
 
 
 def _run(data_dir: Path, run_root: Path, *extra: str) -> Path:
@@ -65,9 +70,11 @@ def test_four_steps_plus_resume_for_two_equal_six_steps_and_a_seed_repeats(tiny_
     differ = [k for k, v in a["state_dict"].items() if not torch.equal(v, b["state_dict"][k])]
     assert not differ, f"{len(differ)} of {len(a['state_dict'])} tensors differ after the resume, e.g. {differ[:5]}"
 
+    # metrics.csv of the resumed run directory holds every step: the 4 logged before the resume (Lightning's
+    # CSVLogger deleted them) and the 2 after, equal to the uninterrupted run's
     la, lb = _train_losses(whole), _train_losses(resumed)
-    assert sorted(la) == list(range(6)) and sorted(lb) == [4, 5]  # the resumed run logged steps 5 and 6
-    assert [la[4], la[5]] == [lb[4], lb[5]], (la, lb)
+    assert sorted(la) == sorted(lb) == list(range(6))
+    assert la == lb, (la, lb)
 
     # metrics.json: the final train and val numbers of the resumed run and of a repeat with the same seed
     ref = _numbers(whole)
@@ -75,3 +82,4 @@ def test_four_steps_plus_resume_for_two_equal_six_steps_and_a_seed_repeats(tiny_
         assert {k: v for k, v in other.items() if k != "global_step"} == \
             {k: v for k, v in ref.items() if k != "global_step"}
     assert all(torch.equal(v, _final(again)["state_dict"][k]) for k, v in a["state_dict"].items())
+

@@ -31,7 +31,9 @@ re-initialised from encoder outputs of the current batch (training only; never i
 ``init_from_data`` the first update initialises every code that way (data-dependent initialisation). Under
 torch.distributed, usage counts and EMA sums are all-reduced so every rank sees the same dead codes, and the
 replacement vectors are drawn on rank 0 and broadcast, so the codebooks stay identical across ranks. The optimiser
-state of a restarted code is not reset (its moments decay within a few steps).
+state of a restarted code is not reset (its moments decay within a few steps). The replacement rows are drawn
+from the quantiser's own generator, whose state the LatentActionModule writes into every checkpoint, so a resumed
+run restarts the same codes with the same rows as an uninterrupted one.
 """
 
 from __future__ import annotations
@@ -134,10 +136,31 @@ class VectorQuantizer(nn.Module):
             self.codebook = nn.Parameter(init)
         self.register_buffer("steps_since_used", torch.zeros(num_codes, dtype=torch.long))
         self.register_buffer("initialized", torch.tensor(not init_from_data))
+        self._generator: torch.Generator | None = None  # restart draws; seeded at the first draw (rng_state)
 
     def extra_repr(self) -> str:
         return (f"num_codes={self.num_codes}, dim={self.dim}, lookup_dim={self.lookup_dim}, cosine={self.cosine}, "
                 f"commitment={self.commitment}, ema={self.ema}, entropy_weight={self.entropy_weight}")
+
+    def _draws(self) -> torch.Generator:
+        """The CPU generator of the restart draws: seeded from the global torch RNG at the first draw (so a seeded
+        run repeats), then on its own, so that its state can travel in a checkpoint (:meth:`rng_state`; the global
+        RNG does not) and a resumed run draws the same replacement codes as an uninterrupted one."""
+        if self._generator is None:
+            self._generator = torch.Generator().manual_seed(int(torch.randint(2**62, (), dtype=torch.int64)))
+        return self._generator
+
+    def rng_state(self) -> Tensor | None:
+        """State of the restart draws' generator (None before the first draw); see :meth:`set_rng_state`."""
+        return None if self._generator is None else self._generator.get_state()
+
+    def set_rng_state(self, state: Tensor | None) -> None:
+        """Restore :meth:`rng_state` (None: unseeded, as a fresh module)."""
+        if state is None:
+            self._generator = None
+        else:
+            self._generator = torch.Generator()
+            self._generator.set_state(state)
 
     @torch.no_grad()
     def _replace_codes(self, codes: Tensor, candidates: Tensor) -> int:
@@ -148,9 +171,9 @@ class VectorQuantizer(nn.Module):
         if not _distributed() or dist.get_rank() == 0:
             n = candidates.shape[0]
             if n:
-                pick = torch.randperm(n, device=candidates.device)[:d] if n >= d else \
-                    torch.randint(n, (d,), device=candidates.device)
-                new = candidates[pick].to(new.dtype)
+                g = self._draws()
+                pick = torch.randperm(n, generator=g)[:d] if n >= d else torch.randint(n, (d,), generator=g)
+                new = candidates[pick.to(candidates.device)].to(new.dtype)
                 ok.fill_(1)
         if _distributed():
             dist.broadcast(ok, src=0)

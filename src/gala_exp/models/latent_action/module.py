@@ -431,6 +431,25 @@ class LatentActionModule(pl.LightningModule):
                     self.log(f"{stage}/{name}", metrics[name], on_step=False, on_epoch=True)
         return total
 
+    # ------------------------------------------------------------------ checkpoints
+    def _quantizers(self) -> dict[str, VectorQuantizer]:
+        return {name: m for name, m in self.named_modules() if isinstance(m, VectorQuantizer)}
+
+    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        """The codebooks' restart generators (not in the state_dict, which the zoo loads strictly): with them a
+        resumed run draws the same replacement codes as an uninterrupted one."""
+        checkpoint["codebook_rng"] = {name: q.rng_state() for name, q in self._quantizers().items()}
+
+    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        states = checkpoint.get("codebook_rng")
+        if states is None:  # a checkpoint from before: the generators seed themselves at their next draw
+            return
+        quantizers = self._quantizers()
+        if set(states) != set(quantizers):
+            raise KeyError(f"checkpoint's codebook_rng names {sorted(states)}, the model has {sorted(quantizers)}")
+        for name, state in states.items():
+            quantizers[name].set_rng_state(state)
+
     # ------------------------------------------------------------------ Lightning hooks
     def training_step(self, batch: Mapping[str, Any], batch_idx: int) -> Tensor:
         return self._step(batch, "train")
