@@ -7,8 +7,10 @@
    21 keypoints, batched, vs per frame numpy canonicalisation + ``trimesh.sample.sample_surface`` (goal >= 5x).
 2. chamfer: forward + backward at B=64, N=M=1024, chunked ``chamfer_distance`` vs dense ``torch.cdist``; time and
    peak memory (the analytic size of the largest intermediate, and the max-RSS growth of a fresh subprocess).
-3. robot end-effector clouds: batched ``EndEffector.point_cloud`` for 1,000 configurations vs per frame FK +
-   trimesh sampling of every posed link (goal >= 50x), and single-core frames/s. Skipped with a message when
+3. robot end-effector clouds: batched ``EndEffector.point_cloud`` for 1,000 configurations vs (a) per frame FK +
+   trimesh sampling of every posed link (goal >= 50x), and vs the fair baselines that pose the same bank per frame:
+   (b) the same pytorch-kinematics FK one frame at a time, (c) MuJoCo's mj_kinematics one frame at a time; single-
+   core frames/s. Skipped with a message when
    ``gala_exp.embodiments`` is not available.
 
 Prints a table and writes bench/results/geometry.json.
@@ -283,11 +285,39 @@ def bench_robot(frames: int, repeats: int, embodiment: str = "gr1_fourier", side
 
     def batched():
         with torch.no_grad():
-            return ee.point_cloud(q)
+            return ee.point_cloud(q, generator=torch.Generator().manual_seed(0))
+
+    # The fair baselines a user would write: per-frame forward kinematics posing the *same* bank (no mesh
+    # sampling per frame), (a) the same pytorch-kinematics code one frame at a time, (b) MuJoCo's own
+    # mj_kinematics on the robosuite model, one frame at a time, posing the bank in numpy.
+    def per_frame_torch():
+        gen = torch.Generator().manual_seed(0)
+        with torch.no_grad():
+            return [ee.point_cloud(q[i : i + 1], generator=gen) for i in range(frames)]
+
+    mj = _mujoco_bank_poser(ee, embodiment, side)
+
+    def per_frame_mujoco():
+        rng = np.random.default_rng(0)
+        out = []
+        for i in range(frames):
+            pts = mj(q[i].numpy().astype(np.float64))
+            if len(pts) > N_POINTS:
+                pts = pts[rng.choice(len(pts), N_POINTS, replace=False)]
+            out.append(pts)
+        return out
 
     cloud = batched()
     assert tuple(cloud.shape) == (frames, N_POINTS, 3), cloud.shape
+    # the MuJoCo poser puts the bank where ee does (same bank, same frames): an independent check of the baseline
+    with torch.no_grad():
+        T = ee.link_transforms(q[:1])[0].double()
+    ref = torch.cat([(ee.bank_points[ee.bank_links == l].double() @ T[l, :3, :3].T + T[l, :3, 3])
+                     for l in range(ee.num_links)]).numpy()
+    assert np.allclose(mj(q[0].numpy().astype(np.float64)), ref, atol=1e-5), "MuJoCo and ee disagree on the bank"
     t_naive = timeit(naive, 1, warmup=False)  # ~20 ms a frame: one pass is long enough to time
+    t_torch1 = timeit(per_frame_torch, 1)
+    t_mj1 = timeit(per_frame_mujoco, 1)
     t_batched = timeit(batched, repeats)
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
@@ -297,14 +327,52 @@ def bench_robot(frames: int, repeats: int, embodiment: str = "gr1_fourier", side
         torch.set_num_threads(threads)
     return {
         "embodiment": embodiment, "side": side, "frames": frames, "joints": len(ee.joint_names),
-        "links": len(ee.link_names), "points": N_POINTS, "torch_threads": threads,
+        "links": len(ee.link_names), "points": N_POINTS, "bank_size": int(ee.bank_size),
+        "torch_threads": threads,
         "naive_frames_per_s": frames / t_naive,
+        "per_frame_fk_torch_frames_per_s": frames / t_torch1,
+        "per_frame_fk_mujoco_frames_per_s": frames / t_mj1,
         "batched_frames_per_s": frames / t_batched,
         "batched_1core_frames_per_s": frames / t_one,
         "speedup": t_naive / t_batched,
         "speedup_1core": t_naive / t_one,
+        "speedup_1core_vs_per_frame_fk_torch": t_torch1 / t_one,
+        "speedup_1core_vs_per_frame_fk_mujoco": t_mj1 / t_one,
         "goal": 50.0,
     }
+
+
+def _mujoco_bank_poser(ee, embodiment: str, side: str):
+    """q (J,) -> the bank posed by MuJoCo's mj_kinematics on robosuite's own model of the hand: (M, 3) in ee's root
+    frame. Joint and body names are the model's (ee.joint_names / link_names come from the same file)."""
+    import mujoco
+
+    from gala_exp.embodiments import get
+    from gala_exp.embodiments.registry import robosuite_gripper_file
+
+    emb = get(embodiment)
+    model_file = emb.model_files[side] if hasattr(emb, "model_files") else None
+    if model_file is None:
+        from gala_exp.embodiments import fourier
+        model_file = fourier.MODEL_FILES[side]
+    model = mujoco.MjModel.from_xml_path(str(robosuite_gripper_file(model_file)))
+    data = mujoco.MjData(model)
+    qadr = np.array([model.jnt_qposadr[model.joint(n).id] for n in ee.joint_names])
+    root = model.body(ee.root_link).id
+    bodies = np.array([model.body(n).id for n in ee.link_names])
+    bank = ee.bank_points.double().numpy()
+    links = ee.bank_links.numpy()
+
+    def pose(q: np.ndarray) -> np.ndarray:
+        data.qpos[qadr] = q
+        mujoco.mj_kinematics(model, data)
+        R0, p0 = data.xmat[root].reshape(3, 3), data.xpos[root]
+        R = data.xmat[bodies].reshape(-1, 3, 3)
+        Rl = R0.T @ R  # (L, 3, 3) link -> root
+        pl = (data.xpos[bodies] - p0) @ R0  # (L, 3)
+        return np.einsum("mij,mj->mi", Rl[links], bank) + pl[links]
+
+    return pose
 
 
 # --- main --------------------------------------------------------------------------------------------------------
@@ -364,8 +432,14 @@ def main() -> None:
         rows += [
             (f"robot {robot['embodiment']}/{robot['side']}: naive per frame (FK + trimesh)",
              f"{robot['naive_frames_per_s']:.0f} frames/s", ""),
+            ("robot: per-frame FK (pytorch-kinematics) posing the same bank",
+             f"{robot['per_frame_fk_torch_frames_per_s']:.0f} frames/s", "the fair baseline"),
+            ("robot: per-frame FK (MuJoCo mj_kinematics) posing the same bank",
+             f"{robot['per_frame_fk_mujoco_frames_per_s']:.0f} frames/s", "the fair baseline"),
             ("robot: batched point_cloud, 1 core", f"{robot['batched_1core_frames_per_s']:.0f} frames/s",
-             f"{robot['speedup_1core']:.1f}x (goal >= 50x)"),
+             f"{robot['speedup_1core']:.1f}x vs naive (goal >= 50x); "
+             f"{robot['speedup_1core_vs_per_frame_fk_torch']:.1f}x vs per-frame FK torch, "
+             f"{robot['speedup_1core_vs_per_frame_fk_mujoco']:.1f}x vs per-frame FK MuJoCo"),
             (f"robot: batched point_cloud, {robot['torch_threads']} threads",
              f"{robot['batched_frames_per_s']:.0f} frames/s", f"{robot['speedup']:.1f}x"),
         ]
