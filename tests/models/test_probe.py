@@ -13,12 +13,15 @@ from scipy.spatial.transform import Rotation
 from torch import nn
 
 from gala_exp.models.probe.module import (
+    FINGER_METRICS,
+    FINGER_UNITS,
     METHODS,
     MotionProbe,
     MotionProbeModule,
     StreamBranch,
     TargetNormalizer,
     entry_mask,
+    finger_unit_codes,
     motion_error_sums,
     probe_loss,
     streams_for,
@@ -207,18 +210,22 @@ def test_physical_metrics_match_scipy():
     dm = torch.ones(6, 18, dtype=torch.bool)
     dm[2, 7:] = False
     mask = entry_mask(mm, dm)
-    s = motion_error_sums(pred, target, mask)
+    rad = torch.zeros(6, 12, dtype=torch.int64)  # every slot revolute
+    s = motion_error_sums(pred, target, mask, rad)
     pos, rot, fin, n_wrist, n_fin = _reference_errors(pred, target, mask)
     assert (s["pos_sum"] / s["pos_n"]).item() == pytest.approx(pos, rel=1e-9)
     assert (s["rot_sum"] / s["rot_n"]).item() == pytest.approx(rot, rel=1e-6)
-    assert (s["finger_sum"] / s["finger_n"]).item() == pytest.approx(fin, rel=1e-9)
-    assert s["pos_n"].item() == n_wrist == 3 and s["finger_n"].item() == n_fin == 12 + 1 + 12 + 12
+    assert (s["finger_sum_rad"] / s["finger_n_rad"]).item() == pytest.approx(fin, rel=1e-9)
+    assert s["pos_n"].item() == n_wrist == 3 and s["finger_n_rad"].item() == n_fin == 12 + 1 + 12 + 12
+    assert s["finger_rows_rad"].item() == 4 and s["finger_n_opening"].item() == s["finger_n_m"].item() == 0
+    with pytest.raises(ValueError, match="finger_units"):  # a finger error is never computed without units
+        motion_error_sums(pred, target, mask)
 
 
 @pytest.mark.filterwarnings("ignore:You are trying to `self.log")  # no Trainer here, on purpose
 def test_module_test_metrics_are_de_standardised():
     """test_step on standardised predictions reports errors in metres / degrees / radians."""
-    module = MotionProbeModule({"visual": (1, 4)}, state_dim=3).eval()
+    module = MotionProbeModule({"visual": (1, 4)}, state_dim=3, finger_units=[["rad"] * 12]).eval()
     g = torch.Generator().manual_seed(1)
     y = torch.randn(8, 18, generator=g) * torch.linspace(0.01, 2.0, 18) + torch.linspace(-1, 1, 18)
     mm = torch.ones(8, 3, dtype=torch.bool)
@@ -229,7 +236,7 @@ def test_module_test_metrics_are_de_standardised():
     pred_phys = z * module.normalizer.std + module.normalizer.mean
     batch = {"state": torch.zeros(8, 3), "state_mask": torch.ones(8, 3, dtype=torch.bool),
              "streams": {"visual": torch.zeros(8, 1, 4)}, "motion_target": y, "motion_mask": mm,
-             "motion_dim_mask": dm}
+             "motion_dim_mask": dm, "embodiment": torch.zeros(8, dtype=torch.int64)}
     for i, rows in enumerate((slice(0, 4), slice(4, 8))):  # two batches: the epoch sums must combine them
         module.probe.forward = lambda state, streams, rows=rows: z[rows]  # a fixed standardised prediction
         module.test_step({k: (v[rows] if k != "streams" else {"visual": v["visual"][rows]})
@@ -241,6 +248,9 @@ def test_module_test_metrics_are_de_standardised():
     assert r["rot_err_deg"] == pytest.approx(rot, rel=1e-4)
     assert r["finger_err_rad"] == pytest.approx(fin, rel=1e-5)
     assert r["n_test"] == 8 and r["n_test_wrist"] == n_wrist == 5
+    assert r["n_test_finger_entries_rad"] == 8 * 12 and r["n_test_finger_samples_rad"] == 8
+    assert "gripper_err_opening" not in r and "finger_err_m" not in r  # no such entry: absent, not NaN or 0
+    assert r["n_test_finger_entries_opening"] == r["n_test_finger_entries_m"] == 0
 
 
 def test_unfitted_normalizer_is_an_error():
@@ -249,3 +259,117 @@ def test_unfitted_normalizer_is_an_error():
              "motion_target": torch.zeros(2, 18), "motion_mask": torch.ones(2, 3, dtype=torch.bool)}
     with pytest.raises(RuntimeError, match="fit_normalizer"):
         module.training_step(batch, 0)
+
+
+# ---------------------------------------------------------------------------------------------------- finger units
+def test_finger_units_are_the_registrys():
+    """The probe's unit list is the registry's (models import no embodiment code, so this test ties them)."""
+    from gala_exp.embodiments.registry import NATIVE_UNITS
+
+    assert FINGER_UNITS == NATIVE_UNITS and set(FINGER_METRICS) == set(FINGER_UNITS)
+    assert FINGER_METRICS["rad"] == "finger_err_rad" and FINGER_METRICS["opening"] == "gripper_err_opening"
+    with pytest.raises(ValueError, match="unknown unit"):
+        finger_unit_codes([["deg"] * 12])
+    with pytest.raises(ValueError, match="12 slot units"):
+        finger_unit_codes([["rad"] * 11])
+
+
+def test_finger_slot_units_follow_motion_target_layout():
+    """For every registered embodiment, through :func:`motion_target` itself: each valid finger slot holds native
+    dim ``j mod native_dim`` of a hand (so it has that dim's registry unit), and no valid slot is unit-less."""
+    from gala_exp import embodiments
+    from gala_exp.data.motion import finger_slot_units, motion_target
+
+    for name in embodiments.vocabulary():
+        emb = embodiments.get(name)
+        units = finger_slot_units(emb.native_units, len(emb.sides))
+        if emb.native_dim == 0:
+            assert units == (None,) * 12, name
+            continue
+        # native dim k of hand h moves by 100 h + k, so each target slot names the dim it came from
+        nd = emb.native_dim
+        start = {s: torch.zeros(1, nd) for s in emb.sides}
+        goal = {s: (100 * h + torch.arange(nd, dtype=torch.float32))[None] for h, s in enumerate(emb.sides)}
+        if len(emb.sides) * nd <= 12:
+            y, _, dm = motion_target(start, goal)
+            for j in range(12):
+                if dm[0, 6 + j]:
+                    k = int(y[0, 6 + j]) % 100
+                    assert units[j] == emb.native_units[k] and k == j % nd, (name, j)
+            assert int(dm[0, 6:].sum()) == sum(u is not None for u in units), name
+        pose = (torch.eye(3)[None], torch.zeros(1, 3))  # full pose: one hand's native vector
+        side = emb.sides[-1]
+        y, _, dm = motion_target({side: start[side]}, {side: goal[side]}, {side: pose}, {side: pose})
+        assert all(units[j] == emb.native_units[int(y[0, 6 + j]) % 100] for j in range(12) if dm[0, 6 + j]), name
+
+
+@pytest.mark.filterwarnings("ignore:You are trying to `self.log")  # no Trainer here, on purpose
+def test_gripper_opening_error_never_enters_finger_err_rad():
+    """Issue 11: one test batch with a Robotiq sample (its 1 finger slot an opening in [0, 1]) and a dexterous
+    sample (inspire, 12 revolute slots). Units from the registry (``gala_exp.eval.probe.finger_units``, as the probe
+    protocol builds them), ids from its vocabulary. ``finger_err_rad`` must equal a brute-force mean over the
+    revolute entries only, and not move when the gripper's error grows 1000x; the opening error is its own metric."""
+    from gala_exp import embodiments
+    from gala_exp.eval.probe import finger_units
+
+    vocab = embodiments.vocabulary()
+    units = finger_units(vocab)
+    module = MotionProbeModule({"visual": (1, 4)}, state_dim=3, finger_units=units).eval()
+    ids = torch.tensor([vocab.index("robotiq_2f85"), vocab.index("inspire"), vocab.index("robotiq_2f85")])
+    mm = torch.tensor([[False, False, True], [True, True, True], [False, False, True]])
+    dm = torch.zeros(3, 18, dtype=torch.bool)
+    dm[0, 6] = dm[2, 6] = True  # robotiq: slot 0 only
+    dm[1, :] = True             # inspire full pose: wrist + 12 joints
+    g = torch.Generator().manual_seed(0)
+    y = torch.randn(3, 18, generator=g) * 0.1
+    module.fit_normalizer(torch.randn(16, 18, generator=g), torch.ones(16, 3, dtype=torch.bool),
+                          torch.ones(16, 18, dtype=torch.bool))
+
+    def run(gripper_error: float) -> dict:
+        pred = y.clone()
+        pred[1, 6:] += torch.linspace(-0.3, 0.3, 12)  # the hand's joint errors (rad)
+        pred[0, 6] += gripper_error
+        pred[2, 6] -= 0.5 * gripper_error
+        z = module.normalizer.normalize(pred)
+        module.probe.forward = lambda state, streams: z
+        module.test_step({"state": torch.zeros(3, 3), "streams": {"visual": torch.zeros(3, 1, 4)},
+                          "motion_target": y, "motion_mask": mm, "motion_dim_mask": dm, "embodiment": ids}, 0)
+        module.on_test_epoch_end()
+        # brute force, per entry: the unit of slot j of sample i is the registry's, looked up by name
+        pred_phys = module.normalizer.denormalize(z).double()
+        by_unit: dict[str, list[float]] = {}
+        for i in range(3):
+            emb = embodiments.get(vocab[int(ids[i])])
+            for j in range(12):
+                if dm[i, 6 + j]:
+                    unit = emb.native_units[j % emb.native_dim]
+                    by_unit.setdefault(unit, []).append(abs(float(pred_phys[i, 6 + j] - y[i, 6 + j].double())))
+        return {**module.test_results, "ref": {u: float(np.mean(v)) for u, v in by_unit.items()},
+                "ref_n": {u: len(v) for u, v in by_unit.items()}}
+
+    small, large = run(0.01), run(10.0)
+    for r in (small, large):
+        assert r["finger_err_rad"] == pytest.approx(r["ref"]["rad"], rel=1e-6)
+        assert r["gripper_err_opening"] == pytest.approx(r["ref"]["opening"], rel=1e-6)
+        assert r["n_test_finger_entries_rad"] == r["ref_n"]["rad"] == 12 and r["n_test_finger_samples_rad"] == 1
+        assert r["n_test_finger_entries_opening"] == 2 and r["n_test_finger_samples_opening"] == 2
+        assert "finger_err_m" not in r and r["n_test_finger_entries_m"] == 0
+    assert large["finger_err_rad"] == pytest.approx(small["finger_err_rad"], rel=1e-9)
+    assert large["finger_err_rad"] == pytest.approx(0.3 * 6 / 11, rel=1e-5)  # mean |linspace(-0.3, 0.3, 12)|
+    assert large["gripper_err_opening"] == pytest.approx(7.5, rel=1e-5) and small["gripper_err_opening"] < 0.01
+
+
+def test_finger_metrics_need_the_units_and_the_ids():
+    """No unit is guessed: a module without finger_units, or a batch without embodiment ids, cannot score fingers."""
+    batch = {"state": torch.zeros(1, 3), "streams": {"visual": torch.zeros(1, 1, 4)},
+             "motion_target": torch.zeros(1, 18), "motion_mask": torch.tensor([[False, False, True]]),
+             "motion_dim_mask": torch.ones(1, 18, dtype=torch.bool)}
+    for units, b, err in ((None, {**batch, "embodiment": torch.zeros(1, dtype=torch.int64)}, ValueError),
+                          ([["rad"] * 12], batch, KeyError),
+                          ([["rad"] * 12], {**batch, "embodiment": torch.ones(1, dtype=torch.int64)}, ValueError),
+                          ([["opening"] + [None] * 11], {**batch, "embodiment": torch.zeros(1, dtype=torch.int64)},
+                           ValueError)):  # 12 valid slots, 1 with a unit: targets and registry disagree
+        module = MotionProbeModule({"visual": (1, 4)}, state_dim=3, finger_units=units)
+        module.fit_normalizer(torch.zeros(1, 18), torch.ones(1, 3, dtype=torch.bool), None)
+        with pytest.raises(err):
+            module.test_step(b, 0)

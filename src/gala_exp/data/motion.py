@@ -28,6 +28,7 @@ __all__ = [
     "FINGER_DIMS",
     "MOTION_DIM",
     "MOTION_SIDE",
+    "finger_slot_units",
     "motion_target",
 ]
 
@@ -35,6 +36,19 @@ MOTION_DIM = 18
 FINGER_DIMS = 12
 #: The hand whose wrist a bimanual full-pose state supervises.
 MOTION_SIDE = "right"
+
+
+def finger_slot_units(native_units, num_hands: int = len(SIDES)) -> tuple[str | None, ...]:
+    """The unit of each of the 12 finger slots of an embodiment's targets, from its ``Embodiment.native_units``.
+
+    :func:`motion_target` fills the finger block with whole native vectors, one hand's (full pose) or every hand's,
+    left then right (native only), so slot ``j`` holds native dimension ``j mod native_dim`` of some hand; slots past
+    ``num_hands`` hands' worth (``len(Embodiment.sides)``) never hold a value (None), nor does any slot of an
+    embodiment without native dims (humans). ``("opening",)``, 1 hand (robotiq) -> ``("opening", None, ..., None)``.
+    """
+    units = tuple(str(u) for u in native_units)
+    n = len(units)
+    return tuple(units[j % n] if n and j < int(num_hands) * n else None for j in range(FINGER_DIMS))
 
 def motion_target(
     native_t: dict[str, torch.Tensor],

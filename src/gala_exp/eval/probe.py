@@ -18,7 +18,9 @@ What the ``probe`` task (:mod:`gala_exp.tasks.probe`) and the ``motion_probe`` e
 5. Train the probe ``probe.model`` builds (its ``_target_``: :class:`~gala_exp.models.probe.module.MotionProbeModule`,
    ``_partial_``: the streams, method and state width come from the embeddings) with Lightning (AdamW, <= 100
    epochs, early stopping on ``val/loss``, best checkpoint), balanced sampling, seed ``cfg.seed``; test the best
-   checkpoint.
+   checkpoint. The finger error is reported per unit (``finger_err_rad`` over revolute joints, ``gripper_err_opening``
+   ...): each finger slot's unit comes from the registry's ``native_units`` of the sample's embodiment
+   (:func:`finger_units`).
 
 Returns ``(metrics, best checkpoint path)``; ``gala_exp.tasks.main`` writes them to ``metrics.json``.
 """
@@ -40,8 +42,8 @@ from gala_exp.trainer import build_trainer, instantiate_nodes
 
 log = logging.getLogger(__name__)
 
-__all__ = ["GEOMETRY_OF", "INPUTS_FILE", "ZOO_PREFIX", "build_datamodule", "completed_metrics", "resumable",
-           "run_probe", "stage1_sources"]
+__all__ = ["GEOMETRY_OF", "INPUTS_FILE", "ZOO_PREFIX", "build_datamodule", "completed_metrics", "finger_units",
+           "resumable", "run_probe", "stage1_sources"]
 
 #: The stage-1 geometry variant (DESIGN §7) each probed method's checkpoint must have.
 GEOMETRY_OF = {"gala": "points_shared", "gala_wo_pc": "none", "opfa": "opfa", "metis": "hand_motion",
@@ -141,6 +143,16 @@ def _drop_untargeted(cache: dict[str, Any], split: str) -> tuple[dict[str, Any],
     return cache, dropped
 
 
+def finger_units(vocabulary) -> list[list[str | None]]:
+    """Per embodiment id (position in the data's ``embodiments`` vocabulary), the unit of each finger slot of its
+    targets: ``gala_exp.data.motion.finger_slot_units`` of the registry's ``native_units`` (rad | m | opening)."""
+    from gala_exp import embodiments
+    from gala_exp.data.motion import finger_slot_units
+
+    embs = [embodiments.get(str(name)) for name in vocabulary]
+    return [list(finger_slot_units(e.native_units, len(e.sides))) for e in embs]
+
+
 def build_datamodule(cfg: DictConfig):
     """``cfg.data`` as the probe's datamodule: stage probe, no augmentation, fixed on-device seed."""
     overrides: dict[str, Any] = {"stage": "probe", "augment": None}
@@ -222,7 +234,11 @@ def run_probe(cfg: DictConfig) -> tuple[dict[str, Any], str | None]:
     # Re-seed: encoding (data loaders, model rebuilds) consumes the global RNG, and whether the embeddings came from
     # the cache must not change the probe's initialisation or dropout.
     pl.seed_everything(int(cfg.seed), workers=True)
+    from gala_exp import embodiments
+
+    vocabulary = data_node.get("embodiments") or embodiments.vocabulary()  # the ids the cached rows carry
     module = hydra.utils.instantiate(pc.model)(shapes, method=method, state_dim=int(state_dim),
+                                               finger_units=finger_units(vocabulary),
                                                **OmegaConf.to_container(pc.optim, resolve=True))
     t = datasets["train"].targets
     module.fit_normalizer(t["motion_target"], t["motion_mask"], t["motion_dim_mask"])

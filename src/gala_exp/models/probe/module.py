@@ -24,8 +24,12 @@ Targets are standardised per dimension with a mean and std computed on the valid
 (:class:`TargetNormalizer`, buffers of the LightningModule, so a checkpoint carries them). The loss (eq. 22) sums
 over the pos / rot / finger blocks a masked Smooth-L1 mean over that block's valid (sample, dimension) entries.
 Test metrics are in physical units after de-standardisation: wrist position error (m, Euclidean norm), rotation
-error (degrees, geodesic angle between exp(dr̂) and exp(dr)) and finger error (rad, mean absolute error over valid
-finger dimensions).
+error (degrees, geodesic angle between exp(dr̂) and exp(dr)) and the finger block's mean absolute error over its
+valid entries *per unit* (:data:`FINGER_METRICS`): ``finger_err_rad`` over revolute-joint slots only,
+``finger_err_m`` over prismatic ones, ``gripper_err_opening`` over normalised gripper openings. A slot's unit is the
+embodiment registry's ``native_units`` for the sample's embodiment (``finger_units``, handed in by the probe protocol;
+never guessed). *Reading*: App. B computes "finger error over all samples with valid articulation targets"; averaging
+a Robotiq opening in [0, 1] with hand angles in rad would give a number in no unit, so each unit gets its own.
 """
 
 from __future__ import annotations
@@ -45,6 +49,8 @@ from gala_exp.geometry.rotations import geodesic_angle, rotvec_to_matrix
 
 __all__ = [
     "BLOCKS",
+    "FINGER_METRICS",
+    "FINGER_UNITS",
     "METHODS",
     "MotionProbe",
     "MotionProbeModule",
@@ -52,6 +58,7 @@ __all__ = [
     "TargetNormalizer",
     "block_sums",
     "entry_mask",
+    "finger_unit_codes",
     "motion_error_sums",
     "probe_loss",
     "streams_for",
@@ -65,6 +72,12 @@ TARGET_DIM = 18
 STATE_DIM = 21
 #: OPFA's four per-frame, per-hand streams: left_start, right_start, left_goal, right_goal.
 OPFA_STREAMS = tuple(f"{side}_{frame}" for frame in FRAMES for side in SIDES)
+#: The units a finger slot may have: the embodiment registry's ``NATIVE_UNITS`` ("rad" revolute joint angle, "m"
+#: prismatic joint position, "opening" normalised gripper command in [0, 1]); models import no embodiment code, so a
+#: test checks the two agree.
+FINGER_UNITS = ("rad", "m", "opening")
+#: The test metric of each finger unit: one mean absolute error per unit, never one across units.
+FINGER_METRICS = {"rad": "finger_err_rad", "m": "finger_err_m", "opening": "gripper_err_opening"}
 
 
 def streams_for(method: str, *, num_tokens: int = 4, dim: int = 128, opfa_dim: int = 1024
@@ -229,27 +242,65 @@ def probe_loss(pred: Tensor, target: Tensor, mask: Tensor, beta: float = 1.0) ->
 
 
 # ---------------------------------------------------------------------------------------------------- metrics
-def motion_error_sums(pred: Tensor, target: Tensor, mask: Tensor) -> dict[str, Tensor]:
+def finger_unit_codes(finger_units: Sequence[Sequence[str | None]]) -> Tensor:
+    """Per embodiment id, the unit of each finger slot as an index into :data:`FINGER_UNITS` (-1: the slot never
+    holds a value). ``finger_units[e]``: 12 units or None (``gala_exp.data.motion.finger_slot_units``). -> (V, 12)."""
+    width = BLOCKS["finger"].stop - BLOCKS["finger"].start
+    rows = []
+    for e, units in enumerate(finger_units):
+        units = list(units)
+        if len(units) != width:
+            raise ValueError(f"finger_units[{e}] must give {width} slot units, got {len(units)}: {units}")
+        bad = [u for u in units if u is not None and u not in FINGER_UNITS]
+        if bad:
+            raise ValueError(f"finger_units[{e}]: unknown unit(s) {bad}; known: {FINGER_UNITS}")
+        rows.append([-1 if u is None else FINGER_UNITS.index(u) for u in units])
+    return torch.tensor(rows, dtype=torch.int64).reshape(len(rows), width)
+
+
+def motion_error_sums(pred: Tensor, target: Tensor, mask: Tensor, finger_units: Tensor | None = None
+                      ) -> dict[str, Tensor]:
     """Physical-unit error sums over a batch (pred, target: (B, 18) de-standardised; mask: (B, 18) bool).
 
     - position: over samples whose 3 position dims are valid, the Euclidean norm of the dp error (m);
     - rotation: over samples whose 3 rotation dims are valid, the geodesic angle between exp(dr̂) and exp(dr) (deg);
-    - finger: over every valid finger entry, the absolute error (rad).
+    - finger, per unit u of :data:`FINGER_UNITS`: over every valid finger entry whose slot has unit u, the absolute
+      error (in u). ``finger_units`` (B, 12) int64: each entry's unit as an index into FINGER_UNITS, -1 for none
+      (:func:`finger_unit_codes` of the sample's embodiment). A valid finger entry without a unit is an error.
 
-    Returns 0-d float64 tensors ``pos_sum, pos_n, rot_sum, rot_n, finger_sum, finger_n``.
+    Returns 0-d float64 tensors ``pos_sum, pos_n, rot_sum, rot_n`` and, per unit u, ``finger_sum_<u>``,
+    ``finger_n_<u>`` (entries) and ``finger_rows_<u>`` (samples with at least one such entry).
     """
     p, r, f = BLOCKS["pos"], BLOCKS["rot"], BLOCKS["finger"]
     pred, target = pred.double(), target.double()
-    pos_ok, rot_ok, fin_ok = mask[:, p].all(1), mask[:, r].all(1), mask[:, f]
+    pos_ok, rot_ok, fin_ok = mask[:, p].all(1), mask[:, r].all(1), mask[:, f].bool()
+    if finger_units is None:
+        if bool(fin_ok.any()):
+            raise ValueError("motion_error_sums: valid finger entries but no finger_units: the unit of each slot "
+                             "(the embodiment registry's native_units) decides which error it enters")
+        finger_units = torch.full_like(fin_ok, -1, dtype=torch.int64)
+    if finger_units.shape != fin_ok.shape:
+        raise ValueError(f"finger_units must be {tuple(fin_ok.shape)}, got {tuple(finger_units.shape)}")
+    finger_units = finger_units.to(fin_ok.device)
+    unitless = fin_ok & (finger_units < 0)
+    if bool(unitless.any()):
+        rows = unitless.any(1).nonzero().flatten().tolist()
+        raise ValueError(f"motion_error_sums: rows {rows[:5]} have valid finger entries in slots without a unit "
+                         "(their embodiment declares fewer native dims): the targets and finger_units disagree")
     pos_err = torch.linalg.vector_norm(pred[:, p] - target[:, p], dim=1)
     zero = torch.zeros_like(pos_err)
     rot_err = torch.rad2deg(geodesic_angle(rotvec_to_matrix(pred[:, r]), rotvec_to_matrix(target[:, r])))
     fin_err = (pred[:, f] - target[:, f]).abs()
-    return {
+    out = {
         "pos_sum": torch.where(pos_ok, pos_err, zero).sum(), "pos_n": pos_ok.sum().double(),
         "rot_sum": torch.where(rot_ok, rot_err, zero).sum(), "rot_n": rot_ok.sum().double(),
-        "finger_sum": torch.where(fin_ok, fin_err, torch.zeros_like(fin_err)).sum(), "finger_n": fin_ok.sum().double(),
     }
+    for code, unit in enumerate(FINGER_UNITS):
+        ok = fin_ok & (finger_units == code)
+        out[f"finger_sum_{unit}"] = torch.where(ok, fin_err, torch.zeros_like(fin_err)).sum()
+        out[f"finger_n_{unit}"] = ok.sum().double()
+        out[f"finger_rows_{unit}"] = ok.any(1).sum().double()
+    return out
 
 
 class _Sums(Metric):
@@ -271,7 +322,8 @@ class _Sums(Metric):
         return {n: getattr(self, n) for n in self.names}
 
 
-_ERROR_SUMS = ("pos_sum", "pos_n", "rot_sum", "rot_n", "finger_sum", "finger_n")
+_ERROR_SUMS = ("pos_sum", "pos_n", "rot_sum", "rot_n",
+               *(f"finger_{k}_{u}" for u in FINGER_UNITS for k in ("sum", "n", "rows")))
 
 
 def _ratio(num: Tensor, den: Tensor) -> float:
@@ -289,24 +341,35 @@ class MotionProbeModule(pl.LightningModule):
         state            (B, 21) float32, state_mask (B, 21) bool   (invalid entries are zeroed here)
         motion_target    (B, 18) float32 physical units, motion_mask (B, 3) bool, motion_dim_mask (B, 18) bool
 
+        embodiment       (B,) int64, the embodiment id (test batches with a valid finger entry need it)
+
+    ``finger_units``: per embodiment id (the data's vocabulary order), the unit of each of the 12 finger slots or None
+    (``gala_exp.data.motion.finger_slot_units`` of the registry's ``native_units``; the probe protocol passes it).
+    Without it, a test batch with a valid finger entry is an error: no unit is guessed.
+
     Call :meth:`fit_normalizer` on the training targets before ``Trainer.fit`` (an unfitted normaliser is an
     error). Logged: ``train/loss``, ``val/loss`` (eq. 22 over the whole validation set, from epoch sums, so it does
     not depend on how the set is batched) and its block terms; test: ``test/pos_err_m``, ``test/rot_err_deg``,
-    ``test/finger_err_rad`` and the counts behind them, also kept in :attr:`test_results`.
+    per finger unit its :data:`FINGER_METRICS` error (``finger_err_rad``: revolute joints only;
+    ``gripper_err_opening``; ``finger_err_m``), present only when the test split has an entry of that unit, and the
+    counts behind each (``n_test_finger_entries_<unit>``, ``n_test_finger_samples_<unit>``, always present), also
+    kept in :attr:`test_results`.
     """
 
     def __init__(self, stream_shapes: Mapping[str, Sequence[int]], method: str | None = None,
                  state_dim: int = STATE_DIM, branch_dim: int = 256, state_hidden: int = 128, head_hidden: int = 256,
                  out_dim: int = TARGET_DIM, dropout: float = 0.1, lr: float = 1e-3, weight_decay: float = 1e-4,
-                 smooth_l1_beta: float = 1.0) -> None:
+                 smooth_l1_beta: float = 1.0, finger_units: Sequence[Sequence[str | None]] | None = None) -> None:
         super().__init__()
         if out_dim != TARGET_DIM:
             raise ValueError(f"out_dim must be {TARGET_DIM} (the pos/rot/finger blocks of App. B), got {out_dim}")
         stream_shapes = {str(k): [int(s) for s in v] for k, v in stream_shapes.items()}
+        if finger_units is not None:
+            finger_units = [[None if u is None else str(u) for u in row] for row in finger_units]
         self.save_hyperparameters({
             "stream_shapes": stream_shapes, "method": method, "state_dim": state_dim, "branch_dim": branch_dim,
             "state_hidden": state_hidden, "head_hidden": head_hidden, "out_dim": out_dim, "dropout": dropout,
-            "lr": lr, "weight_decay": weight_decay, "smooth_l1_beta": smooth_l1_beta,
+            "lr": lr, "weight_decay": weight_decay, "smooth_l1_beta": smooth_l1_beta, "finger_units": finger_units,
         })
         self.probe = MotionProbe(stream_shapes, state_dim, branch_dim, state_hidden, head_hidden, out_dim, dropout)
         self.normalizer = TargetNormalizer(out_dim)
@@ -314,6 +377,9 @@ class MotionProbeModule(pl.LightningModule):
         self.val_sums = _Sums(("num", "den"), shape=(len(BLOCKS),))
         self.test_sums = _Sums((*_ERROR_SUMS, "n"))
         self.test_results: dict[str, float] = {}
+        # (V, 12) unit index per embodiment id and finger slot; a hyper-parameter, so not in the state dict
+        codes = finger_unit_codes(finger_units) if finger_units is not None else None
+        self.register_buffer("finger_unit_codes", codes, persistent=False)
 
     def fit_normalizer(self, motion_target: Tensor, motion_mask: Tensor, motion_dim_mask: Tensor | None) -> None:
         """Standardisation statistics from the training split's valid entries: (N, 18), (N, 3), (N, 18)."""
@@ -356,19 +422,40 @@ class MotionProbeModule(pl.LightningModule):
         self.log_dict({f"val/loss_{k}": v for k, v in zip(BLOCKS, terms.unbind())})
         self.val_sums.reset()
 
+    def batch_finger_units(self, batch: Mapping[str, Any]) -> Tensor | None:
+        """(B, 12) int64 unit index of each finger entry of ``batch`` (by its ``embodiment`` ids), or None when the
+        module has no ``finger_units``."""
+        if self.finger_unit_codes is None:
+            return None
+        if "embodiment" not in batch:
+            raise KeyError("MotionProbeModule: test batches need the 'embodiment' ids, whose registry native_units "
+                           "give each finger slot's unit")
+        ids = batch["embodiment"].to(self.finger_unit_codes.device).long()
+        V = self.finger_unit_codes.shape[0]
+        if ids.numel() and (int(ids.min()) < 0 or int(ids.max()) >= V):
+            raise ValueError(f"embodiment ids {sorted(set(ids.tolist()))} outside the {V} of finger_units")
+        return self.finger_unit_codes[ids]
+
     def test_step(self, batch: Mapping[str, Any], batch_idx: int) -> None:
         pred, _, mask = self._pass(batch)
-        sums = motion_error_sums(self.normalizer.denormalize(pred), batch["motion_target"], mask)
+        sums = motion_error_sums(self.normalizer.denormalize(pred), batch["motion_target"], mask,
+                                 self.batch_finger_units(batch))
         self.test_sums.update(**sums, n=pred.new_tensor(float(pred.shape[0])))
 
     def on_test_epoch_end(self) -> None:
         s = self.test_sums.compute()
-        self.test_results = {
+        results: dict[str, Any] = {
             "pos_err_m": _ratio(s["pos_sum"], s["pos_n"]),
             "rot_err_deg": _ratio(s["rot_sum"], s["rot_n"]),
-            "finger_err_rad": _ratio(s["finger_sum"], s["finger_n"]),
-            "n_test": int(s["n"]), "n_test_wrist": int(s["pos_n"]), "n_test_finger_entries": int(s["finger_n"]),
         }
+        for unit in FINGER_UNITS:  # a unit without a test entry has no error at all: absent, not NaN, not 0
+            if float(s[f"finger_n_{unit}"]) > 0:
+                results[FINGER_METRICS[unit]] = float(s[f"finger_sum_{unit}"] / s[f"finger_n_{unit}"])
+        results.update({"n_test": int(s["n"]), "n_test_wrist": int(s["pos_n"])})
+        for unit in FINGER_UNITS:
+            results[f"n_test_finger_entries_{unit}"] = int(s[f"finger_n_{unit}"])
+            results[f"n_test_finger_samples_{unit}"] = int(s[f"finger_rows_{unit}"])
+        self.test_results = results
         self.log_dict({f"test/{k}": float(v) for k, v in self.test_results.items()})
         self.test_sums.reset()
 
