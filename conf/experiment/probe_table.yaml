@@ -21,5 +21,6 @@ hydra:
   callbacks:
     probe_table:           # writes the table when the sweep ends (gala_exp.eval.tables.TableCallback)
       _target_: gala_exp.eval.tables.TableCallback
-      metrics: [pos_err_m, rot_err_deg, finger_err_rad]
+      # finger error per unit: rad over revolute joints; gripper opening and prismatic columns only when present
+      metrics: [pos_err_m, rot_err_deg, finger_err_rad, gripper_err_opening, finger_err_m]
       ignore: [seed]       # group jobs by their overrides minus the seed

@@ -115,7 +115,7 @@ def test_cli_and_multirun_callback(sweep, tmp_path, capsys):
     assert "GALA" in capsys.readouterr().out and (sweep / "table.md").exists()
     cb = TableCallback(metrics=["rot_err_deg"], out_dir=str(tmp_path / "cb"))
     cb.on_multirun_end(OmegaConf.create({"hydra": {"sweep": {"dir": str(sweep)}}, "task_name": "probe_table"}))
-    assert "rot_err_deg" in (tmp_path / "cb" / "table.md").read_text()
+    assert "rotation error (deg)" in (tmp_path / "cb" / "table.md").read_text()
 
 
 def test_plain_sweep_without_method_or_multirun_yaml(tmp_path):
@@ -135,3 +135,29 @@ def test_plain_sweep_without_method_or_multirun_yaml(tmp_path):
 def test_method_names_cover_the_probe_methods_in_order():
     assert list(METHOD_NAMES) == list(METHODS)
 
+
+
+def test_finger_columns_say_their_unit_and_a_gripper_column_only_when_present(sweep, tmp_path):
+    """Issue 11: the finger error is revolute joints only, and says so; the gripper opening error (absent from
+    metrics.json when a split has no gripper sample) gets a column only when some job has it."""
+    metrics = ["pos_err_m", "rot_err_deg", "finger_err_rad", "gripper_err_opening", "finger_err_m"]
+    paths = write_table(aggregate(collect(sweep), metrics=metrics), tmp_path / "dex", title="probe")
+    header = paths["md"].read_text().splitlines()[4]
+    assert "finger error (rad, revolute joints)" in header and "wrist position error (m)" in header
+    assert "gripper" not in header and "prismatic" not in header
+    with paths["csv"].open() as fh:
+        cols = next(csv.reader(fh))
+    assert "finger_err_rad_mean" in cols and not any(c.startswith(("gripper", "finger_err_m")) for c in cols)
+
+    _job(sweep, "gala_seed45", "gala", 45, metrics={"pos_err_m": 0.01, "rot_err_deg": 5.0, "finger_err_rad": 0.2,
+                                                    "gripper_err_opening": 0.07})
+    rows = aggregate(collect(sweep), metrics=metrics)
+    paths = write_table(rows, tmp_path / "mixed", title="probe")
+    md = paths["md"].read_text()
+    assert "gripper opening error (normalised, [0, 1])" in md.splitlines()[4] and "prismatic" not in md
+    gala = next(line for line in md.splitlines() if line.startswith("| GALA |"))
+    assert gala.endswith("| 0.07 ± n/a (1) |")  # one job of four has it: n says so
+    with paths["csv"].open() as fh:
+        table = list(csv.DictReader(fh))
+    assert float(table[0]["gripper_err_opening_mean"]) == pytest.approx(0.07)
+    assert table[0]["gripper_err_opening_n"] == "1"

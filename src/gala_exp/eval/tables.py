@@ -11,7 +11,11 @@ Nothing is dropped silently: a job directory without ``metrics.json`` (killed, s
 is a ``missing`` record; both are counted per row and listed under the table. A group with one finished job
 has std "n/a" (NaN in the CSV), never a crash.
 
-Rows of a probe sweep are labelled with the paper's method names, in the paper's order (:data:`METHOD_NAMES`).
+Rows of a probe sweep are labelled with the paper's method names, in the paper's order (:data:`METHOD_NAMES`);
+the md and png name the probe's metrics with their units (:data:`METRIC_LABELS`: "finger error (rad, revolute
+joints)"), the csv keeps the metric keys (``finger_err_rad_mean``) for programs. A metric of
+:data:`OPTIONAL_METRICS` (the gripper opening error, the prismatic finger error) gets a column only when some job
+has it: a probe split without grippers has no gripper column, rather than one of "n/a".
 
 CLI: ``python -m gala_exp.eval.tables <sweep_dir> [--out DIR] [--metrics a b ...] [--ignore seed ...]``.
 Hydra hook: :class:`TableCallback` under ``hydra.callbacks`` writes the table when a multirun ends
@@ -34,14 +38,21 @@ from typing import Any
 
 log = logging.getLogger(__name__)
 
-__all__ = ["METHOD_NAMES", "JobRecord", "Row", "TableCallback", "aggregate", "collect", "expected_jobs", "main",
-           "write_table"]
+__all__ = ["METHOD_NAMES", "METRIC_LABELS", "OPTIONAL_METRICS", "JobRecord", "Row", "TableCallback", "aggregate",
+           "collect", "expected_jobs", "main", "write_table"]
 
 METRICS_FILE = "metrics.json"
 #: Probe methods in the paper's row order, with the names the paper's table uses.
 METHOD_NAMES = {"gala": "GALA", "gala_wo_pc": "GALA w/o PC", "opfa": "OPFA", "metis": "METIS",
                 "native_kinematics": "Native Kinematics"}
 METHOD_KEY = "probe.method"
+#: Column headers of the probe's metrics (``gala_exp.models.probe.module``): the finger block is scored per unit.
+METRIC_LABELS = {"pos_err_m": "wrist position error (m)", "rot_err_deg": "rotation error (deg)",
+                 "finger_err_rad": "finger error (rad, revolute joints)",
+                 "finger_err_m": "finger error (m, prismatic joints)",
+                 "gripper_err_opening": "gripper opening error (normalised, [0, 1])"}
+#: Metrics only some probe splits have (their embodiments): no column when no job reports them.
+OPTIONAL_METRICS = ("finger_err_m", "gripper_err_opening")
 
 
 @dataclass
@@ -242,10 +253,11 @@ def write_table(rows: Sequence[Row], out_dir: str | Path, *, title: str = "Sweep
     ±std error bars, one panel per metric) in ``out_dir``. Returns the three paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    metrics = list(dict.fromkeys(m for r in rows for m in r.stats))
+    metrics = [m for m in dict.fromkeys(m for r in rows for m in r.stats)
+               if m not in OPTIONAL_METRICS or any(r.stats[m][2] > 0 for r in rows if m in r.stats)]
     paths = {"md": out / "table.md", "csv": out / "table.csv", "png": out / "table.png"}
 
-    header = ["Method", "jobs ok", "jobs failed", *metrics]
+    header = ["Method", "jobs ok", "jobs failed", *(METRIC_LABELS.get(m, m) for m in metrics)]
     lines = [f"# {title}", "", "Mean ± sample std (ddof = 1) over seeds; (n) = jobs with that metric.", "",
              "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for r in rows:
@@ -279,7 +291,7 @@ def write_table(rows: Sequence[Row], out_dir: str | Path, *, title: str = "Sweep
         stds = [0.0 if math.isnan(r.stats[m][1]) else r.stats[m][1] for r in rows]  # n < 2: no error bar
         ax.bar(x, [0.0 if math.isnan(v) else v for v in means], yerr=stds, capsize=4, color="tab:blue")
         ax.set_xticks(x, [r.label for r in rows], rotation=30, ha="right", fontsize=8)
-        ax.set_title(m, fontsize=10)
+        ax.set_title(METRIC_LABELS.get(m, m), fontsize=10)
     fig.suptitle(title, fontsize=10)
     fig.savefig(paths["png"], dpi=120)
     return paths
