@@ -18,9 +18,10 @@ What the ``probe`` task (:mod:`gala_exp.tasks.probe`) and the ``motion_probe`` e
 5. Train the probe ``probe.model`` builds (its ``_target_``: :class:`~gala_exp.models.probe.module.MotionProbeModule`,
    ``_partial_``: the streams, method and state width come from the embeddings) with Lightning (AdamW, <= 100
    epochs, early stopping on ``val/loss``, best checkpoint), balanced sampling, seed ``cfg.seed``; test the best
-   checkpoint. The finger error is reported per unit (``finger_err_rad`` over revolute joints, ``gripper_err_opening``
-   ...): each finger slot's unit comes from the registry's ``native_units`` of the sample's embodiment
-   (:func:`finger_units`).
+   checkpoint (:func:`fit_probe`, which the probe's negative controls also run, on synthetic embeddings: a latent
+   that encodes the target must beat the state-only probe, a random one must not). The finger error is reported per
+   unit (``finger_err_rad`` over revolute joints, ``gripper_err_opening``, ``finger_err_m``): each finger slot's
+   unit comes from the registry's ``native_units`` of the sample's embodiment (:func:`finger_units`).
 
 Returns ``(metrics, best checkpoint path)``; ``gala_exp.tasks.main`` writes them to ``metrics.json``.
 """
@@ -43,7 +44,7 @@ from gala_exp.trainer import build_trainer, instantiate_nodes
 log = logging.getLogger(__name__)
 
 __all__ = ["GEOMETRY_OF", "INPUTS_FILE", "ZOO_PREFIX", "build_datamodule", "completed_metrics", "finger_units",
-           "resumable", "run_probe", "stage1_sources"]
+           "fit_probe", "resumable", "run_probe", "stage1_sources"]
 
 #: The stage-1 geometry variant (DESIGN §7) each probed method's checkpoint must have.
 GEOMETRY_OF = {"gala": "points_shared", "gala_wo_pc": "none", "opfa": "opfa", "metis": "hand_motion",
@@ -164,11 +165,7 @@ def build_datamodule(cfg: DictConfig):
 # ---------------------------------------------------------------------------------------------------- the probe
 def run_probe(cfg: DictConfig) -> tuple[dict[str, Any], str | None]:
     """Train and test App. B's motion probe for ``cfg.probe.method`` (module docstring). -> (metrics, checkpoint)."""
-    import pytorch_lightning as pl
-
-    from gala_exp.data.motion import MOTION_DIM
     from gala_exp.eval.probe_cache import (
-        BalancedRowSampler,
         CachedEmbeddings,
         assemble_streams,
         config_digest,
@@ -220,6 +217,34 @@ def run_probe(cfg: DictConfig) -> tuple[dict[str, Any], str | None]:
     shapes = datasets["train"].stream_shapes()
     if list(shapes) != list(streams_for(method)):
         raise RuntimeError(f"method {method!r}: assembled streams {list(shapes)} != {list(streams_for(method))}")
+    metrics, best = fit_probe(cfg, datasets, method=method, vocabulary=data_node.get("embodiments"))
+    metrics["n_dropped_no_target"] = int(sum(dropped.values()))
+    log.info("probe %s seed %s: %s", method, cfg.seed, metrics)
+    return metrics, best
+
+
+def fit_probe(cfg: DictConfig, datasets: Mapping[str, Any], *, method: str | None,
+              vocabulary=None) -> tuple[dict[str, Any], str | None]:
+    """Step 5 of the module docstring on ready datasets: build the probe ``cfg.probe.model`` describes for the train
+    split's streams, train it (App. B's protocol: AdamW, balanced sampling, early stopping on ``val/loss``, best
+    checkpoint under ``cfg.paths.output_dir``), test the best checkpoint. -> (metrics, best checkpoint path).
+
+    Args:
+        cfg: the run config (``probe``, ``trainer``, ``logger``, ``seed``, ``paths``).
+        datasets: ``{"train" | "val" | "test": CachedEmbeddings}``; their stream names and shapes become the probe's
+            branches (none: the state-only probe).
+        method: recorded in the module's hyper-parameters (None for a probe of no method's streams).
+        vocabulary: the embodiment names the rows' ``embodiment`` ids index (default: the registry's vocabulary),
+            whose ``native_units`` give each finger slot's unit.
+    """
+    import pytorch_lightning as pl
+
+    from gala_exp import embodiments
+    from gala_exp.data.motion import MOTION_DIM
+    from gala_exp.eval.probe_cache import BalancedRowSampler
+
+    pc = cfg.probe
+    shapes = datasets["train"].stream_shapes()
     state_width = int(datasets["train"].targets["state"].shape[1])
     state_dim = pc.model.get("state_dim")
     if state_dim is None:
@@ -234,9 +259,7 @@ def run_probe(cfg: DictConfig) -> tuple[dict[str, Any], str | None]:
     # Re-seed: encoding (data loaders, model rebuilds) consumes the global RNG, and whether the embeddings came from
     # the cache must not change the probe's initialisation or dropout.
     pl.seed_everything(int(cfg.seed), workers=True)
-    from gala_exp import embodiments
-
-    vocabulary = data_node.get("embodiments") or embodiments.vocabulary()  # the ids the cached rows carry
+    vocabulary = list(vocabulary) if vocabulary else list(embodiments.vocabulary())  # the ids the rows carry
     module = hydra.utils.instantiate(pc.model)(shapes, method=method, state_dim=int(state_dim),
                                                finger_units=finger_units(vocabulary),
                                                **OmegaConf.to_container(pc.optim, resolve=True))
@@ -272,7 +295,5 @@ def run_probe(cfg: DictConfig) -> tuple[dict[str, Any], str | None]:
         "best_val_loss": float(best_score) if best_score is not None else float("nan"),
         "epochs": int(trainer.current_epoch),
         "n_train": len(datasets["train"]), "n_val": len(datasets["val"]),
-        "n_dropped_no_target": int(sum(dropped.values())),
     }
-    log.info("probe %s seed %s: %s", method, cfg.seed, metrics)
     return metrics, best
