@@ -12,11 +12,14 @@ from gala_testing import compose_config  # also sets the environment every test 
 @pytest.fixture(scope="module")
 def one_thread():
     """Single-threaded torch for a module of small-model tests, restored afterwards: on a shared 2-core machine two
-    intra-op threads spin on each other (measured 2-6 s per training step instead of 0.15 s with one)."""
+    intra-op threads spin on each other (measured 2-6 s per training step instead of 0.15 s with one).
+    `GALA_TEST_THREADS=2` runs them with two (the robustness sweep: other thread counts reduce in another order)."""
+    import os
+
     import torch
 
     n = torch.get_num_threads()
-    torch.set_num_threads(1)
+    torch.set_num_threads(int(os.environ.get("GALA_TEST_THREADS", "1")))  # scripts/robustness_sweep.py sets 2
     yield
     torch.set_num_threads(n)
 

@@ -36,3 +36,15 @@ def compose_config(overrides=(), *, tmp_path: Path, data_dir: Path | None = None
             return compose(config_name="config", overrides=[*paths, *overrides])
     finally:
         GlobalHydra.instance().clear()
+
+
+def record_margin(record_property, name: str, value: float, bound: float, *, below: bool = True) -> None:
+    """Record a thresholded stochastic result for `scripts/robustness_sweep.py` (a junit-xml property): ``value``
+    must lie below ``bound`` (``below``) or above it. The margin the sweep reports is bound / value (below) or
+    value / bound (above): how many times inside its bound the result landed. A no-op when ``record_property`` is
+    None (a helper called without the fixture)."""
+    import json
+
+    if record_property is not None:
+        record_property(f"margin:{name}", json.dumps({"value": float(value), "bound": float(bound),
+                                                      "below": bool(below)}))

@@ -45,6 +45,7 @@ import statistics
 import pytest
 import torch
 
+from gala_testing import record_margin
 pytestmark = [pytest.mark.usefixtures("one_thread"),
               pytest.mark.filterwarnings("ignore::UserWarning"),
               pytest.mark.filterwarnings("ignore::DeprecationWarning")]
@@ -119,10 +120,13 @@ RANDOM_REL = (-0.02, 0.10)      # (b) err_random / err_state - 1 inside this
 K_STD = 3.0                     # (b, slow) |mean over seeds of err_random - err_state| < 3 std over seeds of err_state
 
 
-def _assert_controls(runs: dict[str, dict]) -> None:
+def _assert_controls(runs: dict[str, dict], record=None) -> None:
     """(a) and (b) on one seed's three probes; bounds and measured margins in the module docstring."""
     state, enc, rnd = runs["none"], runs["encoding"], runs["random"]
     for m in ("finger_err_rad", "pos_err_m"):
+        record_margin(record, f"{m}: encoding / state", enc[m] / state[m], ENC_RATIO)
+        record_margin(record, f"{m}: random / state", rnd[m] / state[m], 1.0 + RANDOM_REL[1])
+        record_margin(record, f"{m}: random / state (lower)", rnd[m] / state[m], 1.0 + RANDOM_REL[0], below=False)
         assert state[m] < 1.15 * FLOOR[m], (m, state[m], FLOOR[m])  # the baseline is a trained probe
         assert enc[m] < ENC_RATIO * state[m], (m, enc[m], state[m])
         assert RANDOM_REL[0] < rnd[m] / state[m] - 1.0 < RANDOM_REL[1], (m, rnd[m], state[m])
@@ -131,19 +135,19 @@ def _assert_controls(runs: dict[str, dict]) -> None:
     assert "gripper_err_opening" in state and "finger_err_m" not in state
 
 
-def test_probe_uses_an_encoding_latent_and_ignores_a_random_one(tmp_path):
+def test_probe_uses_an_encoding_latent_and_ignores_a_random_one(tmp_path, record_property):
     """Seed 0: three probes of 20 epochs (17 s measured on a shared 2-core machine at load average ~5)."""
-    _assert_controls(measure(0, tmp_path))
+    _assert_controls(measure(0, tmp_path), record=record_property)
 
 
 @pytest.mark.slow
-def test_probe_controls_hold_over_seeds(tmp_path):
+def test_probe_controls_hold_over_seeds(tmp_path, record_property):
     """Seeds 0-4: each passes (a) and (b), and the random latent's mean gap to the state-only probe is inside k = 3
     standard deviations (over the seeds) of the state-only error. Run it once per kernel, e.g.
     ``ATEN_CPU_CAPABILITY=default python -m pytest -m slow tests/eval/test_probe_controls.py``."""
     runs = {seed: measure(seed, tmp_path) for seed in range(5)}
     for r in runs.values():
-        _assert_controls(r)
+        _assert_controls(r, record=record_property)
     for m in ("finger_err_rad", "pos_err_m"):
         state = [runs[s]["none"][m] for s in runs]
         gaps = [runs[s]["random"][m] - runs[s]["none"][m] for s in runs]

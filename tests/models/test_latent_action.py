@@ -14,7 +14,7 @@ from hydra import compose, initialize_config_dir
 from hydra.core.global_hydra import GlobalHydra
 from hydra.errors import ConfigCompositionException
 
-from gala_testing import compose_config
+from gala_testing import compose_config, record_margin
 from gala_exp.models.components.decoders import VisualDecoder
 from gala_exp.models.components.points import PointNetEncoder
 from gala_exp.models.components.quantizer import VectorQuantizer
@@ -312,7 +312,7 @@ def _train_until(model, batch, done, max_steps: int) -> dict[str, float]:
     return diagnostics()
 
 
-def test_overfit_two_samples_geometric_latent_carries_the_motion():
+def test_overfit_two_samples_geometric_latent_carries_the_motion(record_property):
     """Only the latent can tell the two samples apart (same start cloud, opposite finger motion): beating the
     copy-the-start baseline and the shuffled-code decoder by 10x proves the codes carry each sample's motion.
 
@@ -320,22 +320,24 @@ def test_overfit_two_samples_geometric_latent_carries_the_motion():
     check that happens to pass). With the paper's Euclidean lookup and no motion tokens the two samples' codes
     separate and then merge again on some CPUs and seeds (measured here: ratio 0.11 at step 150, 1.0 from step 200
     on), the knife's edge that failed on a fresh machine (issue 11)."""
-    _assert_geometric_overfit(seed=0)
+    _assert_geometric_overfit(seed=0, record=record_property)
 
 
-def _assert_geometric_overfit(seed: int) -> None:
+def _assert_geometric_overfit(seed: int, record=None) -> None:
     d = _train_until(_small_model("points_shared", lr=5e-3, cosine=True, motion_tokens=True, seed=seed),
                      _moving_pair(S=16), lambda d: False, max_steps=300)
     # measured, seeds 0-4 x ATEN_CPU_CAPABILITY default/avx2, one thread: pred / min(copy, shuffled) at step 300 is
     # 0.006-0.010 (worst: seed 3 under avx2, whose codes separated only at step 200), 10x inside the bound
-    assert d["chamfer_pred"] < 0.1 * min(d["chamfer_copy"], d["chamfer_shuffled"]), d
+    ratio = d["chamfer_pred"] / min(d["chamfer_copy"], d["chamfer_shuffled"])
+    record_margin(record, "pred / min(copy, shuffled)", ratio, 0.1)
+    assert ratio < 0.1, d
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [1, 2, 3, 4])
-def test_overfit_geometric_latent_holds_for_other_seeds(seed):
+def test_overfit_geometric_latent_holds_for_other_seeds(seed, record_property):
     """The default suite's seed is not a lucky one: the same margin on four more initialisations."""
-    _assert_geometric_overfit(seed)
+    _assert_geometric_overfit(seed, record=record_property)
 
 
 @pytest.mark.slow

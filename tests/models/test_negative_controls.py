@@ -17,6 +17,7 @@ from functools import partial
 import pytest
 import torch
 
+from gala_testing import record_margin
 from gala_exp.eval.collapse import collapse_checks
 from gala_exp.models.components.decoders import VisualDecoder
 from gala_exp.models.components.points import PointNetEncoder
@@ -85,8 +86,12 @@ def _train_and_measure(ablation: str | None, seed: int) -> dict[str, float]:
     return out
 
 
-def _assert_controls(seed: int) -> None:
+def _assert_controls(seed: int, record=None) -> None:
     uncut = _train_and_measure(None, seed)
+    record_margin(record, "uncut pred / min(copy, shuffled)", uncut["val/chamfer_pred"]
+                  / min(uncut["val/chamfer_copy"], uncut["val/chamfer_shuffled"]), 0.95)
+    record_margin(record, "uncut geometric perplexity", uncut["val/codebook/geometric/perplexity"], 2.0,
+                  below=False)
     assert all(c.passed for c in collapse_checks(uncut)), (uncut, [str(c) for c in collapse_checks(uncut)])
     # measured (seeds 0-2 x ATEN_CPU_CAPABILITY default/avx2, one thread, 300 steps): pred / min(copy, shuffled)
     # 0.006-0.009 (worst: seed 2 under the default kernel) against the checks' 0.95, pred 0.001-0.0015 vs copy 0.157
@@ -101,18 +106,19 @@ def _assert_controls(seed: int) -> None:
         # other sample's codes, which the decoder has learnt to ignore. Measured (same sweep): the two agree to 4
         # significant digits (pred 0.090-0.124, |pred / shuffled - 1| < 1e-4), 100x inside the 1% bound, and the
         # check "pred < shuffled" needs pred below 0.95 x shuffled.
+        record_margin(record, f"{ablation}: |pred / shuffled - 1|", abs(pred / shuffled - 1.0), 0.01)
         assert abs(pred / shuffled - 1.0) < 0.01, (ablation, cut)
 
 
-def test_cut_latent_fails_the_collapse_checks_and_the_uncut_model_passes():
+def test_cut_latent_fails_the_collapse_checks_and_the_uncut_model_passes(record_property):
     """Three models x 300 steps, ~10-15 s each on an idle core."""
-    _assert_controls(seed=0)
+    _assert_controls(seed=0, record=record_property)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [1, 2])
-def test_negative_controls_hold_for_other_seeds(seed):
-    _assert_controls(seed)
+@pytest.mark.parametrize("seed", [1, 2, 3, 4])
+def test_negative_controls_hold_for_other_seeds(seed, record_property):
+    _assert_controls(seed, record=record_property)
 
 
 def test_latent_ablation_is_a_switch_that_leaves_the_model_alone():
