@@ -455,7 +455,11 @@ def test_publish_task_trains_evaluates_and_publishes(zdir, tmp_path, monkeypatch
     assert path == str(ckpt)
     card = zoo.card(NAME, zoo_dir=zdir)
     assert card.config.overrides == ("experiment=zoo_publish", "model=tiny")  # no Hydra job: the fallback
-    assert dict(card.data) == {"dataset": "synthetic", "seed": 44, "steps": 11, "overrides": ()}
+    data = dict(card.data)
+    contract = data.pop("contract")
+    assert data == {"dataset": "synthetic", "seed": 44, "steps": 11, "overrides": ()}
+    assert contract["corpus"] == "synthetic" and contract["num_points"] == cfg.data.num_points  # from cfg.data
+    assert card.fingerprint is None  # a toy model: only stage-1 models are fingerprinted
     m = card.metric("output_mean")
     assert (m.evaluator, m.protocol, m.seeds, m.split) == ("output_mean", OutputMeanEvaluator.protocol, (44,), "val")
     assert m.value == pytest.approx(expected, abs=1e-7)

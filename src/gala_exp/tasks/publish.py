@@ -3,7 +3,11 @@
 ::
 
     fit (gala_exp.tasks.fit) ──► checkpoint ──► cfg.model + its weights, strict (gala_exp.models.factory)
-        ──► cfg.evaluator (the recon evaluator) ──► gala_exp.zoo.publish ──► <zoo_dir>/<arch>.<tag>.{safetensors,yaml}
+        ──► cfg.evaluator (the recon evaluator) ──► fingerprint (a few validation pairs + the outputs on them)
+        ──► gala_exp.zoo.publish ──► <zoo_dir>/<arch>.<tag>.{safetensors,yaml,fingerprint.safetensors}
+
+:func:`write_fingerprint` (``python -m gala_exp.tasks.publish fingerprint NAME``) rewrites an existing entry's
+fingerprint and data contract from its card's own config, without retraining.
 
 See ``zoo/README.md``. The zoo itself (``gala_exp.zoo``) is a store that imports no task; this is the one place
 training, evaluation and the store meet.
@@ -11,9 +15,16 @@ training, evaluation and the store meet.
 
 from __future__ import annotations
 
+import builtins
+import logging
+import os
+import tempfile
+from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import hydra
+import torch
 from omegaconf import DictConfig, OmegaConf
 
 from gala_exp import zoo
@@ -21,8 +32,104 @@ from gala_exp.eval.evaluate import ModelSource, card_metrics, run_evaluator
 from gala_exp.models.factory import load_checkpoint
 from gala_exp.tasks import fit as fit_task
 from gala_exp.tasks.runs import hydra_choices, overrides
+from gala_exp.zoo.card import CONTRACT_KEYS, freeze, thaw
 
-__all__ = ["publish"]
+log = logging.getLogger(__name__)
+
+__all__ = ["FINGERPRINT_BATCHES", "data_contract", "entry_config", "fingerprint_pool", "main", "publish",
+           "write_fingerprint"]
+
+#: Validation batches the fingerprint's samples are chosen from (gala_exp.zoo.fingerprint.make).
+FINGERPRINT_BATCHES = 2
+_FROM_CONFIG = ("image_size", "num_views", "num_points", "num_keypoints", "native_dim", "point_scale", "pair_frame",
+                "axis_convention", "goal_offset_s")
+
+
+def data_contract(data: Mapping[str, Any], *, corpus: str | None) -> dict[str, Any]:
+    """The contract of the resolved data config ``data`` (``cfg.data``), ``corpus`` being its name (the ``data``
+    group choice). The ``corpus_*`` fields are the generated mini corpus's (``gala_exp.data.mini.corpus``:
+    ``CORPUS_VERSION``, ``data.mini_seed``, ``data.mini_scale``) when the config builds it
+    (``build_if_missing``), else None: a real dataset has no generator version or seed. ``frames`` is the batch
+    contract's frame order (``gala_exp.batch.FRAMES``): the pair is (t, t + k), k = round(goal_offset_s * fps)."""
+    from gala_exp.batch import FRAMES
+
+    data = thaw(freeze(data))
+    missing = [k for k in (*_FROM_CONFIG, "sources", "embodiments") if k not in data]
+    if missing:
+        raise KeyError(f"data_contract: the data config has no {missing}; is it a GalaDataModule config?")
+    generated = bool(data.get("build_if_missing"))
+    version = None
+    if generated:
+        from gala_exp.data.mini.corpus import CORPUS_VERSION
+
+        version = CORPUS_VERSION
+    out: dict[str, Any] = {
+        "corpus": None if corpus is None else str(corpus),
+        "corpus_version": version,
+        "corpus_seed": int(data["mini_seed"]) if generated else None,
+        "corpus_scale": str(data["mini_scale"]) if generated else None,
+        "sources": builtins.list(data["sources"]),  # their order is the `dataset` id
+        "embodiments": builtins.list(data["embodiments"]),  # the `embodiment` id vocabulary
+        **{k: data[k] for k in _FROM_CONFIG},
+        "frames": builtins.list(FRAMES),
+    }
+    assert tuple(out) == CONTRACT_KEYS, (tuple(out), CONTRACT_KEYS)  # the card's schema names them
+    return out
+
+
+def fingerprint_pool(data_cfg: DictConfig, batches: int = FINGERPRINT_BATCHES) -> dict[str, Any]:
+    """The first ``batches`` validation batches of ``data_cfg``, as the model sees them (``make_geometry``, no
+    augmentation), on the CPU, concatenated: the pool :func:`gala_exp.zoo.fingerprint.make` picks its samples from.
+    Loaded in this process (no workers), in the fixed validation order."""
+    with_overrides = OmegaConf.merge(data_cfg, {"num_workers": 0, "persistent_workers": False, "pin_memory": False})
+    dm = hydra.utils.instantiate(with_overrides)
+    dm.prepare_data()
+    dm.setup("validate")
+    out: list[dict[str, Any]] = []
+    for i, b in enumerate(dm.val_dataloader()):
+        if i >= batches:
+            break
+        out.append(dm.make_geometry(b, train=False))
+    if not out:
+        raise ValueError("fingerprint: the data config's validation split has no batches")
+    return {k: (torch.cat([b[k] for b in out]) if isinstance(out[0][k], torch.Tensor)
+                else [x for b in out for x in b[k]]) for k in out[0]}
+
+
+def entry_config(c: zoo.Card) -> DictConfig:
+    """The composed config of ``python run.py <card.config.overrides>`` (the command that built the entry), outside
+    a Hydra run: locations at the repository's defaults, run directories in a temporary folder."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    import gala_exp.config  # noqa: F401  (registers the schemas and the resolver conf/ names, as run.py does)
+
+    repo = Path(__file__).resolve().parents[3]
+    root = os.environ.get("GALA_ROOT", str(repo))
+    tmp = tempfile.mkdtemp(prefix="gala_fingerprint_")
+    paths = [f"paths.root_dir={root}", f"paths.output_dir={tmp}", f"paths.work_dir={tmp}"]
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(config_dir=str(repo / "conf"), version_base="1.3"):
+            return compose(config_name="config", overrides=[*paths, *c.config.overrides])
+    finally:
+        GlobalHydra.instance().clear()
+
+
+def write_fingerprint(name: str, *, zoo_dir: str | os.PathLike | None = None) -> zoo.Card:
+    """Rewrite ``name``'s fingerprint and data contract without retraining: compose the card's own command line
+    (:func:`entry_config`), load the entry (hash-checked), pick the samples from its data config's validation pairs
+    and write them with the outputs (:func:`gala_exp.zoo.write_fingerprint`). The weights are not touched.
+    ``python -m gala_exp.tasks.publish fingerprint NAME [NAME ...]`` (:func:`main`)."""
+    from gala_exp.zoo import fingerprint as fp
+
+    c = zoo.card(name, zoo_dir=zoo_dir)
+    cfg = entry_config(c)
+    model = zoo.load(name, zoo_dir=zoo_dir)
+    contract = data_contract(OmegaConf.to_container(cfg.data, resolve=True), corpus=str(c.data["dataset"]))
+    tensors = fp.make(model, fingerprint_pool(cfg.data))
+    return zoo.write_fingerprint(name, tensors, data_contract=contract, zoo_dir=zoo_dir)
+
 
 
 def publish(cfg: DictConfig) -> tuple[dict[str, Any], str]:
@@ -31,7 +138,10 @@ def publish(cfg: DictConfig) -> tuple[dict[str, Any], str]:
     1. ``gala_exp.tasks.fit.fit(cfg)`` trains stage 1 on ``cfg.data`` and returns its checkpoint;
     2. the model is rebuilt from ``cfg.model`` and the checkpoint's weights loaded strictly;
     3. ``cfg.evaluator`` (the recon evaluator) measures it (``gala_exp.eval.evaluate.run_evaluator``);
-    4. :func:`gala_exp.zoo.publish` writes ``<publish.zoo_dir>/<arch>.<tag>.{safetensors,yaml}`` with those metrics.
+    4. a fingerprint is taken (a few validation pairs of ``cfg.data`` and the model's outputs on them) and the data
+       contract read from ``cfg.data`` (``gala_exp.zoo.contract``);
+    5. :func:`gala_exp.zoo.publish` writes ``<publish.zoo_dir>/<arch>.<tag>.{safetensors,yaml,fingerprint.safetensors}``
+       with those metrics.
 
     ``publish.arch`` defaults to the ``model`` group choice; the card's overrides are this job's command line
     without ``paths.*``, ``hydra.*`` and ``publish.zoo_dir`` (where files go does not change the entry).
@@ -59,15 +169,47 @@ def publish(cfg: DictConfig) -> tuple[dict[str, Any], str]:
     evaluator = hydra.utils.instantiate(cfg.evaluator)
     results = run_evaluator(evaluator, model, cfg, ModelSource(ckpt_path=str(ckpt)))
     data_overrides = [o for o in job_overrides if o.startswith(("data=", "data.", "+data."))]
+    from gala_exp.zoo import fingerprint as fp
+
+    contract = data_contract(OmegaConf.to_container(cfg.data, resolve=True), corpus=str(dataset))
+    fingerprint = None
+    if fp.fingerprintable(model):
+        fingerprint = fp.make(model.cpu().eval(), fingerprint_pool(cfg.data))
+    else:  # only stage-1 models have the outputs a fingerprint stores
+        log.warning("publishing %s without a fingerprint: %s is not a stage-1 LatentActionModule", name,
+                    type(model).__name__)
     c = zoo.publish(
         model, name=name, description=str(pc.description).format(arch=arch, tag=pc.tag), overrides=job_overrides,
         resolved_config=OmegaConf.to_container(cfg.model, resolve=True),
         data={"dataset": str(dataset), "seed": int(cfg.seed), "steps": int(fit_metrics.get("global_step", 0)),
-              "overrides": data_overrides},
+              "overrides": data_overrides, "contract": contract},
         metrics=card_metrics(results, evaluator, seeds=[int(cfg.seed)]),
         license=str(pc.license), zoo_dir=pc.get("zoo_dir"), paper=pc.get("paper"), notes=pc.get("notes"),
-        url=pc.get("url"), hub_id=pc.get("hub_id"),
+        url=pc.get("url"), hub_id=pc.get("hub_id"), fingerprint=fingerprint,
     )
     print(f"published {c.name}: {zoo.zoo_root(pc.get('zoo_dir')) / c.weights.file} ({c.weights.size} bytes, sha256 "
           f"{c.weights.sha256})")
     return {**results, "global_step": int(fit_metrics.get("global_step", 0))}, str(ckpt)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m gala_exp.tasks.publish fingerprint NAME [NAME ...] [--zoo-dir DIR]``: rewrite the entries'
+    fingerprints and data contracts (:func:`write_fingerprint`; no training). Check them with
+    ``python -m gala_exp.zoo fingerprint``."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m gala_exp.tasks.publish")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("fingerprint", help="(re)write zoo entries' fingerprints and data contracts")
+    p.add_argument("names", nargs="+")
+    p.add_argument("--zoo-dir", default=None)
+    args = parser.parse_args(argv)
+    for n in args.names:
+        c = write_fingerprint(n, zoo_dir=args.zoo_dir)
+        print(f"wrote {n}: {c.fingerprint.file} ({c.fingerprint.size} bytes, {c.fingerprint.samples} samples, "
+              f"sha256 {c.fingerprint.sha256})")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

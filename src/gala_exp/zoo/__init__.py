@@ -8,8 +8,10 @@
                                   statistics included: they are buffers)
 
     gala_exp.zoo.card    the card schema (Card, Weights, Metric), its validation and YAML form
-    gala_exp.zoo.store   list, card, verify (size + sha256), load (strict), publish
-    gala_exp.zoo.cli     python -m gala_exp.zoo list | verify [NAME] | show NAME
+    gala_exp.zoo.store   list, card, verify (size + sha256), load (strict), publish, write / check_fingerprint
+    gala_exp.zoo.fingerprint  stored inputs + the model's outputs on them, and their comparison
+    gala_exp.zoo.contract     how a data contract (the card's data.contract) differs from another
+    gala_exp.zoo.cli     python -m gala_exp.zoo list | verify [NAME] | show NAME | fingerprint [NAME]
 
 Names are ``arch.tag`` (timm's convention): the architecture (a ``conf/model`` option: ``gala``, ``gala_wo_pc``,
 ``opfa``, ``metis``, ``native_kinematics``), then the recipe and data that made the weights (``mini``: stage 1 on
@@ -20,7 +22,7 @@ entry (trains, evaluates, publishes: the ``publish`` task, ``gala_exp.tasks.publ
 """
 
 from gala_exp.models.factory import StateDictMismatchError, check_state_dict, load_state_dict_strict
-from gala_exp.zoo.card import CARD_VERSION, Card, CardError, Metric, ModelConfig, Weights
+from gala_exp.zoo.card import CARD_VERSION, Card, CardError, Fingerprint, Metric, ModelConfig, Weights
 from gala_exp.zoo.cli import main
 from gala_exp.zoo.store import (
     IntegrityError,
@@ -28,16 +30,20 @@ from gala_exp.zoo.store import (
     WeightsNotFoundError,
     build,
     card,
+    check_fingerprint,
+    fingerprint_path,
     list,
     load,
     publish,
     verify,
     weights_path,
+    write_fingerprint,
     zoo_root,
 )
 
 __all__ = [
-    "CARD_VERSION", "Card", "CardError", "IntegrityError", "Metric", "ModelConfig", "StateDictMismatchError",
-    "UnknownEntryError", "Weights", "WeightsNotFoundError", "build", "card", "check_state_dict", "list",
-    "load", "load_state_dict_strict", "main", "publish", "verify", "weights_path", "zoo_root",
+    "CARD_VERSION", "Card", "CardError", "Fingerprint", "IntegrityError", "Metric", "ModelConfig",
+    "StateDictMismatchError", "UnknownEntryError", "Weights", "WeightsNotFoundError", "build", "card",
+    "check_fingerprint", "check_state_dict", "fingerprint_path", "list", "load", "load_state_dict_strict", "main",
+    "publish", "verify", "weights_path", "write_fingerprint", "zoo_root",
 ]

@@ -1,8 +1,10 @@
 """A zoo card: the schema of ``zoo/<arch>.<tag>.yaml``, its validation, and how it is written.
 
 A card is timm's ``PretrainedCfg`` plus LeRobot's self-describing checkpoint: what built the entry (the Hydra
-overrides and the resolved model config), the data, the weights file and its hash, the metrics with the evaluator
-and protocol that measured them, and the license. :meth:`Card.from_dict` checks every field and names each bad or
+overrides and the resolved model config), the data and its contract (``data.contract``: the corpus and every data
+setting the model's inputs depend on), the weights file and its hash, the fingerprint file (stored inputs and
+outputs, ``gala_exp.zoo.fingerprint``) and its hash, the metrics with the evaluator and protocol that measured
+them, and the license. :meth:`Card.from_dict` checks every field and names each bad or
 missing one in a single :class:`CardError`; :func:`dump_card` writes the YAML ``publish`` stores. Plain data only:
 this module imports neither torch nor any other part of the package.
 """
@@ -20,11 +22,17 @@ from typing import Any
 
 import yaml
 
-__all__ = ["ARCH", "CARD_VERSION", "TAG", "WEIGHTS_FORMAT", "Card", "CardError", "Metric", "ModelConfig",
-           "Weights", "dump_card", "freeze", "read_card", "thaw", "unresolved"]
+__all__ = ["ARCH", "CARD_VERSION", "CONTRACT_KEYS", "TAG", "WEIGHTS_FORMAT", "Card", "CardError", "Fingerprint",
+           "Metric", "ModelConfig", "Weights", "dump_card", "freeze", "read_card", "thaw", "unresolved"]
 
 #: Card schema version written by ``publish``; a card from a newer schema is refused, not half-read.
-CARD_VERSION = 1
+#: 1: the first schema. 2: + ``fingerprint`` and ``data.contract`` (both optional: a version-1 card still reads).
+CARD_VERSION = 2
+#: ``data.contract``: what the model's inputs depend on (``gala_exp.tasks.publish.data_contract`` reads them from
+#: the resolved data config). ``corpus_*`` are the generated mini corpus's (None for real datasets).
+CONTRACT_KEYS = ("corpus", "corpus_version", "corpus_seed", "corpus_scale", "sources", "embodiments", "image_size",
+                 "num_views", "num_points", "num_keypoints", "native_dim", "point_scale", "pair_frame",
+                 "axis_convention", "goal_offset_s", "frames")
 WEIGHTS_FORMAT = "safetensors"
 
 #: ``<arch>.<tag>``: the architecture (a ``conf/model`` option), then the recipe and data that made the weights.
@@ -68,6 +76,22 @@ class Weights:
 
 
 @dataclass(frozen=True)
+class Fingerprint:
+    """The stored inputs and outputs (``gala_exp.zoo.fingerprint``): the file (relative to the zoo directory), its
+    hash and size, the tolerances its float outputs are compared with, how many samples it holds, and the code that
+    wrote it (it can be rewritten later than the weights: ``python -m gala_exp.tasks.publish fingerprint
+    NAME``)."""
+
+    file: str
+    sha256: str
+    size: int
+    rtol: float
+    atol: float
+    samples: int
+    code_version: str
+
+
+@dataclass(frozen=True)
 class Metric:
     """One measured number: what (``name``), how (``evaluator`` + ``protocol``), on what (``split``, ``seeds``)."""
 
@@ -105,6 +129,7 @@ class Card:
     license: str
     paper: str | None = None
     notes: str | None = None
+    fingerprint: Fingerprint | None = None
     card_version: int = CARD_VERSION
     path: Path | None = field(default=None, compare=False)  # the card file it was read from, if any
 
@@ -126,12 +151,18 @@ class Card:
                                           ("hub_id", self.weights.hub_id), ("sha256", self.weights.sha256),
                                           ("size", self.weights.size), ("format", self.weights.format))
                         if v is not None},
+        }
+        if self.fingerprint is not None:
+            f = self.fingerprint
+            out["fingerprint"] = {"file": f.file, "sha256": f.sha256, "size": f.size, "rtol": f.rtol, "atol": f.atol,
+                                  "samples": f.samples, "code_version": f.code_version}
+        out.update({
             "data": thaw(self.data),
             "code_version": self.code_version,
             "metrics": [{"name": m.name, "value": m.value, "evaluator": m.evaluator, "protocol": m.protocol,
                          "seeds": builtins.list(m.seeds), "split": m.split} for m in self.metrics],
             "license": self.license,
-        }
+        })
         if self.paper is not None:
             out["paper"] = self.paper
         if self.notes is not None:
@@ -147,10 +178,11 @@ class Card:
 
 _REQUIRED = ("name", "description", "arch", "tag", "config", "weights", "data", "code_version", "metrics",
              "license")
-_OPTIONAL = ("paper", "notes", "card_version")
+_OPTIONAL = ("paper", "notes", "card_version", "fingerprint")
 _WEIGHTS_REQUIRED = ("file", "sha256", "size", "format")
 _WEIGHTS_OPTIONAL = ("url", "hub_id")
 _DATA_REQUIRED = ("dataset", "seed", "steps")
+_FINGERPRINT_FIELDS = ("file", "sha256", "size", "rtol", "atol", "samples", "code_version")
 _METRIC_REQUIRED = ("name", "value", "evaluator", "protocol", "seeds", "split")
 
 
@@ -236,6 +268,42 @@ def _parse_card(raw: Any, *, source: str, stem: str | None, path: Path | None) -
             for k in _WEIGHTS_OPTIONAL:
                 text(weights.get(k), f"weights.{k}")
 
+    fp = raw.get("fingerprint")
+    parsed_fp = None
+    if fp is not None:
+        if not _is_int(version) or version < 2:
+            problems.append("fingerprint needs card_version >= 2")
+        if not isinstance(fp, Mapping):
+            problems.append(f"fingerprint must be a mapping, got {type(fp).__name__}")
+        else:
+            miss = [f"fingerprint.{k}" for k in _FINGERPRINT_FIELDS if fp.get(k) is None]
+            missing += miss
+            extra = sorted(set(fp) - set(_FINGERPRINT_FIELDS))
+            if extra:
+                problems.append(f"unknown fingerprint field(s) {extra}")
+            f, sha, size = fp.get("file"), fp.get("sha256"), fp.get("size")
+            ok = not miss
+            if f is not None and (not isinstance(f, str) or Path(f).is_absolute() or ".." in Path(f).parts):
+                problems.append(f"fingerprint.file {f!r} must be a path relative to the zoo directory, inside it")
+                ok = False
+            if sha is not None and (not isinstance(sha, str) or not _SHA256.match(sha)):
+                problems.append(f"fingerprint.sha256 must be 64 lowercase hex digits, got {sha!r}")
+                ok = False
+            for k in ("size", "samples"):
+                if fp.get(k) is not None and (not _is_int(fp[k]) or fp[k] <= 0):
+                    problems.append(f"fingerprint.{k} must be a positive integer, got {fp[k]!r}")
+                    ok = False
+            for k in ("rtol", "atol"):
+                v = fp.get(k)
+                if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0
+                                      or not math.isfinite(v)):
+                    problems.append(f"fingerprint.{k} must be a finite number >= 0, got {v!r}")
+                    ok = False
+            text(fp.get("code_version"), "fingerprint.code_version")
+            if ok:
+                parsed_fp = Fingerprint(str(f), str(sha), int(size), float(fp["rtol"]), float(fp["atol"]),
+                                        int(fp["samples"]), str(fp["code_version"]))
+
     data = raw.get("data")
     if data is not None:
         if not isinstance(data, Mapping):
@@ -245,6 +313,22 @@ def _parse_card(raw: Any, *, source: str, stem: str | None, path: Path | None) -
             for k in ("seed", "steps"):
                 if data.get(k) is not None and (not _is_int(data[k]) or data[k] < 0):
                     problems.append(f"data.{k} must be an integer >= 0, got {data[k]!r}")
+            contract = data.get("contract")
+            if contract is not None:
+                if not _is_int(version) or version < 2:
+                    problems.append("data.contract needs card_version >= 2")
+                if not isinstance(contract, Mapping):
+                    problems.append(f"data.contract must be a mapping, got {type(contract).__name__}")
+                else:
+                    absent = [k for k in CONTRACT_KEYS if k not in contract]
+                    extra = sorted(set(contract) - set(CONTRACT_KEYS))
+                    if absent:
+                        problems.append(f"data.contract lacks {absent} (it records {list(CONTRACT_KEYS)})")
+                    if extra:
+                        problems.append(f"unknown data.contract field(s) {extra}")
+                    bad = unresolved(contract, "data.contract")
+                    if bad:
+                        problems.append(f"data.contract must be fully resolved; interpolations left at {bad[:5]}")
 
     metrics = raw.get("metrics")
     parsed_metrics: builtins.list[Metric] = []
@@ -290,7 +374,8 @@ def _parse_card(raw: Any, *, source: str, stem: str | None, path: Path | None) -
         weights=Weights(file=weights["file"], sha256=weights["sha256"], size=int(weights["size"]),
                         format=weights["format"], url=weights.get("url"), hub_id=weights.get("hub_id")),
         data=freeze(data), code_version=raw["code_version"], metrics=tuple(parsed_metrics),
-        license=raw["license"], paper=raw.get("paper"), notes=raw.get("notes"), card_version=int(version),
+        license=raw["license"], paper=raw.get("paper"), notes=raw.get("notes"), fingerprint=parsed_fp,
+        card_version=int(version),
         path=path,
     )
 

@@ -3,10 +3,15 @@
 ::
 
     python -m gala_exp.zoo list            # name, arch, data, size, key metrics, license
-    python -m gala_exp.zoo verify [NAME]   # every card's (or one card's) weights hash; exit status 1 on a failure
+    python -m gala_exp.zoo verify [NAME]   # every card's (or one card's) weights and fingerprint hashes; exit 1 on a
+                                           # failure
     python -m gala_exp.zoo show NAME       # the card, where its weights are, whether they verify
+    python -m gala_exp.zoo fingerprint [NAME]  # re-measure every (or one) entry's stored fingerprint; exit 1 on a
+                                               # mismatch
 
-Reads cards and hashes files only: nothing here imports torch, so the commands answer at once.
+``list``, ``verify`` and ``show`` read cards and hash files only: they import no torch, so they answer at once.
+``fingerprint`` loads the models. Writing a fingerprint needs the data (``python -m gala_exp.tasks.publish
+fingerprint NAME``: the zoo imports no task).
 """
 
 from __future__ import annotations
@@ -79,7 +84,10 @@ def _cli_verify(root: Path, names: Sequence[str]) -> int:
     for n in names:
         try:
             path = verify(n, zoo_dir=root)
-            print(f"ok      {n}  {path.name}  sha256 {card(n, zoo_dir=root).weights.sha256}")
+            c = card(n, zoo_dir=root)
+            fp = (f"  {c.fingerprint.file}  sha256 {c.fingerprint.sha256}" if c.fingerprint is not None
+                  else "  (no fingerprint)")
+            print(f"ok      {n}  {path.name}  sha256 {c.weights.sha256}{fp}")
         except (KeyError, CardError, IntegrityError, OSError) as exc:
             failed += 1
             print(f"FAILED  {n}  {exc}")
@@ -99,8 +107,33 @@ def _cli_show(root: Path, name: str) -> int:
         return 1
 
 
+def _cli_fingerprint(root: Path, names: Sequence[str]) -> int:
+    import time
+
+    from gala_exp.zoo.fingerprint import FingerprintMismatchError
+    from gala_exp.zoo.store import check_fingerprint
+
+    names = builtins.list(names) or list(zoo_dir=root)
+    if not names:
+        print(f"no cards in {root}")
+        return 0
+    failed = 0
+    for n in names:
+        t = time.perf_counter()
+        try:
+            dev = check_fingerprint(n, zoo_dir=root)
+            key, (worst, rel) = max(dev.items(), key=lambda kv: kv[1][1], default=("-", (0.0, 0.0)))
+            print(f"ok      {n}  largest deviation {worst:.3g} = {rel:.3g} of its output's scale ({key})  "
+                  f"{time.perf_counter() - t:.2f} s")
+        except (KeyError, CardError, IntegrityError, OSError, FingerprintMismatchError) as exc:
+            failed += 1
+            print(f"FAILED  {n}  {exc}")
+    print(f"{len(names) - failed} of {len(names)} fingerprints reproduce")
+    return 1 if failed else 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m gala_exp.zoo {list,verify,show}`` (module docstring). Returns the exit status."""
+    """``python -m gala_exp.zoo {list,verify,show,fingerprint}`` (module docstring). Returns the exit status."""
     parser = argparse.ArgumentParser(prog="python -m gala_exp.zoo", description="gala-exp model zoo")
     parser.add_argument("--zoo-dir", default=None, help="zoo directory (default: $GALA_ZOO, else <repo>/zoo)")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -109,6 +142,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("names", nargs="*")
     p = sub.add_parser("show", help="one card, and whether its weights verify")
     p.add_argument("name")
+    p = sub.add_parser("fingerprint", help="re-measure the stored fingerprints (all entries, or the named ones); "
+                       "write one with `python -m gala_exp.tasks.publish fingerprint NAME`")
+    p.add_argument("names", nargs="*")
     args = parser.parse_args(argv)
     root = zoo_root(args.zoo_dir)
     try:
@@ -116,6 +152,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cli_list(root)
         if args.command == "verify":
             return _cli_verify(root, args.names)
+        if args.command == "fingerprint":
+            return _cli_fingerprint(root, args.names)
         return _cli_show(root, args.name)
     except (UnknownEntryError, CardError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -12,6 +12,10 @@ the closest known names. Every check happens before anything is built or loaded:
 the weights are parsed, and a state dict whose keys or shapes do not fit the model fails before any tensor is
 copied, so a caller never holds a half-loaded model.
 
+The fingerprint (``<name>.fingerprint.safetensors``: stored inputs and the model's outputs on them,
+:mod:`gala_exp.zoo.fingerprint`) is hash-checked by :func:`verify` like the weights and re-measured by
+:func:`check_fingerprint`; :func:`write_fingerprint` (re)writes it for an existing entry without retraining.
+
 The zoo directory is ``$GALA_ZOO`` if set, else ``zoo/`` at the repository root. This module imports no task and
 no evaluator: the publish task (train, evaluate, then :func:`publish`) is ``gala_exp.tasks.publish``.
 """
@@ -50,12 +54,15 @@ if TYPE_CHECKING:  # torch, hydra and safetensors load lazily: `python -m gala_e
 
 log = logging.getLogger(__name__)
 
-__all__ = ["CODE_PATHS", "IntegrityError", "UnknownEntryError", "WeightsNotFoundError", "build", "card", "list",
-           "load", "publish", "verify", "weights_path", "zoo_root"]
+__all__ = ["CODE_PATHS", "FINGERPRINT_SUFFIX", "IntegrityError", "UnknownEntryError", "WeightsNotFoundError", "build",
+           "card", "check_fingerprint", "fingerprint_path", "list", "load", "publish", "verify", "weights_path",
+           "write_fingerprint", "zoo_root"]
 
 _REPO_ROOT = Path(__file__).resolve().parents[3]  # src/gala_exp/zoo/store.py -> the checkout (editable install)
 #: What a card's code_version vouches for: uncommitted changes here make it ``<sha>-dirty``.
 CODE_PATHS: tuple[str, ...] = ("src", "conf", "run.py", "pyproject.toml")
+#: ``<name>`` + this = the fingerprint file beside the card.
+FINGERPRINT_SUFFIX = ".fingerprint.safetensors"
 
 
 # ---------------------------------------------------------------------------------------------------- errors
@@ -133,20 +140,36 @@ def _file_sha256(path: Path, chunk: int = 1 << 20) -> str:
     return h.hexdigest()
 
 
-def _check_size(path: Path, expected: int, actual: int) -> None:
+def _check_size(path: Path, expected: int, actual: int, what: str = "weights") -> None:
     if actual != expected:
-        raise IntegrityError(f"weights file {path} has {actual} bytes but its card says {expected}: it is not the "
+        raise IntegrityError(f"{what} file {path} has {actual} bytes but its card says {expected}: it is not the "
                              "published file (truncated, replaced or edited); nothing was loaded")
 
 
-def _check_hash(path: Path, expected: str, actual: str) -> None:
+def _check_hash(path: Path, expected: str, actual: str, what: str = "weights") -> None:
     if actual != expected:
-        raise IntegrityError(f"weights file {path} fails its hash check: expected sha256 {expected}, actual "
+        raise IntegrityError(f"{what} file {path} fails its hash check: expected sha256 {expected}, actual "
                              f"{actual}; nothing was loaded")
 
 
+def fingerprint_path(name: str, *, zoo_dir: str | os.PathLike | None = None) -> Path | None:
+    """The fingerprint file of ``name`` (None when its card records none); a recorded but absent file is a
+    :class:`WeightsNotFoundError` naming the command that rewrites it."""
+    root = zoo_root(zoo_dir)
+    c = card(name, zoo_dir=root)
+    if c.fingerprint is None:
+        return None
+    path = root / c.fingerprint.file
+    if not path.is_file():
+        raise WeightsNotFoundError(f"fingerprint of zoo entry {name!r} is missing: expected {path} (sha256 "
+                                   f"{c.fingerprint.sha256}); rewrite it with `python -m gala_exp.tasks.publish "
+                                   f"fingerprint {name}`")
+    return path
+
+
 def verify(name: str, *, zoo_dir: str | os.PathLike | None = None) -> Path:
-    """Check ``name``'s weights against its card (size, then sha256); return the file's path.
+    """Check ``name``'s weights, and its fingerprint file if the card records one, against the card (size, then
+    sha256); return the weights file's path.
 
     Raises :class:`WeightsNotFoundError` or :class:`IntegrityError` (naming the file, expected and actual values).
     """
@@ -155,6 +178,10 @@ def verify(name: str, *, zoo_dir: str | os.PathLike | None = None) -> Path:
     path = weights_path(name, zoo_dir=root)
     _check_size(path, c.weights.size, path.stat().st_size)  # cheap, and spares hashing a wrong multi-GB file
     _check_hash(path, c.weights.sha256, _file_sha256(path))
+    fp = fingerprint_path(name, zoo_dir=root)
+    if fp is not None:
+        _check_size(fp, c.fingerprint.size, fp.stat().st_size, "fingerprint")
+        _check_hash(fp, c.fingerprint.sha256, _file_sha256(fp), "fingerprint")
     return path
 
 
@@ -256,8 +283,10 @@ def publish(model: torch.nn.Module, *, name: str, description: str, overrides: I
             resolved_config: Mapping[str, Any] | DictConfig, data: Mapping[str, Any],
             metrics: Iterable[Metric | Mapping[str, Any]], license: str = "Apache-2.0",  # noqa: A002
             zoo_dir: str | os.PathLike | None = None, paper: str | None = None, notes: str | None = None,
-            url: str | None = None, hub_id: str | None = None, code_version: str | None = None) -> Card:
-    """Write ``<zoo_dir>/<name>.safetensors`` and ``<zoo_dir>/<name>.yaml``; return the card.
+            url: str | None = None, hub_id: str | None = None, code_version: str | None = None,
+            fingerprint: tuple[Mapping[str, torch.Tensor], Mapping[str, str]] | None = None) -> Card:
+    """Write ``<zoo_dir>/<name>.safetensors`` and ``<zoo_dir>/<name>.yaml`` (and ``<name>.fingerprint.safetensors``
+    with ``fingerprint``); return the card.
 
     Args:
         model: the trained model; its whole state dict (parameters and buffers) is saved.
@@ -265,12 +294,14 @@ def publish(model: torch.nn.Module, *, name: str, description: str, overrides: I
         overrides: the Hydra overrides that rebuild the entry (``python run.py <overrides>``).
         resolved_config: the model node that built ``model``; interpolations are resolved here, and publishing
             stops if it does not build a model with ``model``'s keys and shapes (so every card loads).
-        data: ``dataset`` (config name), ``seed``, ``steps`` (+ anything else worth recording).
+        data: ``dataset`` (config name), ``seed``, ``steps``, ``contract`` (``gala_exp.zoo.contract``; + anything
+            else worth recording).
         metrics: :class:`Metric` or mappings with its fields.
         code_version: defaults to the checkout's git sha (``-dirty`` with uncommitted changes to the code:
             :data:`CODE_PATHS`; the zoo folder itself and the docs do not count).
+        fingerprint: (tensors, metadata) of :func:`gala_exp.zoo.fingerprint.make` for ``model``.
 
-    Both files are written to temporary names and renamed into place, so a crash never leaves half a file.
+    All files are written to temporary names and renamed into place, so a crash never leaves half a file.
     """
     from safetensors.torch import save_file
 
@@ -306,21 +337,109 @@ def publish(model: torch.nn.Module, *, name: str, description: str, overrides: I
 
     root.mkdir(parents=True, exist_ok=True)
     weights_file, card_file = root / f"{name}.safetensors", root / f"{name}.yaml"
-    tmp_weights, tmp_card = _atomic_tmp(weights_file), _atomic_tmp(card_file)
+    fp_file = root / f"{name}{FINGERPRINT_SUFFIX}"
+    tmp_weights, tmp_card, tmp_fp = _atomic_tmp(weights_file), _atomic_tmp(card_file), _atomic_tmp(fp_file)
     try:
         save_file(state, str(tmp_weights), metadata={"zoo_name": name, "arch": arch, "code_version": code_version,
                                                      "format": "pt"})
         os.chmod(tmp_weights, 0o644)  # safetensors writes owner-only; a published file is for everyone to read
         raw["weights"].update(sha256=_file_sha256(tmp_weights), size=tmp_weights.stat().st_size)
+        if fingerprint is not None:
+            raw["fingerprint"] = _save_fingerprint(tmp_fp, fp_file.name, name, fingerprint, code_version)
         c = Card.from_dict(raw, source=f"{name} (publish)", stem=name, path=card_file)  # every field checked
-        rebuild = " ".join(c.config.overrides) or "<overrides>"
-        header = (f"# Zoo card, written by gala_exp.zoo.publish (zoo/README.md); edit nothing by hand: rebuild with\n"
-                  f"#   python run.py {rebuild}\n")
-        tmp_card.write_text(header + dump_card(c.to_dict()))
+        tmp_card.write_text(_card_text(c))
         os.replace(tmp_weights, weights_file)
+        if fingerprint is not None:
+            os.replace(tmp_fp, fp_file)
         os.replace(tmp_card, card_file)
     finally:
-        for tmp in (tmp_weights, tmp_card):
+        for tmp in (tmp_weights, tmp_card, tmp_fp):
             tmp.unlink(missing_ok=True)
     log.info("published %s: %s (%d bytes, sha256 %s)", name, weights_file, c.weights.size, c.weights.sha256)
     return c
+
+
+def _card_text(c: Card) -> str:
+    rebuild = " ".join(c.config.overrides) or "<overrides>"
+    header = (f"# Zoo card, written by gala_exp.zoo.publish (zoo/README.md); edit nothing by hand: rebuild with\n"
+              f"#   python run.py {rebuild}\n")
+    return header + dump_card(c.to_dict())
+
+
+def _save_fingerprint(tmp: Path, file: str, name: str, fingerprint: tuple[Mapping[str, torch.Tensor],
+                      Mapping[str, str]], code_version: str) -> dict[str, Any]:
+    """Write the fingerprint to ``tmp``; -> the card's ``fingerprint`` block (``file`` = its final name)."""
+    from gala_exp.zoo import fingerprint as fpmod
+
+    tensors, meta = fingerprint
+    fpmod.save_file(tensors, tmp, {**meta, "zoo_name": name, "code_version": code_version})
+    os.chmod(tmp, 0o644)
+    return {"file": file, "sha256": _file_sha256(tmp), "size": tmp.stat().st_size, "rtol": float(meta["rtol"]),
+            "atol": float(meta["atol"]), "samples": int(meta["samples"]), "code_version": code_version}
+
+
+# ---------------------------------------------------------------------------------------------------- fingerprints
+def write_fingerprint(name: str, fingerprint: tuple[Mapping[str, torch.Tensor], Mapping[str, str]], *,
+                      data_contract: Mapping[str, Any] | None = None, code_version: str | None = None,
+                      zoo_dir: str | os.PathLike | None = None) -> Card:
+    """(Re)write the fingerprint of an existing entry, without retraining: ``<name>.fingerprint.safetensors`` and
+    the card's ``fingerprint`` block (+ ``data.contract`` when given; the card becomes :data:`CARD_VERSION`). The
+    weights are verified first and never written. ``gala_exp.tasks.publish.write_fingerprint`` makes
+    ``fingerprint`` from the card's data config (``python -m gala_exp.tasks.publish fingerprint NAME``)."""
+    root = zoo_root(zoo_dir)
+    existing = card(name, zoo_dir=root)
+    path = weights_path(name, zoo_dir=root)
+    _check_size(path, existing.weights.size, path.stat().st_size)
+    _check_hash(path, existing.weights.sha256, _file_sha256(path))
+    if code_version is None:
+        from gala_exp.provenance import git_sha
+
+        code_version = git_sha(_REPO_ROOT, paths=CODE_PATHS) or "unknown"
+    raw = existing.to_dict()
+    raw["card_version"] = CARD_VERSION
+    if data_contract is not None:
+        raw["data"] = {**raw["data"], "contract": thaw(freeze(data_contract))}
+    fp_file = root / f"{name}{FINGERPRINT_SUFFIX}"
+    card_file = root / f"{name}.yaml"
+    tmp_fp, tmp_card = _atomic_tmp(fp_file), _atomic_tmp(card_file)
+    try:
+        raw["fingerprint"] = _save_fingerprint(tmp_fp, fp_file.name, name, fingerprint, code_version)
+        c = Card.from_dict(raw, source=f"{name} (fingerprint)", stem=name, path=card_file)
+        tmp_card.write_text(_card_text(c))
+        os.replace(tmp_fp, fp_file)
+        os.replace(tmp_card, card_file)
+    finally:
+        for tmp in (tmp_fp, tmp_card):
+            tmp.unlink(missing_ok=True)
+    log.info("fingerprinted %s: %s (%d bytes, sha256 %s)", name, fp_file, c.fingerprint.size, c.fingerprint.sha256)
+    return c
+
+
+def check_fingerprint(name: str, *, model: torch.nn.Module | None = None,
+                      zoo_dir: str | os.PathLike | None = None) -> dict[str, tuple[float, float]]:
+    """Re-measure ``name``'s fingerprint: its stored inputs through ``model`` (default: ``load(name)``), compared
+    with the stored outputs at the card's ``rtol`` / ``atol`` (code indices and masks exactly). Returns the largest
+    (absolute, relative) deviation per float output; raises
+    :class:`~gala_exp.zoo.fingerprint.FingerprintMismatchError` naming every output key that differs, a
+    :class:`CardError` when the card records no fingerprint, :class:`IntegrityError` for a tampered file."""
+    from gala_exp.zoo import fingerprint as fpmod
+
+    root = zoo_root(zoo_dir)
+    c = card(name, zoo_dir=root)
+    if c.fingerprint is None:
+        raise CardError(f"zoo entry {name!r} has no fingerprint; write one with `python -m gala_exp.tasks.publish "
+                        f"fingerprint {name}`")
+    path = fingerprint_path(name, zoo_dir=root)
+    data = path.read_bytes()
+    _check_size(path, c.fingerprint.size, len(data), "fingerprint")
+    _check_hash(path, c.fingerprint.sha256, hashlib.sha256(data).hexdigest(), "fingerprint")
+    inputs, stored, margins, _ = fpmod.load_file(data)
+    if model is None:
+        model = load(name, zoo_dir=root)
+    measured, _ = fpmod.measure(model, inputs)
+    bad = fpmod.compare(stored, measured, rtol=c.fingerprint.rtol, atol=c.fingerprint.atol, margins=margins)
+    if bad:
+        raise fpmod.FingerprintMismatchError(
+            f"zoo entry {name!r}: outputs on the stored fingerprint inputs ({path.name}) differ from the stored ones "
+            f"(rtol={c.fingerprint.rtol}, atol={c.fingerprint.atol}):\n  " + "\n  ".join(bad))
+    return fpmod.deviations(stored, measured)
