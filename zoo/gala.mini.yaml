@@ -1,6 +1,6 @@
 # Zoo card, written by gala_exp.zoo.publish (zoo/README.md); edit nothing by hand: rebuild with
 #   python run.py experiment=zoo_publish model=gala trainer.enable_progress_bar=false
-card_version: 1
+card_version: 2
 name: gala.mini
 description: Stage-1 gala latent action model trained on the embedded mini corpus (CPU recipe)
 arch: gala
@@ -105,11 +105,36 @@ weights:
   sha256: f3b3aeb56ff6b0439d566a61b8d8ada91e81ffb433170cc3710040815c7db7c4
   size: 8651262
   format: safetensors
+fingerprint:
+  file: gala.mini.fingerprint.safetensors
+  sha256: ea6529b52ddd58b323eec69725ad32168c28e0f3aef28e4eef325abea15b7204
+  size: 687352
+  rtol: 0.0001
+  atol: 1.0e-06
+  samples: 4
+  code_version: a32ec65547cea074385cf3557c01df9c32c8c65e
 data:
   dataset: mini
   seed: 42
   steps: 1000
   overrides: []
+  contract:
+    corpus: mini
+    corpus_version: '1'
+    corpus_seed: 0
+    corpus_scale: default
+    sources: [human, robotiq, gr1, inspire]
+    embodiments: [human_hand, robotiq_2f85, gr1_fourier, inspire, panda_gripper, xhand]
+    image_size: [96, 96]
+    num_views: 2
+    num_points: 256
+    num_keypoints: 11
+    native_dim: 12
+    point_scale: 10.0
+    pair_frame: own
+    axis_convention: null
+    goal_offset_s: 0.8
+    frames: [start, goal]
 code_version: 482836e70b91284708607cf7e20a47be55e18173
 metrics:
 - name: loss

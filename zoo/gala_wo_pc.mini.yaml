@@ -1,6 +1,6 @@
 # Zoo card, written by gala_exp.zoo.publish (zoo/README.md); edit nothing by hand: rebuild with
 #   python run.py experiment=zoo_publish model=gala_wo_pc trainer.enable_progress_bar=false
-card_version: 1
+card_version: 2
 name: gala_wo_pc.mini
 description: Stage-1 gala_wo_pc latent action model trained on the embedded mini corpus (CPU recipe)
 arch: gala_wo_pc
@@ -82,11 +82,36 @@ weights:
   sha256: 1bcbc78ff9f51c51e4e1b1fe79b441149b5ee035a96c142e5f5b119ea64a64fc
   size: 6745441
   format: safetensors
+fingerprint:
+  file: gala_wo_pc.mini.fingerprint.safetensors
+  sha256: 4af0fe5a240c59ae722694d1b5fd944ce647dc69eba57a4cfd41c24b6121607a
+  size: 612052
+  rtol: 0.0001
+  atol: 1.0e-06
+  samples: 4
+  code_version: a32ec65547cea074385cf3557c01df9c32c8c65e
 data:
   dataset: mini
   seed: 42
   steps: 1000
   overrides: []
+  contract:
+    corpus: mini
+    corpus_version: '1'
+    corpus_seed: 0
+    corpus_scale: default
+    sources: [human, robotiq, gr1, inspire]
+    embodiments: [human_hand, robotiq_2f85, gr1_fourier, inspire, panda_gripper, xhand]
+    image_size: [96, 96]
+    num_views: 2
+    num_points: 256
+    num_keypoints: 11
+    native_dim: 12
+    point_scale: 10.0
+    pair_frame: own
+    axis_convention: null
+    goal_offset_s: 0.8
+    frames: [start, goal]
 code_version: 482836e70b91284708607cf7e20a47be55e18173-dirty
 metrics:
 - name: loss

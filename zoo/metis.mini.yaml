@@ -1,6 +1,6 @@
 # Zoo card, written by gala_exp.zoo.publish (zoo/README.md); edit nothing by hand: rebuild with
 #   python run.py experiment=zoo_publish model=metis trainer.enable_progress_bar=false
-card_version: 1
+card_version: 2
 name: metis.mini
 description: Stage-1 metis latent action model trained on the embedded mini corpus (CPU recipe)
 arch: metis
@@ -96,11 +96,36 @@ weights:
   sha256: ef5db0f3e793c56ec73eb8c183b3892fddc0f8e9cf444ebd72709740a7f6dda1
   size: 7636766
   format: safetensors
+fingerprint:
+  file: metis.mini.fingerprint.safetensors
+  sha256: 6f2b82d3de73567e024d3164c0781d9bd9695dd4fb09d89ba3d7bc9f8b37af48
+  size: 682580
+  rtol: 0.0001
+  atol: 1.0e-06
+  samples: 4
+  code_version: a32ec65547cea074385cf3557c01df9c32c8c65e
 data:
   dataset: mini
   seed: 42
   steps: 1000
   overrides: []
+  contract:
+    corpus: mini
+    corpus_version: '1'
+    corpus_seed: 0
+    corpus_scale: default
+    sources: [human, robotiq, gr1, inspire]
+    embodiments: [human_hand, robotiq_2f85, gr1_fourier, inspire, panda_gripper, xhand]
+    image_size: [96, 96]
+    num_views: 2
+    num_points: 256
+    num_keypoints: 11
+    native_dim: 12
+    point_scale: 10.0
+    pair_frame: own
+    axis_convention: null
+    goal_offset_s: 0.8
+    frames: [start, goal]
 code_version: 482836e70b91284708607cf7e20a47be55e18173-dirty
 metrics:
 - name: loss

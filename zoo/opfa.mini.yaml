@@ -1,6 +1,6 @@
 # Zoo card, written by gala_exp.zoo.publish (zoo/README.md); edit nothing by hand: rebuild with
 #   python run.py experiment=zoo_publish model=opfa trainer.enable_progress_bar=false
-card_version: 1
+card_version: 2
 name: opfa.mini
 description: Stage-1 opfa latent action model trained on the embedded mini corpus (CPU recipe)
 arch: opfa
@@ -67,11 +67,36 @@ weights:
   sha256: 226a162540ee95a0751db67a6520472aa3a1928a9e7c9f51d5473c04b3169695
   size: 2632401
   format: safetensors
+fingerprint:
+  file: opfa.mini.fingerprint.safetensors
+  sha256: abc767e01ced493d22bb405f5b75960d2dc360041b5ed1947971d7d31117cab1
+  size: 695880
+  rtol: 0.0001
+  atol: 1.0e-06
+  samples: 4
+  code_version: a32ec65547cea074385cf3557c01df9c32c8c65e
 data:
   dataset: mini
   seed: 42
   steps: 1000
   overrides: []
+  contract:
+    corpus: mini
+    corpus_version: '1'
+    corpus_seed: 0
+    corpus_scale: default
+    sources: [human, robotiq, gr1, inspire]
+    embodiments: [human_hand, robotiq_2f85, gr1_fourier, inspire, panda_gripper, xhand]
+    image_size: [96, 96]
+    num_views: 2
+    num_points: 256
+    num_keypoints: 11
+    native_dim: 12
+    point_scale: 10.0
+    pair_frame: own
+    axis_convention: null
+    goal_offset_s: 0.8
+    frames: [start, goal]
 code_version: 482836e70b91284708607cf7e20a47be55e18173-dirty
 metrics:
 - name: loss
