@@ -45,8 +45,8 @@ FINGERPRINT_FORMAT = 1
 #: tensor's scale, not elementwise: rounding error grows with the size of the summed terms, so an element that
 #: cancels to near zero carries the absolute error of its neighbours (elementwise, some differ by 0.3% relative).
 #: Measured on the five mini entries across ATen CPU kernels (ATEN_CPU_CAPABILITY=default vs avx2) and 1 vs 2
-#: threads: at most 5.1e-6 of the tensor's scale (3.5e-5 absolute, gala.mini's pre-quantisation latents), so RTOL
-#: leaves 20x headroom; a parameter tensor nudged by 1e-3 moves some output by far more (zoo/README.md).
+#: threads: at most 5.4e-6 of the tensor's scale (3.5e-5 absolute, gala.mini's pre-quantisation latents), so RTOL
+#: leaves 18x headroom; a parameter tensor nudged by 1e-3 moves some output by far more (zoo/README.md).
 RTOL = 1e-4
 ATOL = 1e-6
 #: Smallest gap (Euclidean, in the codebook's lookup space) between nearest and second-nearest code that a stored
