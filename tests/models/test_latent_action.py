@@ -68,6 +68,13 @@ def build(name: str, tmp_path: Path, overrides=()) -> LatentActionModule:
     return hydra.utils.instantiate(compose_model_cfg(name, tmp_path, overrides).model)
 
 
+def gripper_slots(K: int) -> torch.Tensor:
+    """(K,) bool: a parallel gripper's slots (wrist and two jaw tips, as `embodiments.keypoints.gripper_slots`)."""
+    m = torch.zeros(K, dtype=torch.bool)
+    m[[0, 6, 7]] = True
+    return m
+
+
 def make_batch(B=4, V=1, H=64, W=64, N=256, K=21, J=24, seed=0) -> dict:
     """A batch following DESIGN §3, with some invalid hands (zeros, mask False) and one missing image."""
     g = torch.Generator().manual_seed(seed)
@@ -84,10 +91,16 @@ def make_batch(B=4, V=1, H=64, W=64, N=256, K=21, J=24, seed=0) -> dict:
         x = torch.randn(B, 2, 2, *shape, generator=g) * 0.5
         return torch.where(invalid.reshape(B, 2, 2, *([1] * len(shape))), x, torch.zeros(()))
 
+    # keypoint slots: sample 0's right hand and sample 2's right hand are grippers (3 of K slots, the rest empty)
+    slots = invalid[..., None].expand(B, 2, 2, K).clone()
+    for b in (0, 2):
+        if b < B:
+            slots[b, :, 1] &= gripper_slots(K)
+    keypoints = torch.where(slots[..., None], hands(K, 3), torch.zeros(()))
     return {
         "image": image, "image_mask": image_mask,
         "points": hands(N, 3), "points_mask": invalid.clone(),
-        "keypoints": hands(K, 3), "keypoints_mask": invalid.clone(),
+        "keypoints": keypoints, "keypoints_mask": invalid.clone(), "keypoints_slot_mask": slots,
         "native": hands(J), "native_mask": invalid.clone(),
         "state": torch.randn(B, 21, generator=g), "state_mask": torch.ones(B, dtype=torch.bool),
         "motion_target": torch.zeros(B, 18), "motion_mask": torch.zeros(B, 3, dtype=torch.bool),
@@ -461,3 +474,73 @@ def test_shuffle_permutation_borrows_from_another_episode_brute_force():
     same = shuffle_permutation(torch.zeros(5, dtype=torch.long), 5)  # one group: cyclic shift, still no fixed point
     assert same.tolist() == [1, 2, 3, 4, 0]
     assert shuffle_permutation(None, 3).tolist() == [1, 2, 0]
+
+
+# ------------------------------------------------------------------------------------------------ METIS slot masks
+def _metis_outputs(model, batch):
+    """(loss, the geometric latent (B, 2, Q, D), the decoded goal keypoints (B, 2, K, 3), the error (B, 2))."""
+    m = copy.deepcopy(model)
+    torch.manual_seed(1)  # codebook initialisation draws from the valid latents
+    loss = m.training_step(batch, 0).detach()
+    m.eval()
+    with torch.no_grad():
+        enc = m.encode(batch)["geometric"]
+        tr = m.transition(batch, update=False, backward=False)
+    return loss, enc, tr.geometric.pred, tr.geometric.err
+
+
+def test_metis_empty_keypoint_slots_change_neither_loss_nor_latent_nor_prediction(tmp_path):
+    """Whatever an empty slot holds (huge values, NaN) changes no loss, latent or decoded keypoint (issue 11)."""
+    model = build("metis", tmp_path)
+    batch = make_batch()
+    empty = batch["keypoints_mask"][..., None] & ~batch["keypoints_slot_mask"]  # slots of valid hands, empty
+    assert empty.any()
+    ref = _metis_outputs(model, batch)
+    for poison in (1e3, float("nan")):
+        kp = batch["keypoints"].clone()
+        kp[empty] = poison
+        got = _metis_outputs(model, {**batch, "keypoints": kp})
+        for a, b, what in zip(ref, got, ("loss", "latent", "prediction", "error")):
+            torch.testing.assert_close(b, a, rtol=0, atol=0, msg=what)
+
+
+def test_metis_empty_keypoint_slots_are_not_attended(tmp_path):
+    """The tokens of empty slots are masked out of the attention: with every hand a gripper, changing what those
+    tokens are (their slot embeddings) changes neither the latent nor the loss."""
+    model = build("metis", tmp_path)
+    batch = make_batch()
+    batch["keypoints_slot_mask"] &= gripper_slots(batch["keypoints"].shape[3])
+    batch["keypoints"] = torch.where(batch["keypoints_slot_mask"][..., None], batch["keypoints"], torch.zeros(()))
+    ref = _metis_outputs(model, batch)
+    other = copy.deepcopy(model)
+    with torch.no_grad():
+        other.geometry.keypoint_embed[~gripper_slots(batch["keypoints"].shape[3])] += 5.0
+    got = _metis_outputs(other, batch)
+    for a, b, what in zip(ref[:2], got[:2], ("loss", "latent")):
+        torch.testing.assert_close(b, a, rtol=0, atol=0, msg=what)
+
+
+def test_metis_keypoint_error_is_the_mean_over_valid_slots_brute_force(tmp_path):
+    """Per hand: the squared error averaged over xyz and the goal's valid slots; the loss term: the mean of that
+    over the hands valid in both frames (a brute-force loop, independent of the model's masking code)."""
+    model = build("metis", tmp_path)
+    model.eval()
+    batch = make_batch()
+    with torch.no_grad():
+        tr = model.transition(batch, update=False, backward=False)
+        _, terms, _ = model.geometry.losses(model, tr)
+    pred, err = tr.geometric.pred, tr.geometric.err
+    kp, slots, hand = batch["keypoints"], batch["keypoints_slot_mask"], batch["keypoints_mask"]
+    B, _, H, K, _ = kp.shape
+    per_hand, valid_errs = torch.zeros(B, H), []
+    for b in range(B):
+        for h in range(H):
+            if not (hand[b, 0, h] and hand[b, 1, h]):
+                continue
+            sq = [sum(float(pred[b, h, k, c] - kp[b, 1, h, k, c]) ** 2 for c in range(3)) / 3
+                  for k in range(K) if slots[b, 1, h, k]]
+            per_hand[b, h] = sum(sq) / len(sq)
+            valid_errs.append(per_hand[b, h])
+    torch.testing.assert_close(err.float(), per_hand, rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(terms["forward/keypoints"].float(), torch.stack(valid_errs).mean(), rtol=1e-5,
+                               atol=1e-6)

@@ -88,13 +88,21 @@ class FrameSet:
     """Per-frame, per-hand geometric tokens of M samples.
 
     ``tokens`` (M, 2, H, T, D); ``mask`` (M, 2, H) bool; ``data``: raw inputs the decoder needs, each (M, 2, H, ...);
-    ``static``: per-sample tensors without a frame axis, each (M, ...).
+    ``static``: per-sample tensors without a frame axis, each (M, ...); ``token_mask`` (M, 2, H, T) bool or None:
+    which tokens of a valid (frame, hand) may be attended (None: all of them; METIS masks its empty keypoint slots).
     """
 
     tokens: Tensor
     mask: Tensor
     data: dict[str, Tensor] = field(default_factory=dict)
     static: dict[str, Tensor] = field(default_factory=dict)
+    token_mask: Tensor | None = None
+
+    @property
+    def key_mask(self) -> Tensor:
+        """(M, 2, H, T) bool: the tokens the transformer may attend (valid hand and, if given, ``token_mask``)."""
+        m = self.mask[..., None].expand(*self.mask.shape, self.tokens.shape[3])
+        return m if self.token_mask is None else m & self.token_mask
 
     @property
     def pair_mask(self) -> Tensor:
@@ -104,20 +112,25 @@ class FrameSet:
     def flip(self) -> FrameSet:
         """The time-reversed pair (goal becomes the start)."""
         return replace(self, tokens=self.tokens.flip(1), mask=self.mask.flip(1),
-                       data={k: v.flip(1) for k, v in self.data.items()})
+                       data={k: v.flip(1) for k, v in self.data.items()},
+                       token_mask=None if self.token_mask is None else self.token_mask.flip(1))
 
     def cat(self, other: FrameSet) -> FrameSet:
         """Concatenate along the sample axis."""
+        if (self.token_mask is None) != (other.token_mask is None):
+            raise ValueError("FrameSet.cat: one frame set has a token_mask and the other none")
         return FrameSet(
             torch.cat([self.tokens, other.tokens]), torch.cat([self.mask, other.mask]),
             {k: torch.cat([v, other.data[k]]) for k, v in self.data.items()},
             {k: torch.cat([v, other.static[k]]) for k, v in self.static.items()},
+            None if self.token_mask is None else torch.cat([self.token_mask, other.token_mask]),
         )
 
     def take(self, index: Tensor | slice) -> FrameSet:
         """Select samples."""
         return FrameSet(self.tokens[index], self.mask[index], {k: v[index] for k, v in self.data.items()},
-                        {k: v[index] for k, v in self.static.items()})
+                        {k: v[index] for k, v in self.static.items()},
+                        None if self.token_mask is None else self.token_mask[index])
 
 
 def _require(batch: Mapping[str, Any], key: str, ndim: int, dtype: torch.dtype | None = None) -> Tensor:
@@ -148,6 +161,20 @@ def _masked_mse(pred: Tensor, target: Tensor, mask: Tensor) -> Tensor:
     """(M, H, ...) -> (M, H) mean squared error over the trailing axes, 0 where ``mask`` (M, H) is False."""
     err = (pred.float() - target.float()).pow(2).flatten(2).mean(-1)
     return torch.where(mask, err, torch.zeros_like(err))
+
+
+def _slot_masked_mse(pred: Tensor, target: Tensor, slot_mask: Tensor, mask: Tensor) -> Tensor:
+    """(M, H, K, C) x (M, H, K, C) -> (M, H) mean squared error over the valid slots only.
+
+    Per hand: the squared error averaged over the C coordinates of each slot, then over the slots where
+    ``slot_mask`` (M, H, K) is True (a gripper's 3 slots count as much as a dexterous hand's 11: each hand weighs
+    the same, whatever its slot count); 0 where ``mask`` (M, H) is False or the hand has no valid slot. Nothing an
+    invalid slot holds (NaN included) reaches the value or its gradient.
+    """
+    m = slot_mask & mask[..., None]
+    err = torch.where(m[..., None], pred.float() - target.float(), torch.zeros((), device=pred.device))
+    per_slot = err.pow(2).mean(-1)  # (M, H, K)
+    return per_slot.sum(-1) / m.sum(-1).clamp_min(1)
 
 
 def chamfer_per_hand(a: Tensor, b: Tensor, mask: Tensor, chunk_size: int) -> Tensor:
@@ -518,6 +545,12 @@ class HandMotionGeometry(PerHandGeometry):
     """METIS: per-hand latents from the keypoint motion of the pair (one token per keypoint and frame); the decoder
     regresses the goal keypoints of each hand from its start keypoints and its own latent (MSE).
 
+    Empty keypoint slots (``keypoints_slot_mask`` False: a gripper has 3 of the 11) are neither attended nor
+    scored: their tokens are masked out of the transformer's keys (``FrameSet.token_mask``), their inputs are
+    zeroed before tokenising, and the error is the squared error averaged over the goal's valid slots of each hand
+    (:func:`_slot_masked_mse`), then, in the loss, over the hands valid in both frames (``masked_mean``): every
+    hand weighs the same whatever its slot count, and every valid slot of a hand the same.
+
     Args:
         sizes: needs ``num_keypoints``.
         hidden: decoder width.
@@ -540,24 +573,40 @@ class HandMotionGeometry(PerHandGeometry):
         self.decoder = ResidualMLPDecoder(K * 3, D, sizes.num_queries, cond_dim=16, hidden=hidden)
 
     def frames(self, batch: Mapping[str, Any], point_encoder: nn.Module | None) -> FrameSet:
-        kp = _require(batch, "keypoints", 5)
+        kp_key, slot_key = "keypoints", "keypoints_slot_mask"
+        kp = _require(batch, kp_key, 5)
         B, _, _, K, _ = kp.shape
         if kp.shape[1:3] != (2, 2) or kp.shape[-1] != 3 or K != self.sizes.num_keypoints:
-            raise ValueError(f"batch['keypoints'] must be (B, 2, 2, K={self.sizes.num_keypoints}, 3), "
+            raise ValueError(f"batch[{kp_key!r}] must be (B, 2, 2, K={self.sizes.num_keypoints}, 3), "
                              f"got {tuple(kp.shape)}")
-        mask = _hand_mask(batch, "keypoints_mask", B)
-        kp = _zero_invalid(kp.float(), mask)
+        slots = _require(batch, slot_key, 4, torch.bool)
+        if slots.shape != kp.shape[:4]:
+            raise ValueError(f"batch[{slot_key!r}] must be (B, 2, 2, K) = {tuple(kp.shape[:4])}, got "
+                             f"{tuple(slots.shape)}")
+        # a hand counts only where it has a valid slot; its empty slots are zeros and never attended
+        mask = _hand_mask(batch, "keypoints_mask", B) & slots.any(-1)
+        slots = slots & mask[..., None]
+        kp = _zero_invalid(kp.float(), slots)
         tokens = self.proj(kp) + self.keypoint_embed + self.hand_embed[None, None, :, None]
-        return FrameSet(tokens, mask, {"keypoints": kp})
+        return FrameSet(tokens, mask, {"keypoints": kp, "slot_mask": slots}, token_mask=slots)
 
     def decode(self, frames: FrameSet, latent: Tensor) -> Tensor:
-        start = frames.data["keypoints"][:, 0]  # (M, H, K, 3)
+        start = frames.data["keypoints"][:, 0]  # (M, H, K, 3), empty slots zero
         M, H = start.shape[:2]
         lat = latent[:, list(self.hand_stream)]
         hand = self.decoder_hand(torch.arange(H, device=start.device)).repeat(M, 1)
         pred = self.decoder(start.flatten(0, 1).flatten(1).to(lat.dtype), lat.flatten(0, 1), hand.to(lat.dtype))
         return pred.reshape(start.shape)
 
+    def error(self, pred: Tensor, frames: FrameSet) -> Tensor:
+        """(M, H) squared error over the goal's valid slots (:func:`_slot_masked_mse`), 0 where the pair is invalid."""
+        kp, slots = frames.data["keypoints"], frames.data["slot_mask"]
+        return _slot_masked_mse(pred, kp[:, 1], slots[:, 1], frames.pair_mask)
+
+    def copy_error(self, frames: FrameSet) -> Tensor:
+        """The copy-the-start baseline over the same slots as :meth:`error`."""
+        kp, slots = frames.data["keypoints"], frames.data["slot_mask"]
+        return _slot_masked_mse(kp[:, 0], kp[:, 1], slots[:, 1], frames.pair_mask)
 
 
 class NativeGeometry(PerHandGeometry):

@@ -335,7 +335,7 @@ class LatentActionModule(pl.LightningModule):
             for t in (0, 1):
                 for h in range(H):
                     tok.append(frames.tokens[:, t, h])
-                    msk.append(frames.mask[:, t, h, None].expand(-1, T))
+                    msk.append(frames.key_mask[:, t, h])  # the hand's validity, and its token mask if any
                     time.append(torch.full((T,), t, device=device))
                     stream.append(torch.full((T,), 1 + self.geometry.hand_stream[h], device=device))
         return torch.cat(tok, 1), torch.cat(msk, 1), torch.cat(time), torch.cat(stream)
