@@ -26,6 +26,10 @@ robosuite's own ``format_action`` and the MJCF actuator list. ``native`` is the 
 Keypoint slots (``L``/``R`` are the model's side prefixes): root | ``L_thumb_proximal_base_link`` (origin) |
 ``L_{index,middle,ring,pinky}_proximal_link`` (origin) | ``L_thumb_distal_link`` (tip) |
 ``L_{finger}_intermediate_link`` (tip, its last finger links).
+
+Wrist pose (hand-motion variant): FK of robosuite's ``GR1ArmsOnly`` with both hands attached (the mini corpus's
+arm model, :mod:`gala_exp.embodiments.arms`) on ``left_arm`` = [0:7] and ``right_arm`` = [22:29]; the waist, legs
+and neck are not on the model's path to a hand and are not used.
 """
 
 from __future__ import annotations
@@ -67,6 +71,24 @@ def _end_effector(side: str) -> EndEffector:
     return EndEffector.from_mjcf(text, base_dir=base)
 
 
+#: GR00T modality.json slices of the arms: [shoulder pitch, roll, yaw, elbow pitch, wrist yaw, roll, pitch] (rad).
+ARM_SLICES = {"left": slice(0, 7), "right": slice(22, 29)}
+ARM_JOINTS = ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow_pitch", "wrist_yaw", "wrist_roll",
+              "wrist_pitch")
+
+
+def _arm(side: str):
+    from gala_exp.embodiments.arms import WristChain, gr1_arm_xml
+
+    xml, wrists = gr1_arm_xml()
+    s = side[0]
+    return WristChain(xml, "robot0_base", wrists[side], [f"robot0_{s}_{j}" for j in ARM_JOINTS])
+
+
+def _arm_joints(state: torch.Tensor) -> dict[str, torch.Tensor]:
+    return {side: state[:, sl] for side, sl in ARM_SLICES.items()}
+
+
 def _native(state: torch.Tensor) -> dict[str, torch.Tensor]:
     return {side: state[:, sl] for side, sl in HAND_SLICES.items()}
 
@@ -83,6 +105,7 @@ def make() -> Embodiment:
         joints_fn=_joints, native_fn=_native, end_effector_fn=_end_effector,
         rotation_fn=lambda side, ee: hand_rotation(ee, mcp_links(side)),
         native_units=("rad",) * 6, keypoints_fn=keypoint_slots,
+        arm_fn=_arm, arm_joints_fn=_arm_joints, arm_dims=(44,),
     )
 
 

@@ -2,7 +2,8 @@
 
 State (robosuite's Panda proprioception: ``robot0_joint_pos`` then ``robot0_gripper_qpos``, 9-d)::
 
-    [0:7]  arm joint positions (rad)             unused: clouds are in the gripper's root frame
+    [0:7]  arm joint positions (rad)             clouds are in the gripper's root frame; the
+                                                 hand-motion variant's wrist pose is their FK
     [7]    finger_joint1 (m), in [0, 0.04]       0.04 = open
     [8]    finger_joint2 (m), in [-0.04, 0]      -0.04 = open
 
@@ -49,10 +50,22 @@ def _joints(state: torch.Tensor) -> dict[str, torch.Tensor]:
     return {"right": state[:, 7:9]}
 
 
+def _arm(side: str):
+    from gala_exp.embodiments.arms import WristChain, panda_arm_xml
+
+    xml, wrist = panda_arm_xml("panda")
+    return WristChain(xml, "robot0_base", wrist, [f"robot0_joint{i}" for i in range(1, 8)])
+
+
+def _arm_joints(state: torch.Tensor) -> dict[str, torch.Tensor]:
+    return {"right": state[:, 0:7]}
+
+
 def make() -> Embodiment:
     return Embodiment(
         name="panda_gripper", kind="gripper", sides=("right",), state_dims=(9,), native_dim=2,
         state_layout=STATE_LAYOUT, models={"right": f"robosuite PandaGripper ({MODEL_FILE})"},
+        arm_fn=_arm, arm_joints_fn=_arm_joints, arm_dims=(9,),
         joints_fn=_joints, native_fn=_joints, end_effector_fn=_end_effector,
         rotation_fn=lambda side, ee: torch.tensor(CANONICAL_ROTATION),
         native_units=("m", "m"), keypoints_fn=lambda side, links: gripper_slots(LEFT_JAW[1], RIGHT_JAW[1]),

@@ -104,6 +104,11 @@ class Embodiment:
         wrist_pose_fn: ``(B, S) -> {side: (R (B, 3, 3), p (B, 3))}`` on a validated state whose width is in
             ``wrist_pose_dims``: the wrist pose a full-pose layout records.
         wrist_pose_dims: the state widths that record the wrist pose (a subset of ``state_dims``).
+        arm_fn: ``side -> WristChain`` (:mod:`gala_exp.embodiments.arms`), the FK of the arm carrying the hand
+            from its base to the hand's root frame (called lazily, once per side), or None.
+        arm_joints_fn: ``(B, S) -> {side: (B, J_arm)}`` on a validated state whose width is in ``arm_dims``, the
+            arm joints in the chain's ``joint_names`` order.
+        arm_dims: the state widths that record the arm joints (a subset of ``state_dims``).
     """
 
     name: str
@@ -121,6 +126,10 @@ class Embodiment:
     keypoints_fn: KeypointsFn | None = None
     wrist_pose_fn: WristPoseFn | None = None
     wrist_pose_dims: tuple[int, ...] = ()
+    arm_fn: Callable[[str], object] | None = None
+    arm_joints_fn: JointsFn | None = None
+    arm_dims: tuple[int, ...] = ()
+    _arm: dict = field(default_factory=dict, init=False, repr=False)
     _ee: dict | None = field(default=None, init=False, repr=False)
     _rot: dict | None = field(default=None, init=False, repr=False)
     _ee_on: dict = field(default_factory=dict, init=False, repr=False)
@@ -141,6 +150,10 @@ class Embodiment:
         if extra or (self.wrist_pose_dims and self.wrist_pose_fn is None):
             raise ValueError(f"embodiment {self.name!r}: wrist_pose_dims {self.wrist_pose_dims} need a wrist_pose_fn "
                              f"and must be among state_dims {self.state_dims}")
+        extra = [d for d in self.arm_dims if d not in self.state_dims]
+        if extra or (self.arm_dims and (self.arm_fn is None or self.arm_joints_fn is None)):
+            raise ValueError(f"embodiment {self.name!r}: arm_dims {self.arm_dims} need an arm_fn and an "
+                             f"arm_joints_fn and must be among state_dims {self.state_dims}")
 
     # ------------------------------------------------------------------------------------------------------------
 
@@ -218,6 +231,43 @@ class Embodiment:
             raise ValueError(f"{self.name}: a {state.shape[1]}-d state records no wrist pose; full-pose widths: "
                              f"{list(self.wrist_pose_dims)}. Layout: {self.state_layout}")
         return self.wrist_pose_fn(state)
+
+    def has_arm(self, state_dim: int) -> bool:
+        """Whether a ``state_dim``-wide state records the joints of an arm whose model gives the wrist pose by FK."""
+        return int(state_dim) in self.arm_dims
+
+    def arm_chain(self, side: str):
+        """The ``side`` arm's :class:`~gala_exp.embodiments.arms.WristChain`, built on first use."""
+        if self.arm_fn is None or side not in self.sides:
+            raise KeyError(f"embodiment {self.name!r} has no {side!r} arm model")
+        if side not in self._arm:
+            self._arm[side] = self.arm_fn(side)
+        return self._arm[side]
+
+    def arm_wrist_pose(self, state: torch.Tensor) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+        """state (B, S) -> {side: (R (B, 3, 3), p (B, 3))}: each hand's root frame in its arm's base frame, by FK of
+        the arm joints the state records (state's dtype and device)."""
+        state = self._check_state(state)
+        if not self.has_arm(state.shape[1]):
+            raise ValueError(f"{self.name}: a {state.shape[1]}-d state records no arm joints with an arm model; "
+                             f"arm widths: {list(self.arm_dims)}. Layout: {self.state_layout}")
+        out = {}
+        for side, q in self.arm_joints_fn(state).items():
+            T = self.arm_chain(side)(q).to(state.dtype)
+            out[side] = (T[:, :3, :3], T[:, :3, 3])
+        return out
+
+    def wrist_pose_source(self, state_dim: int | None) -> str | None:
+        """Where a hand's wrist pose comes from for a ``state_dim``-wide state: ``"state"`` (a full-pose layout),
+        ``"arm"`` (FK of the arm joints), ``"keypoints"`` (humans: the palm frame of the sidecar's keypoints) or
+        None (unknown: the hand-motion variant masks what depends on it)."""
+        if self.kind == "human":
+            return "keypoints"
+        if state_dim is not None and self.has_wrist_pose(state_dim):
+            return "state"
+        if state_dim is not None and self.has_arm(state_dim):
+            return "arm"
+        return None
 
     def keypoint_spec(self, side: str, link_names: Sequence[str] | None = None) -> list[Slot]:
         """The 11 keypoint slots of the ``side`` hand (:mod:`gala_exp.embodiments.keypoints`), checked against

@@ -2,7 +2,8 @@
 
 State (DROID ``observation.state``, 8-d)::
 
-    [0:7]  Franka arm joint positions (rad)      unused: clouds are in the gripper's root frame
+    [0:7]  Franka arm joint positions (rad)      clouds are in the gripper's root frame; the
+                                                 hand-motion variant's wrist pose is their FK
     [7]    gripper position in [0, 1]            0 = open, 1 = closed
 
 Model: robosuite's ``Robotiq85Gripper`` (``robotiq_gripper_85.xml``), root body ``robotiq_85_adapter_link``, six
@@ -77,10 +78,22 @@ def _native(state: torch.Tensor) -> dict[str, torch.Tensor]:
     return {"right": state[:, 7:8]}
 
 
+def _arm(side: str):
+    from gala_exp.embodiments.arms import WristChain, panda_arm_xml
+
+    xml, wrist = panda_arm_xml("robotiq85")
+    return WristChain(xml, "robot0_base", wrist, [f"robot0_joint{i}" for i in range(1, 8)])
+
+
+def _arm_joints(state: torch.Tensor) -> dict[str, torch.Tensor]:
+    return {"right": state[:, 0:7]}
+
+
 def make() -> Embodiment:
     return Embodiment(
         name="robotiq_2f85", kind="gripper", sides=("right",), state_dims=(8,), native_dim=1,
         state_layout=STATE_LAYOUT, models={"right": f"robosuite Robotiq85Gripper ({MODEL_FILE}, repaired)"},
+        arm_fn=_arm, arm_joints_fn=_arm_joints, arm_dims=(8,),
         joints_fn=_joints, native_fn=_native, end_effector_fn=_end_effector,
         rotation_fn=lambda side, ee: torch.tensor(CANONICAL_ROTATION),
         native_units=("opening",),
