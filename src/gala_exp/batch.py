@@ -44,8 +44,9 @@ class SampleBatch(TypedDict):
     - ``joints`` (B, 2, 2, J) float32 — robots' model joints (start|goal, left|right); ``joints_mask`` (B, 2, 2) bool
     - ``hand_vertices`` (B, 2, 2, Vmax, 3) float32 — humans' mesh vertices, metres (padded to the widest topology)
     - ``hand_keypoints`` (B, 2, 2, 21, 3) float32 — OpenPose order, metres; ``hand_valid`` (B, 2, 2) bool
-    - ``wrist_pose`` (B, 2, 2, 4, 4) float32 — wrist in the recording frame (full-pose sources);
-      ``wrist_pose_mask`` (B, 2, 2) bool
+    - ``wrist_pose`` (B, 2, 2, 4, 4) float32 — the hand's root frame: in the recording frame from the state
+      (full-pose sources), in the arm's base frame by the arm's FK (arm sources: GR-1, Panda, DROID's Robotiq;
+      ``Embodiment.wrist_pose_source``); identity elsewhere; ``wrist_pose_mask`` (B, 2, 2) bool
     - ``state`` (B, S) float32 — at t, padded; ``state_mask`` (B, S) bool
     - ``native`` (B, 2, 2, Jn) float32 — embodiment-native joint vector per hand; ``native_mask`` (B, 2, 2) bool
     - ``action`` (B, 16, A) float32 — absolute, t .. t+15; ``action_mask`` (B, 16, A) bool
@@ -91,6 +92,10 @@ class Batch(TypedDict):
     - ``keypoints`` (B, 2, 2, K, 3) float32 — wrist, MCPs, fingertips in the clouds' frame (hand-motion variant);
       ``keypoints_mask`` (B, 2, 2) bool; ``keypoints_slot_mask`` (B, 2, 2, K) bool — which slots the hand has
       (a gripper has no fingertips; not in DESIGN's table)
+    - ``keypoints_in_start`` (B, 2, 2, K, 3) float32 — both frames' keypoints in the START frame's wrist frame
+      (the goal's wrist slot is the wrist displacement; the hand-motion variant's input, `data.clouds`);
+      ``keypoints_in_start_slot_mask`` (B, 2, 2, K) bool — as ``keypoints_slot_mask``, and the goal's wrist slot
+      false where a wrist pose is unknown (the goal then keeps its own-frame keypoints; not in DESIGN's table)
     - ``native`` (B, 2, 2, Jn) float32 — embodiment-native joint vector per hand, padded (native-kinematics
       variant); ``native_mask`` (B, 2, 2) bool
     - ``state`` (B, S) float32 — proprioception at t, padded (the probe reads its 21-d prefix); ``state_mask``
@@ -110,6 +115,8 @@ class Batch(TypedDict):
     keypoints: Tensor
     keypoints_mask: Tensor
     keypoints_slot_mask: Tensor
+    keypoints_in_start: Tensor
+    keypoints_in_start_slot_mask: Tensor
     native: Tensor
     native_mask: Tensor
     state: Tensor

@@ -160,6 +160,7 @@ def test_batch_contract_keys_shapes_dtypes(dm):
         "points": ((B, 2, 2, N, 3), torch.float32), "points_mask": ((B, 2, 2), torch.bool),
         "keypoints": ((B, 2, 2, K, 3), torch.float32), "keypoints_mask": ((B, 2, 2), torch.bool),
         "keypoints_slot_mask": ((B, 2, 2, K), torch.bool),
+        "keypoints_in_start": ((B, 2, 2, K, 3), torch.float32), "keypoints_in_start_slot_mask": ((B, 2, 2, K), torch.bool),
         "native": ((B, 2, 2, 12), torch.float32), "native_mask": ((B, 2, 2), torch.bool),
         "state": ((B, 44), torch.float32), "state_mask": ((B, 44), torch.bool),
         "motion_target": ((B, 18), torch.float32), "motion_mask": ((B, 3), torch.bool),
@@ -671,3 +672,27 @@ def test_config_contents_follow_the_paper(tmp_path):
     cfg, d = _load("v2r_probe", tmp_path)
     assert cfg.data.stage == "probe" and list(cfg.data.probe_fractions) == [43580, 7008, 6884]
     assert cfg.data.state_dim == 21
+
+
+def test_keypoints_in_start_wrist_poses_per_source(dm):
+    """METIS' start-frame keypoints (issue 11): arm sources (gr1, droid) get their wrist pose by FK, full-pose and
+    human sources from the state / the palm frame, so every valid goal has its wrist slot; the start frame is the
+    own-frame keypoints; and a goal's wrist slot is the wrist displacement, non-zero where the wrist moved."""
+    raw = raw_batches(dm, n=1)[0]
+    b = dm.make_geometry(raw, train=False)
+    names = dm.source_names
+    moved = 0
+    for i in range(b["dataset"].shape[0]):
+        src = dm.sources[int(b["dataset"][i])]
+        assert src.wrist_source == {"gr1_fourier": "arm", "robotiq_2f85": "arm", "inspire": "state",
+                                    "human_hand": "keypoints"}[src.embodiment.name], names
+        for h in range(2):
+            if src.kind != "human":
+                assert bool(raw["wrist_pose_mask"][i, 0, h]) == bool(raw["joints_mask"][i, 0, h])
+            m = b["keypoints_in_start_slot_mask"][i, :, h]
+            assert m.tolist() == b["keypoints_slot_mask"][i, :, h].tolist()  # every wrist pose is known here
+            s0 = b["keypoints_slot_mask"][i, 0, h]
+            torch.testing.assert_close(b["keypoints_in_start"][i, 0, h][s0], b["keypoints"][i, 0, h][s0])
+            if m[1, 0] and m[0, 0]:
+                moved += int(float(b["keypoints_in_start"][i, 1, h, 0].norm()) > 1e-3)
+    assert moved > 0

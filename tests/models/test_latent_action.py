@@ -25,8 +25,10 @@ from gala_exp.models.latent_action.module import LatentActionModule, shuffle_per
 CONF = Path(__file__).resolve().parents[2] / "conf"
 VARIANTS = ["gala", "gala_wo_pc", "opfa", "metis", "native_kinematics"]
 DATA = {"num_views": 1, "num_points": 256, "num_keypoints": 21, "native_dim": 24, "num_embodiments": 3}
-GEOMETRIC_INPUT = {"gala": "points", "opfa": "points", "metis": "keypoints", "native_kinematics": "native"}
-MASK_OF = {"points": "points_mask", "keypoints": "keypoints_mask", "native": "native_mask"}
+GEOMETRIC_INPUT = {"gala": "points", "opfa": "points", "metis": "keypoints_in_start", "native_kinematics": "native"}
+MASK_OF = {"points": "points_mask", "keypoints_in_start": "keypoints_mask", "native": "native_mask"}
+# METIS' inputs under its default keypoint_frame="start" (conf/model/geometry/hand_motion.yaml)
+KP, SLOTS = "keypoints_in_start", "keypoints_in_start_slot_mask"
 # Steps are called directly here, outside a Trainer, where Lightning warns that self.log has nowhere to go.
 # Small models run single-threaded (the `one_thread` fixture in tests/conftest.py).
 pytestmark = [pytest.mark.filterwarnings("ignore:.*reference is not registered on the model yet"),
@@ -97,10 +99,15 @@ def make_batch(B=4, V=1, H=64, W=64, N=256, K=21, J=24, seed=0) -> dict:
         if b < B:
             slots[b, :, 1] &= gripper_slots(K)
     keypoints = torch.where(slots[..., None], hands(K, 3), torch.zeros(()))
+    # the same hands in the start frame's wrist frame: the goal moved by a wrist displacement
+    shift = torch.zeros(B, 2, 2, 1, 3)
+    shift[:, 1] = torch.randn(B, 2, 1, 3, generator=g) * 0.3
+    in_start = torch.where(slots[..., None], keypoints + shift, torch.zeros(()))
     return {
         "image": image, "image_mask": image_mask,
         "points": hands(N, 3), "points_mask": invalid.clone(),
         "keypoints": keypoints, "keypoints_mask": invalid.clone(), "keypoints_slot_mask": slots,
+        "keypoints_in_start": in_start, "keypoints_in_start_slot_mask": slots.clone(),
         "native": hands(J), "native_mask": invalid.clone(),
         "state": torch.randn(B, 21, generator=g), "state_mask": torch.ones(B, dtype=torch.bool),
         "motion_target": torch.zeros(B, 18), "motion_mask": torch.zeros(B, 3, dtype=torch.bool),
@@ -493,13 +500,13 @@ def test_metis_empty_keypoint_slots_change_neither_loss_nor_latent_nor_predictio
     """Whatever an empty slot holds (huge values, NaN) changes no loss, latent or decoded keypoint (issue 11)."""
     model = build("metis", tmp_path)
     batch = make_batch()
-    empty = batch["keypoints_mask"][..., None] & ~batch["keypoints_slot_mask"]  # slots of valid hands, empty
+    empty = batch["keypoints_mask"][..., None] & ~batch[SLOTS]  # slots of valid hands, empty
     assert empty.any()
     ref = _metis_outputs(model, batch)
     for poison in (1e3, float("nan")):
-        kp = batch["keypoints"].clone()
+        kp = batch[KP].clone()
         kp[empty] = poison
-        got = _metis_outputs(model, {**batch, "keypoints": kp})
+        got = _metis_outputs(model, {**batch, KP: kp})
         for a, b, what in zip(ref, got, ("loss", "latent", "prediction", "error")):
             torch.testing.assert_close(b, a, rtol=0, atol=0, msg=what)
 
@@ -509,12 +516,12 @@ def test_metis_empty_keypoint_slots_are_not_attended(tmp_path):
     tokens are (their slot embeddings) changes neither the latent nor the loss."""
     model = build("metis", tmp_path)
     batch = make_batch()
-    batch["keypoints_slot_mask"] &= gripper_slots(batch["keypoints"].shape[3])
-    batch["keypoints"] = torch.where(batch["keypoints_slot_mask"][..., None], batch["keypoints"], torch.zeros(()))
+    batch[SLOTS] &= gripper_slots(batch[KP].shape[3])
+    batch[KP] = torch.where(batch[SLOTS][..., None], batch[KP], torch.zeros(()))
     ref = _metis_outputs(model, batch)
     other = copy.deepcopy(model)
     with torch.no_grad():
-        other.geometry.keypoint_embed[~gripper_slots(batch["keypoints"].shape[3])] += 5.0
+        other.geometry.keypoint_embed[~gripper_slots(batch[KP].shape[3])] += 5.0
     got = _metis_outputs(other, batch)
     for a, b, what in zip(ref[:2], got[:2], ("loss", "latent")):
         torch.testing.assert_close(b, a, rtol=0, atol=0, msg=what)
@@ -530,7 +537,7 @@ def test_metis_keypoint_error_is_the_mean_over_valid_slots_brute_force(tmp_path)
         tr = model.transition(batch, update=False, backward=False)
         _, terms, _ = model.geometry.losses(model, tr)
     pred, err = tr.geometric.pred, tr.geometric.err
-    kp, slots, hand = batch["keypoints"], batch["keypoints_slot_mask"], batch["keypoints_mask"]
+    kp, slots, hand = batch[KP], batch[SLOTS], batch["keypoints_mask"]
     B, _, H, K, _ = kp.shape
     per_hand, valid_errs = torch.zeros(B, H), []
     for b in range(B):
@@ -544,3 +551,27 @@ def test_metis_keypoint_error_is_the_mean_over_valid_slots_brute_force(tmp_path)
     torch.testing.assert_close(err.float(), per_hand, rtol=1e-5, atol=1e-6)
     torch.testing.assert_close(terms["forward/keypoints"].float(), torch.stack(valid_errs).mean(), rtol=1e-5,
                                atol=1e-6)
+
+
+def test_metis_reads_the_start_frame_keypoints_and_own_frame_on_request(tmp_path):
+    """keypoint_frame="start" (default) decodes keypoints_in_start, whose goal wrist slot carries the wrist motion;
+    "own" reads the own-frame keypoints; anything else, or a missing key, fails clearly."""
+    batch = make_batch()
+    start = build("metis", tmp_path)
+    own = build("metis", tmp_path, ["++model.geometry.keypoint_frame=own"])
+    assert (start.geometry.keypoint_frame, own.geometry.keypoint_frame) == ("start", "own")
+    for model, key in ((start, KP), (own, "keypoints")):
+        with torch.no_grad():
+            frames = model.geometry.frames(batch, None)
+        torch.testing.assert_close(frames.data["keypoints"], batch[key])
+        no_key = {k: v for k, v in batch.items() if k != key}
+        with pytest.raises(KeyError, match=key):
+            model.training_step(no_key, 0)
+    assert not torch.equal(batch[KP][:, 1], batch["keypoints"][:, 1])  # the two readings differ at the goal
+    bad = {**batch, SLOTS: batch[SLOTS][..., :3]}
+    with pytest.raises(ValueError, match=SLOTS):
+        start.training_step(bad, 0)
+    from gala_exp.models.latent_action.geometry_variants import GeometrySizes, HandMotionGeometry
+
+    with pytest.raises(ValueError, match="keypoint_frame"):
+        HandMotionGeometry(GeometrySizes(dim=128, num_queries=4), keypoint_frame="goal")

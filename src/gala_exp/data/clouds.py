@@ -16,10 +16,22 @@ Frames (DESIGN §3, *reading*, `pair_frame`):
             (*reading*: the state's wrist pose is the pose of the end effector's root frame); only full-pose
             sources have them (`Embodiment.has_wrist_pose`), others raise at setup.
 
+Keypoints in the start frame (``keypoints_in_start``, the hand-motion variant's input; whatever ``pair_frame`` is):
+    both frames' keypoints in the START frame's wrist frame, so the goal's wrist slot is the wrist's displacement
+    and its other slots carry the wrist motion too. Frame 0 is the start's own-frame keypoints. Frame 1: humans,
+    the goal canonicalised with the start's palm frame (eq. 16 on the sidecar keypoints, in the camera frame:
+    *reading*, an egocentric camera's own motion is part of it); robots, ``x_s = R_t^T (R_g x + p_g - p_t)`` with
+    the collated ``wrist_pose`` (the state's wrist pose on full-pose sources, the arm's FK on arm sources:
+    ``Embodiment.wrist_pose_source``). Where the wrist pose of either frame is unknown (xhand's 12-/18-d layouts, an
+    embodiment without an arm model), the goal keeps its own-frame keypoints (finger articulation needs no wrist
+    pose) and its wrist slot is masked in ``keypoints_in_start_slot_mask``: what depends on the wrist pose is
+    never presented as "no motion". Augmented with the same transform as the clouds.
+
 Output keys (B = batch, N = num_points, K = 11, the rest as collated):
     image (B,2,V,3,H,W) uint8, image_mask (B,V) bool,
     points (B,2,2,N,3) float32, points_mask (B,2,2) bool,
     keypoints (B,2,2,K,3) float32, keypoints_mask (B,2,2) bool, keypoints_slot_mask (B,2,2,K) bool (addition),
+    keypoints_in_start (B,2,2,K,3) float32 + keypoints_in_start_slot_mask (B,2,2,K) bool (addition),
     native (B,2,2,Jn) + native_mask (B,2,2), state (B,S) + state_mask (B,S),
     motion_target (B,18) + motion_mask (B,3) + motion_dim_mask (B,18) (addition),
     action (B,16,A) + action_mask (B,16,A) (stage 2, DESIGN §9),
@@ -48,6 +60,7 @@ INTERMEDIATE_KEYS = ("joints", "joints_mask", "hand_vertices", "hand_keypoints",
                      "wrist_pose_mask")
 CONTRACT_KEYS = (
     "image", "image_mask", "points", "points_mask", "keypoints", "keypoints_mask", "keypoints_slot_mask",
+    "keypoints_in_start", "keypoints_in_start_slot_mask",
     "native", "native_mask", "state", "state_mask", "motion_target", "motion_mask", "motion_dim_mask", "action",
     "action_mask", "embodiment", "dataset", "episode", "frame", "task", "language",
 )
@@ -138,33 +151,41 @@ class CloudBuilder:
         points_mask = torch.zeros(B, 2, 2, dtype=torch.bool, device=device)
         keypoints = torch.zeros(B, 2, 2, K, 3, device=device)
         slot_mask = torch.zeros(B, 2, 2, K, dtype=torch.bool, device=device)
+        kp_start = torch.zeros(B, 2, 2, K, 3, device=device)  # keypoints_in_start (module docstring)
+        start_mask = torch.zeros(B, 2, 2, K, dtype=torch.bool, device=device)
+        motion = (kp_start, start_mask)
 
         emb_ids = batch["embodiment"].to(device)
         for e in torch.unique(emb_ids).tolist():
             emb = self.embodiments[e]
             idx = torch.nonzero(emb_ids == e).squeeze(1)
             if emb.kind == "human":
-                self._humans(batch, idx, device, gen, points, points_mask, keypoints, slot_mask)
+                self._humans(batch, idx, device, gen, points, points_mask, keypoints, slot_mask, motion)
             else:
-                self._robots(emb, batch, idx, device, gen, points, points_mask, keypoints, slot_mask)
+                self._robots(emb, batch, idx, device, gen, points, points_mask, keypoints, slot_mask, motion)
 
         points = points * self.point_scale
         keypoints = keypoints * self.point_scale
+        kp_start = kp_start * self.point_scale
         if train and self.augment is not None:
             R, s, t = self.augment.sample(B, 2, device=device, dtype=points.dtype, generator=gen)
             points = PairAugment.apply(points, R, s, t)
             keypoints = PairAugment.apply(keypoints, R, s, t)
+            kp_start = PairAugment.apply(kp_start, R, s, t)
         slot_mask = slot_mask & points_mask[..., None]
+        start_mask = start_mask & points_mask[..., None]
         points = torch.where(points_mask[..., None, None], points, torch.zeros_like(points))
         keypoints = torch.where(slot_mask[..., None], keypoints, torch.zeros_like(keypoints))
+        kp_start = torch.where(start_mask[..., None], kp_start, torch.zeros_like(kp_start))
 
         out = {k: v for k, v in batch.items() if k not in INTERMEDIATE_KEYS}
         out.update(points=points, points_mask=points_mask, keypoints=keypoints,
-                   keypoints_mask=points_mask.clone(), keypoints_slot_mask=slot_mask)
+                   keypoints_mask=points_mask.clone(), keypoints_slot_mask=slot_mask,
+                   keypoints_in_start=kp_start, keypoints_in_start_slot_mask=start_mask)
         return {k: out[k] for k in CONTRACT_KEYS}
 
     # ------------------------------------------------------------------------------------------------ humans
-    def _humans(self, batch, idx, device, gen, points, points_mask, keypoints, slot_mask) -> None:
+    def _humans(self, batch, idx, device, gen, points, points_mask, keypoints, slot_mask, motion) -> None:
         from gala_exp.embodiments.human import point_cloud_from_mesh
 
         C = self.convention.to(device)
@@ -189,9 +210,20 @@ class CloudBuilder:
             local = canonicalize(kp, ref, C)  # (n, 2, 2, 21, 3); zeros where the reference frame is degenerate
             keypoints[sub] = local[..., list(HUMAN_KEYPOINT_INDICES), :]
             slot_mask[sub] = good[..., None].expand(-1, -1, -1, NUM_KEYPOINT_SLOTS)
+            # keypoints_in_start: the goal in the start's palm frame where the start's frame is known
+            slots = list(HUMAN_KEYPOINT_INDICES)
+            own, own_ok = canonicalize(kp, kp, C, return_valid=True)
+            in_start, start_ok = canonicalize(kp, kp[:, :1].expand_as(kp), C, return_valid=True)
+            known = valid[:, 0] & start_ok[:, 0] & start_ok[:, 1]  # (n, 2): start palm frame well defined
+            goal = torch.where(known[..., None, None], in_start[:, 1], own[:, 1])
+            motion[0][sub] = torch.stack([own[:, 0], goal], dim=1)[..., slots, :]
+            frame_ok = valid & own_ok  # (n, 2, 2) the frame's own keypoints are usable
+            m = frame_ok[..., None].expand(-1, -1, -1, NUM_KEYPOINT_SLOTS).clone()
+            m[:, 1, :, 0] &= known  # the goal's wrist slot needs the start's frame
+            motion[1][sub] = m
 
     # ------------------------------------------------------------------------------------------------ robots
-    def _robots(self, emb, batch, idx, device, gen, points, points_mask, keypoints, slot_mask) -> None:
+    def _robots(self, emb, batch, idx, device, gen, points, points_mask, keypoints, slot_mask, motion) -> None:
         n = idx.shape[0]
         joints = batch["joints"][idx]  # (n, 2, 2, J)
         jmask = batch["joints_mask"][idx]  # (n, 2, 2)
@@ -207,14 +239,22 @@ class CloudBuilder:
             kp = kpf(q)  # (2n, K, 3) root frame
             pts, kp = pts.reshape(n, 2, -1, 3), kp.reshape(n, 2, NUM_KEYPOINT_SLOTS, 3)
             valid = jmask[:, :, h]
+            pose = batch["wrist_pose"][idx][:, :, h].to(pts.dtype)  # (n, 2, 4, 4)
+            pmask = batch["wrist_pose_mask"][idx][:, :, h]
+            known = pmask[:, 0] & pmask[:, 1]  # (n,)
+            eye = torch.eye(4, dtype=pose.dtype, device=device)
+            pose = torch.where(pmask[..., None, None], pose, eye)  # unknown poses: identity, never solved on
+            rel = torch.linalg.solve(pose[:, 0], pose[:, 1])  # T_t^-1 T_g: goal root -> start root
+            kp_goal = torch.where(known[:, None, None], _transform(rel, kp[:, 1]), kp[:, 1])
+            R = (C @ emb.canonical_rotation[side].to(device)).to(pts.dtype)
+            motion[0][idx, :, h] = (torch.stack([kp[:, 0], kp_goal], dim=1) @ R.T).float()
+            m = kpf.slot_mask.to(device)[None, None] & valid[..., None]  # (n, 2, K)
+            m[:, 1, 0] &= known  # the goal's wrist slot needs both wrist poses
+            motion[1][idx, :, h] = m
             if self.pair_frame == "start":
-                pose = batch["wrist_pose"][idx][:, :, h].to(pts.dtype)  # (n, 2, 4, 4)
-                pmask = batch["wrist_pose_mask"][idx][:, :, h]
-                rel = torch.linalg.solve(pose[:, 0], pose[:, 1])  # T_t^-1 T_g: goal root -> start root
                 pts = torch.cat([pts[:, :1], _transform(rel, pts[:, 1])[:, None]], dim=1)
                 kp = torch.cat([kp[:, :1], _transform(rel, kp[:, 1])[:, None]], dim=1)
                 valid = valid & pmask[:, :1] & pmask
-            R = (C @ emb.canonical_rotation[side].to(device)).to(pts.dtype)
             points[idx, :, h] = (pts @ R.T).float()
             keypoints[idx, :, h] = (kp @ R.T).float()
             points_mask[idx, :, h] = valid

@@ -203,6 +203,10 @@ class PairSource:
             self.native_dims = {s: int(q.shape[-1]) for s, q in self.embodiment.native(zero).items()}
             self._wrist_pose = self._wrist_pose_of(self.embodiment)
         self.full_pose = self._wrist_pose is not None
+        #: where the collated ``wrist_pose`` comes from (``Embodiment.wrist_pose_source``): "state" (full pose),
+        #: "arm" (FK of the recorded arm joints, for the hand-motion variant only: not the probe's target),
+        #: "keypoints" (humans: the CloudBuilder's palm frames) or None (unknown; ``wrist_pose_mask`` false)
+        self.wrist_source = self.embodiment.wrist_pose_source(None if self.kind == "human" else self.raw_state_dim)
 
         want_hands = cfg.hands if cfg.hands is not None else self.kind == "human"
         self.hands = None
@@ -375,7 +379,13 @@ class PairSource:
             poses = None
             if self._wrist_pose is not None:
                 poses = self._wrist_pose(st)
-                for side, (R, p) in poses.items():
+            # the wrist pose of every frame whose state gives one: recorded (full pose) or by the arm's FK
+            frame_poses = poses
+            if frame_poses is None and self.wrist_source == "arm":
+                frame_poses = self.embodiment.arm_wrist_pose(torch.from_numpy(np.where(np.isfinite(raw_state),
+                                                                                       raw_state, 0.0)))
+            if frame_poses is not None:
+                for side, (R, p) in frame_poses.items():
                     h = SIDES.index(side)
                     wrist[:, h, :3, :3] = R.numpy()
                     wrist[:, h, :3, 3] = p.numpy()

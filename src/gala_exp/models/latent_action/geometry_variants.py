@@ -28,7 +28,8 @@ Each variant also owns what makes it differ at the module level, so `LatentActio
 Tensor layout throughout: ``(M, 2, H, ...)`` = (sample, frame start|goal, hand left|right, ...), H = 2.
 
 *Readings* (configurable where it matters): a shared latent is decoded once per hand with a hand embedding; METIS'
-motion is the keypoint sequence of the pair in the canonical frame (DESIGN §3); Native Kinematics tokenises each
+motion is the keypoint pair in the start frame's wrist frame (the goal's wrist slot is the wrist displacement;
+``HandMotionGeometry``); Native Kinematics tokenises each
 frame's padded joint vector with an embodiment embedding; OPFA flattens its 8 quantised tokens to the 1024-d
 embedding of App. B.
 """
@@ -551,9 +552,19 @@ class HandMotionGeometry(PerHandGeometry):
     (:func:`_slot_masked_mse`), then, in the loss, over the hands valid in both frames (``masked_mean``): every
     hand weighs the same whatever its slot count, and every valid slot of a hand the same.
 
+    Keypoint frame (*reading*, ``keypoint_frame``; App. B says "wrist/MCP/fingertip keypoint motion"): ``"start"``
+    (default) reads ``keypoints_in_start``, both frames in the START frame's wrist frame, so the goal's wrist slot
+    is the wrist's displacement ``R_start^T (p_goal - p_start)`` (canonical axes, x ``point_scale``) and its
+    fingertips carry the wrist motion too. The wrist pose comes from the state (inspire; xhand's 21-d layout), the
+    arm's FK (gr1_fourier, panda_gripper, robotiq_2f85) or the sidecar's palm frame (human_hand); where it is
+    unknown (xhand's 12-/18-d layouts) the goal keeps its own-frame keypoints and its wrist slot is masked
+    (``data.clouds``). ``"own"`` reads ``keypoints``, each frame in its own wrist frame (the wrist slot is always
+    zero, so wrist motion is invisible: the reading before issue 11, kept for comparison).
+
     Args:
         sizes: needs ``num_keypoints``.
         hidden: decoder width.
+        keypoint_frame: ``"start"`` | ``"own"`` (above).
     """
 
     name = "hand_motion"
@@ -561,8 +572,17 @@ class HandMotionGeometry(PerHandGeometry):
     data_key = "keypoints"
     plot = "points"
 
-    def __init__(self, sizes: GeometrySizes, hidden: int = 256) -> None:
+    KEYPOINT_FRAMES: ClassVar[dict[str, tuple[str, str]]] = {
+        "start": ("keypoints_in_start", "keypoints_in_start_slot_mask"),
+        "own": ("keypoints", "keypoints_slot_mask"),
+    }
+
+    def __init__(self, sizes: GeometrySizes, hidden: int = 256, keypoint_frame: str = "start") -> None:
         super().__init__(sizes)
+        if keypoint_frame not in self.KEYPOINT_FRAMES:
+            raise ValueError(f"hand_motion: keypoint_frame must be one of {sorted(self.KEYPOINT_FRAMES)}, got "
+                             f"{keypoint_frame!r}")
+        self.keypoint_frame = keypoint_frame
         K, D = sizes.num_keypoints, sizes.dim
         self.proj = nn.Linear(3, D)
         self.keypoint_embed = nn.Parameter(torch.empty(K, D))
@@ -573,7 +593,7 @@ class HandMotionGeometry(PerHandGeometry):
         self.decoder = ResidualMLPDecoder(K * 3, D, sizes.num_queries, cond_dim=16, hidden=hidden)
 
     def frames(self, batch: Mapping[str, Any], point_encoder: nn.Module | None) -> FrameSet:
-        kp_key, slot_key = "keypoints", "keypoints_slot_mask"
+        kp_key, slot_key = self.KEYPOINT_FRAMES[self.keypoint_frame]
         kp = _require(batch, kp_key, 5)
         B, _, _, K, _ = kp.shape
         if kp.shape[1:3] != (2, 2) or kp.shape[-1] != 3 or K != self.sizes.num_keypoints:
