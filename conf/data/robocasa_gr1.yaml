@@ -176,6 +176,7 @@ min_val_episodes: 1        # ... and at least one episode per task
 probe_fractions: [43580, 7008, 6884]  # probe train/val/test proportions (App. B)
 point_scale: 10.0          # clouds in metres x 10: a hand spans about ±1 (DESIGN §3)
 pair_frame: own            # own: each frame in its own wrist/root frame | start: goal in the start's frame
+keypoint_frame: ${oc.select:model.geometry.keypoint_frame,own}  # the model's; start: + keypoints_in_start
 augment:                   # pair-consistent point-cloud augmentation, training batches only (Table VI); null disables
   _target_: gala_exp.geometry.augment.PairAugment
   rot_deg: 5.0

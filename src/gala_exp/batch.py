@@ -21,7 +21,7 @@ action width, 16 action steps. Missing inputs are zeros with a false mask, never
 
 from __future__ import annotations
 
-from typing import TypedDict
+from typing import NotRequired, TypedDict
 
 from torch import Tensor
 
@@ -44,9 +44,12 @@ class SampleBatch(TypedDict):
     - ``joints`` (B, 2, 2, J) float32 — robots' model joints (start|goal, left|right); ``joints_mask`` (B, 2, 2) bool
     - ``hand_vertices`` (B, 2, 2, Vmax, 3) float32 — humans' mesh vertices, metres (padded to the widest topology)
     - ``hand_keypoints`` (B, 2, 2, 21, 3) float32 — OpenPose order, metres; ``hand_valid`` (B, 2, 2) bool
-    - ``wrist_pose`` (B, 2, 2, 4, 4) float32 — the hand's root frame: in the recording frame from the state
-      (full-pose sources), in the arm's base frame by the arm's FK (arm sources: GR-1, Panda, DROID's Robotiq;
-      ``Embodiment.wrist_pose_source``); identity elsewhere; ``wrist_pose_mask`` (B, 2, 2) bool
+    - ``wrist_pose`` (B, 2, 2, 4, 4) float32 — the hand's root frame in the recording frame, from the state
+      (full-pose sources only); identity elsewhere; ``wrist_pose_mask`` (B, 2, 2) bool
+    - ``arm_joints`` (B, 2, 2, Ja) float64 — the raw arm joints of arm sources (GR-1, Panda, DROID's Robotiq:
+      ``Embodiment.wrist_pose_source`` "arm"), in the arm chain's order, padded; ``arm_joints_mask`` (B, 2, 2) bool.
+      Their FK (the wrist pose in the arm's base frame) runs on the device for the whole batch, only where
+      ``keypoints_in_start`` is built (`data.clouds`); float64, as the state is read
     - ``state`` (B, S) float32 — at t, padded; ``state_mask`` (B, S) bool
     - ``native`` (B, 2, 2, Jn) float32 — embodiment-native joint vector per hand; ``native_mask`` (B, 2, 2) bool
     - ``action`` (B, 16, A) float32 — absolute, t .. t+15; ``action_mask`` (B, 16, A) bool
@@ -65,6 +68,8 @@ class SampleBatch(TypedDict):
     hand_valid: Tensor
     wrist_pose: Tensor
     wrist_pose_mask: Tensor
+    arm_joints: Tensor
+    arm_joints_mask: Tensor
     state: Tensor
     state_mask: Tensor
     native: Tensor
@@ -95,7 +100,10 @@ class Batch(TypedDict):
     - ``keypoints_in_start`` (B, 2, 2, K, 3) float32 — both frames' keypoints in the START frame's wrist frame
       (the goal's wrist slot is the wrist displacement; the hand-motion variant's input, `data.clouds`);
       ``keypoints_in_start_slot_mask`` (B, 2, 2, K) bool — as ``keypoints_slot_mask``, and the goal's wrist slot
-      false where a wrist pose is unknown (the goal then keeps its own-frame keypoints; not in DESIGN's table)
+      false where a wrist pose is unknown (the goal then keeps its own-frame keypoints; not in DESIGN's table).
+      Built only when asked for (``GalaDataModule(keypoint_frame="start")``, set from ``model.geometry.keypoint_frame``
+      by the data configs): the only consumer is the hand-motion variant, and only it pays for the arm FK; absent
+      from the batch otherwise
     - ``native`` (B, 2, 2, Jn) float32 — embodiment-native joint vector per hand, padded (native-kinematics
       variant); ``native_mask`` (B, 2, 2) bool
     - ``state`` (B, S) float32 — proprioception at t, padded (the probe reads its 21-d prefix); ``state_mask``
@@ -115,8 +123,8 @@ class Batch(TypedDict):
     keypoints: Tensor
     keypoints_mask: Tensor
     keypoints_slot_mask: Tensor
-    keypoints_in_start: Tensor
-    keypoints_in_start_slot_mask: Tensor
+    keypoints_in_start: NotRequired[Tensor]
+    keypoints_in_start_slot_mask: NotRequired[Tensor]
     native: Tensor
     native_mask: Tensor
     state: Tensor

@@ -22,7 +22,7 @@ from scipy.spatial.transform import Rotation
 
 from fixtures.dataset_factories import make_droid_v30, make_gr1_v20, make_human_v30, smooth_video
 from gala_exp import embodiments
-from gala_exp.batch import BATCH_KEYS, ID_KEYS, SAMPLE_KEYS
+from gala_exp.batch import BATCH_KEYS, ID_KEYS, SAMPLE_KEYS, SIDES
 from gala_exp.data.datamodule import GalaDataModule
 from gala_exp.data.hands import HandSidecar
 from gala_exp.data.lerobot import LeRobotWriter
@@ -92,7 +92,7 @@ def make_dm(corpus, names=("gr1", "droid", "human", "inspire"), **kw) -> GalaDat
 
 @pytest.fixture(scope="module")
 def dm(corpus):
-    d = make_dm(corpus, augment=PairAugment())
+    d = make_dm(corpus, augment=PairAugment(), keypoint_frame="start")  # the whole contract (METIS' keys too)
     d.setup()
     return d
 
@@ -687,8 +687,9 @@ def test_keypoints_in_start_wrist_poses_per_source(dm):
         assert src.wrist_source == {"gr1_fourier": "arm", "robotiq_2f85": "arm", "inspire": "state",
                                     "human_hand": "keypoints"}[src.embodiment.name], names
         for h in range(2):
-            if src.kind != "human":
-                assert bool(raw["wrist_pose_mask"][i, 0, h]) == bool(raw["joints_mask"][i, 0, h])
+            if src.kind != "human":  # the state's pose (full pose) or the arm joints the device's FK reads
+                shipped = raw["wrist_pose_mask"] if src.full_pose else raw["arm_joints_mask"]
+                assert bool(shipped[i, 0, h]) == bool(raw["joints_mask"][i, 0, h])
             m = b["keypoints_in_start_slot_mask"][i, :, h]
             assert m.tolist() == b["keypoints_slot_mask"][i, :, h].tolist()  # every wrist pose is known here
             s0 = b["keypoints_slot_mask"][i, 0, h]
@@ -696,3 +697,89 @@ def test_keypoints_in_start_wrist_poses_per_source(dm):
             if m[1, 0] and m[0, 0]:
                 moved += int(float(b["keypoints_in_start"][i, 1, h, 0].norm()) > 1e-3)
     assert moved > 0
+
+
+# ------------------------------------------------------------------------------------- arm FK: device-only, gated
+def _pairs_per_source(d, per_source=3):
+    """A few training pair ids of every source (the dataset's global ids)."""
+    ds, picked, seen = d.datasets["train"], [], {}
+    for i in range(len(ds)):
+        s = ds.locate(i)[0]
+        if seen.get(s, 0) < per_source:
+            picked.append(i)
+            seen[s] = seen.get(s, 0) + 1
+    assert len(seen) == len(d.sources)
+    return picked
+
+
+def _no_fk(*_, **__):
+    raise AssertionError("arm FK called")
+
+
+def test_gala_data_path_runs_no_arm_fk(corpus, monkeypatch):
+    """The default job (keypoint_frame="own": GALA, OPFA, native kinematics): neither the workers nor the device
+    run the arm FK, and the batch carries no keypoints_in_start."""
+    from gala_exp.data.collate import collate
+    from gala_exp.embodiments.arms import WristChain
+    from gala_exp.embodiments.registry import Embodiment
+
+    monkeypatch.setattr(Embodiment, "arm_wrist_pose", _no_fk)
+    monkeypatch.setattr(WristChain, "__call__", _no_fk)
+    d = make_dm(corpus, augment=None)
+    assert d.keypoint_frame == "own"
+    d.setup()
+    ds = d.datasets["train"]
+    raw = collate([ds[i] for i in _pairs_per_source(d)])
+    b = d.make_geometry(raw, train=True)
+    assert list(b) == [k for k in BATCH_KEYS if k not in ("keypoints_in_start", "keypoints_in_start_slot_mask")]
+    assert raw["arm_joints_mask"].any()  # the arm joints are shipped all the same (a slice of the state)
+
+
+def test_metis_arm_fk_batched_on_device_equals_the_per_sample_reference(corpus, monkeypatch):
+    """keypoint_frame="start" (METIS): the workers still run no FK; the device runs one chain call per arm
+    embodiment and side for the whole batch, and keypoints_in_start equals the per-sample path it replaced
+    (``Embodiment.arm_wrist_pose`` of each sample's raw float64 state, written into the collated float32 poses)."""
+    from gala_exp.data.clouds import CloudBuilder
+    from gala_exp.data.collate import collate
+    from gala_exp.embodiments.arms import WristChain
+    from gala_exp.embodiments.registry import Embodiment
+
+    per_sample = Embodiment.arm_wrist_pose
+    chain_call = WristChain.__call__
+    calls = []
+    monkeypatch.setattr(Embodiment, "arm_wrist_pose", _no_fk)
+    monkeypatch.setattr(WristChain, "__call__", lambda self, q: calls.append(q.shape[0]) or chain_call(self, q))
+    d = make_dm(corpus, augment=None, keypoint_frame="start")
+    d.setup()
+    ds = d.datasets["train"]
+    ids = _pairs_per_source(d)
+    raw = collate([ds[i] for i in ids])
+    assert calls == []  # the workers ran no FK
+    b = d.make_geometry(clone(raw), train=False)
+    arm_rows = {(int(e), s) for e in raw["embodiment"][raw["arm_joints_mask"].flatten(1).any(1)].tolist()
+                for s in d.cloud_builder.embodiments[int(e)].sides}
+    assert len(calls) == len(arm_rows) == 3  # gr1 left, gr1 right, robotiq right: one call each for the batch
+
+    # the reference: the per-sample worker path before the move
+    ref = clone(raw)
+    for row, i in enumerate(ids):
+        s, ep, t, g = ds.locate(i)
+        src = d.sources[s]
+        if src.wrist_source != "arm":
+            continue
+        st = np.asarray(src.reader.get_frames(ep, np.array([t, g]), [src.state_key])[src.state_key],
+                        dtype=np.float64).reshape(2, -1)
+        finite = torch.from_numpy(np.isfinite(st).all(axis=1))
+        for side, (R, p) in per_sample(src.embodiment, torch.from_numpy(np.where(np.isfinite(st), st, 0.0))).items():
+            h = SIDES.index(side)
+            ref["wrist_pose"][row, :, h, :3, :3] = torch.from_numpy(R.numpy().astype(np.float32))
+            ref["wrist_pose"][row, :, h, :3, 3] = torch.from_numpy(p.numpy().astype(np.float32))
+            ref["wrist_pose_mask"][row, :, h] = finite
+    del ref["arm_joints"], ref["arm_joints_mask"]  # the builder then reads the reference poses as given
+    cb = d.cloud_builder
+    builder = CloudBuilder(cb.embodiments, cb.faces, num_points=cb.num_points, point_scale=cb.point_scale,
+                           pair_frame=cb.pair_frame, augment=None, convention=cb.convention, seed=cb.seed)
+    want = builder(ref, train=False)
+    assert bool(want["keypoints_in_start_slot_mask"][:, 1, :, 0].any())
+    for key in ("keypoints_in_start", "keypoints_in_start_slot_mask", "keypoints", "points"):
+        torch.testing.assert_close(b[key], want[key], rtol=0, atol=0, msg=key)

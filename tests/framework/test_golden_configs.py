@@ -31,6 +31,9 @@ NEW_KEYS: dict[str, str] = {
     # stage 1's post-fit latent checks, hard-coded in train.fit before, are a callback the stage config chooses
     # (gala_exp.config.schemas.StageConfig.callbacks; stage1: gala_exp.callbacks.CollapseChecks)
     "stage.callbacks": "the stage's own callbacks, instantiated by the fit task",
+    # issue 11: the datamodule builds keypoints_in_start (and runs the arm FK) only for a model that reads them;
+    # every data config reads it from the model, `${oc.select:model.geometry.keypoint_frame,own}`
+    "data.keypoint_frame": "new: the hand-motion variant's keypoint frame, mirrored for the datamodule",
 }
 # `_target_` strings (and any other string value) that moved: old -> new.
 TARGETS_MOVED: dict[str, str] = {

@@ -21,17 +21,21 @@ Keypoints in the start frame (``keypoints_in_start``, the hand-motion variant's 
     and its other slots carry the wrist motion too. Frame 0 is the start's own-frame keypoints. Frame 1: humans,
     the goal canonicalised with the start's palm frame (eq. 16 on the sidecar keypoints, in the camera frame:
     *reading*, an egocentric camera's own motion is part of it); robots, ``x_s = R_t^T (R_g x + p_g - p_t)`` with
-    the collated ``wrist_pose`` (the state's wrist pose on full-pose sources, the arm's FK on arm sources:
-    ``Embodiment.wrist_pose_source``). Where the wrist pose of either frame is unknown (xhand's 12-/18-d layouts, an
-    embodiment without an arm model), the goal keeps its own-frame keypoints (finger articulation needs no wrist
-    pose) and its wrist slot is masked in ``keypoints_in_start_slot_mask``: what depends on the wrist pose is
-    never presented as "no motion". Augmented with the same transform as the clouds.
+    the collated ``wrist_pose`` on full-pose sources (the state's), and on arm sources the FK of the collated
+    ``arm_joints`` (``Embodiment.wrist_pose_source`` "arm"), run here for the whole batch: one call of each arm
+    chain per embodiment and side, float64, rounded to float32 as the collated poses are. Where the wrist pose of
+    either frame is unknown (xhand's 12-/18-d layouts, an embodiment without an arm model), the goal keeps its
+    own-frame keypoints (finger articulation needs no wrist pose) and its wrist slot is masked in
+    ``keypoints_in_start_slot_mask``: what depends on the wrist pose is
+    never presented as "no motion". Augmented with the same transform as the clouds. Built only with
+    ``keypoints_in_start=True`` (the hand-motion variant: ``GalaDataModule(keypoint_frame="start")``); otherwise
+    neither it nor the arm FK is computed and its two keys are absent from the output.
 
 Output keys (B = batch, N = num_points, K = 11, the rest as collated):
     image (B,2,V,3,H,W) uint8, image_mask (B,V) bool,
     points (B,2,2,N,3) float32, points_mask (B,2,2) bool,
     keypoints (B,2,2,K,3) float32, keypoints_mask (B,2,2) bool, keypoints_slot_mask (B,2,2,K) bool (addition),
-    keypoints_in_start (B,2,2,K,3) float32 + keypoints_in_start_slot_mask (B,2,2,K) bool (addition),
+    keypoints_in_start (B,2,2,K,3) float32 + keypoints_in_start_slot_mask (B,2,2,K) bool (addition; when built),
     native (B,2,2,Jn) + native_mask (B,2,2), state (B,S) + state_mask (B,S),
     motion_target (B,18) + motion_mask (B,3) + motion_dim_mask (B,18) (addition),
     action (B,16,A) + action_mask (B,16,A) (stage 2, DESIGN §9),
@@ -58,6 +62,10 @@ __all__ = ["CONTRACT_KEYS", "INTERMEDIATE_KEYS", "PAIR_FRAMES", "CloudBuilder"]
 PAIR_FRAMES = ("own", "start")
 INTERMEDIATE_KEYS = ("joints", "joints_mask", "hand_vertices", "hand_keypoints", "hand_valid", "wrist_pose",
                      "wrist_pose_mask")
+#: intermediate keys a batch may lack (hand-built batches): no arm joints shipped, so no arm FK
+OPTIONAL_INTERMEDIATE_KEYS = ("arm_joints", "arm_joints_mask")
+#: the output keys present only when ``keypoints_in_start`` is built
+IN_START_KEYS = ("keypoints_in_start", "keypoints_in_start_slot_mask")
 CONTRACT_KEYS = (
     "image", "image_mask", "points", "points_mask", "keypoints", "keypoints_mask", "keypoints_slot_mask",
     "keypoints_in_start", "keypoints_in_start_slot_mask",
@@ -79,11 +87,13 @@ class CloudBuilder:
         convention: (3, 3) axis convention after eq. 16 / the robot root rotation (default AXIS_CONVENTION).
         seed: seeds the per-device generator of the training draws (resampling, mesh sampling, augmentation);
             evaluation batches (``train=False``) draw from a generator re-seeded by their pair ids: deterministic.
+        keypoints_in_start: build ``keypoints_in_start`` (+ slot mask), with the batched arm FK it needs (module
+            docstring). The DataModule passes False unless the model reads them (``keypoint_frame="start"``).
     """
 
     def __init__(self, embodiments: Sequence, faces: Mapping[int, torch.Tensor], *, num_points: int,
                  point_scale: float = 10.0, pair_frame: str = "own", augment: PairAugment | None = None,
-                 convention: torch.Tensor | None = None, seed: int = 0) -> None:
+                 convention: torch.Tensor | None = None, seed: int = 0, keypoints_in_start: bool = True) -> None:
         if pair_frame not in PAIR_FRAMES:
             raise ValueError(f"pair_frame must be one of {PAIR_FRAMES}, got {pair_frame!r}")
         if augment is not None and not isinstance(augment, PairAugment):
@@ -97,6 +107,7 @@ class CloudBuilder:
         self.augment = augment
         self.convention = (AXIS_CONVENTION if convention is None else torch.as_tensor(convention)).float()
         self.seed = int(seed)
+        self.keypoints_in_start = bool(keypoints_in_start)
         self._generators: dict[tuple, torch.Generator] = {}
         self._keypoints: dict[tuple, RobotKeypoints] = {}
         self._faces_on: dict[tuple, torch.Tensor] = {}
@@ -151,11 +162,13 @@ class CloudBuilder:
         points_mask = torch.zeros(B, 2, 2, dtype=torch.bool, device=device)
         keypoints = torch.zeros(B, 2, 2, K, 3, device=device)
         slot_mask = torch.zeros(B, 2, 2, K, dtype=torch.bool, device=device)
-        kp_start = torch.zeros(B, 2, 2, K, 3, device=device)  # keypoints_in_start (module docstring)
-        start_mask = torch.zeros(B, 2, 2, K, dtype=torch.bool, device=device)
-        motion = (kp_start, start_mask)
-
+        motion = None
         emb_ids = batch["embodiment"].to(device)
+        if self.keypoints_in_start:
+            kp_start = torch.zeros(B, 2, 2, K, 3, device=device)  # keypoints_in_start (module docstring)
+            start_mask = torch.zeros(B, 2, 2, K, dtype=torch.bool, device=device)
+            motion = (kp_start, start_mask)
+            batch = self._with_arm_wrist_poses(batch, emb_ids, device)
         for e in torch.unique(emb_ids).tolist():
             emb = self.embodiments[e]
             idx = torch.nonzero(emb_ids == e).squeeze(1)
@@ -166,23 +179,56 @@ class CloudBuilder:
 
         points = points * self.point_scale
         keypoints = keypoints * self.point_scale
-        kp_start = kp_start * self.point_scale
+        if motion is not None:
+            kp_start = kp_start * self.point_scale
         if train and self.augment is not None:
             R, s, t = self.augment.sample(B, 2, device=device, dtype=points.dtype, generator=gen)
             points = PairAugment.apply(points, R, s, t)
             keypoints = PairAugment.apply(keypoints, R, s, t)
-            kp_start = PairAugment.apply(kp_start, R, s, t)
+            if motion is not None:
+                kp_start = PairAugment.apply(kp_start, R, s, t)
         slot_mask = slot_mask & points_mask[..., None]
-        start_mask = start_mask & points_mask[..., None]
         points = torch.where(points_mask[..., None, None], points, torch.zeros_like(points))
         keypoints = torch.where(slot_mask[..., None], keypoints, torch.zeros_like(keypoints))
-        kp_start = torch.where(start_mask[..., None], kp_start, torch.zeros_like(kp_start))
 
-        out = {k: v for k, v in batch.items() if k not in INTERMEDIATE_KEYS}
+        out = {k: v for k, v in batch.items() if k not in INTERMEDIATE_KEYS + OPTIONAL_INTERMEDIATE_KEYS}
         out.update(points=points, points_mask=points_mask, keypoints=keypoints,
-                   keypoints_mask=points_mask.clone(), keypoints_slot_mask=slot_mask,
-                   keypoints_in_start=kp_start, keypoints_in_start_slot_mask=start_mask)
-        return {k: out[k] for k in CONTRACT_KEYS}
+                   keypoints_mask=points_mask.clone(), keypoints_slot_mask=slot_mask)
+        if motion is not None:
+            start_mask = start_mask & points_mask[..., None]
+            kp_start = torch.where(start_mask[..., None], kp_start, torch.zeros_like(kp_start))
+            out.update(keypoints_in_start=kp_start, keypoints_in_start_slot_mask=start_mask)
+        return {k: out[k] for k in CONTRACT_KEYS if motion is not None or k not in IN_START_KEYS}
+
+    # ------------------------------------------------------------------------------------------------ arm FK
+    def _with_arm_wrist_poses(self, batch: dict[str, Any], emb_ids: torch.Tensor, device) -> dict[str, Any]:
+        """The batch with ``wrist_pose``/``wrist_pose_mask`` filled by the FK of its ``arm_joints`` where a frame has
+        arm joints and no recorded pose: one chain call per embodiment and side over all of its rows and both
+        frames (float64, rounded to the collated poses' float32). Unchanged where the batch ships no arm joints."""
+        if "arm_joints" not in batch:
+            return batch
+        wmask = batch["wrist_pose_mask"].to(device)
+        fill = batch["arm_joints_mask"].to(device) & ~wmask  # (B, 2, 2); a recorded pose wins
+        if not bool(fill.any()):
+            return batch
+        wrist = batch["wrist_pose"].to(device).clone()
+        wmask = wmask.clone()
+        arm = batch["arm_joints"].to(device)
+        has = fill.flatten(1).any(1)
+        for e in torch.unique(emb_ids[has]).tolist():
+            emb = self.embodiments[e]
+            rows = torch.nonzero((emb_ids == e) & has).squeeze(1)
+            for side in emb.sides:
+                h = SIDES.index(side)
+                sel = fill[rows][:, :, h]  # (n, 2)
+                if not bool(sel.any()):
+                    continue
+                chain = emb.arm_chain(side)
+                q = arm[rows][:, :, h, : chain.num_joints].reshape(-1, chain.num_joints)
+                T = chain(q).reshape(rows.shape[0], 2, 4, 4).to(wrist.dtype)
+                wrist[rows, :, h] = torch.where(sel[..., None, None], T, wrist[rows, :, h])
+                wmask[rows, :, h] = wmask[rows, :, h] | sel
+        return {**batch, "wrist_pose": wrist, "wrist_pose_mask": wmask}
 
     # ------------------------------------------------------------------------------------------------ humans
     def _humans(self, batch, idx, device, gen, points, points_mask, keypoints, slot_mask, motion) -> None:
@@ -210,6 +256,8 @@ class CloudBuilder:
             local = canonicalize(kp, ref, C)  # (n, 2, 2, 21, 3); zeros where the reference frame is degenerate
             keypoints[sub] = local[..., list(HUMAN_KEYPOINT_INDICES), :]
             slot_mask[sub] = good[..., None].expand(-1, -1, -1, NUM_KEYPOINT_SLOTS)
+            if motion is None:
+                continue
             # keypoints_in_start: the goal in the start's palm frame where the start's frame is known
             slots = list(HUMAN_KEYPOINT_INDICES)
             own, own_ok = canonicalize(kp, kp, C, return_valid=True)
@@ -239,18 +287,20 @@ class CloudBuilder:
             kp = kpf(q)  # (2n, K, 3) root frame
             pts, kp = pts.reshape(n, 2, -1, 3), kp.reshape(n, 2, NUM_KEYPOINT_SLOTS, 3)
             valid = jmask[:, :, h]
-            pose = batch["wrist_pose"][idx][:, :, h].to(pts.dtype)  # (n, 2, 4, 4)
-            pmask = batch["wrist_pose_mask"][idx][:, :, h]
-            known = pmask[:, 0] & pmask[:, 1]  # (n,)
-            eye = torch.eye(4, dtype=pose.dtype, device=device)
-            pose = torch.where(pmask[..., None, None], pose, eye)  # unknown poses: identity, never solved on
-            rel = torch.linalg.solve(pose[:, 0], pose[:, 1])  # T_t^-1 T_g: goal root -> start root
-            kp_goal = torch.where(known[:, None, None], _transform(rel, kp[:, 1]), kp[:, 1])
             R = (C @ emb.canonical_rotation[side].to(device)).to(pts.dtype)
-            motion[0][idx, :, h] = (torch.stack([kp[:, 0], kp_goal], dim=1) @ R.T).float()
-            m = kpf.slot_mask.to(device)[None, None] & valid[..., None]  # (n, 2, K)
-            m[:, 1, 0] &= known  # the goal's wrist slot needs both wrist poses
-            motion[1][idx, :, h] = m
+            if motion is not None or self.pair_frame == "start":
+                pose = batch["wrist_pose"][idx][:, :, h].to(device=device, dtype=pts.dtype)  # (n, 2, 4, 4)
+                pmask = batch["wrist_pose_mask"][idx][:, :, h].to(device)
+                eye = torch.eye(4, dtype=pose.dtype, device=device)
+                pose = torch.where(pmask[..., None, None], pose, eye)  # unknown poses: identity, never solved on
+                rel = torch.linalg.solve(pose[:, 0], pose[:, 1])  # T_t^-1 T_g: goal root -> start root
+            if motion is not None:
+                known = pmask[:, 0] & pmask[:, 1]  # (n,)
+                kp_goal = torch.where(known[:, None, None], _transform(rel, kp[:, 1]), kp[:, 1])
+                motion[0][idx, :, h] = (torch.stack([kp[:, 0], kp_goal], dim=1) @ R.T).float()
+                m = kpf.slot_mask.to(device)[None, None] & valid[..., None]  # (n, 2, K)
+                m[:, 1, 0] &= known  # the goal's wrist slot needs both wrist poses
+                motion[1][idx, :, h] = m
             if self.pair_frame == "start":
                 pts = torch.cat([pts[:, :1], _transform(rel, pts[:, 1])[:, None]], dim=1)
                 kp = torch.cat([kp[:, :1], _transform(rel, kp[:, 1])[:, None]], dim=1)

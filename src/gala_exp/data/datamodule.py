@@ -8,7 +8,8 @@
     train: BalancedPairSampler (source weights x task x episode, DDP-sharded, set_epoch each epoch)
     val/test: SequentialPairSampler (every pair once, contiguous block per rank)
         └─ workers: PairSource.sample -> uint8 frames, state/action rows, joint vectors, hand meshes -> collate
-           └─ on_after_batch_transfer (model's device): CloudBuilder -> points, keypoints, masks; PairAugment on
+           └─ on_after_batch_transfer (model's device): CloudBuilder -> points, keypoints, masks (and, for
+              keypoint_frame="start", the arm FK and keypoints_in_start); PairAugment on
               training batches only -> the DESIGN §3 batch contract (`gala_exp.batch.Batch`: every key and shape)
 
 `stage` picks the splits and what is required: "stage1" (train/val), "probe" (train/val/test in App. B's
@@ -56,6 +57,9 @@ from torch.utils.data import DataLoader, Dataset, DistributedSampler, Sampler
 from gala_exp import embodiments
 from gala_exp.batch import Batch, SampleBatch
 from gala_exp.data.clouds import PAIR_FRAMES, CloudBuilder
+
+#: ``keypoint_frame`` values: the hand-motion variant's ``keypoint_frame`` (`HandMotionGeometry.KEYPOINT_FRAMES`)
+KEYPOINT_FRAMES = ("own", "start")
 from gala_exp.data.collate import collate
 from gala_exp.data.mixture import WEIGHTINGS, Mixture
 from gala_exp.data.pairs import PairIndex
@@ -182,6 +186,11 @@ class GalaDataModule(pl.LightningDataModule):
         probe_fractions: `probe_split` train/val/test sizes (App. B's 43,580 / 7,008 / 6,884).
         point_scale: clouds in metres x this (10).
         pair_frame: "own" | "start" (DESIGN §3; `clouds`).
+        keypoint_frame: the keypoint frame the model reads, "own" | "start" (the data configs set it from
+            ``model.geometry.keypoint_frame``, "own" where the model has none): "start" also builds
+            ``keypoints_in_start`` and runs the arm FK it needs, batched on the device (`clouds`); "own" builds
+            neither (GALA and the other variants read only ``keypoints`` or nothing of it), and the batch lacks
+            the two keys.
         augment: PairAugment for training batches; None disables.
         axis_convention: (3, 3) fixed axis convention after eq. 16 (None: identity, `hand.AXIS_CONVENTION`).
         samples_per_epoch: training draws per epoch over all ranks (None: the training pair count).
@@ -223,6 +232,7 @@ class GalaDataModule(pl.LightningDataModule):
         probe_fractions: Sequence[float] = PROBE_SPLIT_SAMPLES,
         point_scale: float = 10.0,
         pair_frame: str = "own",
+        keypoint_frame: str = "own",
         augment: PairAugment | None = None,
         axis_convention: Sequence[Sequence[float]] | None = None,
         samples_per_epoch: int | None = None,
@@ -289,6 +299,10 @@ class GalaDataModule(pl.LightningDataModule):
         if not self.point_scale > 0:
             raise ValueError(f"GalaDataModule: point_scale must be > 0, got {point_scale!r}")
         self.pair_frame = pair_frame
+        if keypoint_frame not in KEYPOINT_FRAMES:
+            raise ValueError(f"GalaDataModule: keypoint_frame must be one of {KEYPOINT_FRAMES}, got "
+                             f"{keypoint_frame!r}")
+        self.keypoint_frame = keypoint_frame
         self.augment = augment
         self.axis_convention = None if axis_convention is None else torch.as_tensor(
             [[float(x) for x in row] for row in axis_convention], dtype=torch.float32)
@@ -393,8 +407,9 @@ class GalaDataModule(pl.LightningDataModule):
                                       embodiment_id=self.embodiment_names.index(cfg.spec.embodiment)))
         joint_dim = max([max(s.joint_dims.values()) for s in sources if s.joint_dims] or [1])
         vertex_dim = max([s.num_vertices for s in sources] or [1]) or 1
+        arm_dim = max([max(s.arm_dims.values()) for s in sources if s.arm_dims] or [1])
         self.layout = BatchLayout(self.image_size, self.num_views, self.state_dim, self.native_dim,
-                                  self.action_dim, self.action_horizon, joint_dim, vertex_dim)
+                                  self.action_dim, self.action_horizon, joint_dim, vertex_dim, arm_dim)
         for s in sources:
             s.check_layout(self.layout, need_action=self.data_stage == "stage2")
             if self.pair_frame == "start" and s.kind != "human" and not s.full_pose:
@@ -423,6 +438,7 @@ class GalaDataModule(pl.LightningDataModule):
                 for n in self.embodiment_names]
         self.cloud_builder = CloudBuilder(embs, faces, num_points=self.num_points, point_scale=self.point_scale,
                                           pair_frame=self.pair_frame, augment=self.augment,
+                                          keypoints_in_start=self.keypoint_frame == "start",
                                           convention=self.axis_convention,
                                           seed=int(np.random.SeedSequence([self.seed, rank]).generate_state(1)[0]))
         for split in self.split_names:

@@ -95,7 +95,7 @@ class BatchLayout:
 
     image_size (H, W); num_views V; state_dim S; native_dim Jn; action_dim A; action_horizon (16);
     joint_dim J (max robot joint vector per hand over the sources, >= 1); vertex_dim (max hand-mesh vertex count
-    over the human sources, >= 1).
+    over the human sources, >= 1); arm_dim Ja (max arm joint vector per hand over the arm sources, >= 1).
     """
 
     image_size: tuple[int, int]
@@ -106,6 +106,7 @@ class BatchLayout:
     action_horizon: int
     joint_dim: int = 1
     vertex_dim: int = 1
+    arm_dim: int = 1
 
 
 def resize_frames(frames: np.ndarray, size: tuple[int, int]) -> np.ndarray:
@@ -207,6 +208,10 @@ class PairSource:
         #: "arm" (FK of the recorded arm joints, for the hand-motion variant only: not the probe's target),
         #: "keypoints" (humans: the CloudBuilder's palm frames) or None (unknown; ``wrist_pose_mask`` false)
         self.wrist_source = self.embodiment.wrist_pose_source(None if self.kind == "human" else self.raw_state_dim)
+        #: {side: J_arm} of an arm source: the raw arm joints it ships (``arm_joints``) for the on-device FK
+        self.arm_dims: dict[str, int] = {}
+        if self.wrist_source == "arm":
+            self.arm_dims = {s: int(q.shape[-1]) for s, q in self.embodiment.arm_joints(zero).items()}
 
         want_hands = cfg.hands if cfg.hands is not None else self.kind == "human"
         self.hands = None
@@ -361,6 +366,8 @@ class PairSource:
         native_mask = np.zeros((2, 2), dtype=bool)
         wrist = np.tile(np.eye(4, dtype=np.float32), (2, 2, 1, 1))
         wrist_mask = np.zeros((2, 2), dtype=bool)
+        arm = np.zeros((2, 2, layout.arm_dim), dtype=np.float64)
+        arm_mask = np.zeros((2, 2), dtype=bool)
         target = np.zeros(MOTION_DIM, dtype=np.float32)
         motion_mask = np.zeros(3, dtype=bool)
         dim_mask = np.zeros(MOTION_DIM, dtype=bool)
@@ -377,19 +384,19 @@ class PairSource:
                 native[:, h, : q.shape[1]] = q.numpy()
                 native_mask[:, h] = finite
             poses = None
-            if self._wrist_pose is not None:
+            if self._wrist_pose is not None:  # the recorded wrist pose (full-pose sources)
                 poses = self._wrist_pose(st)
-            # the wrist pose of every frame whose state gives one: recorded (full pose) or by the arm's FK
-            frame_poses = poses
-            if frame_poses is None and self.wrist_source == "arm":
-                frame_poses = self.embodiment.arm_wrist_pose(torch.from_numpy(np.where(np.isfinite(raw_state),
-                                                                                       raw_state, 0.0)))
-            if frame_poses is not None:
-                for side, (R, p) in frame_poses.items():
+                for side, (R, p) in poses.items():
                     h = SIDES.index(side)
                     wrist[:, h, :3, :3] = R.numpy()
                     wrist[:, h, :3, 3] = p.numpy()
                     wrist_mask[:, h] = finite
+            if self.wrist_source == "arm":  # the raw arm joints (float64); their FK runs batched on the device
+                raw = torch.from_numpy(np.where(np.isfinite(raw_state), raw_state, 0.0))
+                for side, q in self.embodiment.arm_joints(raw).items():
+                    h = SIDES.index(side)
+                    arm[:, h, : q.shape[1]] = q.numpy()
+                    arm_mask[:, h] = finite
             if finite.all():
                 first = {s: q[:1] for s, q in nat.items()}
                 second = {s: q[1:] for s, q in nat.items()}
@@ -400,7 +407,8 @@ class PairSource:
         joints[~joints_mask] = 0.0
         native[~native_mask] = 0.0
         out.update(joints=joints, joints_mask=joints_mask, native=native, native_mask=native_mask,
-                   wrist_pose=wrist, wrist_pose_mask=wrist_mask, motion_target=target, motion_mask=motion_mask,
+                   wrist_pose=wrist, wrist_pose_mask=wrist_mask, arm_joints=arm, arm_joints_mask=arm_mask,
+                   motion_target=target, motion_mask=motion_mask,
                    motion_dim_mask=dim_mask)
 
         verts = np.zeros((2, 2, layout.vertex_dim, 3), dtype=np.float32)

@@ -244,15 +244,21 @@ class Embodiment:
             self._arm[side] = self.arm_fn(side)
         return self._arm[side]
 
-    def arm_wrist_pose(self, state: torch.Tensor) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
-        """state (B, S) -> {side: (R (B, 3, 3), p (B, 3))}: each hand's root frame in its arm's base frame, by FK of
-        the arm joints the state records (state's dtype and device)."""
+    def arm_joints(self, state: torch.Tensor) -> dict[str, torch.Tensor]:
+        """state (B, S) -> {side: (B, J_arm)}: the arm joints the state records, in the side's chain's
+        ``joint_names`` order (a slice of the state: no FK). What the data workers ship for the on-device FK."""
         state = self._check_state(state)
         if not self.has_arm(state.shape[1]):
             raise ValueError(f"{self.name}: a {state.shape[1]}-d state records no arm joints with an arm model; "
                              f"arm widths: {list(self.arm_dims)}. Layout: {self.state_layout}")
+        return self.arm_joints_fn(state)
+
+    def arm_wrist_pose(self, state: torch.Tensor) -> dict[str, tuple[torch.Tensor, torch.Tensor]]:
+        """state (B, S) -> {side: (R (B, 3, 3), p (B, 3))}: each hand's root frame in its arm's base frame, by FK of
+        the arm joints the state records (state's dtype and device). The data pipeline does not call it: it runs the
+        chains on the collated ``arm_joints`` of a whole batch on the device (``data.clouds``)."""
         out = {}
-        for side, q in self.arm_joints_fn(state).items():
+        for side, q in self.arm_joints(state).items():
             T = self.arm_chain(side)(q).to(state.dtype)
             out[side] = (T[:, :3, :3], T[:, :3, 3])
         return out
