@@ -154,9 +154,14 @@ def finger_units(vocabulary) -> list[list[str | None]]:
     return [list(finger_slot_units(e.native_units, len(e.sides))) for e in embs]
 
 
-def build_datamodule(cfg: DictConfig):
-    """``cfg.data`` as the probe's datamodule: stage probe, no augmentation, fixed on-device seed."""
+def build_datamodule(cfg: DictConfig, model: torch.nn.Module | None = None):
+    """``cfg.data`` as the probe's datamodule: stage probe, no augmentation, fixed on-device seed, and what the
+    loaded stage-1 ``model`` reads (``models.factory.data_overrides_for``: METIS's start-frame keypoints)."""
+    from gala_exp.models.factory import data_overrides_for
+
     overrides: dict[str, Any] = {"stage": "probe", "augment": None}
+    if model is not None:
+        overrides.update(data_overrides_for(model, cfg.data))
     if cfg.probe.get("embedding_seed") is not None and "seed" in cfg.data:
         overrides["seed"] = int(cfg.probe.embedding_seed)
     return hydra.utils.instantiate(cfg.data, **overrides)
@@ -172,6 +177,7 @@ def run_probe(cfg: DictConfig) -> tuple[dict[str, Any], str | None]:
         extract_split,
         model_digest,
     )
+    from gala_exp.models.factory import data_overrides_for
     from gala_exp.models.probe.module import streams_for
 
     pc = cfg.probe
@@ -183,7 +189,7 @@ def run_probe(cfg: DictConfig) -> tuple[dict[str, Any], str | None]:
                if partner_src else None)
 
     data_node = OmegaConf.to_container(cfg.data, resolve=True)
-    data_node.update(stage="probe", augment=None)
+    data_node.update(stage="probe", augment=None, **data_overrides_for(encoder, data_node))
     if pc.get("embedding_seed") is not None and "seed" in data_node:
         data_node["seed"] = int(pc.embedding_seed)
     data_hash = config_digest(data_node)
@@ -197,7 +203,7 @@ def run_probe(cfg: DictConfig) -> tuple[dict[str, Any], str | None]:
     output_dir.mkdir(parents=True, exist_ok=True)
     (output_dir / INPUTS_FILE).write_text(json.dumps(inputs, indent=1))
 
-    datamodule = build_datamodule(cfg)  # opened only if some split is not cached yet
+    datamodule = build_datamodule(cfg, encoder)  # opened only if some split is not cached yet
     device = _device(pc.get("device", "auto"))
     dtype = getattr(torch, str(pc.cache.get("dtype", "float32")))
     cache_kw = dict(cache_dir=pc.cache.dir, data_hash=data_hash, device=device, dtype=dtype,

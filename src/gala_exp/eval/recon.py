@@ -118,7 +118,9 @@ class ReconEvaluator:
         """The eval task's entry (:func:`gala_exp.tasks.eval.evaluate`): build ``cfg.data``, then evaluate."""
         import hydra
 
-        datamodule = hydra.utils.instantiate(cfg.data)
+        from gala_exp.models.factory import data_overrides_for
+
+        datamodule = hydra.utils.instantiate(cfg.data, **data_overrides_for(model, cfg.data))
         return self.evaluate(model, datamodule, self.make_trainer(cfg))
 
     def __repr__(self) -> str:

@@ -113,3 +113,14 @@ def load_checkpoint(ckpt: str | os.PathLike, node: Any) -> torch.nn.Module:
     state = torch.load(ckpt, map_location="cpu", weights_only=False)
     load_state_dict_strict(model, state.get("state_dict", state), source=f"checkpoint {ckpt}")
     return model.eval()
+
+
+def data_overrides_for(model: torch.nn.Module, data_node: Any) -> dict[str, Any]:
+    """The data-config values a loaded ``model`` dictates, for the keys ``data_node`` (``cfg.data``) has: the
+    keypoint frame its hand-motion variant reads (``keypoint_frame``: "start" builds ``keypoints_in_start``; "own"
+    for every other model). The data configs read it from ``model.geometry``, but an evaluation or a probe loads its
+    model from a checkpoint or a zoo card, not from ``cfg.model``, so the loaded model decides."""
+    geometry = getattr(model, "geometry", None)
+    wanted = {"keypoint_frame": str(getattr(geometry, "keypoint_frame", "own"))}
+    return {k: v for k, v in wanted.items() if k in data_node}
+
