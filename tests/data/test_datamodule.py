@@ -255,9 +255,9 @@ def test_reads_the_dataset_lerobot_wrote(shared):
 
 
 # ------------------------------------------------------------------------------------------------------ robots
-@pytest.mark.parametrize("n_points", [256, 1024])
-def test_robot_clouds_equal_end_effector_point_cloud(corpus, n_points):
-    d = make_dm(corpus, names=("gr1", "droid", "inspire"), num_points=n_points)
+@pytest.mark.parametrize(("n_points", "oversample"), [(256, 4), (1024, 4), (1024, 1)])
+def test_robot_clouds_equal_end_effector_point_cloud(corpus, n_points, oversample):
+    d = make_dm(corpus, names=("gr1", "droid", "inspire"), num_points=n_points, bank_oversample=oversample)
     raw = raw_batches(d, n=1)[0]
     b = d.make_geometry(clone(raw), train=False)
     names = d.source_names
@@ -270,13 +270,13 @@ def test_robot_clouds_equal_end_effector_point_cloud(corpus, n_points):
             state = torch.as_tensor(state_of(corpus, src, ep, frame), dtype=torch.float64)[None]
             for side, q in emb.state_to_joints(state).items():
                 h = ("left", "right").index(side)
-                ee = emb.end_effectors[side]
-                ref = ee.point_cloud(q.float())[0] @ emb.canonical_rotation[side].T * SCALE  # (1024, 3)
+                ee = emb.end_effectors[side].with_bank(n_points, oversample * n_points)
+                ref = ee.posed_bank(q.float())[0] @ emb.canonical_rotation[side].T * SCALE  # (k N, 3)
                 got = b["points"][i, f, h]
                 assert b["points_mask"][i, f, h]
-                if n_points == 1024:  # bank_size == n_points: deterministic, bank order
+                if oversample == 1:  # bank_size == n_points: deterministic, bank order
                     torch.testing.assert_close(got, ref, atol=1e-5, rtol=0)
-                else:  # a random subset of the bank
+                else:  # a random subset of the posed bank of k N points
                     dist = cdist(got, ref)
                     assert dist.min(dim=1).values.max() < 1e-5
                     assert torch.unique(dist.argmin(dim=1)).numel() == n_points  # without replacement
@@ -381,7 +381,10 @@ def _similarity(src: torch.Tensor, dst: torch.Tensor):
 
 
 def test_augmentation_training_only_and_pair_consistent(corpus):
-    d = make_dm(corpus, names=("gr1", "droid"), num_points=1024, augment=PairAugment(), batch_size=8)
+    # bank_oversample=1: robot clouds are the whole posed bank, the same points in training and evaluation draws, so
+    # the augmentation is recovered point by point
+    d = make_dm(corpus, names=("gr1", "droid"), num_points=1024, augment=PairAugment(), batch_size=8,
+                bank_oversample=1)
     raw = raw_batches(d, n=1)[0]
     plain = d.make_geometry(clone(raw), train=False)
     again = d.make_geometry(clone(raw), train=False)
@@ -411,6 +414,67 @@ def test_augmentation_training_only_and_pair_consistent(corpus):
                     m = plain["keypoints_slot_mask"][i, f, h] if key == "keypoints" else slice(None)
                     torch.testing.assert_close(aug[key][i, f, h][m], pred[m], atol=1e-4, rtol=0)
     assert not torch.equal(aug["points"], plain["points"])
+
+
+def _unmoved(raw):
+    """The raw batch with every goal frame replaced by its start frame: joints, hand mesh and wrist pose."""
+    b = clone(raw)
+    for key in ("joints", "joints_mask", "hand_vertices", "hand_keypoints", "hand_valid", "wrist_pose",
+                "wrist_pose_mask"):
+        b[key][:, 1] = b[key][:, 0]
+    return b
+
+
+def test_copy_the_start_floor_is_alike_for_robots_and_humans(corpus):
+    """(c) App. A-b: robot clouds are resampled from the posed banks each frame, as human clouds are from the mesh,
+    so for a pair that did not move, predicting the start ("copy the start") has a Chamfer distance > 0 for robots
+    too, of the same order as a human pair's. Compared per point area (Chamfer / (surface area / N): the floor of two
+    area-uniform samples of N points scales with A / N), measured at N = 1024: human 0.60, robotiq 0.37, inspire
+    0.26, gr1 0.19 (a bank of N points gave exactly 0 for every robot pair). The rest of the gap is the shapes (thin
+    fingers, overlapping geoms): against independent samples of their own posed surface the robots sit at the
+    expected ~(1 - 1/4) (tests/geometry/test_end_effector.py)."""
+    from gala_exp.geometry.chamfer import chamfer_distance
+
+    N = 1024
+    d = make_dm(corpus, num_points=N, batch_size=32)
+    raw = _unmoved(raw_batches(d, n=1)[0])
+    faces = {s.dataset_id: np.asarray(s.hands.faces) for s in d.sources if s.hands is not None}
+    for train in (False, True):  # evaluation (pair-id seeded) and training (the run's generator) draws
+        b = d.make_geometry(clone(raw), train=train)
+        floor = {"robot": [], "human": []}
+        for i in range(len(b["frame"])):
+            emb = embodiments.get(d.embodiment_names[int(b["embodiment"][i])])
+            for h, side in enumerate(("left", "right")):
+                if not b["points_mask"][i, 0, h]:
+                    continue
+                start, goal = b["points"][i, 0, h].double(), b["points"][i, 1, h].double()
+                if emb.kind == "human":
+                    ds = int(b["dataset"][i])
+                    verts = raw["hand_vertices"][i, 0, h].double().numpy()[: int(faces[ds].max()) + 1]
+                    area = trimesh.Trimesh(verts, faces[ds], process=False).area
+                else:
+                    area = float(emb.end_effector(side).link_areas.double().sum())
+                chamfer = float(chamfer_distance(start[None], goal[None]))
+                floor["human" if emb.kind == "human" else "robot"].append(chamfer / (area * SCALE**2 / N))
+        assert floor["robot"] and floor["human"], floor
+        robot, human = np.array(floor["robot"]), np.array(floor["human"])
+        assert np.all(robot > 0), robot
+        ratio = robot.mean() / human.mean()
+        assert 0.2 < ratio < 1.5, (train, robot.mean(), human.mean())
+
+
+def test_same_seed_same_clouds_other_seed_other_clouds(corpus):
+    """(d) Robot clouds are drawn from the seeded training generator: the same seed gives identical clouds, another
+    seed other ones (no augmentation here, so only the resample differs); evaluation clouds are reproducible."""
+    dms = [make_dm(corpus, names=("gr1", "droid", "inspire"), num_points=1024, seed=s) for s in (0, 0, 1)]
+    raw = raw_batches(dms[0], n=1)[0]
+    a, b, c = (m.make_geometry(clone(raw), train=True)["points"] for m in dms)
+    torch.testing.assert_close(a, b, rtol=0, atol=0)
+    assert not torch.equal(a, c)
+    # the next batch of one run draws fresh points for the same input
+    assert not torch.equal(a, dms[0].make_geometry(clone(raw), train=True)["points"])
+    e1, e2 = (m.make_geometry(clone(raw), train=False)["points"] for m in dms[:2])
+    torch.testing.assert_close(e1, e2, rtol=0, atol=0)
 
 
 def test_evaluation_clouds_are_reproducible_training_clouds_fresh(dm):
@@ -618,6 +682,8 @@ def test_construction_errors():
         GalaDataModule({"a": {"embodiment": "human_hand", "root": "/x", "camera": {}}})
     with pytest.raises(ValueError, match="num_embodiments=3"):
         GalaDataModule({"a": {"embodiment": "human_hand", "root": "/x"}}, num_embodiments=3)
+    with pytest.raises(ValueError, match="bank_oversample"):
+        GalaDataModule({"a": {"embodiment": "human_hand", "root": "/x"}}, bank_oversample=0)
 
 
 # ------------------------------------------------------------------------------------------------------ configs

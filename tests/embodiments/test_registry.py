@@ -123,11 +123,13 @@ def test_point_cloud_is_the_rotated_root_frame_cloud():
     """The documented contract c = C R p_root, with the axis convention C applied last."""
     emb = embodiments.get("gr1_fourier")
     state = random_state(emb, 2, seed=1).float()
-    clouds = emb.point_cloud(state)
+    # the same generator seed for all three: each draws the same per-frame subsets of the banks, side by side
+    clouds = emb.point_cloud(state, torch.Generator().manual_seed(0))
     C = torch.tensor([[0.0, 1, 0], [-1, 0, 0], [0, 0, 1]])
-    turned = emb.point_cloud(state, convention=C)
+    turned = emb.point_cloud(state, torch.Generator().manual_seed(0), convention=C)
+    gen = torch.Generator().manual_seed(0)
     for side, q in emb.state_to_joints(state).items():
-        root = emb.end_effector(side).point_cloud(q)
+        root = emb.end_effector(side).point_cloud(q, gen)
         torch.testing.assert_close(clouds[side], root @ emb.canonical_rotation[side].T, rtol=0, atol=1e-6)
         torch.testing.assert_close(turned[side], clouds[side] @ C.T, rtol=0, atol=1e-6)
 

@@ -31,7 +31,9 @@ def test_clouds_match_the_registry(monkeypatch):
     lo, hi = ee.joint_limits[:, 0], ee.joint_limits[:, 1]
     q = torch.stack([lo, hi])
     rot = embodiments.get("panda_gripper").canonical_rotation["right"]
-    expected = ee.point_cloud(q) @ rot.T.to(torch.float32)
-    # bank_size == n_points: deterministic, so the drawn clouds are exactly the registry's
-    np.testing.assert_allclose(cells[0][1], expected[0].numpy(), atol=1e-6)
-    np.testing.assert_allclose(cells[-1][1], expected[1].numpy(), atol=1e-6)
+    # each drawn cloud is 1024 distinct points of the registry's posed bank (4 x 1024 points, App. A-b's resample)
+    bank = ee.posed_bank(q) @ rot.T.to(torch.float32)
+    for cell, posed in ((cells[0][1], bank[0]), (cells[-1][1], bank[1])):
+        assert cell.shape == (1024, 3)
+        d, idx = torch.cdist(torch.as_tensor(cell).double(), posed.double()).min(dim=-1)
+        assert float(d.max()) < 1e-6 and torch.unique(idx).numel() == 1024

@@ -12,7 +12,7 @@ import torch
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from gala_exp.geometry.end_effector import EndEffector, clear_cache
+from gala_exp.geometry.end_effector import BANK_OVERSAMPLE, EndEffector, clear_cache
 
 # A root with a free joint (must not matter: transforms are root-relative) and a non-identity world pose; nested
 # bodies with non-identity quats; a hinge off the body origin, a joint with ref, a body with two joints, a slide on
@@ -199,8 +199,10 @@ def test_structure_follows_the_model(boxes, boxes_model):
     assert boxes.link_names == ["base", "finger_a", "finger_a_tip", "finger_b"]
     lim = np.array([boxes_model.jnt_range[boxes_model.joint(n).id] for n in boxes.joint_names])
     np.testing.assert_allclose(boxes.joint_limits.numpy(), lim, rtol=0, atol=1e-7)
-    assert boxes.bank_points.shape == (1024, 3) and boxes.bank_points.dtype == torch.float32
-    assert boxes.bank_links.shape == (1024,) and boxes.bank_links.dtype == torch.long
+    # the default bank oversamples N = 1024 by BANK_OVERSAMPLE = 4 (App. A-b: each frame resamples N of it)
+    assert BANK_OVERSAMPLE == 4 and boxes.n_points == 1024 and boxes.bank_size == 4096
+    assert boxes.bank_points.shape == (4096, 3) and boxes.bank_points.dtype == torch.float32
+    assert boxes.bank_links.shape == (4096,) and boxes.bank_links.dtype == torch.long
     assert len(boxes.link_meshes) == 4
 
 
@@ -233,9 +235,9 @@ def test_link_areas_are_the_analytic_box_areas(boxes):
 def test_bank_counts_are_proportional_to_area(boxes):
     areas = np.array([sum(box_area(h) for h in BOX_HALF[n]) for n in boxes.link_names])
     counts = np.bincount(boxes.bank_links.numpy(), minlength=boxes.num_links)
-    assert counts.sum() == 1024 and (counts >= 1).all()
+    assert counts.sum() == boxes.bank_size and (counts >= 1).all()
     np.testing.assert_array_equal(counts, boxes.bank_counts.numpy())
-    quota = 1024 * areas / areas.sum()
+    quota = boxes.bank_size * areas / areas.sum()
     assert np.all(np.abs(counts - quota) < 1.0)  # largest remainder: within one seat of the exact quota
 
 
@@ -246,7 +248,7 @@ def test_largest_remainder_ties_and_minimum_one():
       <body name="a" pos="0.1 0 0"><joint type="hinge"/><geom type="box" size="0.01 0.01 0.01"/></body>
       <body name="b" pos="0.2 0 0"><joint type="hinge"/><geom type="box" size="0.01 0.01 0.01"/></body>
     </body></worldbody></mujoco>"""
-    ee = EndEffector.from_mjcf(xml, n_points=10)
+    ee = EndEffector.from_mjcf(xml, n_points=10, bank_size=10)
     assert ee.bank_counts.tolist() == [4, 3, 3]
     # a tiny link still gets its one point, taken back from the most over-served link
     xml = """<mujoco><worldbody><body name="r">
@@ -255,7 +257,7 @@ def test_largest_remainder_ties_and_minimum_one():
       <body name="b" pos="0.2 0 0"><joint type="hinge"/><geom type="box" size="1e-4 1e-4 1e-4" mass="1"/></body>
     </body></worldbody></mujoco>"""
     # quotas 9.62, 0.38, 0.00 -> floors 9, 1, 1 overshoot by one, taken from the first
-    assert EndEffector.from_mjcf(xml, n_points=10).bank_counts.tolist() == [8, 1, 1]
+    assert EndEffector.from_mjcf(xml, n_points=10, bank_size=10).bank_counts.tolist() == [8, 1, 1]
 
 
 def test_bank_points_lie_on_link_boxes(boxes, boxes_model):
@@ -281,10 +283,9 @@ def test_bank_points_lie_on_link_boxes(boxes, boxes_model):
 
 def test_point_cloud_lies_on_posed_boxes(boxes, boxes_model):
     q = random_q(boxes, 8, seed=4)
-    cloud = boxes.point_cloud(torch.tensor(q, dtype=torch.float32))
-    assert cloud.shape == (8, 1024, 3) and cloud.dtype == torch.float32
-    links = np.broadcast_to(boxes.bank_links.numpy(), (8, 1024))
-    assert_on_geoms(boxes_model, boxes, q, cloud.double().numpy(), links)
+    cloud, links = boxes.point_cloud(torch.tensor(q, dtype=torch.float32), return_links=True)
+    assert cloud.shape == (8, 1024, 3) and cloud.dtype == torch.float32 and links.shape == (8, 1024)
+    assert_on_geoms(boxes_model, boxes, q, cloud.double().numpy(), links.numpy())
     # the visual-only geom (0.3 m below the palm) gets no points
     assert torch.linalg.vector_norm(cloud, dim=-1).max() < 0.15
 
@@ -293,10 +294,9 @@ def test_point_cloud_lies_on_posed_primitives():
     ee = EndEffector.from_mjcf(PRIMITIVES_MJCF)
     model = mujoco.MjModel.from_xml_string(PRIMITIVES_MJCF)
     q = random_q(ee, 4, seed=5)
-    cloud = ee.point_cloud(torch.tensor(q, dtype=torch.float32)).double().numpy()
-    links = np.broadcast_to(ee.bank_links.numpy(), (4, 1024))
+    cloud, links = ee.point_cloud(torch.tensor(q, dtype=torch.float32), return_links=True)
     # tessellated primitives: within 1 % of their radius of the analytic surface
-    assert_on_geoms(model, ee, q, cloud, links)
+    assert_on_geoms(model, ee, q, cloud.double().numpy(), links.numpy())
 
 
 def test_visual_group_selects_only_visual_geoms(boxes_model):
@@ -310,7 +310,13 @@ def test_visual_group_selects_only_visual_geoms(boxes_model):
 
 def test_deterministic_and_subsampled_clouds(boxes, boxes_model):
     q = torch.tensor(random_q(boxes, 3, seed=6), dtype=torch.float32)
-    torch.testing.assert_close(boxes.point_cloud(q), boxes.point_cloud(q), rtol=0, atol=0)
+    # bank_size == n_points: the deterministic special case, the whole posed bank in bank order
+    exact = EndEffector.from_mjcf(BOXES_MJCF, bank_size=1024)
+    torch.testing.assert_close(exact.point_cloud(q), exact.point_cloud(q), rtol=0, atol=0)
+    torch.testing.assert_close(exact.point_cloud(q), exact.posed_bank(q), rtol=0, atol=0)
+    # with_bank re-samples the bank exactly as a build with those arguments would
+    torch.testing.assert_close(boxes.with_bank(1024, 1024).bank_points, exact.bank_points, rtol=0, atol=0)
+    assert boxes.with_bank(1024) is boxes and boxes.with_bank(256, 512) is boxes.with_bank(256, 512)
 
     big = EndEffector.from_mjcf(BOXES_MJCF, n_points=256, bank_size=2048, seed=1)
     assert big.bank_points.shape == (2048, 3)
@@ -322,6 +328,7 @@ def test_deterministic_and_subsampled_clouds(boxes, boxes_model):
     assert not torch.equal(a, c)
     # a subsample of the full posed bank: every point is one of the bank's posed points
     full = EndEffector.from_mjcf(BOXES_MJCF, n_points=2048, bank_size=2048, seed=1).point_cloud(q)
+    torch.testing.assert_close(full, big.posed_bank(q), rtol=0, atol=0)
     d = torch.cdist(a.double(), full.double()).min(dim=-1).values
     assert float(d.max()) < 1e-7
 
@@ -343,14 +350,145 @@ def test_to_returns_a_converted_copy(boxes):
     assert e64 is not boxes and e64.dtype == torch.float64 and boxes.dtype == torch.float32
     assert e64.device == torch.device("cpu") and e64.bank_points.dtype == torch.float64
     assert boxes.to("cpu") is boxes
-    torch.testing.assert_close(e64.point_cloud(q).float(), boxes.point_cloud(q.float()), rtol=0, atol=1e-6)
+    # the same generator seed draws the same subset in either dtype
+    torch.testing.assert_close(e64.point_cloud(q, torch.Generator().manual_seed(0)).float(),
+                               boxes.point_cloud(q.float(), torch.Generator().manual_seed(0)), rtol=0, atol=1e-6)
 
 
 def test_point_cloud_is_differentiable_in_q(boxes):
     e64 = boxes.to(dtype=torch.float64)
     q = torch.tensor(random_q(boxes, 2, seed=9), dtype=torch.float64, requires_grad=True)
     sub = torch.arange(0, 1024, 37)  # a few points keep the numerical Jacobian cheap
-    assert torch.autograd.gradcheck(lambda x: e64.point_cloud(x)[:, sub], (q,), eps=1e-6, atol=1e-6)
+    # one fixed subset for every evaluation gradcheck makes (a fresh generator, same seed, each call)
+    assert torch.autograd.gradcheck(lambda x: e64.point_cloud(x, torch.Generator().manual_seed(0))[:, sub], (q,),
+                                    eps=1e-6, atol=1e-6)
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# the per-frame resample (App. A-b: "resample the resulting set"; issue 11). These use the default build, the way the
+# registry builds its end effectors, and find each point's link by its posed bank point, so that they also run (and
+# fail) on the bank == N default this replaced.
+
+
+def _posed_union(ee: EndEffector, q: np.ndarray):
+    """The link meshes posed at q (J,), merged: the surface an area-uniform sampler should cover."""
+    T = ee.to(dtype=torch.float64).link_transforms(torch.as_tensor(q, dtype=torch.float64)[None])[0].numpy()
+    meshes = [m.copy() for m in ee.link_meshes]
+    for m, T_l in zip(meshes, T):
+        m.apply_transform(T_l)
+    return trimesh.util.concatenate(meshes)
+
+
+def _chamfer(a, b) -> float:
+    from gala_exp.geometry.chamfer import chamfer_distance
+
+    return float(chamfer_distance(torch.as_tensor(np.asarray(a, dtype=np.float64))[None],
+                                  torch.as_tensor(np.asarray(b, dtype=np.float64))[None]))
+
+
+def _cloud_links(ee: EndEffector, q: torch.Tensor, cloud: torch.Tensor) -> torch.Tensor:
+    """(B, N) link of every cloud point: the link of the posed bank point it is (distance ~0)."""
+    T = ee.link_transforms(q)[:, ee.bank_links]  # (B, M, 4, 4)
+    posed = (T[..., :3, :3] @ ee.bank_points[None, :, :, None]).squeeze(-1) + T[..., :3, 3]
+    d, idx = torch.cdist(cloud.double(), posed.double()).min(dim=-1)
+    assert float(d.max()) < 1e-6  # every point is a posed bank point
+    return ee.bank_links[idx]
+
+
+def _gr1_right():
+    from gala_exp import embodiments
+
+    return embodiments.get("gr1_fourier").end_effector("right")
+
+
+@pytest.mark.parametrize("which", ["boxes", "gr1_right"])
+def test_same_joints_give_different_points_of_the_same_distribution(which, boxes):
+    """(a) Two frames with the same joints show different points, drawn like an area-uniform sample of the posed
+    surface: their Chamfer distance to a dense sampling of it matches that of independent trimesh samples of N."""
+    ee = boxes if which == "boxes" else _gr1_right()
+    N = ee.n_points
+    q = random_q(ee, 1, seed=20)
+    frames = ee.point_cloud(torch.tensor(q, dtype=torch.float32).expand(6, -1), torch.Generator().manual_seed(0))
+    assert frames.shape == (6, N, 3)
+    for i in range(1, 6):
+        assert not torch.equal(frames[0], frames[i])
+        # distinct subsets: with M = 4N two frames share about N/4 points, never all of them
+        shared = (torch.cdist(frames[0].double(), frames[i].double()).min(dim=-1).values < 1e-9).float().mean()
+        assert 0.15 < float(shared) < 0.35, float(shared)
+
+    union = _posed_union(ee, q[0])
+    rng = np.random.default_rng(1)
+    dense = trimesh.sample.sample_surface(union, 32768, seed=rng)[0]
+    ideal = [trimesh.sample.sample_surface(union, N, seed=rng)[0] for _ in range(6)]
+    to_dense = np.array([_chamfer(c, dense) for c in frames.double().numpy()])
+    ideal_to_dense = np.array([_chamfer(c, dense) for c in ideal])
+    ratio = to_dense / ideal_to_dense.mean()  # ~1 +- 0.04 measured
+    assert np.all((ratio > 0.85) & (ratio < 1.15)), ratio
+    # ... and similar to each other (same distribution)
+    assert to_dense.max() / to_dense.min() < 1.25, to_dense
+
+
+@pytest.mark.parametrize("which", ["boxes", "gr1_right"])
+def test_per_link_counts_follow_link_area(which, boxes):
+    """(b) Per-link counts of a resampled cloud are N A_l / A within a binomial tolerance (the hypergeometric draw
+    from an area-allocated bank is narrower than an independent area-weighted sample's binomial), and do change
+    from draw to draw: the cloud is resampled, not the fixed allocation."""
+    ee = boxes if which == "boxes" else _gr1_right()
+    N = ee.n_points
+    p = (ee.link_areas.double() / ee.link_areas.double().sum()).numpy()
+    q = torch.tensor(random_q(ee, 1, seed=21), dtype=torch.float32)
+    seen = []
+    for seed in range(5):
+        cloud = ee.point_cloud(q, torch.Generator().manual_seed(seed))
+        counts = np.bincount(_cloud_links(ee, q, cloud)[0].numpy(), minlength=ee.num_links)
+        assert counts.sum() == N
+        sigma = np.sqrt(N * p * (1 - p))
+        # 5 sigma, plus the largest-remainder rounding (< 1 bank seat, N / M points) and the one-point minimum
+        slack = 5 * sigma + 1 + N / ee.bank_size
+        assert np.all(np.abs(counts - N * p) <= slack), (seed, counts, N * p)
+        seen.append(tuple(counts))
+    assert len(set(seen)) > 1, seen
+    # return_links reports the same links
+    got, links = ee.point_cloud(q, torch.Generator().manual_seed(4), return_links=True)
+    assert torch.equal(got, cloud) and torch.equal(links, _cloud_links(ee, q, cloud))
+
+
+@pytest.mark.parametrize("which", ["boxes", "gr1_fourier/right", "robotiq_2f85/right", "inspire/right",
+                                   "panda_gripper/right"])
+def test_copy_the_start_floor_is_an_independent_resamples(which, boxes):
+    """(c) A robot pair that did not move has a copy-the-start Chamfer > 0, close to what two independent
+    area-uniform samples of the same surface give (as a human pair resampled from its mesh has): (1 - 1/4) of it
+    with a 4N bank (measured 0.74-0.79), where a bank of N gave exactly 0."""
+    from gala_exp import embodiments
+
+    ee = boxes if which == "boxes" else embodiments.get(which.split("/")[0]).end_effector(which.split("/")[1])
+    N = ee.n_points
+    q = random_q(ee, 1, seed=22)
+    pair = ee.point_cloud(torch.tensor(q, dtype=torch.float32).expand(8, -1), torch.Generator().manual_seed(3))
+    floors = np.array([_chamfer(pair[2 * i], pair[2 * i + 1]) for i in range(4)])
+    assert np.all(floors > 0)
+    union = _posed_union(ee, q[0])
+    rng = np.random.default_rng(2)
+    indep = np.array([_chamfer(trimesh.sample.sample_surface(union, N, seed=rng)[0],
+                               trimesh.sample.sample_surface(union, N, seed=rng)[0]) for _ in range(4)])
+    ratio = floors.mean() / indep.mean()
+    assert 0.6 < ratio < 0.9, ratio
+
+
+def test_same_generator_seed_same_clouds_other_seed_other_clouds(boxes):
+    """(d) Determinism comes from the generator: the same seed gives identical clouds, another seed others."""
+    q = torch.tensor(random_q(boxes, 4, seed=23), dtype=torch.float32)
+    a = boxes.point_cloud(q, torch.Generator().manual_seed(5))
+    b = boxes.point_cloud(q, torch.Generator().manual_seed(5))
+    c = boxes.point_cloud(q, torch.Generator().manual_seed(6))
+    torch.testing.assert_close(a, b, rtol=0, atol=0)
+    for i in range(4):
+        assert not torch.equal(a[i], c[i])
+    # one generator, two calls: the second call's draws continue the stream (fresh points, reproducible)
+    g = torch.Generator().manual_seed(5)
+    first, second = boxes.point_cloud(q, g), boxes.point_cloud(q, g)
+    torch.testing.assert_close(first, a, rtol=0, atol=0)
+    assert not torch.equal(first, second)
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -374,7 +512,8 @@ def test_mjcf_file_with_meshdir_and_missing_file(tmp_path):
     ee = EndEffector.from_mjcf(f)
     np.testing.assert_allclose(ee.link_areas.double().numpy(), [box_area((0.01, 0.02, 0.03))] * 2, rtol=1e-5)
     assert ee.joint_limits[0].tolist() == [-math.inf, math.inf]  # an unlimited hinge
-    cloud = ee.point_cloud(torch.tensor([[0.5]])).double().numpy()[0]
+    cloud, links = ee.point_cloud(torch.tensor([[0.5]]), return_links=True)
+    cloud, links = cloud.double().numpy()[0], links.numpy()[0]
     model = mujoco.MjModel.from_xml_path(str(f))
     poses = mujoco_geom_poses(model, np.array([[0.5]]), ["h"], "r")
     # each link's points lie on its box-shaped mesh as MuJoCo placed it (MuJoCo re-centres and may re-orient a mesh;
@@ -382,7 +521,7 @@ def test_mjcf_file_with_meshdir_and_missing_file(tmp_path):
     half = np.abs(model.mesh_vert).max(axis=0)
     np.testing.assert_allclose(np.sort(half), [0.01, 0.02, 0.03], rtol=1e-6)
     for l in range(2):
-        pts = cloud[ee.bank_links.numpy() == l]
+        pts = cloud[links == l]
         T = poses[f"g{l}"][0]
         local = (pts - T[:3, 3]) @ T[:3, :3]
         assert surface_distance("box", half, local).max() < 2e-6
@@ -460,7 +599,8 @@ def test_urdf_matches_mujoco_and_lies_on_boxes(tmp_path):
     ref = mujoco_relative_poses(model, q, ee.joint_names, "base", ee.link_names)
     np.testing.assert_allclose(ours, ref, rtol=0, atol=1e-5)
 
-    cloud = ee.point_cloud(torch.tensor(q[:4], dtype=torch.float32)).double().numpy()
+    cloud, links = ee.point_cloud(torch.tensor(q[:4], dtype=torch.float32), return_links=True)
+    cloud, links = cloud.double().numpy(), links.numpy()
     for b in range(4):
         for l, link in enumerate(ee.link_names):
             xyz, rpy, size = URDF_BOXES[link]
@@ -468,7 +608,7 @@ def test_urdf_matches_mujoco_and_lies_on_boxes(tmp_path):
             box_in_link[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()  # URDF rpy: extrinsic x, y, z
             box_in_link[:3, 3] = xyz
             T = ref[b, l] @ box_in_link
-            local = (cloud[b, ee.bank_links.numpy() == l] - T[:3, 3]) @ T[:3, :3]
+            local = (cloud[b, links[b] == l] - T[:3, 3]) @ T[:3, :3]
             assert surface_distance("box", np.array(size) / 2, local).max() < 2e-6
     np.testing.assert_allclose(ee.link_areas.double().numpy(),
                                [box_area(np.array(URDF_BOXES[n][2]) / 2) for n in ee.link_names], rtol=1e-5)

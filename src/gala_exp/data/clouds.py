@@ -2,8 +2,10 @@
 
 Runs in `GalaDataModule.on_after_batch_transfer`, on whatever device the batch is on::
 
-    robots  joints (B,2,2,J) ─ per embodiment present, per side ─> EndEffector.point_cloud  (banks on the device,
-            cached by the registry) ─> resample to N ─> canonical_rotation[side], axis convention ─> x point_scale
+    robots  joints (B,2,2,J) ─ per embodiment present, per side ─> EndEffector.point_cloud: FK of a bank of
+            bank_oversample x N points (eq. 17, on the device, cached here) and a fresh uniform subset of N of them
+            per frame (App. A-b "resample the resulting set") ─> canonical_rotation[side], axis convention
+            ─> x point_scale
     humans  hand_vertices + hand_keypoints ─ per source topology ─> human_hand.point_cloud_from_mesh (canonicalise
             by eq. 16, area-weighted sampling of N points) ─> x point_scale
     both    keypoints (K = 11, `keypoints`) in the same frame; PairAugment on training batches only, one transform
@@ -38,8 +40,8 @@ from gala_exp.batch import SIDES
 from gala_exp.data.keypoints import RobotKeypoints
 from gala_exp.embodiments.keypoints import HUMAN_KEYPOINT_INDICES, NUM_KEYPOINT_SLOTS
 from gala_exp.geometry.augment import PairAugment
+from gala_exp.geometry.end_effector import BANK_OVERSAMPLE
 from gala_exp.geometry.hand import AXIS_CONVENTION, canonicalize
-from gala_exp.geometry.mesh_sampling import resample
 
 __all__ = ["CONTRACT_KEYS", "INTERMEDIATE_KEYS", "PAIR_FRAMES", "CloudBuilder"]
 
@@ -60,17 +62,21 @@ class CloudBuilder:
         embodiments: the embodiment vocabulary, registry entries in id order (the batch's `embodiment` ids).
         faces: {dataset id: (F, 3) int64 faces} of every human source (one topology per source).
         num_points: N.
+        bank_oversample: k; robot banks hold k x N points (eq. 17) and every frame draws N of them (App. A-b:
+            "resample the resulting set"), as human clouds are drawn from their mesh every frame; 1 makes a robot
+            cloud the whole bank every frame (deterministic, no draws). See ``geometry.end_effector``'s docstring.
         point_scale: clouds and keypoints are metres x this (DESIGN §3: 10).
         pair_frame: "own" | "start".
         augment: a PairAugment for training batches, or None.
         convention: (3, 3) axis convention after eq. 16 / the robot root rotation (default AXIS_CONVENTION).
-        seed: seeds the per-device generator of the training draws (resampling, mesh sampling, augmentation);
-            evaluation batches (``train=False``) draw from a generator re-seeded by their pair ids: deterministic.
+        seed: seeds the per-device generator of the training draws (robot bank resampling, human mesh sampling,
+            augmentation); evaluation batches (``train=False``) draw from a generator re-seeded by their pair ids:
+            deterministic. The training generator's state is what `GalaDataModule.state_dict` saves for exact resume.
     """
 
     def __init__(self, embodiments: Sequence, faces: Mapping[int, torch.Tensor], *, num_points: int,
-                 point_scale: float = 10.0, pair_frame: str = "own", augment: PairAugment | None = None,
-                 convention: torch.Tensor | None = None, seed: int = 0) -> None:
+                 bank_oversample: int = BANK_OVERSAMPLE, point_scale: float = 10.0, pair_frame: str = "own",
+                 augment: PairAugment | None = None, convention: torch.Tensor | None = None, seed: int = 0) -> None:
         if pair_frame not in PAIR_FRAMES:
             raise ValueError(f"pair_frame must be one of {PAIR_FRAMES}, got {pair_frame!r}")
         if augment is not None and not isinstance(augment, PairAugment):
@@ -79,6 +85,9 @@ class CloudBuilder:
         self.faces = {int(k): torch.as_tensor(v, dtype=torch.long) for k, v in faces.items()}
         self._num_vertices = {k: int(v.max()) + 1 for k, v in self.faces.items()}
         self.num_points = int(num_points)
+        if isinstance(bank_oversample, bool) or int(bank_oversample) != bank_oversample or bank_oversample < 1:
+            raise ValueError(f"bank_oversample must be a positive int, got {bank_oversample!r}")
+        self.bank_oversample = int(bank_oversample)
         self.point_scale = float(point_scale)
         self.pair_frame = pair_frame
         self.augment = augment
@@ -86,6 +95,7 @@ class CloudBuilder:
         self.seed = int(seed)
         self._generators: dict[tuple, torch.Generator] = {}
         self._keypoints: dict[tuple, RobotKeypoints] = {}
+        self._end_effectors: dict[tuple, Any] = {}
         self._faces_on: dict[tuple, torch.Tensor] = {}
 
     # ------------------------------------------------------------------------------------------------ caches
@@ -106,6 +116,14 @@ class CloudBuilder:
             + batch["frame"].cpu().long()
         digest = int(np.random.SeedSequence([self.seed, *ids.tolist()]).generate_state(1)[0])
         return self.generator(device, "eval").manual_seed(digest)
+
+    def _end_effector(self, emb, side: str, device: torch.device):
+        """The ``side`` end effector of ``emb`` on ``device`` with N points per cloud and a bank of k N points."""
+        key = (emb.name, side, device)
+        if key not in self._end_effectors:
+            self._end_effectors[key] = emb.end_effector(side, device).with_bank(
+                self.num_points, self.bank_oversample * self.num_points)
+        return self._end_effectors[key]
 
     def _robot_keypoints(self, emb, side: str, device: torch.device) -> RobotKeypoints:
         key = (emb.name, side, device)
@@ -198,12 +216,10 @@ class CloudBuilder:
         C = self.convention.to(device)
         for side in emb.sides:
             h = SIDES.index(side)
-            ee = emb.end_effector(side, device)
+            ee = self._end_effector(emb, side, device)
             kpf = self._robot_keypoints(emb, side, device)
             q = joints[:, :, h, : ee.num_joints].reshape(n * 2, ee.num_joints).to(ee.dtype)
-            pts = ee.point_cloud(q, gen)  # (2n, n_points, 3) root frame
-            if pts.shape[1] != self.num_points:
-                pts = resample(pts, self.num_points, "random", gen)
+            pts = ee.point_cloud(q, gen)  # (2n, N, 3) root frame: each frame its own subset of the posed bank
             kp = kpf(q)  # (2n, K, 3) root frame
             pts, kp = pts.reshape(n, 2, -1, 3), kp.reshape(n, 2, NUM_KEYPOINT_SLOTS, 3)
             valid = jmask[:, :, h]

@@ -28,11 +28,11 @@ per epoch (Lightning's default for `validation_step` logging), not with per-step
 Resume (`ckpt_path=...`) is exact, also from the middle of an epoch: `state_dict()` (Lightning stores it in the
 checkpoint) records the training epoch, how many training batches of it went through `on_after_batch_transfer` (the
 ones the model consumed: Lightning prefetches the next raw batch, but transfers it only when it runs it) and the
-state of the on-device training generator (point resampling, mesh sampling, augmentation). `load_state_dict` makes
-the resumed epoch's sampler skip the consumed batches and puts the generator back, so steps after a resume see the
-same samples and the same draws as an uninterrupted run. Lightning's own answer for a mid-epoch restart is to start
-the epoch's iteration again from its first batch (with a warning), which repeats the first batches and changes every
-later step. Under DDP Lightning saves rank 0's state only: every rank's sampler position is restored (the batch
+state of the on-device training generator (robot bank resampling, human mesh sampling, augmentation).
+`load_state_dict` makes the resumed epoch's sampler skip the consumed batches and puts the generator back, so steps
+after a resume see the same samples and the same draws as an uninterrupted run. Lightning's own answer for a
+mid-epoch restart is to start the epoch's iteration again from its first batch (with a warning), which repeats the
+first batches and changes every later step. Under DDP Lightning saves rank 0's state only: every rank's sampler position is restored (the batch
 counts are equal), the generator of rank 0 only (the others restart theirs from their seeds, with a warning).
 
 Models must not override `on_after_batch_transfer` themselves: Lightning then uses the DataModule's (with a warning),
@@ -64,6 +64,7 @@ from gala_exp.data.sources import BatchLayout, PairSource, SourceConfig
 from gala_exp.data.splits import PROBE_SPLIT_SAMPLES, probe_split, split_episodes
 from gala_exp.embodiments.keypoints import NUM_KEYPOINT_SLOTS
 from gala_exp.geometry.augment import PairAugment
+from gala_exp.geometry.end_effector import BANK_OVERSAMPLE
 
 log = logging.getLogger(__name__)
 
@@ -169,6 +170,8 @@ class GalaDataModule(pl.LightningDataModule):
         image_size: (H, W) every camera is resized to.
         num_views: V view slots.
         num_points: N points per hand cloud (1024 in App. A).
+        bank_oversample: robot banks hold bank_oversample x N points and each frame resamples N of them (App. A-b,
+            eq. 17-19: "resample the resulting set"; `clouds.CloudBuilder`); 1 = deterministic robot clouds.
         native_dim, state_dim, action_dim: padded widths of `native`, `state`, `action`.
         action_horizon: steps of the `action` chunk (16, DESIGN §9).
         batch_size: per device.
@@ -203,6 +206,7 @@ class GalaDataModule(pl.LightningDataModule):
         image_size: Sequence[int] = (96, 96),
         num_views: int = 1,
         num_points: int = 1024,
+        bank_oversample: int = BANK_OVERSAMPLE,
         native_dim: int = 12,
         num_keypoints: int = NUM_KEYPOINT_SLOTS,
         state_dim: int = 44,
@@ -268,6 +272,7 @@ class GalaDataModule(pl.LightningDataModule):
         self.image_size = size
         self.num_views = _int(num_views, "num_views")
         self.num_points = _int(num_points, "num_points")
+        self.bank_oversample = _int(bank_oversample, "bank_oversample")
         self.native_dim = _int(native_dim, "native_dim")
         self.state_dim = _int(state_dim, "state_dim")
         self.action_dim = _int(action_dim, "action_dim")
@@ -421,7 +426,8 @@ class GalaDataModule(pl.LightningDataModule):
         faces = {s.dataset_id: torch.as_tensor(s.hands.faces) for s in sources if s.hands is not None}
         embs = [registry.get(n) if n in {s.embodiment.name for s in sources} else None
                 for n in self.embodiment_names]
-        self.cloud_builder = CloudBuilder(embs, faces, num_points=self.num_points, point_scale=self.point_scale,
+        self.cloud_builder = CloudBuilder(embs, faces, num_points=self.num_points,
+                                          bank_oversample=self.bank_oversample, point_scale=self.point_scale,
                                           pair_frame=self.pair_frame, augment=self.augment,
                                           convention=self.axis_convention,
                                           seed=int(np.random.SeedSequence([self.seed, rank]).generate_state(1)[0]))

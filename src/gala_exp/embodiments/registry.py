@@ -146,7 +146,8 @@ class Embodiment:
 
     @property
     def end_effectors(self) -> dict[str, EndEffector]:
-        """side -> EndEffector on the CPU, built on first access (banks cached per model and arguments)."""
+        """side -> EndEffector on the CPU, built on first access (banks cached per model and arguments): N = 1024
+        points per cloud from a bank of ``BANK_OVERSAMPLE`` x N (``EndEffector.with_bank`` for other sizes)."""
         if self.end_effector_fn is None:
             return {}
         return {side: self.end_effector(side) for side in self.sides}
@@ -235,7 +236,8 @@ class Embodiment:
 
         Args:
             state: (B, S) float, see ``state_layout``. The clouds are computed on its device.
-            generator: for bank subsampling (only used when a bank is larger than N); on the state's device.
+            generator: draws each frame's N of the bank's 4N points (App. A-b's resample; ``EndEffector.point_cloud``),
+                on the state's device; a seed fixes the clouds (None: torch's global generator).
             convention: (3, 3) axis convention applied after ``canonical_rotation``, as ``hand.canonicalize``
                 does for human hands; default ``hand.AXIS_CONVENTION``.
 

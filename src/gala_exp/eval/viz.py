@@ -91,6 +91,7 @@ def embodiment_clouds(names: Sequence[str] | None = None, *, num_configs: int = 
             log.warning("skipping %s: %s", name, exc)
             continue
         for side, ee in ees.items():
+            ee = ee.with_bank(num_points)  # num_points per cloud, resampled from a bank of 4x that (App. A-b)
             q, alphas = _interp_configs(ee.joint_limits, num_configs)
             with torch.no_grad():
                 cloud = ee.point_cloud(q, generator=gen)

@@ -9,10 +9,28 @@ Nothing here is specific to one robot: a model file (or text) goes in, a batched
     model (MJCF | URDF) ──parse──> kinematic tree ──> pytorch_kinematics.Chain      (FK, analytic backward)
                           └──────> link geometry (meshes + primitives, one merged trimesh per link)
                                       └─ sample once (eq. 17): bank_points (M, 3) in link frames,
-                                         bank_links (M,), N_l ∝ link area, Σ N_l = bank_size
+                                         bank_links (M,), N_l ∝ link area, Σ N_l = bank_size (default 4N)
 
-    q (B, J) ──FK──> link_transforms (B, L, 4, 4) ──gather by bank_links──> T·s̄ (eq. 18)
-             ──union over links (eq. 19)──> (B, M, 3) ──resample──> (B, N, 3)   in the root frame
+    q (B, J) ──FK──> link_transforms (B, L, 4, 4) ──per link──> T·s̄ (eq. 18)
+             ──union over links (eq. 19)──> posed_bank (B, M, 3) ──resample N per frame──> (B, N, 3), root frame
+
+Banks and the per-frame resample (App. A-b: "resample the resulting set to N = 1024 points")
+---------------------------------------------------------------------------------------------
+The bank oversamples the surface, ``bank_size = BANK_OVERSAMPLE * n_points`` by default, and every call draws a
+fresh uniform subset of N of the M posed bank points (without replacement, per cloud) from the caller's
+``torch.Generator``, on the device the end effector lives on. Human clouds are drawn from the mesh anew every frame
+(``mesh_sampling.sample_surface``); with a bank of exactly N points every robot frame would show the same surface
+points, so a robot start/goal pair that did not move would have a Chamfer distance of exactly 0 where a human pair
+has the sampling floor. With M = kN the floor is about (1 - 1/k) of an independent resample's (the two subsets
+share a fraction 1/k of their points): 0.75 at k = 4.
+
+Why the subset is area-uniform: the bank gives link l N_l ∝ A_l points (largest remainder, eq. 17) and samples them
+area-uniformly within the link (faces by area, uniform inside a face), so every bank point stands for about the same
+area A / M; a uniform draw from the bank then lands on link l with probability N_l / M ≈ A_l / A and, given the
+link, on an area-uniform point of it. The per-link counts of a cloud are multivariate hypergeometric, mean
+N N_l / M and variance N p (1 - p) (M - N) / (M - 1), inside the binomial N p (1 - p) of an independent
+area-weighted sample (tests/geometry/test_end_effector.py checks both). ``bank_size == n_points`` stays available as
+the deterministic special case (the whole bank, in bank order, every time).
 
 Conventions
 -----------
@@ -60,10 +78,15 @@ import torch
 
 from gala_exp.geometry.rotations import euler_xyz_to_matrix, quaternion_to_matrix
 
-__all__ = ["MESH_GROUPS", "EndEffector", "clear_cache"]
+__all__ = ["BANK_OVERSAMPLE", "MESH_GROUPS", "EndEffector", "clear_cache"]
 
 #: Accepted values of ``mesh_group``.
 MESH_GROUPS: tuple[str, ...] = ("collision", "visual")
+
+#: Default bank size as a multiple of ``n_points`` (App. A-b: pre-sample per-link banks, eq. 17, then "resample the
+#: resulting set" to N every frame): ``bank_size=None`` means ``BANK_OVERSAMPLE * n_points``. The data configs carry
+#: their own value (``data.bank_oversample``, read by ``data.clouds.CloudBuilder``).
+BANK_OVERSAMPLE = 4
 
 _SPHERE_SUBDIVISIONS = 3
 _CYLINDER_SECTIONS = 64
@@ -545,7 +568,9 @@ class EndEffector:
             ``link_names`` order.
         bank_links: (M,) int64 tensor indexing ``link_names`` (non-decreasing).
         bank_counts: (L,) int64 tensor, N_l of eq. 17 (proportional to ``link_areas``, sum M, each >= 1).
-        n_points, bank_size, mesh_group, seed: the build arguments.
+        n_points, bank_size, mesh_group, seed: the build arguments (``bank_size`` resolved: ``BANK_OVERSAMPLE *
+            n_points`` unless given). ``seed`` fixes the bank; the per-frame resample draws from the generator
+            passed to :meth:`point_cloud`.
     """
 
     def __init__(self, *, source, root_link, bodies: list[_Body], link_ids: list[int], joint_names: list[str],
@@ -577,15 +602,23 @@ class EndEffector:
         if not np.all(np.isfinite(areas)) or np.any(areas <= 0):
             bad = [n for n, a in zip(self.link_names, areas) if not (a > 0)]
             raise ValueError(f"links with zero or invalid surface area: {bad}")
-        counts = _largest_remainder(areas, self.bank_size)
-        rng = np.random.default_rng(self.seed)
-        pts = [trimesh.sample.sample_surface(mesh, int(c), seed=rng)[0] for mesh, c in zip(self.link_meshes, counts)]
         self.link_areas = torch.tensor(areas, dtype=torch.float64)
-        self.bank_counts = torch.tensor(counts, dtype=torch.long)
-        self.bank_points = torch.tensor(np.concatenate(pts, axis=0), dtype=torch.float64)
-        self.bank_links = torch.repeat_interleave(torch.arange(len(link_ids)), self.bank_counts)
-        self._bank_split = [int(c) for c in counts]
+        self._set_bank(self.bank_size, torch.device("cpu"), torch.float64)
+        self._rebanked: dict[tuple[int, int], EndEffector] = {}
         self._to(torch.device("cpu"), torch.float32)
+
+    def _set_bank(self, bank_size: int, device: torch.device, dtype: torch.dtype) -> None:
+        """Sample the eq. 17 banks: N_l ∝ link area (largest remainder, each >= 1), area-uniform on each link mesh
+        (trimesh: faces by area, uniform inside the face), seeded by ``self.seed`` alone, so a bank depends only on
+        (model, arguments, bank_size, seed)."""
+        counts = _largest_remainder(self.link_areas.double().cpu().numpy(), bank_size)
+        rng = np.random.default_rng(self.seed)
+        pts = [_sample_link(mesh, int(c), rng) for mesh, c in zip(self.link_meshes, counts)]
+        self.bank_size = int(bank_size)
+        self.bank_counts = torch.tensor(counts, dtype=torch.long, device=device)
+        self.bank_points = torch.tensor(np.concatenate(pts, axis=0), dtype=dtype, device=device)
+        self.bank_links = torch.repeat_interleave(torch.arange(len(counts), device=device), self.bank_counts)
+        self._bank_split = [int(c) for c in counts]
 
     # ------------------------------------------------------------------------------------------------------------
     # constructors
@@ -604,8 +637,9 @@ class EndEffector:
                 has a geom of ``mesh_group``.
             mesh_group: ``"collision"`` or ``"visual"`` (see the module docstring for the MJCF rule).
             n_points: N, points per cloud.
-            bank_size: M, pre-sampled bank points (default ``n_points``: deterministic clouds).
-            seed: seeds the bank sampling.
+            bank_size: M, pre-sampled bank points (default ``BANK_OVERSAMPLE * n_points``: every cloud is a fresh
+                subset, App. A-b's resample); ``bank_size == n_points`` is the deterministic special case.
+            seed: seeds the bank sampling (the per-frame resample draws from ``point_cloud``'s generator).
             base_dir: directory that relative asset paths in ``source`` text resolve against (also overrides the
                 file's own directory for a path).
         """
@@ -630,7 +664,7 @@ class EndEffector:
         _check_mesh_group(mesh_group)
         if isinstance(n_points, bool) or not isinstance(n_points, int) or n_points < 1:
             raise ValueError(f"n_points must be a positive int, got {n_points!r}")
-        bank_size = n_points if bank_size is None else bank_size
+        bank_size = BANK_OVERSAMPLE * n_points if bank_size is None else bank_size
         if isinstance(bank_size, bool) or not isinstance(bank_size, int) or bank_size < 1:
             raise ValueError(f"bank_size must be a positive int, got {bank_size!r}")
         if isinstance(links, str):
@@ -688,8 +722,34 @@ class EndEffector:
             return self
         new = copy.copy(self)
         new._chain = copy.deepcopy(self._chain)  # Chain.to works in place
+        new._rebanked = {}
         new._to(device, dtype)
         return new
+
+    def with_bank(self, n_points: int, bank_size: int | None = None) -> EndEffector:
+        """This end effector with ``n_points`` per cloud and a bank of ``bank_size`` points (default
+        ``BANK_OVERSAMPLE * n_points``), on the same device and dtype; self if both already match.
+
+        The kinematics and meshes are shared; the bank is sampled anew exactly as a build with these arguments and
+        the same seed would sample it (so ``from_mjcf(..., n_points=N, bank_size=M).bank_points`` equals
+        ``from_mjcf(...).with_bank(N, M).bank_points``). Copies are cached per (n_points, bank_size).
+        """
+        if isinstance(n_points, bool) or not isinstance(n_points, int) or n_points < 1:
+            raise ValueError(f"n_points must be a positive int, got {n_points!r}")
+        bank_size = BANK_OVERSAMPLE * n_points if bank_size is None else bank_size
+        if isinstance(bank_size, bool) or not isinstance(bank_size, int) or bank_size < 1:
+            raise ValueError(f"bank_size must be a positive int, got {bank_size!r}")
+        if (n_points, bank_size) == (self.n_points, self.bank_size):
+            return self
+        key = (n_points, bank_size)
+        if key not in self._rebanked:
+            new = copy.copy(self)  # shares the chain (already on this device and dtype) and the meshes
+            new.n_points = n_points
+            new._rebanked = {}
+            if bank_size != self.bank_size:
+                new._set_bank(bank_size, self.device, self.dtype)
+            self._rebanked[key] = new
+        return self._rebanked[key]
 
     @property
     def device(self) -> torch.device:
@@ -748,28 +808,59 @@ class EndEffector:
         T = self._chain.forward_kinematics_tensor(th)  # (frames, B, 4, 4)
         return T[self._link_frames].transpose(0, 1)
 
-    def point_cloud(self, q: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
-        """Eq. 18-19: move the banks by FK and resample the union to ``n_points``.
+    def posed_bank(self, q: torch.Tensor) -> torch.Tensor:
+        """Eq. 18-19 before the resample: every bank point moved by FK, the union over links in bank order.
 
         Args:
             q: (B, J) float, joint positions in ``joint_names`` order.
-            generator: drives the subsampling when ``bank_size > n_points`` (must live on ``self.device``);
-                with ``bank_size == n_points`` the cloud is deterministic and bank-ordered.
 
         Returns:
-            (B, n_points, 3) root-frame points in ``self.dtype``, differentiable in ``q``.
+            (B, bank_size, 3) root-frame points in ``self.dtype``; point i belongs to link ``bank_links[i]``.
         """
-        from gala_exp.geometry.mesh_sampling import resample
-
         T = self.link_transforms(q)
         Rt, t = T[..., :3, :3].transpose(-1, -2), T[..., :3, 3]
         # The bank is grouped by link, so each link is one (N_l, 3) @ (B, 3, 3) product: ~10x faster on a CPU than
         # gathering a 4x4 transform per point, and no (B, M, 4, 4) intermediate.
         parts = self.bank_points.split(self._bank_split)
-        pts = torch.cat([parts[l] @ Rt[:, l] + t[:, l, None] for l in range(self.num_links)], dim=1)
+        return torch.cat([parts[l] @ Rt[:, l] + t[:, l, None] for l in range(self.num_links)], dim=1)
+
+    def point_cloud(self, q: torch.Tensor, generator: torch.Generator | None = None, *,
+                    return_links: bool = False) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
+        """Eq. 18-19: move the banks by FK and resample the union to ``n_points`` (App. A-b).
+
+        Every cloud (row of ``q``) is its own uniform subset of ``n_points`` of the ``bank_size`` posed bank points,
+        without replacement, drawn on ``self.device`` — so two frames with the same joints show different points of
+        the same area-uniform distribution (module docstring), as human clouds resampled from their mesh do.
+
+        Args:
+            q: (B, J) float, joint positions in ``joint_names`` order.
+            generator: a ``torch.Generator`` on ``self.device`` that drives the resample (a seed fixes the clouds;
+                None: torch's global generator). Unused when ``bank_size == n_points``: the cloud is then the whole
+                posed bank, deterministic and bank-ordered.
+            return_links: also return the link (index into ``link_names``) of every point.
+
+        Returns:
+            (B, n_points, 3) root-frame points in ``self.dtype``, differentiable in ``q``; with ``return_links`` also
+            (B, n_points) int64 link ids.
+        """
+        from gala_exp.geometry.mesh_sampling import resample
+
+        pts = self.posed_bank(q)
         if self.bank_size == self.n_points:
+            if return_links:
+                return pts, self.bank_links.expand(pts.shape[0], -1)
             return pts
-        return resample(pts, self.n_points, method="random", generator=generator)
+        out, idx = resample(pts, self.n_points, method="random", generator=generator, return_indices=True)
+        if return_links:
+            return out, self.bank_links[idx]
+        return out
+
+
+def _sample_link(mesh, count: int, rng: np.random.Generator) -> np.ndarray:
+    """``count`` area-uniform points on a trimesh (faces by area, uniform inside the face), drawn from ``rng``."""
+    import trimesh
+
+    return trimesh.sample.sample_surface(mesh, int(count), seed=rng)[0]
 
 
 def _group_summary(bodies: list[_Body]) -> dict:
