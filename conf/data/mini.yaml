@@ -25,6 +25,9 @@ num_embodiments: ${gala:num_embodiments}  # len(embodiments), for model configs
 image_size: [96, 96]       # [H, W] every camera is resized to (the mini renders 128x128)
 num_views: 2               # view slots; robotiq fills both, the others slot 0
 num_points: 256            # points per hand cloud; the paper's 1,024 (App. A) is set by experiment=stage1_paper
+bank_oversample: 4         # robot banks: 4 x num_points points, N_l ∝ link area (eq. 17); each frame resamples
+                           # num_points of them (App. A-b "resample the resulting set"), as human clouds are
+                           # resampled from the mesh each frame; 1 = the deterministic bank == N special case
 native_dim: 12             # padded native joint vector per hand (inspire 12, gr1 6, robotiq 1)
 num_keypoints: 11          # hand keypoints per hand (wrist, 5 MCP-level joints, 5 fingertips): METIS input
 state_dim: 44              # padded proprioception (gr1's 44-d is the widest)

@@ -156,6 +156,9 @@ num_embodiments: ${gala:num_embodiments}  # len(embodiments), for model configs
 image_size: [224, 224]     # [H, W]; the ego_view is recorded at 256x256
 num_views: 1               # the ego_view camera
 num_points: 1024           # points per hand cloud (App. A), for the frozen stage-1 tokenizer
+bank_oversample: 4         # robot banks: 4 x num_points points, N_l ∝ link area (eq. 17); each frame resamples
+                           # num_points of them (App. A-b "resample the resulting set"), as human clouds are
+                           # resampled from the mesh each frame; 1 = the deterministic bank == N special case
 native_dim: 12             # padded native joint vector per hand (gr1: 6 actuated values)
 num_keypoints: 11          # hand keypoints per hand (wrist, 5 MCP-level joints, 5 fingertips): METIS input
 state_dim: 29              # left_arm 7 + left_hand 6 + right_arm 7 + right_hand 6 + waist 3

@@ -710,6 +710,7 @@ def test_data_configs_instantiate_and_fail_clearly_at_setup(option, tmp_path, mo
         assert key in cfg.data, key
     assert d.num_embodiments == cfg.data.num_embodiments == len(cfg.data.embodiments)
     assert list(d.image_size) == list(cfg.data.image_size) and d.num_points == cfg.data.num_points
+    assert d.bank_oversample == cfg.data.bank_oversample == 4  # App. A-b: robot banks of 4N, resampled per frame
     assert set(cfg.data) == set(OmegaConf.load(CONF / "mini.yaml")), "one schema for the whole data group"
     assert isinstance(d.augment, PairAugment)
     if option == "mini":
