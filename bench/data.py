@@ -1,23 +1,27 @@
-"""Data-pipeline benchmarks: can the GalaDataModule keep a training step fed? (DESIGN §2, §6)
+"""Data-pipeline benchmarks: can the GalaDataModule keep the real training step fed? (DESIGN §2, §6)
 
     /work/main/.venv/bin/python bench/data.py             # ~1-2 min on 2 CPU cores
     /work/main/.venv/bin/python bench/data.py --quick     # smoke mode, a few seconds of measuring
+    /work/main/.venv/bin/python bench/data.py data.frame_cache=false   # config overrides after experiment=stage1
 
-Data: the mini corpus when it is complete under data/mini (`python run.py experiment=make_mini`), else small
-fixture datasets written to a temporary folder on the real schemas (GR1 v2.0 with modality.json, DROID v3.0 with two
-cameras, human v3.0 with its hand sidecar; tests/fixtures/dataset_factories.py).
+Settings are the main job's (`experiment=stage1`: its data config, batch, points, image size, `num_workers`, and
+`torch_threads`, set as `tasks.main` sets it for the run). Data: the mini corpus when it is complete under data/mini
+(`python run.py experiment=make_mini`), else small fixture datasets written to a temporary folder on the real
+schemas (GR1 v2.0 with modality.json, DROID v3.0 with two cameras, human v3.0 with its hand sidecar;
+tests/fixtures/dataset_factories.py).
 
-1. Loader: batches/s delivered at batch 16 by `train_dataloader()` in-process and with worker processes, each batch
-   finished by the on-device geometry (`make_geometry`, here on the CPU); per-sample time split into video decode
-   (+ resize), the other reads (state/action rows, joint vectors, hand meshes), collate and the geometry.
-2. Step stand-in: one fixed training-step workload on the same batches, a small conv net over every image (start
-   and goal, every view) plus a point MLP over every cloud, forward + backward + AdamW step. Ratio = loader
-   batches/s x step seconds (goal >= 3: the loader is idle two thirds of the time). On this machine workers and the
-   step share the same few cores, so the end-to-end rate (loader + step together) is reported as well.
+1. Loader alone: batches/s delivered by `train_dataloader()` in-process and with the config's worker processes,
+   each batch finished by the on-device geometry (`make_geometry`, here on the CPU), after a warm-up (worker
+   start-up and the batches it prefetched); per-sample time split into camera frames (the frame cache's read when
+   `data.frame_cache` is on, else video decode + resize, which is also timed on its own), the other reads
+   (state/action rows, joint vectors, hand meshes), collate and the geometry.
+2. Loader beside the real step (`--model`, default gala; bench/stage1.py `measure_model`): the step on a batch
+   already in memory (geometry pre-applied) vs the fit loop's iteration with the real loader (loader wait +
+   make_geometry + step), and where the gap goes. Ratio = loader-alone batches/s x in-memory step seconds.
 3. Video: frames/s of random-access (t, t+k) pairs through `LeRobotSource.get_video_frames` (seek to the keyframe
    before t, decode to t+k) vs decoding each pair's episode from its first frame up to t+k (the naive reader).
 
-Prints a table and writes bench/results/data.json.
+Prints a table with the load average (other processes share the cores) and writes bench/results/data.json.
 """
 
 from __future__ import annotations
@@ -33,7 +37,6 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from torch import nn
 
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "bench" / "results" / "data.json"
@@ -68,65 +71,15 @@ def fixture_sources(tmp: Path) -> dict:
     }
 
 
-def make_dm(sources: dict, workers: int, n_points: int, image: int):
-    from gala_exp.data.datamodule import GalaDataModule
-    from gala_exp.geometry.augment import PairAugment
-
-    return GalaDataModule(sources, num_views=2, image_size=(image, image), num_points=n_points, batch_size=BATCH,
-                          num_workers=workers, min_val_episodes=1, augment=PairAugment(), seed=0,
-                          weighting="uniform")
-
-
-# ----------------------------------------------------------------------------------------------------- step
-class StepStandIn(nn.Module):
-    """A fixed per-batch workload: conv net over every image (the channel plan of the project's conv_small visual
-    encoder: four stride-2 3x3 stages 32-64-128-128) + point MLP over every cloud -> scalar loss."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.conv = nn.Sequential(
-            nn.Conv2d(3, 32, 3, stride=2, padding=1), nn.GELU(),
-            nn.Conv2d(32, 64, 3, stride=2, padding=1), nn.GELU(),
-            nn.Conv2d(64, 128, 3, stride=2, padding=1), nn.GELU(),
-            nn.Conv2d(128, 128, 3, stride=2, padding=1), nn.GELU(),
-            nn.AdaptiveAvgPool2d(1), nn.Flatten(), nn.Linear(128, 128),
-        )
-        self.points = nn.Sequential(nn.Linear(3, 64), nn.GELU(), nn.Linear(64, 128), nn.GELU(), nn.Linear(128, 128))
-        self.head = nn.Linear(256, 1)
-
-    def forward(self, batch: dict) -> torch.Tensor:
-        img = batch["image"]  # (B, 2, V, 3, H, W) uint8
-        B = img.shape[0]
-        x = self.conv(img.flatten(0, 2).float().div_(255.0)).view(B, -1, 128).mean(1)
-        p = self.points(batch["points"]).amax(dim=-2)  # (B, 2, 2, 128)
-        m = batch["points_mask"][..., None].float()
-        p = (p * m).sum((1, 2)) / m.sum((1, 2)).clamp_min(1.0)
-        return self.head(torch.cat([x, p], -1)).pow(2).mean()
-
-
-def step_seconds(batches: list[dict], repeats: int) -> float:
-    torch.manual_seed(0)
-    net = StepStandIn()
-    opt = torch.optim.AdamW(net.parameters(), lr=1e-4)
-
-    def step(b):
-        opt.zero_grad(set_to_none=True)
-        net(b).backward()
-        opt.step()
-
-    step(batches[0])  # warm-up
-    t0 = time.perf_counter()
-    for i in range(repeats):
-        step(batches[i % len(batches)])
-    return (time.perf_counter() - t0) / repeats
-
 
 # ----------------------------------------------------------------------------------------------------- loader
 def loader_rate(dm, n_batches: int) -> tuple[float, list[dict]]:
-    """Batches/s of train_dataloader() + make_geometry, after the first batch (worker start-up, model builds)."""
+    """Batches/s of train_dataloader() + make_geometry, after a warm-up: worker start-up and the batches the
+    workers prefetched meanwhile (which would otherwise count as delivered instantly)."""
     loader = dm.train_dataloader()
     it = iter(loader)
-    out = [dm.make_geometry(next(it), train=True)]
+    warm = 1 + (dm.prefetch_factor * dm.num_workers if dm.num_workers else 0)
+    out = [dm.make_geometry(next(it), train=True) for _ in range(warm)]
     t0 = time.perf_counter()
     for _ in range(n_batches):
         out.append(dm.make_geometry(next(it), train=True))
@@ -136,7 +89,8 @@ def loader_rate(dm, n_batches: int) -> tuple[float, list[dict]]:
 
 
 def breakdown(dm, n_samples: int) -> dict:
-    """Per-sample milliseconds: decode (video + resize), other reads, collate, geometry (per sample of a batch)."""
+    """Per-sample milliseconds: camera frames as `sample` gets them (frame cache or decode), video decode + resize
+    (timed either way), other reads, collate, geometry (per sample of a batch)."""
     from gala_exp.data.collate import collate
     from gala_exp.data.sources import resize_frames
 
@@ -148,7 +102,13 @@ def breakdown(dm, n_samples: int) -> dict:
     samples = [ds.sources[s].sample(ep, t, g, ds.layout) for s, ep, t, g in ids]
     total = time.perf_counter() - t0
     t0 = time.perf_counter()
-    for s, ep, t, g in ids:  # the video part alone, same pairs
+    for s, ep, t, g in ids:  # the camera part alone, same pairs, as sample() gets it
+        src = ds.sources[s]
+        for key in src.cameras:
+            src.camera_frames(ep, [t, g], key, dm.image_size)
+    frames = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for s, ep, t, g in ids:  # video decode + resize, whether or not a frame cache is on
         src = ds.sources[s]
         for key in src.cameras:
             resize_frames(src.reader.get_video_frames(ep, [t, g], key), dm.image_size)
@@ -163,7 +123,8 @@ def breakdown(dm, n_samples: int) -> dict:
         dm.make_geometry(b, train=True)
     t_geom = time.perf_counter() - t0
     n = n_batches * BATCH
-    return {"decode_ms": 1e3 * decode / n_samples, "read_other_ms": 1e3 * max(total - decode, 0.0) / n_samples,
+    return {"frames_ms": 1e3 * frames / n_samples, "decode_resize_ms": 1e3 * decode / n_samples,
+            "read_other_ms": 1e3 * max(total - frames, 0.0) / n_samples,
             "collate_ms": 1e3 * t_collate / n, "geometry_ms": 1e3 * t_geom / n}
 
 
@@ -225,77 +186,84 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="few repeats (smoke test)")
     ap.add_argument("--mini-root", default=str(REPO / "data" / "mini"), help="mini corpus root")
-    ap.add_argument("--workers", type=int, default=2, help="DataLoader workers for the multi-process rate")
-    ap.add_argument("--points", type=int, default=1024)
-    ap.add_argument("--image", type=int, default=96)
+    ap.add_argument("--model", default="gala", help="the model whose real step runs beside the loader")
+    ap.add_argument("--threads", type=int, default=None, help="intra-op threads (default: the config's torch_threads)")
+    ap.add_argument("overrides", nargs="*", help="config overrides after experiment=stage1")
     args = ap.parse_args()
-    n_batches, n_samples, n_pairs, repeats = (4, 32, 10, 3) if args.quick else (25, 160, 60, 15)
+    n_batches, n_samples, n_pairs, n_steps = (4, 32, 10, 4) if args.quick else (20, 160, 60, 6)
+    import hydra
 
+    sys.path.insert(0, str(REPO / "bench"))
+    from stage1 import compose, measure_model
+
+    cfg = compose(["experiment=stage1", *args.overrides])
+    threads = args.threads or cfg.get("torch_threads")
+    if threads:  # as tasks.main does for the run
+        torch.set_num_threads(int(threads))
     tmp = None
     sources = mini_sources(Path(args.mini_root))
-    corpus = "mini"
+    corpus, extra = "mini", {}
     if sources is None:
         tmp = tempfile.TemporaryDirectory(prefix="gala_bench_data_")
         sources = fixture_sources(Path(tmp.name))
         corpus = "fixture"
+        extra = {"sources": sources, "build_if_missing": False, "frame_cache_dir": str(Path(tmp.name) / "cache")}
+    workers = int(cfg.data.num_workers)
 
-    dm0 = make_dm(sources, 0, args.points, args.image)
+    dm0 = hydra.utils.instantiate(cfg.data, num_workers=0, **extra)
     dm0.setup()
     rate0, batches = loader_rate(dm0, n_batches)
-    dmw = make_dm(sources, args.workers, args.points, args.image)
+    dmw = hydra.utils.instantiate(cfg.data, **extra)
     dmw.setup()
-    ratew, _ = loader_rate(dmw, n_batches)
+    ratew = loader_rate(dmw, n_batches)[0] if workers else rate0
     parts = breakdown(dm0, n_samples)
-    step = step_seconds(batches, repeats)
 
-    # end to end: the worker loader and the step together, as training runs
-    net = StepStandIn()
-    opt = torch.optim.AdamW(net.parameters(), lr=1e-4)
-    it = iter(dmw.train_dataloader())
-    dmw.make_geometry(next(it), train=True)
-    t0 = time.perf_counter()
-    for _ in range(n_batches):
-        b = dmw.make_geometry(next(it), train=True)
-        opt.zero_grad(set_to_none=True)
-        net(b).backward()
-        opt.step()
-    e2e = n_batches / (time.perf_counter() - t0)
-    del it
+    mcfg = compose(["experiment=stage1", f"model={args.model}", *args.overrides])
+    torch.manual_seed(0)
+    model = hydra.utils.instantiate(mcfg.model)
+    model.log = lambda *a, **k: None  # outside a Trainer; logging is not what is timed
+    model.log_dict = lambda *a, **k: None
+    fed = measure_model(dmw, model, batches, n_steps, rounds=3 if args.quick else 5, warmup=4)
+    step = fed["in_memory_step_s"]
     video = video_rates(dm0, n_pairs)
+    load = os.getloadavg()
 
+    bs, image = dm0.batch_size, list(dm0.image_size)
     result = {
         "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "torch": torch.__version__,
-                    "torch_threads": torch.get_num_threads(), "device": "cpu"},
+                    "torch_threads": torch.get_num_threads(), "device": "cpu", "load_avg": load},
         "corpus": corpus,
         "sources": list(dm0.source_names),
-        "settings": {"batch_size": BATCH, "num_points": args.points, "image_size": [args.image, args.image],
-                     "num_views": 2, "workers": args.workers, "quick": args.quick},
-        "loader": {"batches_per_s_in_process": rate0, f"batches_per_s_{args.workers}_workers": ratew,
+        "settings": {"batch_size": bs, "num_points": dm0.num_points, "image_size": image,
+                     "num_views": dm0.num_views, "workers": workers, "frame_cache": dm0.frame_cache,
+                     "model": args.model, "overrides": list(args.overrides), "quick": args.quick},
+        "loader": {"batches_per_s_in_process": rate0, f"batches_per_s_{workers}_workers": ratew,
                    "per_sample_ms": parts},
-        "step_standin_s": step,
-        "ratio_loader_over_step": {"in_process": rate0 * step, f"{args.workers}_workers": ratew * step,
-                                   "goal": 3.0},
-        "end_to_end_steps_per_s": e2e,
-        "step_alone_steps_per_s": 1.0 / step,
+        "step_beside_loader": fed,
+        "ratio_loader_over_step": {"in_process": rate0 * step, f"{workers}_workers": ratew * step},
         "video": video,
     }
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps(result, indent=2) + "\n")
 
-    print(f"data benchmark ({corpus} corpus: {', '.join(dm0.source_names)}; batch {BATCH}, N={args.points}, "
-          f"{args.image}x{args.image}, 2 views; {os.cpu_count()} CPUs)")
+    print(f"data benchmark ({corpus} corpus: {', '.join(dm0.source_names)}; batch {bs}, N={dm0.num_points}, "
+          f"{image[0]}x{image[1]}, {dm0.num_views} views, frame cache {'on' if dm0.frame_cache else 'off'}; "
+          f"{os.cpu_count()} CPUs, {torch.get_num_threads()} torch threads; load avg {load[0]:.2f} {load[1]:.2f} "
+          f"{load[2]:.2f}, other processes share the cores)")
     rows = [
-        ("loader, in process", f"{rate0:7.2f} batches/s", f"ratio {rate0 * step:5.2f} x step"),
-        (f"loader, {args.workers} workers", f"{ratew:7.2f} batches/s", f"ratio {ratew * step:5.2f} x step (goal >= 3)"),
-        ("step stand-in alone", f"{1 / step:7.2f} steps/s", f"{1e3 * step:.1f} ms/step"),
-        ("loader + step together", f"{e2e:7.2f} steps/s", ""),
+        ("loader alone, in process", f"{rate0:7.2f} batches/s", f"ratio {rate0 * step:5.2f} x step"),
+        (f"loader alone, {workers} workers", f"{ratew:7.2f} batches/s", f"ratio {ratew * step:5.2f} x step"),
+        (f"{args.model} step, in memory", f"{1e3 * step:7.1f} ms/step", "geometry pre-applied"),
+        (f"{args.model} step, real loader", f"{1e3 * fed['real_loader_s']:7.1f} ms/step",
+         (f"{100 * fed['gap_fraction']:+.1f}%: wait {1e3 * fed['wait_s']:.1f} + geometry "
+          f"{1e3 * fed['geometry_s']:.1f} + step slower {1e3 * fed['step_slowdown_s']:.1f} ms")),
     ]
     for name, a, b in rows:
-        print(f"  {name:<26}{a:<22}{b}")
+        print(f"  {name:<30}{a:<22}{b}")
     print("  per sample (ms):  " + "  ".join(f"{k[:-3]} {v:.2f}" for k, v in parts.items()))
-    print(f"  {'video (t, t+k) pairs':<26}{'random access':>14}{'from start':>12}{'speedup':>9}")
+    print(f"  {'video (t, t+k) pairs':<30}{'random access':>14}{'from start':>12}{'speedup':>9}")
     for name, v in video.items():
-        print(f"  {name:<26}{v['random_access_fps']:>10.0f} f/s{v['from_start_fps']:>8.0f} f/s"
+        print(f"  {name:<30}{v['random_access_fps']:>10.0f} f/s{v['from_start_fps']:>8.0f} f/s"
               f"{v['speedup']:>8.1f}x")
     print(f"wrote {RESULTS.relative_to(REPO)}")
     if tmp is not None:

@@ -1,10 +1,22 @@
-"""Stage-1 throughput: samples/s and step time of `experiment=stage1` per model on CPU, beside the DataModule's
-batches/s (the data issue's goal: the loader delivers >= 3x what the step consumes). With a GPU present it also
-measures `stage1_paper` shapes (per-GPU batch 8, 1,024 points, bf16-mixed) on synthetic contract batches.
+"""Stage-1 throughput on CPU, like for like: per model of `experiment=stage1`, the optimisation step on a batch already
+in memory vs the step fed by the real loader, as `python run.py experiment=stage1` runs it. With a GPU present it
+also measures `stage1_paper` shapes (per-GPU batch 8, 1,024 points, bf16-mixed) on synthetic contract batches.
 
     python bench/stage1.py                 # all five models, mini corpus (built on first use)
     python bench/stage1.py --quick         # fewer steps, two models
-Writes bench/results/stage1.json and prints a table. Ratios are taken within this one run.
+    python bench/stage1.py data.frame_cache=false   # any config override (here: decode every pair's frames)
+
+Per model, in the run's own settings (`torch_threads` from the config, as `tasks.main` sets it; the data config's
+`num_workers` DataLoader workers at 1 thread each, decoding beside the step on the same cores):
+
+- in memory: forward + backward + AdamW on batches made beforehand, `dm.make_geometry` already applied;
+- real loader: the fit loop's iteration — wait for the loader's next batch, `make_geometry` (on-device point clouds
+  and augmentation; here on the CPU), the same step — split into those three parts. The gap to "in memory" is
+  wait + geometry + (step beside the loader - step alone): what the worker's decoding costs the step.
+
+Both run after a warm-up (worker start-up, the prefetched first batches, first-call initialisations), alternating
+in `--rounds` blocks (medians reported) so that load from other processes falls on both alike. Writes bench/results/stage1.json and
+prints a table with the load average (other processes share the cores: quote it with the figures).
 """
 
 from __future__ import annotations
@@ -16,6 +28,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 
 
@@ -41,18 +54,8 @@ def compose(overrides):
     return cfg
 
 
-def loader_rate(dm, n_batches: int) -> float:
-    """Batches/s delivered by the train loader, including on-device geometry (on_after_batch_transfer)."""
-    it = iter(dm.train_dataloader())
-    next(it)  # worker start-up is not throughput
-    t0 = time.perf_counter()
-    for _ in range(n_batches):
-        dm.make_geometry(next(it), train=True)
-    return n_batches / (time.perf_counter() - t0)
-
-
-def step_time(model, batches, n_steps: int, device: str = "cpu", precision: str | None = None) -> float:
-    """Seconds per optimisation step (forward + backward + AdamW) on pre-made batches: compute only."""
+def make_step(model, device: str = "cpu", precision: str | None = None):
+    """-> one(batch): an optimisation step (forward + backward + the model's AdamW), as the fit loop runs it."""
     import hydra
 
     model = model.to(device).train()
@@ -70,6 +73,12 @@ def step_time(model, batches, n_steps: int, device: str = "cpu", precision: str 
         loss.backward()
         opt.step()
 
+    return one
+
+
+def step_time(model, batches, n_steps: int, device: str = "cpu", precision: str | None = None) -> float:
+    """Seconds per optimisation step on batches already in memory (geometry applied): compute only."""
+    one = make_step(model, device, precision)
     one(batches[0])  # warm-up
     if device.startswith("cuda"):
         torch.cuda.synchronize()
@@ -79,6 +88,50 @@ def step_time(model, batches, n_steps: int, device: str = "cpu", precision: str 
     if device.startswith("cuda"):
         torch.cuda.synchronize()
     return (time.perf_counter() - t0) / n_steps
+
+
+def in_memory(one, batches, n_steps: int) -> float:
+    t0 = time.perf_counter()
+    for i in range(n_steps):
+        one(batches[i % len(batches)])
+    return (time.perf_counter() - t0) / n_steps
+
+
+def with_loader(one, dm, it, n_steps: int) -> dict:
+    """The fit loop's iteration, n_steps times: loader wait, make_geometry, step (seconds per step, each part)."""
+    wait = geom = step = 0.0
+    t_start = time.perf_counter()
+    for _ in range(n_steps):
+        t0 = time.perf_counter()
+        raw = next(it)
+        t1 = time.perf_counter()
+        b = dm.make_geometry(raw, train=True)
+        t2 = time.perf_counter()
+        one(b)
+        t3 = time.perf_counter()
+        wait, geom, step = wait + t1 - t0, geom + t2 - t1, step + t3 - t2
+    total = time.perf_counter() - t_start
+    return {"total_s": total / n_steps, "wait_s": wait / n_steps, "geometry_s": geom / n_steps,
+            "step_s": step / n_steps}
+
+
+def measure_model(dm, model, batches, n_steps: int, rounds: int, warmup: int) -> dict:
+    """In-memory step vs the real-loader iteration of one model (module docstring), after a warm-up."""
+    one = make_step(model)
+    it = iter(dm.train_dataloader())
+    for _ in range(warmup):  # worker start-up, its prefetched batches, first calls of the step and the geometry
+        one(dm.make_geometry(next(it), train=True))
+    mem, real = [], []
+    for _ in range(rounds):
+        mem.append(in_memory(one, batches, n_steps))
+        real.append(with_loader(one, dm, it, n_steps))
+    del it
+    # medians over the rounds: a burst of load from another process spoils one block, not the figure
+    m = float(np.median(mem))
+    r = {k: float(np.median([x[k] for x in real])) for k in real[0]}
+    return {"in_memory_step_s": m, "real_loader_s": r["total_s"], "gap_s": r["total_s"] - m,
+            "gap_fraction": r["total_s"] / m - 1.0, "wait_s": r["wait_s"], "geometry_s": r["geometry_s"],
+            "step_beside_loader_s": r["step_s"], "step_slowdown_s": r["step_s"] - m}
 
 
 def paper_shapes_on_gpu(models, n_steps: int) -> dict:
@@ -107,40 +160,53 @@ def paper_shapes_on_gpu(models, n_steps: int) -> dict:
 
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--quick", action="store_true", help="two models, fewer steps")
+    ap.add_argument("--threads", type=int, default=None, help="intra-op threads (default: the config's torch_threads)")
+    ap.add_argument("--rounds", type=int, default=None, help="alternating in-memory / real-loader blocks per model")
+    ap.add_argument("overrides", nargs="*", help="config overrides after experiment=stage1 (e.g. data.frame_cache=false)")
     args = ap.parse_args(argv)
-    if args.threads:
-        torch.set_num_threads(args.threads)
     import hydra
 
     models = MODELS[:2] if args.quick else MODELS
-    n_steps, n_load = (5, 10) if args.quick else (20, 40)
-    results = {"threads": torch.get_num_threads(), "load_avg": os.getloadavg(), "models": {}}
-    cfg = compose(["experiment=stage1"])
+    n_steps, rounds, warmup = (4, 3, 4) if args.quick else (6, 5, 4)
+    rounds = args.rounds or rounds
+    cfg = compose(["experiment=stage1", *args.overrides])
+    threads = args.threads or cfg.get("torch_threads")
+    if threads:  # as tasks.main does for the run
+        torch.set_num_threads(int(threads))
+    results = {"threads": torch.get_num_threads(), "num_workers": int(cfg.data.num_workers),
+               "frame_cache": bool(cfg.data.get("frame_cache", False)), "overrides": list(args.overrides),
+               "n_steps": n_steps, "rounds": rounds, "warmup": warmup, "cpus": os.cpu_count(), "models": {}}
     dm = hydra.utils.instantiate(cfg.data)
     dm.prepare_data()
+    t0 = time.perf_counter()
     dm.setup("fit")
+    results["setup_s"] = time.perf_counter() - t0
     bs = int(cfg.data.batch_size)
-    results["loader_batches_per_s"] = loader_rate(dm, n_load)
     it = iter(dm.train_dataloader())
     batches = [dm.make_geometry(next(it), train=True) for _ in range(4)]
+    del it
+    results["load_avg_start"] = os.getloadavg()
     for name in models:
-        mcfg = compose(["experiment=stage1", f"model={name}"])
+        mcfg = compose(["experiment=stage1", f"model={name}", *args.overrides])
         torch.manual_seed(0)
         model = hydra.utils.instantiate(mcfg.model)
         model.log = lambda *a, **k: None  # outside a Trainer; logging is not what is timed
         model.log_dict = lambda *a, **k: None
-        dt = step_time(model, batches, n_steps)
-        results["models"][name] = {"step_s": dt, "samples_per_s": bs / dt, "steps_per_s": 1 / dt,
-                                   "loader_over_step": results["loader_batches_per_s"] * dt}
+        r = measure_model(dm, model, batches, n_steps, rounds, warmup)
+        r["samples_per_s"] = bs / r["real_loader_s"]
+        results["models"][name] = r
+    results["load_avg"] = os.getloadavg()
     if torch.cuda.is_available():
         results["gpu"] = paper_shapes_on_gpu(models, n_steps)
-    print(f"threads={results['threads']} load={results['load_avg'][0]:.1f} batch={bs}")
-    print(f"DataModule: {results['loader_batches_per_s']:.2f} batches/s ({results['loader_batches_per_s'] * bs:.0f} samples/s)")
-    print(f"{'model':<20}{'step (s)':>10}{'samples/s':>12}{'loader/step':>13}")
+    la = results["load_avg"]
+    print(f"threads={results['threads']} workers={results['num_workers']} frame_cache={results['frame_cache']} "
+          f"batch={bs} cpus={results['cpus']} load avg (1/5/15 min) at the end {la[0]:.2f} {la[1]:.2f} {la[2]:.2f} "
+          f"(other processes share the cores)")
+    print(f"{'model':<19}{'in memory':>10}{'real':>9}{'gap':>8}   {'= wait':>7}{'+ geom':>8}{'+ step slower':>14}  (s/step)")
     for name, r in results["models"].items():
-        print(f"{name:<20}{r['step_s']:>10.3f}{r['samples_per_s']:>12.1f}{r['loader_over_step']:>12.1f}x")
+        print(f"{name:<19}{r['in_memory_step_s']:>10.3f}{r['real_loader_s']:>9.3f}{100 * r['gap_fraction']:>7.1f}%"
+              f"   {r['wait_s']:>7.3f}{r['geometry_s']:>8.3f}{r['step_slowdown_s']:>14.3f}")
     out = REPO / "bench" / "results" / "stage1.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(results, indent=2))

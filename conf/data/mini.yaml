@@ -57,3 +57,6 @@ drop_last: true            # drop the last incomplete training batch
 build_if_missing: true     # build the mini corpus when its roots are missing
 mini_scale: default       # default | tiny: the size build_if_missing makes (tests use tiny)
 mini_seed: 0              # the corpus generator seed (independent of the training seed)
+frame_cache: true          # decode+resize every frame once (~0.3 GB at 96x96, built at first setup): on 2 CPU cores
+                           # decoding beside the step is the data stall; the cache holds the decode path's own values
+frame_cache_dir: ${paths.data_dir}/cache/frames  # one folder per (source, key); a changed corpus or size rebuilds

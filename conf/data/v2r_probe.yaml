@@ -47,3 +47,5 @@ drop_last: true            # drop the last incomplete training batch
 build_if_missing: false    # a missing root is an error at setup()
 mini_scale: default       # only used by build_if_missing
 mini_seed: 0
+frame_cache: false         # decode+resize every frame once into a uint8 memmap cache (small corpora only: Table VIII's would be terabytes)
+frame_cache_dir: null      # where the frame caches live (needed when frame_cache is on)

@@ -31,6 +31,9 @@ NEW_KEYS: dict[str, str] = {
     # stage 1's post-fit latent checks, hard-coded in train.fit before, are a callback the stage config chooses
     # (gala_exp.config.schemas.StageConfig.callbacks; stage1: gala_exp.callbacks.CollapseChecks)
     "stage.callbacks": "the stage's own callbacks, instantiated by the fit task",
+    # issue 11: the optional decoded-frame cache (gala_exp.data.frame_cache); on in data=mini, off elsewhere
+    "data.frame_cache": "decode + resize every frame once into a uint8 memmap (the decode path's values)",
+    "data.frame_cache_dir": "where the frame caches live",
 }
 # `_target_` strings (and any other string value) that moved: old -> new.
 TARGETS_MOVED: dict[str, str] = {

@@ -190,6 +190,10 @@ class GalaDataModule(pl.LightningDataModule):
         build_if_missing: build the embedded mini corpus (`data.mini.corpus.ensure_corpus`) under the common parent
             of the source roots when some are missing.
         mini_scale, mini_seed: the mini corpus size ("default" | "tiny") and seed that `build_if_missing` makes.
+        frame_cache: decode and resize every camera frame once, at `setup()`, into a uint8 memmap per (source,
+            camera) under `frame_cache_dir`, and read pairs from it (`data.frame_cache`: the same values as
+            decoding; a small-corpus option — every frame at the training size — on in `data=mini`).
+        frame_cache_dir: where the caches live (required when `frame_cache` is on).
     """
 
     def __init__(
@@ -231,6 +235,8 @@ class GalaDataModule(pl.LightningDataModule):
         build_if_missing: bool = False,
         mini_scale: str = "default",
         mini_seed: int = 0,
+        frame_cache: bool = False,
+        frame_cache_dir: str | None = None,
     ) -> None:
         super().__init__()
         if num_keypoints != NUM_KEYPOINT_SLOTS:
@@ -299,6 +305,10 @@ class GalaDataModule(pl.LightningDataModule):
         self.balance = balance
         self.drop_last = bool(drop_last)
         self.build_if_missing = bool(build_if_missing)
+        self.frame_cache = bool(frame_cache)
+        self.frame_cache_dir = None if frame_cache_dir is None else Path(frame_cache_dir)
+        if self.frame_cache and self.frame_cache_dir is None:
+            raise ValueError("GalaDataModule: frame_cache=true needs frame_cache_dir (where the caches are written)")
         self.sources: list[PairSource] = []
         self.indices: dict[str, list[PairIndex]] = {}
         self.splits: dict[str, dict[str, np.ndarray]] = {}
@@ -402,6 +412,8 @@ class GalaDataModule(pl.LightningDataModule):
                     f"pair_frame='start' needs the wrist pose of every robot frame, but source {s.name!r} "
                     f"({s.embodiment.name}, {s.raw_state_dim}-d state) records none; use pair_frame='own' or a "
                     f"full-pose source (inspire, xhand with the 21-d layout)")
+        if self.frame_cache:
+            self._open_frame_caches(sources, rank)
         self.sources = sources
 
         self.splits = {s.name: self._split(s) for s in sources}
@@ -429,6 +441,14 @@ class GalaDataModule(pl.LightningDataModule):
             n = [len(i) for i in self.indices[split]]
             log.info("%s %s: %d pairs (%s)", self.data_stage, split, sum(n),
                      ", ".join(f"{s.name}={k}" for s, k in zip(sources, n)))
+
+    def _open_frame_caches(self, sources: Sequence[PairSource], rank: int) -> None:
+        """Attach each source's frame cache, building it first where absent or stale (`data.frame_cache`)."""
+        from gala_exp.data.frame_cache import FrameCache
+
+        for s in sources:
+            s.frame_cache = FrameCache.open(self.frame_cache_dir, s.name, s.reader, list(s.cameras), self.image_size,
+                                            progress=rank == 0)
 
     def _split(self, source: PairSource) -> dict[str, np.ndarray]:
         if self.data_stage == "probe":

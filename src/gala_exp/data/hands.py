@@ -190,9 +190,14 @@ class HandSidecar:
 
     Attributes: root, info (hands/info.json), faces (F, 3) int64, num_vertices, topology, frame, units,
     keypoint_names, invalid_counts {episode: hands marked invalid for non-finite values}.
+
+    Decoded episodes are kept (least recently used evicted) up to `cache_mb` of float32 arrays and, when given,
+    `cache_episodes` episodes. By bytes, not by count: training draws episodes at random, and a few-episode cache
+    (the old 8) missed most draws, re-inflating a compressed npz per sample (~13 ms on the mini corpus).
     """
 
-    def __init__(self, dataset_root: str | os.PathLike, *, cache_episodes: int = 8):
+    def __init__(self, dataset_root: str | os.PathLike, *, cache_episodes: int | None = None,
+                 cache_mb: float = 256):
         self.root = Path(dataset_root)
         info_path = self.root / HANDS_DIR / "info.json"
         if not info_path.is_file():
@@ -216,6 +221,7 @@ class HandSidecar:
         self.invalid_counts: dict[int, int] = {}
         self._cache: OrderedDict[int, dict] = OrderedDict()
         self._cache_episodes = cache_episodes
+        self._cache_max_bytes, self._cache_bytes = int(cache_mb * 2**20), 0
 
     def episode_path(self, episode_index: int) -> Path:
         return self.root / self.episode_template.format(episode_chunk=int(episode_index) // self.chunks_size,
@@ -237,8 +243,11 @@ class HandSidecar:
             return hit
         out = self._load(ep)
         self._cache[ep] = out
-        while len(self._cache) > self._cache_episodes:
-            self._cache.popitem(last=False)
+        self._cache_bytes += sum(a.nbytes for a in out.values())
+        while len(self._cache) > 1 and (self._cache_bytes > self._cache_max_bytes or (
+                self._cache_episodes is not None and len(self._cache) > self._cache_episodes)):
+            _, old = self._cache.popitem(last=False)
+            self._cache_bytes -= sum(a.nbytes for a in old.values())
         return out
 
     def frames(self, episode_index: int, frame_indices: Sequence[int] | np.ndarray) -> dict[str, np.ndarray]:

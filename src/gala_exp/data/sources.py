@@ -311,6 +311,17 @@ class PairSource:
     def language_of(self, episode: int) -> str:
         return self._language[int(episode)]
 
+    #: a `frame_cache.FrameCache` of this source's cameras, set by the DataModule when `frame_cache` is on
+    frame_cache = None
+
+    def camera_frames(self, episode: int, frame_indices, key: str, size: tuple[int, int]) -> np.ndarray:
+        """(T, 3, H, W) uint8 frames of camera `key`: from the frame cache when one of this size is attached (the
+        same values), else decoded and resized."""
+        cache = self.frame_cache
+        if cache is not None and cache.image_size == tuple(size):
+            return cache.frames(episode, frame_indices, key)
+        return resize_frames(self.reader.get_video_frames(episode, frame_indices, key), size)
+
     def sample(self, episode: int, t: int, g: int, layout: BatchLayout) -> dict[str, Any]:
         """Everything of pair (episode, t, g) the batch needs, as numpy arrays (see `collate.SAMPLE_KEYS`)."""
         H, W = layout.image_size
@@ -320,7 +331,7 @@ class PairSource:
         image = np.zeros((2, V, 3, H, W), dtype=np.uint8)
         image_mask = np.zeros(V, dtype=bool)
         for key, slot in self.cameras.items():
-            image[:, slot] = resize_frames(self.reader.get_video_frames(episode, [t, g], key), (H, W))
+            image[:, slot] = self.camera_frames(episode, [t, g], key, (H, W))
             image_mask[slot] = True
         out["image"], out["image_mask"] = image, image_mask
 
