@@ -155,8 +155,8 @@ class FrameCache:
                 return False
         return True
 
-    @staticmethod
-    def _build(folder: Path, key: str, inputs: dict, reader: LeRobotSource, video_keys: list[str],
+    @classmethod
+    def _build(cls, folder: Path, key: str, inputs: dict, reader: LeRobotSource, video_keys: list[str],
                image_size: tuple[int, int], name: str, progress: bool) -> None:
         from gala_exp.data.sources import resize_frames
 
@@ -191,9 +191,14 @@ class FrameCache:
             index = {"key": key, "inputs": inputs, "image_size": [H, W], "num_frames": offset, "episodes": episodes,
                      "files": files, "seconds": round(time.perf_counter() - t0, 2)}
             (tmp / _INDEX).write_text(json.dumps(index, indent=1))
-            if folder.exists():  # an incomplete or stale folder under this key's name
-                shutil.rmtree(folder)
-            os.replace(tmp, folder)
+            if not cls._complete(folder, key, video_keys):  # else another process (a DDP rank) finished first
+                if folder.exists():  # an incomplete folder under this key's name
+                    shutil.rmtree(folder)
+                try:
+                    os.replace(tmp, folder)
+                except OSError:
+                    if not cls._complete(folder, key, video_keys):
+                        raise
         finally:
             if bar is not None:
                 bar.close()
