@@ -34,6 +34,9 @@ NEW_KEYS: dict[str, str] = {
     # issue 11: the datamodule builds keypoints_in_start (and runs the arm FK) only for a model that reads them;
     # every data config reads it from the model, `${oc.select:model.geometry.keypoint_frame,own}`
     "data.keypoint_frame": "new: the hand-motion variant's keypoint frame, mirrored for the datamodule",
+    # issue 11: the optional decoded-frame cache (gala_exp.data.frame_cache); on in data=mini, off elsewhere
+    "data.frame_cache": "decode + resize every frame once into a uint8 memmap (the decode path's values)",
+    "data.frame_cache_dir": "where the frame caches live",
 }
 # `_target_` strings (and any other string value) that moved: old -> new.
 TARGETS_MOVED: dict[str, str] = {
