@@ -5,7 +5,7 @@ defaults:
   # typed root keys (seed, ckpt_path, ...): src/gala_exp/config/schemas.py
   - root_schema
   - _self_
-  # what run.py does: fit | show_embodiments | make_mini | eval
+  # what run.py does: fit | show_embodiments | make_mini | eval | serve
   - task: fit
   # the embedded mixed-embodiment corpus (made on first use)
   - data: mini

@@ -18,6 +18,9 @@ joints)"), the csv keeps the metric keys (``finger_err_rad_mean``) for programs.
 has it: a probe split without grippers has no gripper column, rather than one of "n/a".
 
 CLI: ``python -m gala_exp.eval.tables <sweep_dir> [--out DIR] [--metrics a b ...] [--ignore seed ...]``.
+Simulation (App. C): ``python -m gala_exp.eval.tables --robocasa <run_dir> [<run_dir> ...]`` puts the per-task
+success of closed-loop runs (:mod:`gala_exp.eval.sim.protocol`'s ``per_task.csv``) beside GR00T N1.6's published
+column (:func:`robocasa_table`).
 Hydra hook: :class:`TableCallback` under ``hydra.callbacks`` writes the table when a multirun ends
 (``conf/experiment/probe_table.yaml``). Hydra raises before ``on_multirun_end`` when a job failed, so after a
 failure run the CLI (it lists the failed job) or re-run the sweep (finished jobs are skipped).
@@ -39,7 +42,7 @@ from typing import Any
 log = logging.getLogger(__name__)
 
 __all__ = ["METHOD_NAMES", "METRIC_LABELS", "OPTIONAL_METRICS", "JobRecord", "Row", "TableCallback", "aggregate",
-           "collect", "expected_jobs", "main", "write_table"]
+           "collect", "expected_jobs", "main", "robocasa_table", "write_table"]
 
 METRICS_FILE = "metrics.json"
 #: Probe methods in the paper's row order, with the names the paper's table uses.
@@ -297,6 +300,68 @@ def write_table(rows: Sequence[Row], out_dir: str | Path, *, title: str = "Sweep
     return paths
 
 
+# ---------------------------------------------------------------------------------------------------- simulation
+def robocasa_table(run_dirs: Sequence[str | Path], out_dir: str | Path | None = None, *,
+                   labels: Sequence[str] | None = None) -> dict[str, Path]:
+    """App. C's table: one row per RoboCasa GR-1 tabletop task (the 24, in the reference's order), one column per
+    closed-loop run (success rate, n, Wilson 95% interval from its ``per_task.csv``) and GR00T N1.6's published
+    rate; the last row is the unweighted mean over tasks (over the tasks a run has, with their count).
+
+    Writes ``robocasa_table.md`` and ``robocasa_table.csv`` in ``out_dir`` (default: the first run dir).
+    """
+    from gala_exp.eval.sim.protocol import short_name
+    from gala_exp.eval.sim.robocasa_client import ROBOCASA_TASKS
+
+    runs = [Path(d) for d in run_dirs]
+    labels = list(labels or [r.name for r in runs])
+    per_run: list[dict[str, dict[str, str]]] = []
+    for r in runs:
+        path = r / "per_task.csv"
+        if not path.exists():
+            raise FileNotFoundError(f"{path} not found: is {r} a closed-loop run directory (protocol.evaluate)?")
+        with path.open() as fh:
+            per_run.append({row["task"]: row for row in csv.DictReader(fh)})
+    out = Path(out_dir or runs[0])
+    out.mkdir(parents=True, exist_ok=True)
+    head = ["task", "group", *labels, "GR00T N1.6 (published)"]
+    lines = ["# RoboCasa GR-1 tabletop: closed-loop success per task", "",
+             "Ours: success rate (n) [Wilson 95%]; published: GR00T N1.6 (shared/reference). Mean: unweighted over "
+             "tasks (App. C).", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    rows = []
+    for task, group, published in ROBOCASA_TASKS:
+        cells, csv_row = [short_name(task), group], [task, group]
+        for run in per_run:
+            row = run.get(task)
+            if row is None or int(row["n"]) == 0:
+                cells.append("")
+                csv_row += ["", "", "", ""]
+                continue
+            rate, lo, hi = float(row["success_rate"]), float(row["wilson95_low"]), float(row["wilson95_high"])
+            cells.append(f"{rate:.3f} ({row['n']}) [{lo:.2f}, {hi:.2f}]")
+            csv_row += [rate, int(row["n"]), lo, hi]
+        cells.append(f"{published:.3f}")
+        lines.append("| " + " | ".join(cells) + " |")
+        rows.append([*csv_row, published])
+    means = []
+    for run in per_run:
+        rates = [float(run[t]["success_rate"]) for t, _, _ in ROBOCASA_TASKS if t in run and int(run[t]["n"]) > 0]
+        means.append(f"**{statistics.fmean(rates):.3f}** ({len(rates)} tasks)" if rates else "")
+    published_mean = statistics.fmean(p for _, _, p in ROBOCASA_TASKS)
+    lines.append("| " + " | ".join(["**mean**", "", *means, f"**{published_mean:.3f}** (24 tasks)"]) + " |")
+    unknown = sorted({t for run in per_run for t in run} - {t for t, _, _ in ROBOCASA_TASKS})
+    if unknown:
+        lines += ["", f"Not RoboCasa GR-1 tabletop tasks (left out): {', '.join(unknown)}"]
+    paths = {"md": out / "robocasa_table.md", "csv": out / "robocasa_table.csv"}
+    paths["md"].write_text("\n".join(lines) + "\n")
+    with paths["csv"].open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["task", "group", *[f"{lab}_{k}" for lab in labels for k in ("success_rate", "n", "wilson95_low",
+                                                                                 "wilson95_high")],
+                    "gr00t_n1.6_published"])
+        w.writerows(rows)
+    return paths
+
+
 # ---------------------------------------------------------------------------------------------------- hooks
 try:
     from hydra.experimental.callback import Callback as _HydraCallback
@@ -326,13 +391,24 @@ class TableCallback(_HydraCallback):
 
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m gala_exp.eval.tables", description=__doc__.split("\n")[0])
-    p.add_argument("sweep_dir", help="a Hydra sweep directory (one subdirectory per job)")
+    p.add_argument("sweep_dir", nargs="+", help="a Hydra sweep directory (one subdirectory per job); with "
+                                                "--robocasa, closed-loop run directories")
+    p.add_argument("--robocasa", action="store_true", help="App. C's per-task table of closed-loop runs beside "
+                                                           "GR00T N1.6's published success rates")
     p.add_argument("--out", default=None, help="where table.md/csv/png go (default: the sweep directory)")
     p.add_argument("--metrics", nargs="*", default=None, help="metrics to tabulate (default: all numeric ones)")
     p.add_argument("--group-by", nargs="*", default=None, help="override keys defining a row (default: all "
                                                                 "overrides minus --ignore)")
     p.add_argument("--ignore", nargs="*", default=["seed"], help="override keys averaged over (default: seed)")
     args = p.parse_args(argv)
+    if args.robocasa:
+        paths = robocasa_table(args.sweep_dir, args.out)
+        print(paths["md"].read_text())
+        print(f"wrote {', '.join(str(p) for p in paths.values())}")
+        return 0
+    if len(args.sweep_dir) != 1:
+        p.error("one sweep directory (several only with --robocasa)")
+    args.sweep_dir = args.sweep_dir[0]
     records = collect(args.sweep_dir)
     rows = aggregate(records, args.group_by, ignore=args.ignore, metrics=args.metrics)
     paths = write_table(rows, args.out or args.sweep_dir, title=Path(args.sweep_dir).name)

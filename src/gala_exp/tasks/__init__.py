@@ -10,6 +10,7 @@
     publish           gala_exp.tasks.publish           fit + evaluate + write a zoo entry
     make_mini         gala_exp.tasks.make_mini         build the embedded mini corpus
     show_embodiments  gala_exp.tasks.show_embodiments  a picture of every embodiment's canonical cloud
+    serve             gala_exp.tasks.serve             serve a policy over GR00T's protocol until `kill`
 
 A task is a function ``(cfg, **its node's keys) -> metrics`` or ``-> (metrics, checkpoint)``; whatever it returns,
 ``metrics.json`` records it with the seed, the command-line overrides, the git commit and the checkpoint

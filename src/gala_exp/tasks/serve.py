@@ -1,0 +1,28 @@
+"""The `serve` task: serve ``cfg.policy`` over GR00T's policy-server protocol until a client calls ``kill``.
+
+``python run.py experiment=serve_policy [policy=random|constant|replay] [server.port=5555]`` (settings:
+``conf/experiment/serve_policy.yaml``; protocol: :mod:`gala_exp.eval.sim.server`). Returns the request and error
+counts, which ``metrics.json`` records when the server stops.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import hydra
+
+from gala_exp.eval.sim.server import serve
+
+log = logging.getLogger(__name__)
+
+__all__ = ["serve_task"]
+
+
+def serve_task(cfg) -> dict:
+    """Instantiate ``cfg.policy`` and serve it on ``cfg.server`` (host, port, api_token, max_message_bytes)."""
+    policy = hydra.utils.instantiate(cfg.policy)
+    s = cfg.server
+    stats = serve(policy, host=str(s.host), port=int(s.port), api_token=s.get("api_token"),
+                  max_message_bytes=int(s.max_message_bytes), ready_file=s.get("ready_file"))
+    log.info("policy server stopped after %d requests (%d errors)", stats["requests"], stats["errors"])
+    return stats
