@@ -14,13 +14,6 @@ config:
       channels: [32, 64, 128, 128, 128]
       weights: null
       frozen: true
-    point_encoder:
-      _target_: gala_exp.models.components.points.PointNetEncoder
-      out_dim: 128
-      num_tokens: 8
-      hidden: [64, 128, 256]
-      pooling: max
-      num_heads: 4
     visual_codebook:
       _target_: gala_exp.models.components.quantizer.VectorQuantizer
       num_codes: 16
@@ -49,9 +42,6 @@ config:
       cosine: true
       entropy_weight: 0.0
       entropy_temperature: 0.1
-    _target_: gala_exp.models.latent_action.module.LatentActionModule
-    latent_dim: 128
-    visual_target_momentum: 1.0
     transformer:
       _target_: gala_exp.models.components.transformer.SpatioTemporalTransformer
       dim: 128
@@ -79,6 +69,16 @@ config:
       chunk_size: 256
       decoder_start_tokens: false
       decoder_latent_norm: true
+    _target_: gala_exp.models.latent_action.module.LatentActionModule
+    latent_dim: 128
+    point_encoder:
+      _target_: gala_exp.models.components.points.PointNetEncoder
+      out_dim: 128
+      num_tokens: 8
+      hidden: [64, 128, 256]
+      pooling: max
+      num_heads: 4
+    visual_target_momentum: 1.0
     num_views: 2
     num_points: 256
     num_keypoints: 11
@@ -102,17 +102,17 @@ config:
     figure_samples: 3
 weights:
   file: gala.mini.safetensors
-  sha256: f3b3aeb56ff6b0439d566a61b8d8ada91e81ffb433170cc3710040815c7db7c4
+  sha256: bd8646656469ae0dd7358b31e836bec564c32a868dc5b43a0c91eac3f042977d
   size: 8651262
   format: safetensors
 fingerprint:
   file: gala.mini.fingerprint.safetensors
-  sha256: ea6529b52ddd58b323eec69725ad32168c28e0f3aef28e4eef325abea15b7204
+  sha256: 477126fe12f2c9ea6fee2570f0a32f538e18ba84accf1fb19331ed3a3810d0df
   size: 687352
   rtol: 0.0001
   atol: 1.0e-06
   samples: 4
-  code_version: a32ec65547cea074385cf3557c01df9c32c8c65e
+  code_version: df1ce4d187ea16b8b095bfcf7d166de09f1ebfe8
 data:
   dataset: mini
   seed: 42
@@ -135,80 +135,80 @@ data:
     axis_convention: null
     goal_offset_s: 0.8
     frames: [start, goal]
-code_version: 482836e70b91284708607cf7e20a47be55e18173
+code_version: df1ce4d187ea16b8b095bfcf7d166de09f1ebfe8
 metrics:
 - name: loss
-  value: 0.07618031650781631
+  value: 0.07880696654319763
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/visual
-  value: 0.020357651636004448
+  value: 0.02040538378059864
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/vq_visual
-  value: 0.0004487002734094858
+  value: 0.001182183506898582
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/chamfer
-  value: 0.015577229671180248
+  value: 0.017412958666682243
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/vq_geometric
-  value: 0.0017490297323092818
+  value: 0.0004414637805894017
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/visual
-  value: 0.01979185827076435
+  value: 0.01986129954457283
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/vq_visual
-  value: 0.0005378532805480063
+  value: 0.001139286789111793
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/chamfer
-  value: 0.016148244962096214
+  value: 0.017935141921043396
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/vq_geometric
-  value: 0.0015697432681918144
+  value: 0.0004292564117349684
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: codebook/visual/perplexity
-  value: 10.830036163330078
+  value: 11.222421646118164
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: codebook/visual/used_codes
-  value: 13.22449016571045
+  value: 13.163265228271484
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
@@ -222,14 +222,14 @@ metrics:
   seeds: [42]
   split: val
 - name: codebook/geometric/perplexity
-  value: 5.783451557159424
+  value: 5.6741437911987305
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: codebook/geometric/used_codes
-  value: 7.040816307067871
+  value: 7.408163070678711
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
@@ -243,42 +243,42 @@ metrics:
   seeds: [42]
   split: val
 - name: visual_pred
-  value: 0.020479928702116013
+  value: 0.020527707412838936
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: visual_copy
-  value: 0.03217373043298721
+  value: 0.03217048943042755
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: visual_shuffled
-  value: 0.023085573688149452
+  value: 0.023654093965888023
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: chamfer_pred
-  value: 0.015624131076037884
+  value: 0.0175229050219059
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: chamfer_copy
-  value: 0.03318595141172409
+  value: 0.03311543166637421
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: chamfer_shuffled
-  value: 0.03194248676300049
+  value: 0.032465435564517975
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'

@@ -28,10 +28,6 @@ config:
       cosine: true
       entropy_weight: 0.0
       entropy_temperature: 0.1
-    _target_: gala_exp.models.latent_action.module.LatentActionModule
-    latent_dim: 128
-    point_encoder: null
-    visual_target_momentum: 1.0
     geometric_codebook: null
     transformer:
       _target_: gala_exp.models.components.transformer.SpatioTemporalTransformer
@@ -56,6 +52,10 @@ config:
     geometry:
       _target_: gala_exp.models.latent_action.geometry_variants.NoGeometry
       _partial_: true
+    _target_: gala_exp.models.latent_action.module.LatentActionModule
+    latent_dim: 128
+    point_encoder: null
+    visual_target_momentum: 1.0
     num_views: 2
     num_points: 256
     num_keypoints: 11
@@ -79,17 +79,17 @@ config:
     figure_samples: 3
 weights:
   file: gala_wo_pc.mini.safetensors
-  sha256: 1bcbc78ff9f51c51e4e1b1fe79b441149b5ee035a96c142e5f5b119ea64a64fc
-  size: 6745441
+  sha256: 767f10b8ae3a919e7b2adf2077c614a77a643c8373a0978fc775be497c0592e5
+  size: 6745433
   format: safetensors
 fingerprint:
   file: gala_wo_pc.mini.fingerprint.safetensors
-  sha256: 4af0fe5a240c59ae722694d1b5fd944ce647dc69eba57a4cfd41c24b6121607a
+  sha256: 65cea917c3db6d27d3a2bf8f05a982617a2425a1fd4e0df4fc1fff4ebec81034
   size: 612052
   rtol: 0.0001
   atol: 1.0e-06
   samples: 4
-  code_version: a32ec65547cea074385cf3557c01df9c32c8c65e
+  code_version: df1ce4d187ea16b8b095bfcf7d166de09f1ebfe8
 data:
   dataset: mini
   seed: 42
@@ -112,52 +112,52 @@ data:
     axis_convention: null
     goal_offset_s: 0.8
     frames: [start, goal]
-code_version: 482836e70b91284708607cf7e20a47be55e18173-dirty
+code_version: df1ce4d187ea16b8b095bfcf7d166de09f1ebfe8
 metrics:
 - name: loss
-  value: 0.043157532811164856
+  value: 0.04456174001097679
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/visual
-  value: 0.019786983728408813
+  value: 0.020195836201310158
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/vq_visual
-  value: 0.002073445823043585
+  value: 0.0023904561530798674
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/visual
-  value: 0.019285501912236214
+  value: 0.01975500024855137
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/vq_visual
-  value: 0.0020115987863391638
+  value: 0.0022204474080353975
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: codebook/visual/perplexity
-  value: 8.025795936584473
+  value: 9.853896141052246
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: codebook/visual/used_codes
-  value: 10.979591369628906
+  value: 11.795918464660645
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
@@ -171,21 +171,21 @@ metrics:
   seeds: [42]
   split: val
 - name: visual_pred
-  value: 0.019902843981981277
+  value: 0.020307185128331184
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: visual_copy
-  value: 0.03217373043298721
+  value: 0.03217048943042755
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: visual_shuffled
-  value: 0.023873675614595413
+  value: 0.023871319368481636
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'

@@ -42,10 +42,6 @@ config:
       cosine: true
       entropy_weight: 0.0
       entropy_temperature: 0.1
-    _target_: gala_exp.models.latent_action.module.LatentActionModule
-    latent_dim: 128
-    point_encoder: null
-    visual_target_momentum: 1.0
     transformer:
       _target_: gala_exp.models.components.transformer.SpatioTemporalTransformer
       dim: 128
@@ -70,6 +66,11 @@ config:
       _target_: gala_exp.models.latent_action.geometry_variants.HandMotionGeometry
       _partial_: true
       hidden: 256
+      keypoint_frame: start
+    _target_: gala_exp.models.latent_action.module.LatentActionModule
+    latent_dim: 128
+    point_encoder: null
+    visual_target_momentum: 1.0
     num_views: 2
     num_points: 256
     num_keypoints: 11
@@ -93,17 +94,17 @@ config:
     figure_samples: 3
 weights:
   file: metis.mini.safetensors
-  sha256: ef5db0f3e793c56ec73eb8c183b3892fddc0f8e9cf444ebd72709740a7f6dda1
-  size: 7636766
+  sha256: e531719de91960d353f8ace03a23ab79a17bec8cfcf9992a13a4aaa00ba29914
+  size: 7636758
   format: safetensors
 fingerprint:
   file: metis.mini.fingerprint.safetensors
-  sha256: 6f2b82d3de73567e024d3164c0781d9bd9695dd4fb09d89ba3d7bc9f8b37af48
-  size: 682580
+  sha256: 6e49563c3e8e2fbdb988c06cecbe77cbea0e8870a0d896272012bdae0aa512b7
+  size: 685068
   rtol: 0.0001
   atol: 1.0e-06
   samples: 4
-  code_version: a32ec65547cea074385cf3557c01df9c32c8c65e
+  code_version: df1ce4d187ea16b8b095bfcf7d166de09f1ebfe8
 data:
   dataset: mini
   seed: 42
@@ -126,80 +127,80 @@ data:
     axis_convention: null
     goal_offset_s: 0.8
     frames: [start, goal]
-code_version: 482836e70b91284708607cf7e20a47be55e18173-dirty
+code_version: df1ce4d187ea16b8b095bfcf7d166de09f1ebfe8
 metrics:
 - name: loss
-  value: 0.05232028663158417
+  value: 0.3382767140865326
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/visual
-  value: 0.020070718601346016
+  value: 0.020374899730086327
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/vq_visual
-  value: 0.0004841677437070757
+  value: 0.0006741778925061226
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/keypoints
-  value: 0.003957072738558054
+  value: 0.22739264369010925
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/vq_geometric
-  value: 0.0016333680832758546
+  value: 0.003937214612960815
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/visual
-  value: 0.019709531217813492
+  value: 0.020037412643432617
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/vq_visual
-  value: 0.0004447117098607123
+  value: 0.0007673825020901859
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/keypoints
-  value: 0.004330137278884649
+  value: 0.06249913573265076
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/vq_geometric
-  value: 0.001690576085820794
+  value: 0.002593867713585496
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: codebook/visual/perplexity
-  value: 10.048864364624023
+  value: 10.61737060546875
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: codebook/visual/used_codes
-  value: 12.26530647277832
+  value: 13.244897842407227
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
@@ -213,7 +214,7 @@ metrics:
   seeds: [42]
   split: val
 - name: codebook/geometric/perplexity
-  value: 6.525216102600098
+  value: 6.345046043395996
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
@@ -234,42 +235,42 @@ metrics:
   seeds: [42]
   split: val
 - name: visual_pred
-  value: 0.02018323726952076
+  value: 0.02051117829978466
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: visual_copy
-  value: 0.03217373043298721
+  value: 0.03217048943042755
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: visual_shuffled
-  value: 0.023458095267415047
+  value: 0.02243988960981369
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: keypoints_pred
-  value: 0.003651712089776993
+  value: 0.24214890599250793
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: keypoints_copy
-  value: 0.02758650667965412
+  value: 0.6649802923202515
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: keypoints_shuffled
-  value: 0.06484828889369965
+  value: 0.9490317702293396
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'

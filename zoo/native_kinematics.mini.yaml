@@ -42,10 +42,6 @@ config:
       cosine: true
       entropy_weight: 0.0
       entropy_temperature: 0.1
-    _target_: gala_exp.models.latent_action.module.LatentActionModule
-    latent_dim: 128
-    point_encoder: null
-    visual_target_momentum: 1.0
     transformer:
       _target_: gala_exp.models.components.transformer.SpatioTemporalTransformer
       dim: 128
@@ -72,6 +68,10 @@ config:
       hidden: 256
       tokens_per_frame: 2
       embodiment_dim: 32
+    _target_: gala_exp.models.latent_action.module.LatentActionModule
+    latent_dim: 128
+    point_encoder: null
+    visual_target_momentum: 1.0
     num_views: 2
     num_points: 256
     num_keypoints: 11
@@ -95,17 +95,17 @@ config:
     figure_samples: 3
 weights:
   file: native_kinematics.mini.safetensors
-  sha256: e7c9625acbea309d0582ddcacc3d2f4950ef78eb27204eeed6e98d8637ebb21b
-  size: 7929018
+  sha256: 684ced50e1b1d928c7ff329602097bf5f7c2b5449f0d1909edf33cecc5d90a5e
+  size: 7929010
   format: safetensors
 fingerprint:
   file: native_kinematics.mini.fingerprint.safetensors
-  sha256: 857075d22dadca25c08651e9a40bbec9127dfaa23fef02ca6d3fbc277f63331e
+  sha256: 4430bb85c09d16a7f8d8df456dfcd2b1496a7e6feefcd6dac4f3c1aeffebf6b0
   size: 681244
   rtol: 0.0001
   atol: 1.0e-06
   samples: 4
-  code_version: a32ec65547cea074385cf3557c01df9c32c8c65e
+  code_version: df1ce4d187ea16b8b095bfcf7d166de09f1ebfe8
 data:
   dataset: mini
   seed: 42
@@ -128,80 +128,80 @@ data:
     axis_convention: null
     goal_offset_s: 0.8
     frames: [start, goal]
-code_version: 482836e70b91284708607cf7e20a47be55e18173-dirty
+code_version: df1ce4d187ea16b8b095bfcf7d166de09f1ebfe8
 metrics:
 - name: loss
-  value: 0.058596838265657425
+  value: 0.05892246589064598
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/visual
-  value: 0.020412348210811615
+  value: 0.020870111882686615
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/vq_visual
-  value: 0.00033083444577641785
+  value: 0.00034277679515071213
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/native
-  value: 0.008001896552741528
+  value: 0.008021808229386806
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: forward/vq_geometric
-  value: 0.000295096542686224
+  value: 0.0003198823251295835
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/visual
-  value: 0.02009737677872181
+  value: 0.02036835066974163
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/vq_visual
-  value: 0.000289845367660746
+  value: 0.0003081290633417666
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/native
-  value: 0.008871969766914845
+  value: 0.008344395086169243
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: backward/vq_geometric
-  value: 0.0002974701055791229
+  value: 0.0003470121882855892
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: codebook/visual/perplexity
-  value: 10.5974760055542
+  value: 10.610092163085938
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: codebook/visual/used_codes
-  value: 13.306122779846191
+  value: 12.918367385864258
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
@@ -215,14 +215,14 @@ metrics:
   seeds: [42]
   split: val
 - name: codebook/geometric/perplexity
-  value: 5.082952499389648
+  value: 5.629140377044678
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: codebook/geometric/used_codes
-  value: 7.081632614135742
+  value: 6.81632661819458
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
@@ -236,28 +236,28 @@ metrics:
   seeds: [42]
   split: val
 - name: visual_pred
-  value: 0.020538195967674255
+  value: 0.02099240943789482
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: visual_copy
-  value: 0.03217373043298721
+  value: 0.03217048943042755
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: visual_shuffled
-  value: 0.022922130301594734
+  value: 0.023880507797002792
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: native_pred
-  value: 0.008110623806715012
+  value: 0.00861962977796793
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
@@ -271,7 +271,7 @@ metrics:
   seeds: [42]
   split: val
 - name: native_shuffled
-  value: 0.09804100543260574
+  value: 0.09420711547136307
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'

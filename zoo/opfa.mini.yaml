@@ -8,13 +8,8 @@ tag: mini
 config:
   overrides: [experiment=zoo_publish, model=opfa, trainer.enable_progress_bar=false]
   resolved:
-    point_encoder:
-      _target_: gala_exp.models.components.points.PointNetEncoder
-      out_dim: 128
-      num_tokens: 8
-      hidden: [64, 128, 256]
-      pooling: max
-      num_heads: 4
+    visual_encoder: null
+    visual_codebook: null
     geometric_codebook:
       _target_: gala_exp.models.components.quantizer.VectorQuantizer
       num_codes: 8
@@ -29,11 +24,6 @@ config:
       cosine: true
       entropy_weight: 0.0
       entropy_temperature: 0.1
-    _target_: gala_exp.models.latent_action.module.LatentActionModule
-    latent_dim: 128
-    visual_target_momentum: null
-    visual_encoder: null
-    visual_codebook: null
     transformer: null
     visual_decoder: null
     geometry:
@@ -41,6 +31,16 @@ config:
       _partial_: true
       hidden: 128
       chunk_size: 256
+    _target_: gala_exp.models.latent_action.module.LatentActionModule
+    latent_dim: 128
+    point_encoder:
+      _target_: gala_exp.models.components.points.PointNetEncoder
+      out_dim: 128
+      num_tokens: 8
+      hidden: [64, 128, 256]
+      pooling: max
+      num_heads: 4
+    visual_target_momentum: null
     num_views: 2
     num_points: 256
     num_keypoints: 11
@@ -64,17 +64,17 @@ config:
     figure_samples: 3
 weights:
   file: opfa.mini.safetensors
-  sha256: 226a162540ee95a0751db67a6520472aa3a1928a9e7c9f51d5473c04b3169695
-  size: 2632401
+  sha256: ab041b5fe5d705e20dc09a7c16b1c8e0632bb4b616bbe745943c844a79e5557c
+  size: 2632393
   format: safetensors
 fingerprint:
   file: opfa.mini.fingerprint.safetensors
-  sha256: abc767e01ced493d22bb405f5b75960d2dc360041b5ed1947971d7d31117cab1
+  sha256: c00010117c502b2a7bfec6d742a5515a9f32358eee1a8a61f882cb72387bbc2d
   size: 695880
   rtol: 0.0001
   atol: 1.0e-06
   samples: 4
-  code_version: a32ec65547cea074385cf3557c01df9c32c8c65e
+  code_version: df1ce4d187ea16b8b095bfcf7d166de09f1ebfe8
 data:
   dataset: mini
   seed: 42
@@ -97,38 +97,38 @@ data:
     axis_convention: null
     goal_offset_s: 0.8
     frames: [start, goal]
-code_version: 482836e70b91284708607cf7e20a47be55e18173-dirty
+code_version: df1ce4d187ea16b8b095bfcf7d166de09f1ebfe8
 metrics:
 - name: loss
-  value: 0.017334286123514175
+  value: 0.020184887573122978
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: recon/chamfer
-  value: 0.01573455147445202
+  value: 0.018101735040545464
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: vq_geometric
-  value: 0.0015997383743524551
+  value: 0.002083154395222664
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: codebook/geometric/perplexity
-  value: 6.76155424118042
+  value: 6.677343845367432
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: codebook/geometric/used_codes
-  value: 7.775510311126709
+  value: 7.836734771728516
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
@@ -142,21 +142,21 @@ metrics:
   seeds: [42]
   split: val
 - name: chamfer_pred
-  value: 0.015162651427090168
+  value: 0.01660069078207016
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: chamfer_copy
-  value: 0.028391361236572266
+  value: 0.028344109654426575
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
   seeds: [42]
   split: val
 - name: chamfer_shuffled
-  value: 0.04297393932938576
+  value: 0.04226253554224968
   evaluator: recon
   protocol: 'gala_exp.eval.recon: the model''s own val step over every batch of the val split, epoch means weighted by batch
     size, global seed 42'
