@@ -6,8 +6,8 @@ How the code weights things (why the batches are built as they are):
 - Every training loss term is a *masked mean per rank* (the visual error over valid views, Chamfer over valid
   hands, the codebook terms over valid latents), and DDP averages the ranks' gradients. The mean of two per-rank
   means is the global masked mean only when the ranks hold equal valid counts, so the training test gives both
-  ranks the same number of valid views and hands (rank r takes samples r, r + 2, ...: Lightning's
-  `DistributedSampler`, no shuffle) and turns the codebooks' restarts and data-dependent init off (they replace
+  ranks the same number of valid views and hands (rank r takes samples r, r + 2, ...: a sampler that shards by
+  itself, as the project's do, since Lightning shuffles the training loaders it shards) and turns the codebooks' restarts and data-dependent init off (they replace
   codes from the batch, which is not the same batch in the two runs).
 - Codebook restarts and data-dependent init are drawn on rank 0 and broadcast, and usage counts are all-reduced
   (`VectorQuantizer`), so the codebooks agree across ranks: a separate test turns both on (dead-code threshold 1, so
@@ -29,7 +29,7 @@ import pytest
 import pytorch_lightning as pl
 import torch
 from hydra.utils import instantiate
-from torch.utils.data import DataLoader, Dataset
+from torch.utils.data import DataLoader, Dataset, Sampler
 
 from gala_testing import compose_config
 
@@ -78,6 +78,32 @@ class _List(Dataset):
         return self.items[i]
 
 
+class _RankSlice(Sampler):
+    """Rank r of R takes samples r, r + R, ... in order (read from torch.distributed when iterated). Lightning
+    shuffles every training loader it shards itself (`DistributedSampler(shuffle=True)`, seeded by `PL_GLOBAL_SEED`),
+    which would deal the valid counts to the ranks by chance (it did: the test passed with seed 0 and failed with the
+    seed an earlier test in the same process had set); like the project's own samplers, this one shards by itself."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+
+    def _rank(self) -> tuple[int, int]:
+        dist = torch.distributed
+        return (dist.get_world_size(), dist.get_rank()) if dist.is_available() and dist.is_initialized() else (1, 0)
+
+    def __iter__(self):
+        world, rank = self._rank()
+        return iter(range(rank, self.n, world))
+
+    def __len__(self) -> int:
+        world, rank = self._rank()
+        return len(range(rank, self.n, world))
+
+
+def _loader(data: list[dict], batch_size: int) -> DataLoader:
+    return DataLoader(_List(data), batch_size=batch_size, sampler=_RankSlice(len(data)))
+
+
 class _Record(pl.Callback):
     """Writes, per rank, the gradients after the first backward (DDP has all-reduced them by then), the first
     step's logged loss, and the codebooks at the end of fit / the metrics at the end of validation."""
@@ -111,7 +137,8 @@ def _trainer(devices: int, out: Path, steps: int = 1) -> pl.Trainer:
     kw = {"strategy": "ddp_spawn"} if devices > 1 else {}
     return pl.Trainer(accelerator="cpu", devices=devices, max_steps=steps, logger=False, enable_checkpointing=False,
                       enable_progress_bar=False, enable_model_summary=False, num_sanity_val_steps=0,
-                      limit_val_batches=0, callbacks=[_Record(str(out))], default_root_dir=str(out), **kw)
+                      limit_val_batches=0, callbacks=[_Record(str(out))], default_root_dir=str(out),
+                      use_distributed_sampler=False, **kw)
 
 
 # Equal valid counts per rank: samples (0, 1) lack the left hand's pair, (4, 5) the right one's, (2, 3) the second
@@ -128,8 +155,8 @@ def test_two_processes_at_b_give_the_loss_and_gradients_of_one_at_2b(tmp_path):
     data = _samples(2 * B, 0, _views_equal, _hands_equal)
     one, two = tmp_path / "one", tmp_path / "two"
     one.mkdir(), two.mkdir()
-    _trainer(1, one).fit(_model(False, tmp_path), DataLoader(_List(data), batch_size=2 * B, shuffle=False))
-    _trainer(2, two).fit(_model(False, tmp_path), DataLoader(_List(data), batch_size=B, shuffle=False))
+    _trainer(1, one).fit(_model(False, tmp_path), _loader(data, 2 * B))
+    _trainer(2, two).fit(_model(False, tmp_path), _loader(data, B))
 
     ref = torch.load(one / "fit_rank0_of1.pt")
     ranks = [torch.load(two / f"fit_rank{r}_of2.pt") for r in range(2)]
@@ -152,7 +179,7 @@ def test_two_processes_at_b_give_the_loss_and_gradients_of_one_at_2b(tmp_path):
     # the bound separates rounding from another objective: one rank's half alone moves the gradient by far more
     half = tmp_path / "half"
     half.mkdir()
-    _trainer(1, half).fit(_model(False, tmp_path), DataLoader(_List(data[0::2]), batch_size=B, shuffle=False))
+    _trainer(1, half).fit(_model(False, tmp_path), _loader(data[0::2], B))
     alone = torch.load(half / "fit_rank0_of1.pt")["grads"]
     assert max(float((alone[k] - g).abs().max()) for k, g in ref["grads"].items()) / overall > 1e-2
 
@@ -160,7 +187,7 @@ def test_two_processes_at_b_give_the_loss_and_gradients_of_one_at_2b(tmp_path):
 def test_codebook_restarts_and_data_init_agree_across_ranks(tmp_path):
     # different data on the two ranks (rank r takes samples r, r + 2, ...), restarts every step a code is unused
     data = _samples(6 * B, 1, lambda i: [True, True], lambda i: [[True, True]] * 2)
-    _trainer(2, tmp_path, steps=3).fit(_model(True, tmp_path), DataLoader(_List(data), batch_size=B, shuffle=False))
+    _trainer(2, tmp_path, steps=3).fit(_model(True, tmp_path), _loader(data, B))
     ranks = [torch.load(tmp_path / f"fit_rank{r}_of2.pt") for r in range(2)]
     books = ranks[0]["codebooks"]
     assert {"visual_codebook.codebook", "geometric_codebook.codebook", "visual_codebook.initialized"} <= books.keys()
