@@ -34,6 +34,7 @@ import json
 import logging
 import math
 import statistics
+import textwrap
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -294,7 +295,8 @@ def write_table(rows: Sequence[Row], out_dir: str | Path, *, title: str = "Sweep
         stds = [0.0 if math.isnan(r.stats[m][1]) else r.stats[m][1] for r in rows]  # n < 2: no error bar
         ax.bar(x, [0.0 if math.isnan(v) else v for v in means], yerr=stds, capsize=4, color="tab:blue")
         ax.set_xticks(x, [r.label for r in rows], rotation=30, ha="right", fontsize=8)
-        ax.set_title(METRIC_LABELS.get(m, m), fontsize=10)
+        # wrapped: a long label ("gripper opening error (normalised, [0, 1])") ran past its panel and was clipped
+        ax.set_title(textwrap.fill(METRIC_LABELS.get(m, m), 30), fontsize=10)
     fig.suptitle(title, fontsize=10)
     fig.savefig(paths["png"], dpi=120)
     return paths
