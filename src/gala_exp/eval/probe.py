@@ -154,9 +154,10 @@ def finger_units(vocabulary) -> list[list[str | None]]:
     return [list(finger_slot_units(e.native_units, len(e.sides))) for e in embs]
 
 
-def build_datamodule(cfg: DictConfig, model: torch.nn.Module | None = None):
-    """``cfg.data`` as the probe's datamodule: stage probe, no augmentation, fixed on-device seed, and what the
-    loaded stage-1 ``model`` reads (``models.factory.data_overrides_for``: METIS's start-frame keypoints)."""
+def _data_overrides(cfg: DictConfig, model: torch.nn.Module | None) -> dict[str, Any]:
+    """What the probe changes in ``cfg.data``: stage probe, no augmentation, the fixed on-device seed, and what the
+    loaded stage-1 ``model`` reads (``models.factory.data_overrides_for``: METIS's start-frame keypoints). One
+    place for both the datamodule and the data digest the embedding cache is keyed by."""
     from gala_exp.models.factory import data_overrides_for
 
     overrides: dict[str, Any] = {"stage": "probe", "augment": None}
@@ -164,7 +165,12 @@ def build_datamodule(cfg: DictConfig, model: torch.nn.Module | None = None):
         overrides.update(data_overrides_for(model, cfg.data))
     if cfg.probe.get("embedding_seed") is not None and "seed" in cfg.data:
         overrides["seed"] = int(cfg.probe.embedding_seed)
-    return hydra.utils.instantiate(cfg.data, **overrides)
+    return overrides
+
+
+def build_datamodule(cfg: DictConfig, model: torch.nn.Module | None = None):
+    """``cfg.data`` as the probe's datamodule, with :func:`_data_overrides`."""
+    return hydra.utils.instantiate(cfg.data, **_data_overrides(cfg, model))
 
 
 # ---------------------------------------------------------------------------------------------------- the probe
@@ -177,7 +183,6 @@ def run_probe(cfg: DictConfig) -> tuple[dict[str, Any], str | None]:
         extract_split,
         model_digest,
     )
-    from gala_exp.models.factory import data_overrides_for
     from gala_exp.models.probe.module import streams_for
 
     pc = cfg.probe
@@ -188,10 +193,7 @@ def run_probe(cfg: DictConfig) -> tuple[dict[str, Any], str | None]:
     partner = (load_stage1(partner_src, config=pc.get("visual_config"), expect_geometry=GEOMETRY_OF["gala_wo_pc"])
                if partner_src else None)
 
-    data_node = OmegaConf.to_container(cfg.data, resolve=True)
-    data_node.update(stage="probe", augment=None, **data_overrides_for(encoder, data_node))
-    if pc.get("embedding_seed") is not None and "seed" in data_node:
-        data_node["seed"] = int(pc.embedding_seed)
+    data_node = {**OmegaConf.to_container(cfg.data, resolve=True), **_data_overrides(cfg, encoder)}
     data_hash = config_digest(data_node)
     hashes = {"primary": model_digest(encoder), "partner": model_digest(partner) if partner is not None else None}
     probe_node = {k: v for k, v in OmegaConf.to_container(pc, resolve=True).items() if k not in ("rerun", "cache")}

@@ -75,10 +75,17 @@ def _cli_list(root: Path) -> int:
     return status
 
 
-def _cli_verify(root: Path, names: Sequence[str]) -> int:
+def _names_or_all(root: Path, names: Sequence[str]) -> list[str]:
+    """The names asked for, else every card in ``root`` (saying so when there is none)."""
     names = builtins.list(names) or list(zoo_dir=root)
     if not names:
         print(f"no cards in {root}")
+    return names
+
+
+def _cli_verify(root: Path, names: Sequence[str]) -> int:
+    names = _names_or_all(root, names)
+    if not names:
         return 0
     failed = 0
     for n in names:
@@ -113,9 +120,8 @@ def _cli_fingerprint(root: Path, names: Sequence[str]) -> int:
     from gala_exp.zoo.fingerprint import FingerprintMismatchError
     from gala_exp.zoo.store import check_fingerprint
 
-    names = builtins.list(names) or list(zoo_dir=root)
+    names = _names_or_all(root, names)
     if not names:
-        print(f"no cards in {root}")
         return 0
     failed = 0
     for n in names:
