@@ -200,6 +200,24 @@ def test_random_resample_without_and_with_replacement():
     assert torch.equal(a, resample(pts, 30, generator=torch.Generator().manual_seed(9)))
 
 
+def test_random_resample_is_a_truncated_random_permutation():
+    """The subset equals the brute-force argsort of the same keys (a random permutation truncated to n), and every
+    point is kept with probability n / M (a binomial 5-sigma band over 4,000 draws)."""
+    pts = torch.randn(4000, 64, 3)
+    gen = torch.Generator().manual_seed(3)
+    _, idx = resample(pts, 16, "random", generator=gen, return_indices=True)
+    keys = torch.rand(4000, 64, generator=torch.Generator().manual_seed(3))
+    brute = keys.argsort(dim=-1)[:, :16]
+    assert torch.equal(idx.sort(dim=-1).values, brute.sort(dim=-1).values)
+    # Same order too, wherever the row has no tied keys (ties among 64 float32 keys are rare).
+    untied = torch.tensor([len(set(k.tolist())) == 64 for k in keys])
+    assert untied.float().mean() > 0.99
+    assert torch.equal(idx[untied], brute[untied])
+    counts = torch.bincount(idx.flatten(), minlength=64).double()
+    p, n = 16 / 64, 4000
+    assert (counts - n * p).abs().max() < 5 * (n * p * (1 - p)) ** 0.5
+
+
 def test_resample_errors():
     pts = torch.randn(2, 10, 3)
     with pytest.raises(ValueError, match="unknown resample method"):

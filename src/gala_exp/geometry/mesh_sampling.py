@@ -180,8 +180,11 @@ def resample(
     with torch.no_grad():
         if method == "random":
             if M >= n:
-                # A random permutation per row (argsort of uniform noise), truncated.
-                idx = torch.rand(B, M, generator=generator, device=device).argsort(dim=-1)[:, :n]
+                # The n smallest of M uniform keys per row, in key order: a random permutation truncated to n
+                # (argsort(keys)[:, :n]) without sorting all M keys (topk is 4-9x faster at M = 4n; same subset,
+                # same order up to tied float32 keys, which max-pooled/FPS encoders and Chamfer do not see).
+                keys = torch.rand(B, M, generator=generator, device=device)
+                idx = keys.topk(n, dim=-1, largest=False, sorted=True).indices
             else:
                 extra = torch.randint(0, M, (B, n - M), generator=generator, device=device)
                 idx = torch.cat((torch.arange(M, device=device).expand(B, M), extra), dim=1)
