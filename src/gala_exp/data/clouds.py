@@ -153,7 +153,7 @@ class CloudBuilder:
     def _robot_keypoints(self, emb, side: str, device: torch.device) -> RobotKeypoints:
         key = (emb.name, side, device)
         if key not in self._keypoints:
-            ee = emb.end_effector(side, device)
+            ee = self._end_effector(emb, side, device)  # the clouds' own: _robots hands its link transforms over
             self._keypoints[key] = RobotKeypoints(ee, emb.keypoint_spec(side, ee.link_names))
         return self._keypoints[key]
 
@@ -300,8 +300,9 @@ class CloudBuilder:
             ee = self._end_effector(emb, side, device)
             kpf = self._robot_keypoints(emb, side, device)
             q = joints[:, :, h, : ee.num_joints].reshape(n * 2, ee.num_joints).to(ee.dtype)
-            pts = ee.point_cloud(q, gen)  # (2n, N, 3) root frame: each frame its own subset of the posed bank
-            kp = kpf(q)  # (2n, K, 3) root frame
+            T = ee.link_transforms(q)  # one FK for the cloud and the keypoints
+            pts = ee.point_cloud(q, gen, transforms=T)  # (2n, N, 3) root frame: each frame its own subset of the bank
+            kp = kpf(q, T)  # (2n, K, 3) root frame
             pts, kp = pts.reshape(n, 2, -1, 3), kp.reshape(n, 2, NUM_KEYPOINT_SLOTS, 3)
             valid = jmask[:, :, h]
             R = (C @ emb.canonical_rotation[side].to(device)).to(pts.dtype)

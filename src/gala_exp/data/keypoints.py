@@ -60,9 +60,10 @@ class RobotKeypoints:
         self.from_link = torch.tensor(is_link, dtype=torch.bool, device=ee.device)
         self.slot_mask = torch.tensor(mask, dtype=torch.bool, device=ee.device)
 
-    def __call__(self, q: torch.Tensor) -> torch.Tensor:
-        """q: (B, J) joints in ``ee.joint_names`` order -> (B, K, 3) root-frame keypoints (masked slots zero)."""
-        T = self.ee.link_transforms(q)[:, self.link_index]  # (B, K, 4, 4)
+    def __call__(self, q: torch.Tensor, transforms: torch.Tensor | None = None) -> torch.Tensor:
+        """q: (B, J) joints in ``ee.joint_names`` order -> (B, K, 3) root-frame keypoints (masked slots zero).
+        ``transforms``: ``ee.link_transforms(q)`` when the caller has it already."""
+        T = (self.ee.link_transforms(q) if transforms is None else transforms)[:, self.link_index]  # (B, K, 4, 4)
         kp = (T[..., :3, :3] @ self.offsets[:, :, None]).squeeze(-1) + T[..., :3, 3]
         # the root slot is the origin of the root frame itself; absent slots are zero
         return torch.where(self.from_link[:, None], kp, torch.zeros_like(kp))

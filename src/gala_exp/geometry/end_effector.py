@@ -808,16 +808,17 @@ class EndEffector:
         T = self._chain.forward_kinematics_tensor(th)  # (frames, B, 4, 4)
         return T[self._link_frames].transpose(0, 1)
 
-    def posed_bank(self, q: torch.Tensor) -> torch.Tensor:
+    def posed_bank(self, q: torch.Tensor, transforms: torch.Tensor | None = None) -> torch.Tensor:
         """Eq. 18-19 before the resample: every bank point moved by FK, the union over links in bank order.
 
         Args:
             q: (B, J) float, joint positions in ``joint_names`` order.
+            transforms: ``link_transforms(q)`` when the caller has it already (one FK for clouds and keypoints).
 
         Returns:
             (B, bank_size, 3) root-frame points in ``self.dtype``; point i belongs to link ``bank_links[i]``.
         """
-        T = self.link_transforms(q)
+        T = self.link_transforms(q) if transforms is None else transforms
         Rt, t = T[..., :3, :3].transpose(-1, -2), T[..., :3, 3]
         # The bank is grouped by link, so each link is one (N_l, 3) @ (B, 3, 3) product: ~10x faster on a CPU than
         # gathering a 4x4 transform per point, and no (B, M, 4, 4) intermediate.
@@ -825,7 +826,7 @@ class EndEffector:
         return torch.cat([parts[l] @ Rt[:, l] + t[:, l, None] for l in range(self.num_links)], dim=1)
 
     def point_cloud(self, q: torch.Tensor, generator: torch.Generator | None = None, *,
-                    return_links: bool = False) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
+                    return_links: bool = False, transforms: torch.Tensor | None = None) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
         """Eq. 18-19: move the banks by FK and resample the union to ``n_points`` (App. A-b).
 
         Every cloud (row of ``q``) is its own uniform subset of ``n_points`` of the ``bank_size`` posed bank points,
@@ -838,6 +839,7 @@ class EndEffector:
                 None: torch's global generator). Unused when ``bank_size == n_points``: the cloud is then the whole
                 posed bank, deterministic and bank-ordered.
             return_links: also return the link (index into ``link_names``) of every point.
+            transforms: ``link_transforms(q)`` when the caller has it already (as :meth:`posed_bank`).
 
         Returns:
             (B, n_points, 3) root-frame points in ``self.dtype``, differentiable in ``q``; with ``return_links`` also
@@ -845,7 +847,7 @@ class EndEffector:
         """
         from gala_exp.geometry.mesh_sampling import resample
 
-        pts = self.posed_bank(q)
+        pts = self.posed_bank(q, transforms)
         if self.bank_size == self.n_points:
             if return_links:
                 return pts, self.bank_links.expand(pts.shape[0], -1)
