@@ -359,6 +359,32 @@ def test_gripper_opening_error_never_enters_finger_err_rad():
     assert large["gripper_err_opening"] == pytest.approx(7.5, rel=1e-5) and small["gripper_err_opening"] < 0.01
 
 
+def test_a_split_without_wrist_entries_has_no_wrist_metrics():
+    """Only gripper samples whose wrist block is invalid: no pos/rot error (absent, never NaN), the opening error
+    and the counts still there."""
+    from gala_exp import embodiments
+    from gala_exp.eval.probe import finger_units
+
+    vocab = embodiments.vocabulary()
+    module = MotionProbeModule({"visual": (1, 4)}, state_dim=3, finger_units=finger_units(vocab)).eval()
+    g = torch.Generator().manual_seed(0)
+    module.fit_normalizer(torch.randn(16, 18, generator=g), torch.ones(16, 3, dtype=torch.bool),
+                          torch.ones(16, 18, dtype=torch.bool))
+    mm = torch.tensor([[False, False, True]] * 2)
+    dm = torch.zeros(2, 18, dtype=torch.bool)
+    dm[:, 6] = True
+    y = torch.randn(2, 18, generator=g)
+    module.probe.forward = lambda state, streams: module.normalizer.normalize(y + 0.25)
+    module.test_step({"state": torch.zeros(2, 3), "streams": {"visual": torch.zeros(2, 1, 4)}, "motion_target": y,
+                      "motion_mask": mm, "motion_dim_mask": dm,
+                      "embodiment": torch.full((2,), vocab.index("robotiq_2f85"))}, 0)
+    module.on_test_epoch_end()
+    r = module.test_results
+    assert "pos_err_m" not in r and "rot_err_deg" not in r and r["n_test_wrist"] == 0
+    assert r["gripper_err_opening"] == pytest.approx(0.25, rel=1e-4) and r["n_test"] == 2
+    assert all(np.isfinite(v) for v in r.values())
+
+
 def test_finger_metrics_need_the_units_and_the_ids():
     """No unit is guessed: a module without finger_units, or a batch without embodiment ids, cannot score fingers."""
     batch = {"state": torch.zeros(1, 3), "streams": {"visual": torch.zeros(1, 1, 4)},

@@ -14,8 +14,8 @@ has std "n/a" (NaN in the CSV), never a crash.
 Rows of a probe sweep are labelled with the paper's method names, in the paper's order (:data:`METHOD_NAMES`);
 the md and png name the probe's metrics with their units (:data:`METRIC_LABELS`: "finger error (rad, revolute
 joints)"), the csv keeps the metric keys (``finger_err_rad_mean``) for programs. A metric of
-:data:`OPTIONAL_METRICS` (the gripper opening error, the prismatic finger error) gets a column only when some job
-has it: a probe split without grippers has no gripper column, rather than one of "n/a".
+:data:`OPTIONAL_METRICS` (the wrist errors, the gripper opening error, the prismatic finger error) gets a column
+only when some job has it: a probe split without grippers has no gripper column, rather than one of "n/a".
 
 CLI: ``python -m gala_exp.eval.tables <sweep_dir> [--out DIR] [--metrics a b ...] [--ignore seed ...]``.
 Simulation (App. C): ``python -m gala_exp.eval.tables --robocasa <run_dir> [<run_dir> ...]`` puts the per-task
@@ -55,8 +55,9 @@ METRIC_LABELS = {"pos_err_m": "wrist position error (m)", "rot_err_deg": "rotati
                  "finger_err_rad": "finger error (rad, revolute joints)",
                  "finger_err_m": "finger error (m, prismatic joints)",
                  "gripper_err_opening": "gripper opening error (normalised, [0, 1])"}
-#: Metrics only some probe splits have (their embodiments): no column when no job reports them.
-OPTIONAL_METRICS = ("finger_err_m", "gripper_err_opening")
+#: Metrics only some probe splits have (their embodiments): no column when no job reports them (a split of grippers
+#: scored on the opening alone has no wrist error either).
+OPTIONAL_METRICS = ("pos_err_m", "rot_err_deg", "finger_err_m", "gripper_err_opening")
 
 
 @dataclass

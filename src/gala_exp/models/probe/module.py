@@ -34,7 +34,6 @@ a Robotiq opening in [0, 1] with hand angles in rad would give a number in no un
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -326,11 +325,6 @@ _ERROR_SUMS = ("pos_sum", "pos_n", "rot_sum", "rot_n",
                *(f"finger_{k}_{u}" for u in FINGER_UNITS for k in ("sum", "n", "rows")))
 
 
-def _ratio(num: Tensor, den: Tensor) -> float:
-    """num / den as a float; NaN where nothing was valid (reported, never hidden as 0)."""
-    return float(num / den) if float(den) > 0 else math.nan
-
-
 # ---------------------------------------------------------------------------------------------------- Lightning
 class MotionProbeModule(pl.LightningModule):
     """Trains :class:`MotionProbe` on cached embeddings (App. B protocol; hyper-parameters from conf/probe/app_b.yaml).
@@ -349,8 +343,8 @@ class MotionProbeModule(pl.LightningModule):
 
     Call :meth:`fit_normalizer` on the training targets before ``Trainer.fit`` (an unfitted normaliser is an
     error). Logged: ``train/loss``, ``val/loss`` (eq. 22 over the whole validation set, from epoch sums, so it does
-    not depend on how the set is batched) and its block terms; test: ``test/pos_err_m``, ``test/rot_err_deg``,
-    per finger unit its :data:`FINGER_METRICS` error (``finger_err_rad``: revolute joints only;
+    not depend on how the set is batched) and its block terms; test: ``test/pos_err_m``, ``test/rot_err_deg`` (present
+    only when the test split has a wrist entry; ``n_test_wrist`` always), per finger unit its :data:`FINGER_METRICS` error (``finger_err_rad``: revolute joints only;
     ``gripper_err_opening``; ``finger_err_m``), present only when the test split has an entry of that unit, and the
     counts behind each (``n_test_finger_entries_<unit>``, ``n_test_finger_samples_<unit>``, always present), also
     kept in :attr:`test_results`.
@@ -444,10 +438,13 @@ class MotionProbeModule(pl.LightningModule):
 
     def on_test_epoch_end(self) -> None:
         s = self.test_sums.compute()
-        results: dict[str, Any] = {
-            "pos_err_m": _ratio(s["pos_sum"], s["pos_n"]),
-            "rot_err_deg": _ratio(s["rot_sum"], s["rot_n"]),
-        }
+        results: dict[str, Any] = {}
+        # A split without a wrist entry (e.g. grippers scored on their opening only) has no wrist error at all:
+        # absent, like a finger unit without entries, so that no NaN reaches metrics.json or a table's mean.
+        if float(s["pos_n"]) > 0:
+            results["pos_err_m"] = float(s["pos_sum"] / s["pos_n"])
+        if float(s["rot_n"]) > 0:
+            results["rot_err_deg"] = float(s["rot_sum"] / s["rot_n"])
         for unit in FINGER_UNITS:  # a unit without a test entry has no error at all: absent, not NaN, not 0
             if float(s[f"finger_n_{unit}"]) > 0:
                 results[FINGER_METRICS[unit]] = float(s[f"finger_sum_{unit}"] / s[f"finger_n_{unit}"])
