@@ -102,6 +102,35 @@ def test_an_invalid_hand_is_a_labelled_empty_panel_not_the_zero_cloud(gala):
             assert not np.all(pts == 0, axis=-1).any()
 
 
+def test_metis_draws_only_the_valid_keypoint_slots(tmp_path):
+    """A gripper has 3 of the 11 keypoint slots: its panels show 3 points each (a dexterous hand all 11), and the
+    empty slots' zeros are never drawn at the origin (issue 11)."""
+    from gala_exp.embodiments.keypoints import NUM_KEYPOINT_SLOTS as K
+
+    cfg = compose_config(["model=metis", "++data.num_views=1", "model.transformer.depth=1"], tmp_path=tmp_path)
+    torch.manual_seed(0)
+    metis = hydra.utils.instantiate(cfg.model).eval()
+    batch = synthetic_batch()
+    g = torch.Generator().manual_seed(1)
+    slots = torch.ones(3, 2, 2, K, dtype=torch.bool)
+    slots[1, :, 0, 3:] = False  # sample 1's left hand: a gripper, 3 valid slots
+    slots = slots & batch["points_mask"][..., None]
+    kp = torch.randn(3, 2, 2, K, 3, generator=g) + 2.0  # far from the origin
+    kp = torch.where(slots[..., None], kp, torch.zeros(()))
+    batch.update(keypoints=kp, keypoints_mask=batch["points_mask"], keypoints_slot_mask=slots,
+                 keypoints_in_start=kp, keypoints_in_start_slot_mask=slots)
+    fig = metis.reconstruction_figure(batch, num_samples=2, embodiment_names=EMBODIMENTS, source_names=SOURCES)
+    counts = {}
+    for r, row in enumerate(fig.subfigs):
+        for side in ("left", "right"):
+            for ax in hand_axes(row, side):
+                (scatter,) = ax.collections
+                pts = np.stack(scatter._offsets3d, axis=-1)
+                assert not np.all(np.abs(pts) < 1e-6, axis=-1).any(), (r, side)  # no empty slot at the origin
+                counts.setdefault((r, side), set()).add(len(pts))
+    assert counts[(1, "left")] == {3} and counts[(1, "right")] == {K} and counts[(0, "right")] == {K}
+
+
 def test_names_fall_back_to_ids_and_rows_prefer_distinct_sources():
     batch = synthetic_batch()
     assert row_label(batch, 0) == "source: dataset id 1 · embodiment: embodiment id 2 · episode 7, frame 12"

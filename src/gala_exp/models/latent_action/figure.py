@@ -11,7 +11,8 @@ clouds, so equal aspect) or, for joint vectors, the same x and y limits, so a re
 directly. A hand without a valid start -> goal pair (``valid`` false: ``points_mask`` / ``keypoints_mask`` /
 ``native_mask`` false in a frame) is one labelled empty panel: the all-zero cloud that stands in for it in the batch
 is not data and is never drawn; likewise an absent start of a pair whose goal is drawn (OPFA reconstructs each
-frame alone) is a "start: not present" panel. Each row names the sample's source (the batch's ``dataset`` id)
+frame alone) is a "start: not present" panel, and a keypoint cloud shows its valid slots only (a gripper's 3 of 11:
+METIS's empty slots are zeros in the batch, not points at the origin). Each row names the sample's source (the batch's ``dataset`` id)
 and embodiment (its ``embodiment`` id) through the vocabularies the caller passes: the model knows ids, the data
 config knows names (``GalaDataModule.source_names`` / ``embodiment_names``;
 :class:`gala_exp.callbacks.ReconstructionFigure` hands them over), and a name the caller did not give shows as its
@@ -132,6 +133,9 @@ def draw_reconstruction(data: FigureData, *, plot: str, metric: str | None, rows
     src_valid = valid if data.source_valid is None else data.source_valid.detach().cpu().bool().numpy() & valid
     err = data.error.detach().float().cpu().numpy()
     M, H = src.shape[:2]
+    everywhere = np.ones(src.shape[:3], dtype=bool)
+    src_pts, tgt_pts = (everywhere if m is None else m.detach().cpu().bool().numpy()
+                        for m in (data.source_points, data.target_points))
     if len(rows) != M:
         raise ValueError(f"draw_reconstruction: {len(rows)} row labels for {M} samples")
     if plot not in ("points", "vector"):
@@ -148,8 +152,13 @@ def draw_reconstruction(data: FigureData, *, plot: str, metric: str | None, rows
                 _absent(sub.add_subplot(grid[0, 3 * h: 3 * h + 3]), f"{side} hand", _NO_PAIR)
                 continue
             # (style, values, caption, is data): an absent start (OPFA's goal-only pairs) is not data either
-            panels = [("start", src[i, h], "start", bool(src_valid[i, h])), ("goal", tgt[i, h], "goal", True),
-                      ("pred", pred[i, h], data.label, True)]
+            if plot == "points":  # only the points that are data (METIS's empty keypoint slots are not)
+                s_i, t_i = src[i, h][src_pts[i, h]], tgt[i, h][tgt_pts[i, h]]
+                p_i = pred[i, h][tgt_pts[i, h]]
+            else:
+                s_i, t_i, p_i = src[i, h], tgt[i, h], pred[i, h]
+            panels = [("start", s_i, "start", bool(src_valid[i, h]) and len(s_i) > 0),
+                      ("goal", t_i, "goal", True), ("pred", p_i, data.label, True)]
             drawn = [values for _, values, _, present in panels if present]
             if plot == "points":
                 center, half = _cube([values[::step] for values in drawn])

@@ -196,7 +196,9 @@ class FigureData(NamedTuple):
     """What :meth:`LatentActionModule.reconstruction_figure` draws: ``source``, ``target``, ``pred`` (M, H, ...) (clouds
     or vectors per hand), ``error`` (M, H), ``valid`` (M, H) bool (the prediction has a target: false draws the hand
     as absent), ``label`` the name of ``pred`` in the titles, ``source_valid`` (M, H) bool or None (= ``valid``):
-    the start is data (OPFA reconstructs a goal whose start may be absent)."""
+    the start is data (OPFA reconstructs a goal whose start may be absent). ``source_points`` / ``target_points``
+    (M, H, N) bool or None (= every point): which points of a cloud are data — METIS's empty keypoint slots are
+    zeros, not points at the origin; the prediction is drawn on the target's points (the loss's slots)."""
 
     source: Tensor
     target: Tensor
@@ -205,6 +207,8 @@ class FigureData(NamedTuple):
     valid: Tensor
     label: str
     source_valid: Tensor | None = None
+    source_points: Tensor | None = None
+    target_points: Tensor | None = None
 
 
 class GeometryVariant(nn.Module):
@@ -627,6 +631,12 @@ class HandMotionGeometry(PerHandGeometry):
         """The copy-the-start baseline over the same slots as :meth:`error`."""
         kp, slots = frames.data["keypoints"], frames.data["slot_mask"]
         return _slot_masked_mse(kp[:, 0], kp[:, 1], slots[:, 1], frames.pair_mask)
+
+    def figure_data(self, model, batch: Mapping[str, Any]) -> FigureData | None:
+        tr = self.run(model, batch, update=False, backward=False)
+        slots = tr.frames.data["slot_mask"]
+        return FigureData(self.source(tr.frames), self.target(tr.frames), tr.geometric.pred, tr.geometric.err,
+                          tr.frames.pair_mask, "predicted goal", source_points=slots[:, 0], target_points=slots[:, 1])
 
 
 class NativeGeometry(PerHandGeometry):
