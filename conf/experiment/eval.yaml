@@ -3,9 +3,11 @@
 # python run.py experiment=eval zoo=gala.mini evaluator=recon
 # python run.py experiment=eval zoo=metis.mini evaluator=motion_probe
 # python run.py experiment=eval ckpt_path=logs/train/runs/<time>/checkpoints/last.ckpt evaluator=recon
+# python run.py experiment=eval evaluator=sim_mini policy=scripted   (closed loop, App. C; eval/sim/evaluator.py)
 defaults:
   - /probe: app_b          # the motion_probe evaluator's settings (App. B); unused by recon
-  - /evaluator: recon      # recon | motion_probe
+  - /evaluator: recon      # recon | motion_probe | sim_mini (closed loop: measures a policy, not a model)
+  - /policy: null          # sim evaluators only: scripted | random | constant | replay
   - override /task: eval
 task_name: eval
 ckpt_config: null          # ckpt_path only: the run's composed config; null = <run>/.hydra/config.yaml above it

@@ -23,7 +23,7 @@ from gala_exp.tasks.runs import hydra_choices
 
 log = logging.getLogger(__name__)
 
-__all__ = ["data_differences", "evaluate"]
+__all__ = ["data_differences", "evaluate", "evaluate_policy"]
 
 
 def data_differences(card: Any, cfg: DictConfig, data_choice: str | None = None) -> list[str]:
@@ -52,9 +52,12 @@ def evaluate(cfg: DictConfig) -> tuple[dict[str, float], str]:
     ``data.contract``; a different data config is allowed, and every difference is logged as a warning
     (:func:`data_differences`), since sizes such as ``num_points`` must still agree).
     """
-    source = model_source(cfg)
     if cfg.get("evaluator") is None:
-        raise ValueError("evaluate: no evaluator configured; add evaluator=recon or evaluator=motion_probe")
+        raise ValueError("evaluate: no evaluator configured; add evaluator=recon, evaluator=motion_probe or "
+                         "evaluator=sim_mini")
+    if _is_policy_evaluator(cfg.evaluator):
+        return evaluate_policy(cfg)
+    source = model_source(cfg)
     if source.zoo is not None:
         from gala_exp import zoo
 
@@ -68,3 +71,47 @@ def evaluate(cfg: DictConfig) -> tuple[dict[str, float], str]:
     metrics = run_evaluator(evaluator, model, cfg, source)
     print(format_table(metrics, title=f"{getattr(evaluator, 'name', 'evaluator')} on {source.label}"))
     return metrics, source.label
+
+
+def _is_policy_evaluator(node: DictConfig) -> bool:
+    """Whether the evaluator node builds a policy evaluator (its class says ``needs_policy``), without building it."""
+    target = node.get("_target_") if isinstance(node, DictConfig) else None
+    if not target:
+        return False
+    try:
+        cls = hydra.utils.get_class(str(target))
+    except Exception:  # noqa: BLE001 - not a class (a function target): a model evaluator
+        return False
+    return bool(getattr(cls, "needs_policy", False))
+
+
+def evaluate_policy(cfg: DictConfig) -> tuple[dict[str, float], str]:
+    """A simulation evaluator (``needs_policy``, e.g. ``evaluator=sim_mini``): measure ``cfg.policy`` — or the policy
+    served at ``evaluator.server`` — in closed loop. Returns (metrics, policy label) for metrics.json."""
+    if cfg.get("zoo") or cfg.get("ckpt_path"):
+        raise ValueError("evaluate: a simulation evaluator measures a policy, and a stage-1 model is not one (zoo= / "
+                         "ckpt_path= name stage-1 latent action models). Pass policy=scripted|random|constant|replay, "
+                         "or evaluator.server.port=<port> for a policy served by `python run.py "
+                         "experiment=serve_policy`")
+    evaluator = hydra.utils.instantiate(cfg.evaluator, _convert_="all")
+    policy = evaluator.policy_from_server()
+    if policy is not None:
+        label = f"policy server {policy.address}"
+        if cfg.get("policy") is not None:
+            log.warning("evaluator.server is set: the served policy is evaluated, cfg.policy (%s) is not",
+                        cfg.policy.get("_target_"))
+    else:
+        if cfg.get("policy") is None:
+            raise ValueError(f"evaluate: evaluator {getattr(evaluator, 'name', '?')!r} needs a policy: pass "
+                             "policy=scripted (the embedded suite's expert), policy=random, policy=constant, "
+                             "policy=replay, or evaluator.server.port=<port> for a served one")
+        policy = hydra.utils.instantiate(cfg.policy, _convert_="all")
+        label = f"policy {hydra_choices().get('policy') or cfg.policy.get('_target_')}"
+    try:
+        metrics = evaluator(policy=policy, out_dir=cfg.paths.output_dir)
+    finally:
+        close = getattr(policy, "close", None)
+        if callable(close):
+            close()
+    print(format_table(metrics, title=f"{getattr(evaluator, 'name', 'evaluator')} on {label}"))
+    return metrics, label

@@ -1,0 +1,21 @@
+# The embedded GR-1 tabletop suite in closed loop (App. C's protocol at a size a 2-core machine finishes in minutes):
+# python run.py experiment=eval evaluator=sim_mini policy=scripted      (or policy=random, or evaluator.server.port=N)
+# Outputs in <run dir>/sim: episodes.jsonl, per_task.{md,csv}, success.png, videos/<task>/ep000_*.mp4, metrics.json.
+_target_: gala_exp.eval.sim.evaluator.SimEvaluator
+name: sim_mini
+tasks: null              # null = every task of the suite (gala_exp.eval.sim.envs.TASKS); or a list of task ids
+episodes: 5              # per task (App. C: 50)
+max_steps: 720           # App. C: each episode is limited to 720 simulation steps
+action_steps: 16         # App. C: a chunk of 16 actions executed whole
+seed: ${seed}            # episode seeds derive from (seed, task, episode): same seed, same layouts
+workers: 2               # episode worker processes (0 = in this process)
+videos_per_task: 1       # the first episode of each task as mp4 (ego view)
+fps: 20                  # RoboCasa GR-1 data's rate
+server: null             # {host: 127.0.0.1, port: 5555, api_token: null, timeout_ms: 15000}: a served policy instead
+out_subdir: sim
+progress: true           # a progress bar over episodes (stderr)
+env:
+  _target_: gala_exp.eval.sim.envs.SimEnvFactory
+  image_size: 128        # ego view, letterboxed as RoboCasa stores it (content rows as fractions of the frame)
+  render: true
+  max_steps: ${..max_steps}
