@@ -73,3 +73,92 @@ class FakeEnvFactory:
 
     def __call__(self, task: str) -> FakeGR1Env:
         return FakeGR1Env(task, **{**self.default, **self.per_task.get(task, {})})
+
+
+class FakeSimEnv(gym.Env):
+    """A fake of the embedded suite's replayable env: 29 joints that move halfway to their targets each step, a
+    seeded privileged ``goal`` for ``left_arm[0]`` (success within 0.01 of it: ``terminated``), the
+    ``get_sim_state`` / ``set_sim_state`` / ``render_ego`` trio the demonstration writer replays, and an ego view
+    that is a deterministic picture of the state (so a replayed frame can be checked against the live one)."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, task: str = "fake", render: bool = True, image_size: int = 16, max_steps: int = 720) -> None:
+        self.task, self.render_on, self.image_size, self.max_steps = task, render, image_size, max_steps
+        self.q, self.goal, self.t = np.zeros(29), 0.0, 0
+        self.observation_space = gym.spaces.Dict({})
+        self.action_space = gym.spaces.Dict({f"action.{p}": gym.spaces.Box(-5, 5, (d,)) for p, d in PARTS.items()})
+
+    def _parts(self, vec):
+        out, i = {}, 0
+        for p, d in PARTS.items():
+            out[p] = vec[i:i + d]
+            i += d
+        return out
+
+    def render_ego(self) -> np.ndarray:
+        img = np.zeros((self.image_size, self.image_size, 3), np.uint8)
+        img[..., 0] = int(np.clip(self.q[0] * 200, 0, 255))
+        img[..., 1] = int(self.goal * 255)
+        img[: self.image_size // 2, :, 2] = (self.t * 7) % 256
+        return img
+
+    def _obs(self):
+        obs = {f"state.{p}": v.copy() for p, v in self._parts(self.q).items()}
+        obs["annotation.human.coarse_action"] = f"move the left shoulder for {self.task}"
+        if self.render_on:
+            obs["video.ego_view"] = self.render_ego()
+        return obs
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.q, self.t = np.zeros(29), 0
+        self.goal = float(self.np_random.uniform(0.3, 1.0))
+        return self._obs(), {}
+
+    def step(self, action):
+        target = np.concatenate([np.asarray(action[f"action.{p}"], np.float64).reshape(d) for p, d in PARTS.items()])
+        self.q = self.q + 0.5 * (target - self.q)
+        self.t += 1
+        success = abs(self.q[0] - self.goal) < 0.01
+        return self._obs(), float(success), success, (not success) and self.t >= self.max_steps, {"success": success}
+
+    def get_sim_state(self) -> np.ndarray:
+        return np.concatenate([self.q, [self.goal, self.t]])
+
+    def set_sim_state(self, state) -> None:
+        state = np.asarray(state, np.float64)
+        self.q, self.goal, self.t = state[:29].copy(), float(state[29]), int(state[30])
+
+
+class FakeSimEnvFactory:
+    """Picklable ``task -> FakeSimEnv``."""
+
+    def __init__(self, **kw) -> None:
+        self.kw = kw
+
+    def __call__(self, task: str) -> FakeSimEnv:
+        return FakeSimEnv(task, **self.kw)
+
+
+class FakeExpert:
+    """A privileged 'expert' of :class:`FakeSimEnv`: commands ``left_arm[0]`` to the env's goal, but never beyond
+    ``reach`` (goals above it fail: a known success rate, (reach - 0.3) / 0.7)."""
+
+    def __init__(self, reach: float = 0.85) -> None:
+        self.reach, self.env, self.calls = reach, None, 0
+
+    def bind_env(self, env) -> None:
+        self.env = env
+
+    def reset(self, seed=None) -> None:
+        pass
+
+    def get_modality_config(self):
+        return {}
+
+    def get_action(self, obs):
+        self.calls += 1
+        chunk = {f"action.{p}": np.zeros((16, d)) for p, d in PARTS.items()}
+        chunk["action.left_arm"][:, 0] = min(self.env.goal, self.reach)
+        return chunk
