@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from omegaconf import OmegaConf
 
 
 REPO = Path(__file__).resolve().parents[1]
@@ -187,13 +188,22 @@ def main(argv=None) -> dict:
     batches = [dm.make_geometry(next(it), train=True) for _ in range(4)]
     del it
     results["load_avg_start"] = os.getloadavg()
+    base_data = OmegaConf.to_container(cfg.data, resolve=True)
     for name in models:
         mcfg = compose(["experiment=stage1", f"model={name}", *args.overrides])
         torch.manual_seed(0)
         model = hydra.utils.instantiate(mcfg.model)
         model.log = lambda *a, **k: None  # outside a Trainer; logging is not what is timed
         model.log_dict = lambda *a, **k: None
-        r = measure_model(dm, model, batches, n_steps, rounds, warmup)
+        mdm, mbatches = dm, batches
+        if OmegaConf.to_container(mcfg.data, resolve=True) != base_data:  # e.g. METIS: data.keypoint_frame=start
+            mdm = hydra.utils.instantiate(mcfg.data)
+            mdm.prepare_data()
+            mdm.setup("fit")
+            mit = iter(mdm.train_dataloader())
+            mbatches = [mdm.make_geometry(next(mit), train=True) for _ in range(4)]
+            del mit
+        r = measure_model(mdm, model, mbatches, n_steps, rounds, warmup)
         r["samples_per_s"] = bs / r["real_loader_s"]
         results["models"][name] = r
     results["load_avg"] = os.getloadavg()
