@@ -1,0 +1,266 @@
+"""Stage 2's view of a batch (App. E-b; DESIGN §9, the authors' released GR-1 pipeline): the ego-view transform,
+the sin/cos state encoding, per-key action normalisation in the released key order, and the instruction text.
+
+::
+
+    SampleBatch (datamodule, stage="stage2")            VLA batch (models/vla)
+      image   (B, 2, V, 3, H, W) uint8  ── [:, 0, 0] ──► GR1VideoTransform ──► image (B, 3, 224, 224) float [0, 1]
+      state   (B, S) in state_keys order ─────────────► encode_state ──► state (B, 128): per key [sin v, cos v]
+      action  (B, 16, A) in action_keys order ────────► ActionNormalizer ──► action (B, 16, 128), mean-std per key
+      language (instruction)  ────────────────────────► instruction_text (the text after "prefix:")
+
+Facts from the released code (DESIGN §9): GR-1 is embodiment id 24; state keys each as [sin(values), cos(values)],
+not normalised, 58-d padded to 128; actions mean-std normalised per key, 29-d in the order right_arm, right_hand,
+left_arm, left_hand, waist, padded to 128; the ego view is RoboCasa's letterboxed 256x256 frame whose content is
+rows 43..210 (168 x 256), cropped to it, then a 0.95 crop (random in training, centred in evaluation), resized to
+224, colour jitter in training only. The crop is written as fractions of the frame, so the embedded suite's 128x128
+renders (letterboxed the same way) crop alike. *Readings*: the jitter's strengths (brightness 0.3, contrast 0.4,
+saturation 0.5, hue 0.08: GR00T's GR-1 transform values as we read them) and its hue rotation in YIQ space (no
+torchvision here); a dimension whose std is below ``min_std`` is only centred.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from torch import Tensor
+
+__all__ = ["GR1_EMBODIMENT_ID", "PAD_DIM", "RELEASED_ACTION_KEYS", "ActionNormalizer", "GR1VideoTransform",
+           "encode_state", "instruction_text"]
+
+GR1_EMBODIMENT_ID = 24  # the released checkpoint's GR-1 slot of its 32 per-embodiment MLPs
+PAD_DIM = 128  # state and action vectors are padded to this width
+RELEASED_ACTION_KEYS = ("right_arm", "right_hand", "left_arm", "left_hand", "waist")
+#: RoboCasa's letterbox: content rows 43..210 of a 256-row frame (168 rows), every column.
+CONTENT_TOP, CONTENT_HEIGHT = 43 / 256, 168 / 256
+
+
+def instruction_text(text: str) -> str:
+    """GR00T's coarse-action strings carry a "prefix: instruction" form (``unlocked_waist: pick the ...``): the
+    text after the first ':' (stripped), or the whole text when it has none."""
+    head, sep, tail = str(text).partition(":")
+    out = tail.strip() if sep else head.strip()
+    if not out:
+        raise ValueError(f"empty instruction in {text!r}")
+    return out
+
+
+def _check_keys(keys: Sequence[tuple[str, int]], what: str) -> list[tuple[str, int]]:
+    keys = [(str(k), int(d)) for k, d in keys]
+    if not keys or len({k for k, _ in keys}) != len(keys) or any(d < 1 for _, d in keys):
+        raise ValueError(f"{what}: need distinct (name, dim >= 1) pairs, got {keys}")
+    return keys
+
+
+def encode_state(state: Tensor, mask: Tensor | None, keys: Sequence[tuple[str, int]], pad: int = PAD_DIM
+                 ) -> tuple[Tensor, Tensor]:
+    """(B, sum dims) state in ``keys`` order -> (B, pad) [sin v_k, cos v_k] per key k, and its (B, pad) mask.
+
+    An entry whose value is invalid (``mask`` false) is 0 in both its sin and cos slots and masked."""
+    keys = _check_keys(keys, "encode_state")
+    total = sum(d for _, d in keys)
+    if state.ndim != 2 or state.shape[1] < total:
+        raise ValueError(f"encode_state: state must be (B, >= {total}) for keys {keys}, got {tuple(state.shape)}")
+    if 2 * total > pad:
+        raise ValueError(f"encode_state: {2 * total} sin/cos values do not fit in {pad}")
+    B = state.shape[0]
+    m = torch.ones(B, total, dtype=torch.bool, device=state.device) if mask is None else mask[:, :total].bool()
+    x = state[:, :total].double()
+    if not bool(torch.isfinite(x[m]).all()):
+        raise ValueError("encode_state: a valid state entry is not finite")
+    out = torch.zeros(B, pad, dtype=torch.float32, device=state.device)
+    out_mask = torch.zeros(B, pad, dtype=torch.bool, device=state.device)
+    i = o = 0
+    for _, d in keys:
+        v, mv = x[:, i:i + d], m[:, i:i + d]
+        out[:, o:o + d] = torch.where(mv, torch.sin(v), 0.0).float()
+        out[:, o + d:o + 2 * d] = torch.where(mv, torch.cos(v), 0.0).float()
+        out_mask[:, o:o + d] = mv
+        out_mask[:, o + d:o + 2 * d] = mv
+        i, o = i + d, o + 2 * d
+    return out, out_mask
+
+
+@dataclass
+class ActionNormalizer:
+    """Mean-std normalisation per action key (the released code's), padded to ``pad``.
+
+    ``keys``: (name, dim) in the action vector's order; ``mean`` / ``std``: per key, (dim,) each. Build it from
+    training actions with :meth:`fit`, keep it with the checkpoint (:meth:`to_dict` / :meth:`from_dict`)."""
+
+    keys: list[tuple[str, int]]
+    mean: dict[str, np.ndarray]
+    std: dict[str, np.ndarray]
+    pad: int = PAD_DIM
+    min_std: float = 1e-6
+    _vec: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        self.keys = _check_keys(self.keys, "ActionNormalizer")
+        for k, d in self.keys:
+            for name, table in (("mean", self.mean), ("std", self.std)):
+                v = np.asarray(table.get(k, []), dtype=np.float64).reshape(-1)
+                if v.shape != (d,) or not np.all(np.isfinite(v)):
+                    raise ValueError(f"ActionNormalizer: {name}[{k!r}] must be {d} finite values, got {v}")
+                table[k] = v
+            if np.any(self.std[k] < 0):
+                raise ValueError(f"ActionNormalizer: std[{k!r}] is negative")
+        if self.dim > self.pad:
+            raise ValueError(f"ActionNormalizer: {self.dim} action values do not fit in {self.pad}")
+        mean = np.concatenate([self.mean[k] for k, _ in self.keys])
+        std = np.concatenate([self.std[k] for k, _ in self.keys])
+        self._vec = (mean, np.where(std < self.min_std, 1.0, std))
+
+    @property
+    def dim(self) -> int:
+        return sum(d for _, d in self.keys)
+
+    @classmethod
+    def fit(cls, actions: np.ndarray, mask: np.ndarray | None, keys: Sequence[tuple[str, int]],
+            pad: int = PAD_DIM) -> ActionNormalizer:
+        """Statistics of (N, sum dims) ``actions`` over their valid entries (``mask``), per dimension."""
+        keys = _check_keys(keys, "ActionNormalizer.fit")
+        a = np.asarray(actions, dtype=np.float64).reshape(-1, np.shape(actions)[-1])
+        total = sum(d for _, d in keys)
+        m = np.ones_like(a, dtype=bool) if mask is None else np.asarray(mask, dtype=bool).reshape(a.shape)
+        a, m = a[:, :total], m[:, :total]
+        n = m.sum(0)
+        if np.any(n == 0):
+            raise ValueError(f"ActionNormalizer.fit: action dims {np.nonzero(n == 0)[0].tolist()} have no valid "
+                             "value to fit")
+        mean = np.where(m, a, 0.0).sum(0) / n
+        var = np.where(m, (a - mean) ** 2, 0.0).sum(0) / n
+        out_mean, out_std, i = {}, {}, 0
+        for k, d in keys:
+            out_mean[k], out_std[k] = mean[i:i + d], np.sqrt(var[i:i + d])
+            i += d
+        return cls(keys, out_mean, out_std, pad=pad)
+
+    def _tensors(self, like: Tensor) -> tuple[Tensor, Tensor]:
+        mean, std = self._vec
+        return (torch.as_tensor(mean, dtype=like.dtype, device=like.device),
+                torch.as_tensor(std, dtype=like.dtype, device=like.device))
+
+    def normalize(self, action: Tensor, mask: Tensor | None = None) -> tuple[Tensor, Tensor]:
+        """(..., >= dim) raw actions in ``keys`` order -> (..., pad) normalised (zero where invalid or padding) and
+        the (..., pad) mask."""
+        d = self.dim
+        if action.shape[-1] < d:
+            raise ValueError(f"normalize: actions have {action.shape[-1]} values, the keys need {d}")
+        m = torch.ones(*action.shape[:-1], d, dtype=torch.bool, device=action.device) if mask is None \
+            else mask[..., :d].bool()
+        mean, std = self._tensors(action.float())
+        z = (action[..., :d].float() - mean) / std
+        if not bool(torch.isfinite(z[m]).all()):
+            raise ValueError("normalize: a valid action entry is not finite")
+        out = action.new_zeros(*action.shape[:-1], self.pad, dtype=torch.float32)
+        out_mask = torch.zeros(*action.shape[:-1], self.pad, dtype=torch.bool, device=action.device)
+        out[..., :d] = torch.where(m, z, 0.0)
+        out_mask[..., :d] = m
+        return out, out_mask
+
+    def denormalize(self, z: Tensor) -> Tensor:
+        """(..., pad) normalised -> (..., dim) raw actions in ``keys`` order."""
+        mean, std = self._tensors(z.float())
+        return z[..., : self.dim].float() * std + mean
+
+    def split(self, action: Tensor) -> dict[str, Tensor]:
+        """(..., dim) raw actions -> {key: (..., d)}."""
+        out, i = {}, 0
+        for k, d in self.keys:
+            out[k] = action[..., i:i + d]
+            i += d
+        return out
+
+    def to_dict(self) -> dict:
+        return {"keys": [[k, d] for k, d in self.keys], "pad": self.pad, "min_std": self.min_std,
+                "mean": {k: self.mean[k].tolist() for k, _ in self.keys},
+                "std": {k: self.std[k].tolist() for k, _ in self.keys}}
+
+    @classmethod
+    def from_dict(cls, d: Mapping) -> ActionNormalizer:
+        return cls([tuple(x) for x in d["keys"]], {k: np.asarray(v) for k, v in d["mean"].items()},
+                   {k: np.asarray(v) for k, v in d["std"].items()}, pad=int(d.get("pad", PAD_DIM)),
+                   min_std=float(d.get("min_std", 1e-6)))
+
+
+# ---------------------------------------------------------------------------------------------------- video
+_RGB2YIQ = torch.tensor([[0.299, 0.587, 0.114], [0.596, -0.274, -0.322], [0.211, -0.523, 0.312]])
+
+
+@dataclass
+class GR1VideoTransform:
+    """RoboCasa GR-1 ego view -> the VLA's image (module docstring): content crop (fractions of the frame), a
+    ``crop_scale`` crop (random offset in training, centred otherwise), bilinear resize to ``size`` x ``size``,
+    colour jitter in training. Input (B, 3, H, W) uint8; output (B, 3, size, size) float in [0, 1]."""
+
+    content_top: float = CONTENT_TOP
+    content_height: float = CONTENT_HEIGHT
+    crop_scale: float = 0.95
+    size: int = 224
+    brightness: float = 0.3
+    contrast: float = 0.4
+    saturation: float = 0.5
+    hue: float = 0.08
+
+    def __post_init__(self) -> None:
+        if not (0 <= self.content_top < 1 and 0 < self.content_height <= 1 - self.content_top + 1e-9):
+            raise ValueError(f"content rows [{self.content_top}, {self.content_top + self.content_height}) must lie "
+                             "inside the frame (fractions of its height)")
+        if not 0 < self.crop_scale <= 1:
+            raise ValueError(f"crop_scale must be in (0, 1], got {self.crop_scale}")
+
+    def content_rows(self, H: int) -> tuple[int, int]:
+        top = int(round(self.content_top * H))
+        return top, top + max(1, int(round(self.content_height * H)))
+
+    def __call__(self, images: Tensor, *, train: bool, generator: torch.Generator | None = None) -> Tensor:
+        if images.ndim != 4 or images.shape[1] != 3 or images.dtype != torch.uint8:
+            raise ValueError(f"GR1VideoTransform: images must be uint8 (B, 3, H, W), got {images.dtype} "
+                             f"{tuple(images.shape)}")
+        B, _, H, W = images.shape
+        r0, r1 = self.content_rows(H)
+        x = images[:, :, r0:r1].float() / 255.0
+        h, w = x.shape[-2:]
+        ch, cw = max(1, int(round(self.crop_scale * h))), max(1, int(round(self.crop_scale * w)))
+        if train:
+            oy = torch.randint(0, h - ch + 1, (B,), generator=generator, device=images.device)
+            ox = torch.randint(0, w - cw + 1, (B,), generator=generator, device=images.device)
+        else:
+            oy = torch.full((B,), (h - ch) // 2, device=images.device)
+            ox = torch.full((B,), (w - cw) // 2, device=images.device)
+        crops = torch.stack([x[b, :, int(oy[b]):int(oy[b]) + ch, int(ox[b]):int(ox[b]) + cw] for b in range(B)])
+        out = torch.nn.functional.interpolate(crops, size=(self.size, self.size), mode="bilinear", antialias=True,
+                                              align_corners=False).clamp(0, 1)
+        if train:
+            out = self.jitter(out, generator)
+        return out
+
+    def jitter(self, x: Tensor, generator: torch.Generator | None = None) -> Tensor:
+        """Random brightness, contrast, saturation (factors uniform in [1 - s, 1 + s]) and hue (a rotation by
+        2 pi u, u uniform in [-hue, hue], of the YIQ chroma plane), per image, in that order; clamped to [0, 1]."""
+        B = x.shape[0]
+
+        def factor(s: float) -> Tensor:
+            u = torch.rand(B, 1, 1, 1, generator=generator, device=x.device)
+            return (1 - s + 2 * s * u).to(x.dtype)
+
+        gray_w = _RGB2YIQ[0].to(x)
+        x = (x * factor(self.brightness)).clamp(0, 1)
+        mean = (x * gray_w[None, :, None, None]).sum(1, keepdim=True).mean((2, 3), keepdim=True)
+        x = (mean + factor(self.contrast) * (x - mean)).clamp(0, 1)
+        gray = (x * gray_w[None, :, None, None]).sum(1, keepdim=True)
+        x = (gray + factor(self.saturation) * (x - gray)).clamp(0, 1)
+        if self.hue > 0:
+            theta = (torch.rand(B, generator=generator, device=x.device) * 2 - 1) * self.hue * 2 * math.pi
+            M = _RGB2YIQ.to(x)
+            yiq = torch.einsum("ij,bjhw->bihw", M, x)
+            c, s = torch.cos(theta)[:, None, None], torch.sin(theta)[:, None, None]
+            i, q = yiq[:, 1], yiq[:, 2]
+            yiq = torch.stack([yiq[:, 0], c * i - s * q, s * i + c * q], dim=1)
+            x = torch.einsum("ij,bjhw->bihw", torch.linalg.inv(M), yiq).clamp(0, 1)
+        return x
