@@ -11,6 +11,8 @@ Sources: the shared factories (GR1 v2.0, DROID v3.0, human v3.0 + sidecar) plus 
 
 from __future__ import annotations
 
+import json
+
 from pathlib import Path
 
 import numpy as np
@@ -850,3 +852,27 @@ def test_metis_arm_fk_batched_on_device_equals_the_per_sample_reference(corpus, 
     assert bool(want["keypoints_in_start_slot_mask"][:, 1, :, 0].any())
     for key in ("keypoints_in_start", "keypoints_in_start_slot_mask", "keypoints", "points"):
         torch.testing.assert_close(b[key], want[key], rtol=0, atol=0, msg=key)
+
+
+def test_action_statistics_are_the_train_episodes_actions_in_group_order(corpus):
+    """Stage 2 fits its per-key normalisation on these: every frame of every training episode, the columns of the
+    source's action_groups in the order given (the released right-first order here), brute-forced from parquet."""
+    import pyarrow.parquet as pq
+
+    order = ["right_arm", "right_hand", "left_arm", "left_hand", "waist"]
+    sources = _with(corpus, "gr1", action_groups=order, state_groups=order)
+    args = dict(num_views=2, image_size=(24, 32), num_points=256, batch_size=4, num_workers=0,
+                goal_offset_s=OFFSET_S, min_val_episodes=1, augment=None, point_scale=SCALE, seed=0)
+    d = GalaDataModule(sources, stage="stage2", state_dim=29, action_dim=32, val_fraction=0.25, **args)
+    d.setup()
+    actions, mask = d.action_statistics()
+    modality = json.loads((corpus["gr1"].root / "meta" / "modality.json").read_text())["action"]
+    cols = np.concatenate([np.arange(modality[g]["start"], modality[g]["end"]) for g in order])
+    ref = []
+    for e in d.splits["gr1"]["train"].tolist():
+        t = pq.read_table(corpus["gr1"].root / f"data/chunk-000/episode_{e:06d}.parquet", columns=["action"])
+        ref.append(np.asarray(t.column("action").to_pylist())[:, cols])
+    ref = np.concatenate(ref)
+    assert actions.shape == (len(ref), 32) and mask[:, :29].all() and not mask[:, 29:].any()
+    assert np.array_equal(actions[:, :29], ref)
+    assert len(d.splits["gr1"]["val"]) >= 1 and len(ref) < 4 * 30  # validation episodes excluded

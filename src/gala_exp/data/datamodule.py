@@ -489,6 +489,29 @@ class GalaDataModule(pl.LightningDataModule):
                         raise RuntimeError(f"source {name!r}: episode {e} is in both {seen[e]!r} and {split!r}")
                     seen[e] = split
 
+    def action_statistics(self, split: str = "train") -> tuple[np.ndarray, np.ndarray]:
+        """Every frame's action vector of ``split``'s episodes (sources with actions), in the layout's
+        ``action_dim`` columns (each source's ``action_groups`` order): (N, action_dim) float64 and its validity
+        mask (finite, inside the source's width). What stage 2's per-key normalisation is fitted on."""
+        self._require_setup(split)
+        rows, masks = [], []
+        for s in self.sources:
+            if s.action_key is None:
+                continue
+            for e in self.splits[s.name][split].tolist():
+                n = s.reader.episode(e).length
+                a = np.asarray(s.reader.get_frames(e, np.arange(n), [s.action_key])[s.action_key],
+                               dtype=np.float64).reshape(n, -1)[:, s.action_index]
+                out = np.zeros((n, self.action_dim))
+                m = np.zeros((n, self.action_dim), dtype=bool)
+                out[:, : a.shape[1]] = np.where(np.isfinite(a), a, 0.0)
+                m[:, : a.shape[1]] = np.isfinite(a)
+                rows.append(out)
+                masks.append(m)
+        if not rows:
+            raise ValueError(f"action_statistics: no source of {list(self.source_names)} has actions in {split!r}")
+        return np.concatenate(rows), np.concatenate(masks)
+
     # ------------------------------------------------------------------------------------------------ loaders
     def _require_setup(self, split: str) -> None:
         if not self.datasets:
