@@ -2,7 +2,8 @@
 # source per task, uniform over tasks. Task ids: shared/reference/robocasa_gr1_tabletop_tasks.tsv. Each dataset is
 # expected at $GALA_ROBOCASA_GR1_ROOT/<env id without "gr1_unified/" and "_Env"> (default root
 # ${paths.data_dir}/robocasa_gr1); symlink or override data.sources.<task>.root where your copy differs.
-# GR1ArmsAndWaist: state and action are the arm, hand and waist groups of meta/modality.json (29 of the 44 dims).
+# GR1ArmsAndWaist: state and action are the arm, hand and waist groups of meta/modality.json (29 of the 44 dims),
+# in the authors' released key order (right_arm, right_hand, left_arm, left_hand, waist; the 44-d file is left-first).
 _target_: gala_exp.data.datamodule.GalaDataModule
 stage: stage2              # stage1 | probe | stage2: stage 2 needs actions from every source
 sources:                   # name -> source; container_closing tasks first, then novel_object_transfer (the TSV order)
@@ -10,146 +11,146 @@ sources:                   # name -> source; container_closing tasks first, then
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PnPBottleToCabinetClose_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
-    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
   PnPCanToDrawerClose:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PnPCanToDrawerClose_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
-    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
   PnPCupToDrawerClose:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PnPCupToDrawerClose_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
-    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
   PnPMilkToMicrowaveClose:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PnPMilkToMicrowaveClose_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
-    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
   PnPPotatoToMicrowaveClose:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PnPPotatoToMicrowaveClose_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
-    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
   PnPWineToCabinetClose:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PnPWineToCabinetClose_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
-    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
   PosttrainPnPNovelFromCuttingboardToBasketSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromCuttingboardToBasketSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
-    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
   PosttrainPnPNovelFromCuttingboardToCardboardboxSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromCuttingboardToCardboardboxSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
-    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
   PosttrainPnPNovelFromCuttingboardToPanSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromCuttingboardToPanSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
-    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
   PosttrainPnPNovelFromCuttingboardToPotSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromCuttingboardToPotSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
-    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
   PosttrainPnPNovelFromCuttingboardToTieredbasketSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromCuttingboardToTieredbasketSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
-    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
   PosttrainPnPNovelFromPlacematToBasketSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromPlacematToBasketSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
-    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
   PosttrainPnPNovelFromPlacematToBowlSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromPlacematToBowlSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
-    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
   PosttrainPnPNovelFromPlacematToPlateSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromPlacematToPlateSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
-    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
   PosttrainPnPNovelFromPlacematToTieredshelfSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromPlacematToTieredshelfSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
-    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
   PosttrainPnPNovelFromPlateToBowlSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromPlateToBowlSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
-    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
   PosttrainPnPNovelFromPlateToCardboardboxSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromPlateToCardboardboxSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
-    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
   PosttrainPnPNovelFromPlateToPanSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromPlateToPanSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
-    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
   PosttrainPnPNovelFromPlateToPlateSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromPlateToPlateSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
-    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
   PosttrainPnPNovelFromTrayToCardboardboxSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromTrayToCardboardboxSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
-    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
   PosttrainPnPNovelFromTrayToPlateSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromTrayToPlateSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
-    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
   PosttrainPnPNovelFromTrayToPotSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromTrayToPotSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
-    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
   PosttrainPnPNovelFromTrayToTieredbasketSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromTrayToTieredbasketSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
-    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
   PosttrainPnPNovelFromTrayToTieredshelfSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromTrayToTieredshelfSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [left_arm, left_hand, right_arm, right_hand, waist]
-    action_groups: [left_arm, left_hand, right_arm, right_hand, waist]
+    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
 weighting: uniform         # "uniform sampling weights across tasks" (App. E-b): one source per task
 embodiments: ${gala:embodiments}  # the id vocabulary, from the embodiment registry (embodiments.vocabulary())
 num_embodiments: ${gala:num_embodiments}  # len(embodiments), for model configs
