@@ -876,3 +876,21 @@ def test_action_statistics_are_the_train_episodes_actions_in_group_order(corpus)
     assert actions.shape == (len(ref), 32) and mask[:, :29].all() and not mask[:, 29:].any()
     assert np.array_equal(actions[:, :29], ref)
     assert len(d.splits["gr1"]["val"]) >= 1 and len(ref) < 4 * 30  # validation episodes excluded
+    # ... and the stage-2 batcher turns its batches into the VLA's inputs
+    from gala_exp.data.stage2 import ActionNormalizer, Stage2Batcher, embodiment_slots
+
+    keys = [(g, modality[g]["end"] - modality[g]["start"]) for g in order]
+    norm = ActionNormalizer.fit(actions, mask, keys)
+    batcher = Stage2Batcher(keys, norm, embodiment_slots(d.embodiment_names))
+    raw = next(iter(d.train_dataloader()))
+    out = batcher(raw, train=False)
+    B = raw["state"].shape[0]
+    assert out["image"].shape == (B, 3, 224, 224) and out["state"].shape == (B, 128)
+    assert out["action"].shape == (B, 16, 128) and bool(out["has_action"].all())
+    assert (out["embodiment_id"] == 24).all()  # gr1_fourier: the released GR-1 slot
+    back = norm.denormalize(out["action"])
+    m = out["action_mask"][..., :29]
+    assert torch.allclose(back[m], raw["action"][..., :29][m].float(), atol=1e-4)
+    assert torch.allclose(out["state"][:, :7], torch.sin(raw["state"][:, :7].double()).float(), atol=1e-6)
+    with pytest.raises(KeyError, match="'action'"):
+        batcher({k: v for k, v in raw.items() if k != "action"}, train=False)

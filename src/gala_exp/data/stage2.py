@@ -30,7 +30,7 @@ import torch
 from torch import Tensor
 
 __all__ = ["GR1_EMBODIMENT_ID", "PAD_DIM", "RELEASED_ACTION_KEYS", "ActionNormalizer", "GR1VideoTransform",
-           "encode_state", "instruction_text"]
+           "Stage2Batcher", "embodiment_slots", "encode_state", "instruction_text"]
 
 GR1_EMBODIMENT_ID = 24  # the released checkpoint's GR-1 slot of its 32 per-embodiment MLPs
 PAD_DIM = 128  # state and action vectors are padded to this width
@@ -264,3 +264,53 @@ class GR1VideoTransform:
             yiq = torch.stack([yiq[:, 0], c * i - s * q, s * i + c * q], dim=1)
             x = torch.einsum("ij,bjhw->bihw", torch.linalg.inv(M), yiq).clamp(0, 1)
         return x
+
+
+# ---------------------------------------------------------------------------------------------------- batcher
+def embodiment_slots(vocabulary: Sequence[str], slots: int = 32) -> list[int]:
+    """The action head's per-embodiment slot of each embodiment of the id vocabulary: GR-1 (``gr1_fourier``) is the
+    released checkpoint's 24; the others (which it never saw) take their vocabulary index (*reading*). Two
+    embodiments on one slot, or a slot outside [0, slots), is an error."""
+    out = [GR1_EMBODIMENT_ID if name == "gr1_fourier" else i for i, name in enumerate(vocabulary)]
+    if len(set(out)) != len(out) or any(not 0 <= s < slots for s in out):
+        raise ValueError(f"embodiment slots {dict(zip(vocabulary, out))} collide or leave [0, {slots})")
+    return out
+
+
+@dataclass
+class Stage2Batcher:
+    """The datamodule's batch (``stage="stage2"``: the DESIGN §3 contract plus ``state`` / ``action`` chunks) ->
+    the VLA's inputs (module docstring): the start frame's first view through :class:`GR1VideoTransform`, the state
+    through :func:`encode_state`, the action chunk through the :class:`ActionNormalizer`, the instruction text, the
+    embodiment's head slot, and ``has_action`` (a sample with any valid action entry; human video has none and
+    trains the bridge alone).
+
+    ``state_keys``: (name, dim) of the data config's ``state_groups`` in order (the normaliser holds the action
+    keys). ``slots``: :func:`embodiment_slots` of the vocabulary.
+    """
+
+    state_keys: list[tuple[str, int]]
+    normalizer: ActionNormalizer
+    slots: list[int]
+    video: GR1VideoTransform = field(default_factory=GR1VideoTransform)
+    view: int = 0
+
+    def __call__(self, batch: Mapping, *, train: bool, generator: torch.Generator | None = None) -> dict:
+        for k in ("image", "image_mask", "state", "state_mask", "action", "action_mask", "embodiment", "language"):
+            if k not in batch:
+                raise KeyError(f"Stage2Batcher: the batch has no {k!r} (a stage-2 datamodule batch is needed)")
+        image = batch["image"]
+        if image.ndim != 6:
+            raise ValueError(f"Stage2Batcher: image must be (B, 2, V, 3, H, W), got {tuple(image.shape)}")
+        if not bool(batch["image_mask"][:, self.view].all()):
+            raise ValueError(f"Stage2Batcher: some samples have no view {self.view} (the ego view)")
+        state, state_mask = encode_state(batch["state"], batch["state_mask"], self.state_keys)
+        action, action_mask = self.normalizer.normalize(batch["action"], batch["action_mask"])
+        ids = batch["embodiment"].long()
+        slots = torch.as_tensor(self.slots, device=ids.device)
+        if ids.numel() and (int(ids.min()) < 0 or int(ids.max()) >= len(self.slots)):
+            raise ValueError(f"Stage2Batcher: embodiment ids {sorted(set(ids.tolist()))} outside the vocabulary")
+        return {"image": self.video(image[:, 0, self.view], train=train, generator=generator),
+                "language": [instruction_text(t) for t in batch["language"]],
+                "state": state, "state_mask": state_mask, "action": action, "action_mask": action_mask,
+                "embodiment_id": slots[ids], "has_action": action_mask.flatten(1).any(1)}
