@@ -84,18 +84,18 @@ def letterboxed(H: int, W: int, seed: int = 0) -> torch.Tensor:
     """A RoboCasa-style frame: black bars above and below, random content in rows [43/256, 211/256) of H."""
     g = torch.Generator().manual_seed(seed)
     img = torch.zeros(2, 3, H, W, dtype=torch.uint8)
-    top, bottom = round(43 / 256 * H), round(43 / 256 * H) + round(168 / 256 * H)
+    top, bottom = int(np.floor(43 / 256 * H + 0.5)), int(np.floor(211 / 256 * H + 0.5))
     img[:, :, top:bottom] = torch.randint(20, 256, (2, 3, bottom - top, W), generator=g, dtype=torch.uint8)
     return img
 
 
-@pytest.mark.parametrize("H", [256, 128])
+@pytest.mark.parametrize("H", [256, 128, 100])
 def test_eval_crop_is_the_content_centre_crop_resized(H):
     img = letterboxed(H, H)
     tf = GR1VideoTransform()
     out = tf(img, train=False)
     assert out.shape == (2, 3, 224, 224) and out.dtype == torch.float32
-    top, bottom = round(43 / 256 * H), round(43 / 256 * H) + round(168 / 256 * H)
+    top, bottom = int(np.floor(43 / 256 * H + 0.5)), int(np.floor(211 / 256 * H + 0.5))
     content = img[:, :, top:bottom].float() / 255
     h, w = content.shape[-2:]
     ch, cw = round(0.95 * h), round(0.95 * w)

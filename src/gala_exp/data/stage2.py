@@ -215,8 +215,11 @@ class GR1VideoTransform:
             raise ValueError(f"crop_scale must be in (0, 1], got {self.crop_scale}")
 
     def content_rows(self, H: int) -> tuple[int, int]:
-        top = int(round(self.content_top * H))
-        return top, top + max(1, int(round(self.content_height * H)))
+        """(first, end) content rows of an H-row frame, both edges rounded half up (as the embedded suite
+        letterboxes its renders: ``eval.sim.envs.letterbox_rows``)."""
+        top = int(math.floor(self.content_top * H + 0.5))
+        end = int(math.floor((self.content_top + self.content_height) * H + 0.5))
+        return top, max(end, top + 1)
 
     def __call__(self, images: Tensor, *, train: bool, generator: torch.Generator | None = None) -> Tensor:
         if images.ndim != 4 or images.shape[1] != 3 or images.dtype != torch.uint8:
