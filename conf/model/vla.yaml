@@ -1,0 +1,38 @@
+# Stage 2 (App. E-b, Table VII; DESIGN §9): the geometry-aware VLA co-trained on actions (flow matching) and on a
+# frozen stage-1 tokenizer's codes (bridge tokens). CPU default: a tiny random-initialised Qwen2.5-VL + tiny head;
+# the authors' model: `model/vla/backbone=qwen2_5_vl_3b model/vla/head=released` (local weights, never downloaded).
+# Another stage-1 tokenizer: `model.stage1.name=metis.mini` (OPFA also needs `model.visual_stage1`, see below).
+defaults:
+  - vla/backbone@backbone: tiny        # tiny (CPU, random init) | qwen2_5_vl_3b (Qwen2.5-VL-3B from a local dir)
+  - vla/head@action_head: tiny         # tiny (CPU) | released (DESIGN §9: 1,078,721,536 parameters)
+  - _self_                             # this file's values win
+
+_target_: gala_exp.models.vla.module.VLAModule  # the stage-2 LightningModule
+tokenizer:                             # the text tokenizer: the tiny local BPE, or the model directory's own
+  _target_: gala_exp.models.vla.tokenizer.load_tokenizer
+  path: ${..backbone.path}             # the backbone's local directory (null: $GALA_BACKBONE_PATH when pretrained)
+  pretrained: ${..backbone.pretrained} # false: the tiny byte-level BPE built here (deterministic, no download)
+stage1:                                # the frozen stage-1 tokenizer whose codes the bridge predicts (App. E-b)
+  _target_: gala_exp.zoo.load          # a zoo entry, loaded strictly (`python -m gala_exp.zoo list`)
+  name: gala.mini                      # gala.mini | gala_wo_pc.mini | metis.mini | native_kinematics.mini | opfa.mini
+visual_stage1: null                    # visual codes for a tokenizer without a visual latent: OPFA takes GALA w/o
+                                       # PC's (`+model.visual_stage1={_target_: gala_exp.zoo.load, name: gala_wo_pc.mini}`)
+bridge_streams: null                   # null: N and the targets come from model.stage1 (a list here is checked
+                                       # against it). *reading*: GALA = 4 visual (K=16) + 4 geometric (K=8) = Table
+                                       # VII's 8 supervised tokens, App. E-b's "four" read as four per branch;
+                                       # w/o PC 4; METIS / Native 4 + 4 per hand; OPFA 4 (w/o PC) + 8 per hand (goal)
+bridge_head: per_codebook              # *reading*: one LN-Linear-GELU-Linear head per codebook (K = its size);
+                                       # `single`: the released code's one head of single_codebook_size outputs
+single_codebook_size: 128              # the released single head's K (its tokenizer config's default)
+loss_weights:
+  action: 1.0                          # action loss weight (Table VII: 1.0)
+  bridge: 0.1                          # bridge loss weight (Table VII: 0.1)
+halve_loss: false                      # *reading*: the released code divides the weighted sum by 2; Table VII does not
+tune_all_llm_embedding: false          # only the bridge rows of the embedding train (Table VII: tune bridge embedding)
+optimizer:
+  _target_: torch.optim.AdamW          # *reading*: AdamW, as stage 1 (App. E-b names the learning rate only)
+  _partial_: true                      # the module passes its parameter groups
+  lr: 5.0e-5                           # learning rate (Table VII: 5e-5)
+  weight_decay: 1.0e-5                 # *reading*: GR00T's fine-tuning default; not given in Table VII
+scheduler: null                        # constant learning rate (App. E-b names none)
+metadata: null                         # normalisation statistics per embodiment (the data side fills them in)

@@ -1,0 +1,221 @@
+"""Stage-2 co-training (App. E-b, Table VII; DESIGN §9): the LightningModule around :class:`~.model.GalaVLA`.
+
+Batch contract of stage 2 (B = batch; the data side builds it, any input may also come pre-processed)::
+
+    image           (B, H, W, 3) uint8          one camera image per sample (224 x 224 -> 64 merged tokens), or
+    pixel_values    (ΣP, 1176) float32          + image_grid_thw (B, 3) int64: already processed (Qwen2-VL patches)
+    language        list[str] (B)               the instruction, or
+    input_ids       (B, L) int64                + attention_mask (B, L): the full prompt, left-padded, with the
+                                                <|image_pad|> run expanded and the N bridge tokens last
+    state           (B, 128) float32            + state_mask (B, 128) bool: proprioception, padded (masked = 0)
+    action          (B, 16, 128) float32        + action_mask (B, 16, 128) bool: the normalised chunk, padded
+    has_action      (B,) bool                   False: the sample adds the bridge loss only
+    embodiment_id   (B,) int64                  the action head's per-embodiment slot (< 32; GR1: 24)
+    code_targets    (B, N) int64                stage-1 code indices, -1 absent; or
+    stage1          a stage-1 batch (DESIGN §3) of the same samples: the frozen stage-1 tokenizer computes them
+
+Loss = ``loss_weights.action`` · L_action + ``loss_weights.bridge`` · L_bridge (Table VII: 1.0 and 0.1),
+halved with ``halve_loss`` (the released code divides the sum by 2; *reading*: off by default, Table VII gives
+the weights only). Trainable (Table VII): the LLM, the multimodal projector (the vision merger; ``tune_projector``,
+Table VII "Yes" — the released code freezes the whole vision tower, merger included), the action model, the
+image-type embedding, the bridge embedding rows and the bridge heads; frozen: the vision blocks and the stage-1
+tokenizer. The embedding matrix goes to a no-weight-decay group when only the bridge rows train (AdamW's decay
+would otherwise move the frozen rows).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import pytorch_lightning as pl
+import torch
+from torch import Tensor, nn
+
+from gala_exp.models.vla.action_head import FlowMatchingActionHead
+from gala_exp.models.vla.backbone import QwenVLBackbone
+from gala_exp.models.vla.bridge import BridgeSpec, BridgeTargets, add_bridge_tokens, bridge_token_names
+from gala_exp.models.vla.model import GalaVLA
+from gala_exp.models.vla.tokenizer import chat_prompts, encode_prompts, special_token_ids, tiny_tokenizer
+
+__all__ = ["DEFAULT_LOSS_WEIGHTS", "VLAModule"]
+
+#: Table VII: action 1.0, bridge 0.1.
+DEFAULT_LOSS_WEIGHTS = {"action": 1.0, "bridge": 0.1}
+
+
+class VLAModule(pl.LightningModule):
+    """GALA's stage-2 VLA (module docstring).
+
+    Args:
+        backbone: ``(token_ids=...) -> QwenVLBackbone`` (a Hydra ``_partial_`` node), or a built backbone.
+        action_head: ``(backbone_embedding_dim=...) -> FlowMatchingActionHead`` (``_partial_``), or a built head.
+        tokenizer: the text tokenizer (``load_tokenizer``); None: the tiny BPE.
+        stage1: the frozen stage-1 tokenizer (a LatentActionModule, e.g. the ``gala.mini`` zoo entry); None when
+            the batches carry ``code_targets`` and ``bridge_streams`` says what they are.
+        visual_stage1: the model giving the visual codes when ``stage1`` has no visual latent (OPFA: GALA w/o PC).
+        bridge_streams: expected streams ``[{name, num_tokens, codebook_size[, codebook]}]``: checked against the
+            stage-1 tokenizer's (a mismatch is an error), or the spec itself without one.
+        bridge_head: ``per_codebook`` | ``single``; single_codebook_size: the single head's K (released: 128).
+        loss_weights: ``action``, ``bridge``; halve_loss: divide the weighted sum by 2 (the released code).
+        tune_all_llm_embedding: train every embedding row (default: only the bridge rows).
+        optimizer: ``params -> Optimizer`` (``_partial_`` AdamW); scheduler: optional ``optimizer -> LRScheduler``.
+        metadata: normalisation statistics per embodiment (saved with :meth:`save_pretrained`).
+    """
+
+    def __init__(self, backbone: QwenVLBackbone | Callable[..., QwenVLBackbone],
+                 action_head: FlowMatchingActionHead | Callable[..., FlowMatchingActionHead], *, tokenizer=None,
+                 stage1: nn.Module | None = None, visual_stage1: nn.Module | None = None,
+                 bridge_streams: Sequence[Mapping[str, Any]] | None = None, bridge_head: str = "per_codebook",
+                 single_codebook_size: int = 128, loss_weights: Mapping[str, float] | None = None,
+                 halve_loss: bool = False, tune_all_llm_embedding: bool = False,
+                 optimizer: Callable[..., torch.optim.Optimizer] | None = None,
+                 scheduler: Callable[[torch.optim.Optimizer], Any] | None = None,
+                 metadata: Mapping[str, Any] | None = None) -> None:
+        super().__init__()
+        self.tokenizer = tokenizer if tokenizer is not None else tiny_tokenizer()
+        self.bridge_targets = BridgeTargets(stage1, visual_stage1) if stage1 is not None else None
+        expected = BridgeSpec.from_list(bridge_streams) if bridge_streams else None
+        if self.bridge_targets is not None:
+            spec = self.bridge_targets.spec
+            if expected is not None:
+                spec.check_matches(expected, what="model.bridge_streams")
+        elif expected is not None:
+            spec = expected
+        else:
+            raise ValueError("the bridge needs a stage-1 tokenizer (model.stage1) or its streams (model.bridge_streams)")
+        rows = add_bridge_tokens(self.tokenizer, spec.num_tokens)
+        self.bridge_suffix = "".join(bridge_token_names(spec.num_tokens))
+        if not isinstance(backbone, nn.Module):
+            backbone = backbone(token_ids=special_token_ids(self.tokenizer))
+        if not isinstance(action_head, nn.Module):
+            action_head = action_head(backbone_embedding_dim=backbone.hidden_size)
+        self.model = GalaVLA(backbone, action_head, spec, bridge_rows=rows, bridge_head=bridge_head,
+                             single_codebook_size=single_codebook_size,
+                             tune_all_llm_embedding=tune_all_llm_embedding, metadata=metadata)
+        weights = {**DEFAULT_LOSS_WEIGHTS, **dict(loss_weights or {})}
+        unknown = set(weights) - set(DEFAULT_LOSS_WEIGHTS)
+        if unknown:
+            raise ValueError(f"unknown stage-2 loss weight(s) {sorted(unknown)}; known: {sorted(DEFAULT_LOSS_WEIGHTS)}")
+        self.loss_weights, self.halve_loss = weights, halve_loss
+        self._optimizer_factory, self._scheduler_factory = optimizer, scheduler
+        self.save_hyperparameters({"bridge_streams": spec.to_list(), "bridge_head": bridge_head,
+                                   "loss_weights": weights, "halve_loss": halve_loss,
+                                   "tune_all_llm_embedding": tune_all_llm_embedding})
+
+    @property
+    def spec(self) -> BridgeSpec:
+        return self.model.bridge
+
+    # ------------------------------------------------------------------ inputs
+    def backbone_inputs(self, batch: Mapping[str, Any]) -> dict[str, Tensor]:
+        """``input_ids``, ``attention_mask``, ``pixel_values``, ``image_grid_thw`` on the module's device, built
+        from ``image`` / ``language`` where the batch does not carry them (batch contract)."""
+        bb = self.model.backbone
+        if "pixel_values" in batch:
+            if "image_grid_thw" not in batch:
+                raise KeyError("batch['pixel_values'] needs batch['image_grid_thw']")
+            pixel_values, grid = batch["pixel_values"], batch["image_grid_thw"]
+        elif "image" in batch:
+            pixel_values, grid = bb.process_images(batch["image"])
+        else:
+            raise KeyError("a stage-2 batch needs 'image' (B, H, W, 3) uint8 or 'pixel_values' + 'image_grid_thw'")
+        if "input_ids" in batch:
+            if "attention_mask" not in batch:
+                raise KeyError("batch['input_ids'] needs batch['attention_mask']")
+            ids, mask = batch["input_ids"], batch["attention_mask"]
+        elif "language" in batch:
+            prompts = chat_prompts(self.tokenizer, list(batch["language"]), bb.num_image_tokens(grid),
+                                   suffix=self.bridge_suffix)
+            ids, mask = encode_prompts(self.tokenizer, prompts)
+        else:
+            raise KeyError("a stage-2 batch needs 'language' (list[str]) or 'input_ids' + 'attention_mask'")
+        d = self.device
+        return {"input_ids": ids.to(d), "attention_mask": mask.to(d), "pixel_values": pixel_values.to(d),
+                "image_grid_thw": grid.to(d)}
+
+    def code_targets(self, batch: Mapping[str, Any]) -> Tensor:
+        """(B, N) int64: the batch's ``code_targets``, or the frozen stage-1 tokenizer's on ``batch['stage1']``."""
+        if "code_targets" in batch:
+            return batch["code_targets"].to(self.device)
+        if self.bridge_targets is None or "stage1" not in batch:
+            raise KeyError("a stage-2 batch needs 'code_targets' (B, N) or 'stage1' (a stage-1 batch) with a "
+                           "stage-1 tokenizer (model.stage1)")
+        return self.bridge_targets.to(self.device)(batch["stage1"])
+
+    # ------------------------------------------------------------------ steps
+    def losses(self, batch: Mapping[str, Any], **kw: Any) -> dict[str, Tensor]:
+        """The loss terms and their weighted ``loss`` (module docstring); ``kw`` (``noise``, ``t``) for tests."""
+        for key in ("state", "action", "action_mask", "embodiment_id"):
+            if key not in batch:
+                raise KeyError(f"a stage-2 batch needs {key!r} (VLAModule docstring)")
+        B = batch["state"].shape[0]
+        has_action = batch.get("has_action")
+        terms = self.model.losses(
+            self.backbone_inputs(batch), state=batch["state"], state_mask=batch.get("state_mask"),
+            action=batch["action"], action_mask=batch["action_mask"], embodiment_id=batch["embodiment_id"],
+            code_targets=self.code_targets(batch),
+            has_action=has_action if has_action is not None else torch.ones(B, dtype=torch.bool,
+                                                                            device=batch["state"].device), **kw)
+        total = self.loss_weights["action"] * terms["action"] + self.loss_weights["bridge"] * terms["bridge"]
+        terms["loss"] = total / 2 if self.halve_loss else total
+        return terms
+
+    def _step(self, batch: Mapping[str, Any], stage: str) -> Tensor:
+        terms = self.losses(batch)
+        B = batch["state"].shape[0]
+        train = stage == "train"
+        if train and not bool(torch.isfinite(terms["loss"].detach())):
+            raise FloatingPointError(f"non-finite stage-2 loss at global step {self.global_step}: "
+                                     f"action {float(terms['action'])}, bridge {float(terms['bridge'])}")
+        kw = {"on_step": train, "on_epoch": not train, "batch_size": B, "sync_dist": not train}
+        self.log(f"{stage}/loss", terms["loss"], prog_bar=True, **kw)
+        self.log_dict({f"{stage}/{k}": v.float() for k, v in terms.items() if k != "loss"}, **kw)
+        return terms["loss"]
+
+    def training_step(self, batch: Mapping[str, Any], batch_idx: int) -> Tensor:
+        return self._step(batch, "train")
+
+    def validation_step(self, batch: Mapping[str, Any], batch_idx: int) -> Tensor:
+        return self._step(batch, "val")
+
+    def test_step(self, batch: Mapping[str, Any], batch_idx: int) -> Tensor:
+        return self._step(batch, "test")
+
+    @torch.no_grad()
+    def predict_action(self, batch: Mapping[str, Any], *, noise: Tensor | None = None,
+                       generator: torch.Generator | None = None, num_steps: int | None = None) -> Tensor:
+        """(B, 16, 128) normalised actions for a batch without actions (image, language, state, embodiment_id)."""
+        return self.model.get_action(self.backbone_inputs(batch), state=batch["state"].to(self.device),
+                                     state_mask=batch.get("state_mask"), embodiment_id=batch["embodiment_id"],
+                                     noise=noise, generator=generator, num_steps=num_steps)
+
+    # ------------------------------------------------------------------ optimisation
+    def param_groups(self) -> list[dict[str, Any]]:
+        """Trainable parameters; the embedding matrix alone without weight decay when only its bridge rows train
+        (its other rows have zero gradients, and AdamW's decoupled decay would still shrink them)."""
+        emb = self.model.embedding_weight
+        params = [p for p in self.parameters() if p.requires_grad]
+        if self.model.tune_all_llm_embedding or not emb.requires_grad:
+            return [{"params": params}]
+        rest = [p for p in params if p is not emb]
+        return [{"params": rest}, {"params": [emb], "weight_decay": 0.0}]
+
+    def configure_optimizers(self):
+        if self._optimizer_factory is None:
+            raise ValueError("no optimizer configured (model.optimizer)")
+        optimizer = self._optimizer_factory(self.param_groups())
+        if self._scheduler_factory is None:
+            return optimizer
+        return {"optimizer": optimizer,
+                "lr_scheduler": {"scheduler": self._scheduler_factory(optimizer), "interval": "step"}}
+
+    # ------------------------------------------------------------------ released layout
+    def save_pretrained(self, directory, **kw: Any):
+        """:meth:`GalaVLA.save_pretrained` plus the tokenizer files (bridge tokens included)."""
+        root = self.model.save_pretrained(directory, **kw)
+        self.tokenizer.save_pretrained(str(root))
+        return root
+
+    def trainable_parameter_names(self) -> list[str]:
+        return [n for n, p in self.named_parameters() if p.requires_grad]
