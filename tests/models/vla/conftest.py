@@ -43,3 +43,9 @@ def tiny_vla(tiny_cfg, one_thread):
 
     torch.manual_seed(0)
     return hydra.utils.instantiate(tiny_cfg.model).eval()
+
+
+@pytest.fixture
+def batch_factory():
+    """``batch_factory(B, **kw)`` -> a stage-2 batch (make_batch)."""
+    return make_batch
