@@ -1,10 +1,10 @@
 # Stage 2 (App. E-b, Table VII; DESIGN §9): the geometry-aware VLA co-trained on actions (flow matching) and on a
 # frozen stage-1 tokenizer's codes (bridge tokens). CPU default: a tiny random-initialised Qwen2.5-VL + tiny head;
-# the authors' model: `model/vla/backbone=qwen2_5_vl_3b model/vla/head=released` (local weights, never downloaded).
+# the authors' model: `model/backbone=qwen2_5_vl_3b model/action_head=released` (local weights, never downloaded).
 # Another stage-1 tokenizer: `model.stage1.name=metis.mini` (OPFA also needs `model.visual_stage1`, see below).
 defaults:
-  - vla/backbone@backbone: tiny        # tiny (CPU, random init) | qwen2_5_vl_3b (Qwen2.5-VL-3B from a local dir)
-  - vla/head@action_head: tiny         # tiny (CPU) | released (DESIGN §9: 1,078,721,536 parameters)
+  - backbone: tiny                     # model/backbone: tiny (CPU, random init) | qwen2_5_vl_3b (a local directory)
+  - action_head: tiny                  # model/action_head: tiny (CPU) | released (DESIGN §9: 1,078,721,536 params)
   - _self_                             # this file's values win
 
 _target_: gala_exp.models.vla.module.VLAModule  # the stage-2 LightningModule

@@ -1,5 +1,6 @@
-# A tiny random-initialised Qwen2.5-VL (the same classes as the 3B): the CPU default. Its vocabulary covers the tiny
-# BPE tokenizer (conf/model/vla.yaml `tokenizer`) and the bridge tokens; its token ids are the tokenizer's.
+# Stage-2 backbone (conf/model/vla.yaml): a tiny random-initialised Qwen2.5-VL (the 3B's classes), the CPU default.
+# Its vocabulary covers the tiny BPE tokenizer (conf/model/vla.yaml `tokenizer`) and the bridge tokens; its token ids
+# are the tokenizer's.
 _target_: gala_exp.models.vla.backbone.QwenVLBackbone
 _partial_: true                        # the module passes the tokenizer's special-token ids
 pretrained: false                      # random initialisation from the sizes below

@@ -1,7 +1,7 @@
-# The authors' backbone (DESIGN §9): Qwen2.5-VL-3B (3,754,622,976 parameters), weights from a local directory:
-# `model.backbone.path=/path/to/Qwen2.5-VL-3B-Instruct` or $GALA_BACKBONE_PATH (config.json, *.safetensors,
-# tokenizer.json). Nothing is downloaded; a missing or incomplete directory is one error naming what is missing.
-# `model.backbone.pretrained=false` builds the same layout randomly (e.g. to count it on the meta device).
+# Stage-2 backbone (conf/model/vla.yaml): the authors' (DESIGN §9): Qwen2.5-VL-3B (3,754,622,976 parameters), weights
+# from a local directory: `model.backbone.path=/path/to/Qwen2.5-VL-3B-Instruct` or $GALA_BACKBONE_PATH (config.json,
+# *.safetensors, tokenizer.json). Nothing is downloaded; a missing or incomplete directory is one error naming what is
+# missing. `model.backbone.pretrained=false` builds the same layout randomly (e.g. to count it on the meta device).
 _target_: gala_exp.models.vla.backbone.QwenVLBackbone
 _partial_: true                        # the module passes the tokenizer's special-token ids
 pretrained: true                       # read the local directory's weights

@@ -1,4 +1,5 @@
-# A tiny flow-matching head (the same modules as the released one, DESIGN §9): the CPU default.
+# Stage-2 action head (conf/model/vla.yaml): a tiny flow-matching head (the same modules as the released one, DESIGN
+# §9): the CPU default.
 _target_: gala_exp.models.vla.action_head.FlowMatchingActionHead
 _partial_: true                        # backbone_embedding_dim comes from the backbone
 action_dim: 128                        # padded action width (DESIGN §9)
