@@ -29,9 +29,9 @@ BY_PREFIX = {"model": 550_386_688, "state_encoder": 54_607_872, "action_encoder"
 KEYS_BY_PREFIX = {"model": 232, "state_encoder": 4, "action_encoder": 6, "action_decoder": 4, "future_tokens": 1,
                   "vlln": 2, "vl_self_attention": 64, "position_embedding": 1}
 
-TINY = dict(backbone_embedding_dim=32, hidden_size=24, input_embedding_dim=32, num_layers=4, num_heads=4,
-            head_dim=8, vl_layers=1, vl_heads=4, vl_head_dim=8, max_num_embodiments=3, action_dim=6,
-            action_horizon=5, max_state_dim=7, dropout=0.0, vl_dropout=0.0)
+TINY = {"backbone_embedding_dim": 32, "hidden_size": 24, "input_embedding_dim": 32, "num_layers": 4, "num_heads": 4,
+            "head_dim": 8, "vl_layers": 1, "vl_heads": 4, "vl_head_dim": 8, "max_num_embodiments": 3, "action_dim": 6,
+            "action_horizon": 5, "max_state_dim": 7, "dropout": 0.0, "vl_dropout": 0.0}
 
 
 @pytest.fixture(scope="module")

@@ -10,9 +10,9 @@ import torch
 
 pytest.importorskip("transformers", reason="stage 2 needs transformers (DESIGN §9)")
 
-from transformers import Qwen2_5_VLModel  # noqa: E402
+from transformers import Qwen2_5_VLModel
 
-from gala_exp.models.vla.backbone import (  # noqa: E402
+from gala_exp.models.vla.backbone import (
     BACKBONE_PATH_ENV,
     QWEN2_5_VL_3B_TEXT,
     QWEN2_5_VL_3B_VISION,
@@ -20,7 +20,7 @@ from gala_exp.models.vla.backbone import (  # noqa: E402
     check_model_dir,
     qwen_vl_config,
 )
-from gala_exp.models.vla.tokenizer import (  # noqa: E402
+from gala_exp.models.vla.tokenizer import (
     IMAGE_PAD,
     QWEN_SPECIAL_TOKENS,
     chat_prompts,
@@ -30,11 +30,16 @@ from gala_exp.models.vla.tokenizer import (  # noqa: E402
     tiny_tokenizer,
 )
 
-TEXT = dict(vocab_size=1024, hidden_size=64, intermediate_size=128, num_hidden_layers=2, num_attention_heads=4,
-            num_key_value_heads=2, max_position_embeddings=4096, rms_norm_eps=1e-6,
-            rope_parameters={"rope_type": "default", "rope_theta": 1e6, "mrope_section": [2, 3, 3]})
-VISION = dict(depth=2, hidden_size=32, intermediate_size=64, num_heads=2, patch_size=14, temporal_patch_size=2,
-              spatial_merge_size=2, out_hidden_size=64, fullatt_block_indexes=[1], window_size=112, tokens_per_second=2)
+TEXT = {
+    "vocab_size": 1024, "hidden_size": 64, "intermediate_size": 128, "num_hidden_layers": 2, "num_attention_heads": 4,
+    "num_key_value_heads": 2, "max_position_embeddings": 4096, "rms_norm_eps": 1e-6,
+    "rope_parameters": {"rope_type": "default", "rope_theta": 1e6, "mrope_section": [2, 3, 3]},
+}
+VISION = {
+    "depth": 2, "hidden_size": 32, "intermediate_size": 64, "num_heads": 2, "patch_size": 14, "temporal_patch_size": 2,
+    "spatial_merge_size": 2, "out_hidden_size": 64, "fullatt_block_indexes": [1], "window_size": 112,
+    "tokens_per_second": 2,
+}
 
 
 @pytest.fixture(scope="module")
@@ -128,7 +133,8 @@ def test_the_3b_layout_on_the_meta_device_has_qwen2_5_vl_3bs_parameter_count():
 
 def test_pretrained_needs_a_complete_local_directory(tmp_path, monkeypatch):
     monkeypatch.delenv(BACKBONE_PATH_ENV, raising=False)
-    with pytest.raises(FileNotFoundError, match=f"model.backbone.path or \\${BACKBONE_PATH_ENV}.*Nothing is downloaded"):
+    with pytest.raises(FileNotFoundError,
+                       match=f"model.backbone.path or \\${BACKBONE_PATH_ENV}.*Nothing is downloaded"):
         QwenVLBackbone(pretrained=True)
     with pytest.raises(FileNotFoundError, match="does not exist"):
         check_model_dir(tmp_path / "absent")

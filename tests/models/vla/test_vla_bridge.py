@@ -11,8 +11,8 @@ import torch.nn.functional as F
 
 pytest.importorskip("transformers", reason="stage 2 needs transformers (DESIGN §9)")
 
-import gala_exp.zoo as zoo  # noqa: E402
-from gala_exp.models.vla.bridge import (  # noqa: E402
+from gala_exp import zoo
+from gala_exp.models.vla.bridge import (
     BridgeHeads,
     BridgeSpec,
     BridgeStream,
@@ -23,9 +23,9 @@ from gala_exp.models.vla.bridge import (  # noqa: E402
     code_targets,
     mask_embedding_rows,
 )
-from gala_exp.models.vla.tokenizer import chat_prompts, encode_prompts, tiny_tokenizer  # noqa: E402
-from gala_exp.zoo import fingerprint as fp  # noqa: E402
-from gala_exp.zoo.store import fingerprint_path  # noqa: E402
+from gala_exp.models.vla.tokenizer import chat_prompts, encode_prompts, tiny_tokenizer
+from gala_exp.zoo import fingerprint as fp
+from gala_exp.zoo.store import fingerprint_path
 
 # (name, tokens, K) per method: GALA 4 + 4 = Table VII's 8; w/o PC 4; per-hand 4 + 4 + 4; OPFA 4 (w/o PC) + 8 + 8
 EXPECTED = {

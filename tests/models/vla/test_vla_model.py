@@ -11,11 +11,11 @@ import torch
 
 pytest.importorskip("transformers", reason="stage 2 needs transformers (DESIGN §9)")
 
-from gala_exp.models.factory import StateDictMismatchError  # noqa: E402
-from gala_exp.models.vla.bridge import BridgeSpec  # noqa: E402
-from gala_exp.models.vla.model import GalaVLA, read_state_dir, write_state_dir  # noqa: E402
-from gala_exp.models.vla.module import VLAModule  # noqa: E402
-from gala_testing import compose_config  # noqa: E402
+from gala_exp.models.factory import StateDictMismatchError
+from gala_exp.models.vla.bridge import BridgeSpec
+from gala_exp.models.vla.model import GalaVLA, read_state_dir, write_state_dir
+from gala_exp.models.vla.module import VLAModule
+from gala_testing import compose_config
 
 PAPER = ["model=vla", "model/backbone=qwen2_5_vl_3b", "model/action_head=released", "model.backbone.pretrained=false"]
 RELEASED_PARAMS = 4_833_350_656  # 3,754,622,976 backbone + 1,078,721,536 action head + 6,144 image-type embedding

@@ -35,19 +35,20 @@ __all__ = ["BACKBONE_PATH_ENV", "QWEN2_5_VL_3B_TEXT", "QWEN2_5_VL_3B_VISION", "B
 BACKBONE_PATH_ENV = "GALA_BACKBONE_PATH"
 
 #: Qwen2.5-VL-3B's language model (DESIGN §9): 3,085,938,688 parameters.
-QWEN2_5_VL_3B_TEXT: dict[str, Any] = dict(
-    vocab_size=151936, hidden_size=2048, intermediate_size=11008, num_hidden_layers=36, num_attention_heads=16,
-    num_key_value_heads=2, max_position_embeddings=128000, rms_norm_eps=1e-6,
-    rope_parameters={"rope_type": "default", "rope_theta": 1000000.0, "mrope_section": [16, 24, 24]},
-)
+QWEN2_5_VL_3B_TEXT: dict[str, Any] = {
+    "vocab_size": 151936, "hidden_size": 2048, "intermediate_size": 11008, "num_hidden_layers": 36,
+    "num_attention_heads": 16, "num_key_value_heads": 2, "max_position_embeddings": 128000, "rms_norm_eps": 1e-6,
+    "rope_parameters": {"rope_type": "default", "rope_theta": 1000000.0, "mrope_section": [16, 24, 24]},
+}
 #: Qwen2.5-VL-3B's vision tower (DESIGN §9): 668,684,288 parameters.
-QWEN2_5_VL_3B_VISION: dict[str, Any] = dict(
-    depth=32, hidden_size=1280, intermediate_size=3420, num_heads=16, patch_size=14, temporal_patch_size=2,
-    spatial_merge_size=2, out_hidden_size=2048, fullatt_block_indexes=[7, 15, 23, 31], window_size=112,
-    tokens_per_second=2, in_channels=3, hidden_act="silu",
-)
-_QWEN_TOKEN_IDS = dict(image_token_id=151655, video_token_id=151656, vision_start_token_id=151652,
-                       vision_end_token_id=151653)
+QWEN2_5_VL_3B_VISION: dict[str, Any] = {
+    "depth": 32, "hidden_size": 1280, "intermediate_size": 3420, "num_heads": 16, "patch_size": 14,
+    "temporal_patch_size": 2, "spatial_merge_size": 2, "out_hidden_size": 2048,
+    "fullatt_block_indexes": [7, 15, 23, 31], "window_size": 112, "tokens_per_second": 2, "in_channels": 3,
+    "hidden_act": "silu",
+}
+_QWEN_TOKEN_IDS = {"image_token_id": 151655, "video_token_id": 151656, "vision_start_token_id": 151652,
+                   "vision_end_token_id": 151653}
 
 
 def plain(value: Any) -> Any:
@@ -135,8 +136,8 @@ class QwenVLBackbone(nn.Module):
             ``Qwen2_5_VLVisionConfig`` keys), for a randomly initialised model; with ``pretrained`` they are
             checked against the directory's config.
         token_ids: ``image_token_id``, ``video_token_id``, ``vision_start_token_id``, ``vision_end_token_id``,
-            ``pad_token_id``, ``eos_token_id`` of the tokenizer (:func:`~.tokenizer.special_token_ids`); with ``pretrained`` they must
-            match the directory's config.
+            ``pad_token_id``, ``eos_token_id`` of the tokenizer (:func:`~.tokenizer.special_token_ids`); with
+            ``pretrained`` they must match the directory's config.
         pretrained: read the weights of the local directory ``path`` (or ``$GALA_BACKBONE_PATH``).
         path: the local model directory.
         attn_implementation: ``sdpa`` (CPU and GPU), ``eager``, or ``flash_attention_2`` (Table VII, GPUs).
@@ -271,7 +272,8 @@ class QwenVLBackbone(nn.Module):
 
         B = input_ids.shape[0]
         if image_grid_thw.shape != (B, 3):
-            raise ValueError(f"image_grid_thw must be ({B}, 3): one image per sample, got {tuple(image_grid_thw.shape)}")
+            raise ValueError(f"image_grid_thw must be ({B}, 3): one image per sample, got "
+                             f"{tuple(image_grid_thw.shape)}")
         if attention_mask.shape != input_ids.shape:
             raise ValueError(f"attention_mask {tuple(attention_mask.shape)} must match input_ids "
                              f"{tuple(input_ids.shape)}")

@@ -83,7 +83,8 @@ class VLAModule(pl.LightningModule):
         elif expected is not None:
             spec = expected
         else:
-            raise ValueError("the bridge needs a stage-1 tokenizer (model.stage1) or its streams (model.bridge_streams)")
+            raise ValueError("the bridge needs a stage-1 tokenizer (model.stage1) or its streams "
+                             "(model.bridge_streams)")
         rows = add_bridge_tokens(self.tokenizer, spec.num_tokens)
         self.bridge_suffix = "".join(bridge_token_names(spec.num_tokens))
         if not isinstance(backbone, nn.Module):
@@ -209,6 +210,13 @@ class VLAModule(pl.LightningModule):
             return optimizer
         return {"optimizer": optimizer,
                 "lr_scheduler": {"scheduler": self._scheduler_factory(optimizer), "interval": "step"}}
+
+    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        """The normalisation statistics ride along in Lightning checkpoints too (they are no tensors)."""
+        checkpoint["vla_metadata"] = self.model.metadata
+
+    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        self.model.metadata = dict(checkpoint.get("vla_metadata", {}))
 
     # ------------------------------------------------------------------ released layout
     def save_pretrained(self, directory, **kw: Any):

@@ -17,9 +17,7 @@ import functools
 import itertools
 import os
 from collections.abc import Sequence
-from pathlib import Path
 
-import torch
 from torch import Tensor
 
 __all__ = ["IMAGE_PAD", "QWEN_SPECIAL_TOKENS", "TINY_CHAT_TEMPLATE", "chat_prompts", "encode_prompts",
@@ -161,11 +159,3 @@ def encode_prompts(tokenizer, prompts: Sequence[str]) -> tuple[Tensor, Tensor]:
                     return_tensors="pt")
     return enc["input_ids"].long(), enc["attention_mask"].long()
 
-
-def _check_left_padded(attention_mask: Tensor) -> None:
-    """Raise unless every row's valid positions are one block at the end (left padding)."""
-    m = attention_mask.bool()
-    if m.shape[1] and not bool(torch.all(m[:, -1])):
-        raise ValueError("attention_mask must be left-padded: every row's last position is a real token")
-    if m.shape[1] > 1 and bool(torch.any(m[:, :-1] & ~m[:, 1:])):
-        raise ValueError("attention_mask must be left-padded: padding only before the first real token")
