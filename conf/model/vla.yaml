@@ -16,7 +16,7 @@ stage1:                                # the frozen stage-1 tokenizer whose code
   _target_: gala_exp.zoo.load          # a zoo entry, loaded strictly (`python -m gala_exp.zoo list`)
   name: gala.mini                      # gala.mini | gala_wo_pc.mini | metis.mini | native_kinematics.mini | opfa.mini
 visual_stage1: null                    # visual codes for a tokenizer without a visual latent: OPFA takes GALA w/o
-                                       # PC's (`+model.visual_stage1={_target_: gala_exp.zoo.load, name: gala_wo_pc.mini}`)
+                                       # PC's: model.visual_stage1='{_target_:gala_exp.zoo.load,name:gala_wo_pc.mini}'
 bridge_streams: null                   # null: N and the targets come from model.stage1 (a list here is checked
                                        # against it). *reading*: GALA = 4 visual (K=16) + 4 geometric (K=8) = Table
                                        # VII's 8 supervised tokens, App. E-b's "four" read as four per branch;
