@@ -36,3 +36,6 @@ optimizer:
   weight_decay: 1.0e-5                 # *reading*: GR00T's fine-tuning default; not given in Table VII
 scheduler: null                        # constant learning rate (App. E-b names none)
 metadata: null                         # normalisation statistics per embodiment (the data side fills them in)
+denoised_validation: true              # validation also runs the 4-step inference: val/denoised_action_mse beside
+                                       # the mean-action and copy-the-state baselines; bridge accuracy beside
+                                       # the majority code and chance

@@ -43,6 +43,7 @@ which is the one that makes the point clouds.
 from __future__ import annotations
 
 import itertools
+import json
 import logging
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
@@ -206,6 +207,12 @@ class GalaDataModule(pl.LightningDataModule):
             camera) under `frame_cache_dir`, and read pairs from it (`data.frame_cache`: the same values as
             decoding; a small-corpus option — every frame at the training size — on in `data=mini`).
         frame_cache_dir: where the caches live (required when `frame_cache` is on).
+        stage2: `stage="stage2"` only: ``video`` (GR1VideoTransform's keyword arguments) and ``stage1_input``
+            (``image_size`` [H, W] and ``num_views`` of the frozen stage-1 tokenizer's data contract: the pair's
+            images are resized and their view slots padded to it). Batches are then the VLA's inputs
+            (`data.stage2.Stage2Batcher`) with the stage-1 contract of the same samples under ``"stage1"``, from
+            which the tokenizer computes the bridge targets; the action normaliser is fitted on the training
+            split at `setup()` (or restored with `load_stage2_metadata`, e.g. from a checkpoint).
     """
 
     def __init__(
@@ -251,6 +258,7 @@ class GalaDataModule(pl.LightningDataModule):
         mini_seed: int = 0,
         frame_cache: bool = False,
         frame_cache_dir: str | None = None,
+        stage2: Mapping[str, Any] | None = None,
     ) -> None:
         super().__init__()
         if num_keypoints != NUM_KEYPOINT_SLOTS:
@@ -269,6 +277,12 @@ class GalaDataModule(pl.LightningDataModule):
         if augment is not None and not isinstance(augment, PairAugment):
             raise TypeError(f"GalaDataModule: augment must be a PairAugment or None, got {type(augment).__name__}")
         self.data_stage = stage
+        self.stage2_config = dict(stage2 or {})
+        unknown = set(self.stage2_config) - {"video", "stage1_input"}
+        if unknown:
+            raise ValueError(f"GalaDataModule: unknown stage2 keys {sorted(unknown)} (video, stage1_input)")
+        self.stage2_batcher = None
+        self._stage2_metadata: dict[str, Any] | None = None
         self.source_configs = self._parse_sources(sources)
         self.embodiment_names = tuple(str(e) for e in embodiments)
         if len(set(self.embodiment_names)) != len(self.embodiment_names):
@@ -489,6 +503,26 @@ class GalaDataModule(pl.LightningDataModule):
                         raise RuntimeError(f"source {name!r}: episode {e} is in both {seen[e]!r} and {split!r}")
                     seen[e] = split
 
+    def stage2_keys(self) -> tuple[list[tuple[str, int]], list[tuple[str, int]]]:
+        """(state keys, action keys): the (group, width) pairs every source with actions shares (stage 2 encodes
+        the state and normalises the actions per key); a clear error where sources disagree or have no groups."""
+        self._require_setup("train")
+        seen = None
+        for s in self.sources:
+            if s.action_key is None:
+                continue
+            keys = (s.group_keys("state"), s.group_keys("action"))
+            if keys[0] is None or keys[1] is None:
+                raise ValueError(f"stage 2: source {s.name!r} needs state_groups and action_groups (the per-key "
+                                 "state encoding and action normalisation read them)")
+            if seen is not None and keys != seen[1]:
+                raise ValueError(f"stage 2: sources {seen[0]!r} and {s.name!r} have different state/action groups "
+                                 f"({seen[1]} vs {keys})")
+            seen = (s.name, keys)
+        if seen is None:
+            raise ValueError(f"stage 2: no source of {list(self.source_names)} has actions")
+        return seen[1]
+
     def action_statistics(self, split: str = "train") -> tuple[np.ndarray, np.ndarray]:
         """Every frame's action vector of ``split``'s episodes (sources with actions), in the layout's
         ``action_dim`` columns (each source's ``action_groups`` order): (N, action_dim) float64 and its validity
@@ -570,10 +604,77 @@ class GalaDataModule(pl.LightningDataModule):
 
     # ------------------------------------------------------------------------------------------------ device
     def make_geometry(self, batch: SampleBatch, *, train: bool) -> Batch:
-        """Collated batch (on any device) -> the DESIGN §3 contract; `train` turns on PairAugment."""
+        """Collated batch (on any device) -> the DESIGN §3 contract; `train` turns on PairAugment. Stage 2: the
+        VLA's inputs with that contract (at the stage-1 tokenizer's image size and views) under ``"stage1"``."""
         if self.cloud_builder is None:
             self.setup()
-        return self.cloud_builder(batch, train=train)
+        if self.data_stage != "stage2":
+            return self.cloud_builder(batch, train=train)
+        if self.stage2_batcher is None:
+            self._setup_stage2()
+        gen = self.cloud_builder.generator(batch["joints"].device) if train else None
+        out = self.stage2_batcher(batch, train=train, generator=gen)
+        out["stage1"] = self.cloud_builder(self._stage1_view(batch), train=train)
+        return out
+
+    # ------------------------------------------------------------------------------------------------ stage 2
+    def _stage1_view(self, batch: SampleBatch) -> SampleBatch:
+        """The batch with its images resized and view slots padded to the stage-1 tokenizer's contract."""
+        want = self.stage2_config.get("stage1_input") or {}
+        size = tuple(int(x) for x in want.get("image_size", self.image_size))
+        views = int(want.get("num_views", self.num_views))
+        image, mask = batch["image"], batch["image_mask"]
+        B, P, V, C, H, W = image.shape
+        if views < V:
+            raise ValueError(f"stage 2: the stage-1 tokenizer takes {views} views, the data has {V}")
+        if (H, W) != size:
+            x = torch.nn.functional.interpolate(image.reshape(B * P * V, C, H, W).float(), size=size,
+                                                mode="bilinear", antialias=True, align_corners=False)
+            image = x.round_().clamp_(0, 255).to(torch.uint8).reshape(B, P, V, C, *size)
+        if views > V:
+            image = torch.cat([image, image.new_zeros(B, P, views - V, C, *size)], dim=2)
+            mask = torch.cat([mask, mask.new_zeros(B, views - V)], dim=1)
+        return {**batch, "image": image, "image_mask": mask}
+
+    def _setup_stage2(self) -> None:
+        from gala_exp.data.stage2 import ActionNormalizer, GR1VideoTransform, Stage2Batcher, embodiment_slots
+
+        state_keys, action_keys = self.stage2_keys()
+        meta = self._stage2_metadata
+        embs = sorted({s.embodiment.name for s in self.sources if s.action_key is not None})
+        if len(embs) != 1:
+            raise ValueError(f"stage 2: actions from several embodiments {embs} need one normaliser each; this "
+                             "version normalises one embodiment's actions (mix others in as action-free sources)")
+        if meta is not None and embs[0] in meta:
+            norm = ActionNormalizer.from_dict(meta[embs[0]]["action"])
+            if [tuple(k) for k in norm.keys] != [tuple(k) for k in action_keys]:
+                raise ValueError(f"stage 2: the restored normaliser's keys {norm.keys} are not the data's "
+                                 f"{action_keys}")
+        else:
+            actions, mask = self.action_statistics("train")
+            norm = ActionNormalizer.fit(actions, mask, action_keys)
+        slots = embodiment_slots(self.embodiment_names)
+        self.stage2_batcher = Stage2Batcher(state_keys, norm, slots,
+                                            video=GR1VideoTransform(**self.stage2_config.get("video", {})))
+        self._stage2_metadata = {embs[0]: {"embodiment_id": slots[self.embodiment_names.index(embs[0])],
+                                           "action": norm.to_dict(),
+                                           "state_keys": [[k, d] for k, d in state_keys],
+                                           "state_encoding": "sin_cos", "action_horizon": self.action_horizon}}
+
+    def stage2_metadata(self) -> dict[str, Any]:
+        """Per embodiment with actions: its head slot, the action normaliser (``ActionNormalizer.to_dict``) and
+        the state keys — what a checkpoint must carry to turn its normalised outputs back into joint targets."""
+        if self.data_stage != "stage2":
+            raise ValueError("stage2_metadata: this datamodule is not in stage 2")
+        if self.stage2_batcher is None:
+            self.setup()
+            self._setup_stage2()
+        return json.loads(json.dumps(self._stage2_metadata))
+
+    def load_stage2_metadata(self, metadata: Mapping[str, Any]) -> None:
+        """Use a checkpoint's statistics instead of fitting them (call before the first batch)."""
+        self._stage2_metadata = json.loads(json.dumps(dict(metadata)))
+        self.stage2_batcher = None
 
     def on_after_batch_transfer(self, batch: Any, dataloader_idx: int) -> Any:
         trainer = getattr(self, "trainer", None)
@@ -603,6 +704,8 @@ class GalaDataModule(pl.LightningDataModule):
         """What an exact resume needs (module docstring): the training epoch, its batches consumed so far, and the
         on-device training generator's state (as a CPU uint8 tensor) with its device."""
         state: dict[str, Any] = {"train_epoch": self._train_epoch, "train_batches": self._train_batches}
+        if self._stage2_metadata is not None:  # a resumed stage 2 keeps its fitted normaliser
+            state["stage2_metadata"] = self._stage2_metadata
         if self._train_device is not None and self.cloud_builder is not None:
             gen = self.cloud_builder.generator(self._train_device)
             state["generator"] = {"device": str(self._train_device), "rank": self._world()[1],
@@ -612,6 +715,8 @@ class GalaDataModule(pl.LightningDataModule):
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         """Restore :meth:`state_dict`'s: the next training loader skips the consumed batches of the saved epoch;
         the generator state is applied at the first training batch (when its device is known)."""
+        if state_dict.get("stage2_metadata") is not None:
+            self.load_stage2_metadata(state_dict["stage2_metadata"])
         self._train_epoch = int(state_dict.get("train_epoch", 0))
         self._train_batches = int(state_dict.get("train_batches", 0))
         gen = state_dict.get("generator")

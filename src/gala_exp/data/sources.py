@@ -187,6 +187,7 @@ class PairSource:
                                             required=False)
         self.raw_state_dim = self._width(self.state_key)
         self.raw_action_dim = self._width(self.action_key)
+        self.state_groups, self.action_groups = cfg.state_groups, cfg.action_groups
         self.state_index = self._group_index(cfg.state_groups, "state", self.state_key, self.raw_state_dim)
         self.action_index = self._group_index(cfg.action_groups, "action", self.action_key, self.raw_action_dim)
 
@@ -259,6 +260,15 @@ class PairSource:
             return 0
         shape = self.reader.features[key].get("shape") or [1]
         return int(np.prod(shape))
+
+    def group_keys(self, kind: str) -> list[tuple[str, int]] | None:
+        """(group, width) of the configured ``state_groups`` / ``action_groups`` (``kind``), in order, from
+        meta/modality.json; None when the source takes the whole vector (no groups configured)."""
+        groups = self.state_groups if kind == "state" else self.action_groups
+        if groups is None:
+            return None
+        table = self.reader.modality[kind]
+        return [(str(g), int(table[g]["end"]) - int(table[g]["start"])) for g in groups]
 
     def _group_index(self, groups, kind: str, key: str | None, width: int) -> np.ndarray:
         if groups is None:

@@ -313,7 +313,14 @@ class Stage2Batcher:
         slots = torch.as_tensor(self.slots, device=ids.device)
         if ids.numel() and (int(ids.min()) < 0 or int(ids.max()) >= len(self.slots)):
             raise ValueError(f"Stage2Batcher: embodiment ids {sorted(set(ids.tolist()))} outside the vocabulary")
-        return {"image": self.video(image[:, 0, self.view], train=train, generator=generator),
-                "language": [instruction_text(t) for t in batch["language"]],
-                "state": state, "state_mask": state_mask, "action": action, "action_mask": action_mask,
-                "embodiment_id": slots[ids], "has_action": action_mask.flatten(1).any(1)}
+        out = {"image": self.video(image[:, 0, self.view], train=train, generator=generator),
+               "language": [instruction_text(t) for t in batch["language"]],
+               "state": state, "state_mask": state_mask, "action": action, "action_mask": action_mask,
+               "embodiment_id": slots[ids], "has_action": action_mask.flatten(1).any(1)}
+        if [tuple(k) for k in self.state_keys] == [tuple(k) for k in self.normalizer.keys]:
+            # the copy-the-current-state baseline (absolute joint targets = where the joints are now), normalised
+            d, T = self.normalizer.dim, batch["action"].shape[1]
+            now = batch["state"][:, None, :d].expand(-1, T, -1)
+            ok = batch["state_mask"][:, None, :d].expand(-1, T, -1) & batch["action_mask"][..., :d].bool()
+            out["copy_action"], _ = self.normalizer.normalize(torch.where(ok, now, 0.0), ok)
+        return out

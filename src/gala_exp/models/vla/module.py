@@ -61,6 +61,8 @@ class VLAModule(pl.LightningModule):
         tune_all_llm_embedding: train every embedding row (default: only the bridge rows).
         optimizer: ``params -> Optimizer`` (``_partial_`` AdamW); scheduler: optional ``optimizer -> LRScheduler``.
         metadata: normalisation statistics per embodiment (saved with :meth:`save_pretrained`).
+        denoised_validation: also run the full inference on validation batches (module docstring of
+            :meth:`_denoised_metrics`: ``val/denoised_action_mse`` beside its baselines).
     """
 
     def __init__(self, backbone: QwenVLBackbone | Callable[..., QwenVLBackbone],
@@ -71,8 +73,10 @@ class VLAModule(pl.LightningModule):
                  halve_loss: bool = False, tune_all_llm_embedding: bool = False,
                  optimizer: Callable[..., torch.optim.Optimizer] | None = None,
                  scheduler: Callable[[torch.optim.Optimizer], Any] | None = None,
-                 metadata: Mapping[str, Any] | None = None) -> None:
+                 metadata: Mapping[str, Any] | None = None, denoised_validation: bool = True) -> None:
         super().__init__()
+        self.denoised_validation = bool(denoised_validation)
+        self._val_code_hist: Tensor | None = None
         self.tokenizer = tokenizer if tokenizer is not None else tiny_tokenizer()
         self.bridge_targets = BridgeTargets(stage1, visual_stage1) if stage1 is not None else None
         expected = BridgeSpec.from_list(bridge_streams) if bridge_streams else None
@@ -178,7 +182,56 @@ class VLAModule(pl.LightningModule):
         return self._step(batch, "train")
 
     def validation_step(self, batch: Mapping[str, Any], batch_idx: int) -> Tensor:
-        return self._step(batch, "val")
+        loss = self._step(batch, "val")
+        if self.denoised_validation:
+            self._denoised_metrics(batch, batch_idx)
+        return loss
+
+    @torch.no_grad()
+    def _denoised_metrics(self, batch: Mapping[str, Any], batch_idx: int) -> None:
+        """The full inference (``num_steps`` Euler steps from seeded noise) against the ground-truth chunk, in the
+        normalised action space, with its baselines: the training mean action (0 there) and, where the batch has
+        it, the copy-the-current-state chunk (``copy_action``). Also the bridge's majority-code baseline (per
+        token position, accumulated over the epoch, reported at its end beside ``val/bridge_accuracy``)."""
+        B = batch["state"].shape[0]
+        has = batch.get("has_action", torch.ones(B, dtype=torch.bool, device=batch["state"].device))
+        m = batch["action_mask"].bool() & has[:, None, None]
+        n = m.sum()
+        if int(n) > 0:
+            g = torch.Generator(device=self.device).manual_seed(10_000 + batch_idx)  # same noise every epoch
+            pred = self.predict_action(batch, generator=g).to(batch["action"].dtype)
+            target = batch["action"]
+
+            def mse(x: Tensor) -> Tensor:
+                return torch.where(m, (x - target) ** 2, 0.0).sum() / n
+
+            kw = {"on_step": False, "on_epoch": True, "batch_size": int(n), "sync_dist": True}
+            self.log("val/denoised_action_mse", mse(pred), prog_bar=True, **kw)
+            self.log("val/baseline_mean_action_mse", mse(torch.zeros_like(target)), **kw)
+            if "copy_action" in batch:
+                self.log("val/baseline_copy_state_mse", mse(batch["copy_action"].to(target.dtype)), **kw)
+        codes = self.code_targets(batch).detach().cpu()
+        K = max(s.codebook_size for s in self.spec.streams) if self.spec.streams else 1
+        hist = self._val_code_hist
+        if hist is None or hist.shape != (codes.shape[1], K):
+            hist = self._val_code_hist = torch.zeros(codes.shape[1], K, dtype=torch.long)
+        for j in range(codes.shape[1]):
+            c = codes[:, j]
+            c = c[c >= 0]
+            hist[j] += torch.bincount(c, minlength=K)[:K]
+
+    def on_validation_epoch_start(self) -> None:
+        self._val_code_hist = None
+
+    def on_validation_epoch_end(self) -> None:
+        hist = self._val_code_hist
+        if hist is None or int(hist.sum()) == 0:
+            return
+        sizes = [s.codebook_size for s in self.spec.streams for _ in range(s.num_tokens)]
+        total = hist.sum()
+        self.log("val/bridge_majority_accuracy", (hist.max(1).values.sum() / total).float(), sync_dist=True)
+        chance = sum(float(h.sum()) / k for h, k in zip(hist, sizes)) / float(total)
+        self.log("val/bridge_chance_accuracy", torch.tensor(chance), sync_dist=True)
 
     def test_step(self, batch: Mapping[str, Any], batch_idx: int) -> Tensor:
         return self._step(batch, "test")
@@ -210,6 +263,14 @@ class VLAModule(pl.LightningModule):
             return optimizer
         return {"optimizer": optimizer,
                 "lr_scheduler": {"scheduler": self._scheduler_factory(optimizer), "interval": "step"}}
+
+    def on_fit_start(self) -> None:
+        """Take the data's normalisation statistics (a stage-2 datamodule's ``stage2_metadata``) into the model's
+        metadata, so checkpoints and ``save_pretrained`` carry what turns outputs back into joint targets."""
+        dm = getattr(self.trainer, "datamodule", None)
+        meta = getattr(dm, "stage2_metadata", None)
+        if callable(meta):
+            self.model.metadata = {**dict(self.model.metadata or {}), **meta()}
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         """The normalisation statistics ride along in Lightning checkpoints too (they are no tensors)."""

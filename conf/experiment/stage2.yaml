@@ -1,0 +1,41 @@
+# @package _global_
+# Stage 2 on the embedded data, on CPU, in minutes: the tiny Qwen2.5-VL-class VLA co-trained on the scripted
+# demonstrations' actions (flow matching) and on a frozen stage-1 tokenizer's codes (the bridge).
+#   python run.py experiment=make_sim_demos        # first: the demonstrations (data/sim_demos)
+#   python run.py experiment=stage2                 # GALA's tokenizer (zoo gala.mini)
+#   python run.py experiment=stage2 model.stage1.name=gala_wo_pc.mini
+# Writes checkpoints/last.ckpt (resume: hydra.run.dir=<run dir> ckpt_path=last), metrics.json with
+# val/denoised_action_mse beside val/baseline_mean_action_mse and val/baseline_copy_state_mse, and val/bridge_accuracy
+# beside val/bridge_majority_accuracy and val/bridge_chance_accuracy.
+defaults:
+  - override /data: sim_demos
+  - override /model: vla
+  - override /stage: stage2
+  - override /trainer: cpu
+  - override /callbacks: none
+task_name: stage2
+torch_threads: 2
+data:
+  batch_size: 8
+  num_workers: 1
+trainer:
+  max_steps: 300
+  max_epochs: -1
+  val_check_interval: 100
+  check_val_every_n_epoch: null
+  limit_val_batches: 4
+  log_every_n_steps: 10
+  precision: 32
+model:
+  optimizer:
+    lr: 3.0e-4             # the embedded run is ~70x shorter than 20,000 steps (Table VII: 5e-5)
+callbacks:
+  model_checkpoint:
+    _target_: pytorch_lightning.callbacks.ModelCheckpoint
+    dirpath: ${paths.output_dir}/checkpoints
+    filename: "step{step:07d}"
+    auto_insert_metric_name: false
+    save_last: true
+    save_top_k: 1
+    monitor: null
+    every_n_train_steps: 100
