@@ -885,7 +885,7 @@ def test_action_statistics_are_the_train_episodes_actions_in_group_order(corpus)
     raw = next(iter(d.train_dataloader()))
     out = batcher(raw, train=False)
     B = raw["state"].shape[0]
-    assert out["image"].shape == (B, 3, 224, 224) and out["state"].shape == (B, 128)
+    assert out["image"].shape == (B, 224, 224, 3) and out["image"].dtype == torch.uint8 and out["state"].shape == (B, 128)
     assert out["action"].shape == (B, 16, 128) and bool(out["has_action"].all())
     assert (out["embodiment_id"] == 24).all()  # gr1_fourier: the released GR-1 slot
     back = norm.denormalize(out["action"])

@@ -4,7 +4,7 @@ the sin/cos state encoding, per-key action normalisation in the released key ord
 ::
 
     SampleBatch (datamodule, stage="stage2")            VLA batch (models/vla)
-      image   (B, 2, V, 3, H, W) uint8  ── [:, 0, 0] ──► GR1VideoTransform ──► image (B, 3, 224, 224) float [0, 1]
+      image   (B, 2, V, 3, H, W) uint8  ── [:, 0, 0] ──► GR1VideoTransform ──► image (B, 224, 224, 3) uint8
       state   (B, S) in state_keys order ─────────────► encode_state ──► state (B, 128): per key [sin v, cos v]
       action  (B, 16, A) in action_keys order ────────► ActionNormalizer ──► action (B, 16, 128), mean-std per key
       language (instruction)  ────────────────────────► instruction_text (the text after "prefix:")
@@ -313,7 +313,8 @@ class Stage2Batcher:
         slots = torch.as_tensor(self.slots, device=ids.device)
         if ids.numel() and (int(ids.min()) < 0 or int(ids.max()) >= len(self.slots)):
             raise ValueError(f"Stage2Batcher: embodiment ids {sorted(set(ids.tolist()))} outside the vocabulary")
-        out = {"image": self.video(image[:, 0, self.view], train=train, generator=generator),
+        frames = self.video(image[:, 0, self.view], train=train, generator=generator)  # (B, 3, S, S) in [0, 1]
+        out = {"image": (frames * 255).round_().clamp_(0, 255).to(torch.uint8).permute(0, 2, 3, 1).contiguous(),
                "language": [instruction_text(t) for t in batch["language"]],
                "state": state, "state_mask": state_mask, "action": action, "action_mask": action_mask,
                "embodiment_id": slots[ids], "has_action": action_mask.flatten(1).any(1)}

@@ -1,0 +1,86 @@
+"""Stage 2 end to end on data: the stage-2 datamodule over a RoboCasa-GR1-layout dataset (the real meta schema of
+shared/reference) feeds the tiny VLA with the real frozen `gala.mini` tokenizer; Lightning fits and validates, the
+normaliser reaches the model's metadata and the checkpoint, and the validation reports the denoised action error
+beside its baselines and the bridge accuracy beside majority and chance."""
+
+from __future__ import annotations
+
+import math
+
+import hydra
+import numpy as np
+import pytest
+import torch
+
+pytest.importorskip("transformers", reason="stage 2 needs transformers (DESIGN §9)")
+
+from fixtures.dataset_factories import make_gr1_v20  # noqa: E402
+
+from gala_exp.data.datamodule import GalaDataModule  # noqa: E402
+from gala_testing import compose_config  # noqa: E402
+
+ORDER = ["right_arm", "right_hand", "left_arm", "left_hand", "waist"]
+
+
+@pytest.fixture(scope="module")
+def gr1(tmp_path_factory):
+    return make_gr1_v20(tmp_path_factory.mktemp("vla_gr1") / "ds", episodes=4, length=40, image_hw=(64, 64))
+
+
+def make_dm(gr1, **kw):
+    src = {"gr1": {"embodiment": "gr1_fourier", "root": str(gr1.root), "cameras": {"ego_view": 0},
+                   "state_groups": ORDER, "action_groups": ORDER}}
+    args = dict(stage="stage2", image_size=(64, 64), num_views=1, num_points=256, batch_size=4, num_workers=0,
+                state_dim=29, action_dim=29, goal_offset_s=0.4, val_fraction=0.25, min_val_episodes=1,
+                augment=None, seed=0, stage2={"stage1_input": {"image_size": [96, 96], "num_views": 2}})
+    args.update(kw)
+    return GalaDataModule(src, **args)
+
+
+def test_the_stage2_batch_carries_vla_inputs_and_the_tokenizer_view(gr1):
+    dm = make_dm(gr1)
+    dm.setup()
+    raw = next(iter(dm.train_dataloader()))
+    b = dm.make_geometry(raw, train=True)
+    assert b["image"].shape == (4, 224, 224, 3) and b["image"].dtype == torch.uint8 and b["action"].shape == (4, 16, 128)
+    assert b["stage1"]["image"].shape == (4, 2, 2, 3, 96, 96) and not b["stage1"]["image_mask"][:, 1].any()
+    assert b["stage1"]["points"].shape[-2:] == (256, 3)
+    meta = dm.stage2_metadata()["gr1_fourier"]
+    assert meta["embodiment_id"] == 24 and [k for k, _ in meta["state_keys"]] == ORDER
+    # the copy-the-state baseline is the current state, normalised like the actions
+    norm = dm.stage2_batcher.normalizer
+    now = norm.denormalize(b["copy_action"])[:, 0]
+    m = b["action_mask"][:, 0, :29]
+    assert torch.allclose(now[m], raw["state"][:, :29][m].float(), atol=1e-4)
+    # a restored normaliser is used as is (a resumed run or a checkpoint's statistics)
+    dm2 = make_dm(gr1)
+    dm2.setup()
+    meta_all = dm.stage2_metadata()
+    meta_all["gr1_fourier"]["action"]["mean"]["waist"] = [9.0, 9.0, 9.0]
+    dm2.load_stage2_metadata(meta_all)
+    assert np.allclose(dm2.stage2_metadata()["gr1_fourier"]["action"]["mean"]["waist"], 9.0)
+
+
+def test_the_tiny_vla_fits_and_validates_on_it(gr1, tmp_path, one_thread):
+    import pytorch_lightning as pl
+
+    cfg = compose_config(["model=vla"], tmp_path=tmp_path)
+    torch.manual_seed(0)
+    module = hydra.utils.instantiate(cfg.model)
+    dm = make_dm(gr1)
+    trainer = pl.Trainer(max_steps=3, accelerator="cpu", logger=False, enable_checkpointing=False,
+                         enable_progress_bar=False, enable_model_summary=False, default_root_dir=tmp_path,
+                         limit_val_batches=2, val_check_interval=3, num_sanity_val_steps=0)
+    trainer.fit(module, datamodule=dm)
+    m = {k: float(v) for k, v in trainer.callback_metrics.items()}
+    for k in ("val/loss", "val/denoised_action_mse", "val/baseline_mean_action_mse", "val/baseline_copy_state_mse",
+              "val/bridge_accuracy", "val/bridge_majority_accuracy", "val/bridge_chance_accuracy"):
+        assert k in m and math.isfinite(m[k]), k
+    # chance: 4 visual tokens of K=16 and 4 geometric of K=8 (GALA), weighted by the valid codes
+    assert 1 / 16 <= m["val/bridge_chance_accuracy"] <= 1 / 8
+    assert m["val/bridge_majority_accuracy"] >= m["val/bridge_chance_accuracy"]
+    assert module.model.metadata["gr1_fourier"]["embodiment_id"] == 24
+    ckpt = tmp_path / "x.ckpt"
+    trainer.save_checkpoint(ckpt)
+    state = torch.load(ckpt, weights_only=False)
+    assert state["vla_metadata"]["gr1_fourier"]["action"] == dm.stage2_metadata()["gr1_fourier"]["action"]
