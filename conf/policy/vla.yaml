@@ -1,0 +1,10 @@
+# A trained stage-2 VLA (experiment=stage2) as a policy: GR00T observations in, absolute joint-target chunks out,
+# de-normalised with the statistics its checkpoint carries (gala_exp.eval.sim.vla_policy).
+# python run.py experiment=eval evaluator=sim_mini policy=vla policy.module=<run>/checkpoints/last.ckpt
+# python run.py experiment=serve_policy policy=vla policy.module=<ckpt>
+_target_: gala_exp.eval.sim.vla_policy.VLAPolicy
+module: ???                # a Lightning checkpoint of experiment=stage2 (its run's .hydra/config.yaml rebuilds it)
+config: null               # the run config, when the checkpoint is not inside its run directory
+embodiment: gr1_fourier    # whose statistics and head slot (the checkpoint's metadata)
+num_steps: null            # Euler steps (null: the head's, 4 as the released code)
+seed: ${seed}              # noise seed; the evaluator re-seeds it per episode
