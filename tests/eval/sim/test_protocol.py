@@ -35,6 +35,27 @@ def test_chunks_of_16_executed_whole_success_or_accumulated(k, steps, chunks):
     assert policy.calls == chunks and len(env.actions) == steps
 
 
+def test_run_episode_binds_an_in_process_policy_before_reset():
+    """A policy with bind_env (the scripted experts read privileged state) is bound to the episode's env first."""
+    calls = []
+
+    class Bound(ConstantPolicy):
+        def bind_env(self, env):
+            calls.append(("bind", env))
+
+        def reset(self, seed=None):
+            calls.append(("reset", seed))
+
+    class Env(FakeGR1Env):
+        def reset(self, *, seed=None, options=None):
+            calls.append(("env.reset", seed))
+            return super().reset(seed=seed, options=options)
+
+    env = Env(success_step=3)
+    rec, _ = run_episode(env, Bound(), task="t", episode=0, seed=0, max_steps=32)
+    assert [c[0] for c in calls] == ["bind", "env.reset", "reset"] and calls[0][1] is env and rec.success
+
+
 def test_max_steps_cap_and_termination():
     rec, frames = run_episode(FakeGR1Env(), ConstantPolicy(), task="t", episode=0, seed=0, video_key="video.ego_view")
     assert (rec.steps, rec.chunks, rec.success) == (720, 45, False)  # App. C: at most 720 env steps = 45 chunks

@@ -113,9 +113,15 @@ def run_episode(env, policy, *, task: str, episode: int, seed: int, max_steps: i
                 action_steps: int = ACTION_STEPS, video_key: str | None = None,
                 language_key: str = "annotation.human.coarse_action") -> tuple[EpisodeResult, list[np.ndarray]]:
     """One closed-loop episode (module docstring). Returns the record and, when ``video_key`` is given, the
-    frames seen (the reset frame, then one per env step). Exceptions propagate (the caller records them)."""
+    frames seen (the reset frame, then one per env step). Exceptions propagate (the caller records them).
+
+    A policy with a ``bind_env(env)`` method (the scripted experts, which read privileged simulator state) is
+    bound to the episode's env before the reset."""
     start = time.time()
     s = episode_seed(seed, task, episode)
+    bind = getattr(policy, "bind_env", None)
+    if bind is not None:  # an in-process policy that reads privileged state (the scripted experts)
+        bind(env)
     obs, _info = env.reset(seed=s)
     reset = getattr(policy, "reset", None)
     if reset is not None:
