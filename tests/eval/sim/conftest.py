@@ -31,7 +31,7 @@ def lid_env():
 
 @pytest.fixture(scope="session")
 def ego_env():
-    """PnPCanFromPlateToBin with the ego camera at 64 x 64 and a 40-step limit (truncation tests)."""
-    env = _make("gala_sim/PnPCanFromPlateToBin", render=True, image_size=64, max_steps=40)
+    """PnPCanFromPlateToBin with the ego camera at 64 x 64."""
+    env = _make("gala_sim/PnPCanFromPlateToBin", render=True, image_size=64, max_steps=720)
     yield env
     env.close()

@@ -95,7 +95,7 @@ def test_commanded_targets_reach_mujoco_qpos(plate_env):
         np.testing.assert_allclose(got[:4], target[f"action.{side}_hand"][:4], atol=0.06, err_msg=side)
         np.testing.assert_allclose(got[4:], target[f"action.{side}_hand"][4:], atol=0.3, err_msg=side)
     head = [qpos_by_name(m, d, n) for n in ("robot0_head_yaw", "robot0_head_roll", "robot0_head_pitch")]
-    np.testing.assert_allclose(head, 0.0, atol=2e-3)  # held still
+    np.testing.assert_allclose(head, env.adapter.head_target, atol=2e-3)  # held still at its fixed target
     obs = env._obs()
     for part in GR1_BODY_PARTS:
         assert obs[f"state.{part}"].dtype == np.float64

@@ -7,11 +7,11 @@ import functools
 import json
 
 import pytest
-from gala_testing import compose_config
 from hydra.utils import instantiate
 
 from gala_exp.eval.sim.protocol import evaluate
 from gala_exp.eval.sim.tasks import TASKS
+from gala_testing import compose_config
 
 
 def compose(tmp_path, extra=()):

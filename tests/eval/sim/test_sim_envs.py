@@ -166,15 +166,19 @@ def test_lid_task_needs_the_lid_closed(lid_env):
         assert not any(s[4]["success"] for s in run_home(lid_env, 5))
 
 
-def test_truncation_at_max_steps(ego_env):
-    ego_env.reset(seed=1)
-    steps = run_home(ego_env, 45)
-    assert len(steps) == 40 and steps[-1][3] and not steps[-1][2]  # truncated at max_steps=40, not terminated
-    assert not any(s[3] for s in steps[:-1])
-    with pytest.raises(RuntimeError, match="call reset"):
-        ego_env.step(ego_env.home)
-    ego_env.reset(seed=1)
-    ego_env.step(ego_env.home)
+def test_truncation_at_max_steps(plate_env):
+    plate_env.max_steps = 40
+    try:
+        plate_env.reset(seed=1)
+        steps = run_home(plate_env, 45)
+        assert len(steps) == 40 and steps[-1][3] and not steps[-1][2]  # truncated at max_steps, not terminated
+        assert not any(s[3] for s in steps[:-1])
+        with pytest.raises(RuntimeError, match="call reset"):
+            plate_env.step(plate_env.home)
+        plate_env.reset(seed=1)
+        plate_env.step(plate_env.home)
+    finally:
+        plate_env.max_steps = 720
 
 
 def test_letterboxed_upright_ego_view_matches_mujoco_renderer(ego_env):

@@ -12,12 +12,12 @@ import pytest
 pytest.importorskip("robosuite")
 mujoco = pytest.importorskip("mujoco")
 
-from fake_envs import FakeGR1Env  # noqa: E402
+from fake_envs import FakeGR1Env
 
-from gala_exp.eval.sim.experts import ArmIK, ScriptedExpert, measure_success  # noqa: E402
-from gala_exp.eval.sim.policies import GR1_BODY_PARTS  # noqa: E402
-from gala_exp.eval.sim.protocol import run_episode  # noqa: E402
-from gala_exp.eval.sim.tasks import TASKS  # noqa: E402
+from gala_exp.eval.sim.experts import ArmIK, ScriptedExpert, measure_success
+from gala_exp.eval.sim.policies import GR1_BODY_PARTS
+from gala_exp.eval.sim.protocol import run_episode
+from gala_exp.eval.sim.tasks import TASKS
 
 
 def test_ik_reaches_targets_by_mujoco_forward_kinematics(plate_env):
@@ -30,11 +30,11 @@ def test_ik_reaches_targets_by_mujoco_forward_kinematics(plate_env):
     for side in ("right", "left"):
         ik = ArmIK(m, side, a.joint_names["waist"], a.joint_names[f"{side}_arm"])
         q0 = np.concatenate([np.zeros(3), env.home[f"action.{side}_arm"]])
-        p0, r0 = ik.fk(qpos, q0)
+        _, r0 = ik.fk(qpos, q0)
         for _ in range(5):  # targets around the table's working volume, the home orientation
             sgn = 1 if side == "left" else -1
             target = np.array([rng.uniform(-0.28, -0.14), sgn * rng.uniform(0.12, 0.28), rng.uniform(0.93, 1.05)])
-            q, ep, eo = ik.solve(qpos, target, r0, q0, iters=200)
+            q, ep, _ = ik.solve(qpos, target, r0, q0, iters=200)
             assert np.all(q >= ik.lo - 1e-12) and np.all(q <= ik.hi + 1e-12)
             # independent check: a fresh MjData, mj_forward, the site read by name
             d = mujoco.MjData(m)

@@ -54,6 +54,10 @@ __all__ = ["EGO_CAMERA", "EGO_CONTENT_ROWS", "GR1TabletopEnv", "SimEnvFactory", 
 EGO_CAMERA = "robot0_robotview"
 #: RoboCasa's ego_view letterbox: content rows [43, 211) of 256, as fractions of the frame height
 EGO_CONTENT_ROWS = (43 / 256, 211 / 256)
+#: the head's fixed joint target (yaw, roll, pitch; rad). *Reading*: pitched 0.1 rad down, so that at reset the whole
+#: workspace — sources near the table's edge included — is in view (at 0 the plate is cut by the lower bar; the
+#: contact sheet shows both)
+HEAD_TARGET = (0.0, 0.0, 0.1)
 STATE_MARGIN = 0.25  # rad: observation bounds = joint ranges widened by this (MuJoCo's limits are soft)
 CHARSET = string.ascii_letters + string.digits + string.punctuation + " "
 
@@ -74,13 +78,13 @@ class GR1TabletopEnv(gym.Env):
         image_size: side of the square ego frame. render: False = no camera, no ``video.ego_view``.
         max_steps: env steps before ``truncated`` (App. C: 720). control_freq: Hz (robosuite's 20, as RoboCasa).
         settle_steps: steps of the home pose run inside ``reset`` so the placed objects come to rest.
-        head_target: the head's fixed joint target (yaw, roll, pitch), rad.
+        head_target: the head's fixed joint target (yaw, roll, pitch), rad (default HEAD_TARGET).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
 
     def __init__(self, task: str, image_size: int = 128, render: bool = True, max_steps: int = 720, *,
-                 control_freq: int = 20, settle_steps: int = 5, head_target=(0.0, 0.0, 0.0)) -> None:
+                 control_freq: int = 20, settle_steps: int = 5, head_target=HEAD_TARGET) -> None:
         from gala_exp.eval.sim.adapter import GR1Adapter
         from gala_exp.eval.sim.scene import TabletopScene
 

@@ -1,0 +1,159 @@
+"""Embedded GR-1 tabletop suite benchmarks (robosuite 1.5.2 + MuJoCo on CPU; gala_exp.eval.sim).
+
+    /work/main/.venv/bin/python bench/sim.py            # full run: a 720-step episode with and without rendering
+    /work/main/.venv/bin/python bench/sim.py --quick    # smoke mode: 64 steps, extrapolated to 720
+
+1. env build: ``GR1TabletopEnv(task)`` (robosuite model + MuJoCo compile), first in the process and a second one.
+2. reset: ``reset(seed)`` without and with the ego camera (robosuite's reset + 5 settle steps + the first frame).
+3. env step: the scripted expert's recorded actions of one episode replayed, steps/s without rendering and with a
+   128 x 128 (and 256 x 256) ego frame per step; the bare physics (MuJoCo ``mj_step`` x the substeps of one control
+   step) as the floor, so the ratio shows robosuite's controller/Python overhead.
+4. one 720-step episode (App. C's cap): measured, or in --quick extrapolated from the steps measured.
+5. the expert: one whole episode with its IK planning vs the same actions replayed (the expert's own cost).
+
+Prints a table and writes bench/results/sim.json. Timings on a shared 2-core machine are pessimistic: the load
+average before/after is recorded.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
+
+from gala_exp.eval.sim.envs import GR1TabletopEnv
+from gala_exp.eval.sim.experts import ScriptedExpert
+from gala_exp.eval.sim.protocol import run_episode
+
+RESULTS = Path(__file__).resolve().parent / "results" / "sim.json"
+TASK = "gala_sim/PnPCanFromPlateToBin"
+
+
+def timed(fn):
+    t0 = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t0
+
+
+def record_expert(env: GR1TabletopEnv, seed: int) -> tuple[list[dict], float, int, bool]:
+    """One expert episode; returns its per-step actions, its wall time, steps and success."""
+    actions: list[dict] = []
+    step = env.step
+
+    def recording_step(a):
+        actions.append({k: np.array(v) for k, v in a.items()})
+        return step(a)
+
+    env.step = recording_step
+    try:
+        (rec, _), seconds = timed(lambda: run_episode(env, ScriptedExpert(), task=env.task, episode=0, seed=seed))
+    finally:
+        del env.step
+    return actions, seconds, rec.steps, rec.success
+
+
+def replay(env: GR1TabletopEnv, actions: list[dict], n: int, seed: int) -> float:
+    """Seconds per env step replaying ``actions`` (cycled, resetting at the end of each pass) for n steps."""
+    env.reset(seed=seed)
+    total, done = 0.0, 0
+    while done < n:
+        for a in actions:
+            if done >= n:
+                break
+            t0 = time.perf_counter()
+            _, _, term, trunc, _ = env.step(a)
+            total += time.perf_counter() - t0
+            done += 1
+            if term or trunc:
+                env.reset(seed=seed)
+                break
+    return total / n
+
+
+def physics_floor(env: GR1TabletopEnv, n: int) -> float:
+    """Seconds of bare MuJoCo physics per control step (mj_step x substeps), on a copy of the state."""
+    import mujoco
+
+    m = env.scene.sim.model._model
+    d = mujoco.MjData(m)
+    d.qpos[:] = env.scene.sim.data._data.qpos
+    substeps = round(env.scene.control_timestep / env.scene.model_timestep)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        for _ in range(substeps):
+            mujoco.mj_step(m, d)
+    return (time.perf_counter() - t0) / n
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="64 steps per measurement, extrapolated to 720")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    n = 64 if args.quick else 720
+    load_before = os.getloadavg()
+    res: dict = {"quick": args.quick, "task": TASK,
+                 "machine": {"platform": platform.platform(), "cpus": os.cpu_count(),
+                             "mujoco_gl": os.environ["MUJOCO_GL"]}}
+
+    env, res["build_first_s"] = timed(lambda: GR1TabletopEnv(TASK, render=False))
+    env_r, res["build_second_s"] = timed(lambda: GR1TabletopEnv(TASK, render=True, image_size=128))
+    res["reset_s"] = float(np.median([timed(lambda s=s: env.reset(seed=s))[1] for s in range(3)]))
+    env_r.reset(seed=0)  # the first render makes the GL context
+    res["reset_render_s"] = float(np.median([timed(lambda s=s: env_r.reset(seed=s))[1] for s in range(3)]))
+
+    actions, res["expert_episode_s"], res["expert_steps"], res["expert_success"] = record_expert(env, args.seed)
+    res["step_s"] = replay(env, actions, n, args.seed)
+    res["step_render128_s"] = replay(env_r, actions, min(n, 160), args.seed)
+    res["render128_s"] = float(np.median([timed(env_r.render_ego)[1] for _ in range(20)]))
+    env_r.close()
+    env_256 = GR1TabletopEnv(TASK, render=True, image_size=256)
+    env_256.reset(seed=0)
+    res["render256_s"] = float(np.median([timed(env_256.render_ego)[1] for _ in range(10)]))
+    env_256.close()
+    res["physics_floor_s"] = physics_floor(env, min(n, 200))
+    res["expert_replay_s"] = res["step_s"] * res["expert_steps"]
+    res["episode720_s"] = 720 * res["step_s"]
+    res["episode720_render128_s"] = 720 * res["step_render128_s"]
+    env.close()
+    res["machine"]["loadavg_1min_before_after"] = [load_before[0], os.getloadavg()[0]]
+
+    rows = [
+        ("env build, first in the process", f"{res['build_first_s']:.1f} s", "robosuite model + MuJoCo compile"),
+        ("env build, second (render=True)", f"{res['build_second_s']:.1f} s", ""),
+        ("reset (render=False)", f"{res['reset_s'] * 1e3:.0f} ms", "placement + 5 settle steps"),
+        ("reset (render=True, 128)", f"{res['reset_render_s'] * 1e3:.0f} ms", "+ the first frame"),
+        ("env step, no rendering", f"{1 / res['step_s']:.1f} steps/s",
+         f"{res['step_s'] * 1e3:.1f} ms; {res['step_s'] / res['physics_floor_s']:.1f}x the bare physics "
+         f"({res['physics_floor_s'] * 1e3:.1f} ms)"),
+        ("env step + 128x128 ego frame", f"{1 / res['step_render128_s']:.1f} steps/s",
+         f"{res['step_render128_s'] / res['step_s']:.1f}x the no-render step"),
+        ("one ego render, 128x128 / 256x256", f"{res['render128_s'] * 1e3:.0f} / {res['render256_s'] * 1e3:.0f} ms",
+         f"{res['render256_s'] / res['render128_s']:.1f}x for 4x the pixels (EGL / llvmpipe)"),
+        ("720-step episode, no rendering", f"{res['episode720_s']:.1f} s", "extrapolated" if args.quick else ""),
+        ("720-step episode, 128x128 frames", f"{res['episode720_render128_s']:.1f} s", "from the steps/s above"),
+        (f"expert episode ({res['expert_steps']} steps, success={res['expert_success']})",
+         f"{res['expert_episode_s']:.1f} s",
+         f"{res['expert_episode_s'] / res['expert_replay_s']:.1f}x its actions replayed (IK planning cost)"),
+    ]
+    w = max(len(r[0]) for r in rows)
+    print(f"{'benchmark':<{w}}  {'result':>18}  ratio / notes")
+    for name, value, note in rows:
+        print(f"{name:<{w}}  {value:>18}  {note}")
+    print(f"load average (1 min) before/after: {load_before[0]:.2f} / {os.getloadavg()[0]:.2f} on "
+          f"{os.cpu_count()} CPUs (timings are pessimistic above ~1 on a 2-CPU machine)")
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    RESULTS.write_text(json.dumps(res, indent=2) + "\n")
+    print(f"wrote {RESULTS}")
+
+
+if __name__ == "__main__":
+    main()
