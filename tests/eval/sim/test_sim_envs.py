@@ -250,3 +250,20 @@ def test_async_vector_env_and_a_picklable_factory():
         assert truncs[-1].all() and not truncs[0].any()  # truncated at max_steps=4 in both workers
     finally:
         venv.close()
+
+
+@pytest.mark.slow
+def test_contact_sheet_tiles_are_the_reset_views(tmp_path, ego_env):
+    from PIL import Image
+
+    from gala_exp.eval.sim.envs import contact_sheet, main
+
+    path = contact_sheet(tmp_path / "sheet.png", tasks=["gala_sim/PnPCanFromPlateToBin"], seeds=(0, 1), image_size=64)
+    sheet = np.asarray(Image.open(path).convert("RGB"))
+    assert sheet.shape == (4 + 64 + 14 + 4, 4 + 2 * (64 + 4), 3)  # one row of two labelled tiles
+    for c, seed in enumerate((0, 1)):
+        obs, _ = ego_env.reset(seed=seed)
+        x = 4 + c * (64 + 4)
+        np.testing.assert_array_equal(sheet[4 + 14:4 + 14 + 64, x:x + 64], obs["video.ego_view"])
+    assert main(["contact-sheet", "--out", str(tmp_path / "cli.png"), "--tasks", "gala_sim/PnPCanFromPlateToBin",
+                 "--seeds", "3", "--size", "32"]) == 0 and (tmp_path / "cli.png").stat().st_size > 500

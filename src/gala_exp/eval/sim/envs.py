@@ -11,8 +11,10 @@
         terminated: success (info["success"]); truncated: max_steps env steps without it; reward = float(success)
 
 Actions are absolute joint targets in radians (hands: the six driving-joint angles), mapped onto robosuite's 32-d
-vector by :class:`~gala_exp.eval.sim.adapter.GR1Adapter`; the head is held at a fixed target. States are read from
-MuJoCo by joint name.
+vector by :class:`~gala_exp.eval.sim.adapter.GR1Adapter`; the head is held at a fixed target (``HEAD_TARGET``).
+States are read from MuJoCo by joint name, after an ``mj_forward`` that brings positions and contacts up to the
+stepped ``qpos`` (robosuite's lite physics leaves them one substep behind), so the state, the frame, the success
+check and ``get_sim_state()`` describe the same instant.
 
 Ego view: camera ``robot0_robotview`` (GR1's head camera, fovy 50), rendered upside down by MuJoCo and flipped
 upright here, then letterboxed as RoboCasa's ``ego_view`` frames are: content 168 rows x 256 columns at rows

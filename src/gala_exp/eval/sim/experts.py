@@ -24,7 +24,17 @@ smoothstep timing; every step's joint targets come from damped least squares on 
 towards a rest posture (arm-only reach falls short of the table: FIELD_NOTES). The hand keeps robosuite's initial
 "handshake" orientation (fingers forward, palm facing the body's midline, thumb up).
 
-Measured success (positive control, render=False, seeds 0..9, ``measure_success``): see SUCCESS_RATES below.
+Measured success (the positive control: ``python -m gala_exp.eval.sim.experts --episodes 10``, render=False,
+episodes 0..9 of protocol seed 0, 2026-12-17)::
+
+    gala_sim/PnPCanFromPlateToBin          10/10   242-247 steps
+    gala_sim/PnPCanFromCuttingboardToPan   10/10   242-252 steps
+    gala_sim/PnPCanFromPlacematToBasket    10/10   243-251 steps
+    gala_sim/PnPCanToBoxClose              10/10   413-417 steps (the lid shuts ~150 steps after the can is in)
+
+No task or object failed in these 40 episodes; before the thumb was turned back at release, 1 lid episode in 10
+failed (the thumb hooked the can's rim and dragged it onto the wall, where the lid jammed on it). Only the can is
+used: FIELD_NOTES measured a side grasp at can 10/10, box 2/5, bread 1/5.
 """
 
 from __future__ import annotations
@@ -39,8 +49,13 @@ from gala_exp.eval.sim.policies import ACTION_HORIZON, GR1_BODY_PARTS, gr1_modal
 
 __all__ = ["SUCCESS_RATES", "ArmIK", "ScriptedExpert", "measure_success"]
 
-#: task -> (successes, episodes) of ScriptedExpert, seeds 0..n-1 (filled in from measure_success; see report)
-SUCCESS_RATES: dict[str, tuple[int, int]] = {}
+#: task -> (successes, episodes) of ScriptedExpert measured as in the module docstring
+SUCCESS_RATES: dict[str, tuple[int, int]] = {
+    "gala_sim/PnPCanFromPlateToBin": (10, 10),
+    "gala_sim/PnPCanFromCuttingboardToPan": (10, 10),
+    "gala_sim/PnPCanFromPlacematToBasket": (10, 10),
+    "gala_sim/PnPCanToBoxClose": (10, 10),
+}
 
 #: where the can's centre sits in the grip-site frame when grasped (fingers along -y, palm normal +z; metres)
 GRASP_OFFSET = np.array([0.0, -0.07, 0.045])

@@ -10,7 +10,8 @@ object placement with container closing), built by :mod:`gala_exp.eval.sim.scene
 
 Layout (world frame: table centre at the origin, +x away from the robot, +y the robot's left; the robot's pelvis
 stands at x = -0.55): the source (plate, board, mat, tray) is sampled on the robot's right, the receptacle on the
-centre-left, each centre uniformly in its region; the object sits on the source with a small random offset and yaw.
+centre-left, each centre uniformly in its region with a small random yaw; the object sits on the source with a
+small random offset and any yaw. The regions keep the two footprints apart for every draw (tested).
 Every task uses robosuite's ``CanObject`` because the scripted expert grasps it reliably (FIELD_NOTES: can 10/10,
 box 2/5, bread 1/5 with a side grasp).
 
@@ -53,9 +54,9 @@ class TaskSpec:
         return self.id.split("/")[-1]
 
 
-#: source kind -> (robosuite class, half sizes (x, y, z) of its top slab, rgba or texture): see scene.make_source
+#: source kinds (sizes and textures: scene.SOURCE_SIZES)
 SOURCES = ("plate", "cutting_board", "placemat", "tray")
-#: receptacle kind -> inner size; see scene.make_receptacle
+#: receptacle kinds (sizes and colours: scene.RECEPTACLE_SIZES)
 RECEPTACLES = ("bin", "pan", "basket", "lidded_box")
 
 TASKS: dict[str, TaskSpec] = {}
