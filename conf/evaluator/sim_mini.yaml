@@ -3,7 +3,11 @@
 # Outputs in <run dir>/sim: episodes.jsonl, per_task.{md,csv}, success.png, videos/<task>/ep000_*.mp4, metrics.json.
 _target_: gala_exp.eval.sim.evaluator.SimEvaluator
 name: sim_mini
-tasks: null              # null = every task of the suite (gala_exp.eval.sim.envs.TASKS); or a list of task ids
+tasks:                   # the embedded suite (gala_exp.eval.sim.tasks.TASKS); null = every task the env factory lists
+  - gala_sim/PnPCanFromPlateToBin
+  - gala_sim/PnPCanFromCuttingboardToPan
+  - gala_sim/PnPCanFromPlacematToBasket
+  - gala_sim/PnPCanToBoxClose
 episodes: 5              # per task (App. C: 50)
 max_steps: 720           # App. C: each episode is limited to 720 simulation steps
 action_steps: 16         # App. C: a chunk of 16 actions executed whole
@@ -16,6 +20,6 @@ out_subdir: sim
 progress: true           # a progress bar over episodes (stderr)
 env:
   _target_: gala_exp.eval.sim.envs.SimEnvFactory
-  image_size: 128        # ego view, letterboxed as RoboCasa stores it (content rows as fractions of the frame)
-  render: true
+  image_size: 128        # ego view, letterboxed as RoboCasa stores it (content rows 43/256..211/256 of the frame)
+  render: true           # false: no camera (no video.ego_view; only for state-only policies such as the expert)
   max_steps: ${..max_steps}
