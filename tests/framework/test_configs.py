@@ -184,7 +184,8 @@ def test_remaining_groups_compose(option, tmp_path):
     group = next(g for g in ("stage", "codebook", "probe") if (CONF / g / f"{option}.yaml").exists())
     override = {"stage": f"stage={option}", "codebook": f"codebook@model.geometric_codebook={option}",
                 "probe": f"+probe={option}"}[group]
-    cfg = compose_config([override], tmp_path=tmp_path)
+    extra = ["model=vla"] if option == "stage2" else []  # stage 2 trains the VLA (stage-1 models read stage 1's keys)
+    cfg = compose_config([override, *extra], tmp_path=tmp_path)
     OmegaConf.resolve(cfg)
 
 

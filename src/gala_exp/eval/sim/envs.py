@@ -223,8 +223,6 @@ class SimEnvFactory:
     @property
     def tasks(self) -> list[str]:
         """Every task id of the embedded suite (``evaluator.tasks=null`` / ``make_sim_demos`` read it)."""
-        from gala_exp.eval.sim.tasks import TASKS
-
         return list(TASKS)
 
     def __call__(self, task: str) -> GR1TabletopEnv:
