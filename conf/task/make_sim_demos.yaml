@@ -12,6 +12,7 @@ action_steps: 16               # the expert answers in chunks of 16, as every po
 image_size: 128                # ego view (RoboCasa records 256: image_size=256 for that)
 workers: 2                     # processes: expert attempts, then one task's rendering each
 progress: true
-env:
+env:                           # built twice: without a renderer (the expert) and with one (the replay)
   _target_: gala_exp.eval.sim.envs.SimEnvFactory
+  _partial_: true
   max_steps: ${..max_steps}

@@ -20,15 +20,17 @@ def make_sim_demos_task(cfg: DictConfig, *, root: str, env: Any, tasks=None, epi
                         progress: bool = True) -> dict:
     """Build (or resume) the demonstrations under ``root`` with the expert ``cfg.policy`` (``policy=scripted``).
 
-    ``env`` is the env-factory node (``_target_`` + its settings); it is built twice, without a renderer for the
+    ``env`` is the env-factory node (``_partial_``: ``_target_`` + its settings); it is built twice, without a renderer for the
     expert's rollouts and with one at ``image_size`` for the replay. Returns per task ``<task>/{episodes, frames,
     attempts, success_rate}`` and ``total/{episodes, frames, wall_seconds}``.
     """
     t0 = time.time()
     if cfg.get("policy") is None:
         raise ValueError("make_sim_demos needs the scripted expert: policy=scripted")
-    env_factory = hydra.utils.instantiate(env, render=False, image_size=image_size)
-    render_factory = hydra.utils.instantiate(env, render=True, image_size=image_size)
+    if isinstance(env, (DictConfig, dict)):  # a config node (called outside Hydra's recursive instantiation)
+        env = hydra.utils.instantiate(env, _partial_=True)
+    env_factory = env(render=False, image_size=image_size)
+    render_factory = env(render=True, image_size=image_size)
     expert = hydra.utils.instantiate(cfg.policy, _convert_="all")
     if tasks is None:
         tasks = getattr(env_factory, "tasks", None)

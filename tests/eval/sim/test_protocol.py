@@ -137,3 +137,44 @@ def test_wilson_interval_closed_form():
         assert wilson_interval(k, n) == pytest.approx((ci.low, ci.high), abs=1e-9)
     lo, hi = wilson_interval(25, 50)
     assert lo + hi == pytest.approx(1.0) and math.isclose(wilson_interval(0, 0)[1], 1.0)
+
+
+class LazyFrameEnv(FakeGR1Env):
+    """Records which steps rendered; skip_next_frame drops the next step's frame, as the embedded suite does."""
+
+    def __init__(self, **kw):
+        super().__init__(**kw)
+        self.skip, self.rendered = False, []
+
+    def skip_next_frame(self):
+        self.skip = True
+
+    def _obs(self):
+        obs = super()._obs()
+        if self.skip:
+            del obs["video.ego_view"]
+        else:
+            self.rendered.append(self.t)
+        self.skip = False
+        return obs
+
+
+class FrameCheckingPolicy(ConstantPolicy):
+    def __init__(self):
+        super().__init__()
+        self.seen = []
+
+    def get_action(self, observation):
+        self.seen.append("video.ego_view" in observation)
+        return super().get_action(observation)
+
+
+def test_frames_are_rendered_only_where_the_policy_looks_unless_recording():
+    env, policy = LazyFrameEnv(success_step=None), FrameCheckingPolicy()
+    rec, frames = run_episode(env, policy, task="t", episode=0, seed=0, max_steps=40)
+    assert rec.steps == 40 and rec.chunks == 3 and all(policy.seen) and len(policy.seen) == 3
+    assert env.rendered == [0, 16, 32]  # the reset frame and the last step of each queried chunk
+    env = LazyFrameEnv(success_step=None)
+    rec, frames = run_episode(env, FrameCheckingPolicy(), task="t", episode=0, seed=0, max_steps=40,
+                              video_key="video.ego_view")
+    assert env.rendered == list(range(41)) and len(frames) == 41  # a recorded episode has every frame

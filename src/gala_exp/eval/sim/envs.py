@@ -145,9 +145,16 @@ class GR1TabletopEnv(gym.Env):
         frame[top:end] = content[::-1]  # MuJoCo's offscreen buffer is bottom-up
         return frame
 
+    def skip_next_frame(self) -> None:
+        """The next ``step``'s observation comes without ``video.ego_view`` (not rendered: a 128x128 frame costs
+        ~7x the step). App. C's protocol calls it for every step of a chunk but its last, after which the policy
+        is queried: the policy sees a fresh frame each time it looks, and the episode runs ~5x faster."""
+        self._skip_frame = True
+
     def _obs(self) -> dict[str, Any]:
         obs: dict[str, Any] = {}
-        if self.render_images:
+        skip, self._skip_frame = getattr(self, "_skip_frame", False), False
+        if self.render_images and not skip:
             obs[VIDEO_KEY] = self.render_ego()
         obs.update(self.adapter.read_state(self.scene.sim.data._data))
         obs[LANGUAGE_KEY] = self.instruction

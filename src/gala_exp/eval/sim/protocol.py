@@ -15,6 +15,8 @@ end of the chunk in which it first appeared (GR00T's MultiStepWrapper does the s
 the env terminating or truncating, or by ``max_steps``. An episode whose env (or policy) raises is recorded as a
 failure with its error and counts in n; a policy server that stops answering aborts the evaluation instead
 (:class:`~gala_exp.eval.sim.server.PolicyServerTimeout`), since every later episode would fail the same way.
+An env with ``skip_next_frame()`` (the embedded suite) renders only the steps after which the policy is queried
+(the last of each chunk), except in the episodes recorded as video; the policy sees the same observations.
 
 Resuming: ``episodes.jsonl`` in ``out_dir`` is append-only, one complete JSON line per finished episode, written by
 the main process alone; a torn last line (a kill mid-write) is dropped. Running again with the same settings skips
@@ -131,6 +133,9 @@ def run_episode(env, policy, *, task: str, episode: int, seed: int, max_steps: i
             reset()
     rec = EpisodeResult(task, episode, s, False, instruction=_instruction(obs, language_key))
     frames = [np.asarray(obs[video_key])] if video_key and video_key in obs else []
+    # an env that can skip rendering (the embedded suite) renders only where the policy looks, unless recording
+    skip = getattr(getattr(env, "unwrapped", env), "skip_next_frame", None)
+    lazy_frames = callable(skip) and not frames
     done = False
     while rec.steps < max_steps and not done and not rec.success:
         chunk = policy.get_action(obs)
@@ -144,6 +149,8 @@ def run_episode(env, policy, *, task: str, episode: int, seed: int, max_steps: i
         for i in range(action_steps):
             if rec.steps >= max_steps:
                 break
+            if lazy_frames and i < action_steps - 1:
+                skip()  # no frame for a step the policy does not look at (the chunk's last one it does)
             obs, _reward, terminated, truncated, info = env.step({k: np.asarray(v[i]) for k, v in chunk.items()})
             rec.steps += 1
             if frames:
