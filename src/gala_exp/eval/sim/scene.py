@@ -23,8 +23,10 @@ at robosuite's 0.8 m the expert needs > 0.6 rad of waist pitch), 0.8 x 1.2 m, ro
 from __future__ import annotations
 
 import copy
+import logging
 
 import numpy as np
+
 from robosuite.controllers import load_composite_controller_config
 from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
 from robosuite.models.arenas import TableArena
@@ -34,6 +36,20 @@ from robosuite.utils.mjcf_utils import CustomMaterial, array_to_string
 from robosuite.utils.placement_samplers import SequentialCompositeSampler, UniformRandomSampler
 
 from gala_exp.eval.sim.tasks import TaskSpec
+
+
+class _KnownRobosuiteNotes(logging.Filter):
+    """Drop robosuite's per-build notes that say nothing here: GR1FixedLowerBody has no base and no legs (so the
+    BASIC composite config's parts for them are skipped, by design), and the controller file it loaded. Every other
+    robosuite message passes."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        msg = record.getMessage()
+        return not ("but the robot does not have this component" in msg
+                    or msg.startswith("Loading controller configuration from"))
+
+
+logging.getLogger("robosuite_logs").addFilter(_KnownRobosuiteNotes())
 
 __all__ = ["LID_CLOSED_RAD", "LID_OPEN_RAD", "ROBOT", "TABLE_TOP_Z", "LiddedBox", "TabletopScene",
            "controller_config"]
