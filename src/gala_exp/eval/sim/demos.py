@@ -236,9 +236,9 @@ def _write_job(task: str, attempts: list[str], final: str, image_size: int, mark
 
     start = time.time()
     final_p = Path(final)
+    for stale in final_p.parent.glob(f".building-{final_p.name}-*"):  # a killed earlier writer's half dataset
+        shutil.rmtree(stale, ignore_errors=True)
     building = final_p.parent / f".building-{final_p.name}-{os.getpid()}"
-    if building.exists():
-        shutil.rmtree(building)
     env = _env(task, True)
     frames = 0
     with LeRobotWriter.create(building, fps=FPS, features=_features(image_size),

@@ -103,6 +103,14 @@ class GR1TabletopEnv(gym.Env):
         self.scene = TabletopScene(self.task_spec, render=render, control_freq=control_freq)
         for name in list(self.scene._observables):  # we read MuJoCo directly; robosuite's sensors only cost time
             self.scene.modify_observable(name, "enabled", False)
+        if render:
+            import mujoco
+
+            # the scene has 628k mesh triangles, which the software GL of a CPU machine rasterises once more for the
+            # table's reflection: without it a 128x128 ego frame renders 2x faster, its pixels move by 0.17 of 255
+            # on average (measured), and the lights cast no shadows either way
+            ctx = self.scene.sim._render_context_offscreen
+            ctx.scn.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
         self.adapter = GR1Adapter.from_scene(self.scene, head_target=head_target)
         self.home = self._home_action()
 
