@@ -178,3 +178,47 @@ def test_frames_are_rendered_only_where_the_policy_looks_unless_recording():
     rec, frames = run_episode(env, FrameCheckingPolicy(), task="t", episode=0, seed=0, max_steps=40,
                               video_key="video.ego_view")
     assert env.rendered == list(range(41)) and len(frames) == 41  # a recorded episode has every frame
+
+
+def test_workers_die_with_their_parent(tmp_path):
+    """A killed evaluation (or demo run) leaves no worker behind: SIGKILL the parent, its pool worker follows."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import textwrap
+    import time
+
+    import pytest
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("PR_SET_PDEATHSIG is Linux's")
+    pidfile = tmp_path / "worker.pid"
+    script = textwrap.dedent(f"""
+        import os, time, multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+        from gala_exp.eval.sim.protocol import die_with_parent
+        def job():
+            open({str(pidfile)!r}, "w").write(str(os.getpid()))
+            time.sleep(120)
+        if __name__ == "__main__":
+            with ProcessPoolExecutor(1, mp_context=mp.get_context("spawn"), initializer=die_with_parent) as pool:
+                pool.submit(job).result()
+    """)
+    (tmp_path / "parent.py").write_text(script)  # a file: spawned children re-import the job from it
+    parent = subprocess.Popen([sys.executable, str(tmp_path / "parent.py")], env={**os.environ})
+    deadline = time.time() + 60
+    while not (pidfile.exists() and pidfile.read_text()) and time.time() < deadline:
+        assert parent.poll() is None, "the parent script died"
+        time.sleep(0.1)
+    worker = int(pidfile.read_text())
+    parent.send_signal(signal.SIGKILL)
+    parent.wait(10)
+    for _ in range(100):
+        try:
+            os.kill(worker, 0)
+        except ProcessLookupError:
+            return
+        time.sleep(0.1)
+    os.kill(worker, signal.SIGKILL)
+    raise AssertionError("the worker outlived its killed parent")

@@ -51,7 +51,7 @@ from typing import Any
 
 import numpy as np
 
-from gala_exp.eval.sim.protocol import ACTION_STEPS, MAX_STEPS, episode_seed
+from gala_exp.eval.sim.protocol import ACTION_STEPS, MAX_STEPS, die_with_parent, episode_seed
 
 log = logging.getLogger(__name__)
 
@@ -192,6 +192,7 @@ _W: dict[str, Any] = {}
 
 
 def _init(env_factory, expert, render_factory) -> None:
+    die_with_parent()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     _W.clear()
     _W.update(env_factory=env_factory, expert=expert, render_factory=render_factory, envs={})

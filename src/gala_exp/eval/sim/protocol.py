@@ -168,7 +168,21 @@ def run_episode(env, policy, *, task: str, episode: int, seed: int, max_steps: i
 _WORKER: dict[str, Any] = {}
 
 
+def die_with_parent() -> None:
+    """Linux: this worker process gets SIGTERM when its parent dies (a killed evaluation or demo run must not
+    leave workers rendering and writing on their own). Elsewhere a no-op."""
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+            import signal
+
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signal.SIGTERM))  # 1 = PR_SET_PDEATHSIG
+        except OSError:  # no libc by that name: keep the default
+            pass
+
+
 def _init_worker(env_factory: Callable[[str], Any], policy: Any, settings: dict) -> None:
+    die_with_parent()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     _WORKER.clear()
     _WORKER.update(env_factory=env_factory, policy=policy() if _is_factory(policy) else policy, envs={},
