@@ -93,6 +93,31 @@ def physics_floor(env: GR1TabletopEnv, n: int) -> float:
     return (time.perf_counter() - t0) / n
 
 
+def server_round_trip(obs: dict, n: int) -> dict:
+    """Median and 95th-percentile seconds of one ``get_action`` through the policy server on loopback (a constant
+    policy: the protocol's cost, not a model's), and the same call in-process."""
+    import threading
+
+    from gala_exp.eval.sim.policies import ConstantPolicy
+    from gala_exp.eval.sim.server import PolicyClient, PolicyServer
+
+    policy = ConstantPolicy()
+    server = PolicyServer(policy, port=0)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    client = PolicyClient(port=server.port, timeout_ms=20000)
+    try:
+        client.get_action(obs)
+        wire = [timed(lambda: client.get_action(obs))[1] for _ in range(n)]
+        local = [timed(lambda: policy.get_action(obs))[1] for _ in range(n)]
+    finally:
+        client.kill_server()
+        client.close()
+        thread.join(10)
+    return {"median_s": float(np.median(wire)), "p95_s": float(np.percentile(wire, 95)),
+            "in_process_median_s": float(np.median(local)), "n": n}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="64 steps per measurement, extrapolated to 720")
@@ -107,7 +132,7 @@ def main() -> None:
     env, res["build_first_s"] = timed(lambda: GR1TabletopEnv(TASK, render=False))
     env_r, res["build_second_s"] = timed(lambda: GR1TabletopEnv(TASK, render=True, image_size=128))
     res["reset_s"] = float(np.median([timed(lambda s=s: env.reset(seed=s))[1] for s in range(3)]))
-    env_r.reset(seed=0)  # the first render makes the GL context
+    obs_r, _ = env_r.reset(seed=0)  # the first render makes the GL context
     res["reset_render_s"] = float(np.median([timed(lambda s=s: env_r.reset(seed=s))[1] for s in range(3)]))
 
     actions, res["expert_episode_s"], res["expert_steps"], res["expert_success"] = record_expert(env, args.seed)
@@ -120,6 +145,7 @@ def main() -> None:
     res["render256_s"] = float(np.median([timed(env_256.render_ego)[1] for _ in range(10)]))
     env_256.close()
     res["physics_floor_s"] = physics_floor(env, min(n, 200))
+    res["server"] = server_round_trip(obs_r, 50 if args.quick else 300)
     res["expert_replay_s"] = res["step_s"] * res["expert_steps"]
     res["episode720_s"] = 720 * res["step_s"]
     res["episode720_render128_s"] = 720 * res["step_render128_s"]
@@ -143,6 +169,9 @@ def main() -> None:
         (f"expert episode ({res['expert_steps']} steps, success={res['expert_success']})",
          f"{res['expert_episode_s']:.1f} s",
          f"{res['expert_episode_s'] / res['expert_replay_s']:.1f}x its actions replayed (IK planning cost)"),
+        ("policy server round trip, 128x128 obs", f"{res['server']['median_s'] * 1e3:.2f} ms",
+         f"p95 {res['server']['p95_s'] * 1e3:.2f} ms; in-process {res['server']['in_process_median_s'] * 1e3:.3f} ms; "
+         f"once per 16 env steps"),
     ]
     w = max(len(r[0]) for r in rows)
     print(f"{'benchmark':<{w}}  {'result':>18}  ratio / notes")
