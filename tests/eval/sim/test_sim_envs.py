@@ -135,6 +135,24 @@ def test_success_when_the_can_is_in_the_bin_and_not_otherwise(plate_env):
         assert plate_env.success_terms() == {"in_receptacle": True, "released": True}
 
 
+def test_a_physics_blow_up_voids_the_episode(plate_env):
+    """MuJoCo resets the whole simulation when the state blows up (mjWARN_BADQPOS/QVEL/QACC): the objects jump back
+    to their model positions, which may even pass the success check. The env raises instead (the protocol records a failed
+    episode with the error), and a plain episode never trips it."""
+    from gala_exp.eval.sim.envs import PhysicsUnstableError
+
+    plate_env.reset(seed=0)
+    run_home(plate_env, 3)  # healthy steps raise nothing
+    data = plate_env.scene.sim.data._data
+    data.qvel[:] = 1e12  # far beyond MuJoCo's mjMAXVAL: the next step resets the simulation
+    with pytest.raises(PhysicsUnstableError, match="physics became unstable at step 4"):
+        plate_env.step(plate_env.home)
+    with pytest.raises(RuntimeError, match="call reset"):
+        plate_env.step(plate_env.home)
+    plate_env.reset(seed=0)
+    assert not any(s[2] for s in run_home(plate_env, 3))  # usable again after a reset
+
+
 def test_a_held_can_is_not_released(plate_env):
     plate_env.reset(seed=0)
     sc = plate_env.scene

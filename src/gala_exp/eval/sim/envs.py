@@ -45,15 +45,20 @@ from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 
 from gala_exp.eval.sim.policies import GR1_BODY_PARTS, LANGUAGE_KEY, VIDEO_KEY
 from gala_exp.eval.sim.tasks import TASKS, get_task
 
-__all__ = ["EGO_CAMERA", "EGO_CONTENT_ROWS", "GR1TabletopEnv", "SimEnvFactory", "contact_sheet", "letterbox_rows",
+__all__ = ["EGO_CAMERA", "EGO_CONTENT_ROWS", "GR1TabletopEnv", "PhysicsUnstableError", "SimEnvFactory", "contact_sheet", "letterbox_rows",
            "main"]
 
 EGO_CAMERA = "robot0_robotview"
+#: MuJoCo resets the simulation after NaN / Inf / huge positions, velocities or accelerations (these warnings)
+_RESET_WARNINGS = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                                         mujoco.mjtWarning.mjWARN_BADQACC))
+
 #: RoboCasa's ego_view letterbox: content rows [43, 211) of 256, as fractions of the frame height
 EGO_CONTENT_ROWS = (43 / 256, 211 / 256)
 #: the head's fixed joint target (yaw, roll, pitch; rad). *Reading*: pitched 0.1 rad down, so that at reset the whole
@@ -70,6 +75,11 @@ def letterbox_rows(size: int) -> tuple[int, int]:
         raise ValueError(f"image_size must be >= 8, got {size}")
     top, end = (int(np.floor(f * size + 0.5)) for f in EGO_CONTENT_ROWS)
     return top, end
+
+
+class PhysicsUnstableError(RuntimeError):
+    """The simulation blew up and MuJoCo reset it: the episode's outcome means nothing (the protocol records the
+    episode as a failure with this error)."""
 
 
 class GR1TabletopEnv(gym.Env):
@@ -104,8 +114,6 @@ class GR1TabletopEnv(gym.Env):
         for name in list(self.scene._observables):  # we read MuJoCo directly; robosuite's sensors only cost time
             self.scene.modify_observable(name, "enabled", False)
         if render:
-            import mujoco
-
             # the scene has 628k mesh triangles, which the software GL of a CPU machine rasterises once more for the
             # table's reflection: without it a 128x128 ego frame renders 2x faster, its pixels move by 0.17 of 255
             # on average (measured), and the lights cast no shadows either way
@@ -193,7 +201,15 @@ class GR1TabletopEnv(gym.Env):
         if self._ended:
             raise RuntimeError(f"the episode ended at step {self.t}: call reset() before stepping again")
         vec = self.adapter.to_vector(action)
+        data = self.scene.sim.data._data
+        unstable_before = [int(data.warning[w].number) for w in _RESET_WARNINGS]
         self.scene.step(vec)
+        if [int(data.warning[w].number) for w in _RESET_WARNINGS] != unstable_before:
+            # MuJoCo resets the whole simulation when the state blows up (mjWARN_BADQ*): the objects jump
+            # back to their model positions, which can even pass a success check. That is no outcome of the policy.
+            self._ended = True
+            raise PhysicsUnstableError(f"{self.task}: the physics became unstable at step {self.t + 1} (MuJoCo "
+                                       "reset the simulation: NaN, Inf or huge accelerations); the episode is void")
         # robosuite's lite physics ends a step on mj_step2: positions, contacts and a render would lag qpos by one
         # substep; recompute them so the frame, the state and the success check all describe get_sim_state()
         self.scene.sim.forward()
