@@ -20,6 +20,7 @@ variable); a missing or incomplete directory is one error naming what is missing
 from __future__ import annotations
 
 import json
+import logging
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -28,6 +29,8 @@ from typing import Any
 import numpy as np
 import torch
 from torch import Tensor, nn
+
+log = logging.getLogger(__name__)
 
 __all__ = ["BACKBONE_PATH_ENV", "QWEN2_5_VL_3B_TEXT", "QWEN2_5_VL_3B_VISION", "BackboneOutput", "QwenVLBackbone",
            "check_model_dir", "qwen_vl_config", "resolve_model_dir"]
@@ -97,6 +100,20 @@ def check_model_dir(path: str | os.PathLike | None) -> Path:
     return root
 
 
+def resolve_attn_implementation(name: str) -> str:
+    """``flash_attention_2`` (Table VII) where the ``flash_attn`` package and a CUDA device are there, else ``sdpa``
+    with a log line saying so; any other name passes unchanged."""
+    if name != "flash_attention_2":
+        return name
+    import importlib.util
+
+    if importlib.util.find_spec("flash_attn") is not None and torch.cuda.is_available():
+        return name
+    why = "no CUDA device" if importlib.util.find_spec("flash_attn") is not None else "flash_attn is not installed"
+    log.info("attention: FlashAttention-2 asked for (Table VII) but %s: using PyTorch SDPA", why)
+    return "sdpa"
+
+
 def qwen_vl_config(text: Mapping[str, Any], vision: Mapping[str, Any], token_ids: Mapping[str, int] | None = None,
                    attn_implementation: str = "sdpa"):
     """A ``Qwen2_5_VLConfig`` from the language-model and vision-tower sizes; ``token_ids`` (image / video pad,
@@ -155,6 +172,7 @@ class QwenVLBackbone(nn.Module):
         from transformers import Qwen2_5_VLModel
 
         text, vision, token_ids = plain(text), plain(vision), plain(token_ids)
+        attn_implementation = resolve_attn_implementation(attn_implementation)
         if pretrained:
             root = check_model_dir(path)
             self.eagle_model = self._load(root, text, vision, token_ids, attn_implementation, dtype)
