@@ -105,7 +105,7 @@ def evaluate_policy(cfg: DictConfig) -> tuple[dict[str, float], str]:
             raise ValueError(f"evaluate: evaluator {getattr(evaluator, 'name', '?')!r} needs a policy: pass "
                              "policy=scripted (the embedded suite's expert), policy=random, policy=constant, "
                              "policy=replay, or evaluator.server.port=<port> for a served one")
-        policy = hydra.utils.instantiate(cfg.policy, _convert_="all")
+        policy = hydra.utils.instantiate(cfg.policy, _convert_="all")  # a policy, or a factory of one (per worker)
         label = f"policy {hydra_choices().get('policy') or cfg.policy.get('_target_')}"
     try:
         metrics = evaluator(policy=policy, out_dir=cfg.paths.output_dir)

@@ -21,6 +21,8 @@ __all__ = ["serve_task"]
 def serve_task(cfg) -> dict:
     """Instantiate ``cfg.policy`` and serve it on ``cfg.server`` (host, port, api_token, max_message_bytes)."""
     policy = hydra.utils.instantiate(cfg.policy)
+    if callable(policy) and not hasattr(policy, "get_action"):  # a policy factory (e.g. policy=vla): build it here
+        policy = policy()
     s = cfg.server
     stats = serve(policy, host=str(s.host), port=int(s.port), api_token=s.get("api_token"),
                   max_message_bytes=int(s.max_message_bytes), ready_file=s.get("ready_file"))
