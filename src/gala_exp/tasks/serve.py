@@ -23,6 +23,10 @@ def serve_task(cfg) -> dict:
     policy = hydra.utils.instantiate(cfg.policy)
     if callable(policy) and not hasattr(policy, "get_action"):  # a policy factory (e.g. policy=vla): build it here
         policy = policy()
+    if hasattr(policy, "bind_env"):
+        raise ValueError(f"{type(policy).__name__} reads the simulator's own state (bind_env), so it runs in-process "
+                         "only and cannot be served: evaluate it with `python run.py experiment=eval "
+                         "evaluator=sim_mini policy=scripted`")
     s = cfg.server
     stats = serve(policy, host=str(s.host), port=int(s.port), api_token=s.get("api_token"),
                   max_message_bytes=int(s.max_message_bytes), ready_file=s.get("ready_file"))

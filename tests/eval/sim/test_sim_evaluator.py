@@ -84,3 +84,11 @@ def test_a_served_policy_is_evaluated_through_the_client(tmp_path):
     assert metrics["episodes"] == 4 and metrics["success_rate_mean"] == 1.0
     # per episode: one reset and 3 chunks of 16 for 48 steps; plus the kill
     assert result["errors"] == 0 and result["requests"] == 4 * (1 + 3) + 1
+
+
+def test_the_scripted_expert_is_never_served(tmp_path):
+    from gala_exp.tasks.serve import serve_task
+
+    cfg = compose_config(["experiment=serve_policy", "policy=scripted", "server.port=0"], tmp_path=tmp_path)
+    with pytest.raises(ValueError, match="in-process only and cannot be served"):
+        serve_task(cfg)
