@@ -34,6 +34,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from gala_exp.embodiments.fourier import STATE_44_GROUPS
 from gala_exp.eval.sim.policies import GR1_BODY_PARTS
 
 __all__ = ["ARM_JOINTS", "HAND_DRIVING_JOINTS", "WAIST_JOINTS", "GR1Adapter", "state_44"]
@@ -50,9 +51,8 @@ _PART_OF = {"right": "right_arm", "left": "left_arm", "torso": "waist", "head": 
             "right_gripper": "right_hand", "left_gripper": "left_hand"}
 _SIDE = {"right": ("r", "R"), "left": ("l", "L")}
 
-#: RoboCasa's 44-d state (reference/gr1_tabletop_v2.0_meta/modality.json)
-STATE_44 = {"left_arm": (0, 7), "left_hand": (7, 13), "left_leg": (13, 19), "neck": (19, 22), "right_arm": (22, 29),
-            "right_hand": (29, 35), "right_leg": (35, 41), "waist": (41, 44)}
+#: RoboCasa's 44-d state (reference/gr1_tabletop_v2.0_meta/modality.json): the gr1_fourier embodiment's table
+STATE_44 = STATE_44_GROUPS
 
 
 def state_44(obs: Mapping[str, np.ndarray], *, prefix: str = "state.", neck=None, legs=None) -> np.ndarray:

@@ -51,6 +51,9 @@ from typing import Any
 
 import numpy as np
 
+from gala_exp.data.mini.sources.gr1 import ANNOTATIONS as REFERENCE_ANNOTATIONS
+from gala_exp.data.mini.sources.gr1 import gr00t_features, gr00t_modality
+from gala_exp.embodiments.fourier import STATE_44_GROUPS
 from gala_exp.eval.sim.protocol import ACTION_STEPS, MAX_STEPS, die_with_parent, episode_seed
 
 log = logging.getLogger(__name__)
@@ -59,8 +62,9 @@ __all__ = ["FPS", "MODALITY_GROUPS", "PARTS", "WAIST_PREFIX", "Rollout", "from_4
 
 FPS = 20.0  # RoboCasa GR-1 data
 #: RoboCasa-GR1 / GR00T modality.json: slices of the 44-d state and action (reference/gr1_tabletop_v2.0_meta).
-MODALITY_GROUPS = {"left_arm": (0, 7), "left_hand": (7, 13), "left_leg": (13, 19), "neck": (19, 22),
-                   "right_arm": (22, 29), "right_hand": (29, 35), "right_leg": (35, 41), "waist": (41, 44)}
+MODALITY_GROUPS = STATE_44_GROUPS
+#: the reference's annotation columns plus GR00T's coarse action (its "prefix: instruction" strings)
+ANNOTATIONS = (*REFERENCE_ANNOTATIONS, "human.coarse_action")
 #: The parts the suite observes and commands (GR1ArmsAndWaist); legs and neck stay zero in the 44-d vector.
 PARTS = ("left_arm", "right_arm", "left_hand", "right_hand", "waist")
 WAIST_PREFIX = "unlocked_waist: "
@@ -162,29 +166,12 @@ def rollout(env, expert, *, task: str, attempt: int, seed: int, max_steps: int =
 
 
 def _features(image_size: int) -> dict[str, dict]:
-    names = [f"motor_{i}" for i in range(44)]
-    scalar = {"shape": [1]}
-    return {
-        VIDEO_KEY: {"dtype": "video", "shape": [image_size, image_size, 3], "names": ["height", "width", "channel"]},
-        "observation.state": {"dtype": "float64", "shape": [44], "names": names},
-        "action": {"dtype": "float64", "shape": [44], "names": list(names)},
-        "timestamp": {"dtype": "float64", **scalar},
-        "annotation.human.action.task_description": {"dtype": "int64", **scalar},
-        "task_index": {"dtype": "int64", **scalar},
-        "annotation.human.validity": {"dtype": "int64", **scalar},
-        "annotation.human.coarse_action": {"dtype": "int64", **scalar},
-        "episode_index": {"dtype": "int64", **scalar},
-        "index": {"dtype": "int64", **scalar},
-        "next.reward": {"dtype": "float64", **scalar},
-        "next.done": {"dtype": "bool", **scalar},
-    }
+    video = {"dtype": "video", "shape": [image_size, image_size, 3], "names": ["height", "width", "channel"]}
+    return gr00t_features(video, ANNOTATIONS)
 
 
 def _modality() -> dict:
-    return {"state": {g: {"start": a, "end": b} for g, (a, b) in MODALITY_GROUPS.items()},
-            "action": {g: {"start": a, "end": b} for g, (a, b) in MODALITY_GROUPS.items()},
-            "video": {"ego_view": {"original_key": VIDEO_KEY}},
-            "annotation": {"human.action.task_description": {}, "human.validity": {}, "human.coarse_action": {}}}
+    return gr00t_modality(ANNOTATIONS)
 
 
 # ---------------------------------------------------------------------------------------------------- workers

@@ -2,14 +2,53 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from gala_exp.batch import SIDES
 from gala_exp.data.mini import motions
 from gala_exp.data.mini.motions import Task
 from gala_exp.data.mini.sources.base import Source, bodies_under, closure_keys, idle_keys, in_view, next_state
+from gala_exp.embodiments.fourier import STATE_44_GROUPS
 
-__all__ = ["GR1"]
+__all__ = ["GR1", "gr00t_features", "gr00t_modality"]
+
+#: GR00T's annotation columns of RoboCasa-GR1 data (int64 indices into tasks.jsonl), without the "annotation." prefix
+ANNOTATIONS = ("human.action.task_description", "human.validity")
+
+
+def gr00t_features(video: dict, annotations: Sequence[str] = ANNOTATIONS) -> dict[str, dict]:
+    """The LeRobot v2.0 features of a RoboCasa-GR1 dataset (shared/reference/gr1_tabletop_v2.0_meta): the ego view
+    (``video``: its feature dict), 44-d float64 state and action, GR00T's ``annotation.*`` columns, reward, done."""
+    names = [f"motor_{i}" for i in range(44)]
+    scalar = {"shape": [1]}
+    if list(annotations[:2]) != list(ANNOTATIONS):
+        raise ValueError(f"annotations must start with {list(ANNOTATIONS)} (the reference's), got {list(annotations)}")
+    extra = {f"annotation.{a}": {"dtype": "int64", **scalar} for a in annotations[2:]}
+    return {  # the reference info.json's order (the parquet columns follow it)
+        "observation.images.ego_view": dict(video),
+        "observation.state": {"dtype": "float64", "shape": [44], "names": names},
+        "action": {"dtype": "float64", "shape": [44], "names": list(names)},
+        "timestamp": {"dtype": "float64", **scalar},
+        "annotation.human.action.task_description": {"dtype": "int64", **scalar},
+        "task_index": {"dtype": "int64", **scalar},
+        "annotation.human.validity": {"dtype": "int64", **scalar},
+        **extra,
+        "episode_index": {"dtype": "int64", **scalar},
+        "index": {"dtype": "int64", **scalar},
+        "next.reward": {"dtype": "float64", **scalar},
+        "next.done": {"dtype": "bool", **scalar},
+    }
+
+
+def gr00t_modality(annotations: Sequence[str] = ANNOTATIONS) -> dict:
+    """meta/modality.json of a RoboCasa-GR1 dataset: the 44-d groups for state and action, the ego view, the
+    annotation columns."""
+    groups = {g: {"start": a, "end": b} for g, (a, b) in STATE_44_GROUPS.items()}
+    return {"state": groups, "action": {g: dict(v) for g, v in groups.items()},
+            "video": {"ego_view": {"original_key": "observation.images.ego_view"}},
+            "annotation": {a: {} for a in annotations}}
 
 
 class GR1(Source):
@@ -20,8 +59,7 @@ class GR1(Source):
     robot_type = "GR1ArmsOnly"
     fps = 20.0
     #: GR00T / RoboCasa-GR1 modality.json: slices of the 44-d state and action.
-    GROUPS = {"left_arm": (0, 7), "left_hand": (7, 13), "left_leg": (13, 19), "neck": (19, 22),
-              "right_arm": (22, 29), "right_hand": (29, 35), "right_leg": (35, 41), "waist": (41, 44)}
+    GROUPS = STATE_44_GROUPS
     #: [shoulder pitch, roll, yaw, elbow pitch, wrist yaw, roll, pitch]: hands in front of the chest.
     NOMINAL = {"right": np.array([-0.25, -0.20, 0.10, -1.45, 0.0, 0.0, 0.0]),
                "left": np.array([-0.25, 0.20, -0.10, -1.45, 0.0, 0.0, 0.0])}
@@ -62,30 +100,11 @@ class GR1(Source):
         ]
 
     def features(self) -> dict[str, dict]:
-        names = [f"motor_{i}" for i in range(44)]
-        scalar = {"shape": [1]}
-        return {
-            "observation.images.ego_view": self._video_feature(),
-            "observation.state": {"dtype": "float64", "shape": [44], "names": names},
-            "action": {"dtype": "float64", "shape": [44], "names": list(names)},
-            "timestamp": {"dtype": "float64", **scalar},
-            "annotation.human.action.task_description": {"dtype": "int64", **scalar},
-            "task_index": {"dtype": "int64", **scalar},
-            "annotation.human.validity": {"dtype": "int64", **scalar},
-            "episode_index": {"dtype": "int64", **scalar},
-            "index": {"dtype": "int64", **scalar},
-            "next.reward": {"dtype": "float64", **scalar},
-            "next.done": {"dtype": "bool", **scalar},
-        }
+        return gr00t_features(self._video_feature())
 
     def writer_kwargs(self) -> dict:
-        modality = {
-            "state": {g: {"start": a, "end": b} for g, (a, b) in self.GROUPS.items()},
-            "action": {g: {"start": a, "end": b} for g, (a, b) in self.GROUPS.items()},
-            "video": {"ego_view": {"original_key": "observation.images.ego_view"}},
-            "annotation": {"human.action.task_description": {}, "human.validity": {}},
-        }
-        return {"modality": modality, "default_features": ("timestamp", "episode_index", "index", "task_index")}
+        return {"modality": gr00t_modality(),
+                "default_features": ("timestamp", "episode_index", "index", "task_index")}
 
     def _active(self, task: Task) -> tuple[str, ...]:
         if task.name.endswith("_right"):
