@@ -182,6 +182,8 @@ class VLAModule(pl.LightningModule):
         return self._step(batch, "train")
 
     def validation_step(self, batch: Mapping[str, Any], batch_idx: int) -> Tensor:
+        if self.denoised_validation and "code_targets" not in batch:  # the frozen tokenizer runs once per batch
+            batch = {**batch, "code_targets": self.code_targets(batch)}
         loss = self._step(batch, "val")
         if self.denoised_validation:
             self._denoised_metrics(batch, batch_idx)
