@@ -19,16 +19,20 @@ data:
   batch_size: 8
   num_workers: 1
 trainer:
-  max_steps: 300
+  max_steps: 2000          # ~7 min on 2 cores; the denoised error passes the copy-the-state baseline near 1,500
   max_epochs: -1
-  val_check_interval: 100
+  val_check_interval: 500
   check_val_every_n_epoch: null
-  limit_val_batches: 4
+  limit_val_batches: 16    # 128 validation samples (the seeded order mixes the 4 validation episodes)
   log_every_n_steps: 10
   precision: 32
 model:
   optimizer:
-    lr: 3.0e-4             # the embedded run is ~70x shorter than 20,000 steps (Table VII: 5e-5)
+    lr: 1.0e-3             # the embedded run is 10x shorter than 20,000 steps and the model ~1/1000 the size
+                           # (Table VII: 5e-5)
+  action_head:
+    dropout: 0.0           # *reading*: no dropout for the 2,000-step CPU run (GR00T's 0.2 halves its progress
+    vl_dropout: 0.0        # at 600 steps: denoised error 0.83 vs 0.69 with it off, bench/stage2.py --learning)
 callbacks:
   model_checkpoint:
     _target_: pytorch_lightning.callbacks.ModelCheckpoint
@@ -38,4 +42,4 @@ callbacks:
     save_last: true
     save_top_k: 1
     monitor: null
-    every_n_train_steps: 100
+    every_n_train_steps: 500

@@ -251,12 +251,15 @@ class SelfAttentionTransformer(nn.Module):
 
 
 class CategorySpecificLinear(nn.Module):
-    """A linear layer per category: ``W`` (C, in, out), ``b`` (C, out); x (B, T, in), ids (B,) -> (B, T, out)."""
+    """A linear layer per category: ``W`` (C, in, out), ``b`` (C, out); x (B, T, in), ids (B,) -> (B, T, out).
 
-    def __init__(self, num_categories: int, in_dim: int, out_dim: int) -> None:
+    ``init_std``: W ~ N(0, init_std²); GR00T's constant 0.02, or None for 1/sqrt(in_dim) (fan-in)."""
+
+    def __init__(self, num_categories: int, in_dim: int, out_dim: int, init_std: float | None = 0.02) -> None:
         super().__init__()
         self.num_categories = num_categories
-        self.W = nn.Parameter(0.02 * torch.randn(num_categories, in_dim, out_dim))
+        std = in_dim ** -0.5 if init_std is None else float(init_std)
+        self.W = nn.Parameter(std * torch.randn(num_categories, in_dim, out_dim))
         self.b = nn.Parameter(torch.zeros(num_categories, out_dim))
 
     def forward(self, x: Tensor, ids: Tensor) -> Tensor:
@@ -266,10 +269,11 @@ class CategorySpecificLinear(nn.Module):
 class CategorySpecificMLP(nn.Module):
     """``layer1`` -> ReLU -> ``layer2``, per category."""
 
-    def __init__(self, num_categories: int, in_dim: int, hidden_dim: int, out_dim: int) -> None:
+    def __init__(self, num_categories: int, in_dim: int, hidden_dim: int, out_dim: int,
+                 init_std: float | None = 0.02) -> None:
         super().__init__()
-        self.layer1 = CategorySpecificLinear(num_categories, in_dim, hidden_dim)
-        self.layer2 = CategorySpecificLinear(num_categories, hidden_dim, out_dim)
+        self.layer1 = CategorySpecificLinear(num_categories, in_dim, hidden_dim, init_std)
+        self.layer2 = CategorySpecificLinear(num_categories, hidden_dim, out_dim, init_std)
 
     def forward(self, x: Tensor, ids: Tensor) -> Tensor:
         return self.layer2(F.relu(self.layer1(x, ids)), ids)
@@ -278,12 +282,12 @@ class CategorySpecificMLP(nn.Module):
 class MultiEmbodimentActionEncoder(nn.Module):
     """(B, H, A) noisy actions, (B,) buckets -> (B, H, W): W3(swish(W2([W1 a, sin-cos(bucket)]))), per category."""
 
-    def __init__(self, action_dim: int, width: int, num_categories: int) -> None:
+    def __init__(self, action_dim: int, width: int, num_categories: int, init_std: float | None = 0.02) -> None:
         super().__init__()
         self.width = width
-        self.W1 = CategorySpecificLinear(num_categories, action_dim, width)
-        self.W2 = CategorySpecificLinear(num_categories, 2 * width, width)
-        self.W3 = CategorySpecificLinear(num_categories, width, width)
+        self.W1 = CategorySpecificLinear(num_categories, action_dim, width, init_std)
+        self.W2 = CategorySpecificLinear(num_categories, 2 * width, width, init_std)
+        self.W3 = CategorySpecificLinear(num_categories, width, width, init_std)
 
     def forward(self, actions: Tensor, timesteps: Tensor, ids: Tensor) -> Tensor:
         B, H, _ = actions.shape
@@ -339,6 +343,9 @@ class FlowMatchingActionHead(nn.Module):
         noise_beta_alpha, noise_beta_beta, noise_s: t = (s - Beta(α, β)) / s [1.5, 1.0, 0.999].
         num_timestep_buckets: bucket = ⌊buckets · t⌋ [1000]; num_inference_timesteps: Euler steps [4].
         mask_context: *reading*: exclude context padding from attention (GR00T attends to it).
+        category_init_std: the per-embodiment layers' initial weight std [GR00T's 0.02]; None: 1/sqrt(fan-in).
+            0.02 suits the released widths (1/sqrt(1024..3072) = 0.018..0.031); at the tiny head's 64..128 it is
+            4-8x below fan-in scaling and the head barely trains (measured: bench/stage2_init.py).
     """
 
     def __init__(self, *, backbone_embedding_dim: int, action_dim: int = 128, action_horizon: int = 16,
@@ -348,7 +355,8 @@ class FlowMatchingActionHead(nn.Module):
                  max_seq_len: int = 1024, num_target_vision_tokens: int = 0, dropout: float = 0.2,
                  vl_dropout: float = 0.2, final_dropout: bool = True, noise_beta_alpha: float = 1.5,
                  noise_beta_beta: float = 1.0, noise_s: float = 0.999, num_timestep_buckets: int = 1000,
-                 num_inference_timesteps: int = 4, mask_context: bool = True) -> None:
+                 num_inference_timesteps: int = 4, mask_context: bool = True,
+                 category_init_std: float | None = 0.02) -> None:
         super().__init__()
         if num_heads * head_dim != input_embedding_dim:
             raise ValueError(f"the DiT width num_heads * head_dim = {num_heads} * {head_dim} must equal "
@@ -369,9 +377,11 @@ class FlowMatchingActionHead(nn.Module):
         self.model = DiT(num_layers=num_layers, heads=num_heads, head_dim=head_dim,
                          context_dim=backbone_embedding_dim, output_dim=hidden_size, dropout=dropout,
                          final_dropout=final_dropout)
-        self.state_encoder = CategorySpecificMLP(max_num_embodiments, max_state_dim, hidden_size, input_embedding_dim)
-        self.action_encoder = MultiEmbodimentActionEncoder(action_dim, input_embedding_dim, max_num_embodiments)
-        self.action_decoder = CategorySpecificMLP(max_num_embodiments, hidden_size, hidden_size, action_dim)
+        std = category_init_std
+        self.state_encoder = CategorySpecificMLP(max_num_embodiments, max_state_dim, hidden_size, input_embedding_dim,
+                                                 std)
+        self.action_encoder = MultiEmbodimentActionEncoder(action_dim, input_embedding_dim, max_num_embodiments, std)
+        self.action_decoder = CategorySpecificMLP(max_num_embodiments, hidden_size, hidden_size, action_dim, std)
         self.future_tokens = nn.Embedding(num_target_vision_tokens, input_embedding_dim)
         self.vlln = nn.LayerNorm(backbone_embedding_dim)
         self.vl_self_attention = SelfAttentionTransformer(num_layers=vl_layers, heads=vl_heads, head_dim=vl_head_dim,
