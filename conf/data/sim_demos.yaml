@@ -59,11 +59,7 @@ probe_fractions: [43580, 7008, 6884]  # probe train/val/test proportions (App. B
 point_scale: 10.0          # clouds in metres x 10: a hand spans about ±1 (DESIGN §3)
 pair_frame: own            # own: each frame in its own wrist/root frame | start: goal in the start's frame
 keypoint_frame: ${oc.select:model.geometry.keypoint_frame,own}  # the model's; start: + keypoints_in_start
-augment:                   # pair-consistent point-cloud augmentation, training batches only (Table VI); null disables
-  _target_: gala_exp.geometry.augment.PairAugment
-  rot_deg: 5.0
-  scale: [0.97, 1.03]
-  trans: 0.01
+augment: null              # stage 2 takes no stage-1 point-cloud augmentation (App. E-b; the datamodule ignores one)
 axis_convention: null      # 3x3 fixed axis convention after eq. 16; null = identity
 samples_per_epoch: null    # training draws per epoch; null = the training pair count
 balance: task              # task | episode | pair balancing inside a source

@@ -3,7 +3,7 @@
 # demonstrations' actions (flow matching) and on a frozen stage-1 tokenizer's codes (the bridge).
 #   python run.py experiment=make_sim_demos        # first: the demonstrations (data/sim_demos)
 #   python run.py experiment=stage2                 # GALA's tokenizer (zoo gala.mini)
-#   python run.py experiment=stage2 model.stage1.name=gala_wo_pc.mini
+#   python run.py experiment=stage2 model/tokenizer=gala_wo_pc   # any of conf/model/tokenizer/ (App. C: all five)
 # Writes checkpoints/last.ckpt (resume: hydra.run.dir=<run dir> ckpt_path=last), metrics.json with
 # val/denoised_action_mse beside val/baseline_mean_action_mse and val/baseline_copy_state_mse, and val/bridge_accuracy
 # beside val/bridge_majority_accuracy and val/bridge_chance_accuracy.
@@ -32,7 +32,7 @@ model:
                            # (Table VII: 5e-5)
   action_head:
     dropout: 0.0           # *reading*: no dropout for the 2,000-step CPU run (GR00T's 0.2 halves its progress
-    vl_dropout: 0.0        # at 600 steps: denoised error 0.83 vs 0.69 with it off, bench/stage2.py --learning)
+    vl_dropout: 0.0        # at 600 steps: denoised error 0.83 with it vs 0.69 without, on 480 demonstration frames)
 callbacks:
   model_checkpoint:
     _target_: pytorch_lightning.callbacks.ModelCheckpoint

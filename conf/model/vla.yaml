@@ -1,10 +1,12 @@
 # Stage 2 (App. E-b, Table VII; DESIGN §9): the geometry-aware VLA co-trained on actions (flow matching) and on a
 # frozen stage-1 tokenizer's codes (bridge tokens). CPU default: a tiny random-initialised Qwen2.5-VL + tiny head;
 # the authors' model: `model/backbone=qwen2_5_vl_3b model/action_head=released` (local weights, never downloaded).
-# Another stage-1 tokenizer: `model.stage1.name=metis.mini` (OPFA also needs `model.visual_stage1`, see below).
+# Another stage-1 tokenizer: `model/tokenizer=metis` (conf/model/tokenizer/: the zoo entries; OPFA with GALA w/o
+# PC's visual codes).
 defaults:
   - backbone: tiny                     # model/backbone: tiny (CPU, random init) | qwen2_5_vl_3b (a local directory)
   - action_head: tiny                  # model/action_head: tiny (CPU) | released (DESIGN §9: 1,078,721,536 params)
+  - tokenizer: gala                    # model/tokenizer: gala | gala_wo_pc | opfa | metis | native_kinematics
   - _self_                             # this file's values win
 
 _target_: gala_exp.models.vla.module.VLAModule  # the stage-2 LightningModule
@@ -12,11 +14,9 @@ tokenizer:                             # the text tokenizer: the tiny local BPE,
   _target_: gala_exp.models.vla.tokenizer.load_tokenizer
   path: ${..backbone.path}             # the backbone's local directory (null: $GALA_BACKBONE_PATH when pretrained)
   pretrained: ${..backbone.pretrained} # false: the tiny byte-level BPE built here (deterministic, no download)
-stage1:                                # the frozen stage-1 tokenizer whose codes the bridge predicts (App. E-b)
-  _target_: gala_exp.zoo.load          # a zoo entry, loaded strictly (`python -m gala_exp.zoo list`)
-  name: gala.mini                      # gala.mini | gala_wo_pc.mini | metis.mini | native_kinematics.mini | opfa.mini
-visual_stage1: null                    # visual codes for a tokenizer without a visual latent: OPFA takes GALA w/o
-                                       # PC's: model.visual_stage1='{_target_:gala_exp.zoo.load,name:gala_wo_pc.mini}'
+# stage1 / visual_stage1: the frozen stage-1 tokenizer whose codes the bridge predicts, and the visual one for a
+# tokenizer without a visual latent (OPFA takes GALA w/o PC's): the model/tokenizer group (conf/model/tokenizer/),
+# or a checkpoint: model.stage1='{_target_:gala_exp.eval.sources.load_stage1,source:<ckpt>}'
 bridge_streams: null                   # null: N and the targets come from model.stage1 (a list here is checked
                                        # against it). *reading*: GALA = 4 visual (K=16) + 4 geometric (K=8) = Table
                                        # VII's 8 supervised tokens, App. E-b's "four" read as four per branch;

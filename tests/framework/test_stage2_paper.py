@@ -28,3 +28,14 @@ def test_the_cpu_experiment_is_the_same_family(tmp_path):
     cfg = compose_config(["experiment=stage2"], tmp_path=tmp_path)
     assert cfg.model._target_.endswith("VLAModule") and cfg.stage.name == "stage2" and cfg.data.stage == "stage2"
     assert cfg.model.loss_weights.action == 1.0 and cfg.model.loss_weights.bridge == 0.1
+
+
+def test_the_multi_embodiment_rule_doubles_batch_and_steps(tmp_path):
+    """Table VII: with more than one embodiment the per-device batch and the steps double; the rest stays."""
+    one = compose_config(["experiment=stage2_paper"], tmp_path=tmp_path / "one")
+    multi = compose_config(["experiment=stage2_paper_multi"], tmp_path=tmp_path / "multi")
+    assert multi.stage.multi_embodiment and not one.stage.multi_embodiment
+    assert multi.data.batch_size == 2 * one.data.batch_size == 64
+    assert multi.trainer.max_steps == 2 * one.trainer.max_steps == 40000
+    assert multi.stage.effective_batch_size == multi.data.batch_size * multi.trainer.devices == 512
+    assert multi.model.optimizer.lr == one.model.optimizer.lr and multi.trainer.strategy == one.trainer.strategy

@@ -18,12 +18,14 @@ from gala_exp.eval.probe import GEOMETRY_OF
 REPO_ZOO = REPO / "zoo"
 #: The entries the repository ships (zoo/README.md: one rebuild command each).
 EXPECTED_CARDS: tuple[str, ...] = ("gala.mini", "gala_wo_pc.mini", "metis.mini", "native_kinematics.mini",
-                                   "opfa.mini")
+                                   "opfa.mini", "gala_vla.mini")
 CARDS = zoo.list(zoo_dir=REPO_ZOO)
 NO_CARDS = "no cards published yet (zoo/ is empty; publish with `python run.py experiment=zoo_publish model=<arch>`)"
 #: (rel_tol, abs_tol) per evaluator for re-measured card metrics. recon is a deterministic pass (fixed batch order,
 #: seeded draws), so only float summation order may differ; the probe trains an MLP, so it gets 5%.
-TOLERANCE = {"recon": (1e-3, 1e-6), "motion_probe": (5e-2, 1e-4)}
+#: vla_offline is deterministic too (seeded noise, fixed order) but reads the demonstrations' decoded video, which
+#: differs across machines by about 1% (the fingerprint, on stored inputs, is the tight check).
+TOLERANCE = {"recon": (1e-3, 1e-6), "motion_probe": (5e-2, 1e-4), "vla_offline": (5e-2, 1e-3)}
 
 
 def _cards():
@@ -72,6 +74,9 @@ def test_card_metrics_reproduce(name, tmp_path, monkeypatch):
     """Re-run every evaluator a card's metrics came from, on the data the card names, with its seed."""
     monkeypatch.delenv("GALA_ZOO", raising=False)
     card = zoo.card(name, zoo_dir=REPO_ZOO)
+    if card.data["dataset"] == "sim_demos" and not (REPO / "data" / "sim_demos").is_dir():
+        pytest.skip(f"{name} was trained on the embedded demonstrations: build them first with "
+                    "`python run.py experiment=make_sim_demos` (~11 min)")
     problems = []
     for evaluator in sorted({m.evaluator for m in card.metrics}):
         assert evaluator in TOLERANCE, f"{name}: no stated tolerance for evaluator {evaluator!r}"

@@ -26,5 +26,6 @@ num_timestep_buckets: 1000             # bucket = floor(1000 t)
 num_inference_timesteps: 4             # Euler steps at inference (DESIGN §9)
 mask_context: true                     # *reading*: context padding is masked out (GR00T's code attends to it)
 category_init_std: null                # *reading*: per-embodiment layers at fan-in std 1/sqrt(in); GR00T's constant
-                                       # 0.02 is fan-in at the released widths but 4-8x too small here (the head
-                                       # then barely trains: bench/stage2.py --init)
+                                       # 0.02 is fan-in at the released widths but 4-8x too small here: the head
+                                       # then never beat the mean action in 900 steps on the demonstrations
+                                       # (test_the_tiny_head_learns_actions_from_the_state shows the gap)

@@ -467,9 +467,13 @@ class GalaDataModule(pl.LightningDataModule):
         faces = {s.dataset_id: torch.as_tensor(s.hands.faces) for s in sources if s.hands is not None}
         embs = [registry.get(n) if n in {s.embodiment.name for s in sources} else None
                 for n in self.embodiment_names]
+        augment = self.augment
+        if self.data_stage == "stage2" and augment is not None:  # App. E-b: no stage-1 augmentation in stage 2
+            log.info("stage 2: the frozen tokenizer's clouds are not augmented (App. E-b); data.augment is ignored")
+            augment = None
         self.cloud_builder = CloudBuilder(embs, faces, num_points=self.num_points,
                                           bank_oversample=self.bank_oversample, point_scale=self.point_scale,
-                                          pair_frame=self.pair_frame, augment=self.augment,
+                                          pair_frame=self.pair_frame, augment=augment,
                                           keypoints_in_start=self.keypoint_frame == "start",
                                           convention=self.axis_convention,
                                           seed=int(np.random.SeedSequence([self.seed, rank]).generate_state(1)[0]))

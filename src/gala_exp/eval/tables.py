@@ -50,11 +50,20 @@ METRICS_FILE = "metrics.json"
 METHOD_NAMES = {"gala": "GALA", "gala_wo_pc": "GALA w/o PC", "opfa": "OPFA", "metis": "METIS",
                 "native_kinematics": "Native Kinematics"}
 METHOD_KEY = "probe.method"
+#: Override keys whose value is a method of :data:`METHOD_NAMES`: the probe's, and App. C's stage-1 tokenizer choice.
+METHOD_KEYS = (METHOD_KEY, "model/tokenizer")
 #: Column headers of the probe's metrics (``gala_exp.models.probe.module``): the finger block is scored per unit.
 METRIC_LABELS = {"pos_err_m": "wrist position error (m)", "rot_err_deg": "rotation error (deg)",
                  "finger_err_rad": "finger error (rad, revolute joints)",
                  "finger_err_m": "finger error (m, prismatic joints)",
-                 "gripper_err_opening": "gripper opening error (normalised, [0, 1])"}
+                 "gripper_err_opening": "gripper opening error (normalised, [0, 1])",
+                 # App. C (experiment=app_c): closed loop, then the offline stage-2 numbers (gala_exp.eval.vla_offline)
+                 "success_rate_mean": "closed-loop success rate",
+                 "offline/denoised_action_mse": "denoised action MSE (normalised)",
+                 "offline/baseline_mean_action_mse": "mean-action baseline MSE",
+                 "offline/baseline_copy_state_mse": "copy-state baseline MSE",
+                 "offline/bridge_accuracy": "bridge accuracy",
+                 "offline/bridge_majority_accuracy": "bridge majority-code accuracy"}
 #: Metrics only some probe splits have (their embodiments): no column when no job reports them (a split of grippers
 #: scored on the opening alone has no wrist error either).
 OPTIONAL_METRICS = ("pos_err_m", "rot_err_deg", "finger_err_m", "gripper_err_opening")
@@ -194,8 +203,8 @@ def _labels(keys: Sequence[tuple[str, ...]]) -> dict[tuple[str, ...], str]:
     common = set.intersection(*(set(k) for k in keys)) if keys else set()
     out = {}
     for key in keys:
-        method = next((o.split("=", 1)[1] for o in key if _key(o) == METHOD_KEY), None)
-        rest = [o for o in key if o not in common and _key(o) != METHOD_KEY]
+        method = next((o.split("=", 1)[1] for o in key if _key(o) in METHOD_KEYS), None)
+        rest = [o for o in key if o not in common and _key(o) not in METHOD_KEYS]
         name = METHOD_NAMES.get(method, method) if method is not None else None
         label = ", ".join(rest) if rest else ""
         out[key] = (f"{name} ({label})" if label else name) if name else (label or "all")
@@ -203,7 +212,7 @@ def _labels(keys: Sequence[tuple[str, ...]]) -> dict[tuple[str, ...], str]:
 
 
 def _order(key: tuple[str, ...], label: str) -> tuple[int, str]:
-    method = next((o.split("=", 1)[1] for o in key if _key(o) == METHOD_KEY), None)
+    method = next((o.split("=", 1)[1] for o in key if _key(o) in METHOD_KEYS), None)
     rank = list(METHOD_NAMES).index(method) if method in METHOD_NAMES else len(METHOD_NAMES)
     return rank, label
 

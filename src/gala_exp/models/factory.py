@@ -112,6 +112,8 @@ def load_checkpoint(ckpt: str | os.PathLike, node: Any) -> torch.nn.Module:
     model = instantiate_model(node, what=f"the config of checkpoint {ckpt}")
     state = torch.load(ckpt, map_location="cpu", weights_only=False)
     load_state_dict_strict(model, state.get("state_dict", state), source=f"checkpoint {ckpt}")
+    if "state_dict" in state and callable(getattr(model, "on_load_checkpoint", None)):
+        model.on_load_checkpoint(state)  # what rides beside the weights (a VLA's statistics, codebook generators)
     return model.eval()
 
 

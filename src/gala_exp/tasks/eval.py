@@ -85,14 +85,42 @@ def _is_policy_evaluator(node: DictConfig) -> bool:
     return bool(getattr(cls, "needs_policy", False))
 
 
+def _vla_source(cfg: DictConfig) -> str | None:
+    """``zoo:<name>`` / the checkpoint path when ``zoo=`` / ``ckpt_path=`` names a stage-2 VLA (a policy); None when
+    neither is given; a stage-1 model there is an error (it is not a policy)."""
+    zoo_name, ckpt = cfg.get("zoo"), cfg.get("ckpt_path")
+    if not zoo_name and not ckpt:
+        return None
+    if zoo_name and ckpt:
+        raise ValueError(f"evaluate: both zoo={zoo_name!r} and ckpt_path={ckpt!r} are set; pass one")
+    if zoo_name:
+        from gala_exp import zoo
+
+        target = str(zoo.card(str(zoo_name)).config.resolved.get("_target_", ""))
+    else:
+        from pathlib import Path
+
+        from omegaconf import OmegaConf
+
+        from gala_exp.eval.sources import run_config_of
+
+        path = Path(str(ckpt))
+        if path.is_dir():  # a released-layout directory is a VLA by construction
+            return str(path)
+        config = cfg.get("ckpt_config") or run_config_of(path)
+        target = str(OmegaConf.load(config).model.get("_target_", ""))
+    if not target.endswith("VLAModule"):
+        raise ValueError(f"evaluate: a simulation evaluator measures a policy; {zoo_name or ckpt} is a stage-1 model "
+                         f"({target}), not one. Pass a stage-2 VLA (zoo=gala_vla.mini, ckpt_path=<stage-2 run>/"
+                         "checkpoints/last.ckpt), policy=scripted|random|constant|replay, or "
+                         "evaluator.server.port=<port> for a policy served by `python run.py experiment=serve_policy`")
+    return f"zoo:{zoo_name}" if zoo_name else str(ckpt)
+
+
 def evaluate_policy(cfg: DictConfig) -> tuple[dict[str, float], str]:
     """A simulation evaluator (``needs_policy``, e.g. ``evaluator=sim_mini``): measure ``cfg.policy`` — or the policy
     served at ``evaluator.server`` — in closed loop. Returns (metrics, policy label) for metrics.json."""
-    if cfg.get("zoo") or cfg.get("ckpt_path"):
-        raise ValueError("evaluate: a simulation evaluator measures a policy, and a stage-1 model is not one (zoo= / "
-                         "ckpt_path= name stage-1 latent action models). Pass policy=scripted|random|constant|replay, "
-                         "or evaluator.server.port=<port> for a policy served by `python run.py "
-                         "experiment=serve_policy`")
+    vla_source = _vla_source(cfg)
     evaluator = hydra.utils.instantiate(cfg.evaluator, _convert_="all")
     policy = evaluator.policy_from_server()
     if policy is not None:
@@ -101,12 +129,22 @@ def evaluate_policy(cfg: DictConfig) -> tuple[dict[str, float], str]:
             log.warning("evaluator.server is set: the served policy is evaluated, cfg.policy (%s) is not",
                         cfg.policy.get("_target_"))
     else:
-        if cfg.get("policy") is None:
+        if vla_source is not None:
+            if cfg.get("policy") is not None:
+                raise ValueError(f"evaluate: both a stage-2 model ({vla_source}) and policy= are given; pass one")
+            import functools
+
+            from gala_exp.eval.sim.vla_policy import VLAPolicy
+
+            policy = functools.partial(VLAPolicy, module=vla_source, config=cfg.get("ckpt_config"), seed=int(cfg.seed))
+            label = f"VLA {vla_source}"
+        elif cfg.get("policy") is None:
             raise ValueError(f"evaluate: evaluator {getattr(evaluator, 'name', '?')!r} needs a policy: pass "
                              "policy=scripted (the embedded suite's expert), policy=random, policy=constant, "
                              "policy=replay, or evaluator.server.port=<port> for a served one")
-        policy = hydra.utils.instantiate(cfg.policy, _convert_="all")  # a policy, or a factory of one (per worker)
-        label = f"policy {hydra_choices().get('policy') or cfg.policy.get('_target_')}"
+        else:
+            policy = hydra.utils.instantiate(cfg.policy, _convert_="all")  # a policy, or a factory (per worker)
+            label = f"policy {hydra_choices().get('policy') or cfg.policy.get('_target_')}"
     try:
         metrics = evaluator(policy=policy, out_dir=cfg.paths.output_dir)
     finally:

@@ -37,7 +37,7 @@ from gala_exp.zoo.card import CONTRACT_KEYS, freeze, thaw
 log = logging.getLogger(__name__)
 
 __all__ = ["FINGERPRINT_BATCHES", "data_contract", "entry_config", "fingerprint_pool", "main", "publish",
-           "write_fingerprint"]
+           "stage2_record", "write_fingerprint"]
 
 #: Validation batches the fingerprint's samples are chosen from (gala_exp.zoo.fingerprint.make).
 FINGERPRINT_BATCHES = 2
@@ -132,6 +132,37 @@ def write_fingerprint(name: str, *, zoo_dir: str | os.PathLike | None = None) ->
 
 
 
+def _stage1_record(node: Any) -> dict[str, Any] | None:
+    """Name, weights digest, training steps and code version of a stage-1 tokenizer config node (a zoo entry's
+    card, or a checkpoint file's sha256)."""
+    import hashlib
+
+    if node is None:
+        return None
+    node = dict(node)
+    target = str(node.get("_target_", ""))
+    if target == "gala_exp.zoo.load":
+        c = zoo.card(str(node["name"]))
+        return {"source": f"zoo:{c.name}", "sha256": c.weights.sha256, "steps": int(c.data.get("steps", 0)),
+                "code_version": c.code_version}
+    path = node.get("source") or node.get("ckpt_path") or node.get("path")
+    if path and Path(str(path)).is_file():
+        return {"source": str(path), "sha256": hashlib.sha256(Path(str(path)).read_bytes()).hexdigest(), "steps": None,
+                "code_version": None}
+    return {"source": target, "sha256": None, "steps": None, "code_version": None}
+
+
+def stage2_record(model_cfg: DictConfig, model: Any) -> dict[str, Any]:
+    """What a stage-2 card records beside its data contract: the frozen stage-1 tokenizer (and the separate visual
+    one) by digest and step count (Table VII's 35,000 for the paper's), the bridge streams, and each embodiment's
+    head slot. The normalisation statistics are in ``config.resolved.metadata`` (they build into the model)."""
+    node = OmegaConf.to_container(model_cfg, resolve=True)
+    meta = dict(model.model.metadata or {})
+    return {"tokenizer": _stage1_record(node.get("stage1")), "visual_tokenizer": _stage1_record(node.get("visual_stage1")),
+            "bridge_streams": model.spec.to_list(),
+            "embodiment_ids": {k: int(v["embodiment_id"]) for k, v in meta.items()}}
+
+
 def publish(cfg: DictConfig) -> tuple[dict[str, Any], str]:
     """Train stage 1, evaluate the result, publish it as a zoo entry (module docstring).
 
@@ -178,11 +209,15 @@ def publish(cfg: DictConfig) -> tuple[dict[str, Any], str]:
     else:  # only stage-1 models have the outputs a fingerprint stores
         log.warning("publishing %s without a fingerprint: %s is not a stage-1 LatentActionModule", name,
                     type(model).__name__)
+    resolved = OmegaConf.to_container(cfg.model, resolve=True)
+    data = {"dataset": str(dataset), "seed": int(cfg.seed), "steps": int(fit_metrics.get("global_step", 0)),
+            "overrides": data_overrides, "contract": contract}
+    if fp.is_vla(model):  # stage 2: the statistics build into the model; the card names the frozen tokenizer
+        resolved["metadata"] = model.model.metadata
+        data["stage2"] = stage2_record(cfg.model, model)
     c = zoo.publish(
         model, name=name, description=str(pc.description).format(arch=arch, tag=pc.tag), overrides=job_overrides,
-        resolved_config=OmegaConf.to_container(cfg.model, resolve=True),
-        data={"dataset": str(dataset), "seed": int(cfg.seed), "steps": int(fit_metrics.get("global_step", 0)),
-              "overrides": data_overrides, "contract": contract},
+        resolved_config=resolved, data=data,
         metrics=card_metrics(results, evaluator, seeds=[int(cfg.seed)]),
         license=str(pc.license), zoo_dir=pc.get("zoo_dir"), paper=pc.get("paper"), notes=pc.get("notes"),
         url=pc.get("url"), hub_id=pc.get("hub_id"), fingerprint=fingerprint,

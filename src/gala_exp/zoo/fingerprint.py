@@ -36,8 +36,8 @@ from typing import Any
 import torch
 from torch import Tensor
 
-__all__ = ["ATOL", "FINGERPRINT_FORMAT", "MIN_MARGIN", "RTOL", "FingerprintMismatchError", "compare", "deviations",
-           "fingerprintable", "load_file", "make", "measure", "save_file"]
+__all__ = ["ATOL", "FINGERPRINT_FORMAT", "MIN_MARGIN", "RTOL", "VLA_INPUTS", "FingerprintMismatchError", "compare",
+           "deviations", "fingerprintable", "is_vla", "load_file", "make", "measure", "save_file"]
 
 #: Layout of the fingerprint file (``format`` in its metadata).
 FINGERPRINT_FORMAT = 1
@@ -80,9 +80,41 @@ def _margin(cb: torch.nn.Module, z: Tensor, mask: Tensor | None) -> Tensor:
     return margin.reshape(z.shape[:-1])
 
 
+def is_vla(model: torch.nn.Module) -> bool:
+    """A stage-2 ``VLAModule`` (``predict_action`` + ``backbone_inputs``)."""
+    return hasattr(model, "predict_action") and hasattr(model, "backbone_inputs")
+
+
 def fingerprintable(model: torch.nn.Module) -> bool:
-    """Whether :func:`measure` knows ``model``: a stage-1 ``LatentActionModule`` (``encode`` + a geometry variant)."""
-    return hasattr(model, "encode") and hasattr(model, "geometry") and hasattr(model, "loss_weights")
+    """Whether :func:`measure` knows ``model``: a stage-1 ``LatentActionModule`` (``encode`` + a geometry variant)
+    or a stage-2 ``VLAModule``."""
+    return is_vla(model) or (hasattr(model, "encode") and hasattr(model, "geometry") and hasattr(model, "loss_weights"))
+
+
+#: What a VLA fingerprint stores as inputs: the processed backbone inputs (token ids with the image-pad run and the
+#: bridge tokens, Qwen2-VL patches), the encoded state, the head slot and the Euler start noise.
+VLA_INPUTS = ("input_ids", "attention_mask", "pixel_values", "image_grid_thw", "state", "state_mask",
+              "embodiment_id", "noise")
+
+
+@torch.no_grad()
+def _measure_vla(model: torch.nn.Module, batch: Mapping[str, Any]) -> dict[str, Tensor]:
+    """A VLA's outputs on stored inputs (:data:`VLA_INPUTS`): the action context and its mask, the bridge logits
+    per stream, and the actions of the full Euler inference from the stored noise (deterministic, eval mode)."""
+    missing = [k for k in VLA_INPUTS if k not in batch]
+    if missing:
+        raise KeyError(f"fingerprint: a VLA fingerprint's inputs lack {missing}")
+    model.eval()
+    m = model.model
+    enc = m.encode({k: batch[k] for k in ("input_ids", "attention_mask", "pixel_values", "image_grid_thw")})
+    state = m._state(batch["state"], batch["state_mask"])
+    actions = m.action_head.get_action(enc["context"], state, batch["embodiment_id"], enc["context_mask"],
+                                       noise=batch["noise"])
+    out = {"vla/context": enc["context"].float().clone(), "vla/context_mask": enc["context_mask"].clone(),
+           "vla/actions": actions.float().clone()}
+    for name, lg in m.bridge_ce_predictors.logits(enc["bridge_hidden"]).items():
+        out[f"vla/bridge_logits/{name}"] = lg.float().clone()
+    return out
 
 
 @torch.no_grad()
@@ -91,7 +123,10 @@ def measure(model: torch.nn.Module, batch: Mapping[str, Any]) -> tuple[dict[str,
     randomness (module docstring for the keys). ``margins``: one per codebook call's indices
     (``codebook/<m>.<i>/indices``), shaped like them."""
     if not fingerprintable(model):
-        raise TypeError(f"fingerprint: {type(model).__name__} is not a stage-1 LatentActionModule (encode + geometry)")
+        raise TypeError(f"fingerprint: {type(model).__name__} is not a stage-1 LatentActionModule (encode + geometry)"
+                        " nor a stage-2 VLAModule")
+    if is_vla(model):
+        return _measure_vla(model, batch), {}
     model.eval()
     outputs: dict[str, Tensor] = {f"encode/{k}": v.clone() for k, v in model.encode(batch).items()}
     margins: dict[str, Tensor] = {}
@@ -157,6 +192,8 @@ def make(model: torch.nn.Module, pool: Mapping[str, Any], *, samples: int = 4,
     then the model's outputs on exactly those stored pairs. ValueError if the pool has too few clear samples."""
     model.eval()
     pool = {k: (v.cpu() if isinstance(v, Tensor) else v) for k, v in pool.items()}
+    if is_vla(model):
+        return _make_vla(model, pool, samples=samples)
     _, margins = measure(model, pool)
     size = next(v.shape[0] for v in pool.values() if isinstance(v, Tensor))
     clear = [i for i, m in enumerate(_sample_margin(margins, size).tolist()) if m >= min_margin]
@@ -184,6 +221,27 @@ def make(model: torch.nn.Module, pool: Mapping[str, Any], *, samples: int = 4,
     meta = {"format": str(FINGERPRINT_FORMAT), "samples": str(len(chosen)),
             "language": json.dumps(inputs.get("language", [])), "torch": torch.__version__,
             "rtol": repr(RTOL), "atol": repr(ATOL), "min_margin": repr(min_margin)}
+    return tensors, meta
+
+
+def _make_vla(model: torch.nn.Module, pool: Mapping[str, Any], *, samples: int) -> tuple[dict[str, Tensor],
+                                                                                         dict[str, str]]:
+    """A VLA's fingerprint: the first ``samples`` of a stage-2 batch (the validation order mixes tasks), processed
+    once into backbone inputs (stored, so no image processing or tokenisation is re-run), with fixed noise."""
+    size = next(v.shape[0] for v in pool.values() if isinstance(v, Tensor))
+    if size < samples:
+        raise ValueError(f"fingerprint: the pool has {size} samples, {samples} are needed")
+    sub = _take(pool, list(range(samples)))
+    inputs = {k: v.detach().cpu().contiguous() for k, v in model.backbone_inputs(sub).items()}
+    head = model.model.action_head
+    inputs.update(state=sub["state"], state_mask=sub["state_mask"].bool(), embodiment_id=sub["embodiment_id"].long(),
+                  noise=torch.randn(samples, head.action_horizon, head.action_dim,
+                                    generator=torch.Generator().manual_seed(0)))
+    outputs = _measure_vla(model, inputs)
+    tensors = {INPUT + k: v for k, v in inputs.items()}
+    tensors.update({OUTPUT + k: v.contiguous() for k, v in outputs.items()})
+    meta = {"format": str(FINGERPRINT_FORMAT), "samples": str(samples), "language": json.dumps(sub.get("language", [])),
+            "torch": torch.__version__, "rtol": repr(RTOL), "atol": repr(ATOL), "min_margin": repr(MIN_MARGIN)}
     return tensors, meta
 
 

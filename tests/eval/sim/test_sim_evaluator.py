@@ -55,7 +55,7 @@ def test_a_late_success_is_not_counted(tmp_path):
 def test_missing_policy_and_a_stage1_model_are_clear_errors(tmp_path):
     with pytest.raises(ValueError, match="needs a policy: pass policy=scripted"):
         run_eval(tmp_path / "a", [])
-    with pytest.raises(ValueError, match="measures a policy, and a stage-1 model is not one"):
+    with pytest.raises(ValueError, match="is a stage-1 model"):
         run_eval(tmp_path / "b", ["policy=random", "zoo=gala.mini"])
 
 

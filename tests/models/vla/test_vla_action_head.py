@@ -226,3 +226,62 @@ def test_bad_inputs_are_clear_errors():
         FlowMatchingActionHead(**{**TINY, "head_dim": 4})
     with pytest.raises(ValueError, match="vl_self_attention"):
         FlowMatchingActionHead(**{**TINY, "vl_head_dim": 4})
+
+
+def test_per_embodiment_layers_start_at_the_configured_std():
+    from gala_exp.models.vla.action_head import CategorySpecificLinear
+
+    torch.manual_seed(0)
+    fan_in = CategorySpecificLinear(2, 256, 512, init_std=None)
+    gr00t = CategorySpecificLinear(2, 256, 512)
+    assert abs(float(fan_in.W.std()) - 256 ** -0.5) < 0.02 * 256 ** -0.5
+    assert abs(float(gr00t.W.std()) - 0.02) < 0.02 * 0.02
+    head = FlowMatchingActionHead(**{**TINY, "category_init_std": None})
+    for name, p in head.named_parameters():
+        if name.endswith(".W"):
+            assert abs(float(p.std()) - p.shape[1] ** -0.5) < 0.1 * p.shape[1] ** -0.5, name
+
+
+def _synthetic_conditional(n: int, seed: int, dims: int = 4):
+    """Action chunks that are a fixed smooth function of the state (8 valid of 128 action dims, ``dims`` valid of
+    128 state dims), normalised to unit std: learnable only through the state token."""
+    g = torch.Generator().manual_seed(1000 + seed)
+    W, V = torch.randn(dims, 8, generator=g), torch.randn(dims, 8, generator=g)
+    s = torch.zeros(n, 128)
+    s[:, :dims] = torch.rand(n, dims, generator=g) * 2 - 1
+    h = torch.linspace(0, 1, 16)[None, :, None]
+    a = torch.zeros(n, 16, 128)
+    a[:, :, :8] = torch.tanh(s[:, :dims] @ W)[:, None] + h * (s[:, :dims] @ V)[:, None] / 2
+    a = a / a[:, :, :8].std()
+    mask = torch.zeros(n, 16, 128, dtype=torch.bool)
+    mask[:, :, :8] = True
+    return s, a, mask
+
+
+def test_the_tiny_head_learns_actions_from_the_state(one_thread):
+    """The CPU default head (conf/model/action_head/tiny.yaml sizes, fan-in init) learns a state -> chunk map in
+    400 steps: its 4-step inference on 32 held-out states ends below the mean-action baseline (measured over seeds
+    0-4: 0.49-0.72 of it; asserted < 0.9). With GR00T's 0.02 init the same run stays above the baseline (1.48-1.77
+    of it, measured on a 16-d version of this task), which is what the fan-in reading fixes. The context is noise,
+    so only the state can explain the actions."""
+    seed = 0
+    torch.manual_seed(seed)
+    head = FlowMatchingActionHead(backbone_embedding_dim=128, hidden_size=64, input_embedding_dim=64, num_layers=2,
+                                  num_heads=4, head_dim=16, vl_layers=1, vl_heads=4, vl_head_dim=32, dropout=0.0,
+                                  vl_dropout=0.0, category_init_std=None)
+    s, a, m = _synthetic_conditional(160, seed)
+    ids = torch.full((160,), 24)
+    ctx = torch.randn(160, 4, 128)
+    opt = torch.optim.AdamW(head.parameters(), lr=1e-3, weight_decay=1e-5)
+    for _ in range(400):
+        i = torch.randint(0, 128, (32,))
+        loss = head(ctx[i], s[i], a[i], m[i], ids[i])["loss"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    head.eval()
+    te = slice(128, 160)
+    pred = head.get_action(ctx[te], s[te], ids[te], generator=torch.Generator().manual_seed(7))
+    err = float(((pred - a[te]) ** 2)[m[te]].mean())
+    mean_baseline = float(((a[:128][m[:128]].mean() - a[te]) ** 2)[m[te]].mean())
+    assert err < 0.9 * mean_baseline, (err, mean_baseline)

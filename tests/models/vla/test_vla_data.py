@@ -84,3 +84,18 @@ def test_the_tiny_vla_fits_and_validates_on_it(gr1, tmp_path, one_thread):
     trainer.save_checkpoint(ckpt)
     state = torch.load(ckpt, weights_only=False)
     assert state["vla_metadata"]["gr1_fourier"]["action"] == dm.stage2_metadata()["gr1_fourier"]["action"]
+
+
+def test_stage2_never_augments_the_tokenizers_clouds(gr1):
+    """App. E-b: no stage-1 point-cloud augmentation in stage 2: a configured PairAugment changes nothing in the
+    training batches' stage-1 view (same seed, same draws)."""
+    from gala_exp.geometry.augment import PairAugment
+
+    plain, aug = make_dm(gr1), make_dm(gr1, augment=PairAugment(rot_deg=30.0, trans=0.2))
+    points = []
+    for dm in (plain, aug):
+        dm.setup()
+        torch.manual_seed(0)
+        raw = next(iter(dm.train_dataloader()))
+        points.append(dm.make_geometry(raw, train=True)["stage1"]["points"])
+    torch.testing.assert_close(points[0], points[1], rtol=0, atol=0)

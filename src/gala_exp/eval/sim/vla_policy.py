@@ -32,12 +32,26 @@ __all__ = ["VLAPolicy", "load_vla_module"]
 
 
 def load_vla_module(ckpt_path: str | os.PathLike, config: str | os.PathLike | None = None):
-    """A VLAModule from a Lightning checkpoint of ``experiment=stage2``, rebuilt from its run's composed config
-    (``<run>/.hydra/config.yaml`` above the checkpoint, or ``config``) and loaded strictly, in eval mode."""
+    """A VLAModule, in eval mode, from ``zoo:<name>`` (a zoo entry, hash-checked), a directory in the released
+    layout (``config.json`` + safetensors + ``experiment_cfg/metadata.json``: :meth:`VLAModule.from_pretrained`),
+    or a Lightning checkpoint of ``experiment=stage2``, rebuilt from its run's composed config
+    (``<run>/.hydra/config.yaml`` above the checkpoint, or ``config``) and loaded strictly."""
     import hydra
     from omegaconf import OmegaConf
 
+    text = str(ckpt_path)
+    if text.startswith("zoo:"):
+        from gala_exp import zoo
+
+        module = zoo.load(text[len("zoo:"):])
+        if not hasattr(module, "predict_action"):
+            raise TypeError(f"zoo entry {text[4:]!r} is a {type(module).__name__}, not a stage-2 VLA")
+        return module.eval()
     ckpt = Path(ckpt_path)
+    if ckpt.is_dir():
+        from gala_exp.models.vla.module import VLAModule
+
+        return VLAModule.from_pretrained(ckpt)
     if not ckpt.is_file():
         raise FileNotFoundError(f"no checkpoint at {ckpt}")
     if config is None:
@@ -59,7 +73,8 @@ class VLAPolicy:
     """Serve a stage-2 VLAModule (module docstring).
 
     Args:
-        module: a VLAModule (or a Lightning checkpoint path: :func:`load_vla_module`).
+        module: a VLAModule, or where to load one (:func:`load_vla_module`): ``zoo:<name>``, a released-layout
+            directory or a Lightning checkpoint.
         embodiment: which entry of the model's metadata (its statistics and head slot) to act as.
         num_steps: Euler steps (None: the head's own, 4).
         seed: the noise seed; ``reset(seed)`` re-seeds it per episode.

@@ -345,7 +345,7 @@ class FlowMatchingActionHead(nn.Module):
         mask_context: *reading*: exclude context padding from attention (GR00T attends to it).
         category_init_std: the per-embodiment layers' initial weight std [GR00T's 0.02]; None: 1/sqrt(fan-in).
             0.02 suits the released widths (1/sqrt(1024..3072) = 0.018..0.031); at the tiny head's 64..128 it is
-            4-8x below fan-in scaling and the head barely trains (measured: bench/stage2_init.py).
+            4-8x below fan-in scaling and the head barely trains (tests/models/vla/test_vla_action_head.py).
     """
 
     def __init__(self, *, backbone_embedding_dim: int, action_dim: int = 128, action_horizon: int = 16,

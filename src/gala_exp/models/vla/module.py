@@ -288,5 +288,20 @@ class VLAModule(pl.LightningModule):
         self.tokenizer.save_pretrained(str(root))
         return root
 
+    @classmethod
+    def from_pretrained(cls, directory, *, device: str | torch.device = "cpu") -> VLAModule:
+        """A module around :meth:`GalaVLA.load_pretrained` (weights strict, the directory's metadata) with the
+        directory's own tokenizer (its bridge tokens included), for inference: no stage-1 tokenizer is attached,
+        so the bridge streams come from the checkpoint's ``bridge_cfg``."""
+        from gala_exp.models.vla.tokenizer import load_tokenizer
+
+        model = GalaVLA.load_pretrained(directory)
+        tokenizer = load_tokenizer(directory, pretrained=True)
+        module = cls(model.backbone, model.action_head, tokenizer=tokenizer, bridge_streams=model.bridge.to_list(),
+                     bridge_head=model.bridge_head, single_codebook_size=model.single_codebook_size,
+                     tune_all_llm_embedding=model.tune_all_llm_embedding, metadata=model.metadata)
+        module.model.load_state_strict(model.state_dict(), source=f"checkpoint {directory}")
+        return module.to(device).eval()
+
     def trainable_parameter_names(self) -> list[str]:
         return [n for n, p in self.named_parameters() if p.requires_grad]

@@ -1,0 +1,25 @@
+# @package _global_
+# Publish the stage-2 VLA zoo entry: train experiment=stage2 (the tiny VLA on the embedded demonstrations with the
+# frozen zoo tokenizer), evaluate it offline (evaluator=vla_offline) and write zoo/gala_vla.mini.{safetensors,yaml,
+# fingerprint.safetensors}. The card records the tokenizer's digest and steps, the embodiment slot, and (in
+# config.resolved.metadata) the normalisation statistics.
+# python run.py experiment=zoo_publish_vla
+# python run.py experiment=zoo_publish_vla model/tokenizer=gala_wo_pc publish.arch=gala_wo_pc_vla
+defaults:
+  - stage2                 # the recipe of the entry (conf/experiment/stage2.yaml)
+  - /evaluator: vla_offline
+  - override /task: publish
+  - _self_
+task_name: zoo_publish
+publish:
+  arch: gala_vla           # <tokenizer>_vla: the stage-1 method whose codes the bridge predicts
+  tag: mini                # the embedded demonstrations + the CPU recipe
+  dataset: null            # null = the data group choice (sim_demos)
+  description: "Stage-2 VLA (tiny Qwen2.5-VL + flow-matching DiT head) co-trained with the frozen gala.mini tokenizer on the embedded GR-1 tabletop demonstrations (CPU recipe)"
+  license: Apache-2.0
+  paper: "GALA: geometry-aware latent actions for cross-embodiment VLA pretraining (appendix: App. E-b, Table VII)"
+  notes: null
+  url: null
+  hub_id: null
+  zoo_dir: ${paths.root_dir}/zoo
+  overrides: null

@@ -1,0 +1,211 @@
+"""Stage 2 measured and shipped: the offline evaluator against brute-force baselines, the released-layout directory
+as a module, the VLA fingerprint, a zoo entry of a VLA, the App. C task at a tiny scale."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import hydra
+import numpy as np
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+pytest.importorskip("transformers", reason="stage 2 needs transformers (DESIGN §9)")
+
+from fixtures.dataset_factories import make_gr1_v20  # noqa: E402
+
+from gala_exp import zoo  # noqa: E402
+from gala_exp.eval.vla_offline import VLAOfflineEvaluator  # noqa: E402
+from gala_exp.zoo import fingerprint as fp  # noqa: E402
+from gala_testing import compose_config  # noqa: E402
+
+ORDER = ["right_arm", "right_hand", "left_arm", "left_hand", "waist"]
+
+
+@pytest.fixture(scope="module")
+def gr1(tmp_path_factory):
+    return make_gr1_v20(tmp_path_factory.mktemp("vla_eval_gr1") / "ds", episodes=4, length=40, image_hw=(64, 64))
+
+
+def data_overrides(gr1) -> list[str]:
+    src = (f"{{gr1: {{embodiment: gr1_fourier, root: '{gr1.root}', cameras: {{ego_view: 0}}, "
+           f"state_groups: [{', '.join(ORDER)}], action_groups: [{', '.join(ORDER)}]}}}}")
+    return ["data=sim_demos", "~data.sources", f"+data.sources={src}", "data.image_size=[64,64]",
+            "data.batch_size=4", "data.num_workers=0", "data.persistent_workers=false", "data.goal_offset_s=0.4",
+            "data.val_fraction=0.25", "data.augment=null", "data.frame_cache=false"]
+
+
+@pytest.fixture(scope="module")
+def trained(gr1, tmp_path_factory):
+    """The tiny VLA after 3 Lightning steps on the fixture (its statistics in its metadata) and the run config."""
+    import pytorch_lightning as pl
+
+    tmp = tmp_path_factory.mktemp("vla_eval_fit")
+    cfg = compose_config(["experiment=stage2", *data_overrides(gr1)], tmp_path=tmp)
+    torch.manual_seed(0)
+    module = hydra.utils.instantiate(cfg.model)
+    dm = hydra.utils.instantiate(cfg.data)
+    trainer = pl.Trainer(max_steps=3, accelerator="cpu", logger=False, enable_checkpointing=False,
+                         enable_progress_bar=False, enable_model_summary=False, default_root_dir=tmp,
+                         limit_val_batches=0, num_sanity_val_steps=0)
+    trainer.fit(module, datamodule=dm)
+    return module.eval(), cfg
+
+
+def test_offline_evaluator_against_brute_force_baselines(trained, tmp_path, one_thread):
+    module, cfg = trained
+    cfg = OmegaConf.merge(cfg, {"paths": {"output_dir": str(tmp_path)}})
+    out = VLAOfflineEvaluator(max_batches=2, figure_samples=2)(model=module, cfg=cfg)
+    # brute force: the same batches, built independently with the model's statistics
+    dm = hydra.utils.instantiate(OmegaConf.merge(cfg.data, {"num_workers": 0, "persistent_workers": False}))
+    dm.load_stage2_metadata(module.model.metadata)
+    dm.setup("validate")
+    sq_mean = sq_copy = sq_pred = n = 0.0
+    for i, raw in enumerate(dm.val_dataloader()):
+        if i >= 2:
+            break
+        b = dm.make_geometry(raw, train=False)
+        m = b["action_mask"]
+        sq_mean += float((b["action"][m] ** 2).sum())
+        sq_copy += float(((b["copy_action"] - b["action"])[m] ** 2).sum())
+        pred = module.predict_action(b, generator=torch.Generator().manual_seed(10_000 + i))
+        sq_pred += float(((pred - b["action"])[m] ** 2).sum())
+        n += int(m.sum())
+    assert out["action_entries"] == n
+    assert out["baseline_mean_action_mse"] == pytest.approx(sq_mean / n, rel=1e-6)
+    assert out["baseline_copy_state_mse"] == pytest.approx(sq_copy / n, rel=1e-6)
+    assert out["denoised_action_mse"] == pytest.approx(sq_pred / n, rel=1e-5)
+    for k in ORDER:
+        assert math.isfinite(out[f"action_rmse_rad/{k}"])
+    assert 0 <= out["bridge_chance_accuracy"] <= out["bridge_majority_accuracy"] <= 1
+    assert 0 <= out["bridge_accuracy"] <= 1
+    png = tmp_path / "action_chunks.png"
+    assert png.is_file() and png.stat().st_size > 10_000
+
+
+def test_offline_evaluator_refuses_a_stage1_model_and_stage1_data(trained, tmp_path):
+    module, cfg = trained
+    with pytest.raises(TypeError, match="stage-2 VLAModule"):
+        VLAOfflineEvaluator()(model=torch.nn.Linear(2, 2), cfg=cfg)
+    mini = compose_config(["experiment=stage1"], tmp_path=tmp_path)
+    with pytest.raises(ValueError, match="stage-2 data config"):
+        VLAOfflineEvaluator()(model=module, cfg=mini)
+
+
+def test_a_released_layout_directory_is_a_policy_module(trained, tmp_path, one_thread):
+    from gala_exp.eval.sim.vla_policy import load_vla_module
+    from gala_exp.models.vla.module import VLAModule
+
+    module, cfg = trained
+    dm = hydra.utils.instantiate(OmegaConf.merge(cfg.data, {"num_workers": 0, "persistent_workers": False}))
+    dm.load_stage2_metadata(module.model.metadata)
+    dm.setup("validate")
+    b = dm.make_geometry(next(iter(dm.val_dataloader())), train=False)
+    module.save_pretrained(tmp_path / "released")
+    again = load_vla_module(tmp_path / "released")
+    assert isinstance(again, VLAModule) and again.model.metadata == module.model.metadata
+    noise = torch.randn(b["state"].shape[0], 16, 128, generator=torch.Generator().manual_seed(3))
+    assert torch.equal(module.predict_action(b, noise=noise), again.predict_action(b, noise=noise))
+
+
+def test_vla_fingerprint_reproduces_and_catches_a_nudged_weight(trained, one_thread):
+    module, cfg = trained
+    dm = hydra.utils.instantiate(OmegaConf.merge(cfg.data, {"num_workers": 0, "persistent_workers": False}))
+    dm.load_stage2_metadata(module.model.metadata)
+    dm.setup("validate")
+    pool = dm.make_geometry(next(iter(dm.val_dataloader())), train=False)
+    tensors, meta = fp.make(module, pool, samples=3)
+    inputs = {k[len(fp.INPUT):]: v for k, v in tensors.items() if k.startswith(fp.INPUT)}
+    stored = {k[len(fp.OUTPUT):]: v for k, v in tensors.items() if k.startswith(fp.OUTPUT)}
+    assert set(fp.VLA_INPUTS) <= set(inputs) and stored["vla/actions"].shape == (3, 16, 128)
+    assert json.loads(meta["language"]) == pool["language"][:3]
+    measured, margins = fp.measure(module, inputs)
+    assert not margins and not fp.compare(stored, measured)
+    b = module.model.action_head.action_decoder.layer2.b  # GR1's slot (24) of the decoder's output bias
+    with torch.no_grad():
+        b[24] += 1e-3
+    try:
+        bad = fp.compare(stored, fp.measure(module, inputs)[0])
+    finally:
+        with torch.no_grad():
+            b[24] -= 1e-3
+    assert any(line.startswith("vla/actions") for line in bad), bad
+
+
+def test_a_vla_zoo_entry_round_trips_with_its_statistics(trained, tmp_path, one_thread):
+    from gala_exp.tasks.publish import stage2_record
+
+    module, cfg = trained
+    resolved = OmegaConf.to_container(cfg.model, resolve=True)
+    resolved["metadata"] = module.model.metadata
+    dm = hydra.utils.instantiate(OmegaConf.merge(cfg.data, {"num_workers": 0, "persistent_workers": False}))
+    dm.load_stage2_metadata(module.model.metadata)
+    dm.setup("validate")
+    pool = dm.make_geometry(next(iter(dm.val_dataloader())), train=False)
+    record = stage2_record(cfg.model, module)
+    c = zoo.publish(module, name="gala_vla.test", description="t", overrides=["experiment=zoo_publish_vla"],
+                    resolved_config=resolved, data={"dataset": "fixture", "seed": 0, "steps": 3, "stage2": record},
+                    metrics=[{"name": "denoised_action_mse", "value": 1.0, "evaluator": "vla_offline",
+                              "protocol": "p", "seeds": [0], "split": "val"}],
+                    zoo_dir=tmp_path, code_version="test", fingerprint=fp.make(module, pool, samples=2))
+    gala = zoo.card("gala.mini")
+    assert record["tokenizer"] == {"source": "zoo:gala.mini", "sha256": gala.weights.sha256,
+                                   "steps": gala.data["steps"], "code_version": gala.code_version}
+    assert record["embodiment_ids"] == {"gr1_fourier": 24} and record["visual_tokenizer"] is None
+    loaded = zoo.load(c.name, zoo_dir=tmp_path)
+    assert loaded.model.metadata == module.model.metadata
+    for k, v in module.state_dict().items():
+        assert torch.equal(v, loaded.state_dict()[k]), k
+    assert zoo.check_fingerprint(c.name, zoo_dir=tmp_path)
+
+
+def test_app_c_composes_the_five_tokenizers(tmp_path):
+    cfg = compose_config(["experiment=app_c"], tmp_path=tmp_path)
+    assert cfg.task._target_.endswith("stage2_sim.run") and cfg.offline._target_.endswith("VLAOfflineEvaluator")
+    assert cfg.evaluator._target_.endswith("SimEvaluator")
+    experiment = OmegaConf.load(Path(__file__).parents[3] / "conf" / "experiment" / "app_c.yaml")
+    sweep = experiment.hydra.sweeper.params["model/tokenizer"].split(",")
+    assert sweep == ["gala", "gala_wo_pc", "opfa", "metis", "native_kinematics"]
+    for method in sweep:
+        c = compose_config(["experiment=app_c", f"model/tokenizer={method}"], tmp_path=tmp_path / method)
+        assert c.model.stage1.name == f"{method}.mini"
+        assert (c.model.visual_stage1 is not None) == (method == "opfa")
+        if method == "opfa":
+            assert c.model.visual_stage1.name == "gala_wo_pc.mini"
+
+
+def test_app_c_job_trains_measures_offline_and_in_closed_loop(gr1, tmp_path, one_thread, monkeypatch):
+    """One App. C job at a tiny scale: 2 training steps on the fixture, the offline evaluator, 2 fake tasks x 1
+    episode in closed loop through the trained checkpoint as a policy; then the sweep table over two such jobs."""
+    from gala_exp import tasks
+    from gala_exp.eval.tables import aggregate, collect, write_table
+
+    monkeypatch.syspath_prepend(str(Path(__file__).parents[2] / "eval" / "sim"))  # fake_envs
+    fake = ["~evaluator.env", "+evaluator.env={_target_: fake_envs.FakeEnvFactory, success_step: 20}",
+            "evaluator.tasks=[pnp_a,pnp_b]", "evaluator.episodes=1", "evaluator.max_steps=32",
+            "evaluator.workers=0", "evaluator.videos_per_task=0", "evaluator.progress=false"]
+    small = ["trainer.max_steps=2", "trainer.val_check_interval=2", "trainer.limit_val_batches=1",
+             "offline.max_batches=1", "offline.figure_samples=1", "hydra.mode=RUN"]
+    sweep = tmp_path / "sweep"
+    for method in ("gala", "gala_wo_pc"):
+        job = sweep / method
+        cfg = compose_config(["experiment=app_c", f"model/tokenizer={method}", *data_overrides(gr1), *fake, *small],
+                             tmp_path=job)
+        OmegaConf.update(cfg, "paths.output_dir", str(job))
+        (job / ".hydra").mkdir(parents=True, exist_ok=True)
+        OmegaConf.save(cfg, job / ".hydra" / "config.yaml")
+        (job / ".hydra" / "overrides.yaml").write_text(f"- model/tokenizer={method}\n- seed=42\n")
+        metrics = tasks.main(cfg)
+        assert metrics["global_step"] == 2 and metrics["episodes"] == 2
+        assert metrics["success_rate_mean"] == 1.0  # the fake env succeeds at step 20 whatever the actions
+        for k in ("offline/denoised_action_mse", "offline/baseline_mean_action_mse", "offline/bridge_accuracy"):
+            assert math.isfinite(metrics[k]), k
+        assert (job / "action_chunks.png").is_file() and (job / "sim" / "per_task.md").is_file()
+    rows = aggregate(collect(sweep), ignore=["seed"], metrics=["success_rate_mean", "offline/denoised_action_mse"])
+    assert [r.label for r in rows] == ["GALA", "GALA w/o PC"] and all(r.n_ok == 1 for r in rows)
+    paths = write_table(rows, tmp_path / "table", title="app_c")
+    assert "closed-loop success rate" in Path(paths["md"]).read_text()
+    assert np.isfinite(rows[0].stats["offline/denoised_action_mse"][0])
