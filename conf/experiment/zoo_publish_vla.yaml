@@ -23,3 +23,5 @@ publish:
   hub_id: null
   zoo_dir: ${paths.root_dir}/zoo
   overrides: null
+  ckpt_path: null          # a finished run of exactly this recipe (checked: model, data, trainer, stage, seed) to
+                           # publish without training again; the card records that run's git sha

@@ -163,6 +163,42 @@ def stage2_record(model_cfg: DictConfig, model: Any) -> dict[str, Any]:
             "embodiment_ids": {k: int(v["embodiment_id"]) for k, v in meta.items()}}
 
 
+#: Top-level config nodes a finished run must share with the publishing command (what made the weights).
+_RECIPE_NODES = ("model", "data", "trainer", "stage", "seed")
+_DISPLAY_KEYS = ("enable_progress_bar", "enable_model_summary", "log_every_n_steps")
+
+
+def finished_run(ckpt_path: str, cfg: DictConfig) -> tuple[dict[str, Any], str, str | None]:
+    """(metrics, checkpoint, code version) of a finished run whose checkpoint ``publish.ckpt_path`` names, after
+    checking that its composed config (``<run>/.hydra/config.yaml``) has this command's recipe: the same resolved
+    ``model``, ``data``, ``trainer``, ``stage`` and ``seed`` (else a ValueError naming the nodes that differ). The
+    card then records the run's own git sha (its metrics.json), not the publishing checkout's."""
+    import json
+
+    from gala_exp.eval.sources import run_config_of
+
+    ckpt = Path(ckpt_path)
+    if not ckpt.is_file():
+        raise FileNotFoundError(f"publish.ckpt_path: no checkpoint at {ckpt}")
+    run_cfg = OmegaConf.load(run_config_of(ckpt))
+    mine = OmegaConf.to_container(cfg, resolve=True)
+    theirs = OmegaConf.to_container(run_cfg, resolve=True)
+    for c in (mine, theirs):  # display settings do not change the weights
+        for k in _DISPLAY_KEYS:
+            (c.get("trainer") or {}).pop(k, None)
+    differ = [k for k in _RECIPE_NODES if mine.get(k) != theirs.get(k)]
+    if differ:
+        raise ValueError(f"publish.ckpt_path: the run of {ckpt} differs from this command's recipe in {differ}; "
+                         "publish only a run of exactly this recipe (or drop publish.ckpt_path to train it here)")
+    record = json.loads((ckpt.parents[1] / "metrics.json").read_text())
+    if record.get("status") != "ok":
+        raise ValueError(f"publish.ckpt_path: the run of {ckpt} did not finish (status {record.get('status')!r})")
+    sha = record.get("git_sha")
+    if sha is None or str(sha).endswith("-dirty"):
+        raise ValueError(f"publish.ckpt_path: the run of {ckpt} was made from {sha!r}, not a clean commit")
+    return dict(record.get("metrics", {})), str(ckpt), str(sha)
+
+
 def publish(cfg: DictConfig) -> tuple[dict[str, Any], str]:
     """Train stage 1, evaluate the result, publish it as a zoo entry (module docstring).
 
@@ -192,7 +228,11 @@ def publish(cfg: DictConfig) -> tuple[dict[str, Any], str]:
     if not job_overrides:
         job_overrides = list(pc.get("overrides") or ["experiment=zoo_publish", f"model={arch}"])
 
-    fit_metrics, ckpt = fit_task.fit(cfg)
+    code_version = None
+    if pc.get("ckpt_path"):  # a finished run of exactly this recipe: publish it without training again
+        fit_metrics, ckpt, code_version = finished_run(str(pc.ckpt_path), cfg)
+    else:
+        fit_metrics, ckpt = fit_task.fit(cfg)
     if not ckpt:
         raise ValueError("zoo_publish: fit saved no checkpoint to publish; keep callbacks.model_checkpoint on")
     model = load_checkpoint(ckpt, cfg.model)  # this run's own Lightning checkpoint, strictly
@@ -220,7 +260,7 @@ def publish(cfg: DictConfig) -> tuple[dict[str, Any], str]:
         resolved_config=resolved, data=data,
         metrics=card_metrics(results, evaluator, seeds=[int(cfg.seed)]),
         license=str(pc.license), zoo_dir=pc.get("zoo_dir"), paper=pc.get("paper"), notes=pc.get("notes"),
-        url=pc.get("url"), hub_id=pc.get("hub_id"), fingerprint=fingerprint,
+        url=pc.get("url"), hub_id=pc.get("hub_id"), fingerprint=fingerprint, code_version=code_version,
     )
     print(f"published {c.name}: {zoo.zoo_root(pc.get('zoo_dir')) / c.weights.file} ({c.weights.size} bytes, sha256 "
           f"{c.weights.sha256})")

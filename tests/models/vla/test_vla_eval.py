@@ -209,3 +209,28 @@ def test_app_c_job_trains_measures_offline_and_in_closed_loop(gr1, tmp_path, one
     paths = write_table(rows, tmp_path / "table", title="app_c")
     assert "closed-loop success rate" in Path(paths["md"]).read_text()
     assert np.isfinite(rows[0].stats["offline/denoised_action_mse"][0])
+
+
+def test_publishing_a_finished_run_checks_its_recipe(tmp_path):
+    from gala_exp.tasks.publish import finished_run
+
+    cfg = compose_config(["experiment=zoo_publish_vla"], tmp_path=tmp_path / "cmd")
+    run = tmp_path / "run"
+    (run / ".hydra").mkdir(parents=True)
+    (run / "checkpoints").mkdir()
+    ckpt = run / "checkpoints" / "last.ckpt"
+    ckpt.write_bytes(b"x")
+    record = {"status": "ok", "metrics": {"global_step": 2000}, "git_sha": "a" * 40}
+    (run / "metrics.json").write_text(json.dumps(record))
+    theirs = OmegaConf.merge(cfg, {"trainer": {"enable_progress_bar": False}})  # display only: the same recipe
+    OmegaConf.save(theirs, run / ".hydra" / "config.yaml")
+    metrics, path, sha = finished_run(str(ckpt), cfg)
+    assert metrics["global_step"] == 2000 and path == str(ckpt) and sha == "a" * 40
+    OmegaConf.save(OmegaConf.merge(theirs, {"model": {"optimizer": {"lr": 1.0}}, "seed": 7}),
+                   run / ".hydra" / "config.yaml")
+    with pytest.raises(ValueError, match=r"recipe in \['model', 'data', 'seed'\]"):  # data.seed follows the seed
+        finished_run(str(ckpt), cfg)
+    OmegaConf.save(theirs, run / ".hydra" / "config.yaml")
+    (run / "metrics.json").write_text(json.dumps({**record, "git_sha": "a" * 40 + "-dirty"}))
+    with pytest.raises(ValueError, match="not a clean commit"):
+        finished_run(str(ckpt), cfg)
