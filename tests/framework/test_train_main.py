@@ -32,6 +32,18 @@ def test_main_writes_metrics_json(cfg_factory, tmp_path):
     assert "git_sha" in record and "overrides" in record
 
 
+def test_the_record_names_the_code_the_run_started_from(cfg_factory, tmp_path, monkeypatch):
+    """A checkout committed to (or edited) while a run trains must not relabel the run: the sha is taken before
+    the task starts."""
+    shas = iter(["a" * 40, "b" * 40])
+    monkeypatch.setattr(tasks, "git_sha", lambda *a, **k: next(shas))
+    monkeypatch.setattr("gala_exp.tasks.runs.git_sha", lambda *a, **k: "c" * 40)
+    cfg = cfg_factory()
+    cfg.task = {"_target_": "test_train_main.ok_task", "_partial_": True}
+    tasks.main(cfg)
+    assert json.loads((tmp_path / "out" / "metrics.json").read_text())["git_sha"] == "a" * 40
+
+
 def test_failed_task_is_recorded_then_raised(cfg_factory, tmp_path):
     cfg = cfg_factory(["seed=43"])
     cfg.task = {"_target_": "test_train_main.failing_task", "_partial_": True}

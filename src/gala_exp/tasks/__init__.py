@@ -27,6 +27,7 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig
 
+from gala_exp.provenance import git_sha
 from gala_exp.tasks.runs import write_metrics
 
 log = logging.getLogger(__name__)
@@ -47,15 +48,17 @@ def main(cfg: DictConfig) -> dict:
         torch.set_num_threads(int(cfg.torch_threads))
     task = hydra.utils.instantiate(cfg.task)
     start = time.time()
+    sha = git_sha()  # the code the run starts from: a checkout edited while it runs must not relabel it
     try:
         result = task(cfg)
     except BaseException as exc:  # record the failure (sweeps list it as failed), then re-raise
         write_metrics(output_dir, {}, cfg, status="failed", error=f"{type(exc).__name__}: {exc}",
-                      seconds=time.time() - start)
+                      seconds=time.time() - start, code_version=sha)
         raise
     metrics, checkpoint = (result or {}), None
     if isinstance(metrics, tuple):
         metrics, checkpoint = metrics
-    path = write_metrics(output_dir, metrics, cfg, checkpoint=checkpoint, seconds=time.time() - start)
+    path = write_metrics(output_dir, metrics, cfg, checkpoint=checkpoint, seconds=time.time() - start,
+                         code_version=sha)
     log.info("wrote %s", path)
     return metrics

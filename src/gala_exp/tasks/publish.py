@@ -224,7 +224,8 @@ def publish(cfg: DictConfig) -> tuple[dict[str, Any], str]:
     if not dataset:
         raise ValueError("publish.dataset is not set and no Hydra `data` choice is known: pass publish.dataset=<name>")
     job_overrides = [o for o in job_overrides
-                     if not o.lstrip("+~").startswith(("paths.", "hydra.", "hydra/", "publish.zoo_dir="))]
+                     if not o.lstrip("+~").startswith(("paths.", "hydra.", "hydra/", "publish.zoo_dir=",
+                                                       "publish.ckpt_path="))]
     if not job_overrides:
         job_overrides = list(pc.get("overrides") or ["experiment=zoo_publish", f"model={arch}"])
 

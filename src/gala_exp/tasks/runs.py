@@ -59,8 +59,10 @@ def _to_builtin(value: Any) -> Any:
 
 
 def write_metrics(output_dir: str | os.PathLike, metrics: dict, cfg: DictConfig, *, checkpoint: str | None = None,
-                  status: str = "ok", error: str | None = None, seconds: float | None = None) -> Path:
-    """Write `metrics.json` atomically (temporary file + rename) and return its path."""
+                  status: str = "ok", error: str | None = None, seconds: float | None = None,
+                  code_version: str | None = None) -> Path:
+    """Write `metrics.json` atomically (temporary file + rename) and return its path. ``code_version``: the git sha
+    the run started from (:func:`gala_exp.tasks.main` takes it before the task runs; default: now)."""
     out = Path(output_dir)
     out.mkdir(parents=True, exist_ok=True)
     record = {
@@ -69,7 +71,7 @@ def write_metrics(output_dir: str | os.PathLike, metrics: dict, cfg: DictConfig,
         "seed": cfg.get("seed"),
         "task_name": cfg.get("task_name"),
         "overrides": overrides(),
-        "git_sha": git_sha(),
+        "git_sha": code_version if code_version is not None else git_sha(),
         "checkpoint": checkpoint,
         "seconds": seconds,
     }
