@@ -36,8 +36,8 @@ from typing import Any
 import torch
 from torch import Tensor
 
-__all__ = ["ATOL", "FINGERPRINT_FORMAT", "MIN_MARGIN", "RTOL", "VLA_INPUTS", "FingerprintMismatchError", "compare",
-           "deviations", "fingerprintable", "is_vla", "load_file", "make", "measure", "save_file"]
+__all__ = ["ATOL", "FINGERPRINT_FORMAT", "MIN_MARGIN", "RTOL", "VLA_INPUTS", "VLA_SAMPLES", "FingerprintMismatchError",
+           "compare", "deviations", "fingerprintable", "is_vla", "load_file", "make", "measure", "save_file"]
 
 #: Layout of the fingerprint file (``format`` in its metadata).
 FINGERPRINT_FORMAT = 1
@@ -91,10 +91,12 @@ def fingerprintable(model: torch.nn.Module) -> bool:
     return is_vla(model) or (hasattr(model, "encode") and hasattr(model, "geometry") and hasattr(model, "loss_weights"))
 
 
-#: What a VLA fingerprint stores as inputs: the processed backbone inputs (token ids with the image-pad run and the
-#: bridge tokens, Qwen2-VL patches), the encoded state, the head slot and the Euler start noise.
-VLA_INPUTS = ("input_ids", "attention_mask", "pixel_values", "image_grid_thw", "state", "state_mask",
-              "embodiment_id", "noise")
+#: What a VLA fingerprint stores as inputs: the token ids (the chat prompt with the image-pad run and the bridge
+#: tokens), the transformed uint8 image (224 x 224; the image processor's normalisation and patching are exact
+#: float ops, and patches would take 8x the bytes), the encoded state, the head slot and the Euler start noise.
+VLA_INPUTS = ("input_ids", "attention_mask", "image", "state", "state_mask", "embodiment_id", "noise")
+#: Samples in a VLA fingerprint (each image is 150 KB).
+VLA_SAMPLES = 2
 
 
 @torch.no_grad()
@@ -106,7 +108,9 @@ def _measure_vla(model: torch.nn.Module, batch: Mapping[str, Any]) -> dict[str, 
         raise KeyError(f"fingerprint: a VLA fingerprint's inputs lack {missing}")
     model.eval()
     m = model.model
-    enc = m.encode({k: batch[k] for k in ("input_ids", "attention_mask", "pixel_values", "image_grid_thw")})
+    pixel_values, grid = m.backbone.process_images(batch["image"])
+    enc = m.encode({"input_ids": batch["input_ids"], "attention_mask": batch["attention_mask"],
+                    "pixel_values": pixel_values, "image_grid_thw": grid})
     state = m._state(batch["state"], batch["state_mask"])
     actions = m.action_head.get_action(enc["context"], state, batch["embodiment_id"], enc["context_mask"],
                                        noise=batch["noise"])
@@ -226,13 +230,16 @@ def make(model: torch.nn.Module, pool: Mapping[str, Any], *, samples: int = 4,
 
 def _make_vla(model: torch.nn.Module, pool: Mapping[str, Any], *, samples: int) -> tuple[dict[str, Tensor],
                                                                                          dict[str, str]]:
-    """A VLA's fingerprint: the first ``samples`` of a stage-2 batch (the validation order mixes tasks), processed
-    once into backbone inputs (stored, so no image processing or tokenisation is re-run), with fixed noise."""
+    """A VLA's fingerprint: the first ``samples`` (at most :data:`VLA_SAMPLES`) of a stage-2 batch (the validation
+    order mixes tasks): token ids (tokenised once, stored), the uint8 image, the state, fixed noise."""
+    samples = min(samples, VLA_SAMPLES)
     size = next(v.shape[0] for v in pool.values() if isinstance(v, Tensor))
     if size < samples:
         raise ValueError(f"fingerprint: the pool has {size} samples, {samples} are needed")
     sub = _take(pool, list(range(samples)))
-    inputs = {k: v.detach().cpu().contiguous() for k, v in model.backbone_inputs(sub).items()}
+    built = model.backbone_inputs(sub)
+    inputs = {"input_ids": built["input_ids"].cpu(), "attention_mask": built["attention_mask"].cpu(),
+              "image": sub["image"].contiguous()}
     head = model.model.action_head
     inputs.update(state=sub["state"], state_mask=sub["state_mask"].bool(), embodiment_id=sub["embodiment_id"].long(),
                   noise=torch.randn(samples, head.action_horizon, head.action_dim,

@@ -117,11 +117,11 @@ def test_vla_fingerprint_reproduces_and_catches_a_nudged_weight(trained, one_thr
     dm.load_stage2_metadata(module.model.metadata)
     dm.setup("validate")
     pool = dm.make_geometry(next(iter(dm.val_dataloader())), train=False)
-    tensors, meta = fp.make(module, pool, samples=3)
+    tensors, meta = fp.make(module, pool, samples=4)  # capped at VLA_SAMPLES
     inputs = {k[len(fp.INPUT):]: v for k, v in tensors.items() if k.startswith(fp.INPUT)}
     stored = {k[len(fp.OUTPUT):]: v for k, v in tensors.items() if k.startswith(fp.OUTPUT)}
-    assert set(fp.VLA_INPUTS) <= set(inputs) and stored["vla/actions"].shape == (3, 16, 128)
-    assert json.loads(meta["language"]) == pool["language"][:3]
+    assert set(fp.VLA_INPUTS) <= set(inputs) and stored["vla/actions"].shape == (fp.VLA_SAMPLES, 16, 128)
+    assert json.loads(meta["language"]) == pool["language"][:fp.VLA_SAMPLES]
     measured, margins = fp.measure(module, inputs)
     assert not margins and not fp.compare(stored, measured)
     b = module.model.action_head.action_decoder.layer2.b  # GR1's slot (24) of the decoder's output bias
