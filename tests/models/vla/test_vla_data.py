@@ -99,3 +99,48 @@ def test_stage2_never_augments_the_tokenizers_clouds(gr1):
         raw = next(iter(dm.train_dataloader()))
         points.append(dm.make_geometry(raw, train=True)["stage1"]["points"])
     torch.testing.assert_close(points[0], points[1], rtol=0, atol=0)
+
+
+class _Counting:
+    """The frozen tokenizer's targets, counting the batches it encodes."""
+
+    def __init__(self, targets):
+        self.targets, self.models, self.calls = targets, targets.models, 0
+
+    def to(self, device):
+        return self
+
+    def __call__(self, batch):
+        self.calls += 1
+        return self.targets(batch)
+
+
+def test_the_code_cache_computes_each_pairs_codes_once_per_tokenizer(gr1, tmp_path, one_thread):
+    from gala_exp.models.vla.bridge import code_targets
+    from gala_exp.models.vla.code_cache import CodeCache, tokenizer_digest
+
+    cfg = compose_config(["model=vla"], tmp_path=tmp_path)
+    module = hydra.utils.instantiate(cfg.model, code_cache=str(tmp_path / "codes"))
+    dm = make_dm(gr1)
+    dm.setup()
+    raw = next(iter(dm.train_dataloader()))
+    b1 = dm.make_geometry(raw, train=True)
+    b2 = dm.make_geometry(raw, train=True)  # the same pairs, another resampling draw of the robot clouds
+    counting = module.bridge_targets = _Counting(module.bridge_targets)
+    bt = counting.targets
+    first = module.code_targets(b1)
+    assert torch.equal(first, code_targets(b1["stage1"], bt.stage1_model, bt.visual_model, bt.spec))
+    assert counting.calls == 1
+    assert torch.equal(module.code_targets(b1), first) and torch.equal(module.code_targets(b2), first)
+    assert counting.calls == 1 and module.code_cache.hits == 8 and module.code_cache.misses == 4
+    path = module.code_cache.save()
+    assert path.name == module.code_cache.digest[:16] + ".pt"
+    # a new run with the same tokenizer reads the file; another tokenizer has another digest, so another file
+    again = CodeCache(module.code_cache.digest, module.spec.num_tokens, tmp_path / "codes")
+    assert len(again) == 4 and torch.equal(again(b1["stage1"], lambda _: 1 / 0), first)
+    other = [m for m in bt.models]
+    with torch.no_grad():
+        next(other[0].parameters()).view(-1)[0] += 1e-3
+    assert tokenizer_digest(other) != module.code_cache.digest
+    with pytest.raises(ValueError, match="belongs to tokenizer"):
+        CodeCache(module.code_cache.digest, module.spec.num_tokens + 1, tmp_path / "codes")

@@ -25,6 +25,7 @@ would otherwise move the frozen rows).
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -39,6 +40,8 @@ from gala_exp.models.vla.model import GalaVLA
 from gala_exp.models.vla.tokenizer import chat_prompts, encode_prompts, special_token_ids, tiny_tokenizer
 
 __all__ = ["DEFAULT_LOSS_WEIGHTS", "VLAModule"]
+
+log = logging.getLogger(__name__)
 
 #: Table VII: action 1.0, bridge 0.1.
 DEFAULT_LOSS_WEIGHTS = {"action": 1.0, "bridge": 0.1}
@@ -63,6 +66,8 @@ class VLAModule(pl.LightningModule):
         metadata: normalisation statistics per embodiment (saved with :meth:`save_pretrained`).
         denoised_validation: also run the full inference on validation batches (module docstring of
             :meth:`_denoised_metrics`: ``val/denoised_action_mse`` beside its baselines).
+        code_cache: a directory for the stage-1 codes per pair, keyed by the tokenizer's digest
+            (:mod:`~.code_cache`); None computes them for every batch.
     """
 
     def __init__(self, backbone: QwenVLBackbone | Callable[..., QwenVLBackbone],
@@ -73,7 +78,8 @@ class VLAModule(pl.LightningModule):
                  halve_loss: bool = False, tune_all_llm_embedding: bool = False,
                  optimizer: Callable[..., torch.optim.Optimizer] | None = None,
                  scheduler: Callable[[torch.optim.Optimizer], Any] | None = None,
-                 metadata: Mapping[str, Any] | None = None, denoised_validation: bool = True) -> None:
+                 metadata: Mapping[str, Any] | None = None, denoised_validation: bool = True,
+                 code_cache: str | None = None) -> None:
         super().__init__()
         self.denoised_validation = bool(denoised_validation)
         self._val_code_hist: Tensor | None = None
@@ -89,6 +95,11 @@ class VLAModule(pl.LightningModule):
         else:
             raise ValueError("the bridge needs a stage-1 tokenizer (model.stage1) or its streams "
                              "(model.bridge_streams)")
+        self.code_cache = None
+        if code_cache is not None and self.bridge_targets is not None:
+            from gala_exp.models.vla.code_cache import CodeCache, tokenizer_digest
+
+            self.code_cache = CodeCache(tokenizer_digest(self.bridge_targets.models), spec.num_tokens, code_cache)
         rows = add_bridge_tokens(self.tokenizer, spec.num_tokens)
         self.bridge_suffix = "".join(bridge_token_names(spec.num_tokens))
         if not isinstance(backbone, nn.Module):
@@ -146,7 +157,10 @@ class VLAModule(pl.LightningModule):
         if self.bridge_targets is None or "stage1" not in batch:
             raise KeyError("a stage-2 batch needs 'code_targets' (B, N) or 'stage1' (a stage-1 batch) with a "
                            "stage-1 tokenizer (model.stage1)")
-        return self.bridge_targets.to(self.device)(batch["stage1"])
+        targets = self.bridge_targets.to(self.device)
+        if self.code_cache is not None:
+            return self.code_cache(batch["stage1"], targets)
+        return targets(batch["stage1"])
 
     # ------------------------------------------------------------------ steps
     def losses(self, batch: Mapping[str, Any], **kw: Any) -> dict[str, Tensor]:
@@ -275,8 +289,18 @@ class VLAModule(pl.LightningModule):
             self.model.metadata = {**dict(self.model.metadata or {}), **meta()}
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
-        """The normalisation statistics ride along in Lightning checkpoints too (they are no tensors)."""
+        """The normalisation statistics ride along in Lightning checkpoints too (they are no tensors); the code
+        cache is written beside them."""
         checkpoint["vla_metadata"] = self.model.metadata
+        if self.code_cache is not None:
+            self.code_cache.save()
+
+    def on_fit_end(self) -> None:
+        if self.code_cache is not None:
+            path = self.code_cache.save()
+            c = self.code_cache
+            log.info("stage-1 code cache: %d pairs (%d looked up, %d computed)%s", len(c), c.hits, c.misses,
+                     f", {path}" if path else "")
 
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         self.model.metadata = dict(checkpoint.get("vla_metadata", {}))
