@@ -35,6 +35,7 @@ TESTS = [
     "tests/framework/test_ddp_equivalence.py",
     "tests/geometry",           # sampling statistics (areas, banks, resampling) against closed forms
     "tests/data/test_sampler.py",  # chi-square tests of the pair samplers at fixed seeds
+    "tests/models/vla/test_vla_action_head.py::test_the_tiny_head_learns_actions_from_the_state",
 ]
 KERNELS = ("default", "avx2")
 THREADS = (1, 2)

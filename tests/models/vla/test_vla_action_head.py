@@ -8,6 +8,8 @@ import math
 import pytest
 import torch
 
+from gala_testing import record_margin
+
 from gala_exp.models.vla.action_head import (
     FlowMatchingActionHead,
     euler_integrate,
@@ -258,13 +260,13 @@ def _synthetic_conditional(n: int, seed: int, dims: int = 4):
     return s, a, mask
 
 
-def test_the_tiny_head_learns_actions_from_the_state(one_thread):
+@pytest.mark.parametrize("seed", [0, *(pytest.param(s, marks=pytest.mark.slow) for s in (1, 2, 3, 4))])
+def test_the_tiny_head_learns_actions_from_the_state(seed, one_thread, record_property):
     """The CPU default head (conf/model/action_head/tiny.yaml sizes, fan-in init) learns a state -> chunk map in
     400 steps: its 4-step inference on 32 held-out states ends below the mean-action baseline (measured over seeds
     0-4: 0.49-0.72 of it; asserted < 0.9). With GR00T's 0.02 init the same run stays above the baseline (1.48-1.77
     of it, measured on a 16-d version of this task), which is what the fan-in reading fixes. The context is noise,
     so only the state can explain the actions."""
-    seed = 0
     torch.manual_seed(seed)
     head = FlowMatchingActionHead(backbone_embedding_dim=128, hidden_size=64, input_embedding_dim=64, num_layers=2,
                                   num_heads=4, head_dim=16, vl_layers=1, vl_heads=4, vl_head_dim=32, dropout=0.0,
@@ -284,4 +286,5 @@ def test_the_tiny_head_learns_actions_from_the_state(one_thread):
     pred = head.get_action(ctx[te], s[te], ids[te], generator=torch.Generator().manual_seed(7))
     err = float(((pred - a[te]) ** 2)[m[te]].mean())
     mean_baseline = float(((a[:128][m[:128]].mean() - a[te]) ** 2)[m[te]].mean())
+    record_margin(record_property, "tiny_head_error_over_mean_baseline", err / mean_baseline, 0.9)
     assert err < 0.9 * mean_baseline, (err, mean_baseline)
