@@ -26,6 +26,8 @@ from typing import Any
 
 import torch
 
+from gala_exp.models.vla.bridge import CodeHistogram
+
 log = logging.getLogger(__name__)
 
 __all__ = ["VLAOfflineEvaluator", "plot_action_chunks"]
@@ -92,7 +94,8 @@ class VLAOfflineEvaluator:
         per_key_n = {k: 0 for k, _ in norm.keys}
         n_entries = n_copy = 0
         hits = codes_n = 0
-        hist: torch.Tensor | None = None
+        with_bridge = getattr(model, "bridge_targets", None) is not None
+        hist = CodeHistogram(model.spec) if with_bridge else None
         shown: list[dict[str, torch.Tensor]] = []
         for i, raw in enumerate(loader):
             if self.max_batches is not None and i >= self.max_batches:
@@ -100,7 +103,11 @@ class VLAOfflineEvaluator:
             b = dm.make_geometry(raw, train=False)
             m = b["action_mask"] & b["has_action"][:, None, None]
             g = torch.Generator().manual_seed(self.seed + i)
-            pred = model.predict_action(b, generator=g, num_steps=self.num_steps).float().cpu()
+            # one backbone pass for the actions and the bridge (VLAModule.predict_action's inputs)
+            pred, enc = model.model.infer(model.backbone_inputs(b), state=b["state"].to(model.device),
+                                          state_mask=b.get("state_mask"), embodiment_id=b["embodiment_id"],
+                                          generator=g, num_steps=self.num_steps)
+            pred = pred.float().cpu()
             if not bool(torch.isfinite(pred).all()):
                 raise FloatingPointError(f"vla_offline: non-finite predicted actions in batch {i}")
             target = b["action"]
@@ -111,25 +118,17 @@ class VLAOfflineEvaluator:
                 sums["copy"] += float(((b["copy_action"] - target) ** 2)[m].sum())
                 n_copy += int(m.sum())
             raw_pred, raw_gt = norm.denormalize(pred), norm.denormalize(target)
-            d = norm.dim
-            sq = (raw_pred - raw_gt) ** 2
-            mm = m[..., :d]
-            for k, part in norm.split(sq).items():
-                pm = norm.split(mm)[k]
-                per_key[k] += float(part[pm].sum())
-                per_key_n[k] += int(pm.sum())
-            if getattr(model, "bridge_targets", None) is not None and "stage1" in b:
+            mm = m[..., :norm.dim]
+            masks = norm.split(mm)
+            for k, part in norm.split((raw_pred - raw_gt) ** 2).items():
+                per_key[k] += float(part[masks[k]].sum())
+                per_key_n[k] += int(masks[k].sum())
+            if with_bridge and "stage1" in b:
                 codes = model.code_targets(b)
-                terms = model.model.bridge_ce_predictors(model.model.encode(model.backbone_inputs(b))["bridge_hidden"],
-                                                         codes)
+                terms = model.model.bridge_ce_predictors(enc["bridge_hidden"], codes)
                 hits += float(terms["accuracy"]) * int(terms["count"])
                 codes_n += int(terms["count"])
-                K = max(s.codebook_size for s in model.spec.streams)
-                if hist is None:
-                    hist = torch.zeros(codes.shape[1], K, dtype=torch.long)
-                for j in range(codes.shape[1]):
-                    c = codes[:, j].cpu()
-                    hist[j] += torch.bincount(c[c >= 0], minlength=K)[:K]
+                hist.update(codes)
             if len(shown) < self.figure_samples:
                 take = min(self.figure_samples - len(shown), pred.shape[0])
                 for s in range(take):
@@ -145,12 +144,10 @@ class VLAOfflineEvaluator:
         for k in per_key:
             if per_key_n[k]:
                 out[f"action_rmse_rad/{k}"] = math.sqrt(per_key[k] / per_key_n[k])
-        if codes_n and hist is not None:
-            sizes = [s.codebook_size for s in model.spec.streams for _ in range(s.num_tokens)]
-            total = float(hist.sum())
+        if codes_n:
             out["bridge_accuracy"] = hits / codes_n
-            out["bridge_majority_accuracy"] = float(hist.max(1).values.sum()) / total
-            out["bridge_chance_accuracy"] = sum(float(h.sum()) / k for h, k in zip(hist, sizes)) / total
+            out["bridge_majority_accuracy"] = hist.majority_accuracy()
+            out["bridge_chance_accuracy"] = hist.chance_accuracy()
         if shown and cfg is not None and cfg.get("paths") is not None:
             path = Path(str(cfg.paths.output_dir)) / "action_chunks.png"
             plot_action_chunks(shown, norm, self.figure_keys, path,

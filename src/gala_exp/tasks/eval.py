@@ -88,15 +88,14 @@ def _is_policy_evaluator(node: DictConfig) -> bool:
 def _vla_source(cfg: DictConfig) -> str | None:
     """``zoo:<name>`` / the checkpoint path when ``zoo=`` / ``ckpt_path=`` names a stage-2 VLA (a policy); None when
     neither is given; a stage-1 model there is an error (it is not a policy)."""
-    zoo_name, ckpt = cfg.get("zoo"), cfg.get("ckpt_path")
-    if not zoo_name and not ckpt:
+    if not cfg.get("zoo") and not cfg.get("ckpt_path"):
         return None
-    if zoo_name and ckpt:
-        raise ValueError(f"evaluate: both zoo={zoo_name!r} and ckpt_path={ckpt!r} are set; pass one")
+    source = model_source(cfg)  # exactly one of them
+    zoo_name, ckpt = source.zoo, source.ckpt_path
     if zoo_name:
         from gala_exp import zoo
 
-        target = str(zoo.card(str(zoo_name)).config.resolved.get("_target_", ""))
+        target = str(zoo.card(zoo_name).config.resolved.get("_target_", ""))
     else:
         from pathlib import Path
 
@@ -114,7 +113,7 @@ def _vla_source(cfg: DictConfig) -> str | None:
                          f"({target}), not one. Pass a stage-2 VLA (zoo=gala_vla.mini, ckpt_path=<stage-2 run>/"
                          "checkpoints/last.ckpt), policy=scripted|random|constant|replay, or "
                          "evaluator.server.port=<port> for a policy served by `python run.py experiment=serve_policy`")
-    return f"zoo:{zoo_name}" if zoo_name else str(ckpt)
+    return source.label
 
 
 def evaluate_policy(cfg: DictConfig) -> tuple[dict[str, float], str]:

@@ -180,7 +180,8 @@ def finished_run(ckpt_path: str, cfg: DictConfig) -> tuple[dict[str, Any], str, 
     ckpt = Path(ckpt_path)
     if not ckpt.is_file():
         raise FileNotFoundError(f"publish.ckpt_path: no checkpoint at {ckpt}")
-    run_cfg = OmegaConf.load(run_config_of(ckpt))
+    config_path = run_config_of(ckpt)  # <run>/.hydra/config.yaml
+    run_cfg = OmegaConf.load(config_path)
     mine = OmegaConf.to_container(cfg, resolve=True)
     theirs = OmegaConf.to_container(run_cfg, resolve=True)
     for c in (mine, theirs):  # display settings do not change the weights
@@ -190,7 +191,7 @@ def finished_run(ckpt_path: str, cfg: DictConfig) -> tuple[dict[str, Any], str, 
     if differ:
         raise ValueError(f"publish.ckpt_path: the run of {ckpt} differs from this command's recipe in {differ}; "
                          "publish only a run of exactly this recipe (or drop publish.ckpt_path to train it here)")
-    record = json.loads((ckpt.parents[1] / "metrics.json").read_text())
+    record = json.loads((config_path.parents[1] / "metrics.json").read_text())
     if record.get("status") != "ok":
         raise ValueError(f"publish.ckpt_path: the run of {ckpt} did not finish (status {record.get('status')!r})")
     sha = record.get("git_sha")

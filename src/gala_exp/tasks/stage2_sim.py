@@ -48,7 +48,6 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], str]:
     from gala_exp.eval.sim.vla_policy import VLAPolicy
 
     evaluator = hydra.utils.instantiate(cfg.evaluator, _convert_="all")
-    config = f"{cfg.paths.output_dir}/.hydra/config.yaml"
-    policy = functools.partial(VLAPolicy, module=str(ckpt), config=config, seed=int(cfg.seed))
+    policy = functools.partial(VLAPolicy, module=str(ckpt), seed=int(cfg.seed))  # its run's config rebuilds it
     metrics.update(evaluator(policy=policy, out_dir=cfg.paths.output_dir))
     return metrics, str(ckpt)

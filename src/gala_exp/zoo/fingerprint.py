@@ -109,11 +109,9 @@ def _measure_vla(model: torch.nn.Module, batch: Mapping[str, Any]) -> dict[str, 
     model.eval()
     m = model.model
     pixel_values, grid = m.backbone.process_images(batch["image"])
-    enc = m.encode({"input_ids": batch["input_ids"], "attention_mask": batch["attention_mask"],
-                    "pixel_values": pixel_values, "image_grid_thw": grid})
-    state = m._state(batch["state"], batch["state_mask"])
-    actions = m.action_head.get_action(enc["context"], state, batch["embodiment_id"], enc["context_mask"],
-                                       noise=batch["noise"])
+    actions, enc = m.infer({"input_ids": batch["input_ids"], "attention_mask": batch["attention_mask"],
+                            "pixel_values": pixel_values, "image_grid_thw": grid}, state=batch["state"],
+                           state_mask=batch["state_mask"], embodiment_id=batch["embodiment_id"], noise=batch["noise"])
     out = {"vla/context": enc["context"].float().clone(), "vla/context_mask": enc["context_mask"].clone(),
            "vla/actions": actions.float().clone()}
     for name, lg in m.bridge_ce_predictors.logits(enc["bridge_hidden"]).items():

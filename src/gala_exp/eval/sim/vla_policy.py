@@ -36,16 +36,19 @@ def load_vla_module(ckpt_path: str | os.PathLike, config: str | os.PathLike | No
     layout (``config.json`` + safetensors + ``experiment_cfg/metadata.json``: :meth:`VLAModule.from_pretrained`),
     or a Lightning checkpoint of ``experiment=stage2``, rebuilt from its run's composed config
     (``<run>/.hydra/config.yaml`` above the checkpoint, or ``config``) and loaded strictly."""
-    import hydra
     from omegaconf import OmegaConf
 
+    from gala_exp.eval.sources import ZOO_PREFIX, run_config_of
+    from gala_exp.models.factory import load_checkpoint
+
     text = str(ckpt_path)
-    if text.startswith("zoo:"):
+    if text.startswith(ZOO_PREFIX):
         from gala_exp import zoo
 
-        module = zoo.load(text[len("zoo:"):])
+        name = text[len(ZOO_PREFIX):]
+        module = zoo.load(name)
         if not hasattr(module, "predict_action"):
-            raise TypeError(f"zoo entry {text[4:]!r} is a {type(module).__name__}, not a stage-2 VLA")
+            raise TypeError(f"zoo entry {name!r} is a {type(module).__name__}, not a stage-2 VLA")
         return module.eval()
     ckpt = Path(ckpt_path)
     if ckpt.is_dir():
@@ -55,18 +58,14 @@ def load_vla_module(ckpt_path: str | os.PathLike, config: str | os.PathLike | No
     if not ckpt.is_file():
         raise FileNotFoundError(f"no checkpoint at {ckpt}")
     if config is None:
-        for parent in ckpt.parents:
-            if (parent / ".hydra" / "config.yaml").is_file():
-                config = parent / ".hydra" / "config.yaml"
-                break
-    if config is None or not Path(config).is_file():
-        raise FileNotFoundError(f"no run config for {ckpt}: pass the run's .hydra/config.yaml")
-    cfg = OmegaConf.load(config)
-    module = hydra.utils.instantiate(cfg.model)
-    state = torch.load(ckpt, map_location="cpu", weights_only=False)
-    module.load_state_dict(state["state_dict"], strict=True)
-    module.on_load_checkpoint(state)
-    return module.eval()
+        try:
+            config = run_config_of(ckpt)
+        except FileNotFoundError as exc:
+            raise FileNotFoundError(f"no run config for {ckpt}: pass the run's .hydra/config.yaml "
+                                    "(policy.config)") from exc
+    if not Path(config).is_file():
+        raise FileNotFoundError(f"no run config at {config}")
+    return load_checkpoint(ckpt, OmegaConf.load(config).model)  # strict; + the statistics (on_load_checkpoint)
 
 
 class VLAPolicy:

@@ -31,8 +31,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-__all__ = ["BRIDGE_HEAD_MODES", "BridgeHeads", "BridgeSpec", "BridgeStream", "BridgeTargets", "add_bridge_tokens",
-           "bridge_spec", "bridge_token_names", "code_targets", "mask_embedding_rows"]
+__all__ = ["BRIDGE_HEAD_MODES", "BridgeHeads", "BridgeSpec", "BridgeStream", "BridgeTargets", "CodeHistogram",
+           "add_bridge_tokens", "bridge_spec", "bridge_token_names", "code_targets", "mask_embedding_rows"]
 
 BRIDGE_HEAD_MODES = ("per_codebook", "single")
 _PER_HAND = ("hand_motion", "native")
@@ -232,6 +232,37 @@ class BridgeTargets:
         for m in self.models:
             m.eval()
         return code_targets(batch, self.stage1_model, self.visual_model, self.spec)
+
+
+class CodeHistogram:
+    """Counts of each bridge token position's code over a split (absent codes, -1, not counted): the majority-code
+    and chance baselines of the bridge accuracy."""
+
+    def __init__(self, spec: BridgeSpec) -> None:
+        self.sizes = [s.codebook_size for s in spec.streams for _ in range(s.num_tokens)]
+        self.counts = torch.zeros(len(self.sizes), max(self.sizes, default=1), dtype=torch.long)
+
+    def update(self, codes: Tensor) -> None:
+        """codes (B, N) int64, -1 absent."""
+        codes = codes.detach().cpu()
+        if codes.ndim != 2 or codes.shape[1] != len(self.sizes):
+            raise ValueError(f"codes must be (B, {len(self.sizes)}), got {tuple(codes.shape)}")
+        K = self.counts.shape[1]
+        for j in range(codes.shape[1]):
+            c = codes[:, j]
+            self.counts[j] += torch.bincount(c[c >= 0], minlength=K)[:K]
+
+    @property
+    def total(self) -> int:
+        return int(self.counts.sum())
+
+    def majority_accuracy(self) -> float:
+        """Accuracy of predicting each position's most frequent code."""
+        return float(self.counts.max(1).values.sum()) / max(self.total, 1)
+
+    def chance_accuracy(self) -> float:
+        """Accuracy of a uniform guess over each position's codebook, weighted by the present codes."""
+        return sum(float(h.sum()) / k for h, k in zip(self.counts, self.sizes)) / max(self.total, 1)
 
 
 def bridge_token_names(n: int) -> list[str]:

@@ -166,10 +166,20 @@ class GalaVLA(nn.Module):
                    state_mask: Tensor | None = None, noise: Tensor | None = None,
                    generator: torch.Generator | None = None, num_steps: int | None = None) -> Tensor:
         """Actions (B, 16, 128) (normalised, padded), by Euler integration from ``noise`` / ``generator``."""
+        return self.infer(inputs, state=state, embodiment_id=embodiment_id, state_mask=state_mask, noise=noise,
+                          generator=generator, num_steps=num_steps)[0]
+
+    @torch.no_grad()
+    def infer(self, inputs: Mapping[str, Tensor], *, state: Tensor, embodiment_id: Tensor,
+              state_mask: Tensor | None = None, noise: Tensor | None = None, generator: torch.Generator | None = None,
+              num_steps: int | None = None) -> tuple[Tensor, dict[str, Tensor]]:
+        """(:meth:`get_action`'s actions, :meth:`encode`'s output): one backbone pass for the actions and whatever
+        else reads the encoding (the bridge's hidden states, an offline evaluation, a fingerprint)."""
         enc = self.encode(inputs)
-        return self.action_head.get_action(enc["context"], self._state(state, state_mask), embodiment_id,
-                                           enc["context_mask"], noise=noise, generator=generator,
-                                           num_steps=num_steps)
+        actions = self.action_head.get_action(enc["context"], self._state(state, state_mask), embodiment_id,
+                                              enc["context_mask"], noise=noise, generator=generator,
+                                              num_steps=num_steps)
+        return actions, enc
 
     # ------------------------------------------------------------------ checkpoints
     def config_dict(self) -> dict[str, Any]:

@@ -35,7 +35,8 @@ from torch import Tensor, nn
 
 from gala_exp.models.vla.action_head import FlowMatchingActionHead
 from gala_exp.models.vla.backbone import QwenVLBackbone
-from gala_exp.models.vla.bridge import BridgeSpec, BridgeTargets, add_bridge_tokens, bridge_token_names
+from gala_exp.models.vla.bridge import (BridgeSpec, BridgeTargets, CodeHistogram, add_bridge_tokens,
+                                       bridge_token_names)
 from gala_exp.models.vla.model import GalaVLA
 from gala_exp.models.vla.tokenizer import chat_prompts, encode_prompts, special_token_ids, tiny_tokenizer
 
@@ -82,7 +83,7 @@ class VLAModule(pl.LightningModule):
                  code_cache: str | None = None) -> None:
         super().__init__()
         self.denoised_validation = bool(denoised_validation)
-        self._val_code_hist: Tensor | None = None
+        self._val_code_hist: CodeHistogram | None = None
         self.tokenizer = tokenizer if tokenizer is not None else tiny_tokenizer()
         self.bridge_targets = BridgeTargets(stage1, visual_stage1) if stage1 is not None else None
         expected = BridgeSpec.from_list(bridge_streams) if bridge_streams else None
@@ -226,28 +227,19 @@ class VLAModule(pl.LightningModule):
             self.log("val/baseline_mean_action_mse", mse(torch.zeros_like(target)), **kw)
             if "copy_action" in batch:
                 self.log("val/baseline_copy_state_mse", mse(batch["copy_action"].to(target.dtype)), **kw)
-        codes = self.code_targets(batch).detach().cpu()
-        K = max(s.codebook_size for s in self.spec.streams) if self.spec.streams else 1
-        hist = self._val_code_hist
-        if hist is None or hist.shape != (codes.shape[1], K):
-            hist = self._val_code_hist = torch.zeros(codes.shape[1], K, dtype=torch.long)
-        for j in range(codes.shape[1]):
-            c = codes[:, j]
-            c = c[c >= 0]
-            hist[j] += torch.bincount(c, minlength=K)[:K]
+        if self._val_code_hist is None:
+            self._val_code_hist = CodeHistogram(self.spec)
+        self._val_code_hist.update(self.code_targets(batch))
 
     def on_validation_epoch_start(self) -> None:
         self._val_code_hist = None
 
     def on_validation_epoch_end(self) -> None:
         hist = self._val_code_hist
-        if hist is None or int(hist.sum()) == 0:
+        if hist is None or hist.total == 0:
             return
-        sizes = [s.codebook_size for s in self.spec.streams for _ in range(s.num_tokens)]
-        total = hist.sum()
-        self.log("val/bridge_majority_accuracy", (hist.max(1).values.sum() / total).float(), sync_dist=True)
-        chance = sum(float(h.sum()) / k for h, k in zip(hist, sizes)) / float(total)
-        self.log("val/bridge_chance_accuracy", torch.tensor(chance), sync_dist=True)
+        self.log("val/bridge_majority_accuracy", torch.tensor(hist.majority_accuracy()), sync_dist=True)
+        self.log("val/bridge_chance_accuracy", torch.tensor(hist.chance_accuracy()), sync_dist=True)
 
     def test_step(self, batch: Mapping[str, Any], batch_idx: int) -> Tensor:
         return self._step(batch, "test")
