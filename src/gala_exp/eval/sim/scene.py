@@ -23,7 +23,10 @@ at robosuite's 0.8 m the expert needs > 0.6 rad of waist pitch), 0.8 x 1.2 m, ro
 from __future__ import annotations
 
 import copy
+import hashlib
 import logging
+import os
+from pathlib import Path
 
 import numpy as np
 
@@ -51,8 +54,8 @@ class _KnownRobosuiteNotes(logging.Filter):
 
 logging.getLogger("robosuite_logs").addFilter(_KnownRobosuiteNotes())
 
-__all__ = ["LID_CLOSED_RAD", "LID_OPEN_RAD", "ROBOT", "TABLE_TOP_Z", "LiddedBox", "TabletopScene",
-           "controller_config"]
+__all__ = ["LID_CLOSED_RAD", "LID_OPEN_RAD", "ROBOT", "TABLE_TOP_Z", "VISUAL_MAX_FACES", "LiddedBox", "TabletopScene",
+           "controller_config", "decimated_mesh", "mesh_cache_dir"]
 
 ROBOT = "GR1FixedLowerBody"
 TABLE_TOP_Z = 0.85
@@ -71,6 +74,69 @@ RECEPTACLE_SIZES = {
     "basket": ((0.16, 0.19, 0.09), 0.008, (0.72, 0.55, 0.32, 1.0)),
     "lidded_box": ((0.15, 0.15, 0.10), 0.008, (0.2, 0.35, 0.6, 1.0)),
 }
+
+
+#: *reading*: the robot's and hands' visual meshes (group 1; no collision geom uses them) are decimated to at most
+#: this many faces each before the model compiles. The shipped meshes carry 503k visual faces (the waist-roll link
+#: alone 174k) that a software rasteriser draws for a 128-px ego frame; at 1,000 faces per mesh the frame renders
+#: ~2.3x faster and its pixels move by 1.2/255 on average (bench/sim.py). Physics is untouched: masses, inertias
+#: and collision geoms are the model's own (tested). None keeps the shipped meshes.
+VISUAL_MAX_FACES = 1000
+
+
+def mesh_cache_dir() -> Path:
+    """Where decimated meshes are kept: ``$GALA_MESH_CACHE``, else ``$XDG_CACHE_HOME/gala_exp/meshes``."""
+    env = os.environ.get("GALA_MESH_CACHE")
+    if env:
+        return Path(env)
+    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "gala_exp" / "meshes"
+
+
+def decimated_mesh(path: str | os.PathLike, max_faces: int, cache: Path | None = None) -> Path:
+    """A copy of the mesh file at ``path`` with at most ``max_faces`` faces (quadric decimation, fast-simplification),
+    kept in :func:`mesh_cache_dir` under a name keyed by the source's sha256 and ``max_faces``; a mesh already within
+    the budget is returned as it is. Written atomically, so concurrent workers can share the cache."""
+    import trimesh
+
+    src = Path(path)
+    if max_faces < 4:
+        raise ValueError(f"max_faces must be >= 4, got {max_faces}")
+    key = hashlib.sha256(src.read_bytes()).hexdigest()[:16]
+    out = (cache or mesh_cache_dir()) / f"{src.stem}-{key}-f{max_faces}.stl"
+    if out.exists():
+        return out
+    mesh = trimesh.load(src, force="mesh", process=False)
+    if len(mesh.faces) <= max_faces:
+        return src
+    import fast_simplification
+
+    points, faces = fast_simplification.simplify(np.asarray(mesh.vertices, np.float32),
+                                                 np.asarray(mesh.faces, np.int64),
+                                                 target_reduction=1.0 - max_faces / len(mesh.faces))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + f".tmp-{os.getpid()}")
+    trimesh.Trimesh(points, faces, process=False).export(tmp, file_type="stl")
+    os.replace(tmp, out)
+    return out
+
+
+def _decimate_visual_meshes(models, max_faces: int) -> int:
+    """Point every mesh asset of ``models`` that only visual geoms (group 1) use at a decimated copy; returns how
+    many were replaced. A mesh any other geom uses (a collision geom) is left alone."""
+    users: dict[str, set[str]] = {}
+    for mdl in models:
+        for g in mdl.worldbody.iter("geom"):
+            if g.get("mesh"):
+                users.setdefault(g.get("mesh"), set()).add(g.get("group", "0"))
+    n = 0
+    for mdl in models:
+        for e in mdl.asset.findall("mesh"):
+            if users.get(e.get("name")) == {"1"} and e.get("file"):
+                new = decimated_mesh(e.get("file"), max_faces)
+                if str(new) != e.get("file"):
+                    e.set("file", str(new))
+                    n += 1
+    return n
 
 
 def controller_config(kp: float = 1000.0) -> dict:
@@ -130,8 +196,9 @@ class TabletopScene(ManipulationEnv):
     """
 
     def __init__(self, spec: TaskSpec, *, render: bool = False, control_freq: int = 20, seed: int | None = None,
-                 kp: float = 1000.0):
+                 kp: float = 1000.0, visual_max_faces: int | None = VISUAL_MAX_FACES):
         self.spec = spec
+        self.visual_max_faces = visual_max_faces
         self.table_offset = np.array((0.0, 0.0, TABLE_TOP_Z))
         super().__init__(robots=ROBOT, controller_configs=controller_config(kp), initialization_noise=None,
                          use_camera_obs=False, has_renderer=False, has_offscreen_renderer=render,
@@ -159,6 +226,8 @@ class TabletopScene(ManipulationEnv):
         super()._load_model()
         robot = self.robots[0].robot_model
         robot.set_base_xpos(robot.base_xpos_offset["table"](TABLE_SIZE[0]))
+        if self.visual_max_faces is not None:
+            _decimate_visual_meshes([robot, *robot.grippers.values()], int(self.visual_max_faces))
         arena = TableArena(table_full_size=TABLE_SIZE, table_offset=self.table_offset)
         arena.set_origin([0, 0, 0])
         self.source = self._make_source()

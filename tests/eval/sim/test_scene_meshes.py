@@ -1,0 +1,93 @@
+"""The ego camera's decimated visual meshes (scene.VISUAL_MAX_FACES): the physics is the shipped model's (masses,
+inertias, collision geoms and a rollout bit-identical to the undecimated scene's), only visual meshes shrink, and the
+cache is reused."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("robosuite")
+mujoco = pytest.importorskip("mujoco")
+trimesh = pytest.importorskip("trimesh")
+pytest.importorskip("fast_simplification")
+
+from gala_exp.eval.sim.envs import GR1TabletopEnv
+from gala_exp.eval.sim.scene import decimated_mesh
+
+TASK = "gala_sim/PnPCanToBoxClose"
+
+
+def _rollout(env, seed: int, steps: int = 25) -> np.ndarray:
+    env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    home = env.home
+    qpos = []
+    for _ in range(steps):
+        act = {k: v + rng.normal(0.0, 0.05, v.shape) for k, v in home.items()}
+        env.step(act)
+        qpos.append(np.array(env.scene.sim.data.qpos))
+    return np.stack(qpos)
+
+
+@pytest.fixture(scope="module")
+def pair(tmp_path_factory):
+    import os
+
+    os.environ["GALA_MESH_CACHE"] = str(tmp_path_factory.mktemp("meshes"))
+    shipped = GR1TabletopEnv(TASK, render=False, visual_max_faces=None)
+    light = GR1TabletopEnv(TASK, render=False)
+    yield shipped, light
+    shipped.close()
+    light.close()
+    os.environ.pop("GALA_MESH_CACHE")
+
+
+def test_decimation_leaves_the_physics_as_shipped(pair):
+    shipped, light = pair
+    a, b = shipped.scene.sim.model._model, light.scene.sim.model._model
+    assert a.nbody == b.nbody and a.ngeom == b.ngeom and a.nmesh == b.nmesh
+    np.testing.assert_array_equal(a.body_mass, b.body_mass)
+    np.testing.assert_array_equal(a.body_inertia, b.body_inertia)
+    np.testing.assert_array_equal(a.body_ipos, b.body_ipos)
+    collide = (a.geom_contype != 0) | (a.geom_conaffinity != 0)
+    assert collide.any()
+    for g in np.flatnonzero(collide):
+        np.testing.assert_array_equal(a.geom_size[g], b.geom_size[g])
+        if a.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
+            m = a.geom_dataid[g]
+            assert a.mesh_vertnum[m] == b.mesh_vertnum[m] and a.mesh_facenum[m] == b.mesh_facenum[m]
+    np.testing.assert_array_equal(_rollout(shipped, 3), _rollout(light, 3))
+
+
+def test_only_visual_robot_meshes_shrink(pair):
+    shipped, light = pair
+    a, b = shipped.scene.sim.model._model, light.scene.sim.model._model
+    shrunk = 0
+    for g in range(a.ngeom):
+        if a.geom_type[g] != mujoco.mjtGeom.mjGEOM_MESH:
+            continue
+        m = a.geom_dataid[g]
+        if b.mesh_facenum[m] != a.mesh_facenum[m]:
+            assert a.geom_group[g] == 1 and a.geom_contype[g] == 0 and a.geom_conaffinity[g] == 0
+            assert b.mesh_facenum[m] <= 1000 < a.mesh_facenum[m]
+            shrunk += 1
+    assert shrunk >= 20
+    visual = lambda mdl: sum(int(mdl.mesh_facenum[mdl.geom_dataid[g]]) for g in range(mdl.ngeom)
+                             if mdl.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH and mdl.geom_group[g] == 1)
+    assert visual(b) < 0.25 * visual(a)
+
+
+def test_decimated_mesh_cache(tmp_path):
+    box = trimesh.creation.icosphere(subdivisions=4)  # 5,120 faces
+    src = tmp_path / "sphere.stl"
+    box.export(src)
+    out = decimated_mesh(src, 500, cache=tmp_path / "cache")
+    low = trimesh.load(out, force="mesh")
+    assert 0 < len(low.faces) <= 500
+    # the decimated sphere stays a sphere: every vertex near the unit radius
+    r = np.linalg.norm(low.vertices, axis=1)
+    assert np.all(np.abs(r - 1.0) < 0.05)
+    mtime = out.stat().st_mtime_ns
+    assert decimated_mesh(src, 500, cache=tmp_path / "cache") == out and out.stat().st_mtime_ns == mtime
+    assert decimated_mesh(src, 10_000, cache=tmp_path / "cache") == src  # within budget: the source itself
