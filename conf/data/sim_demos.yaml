@@ -69,6 +69,8 @@ mini_scale: default       # only used by build_if_missing
 mini_seed: 0
 frame_cache: true          # decode+resize every frame once into a uint8 memmap cache (a small corpus)
 frame_cache_dir: ${paths.data_dir}/cache/frames
+privileged_key: null       # the privileged control: observation.environment_state (the can's and the receptacle's
+                           # centres, metres) appended to the state as the key `environment` (state_dim 35)
 stage2:                    # the VLA's view of a batch (gala_exp.data.stage2)
   video: {}                # GR1VideoTransform defaults: RoboCasa's content rows, 0.95 crop, 224, training jitter
   stage1_input:            # the frozen stage-1 tokenizer's data contract (zoo/*.mini cards: data.contract)

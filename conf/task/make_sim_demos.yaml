@@ -4,7 +4,7 @@ _target_: gala_exp.tasks.make_sim_demos.make_sim_demos_task
 _partial_: true
 root: ${paths.data_dir}/sim_demos
 tasks: null                    # null = every task of the suite; or a list of task ids
-episodes_per_task: 8           # kept (successful) demonstrations per task; e.g. 50 for a larger set
+episodes_per_task: 50          # kept (successful) demonstrations per task (App. C evaluates 50 per task)
 max_attempts_per_task: null    # null = 4 x episodes_per_task expert attempts at most
 seed: 0                        # demonstration layouts: a seed stream of their own, not the evaluation's
 max_steps: 720                 # App. C's episode limit

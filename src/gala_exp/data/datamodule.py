@@ -213,6 +213,8 @@ class GalaDataModule(pl.LightningDataModule):
             (`data.stage2.Stage2Batcher`) with the stage-1 contract of the same samples under ``"stage1"``, from
             which the tokenizer computes the bridge targets; the action normaliser is fitted on the training
             split at `setup()` (or restored with `load_stage2_metadata`, e.g. from a checkpoint).
+        privileged_key: a numeric feature (``observation.environment_state``) every source without its own
+            ``privileged_key`` appends to its state, as the state key ``environment`` (the privileged control).
     """
 
     def __init__(
@@ -259,6 +261,7 @@ class GalaDataModule(pl.LightningDataModule):
         frame_cache: bool = False,
         frame_cache_dir: str | None = None,
         stage2: Mapping[str, Any] | None = None,
+        privileged_key: str | None = None,
     ) -> None:
         super().__init__()
         if num_keypoints != NUM_KEYPOINT_SLOTS:
@@ -283,7 +286,13 @@ class GalaDataModule(pl.LightningDataModule):
             raise ValueError(f"GalaDataModule: unknown stage2 keys {sorted(unknown)} (video, stage1_input)")
         self.stage2_batcher = None
         self._stage2_metadata: dict[str, Any] | None = None
+        #: stage 2: ``batch -> (B, N) codes | None`` (the model's code cache, set by VLAModule at fit start): a batch
+        #: whose pairs all have codes skips the stage-1 view
+        self.code_lookup = None
         self.source_configs = self._parse_sources(sources)
+        if privileged_key is not None:  # the privileged control: every source's state gains this feature
+            self.source_configs = [c if c.privileged_key is not None else replace(c, privileged_key=str(
+                privileged_key)) for c in self.source_configs]
         self.embodiment_names = tuple(str(e) for e in embodiments)
         if len(set(self.embodiment_names)) != len(self.embodiment_names):
             raise ValueError(f"GalaDataModule: embodiments has duplicates: {list(self.embodiment_names)}")
@@ -618,7 +627,11 @@ class GalaDataModule(pl.LightningDataModule):
             self._setup_stage2()
         gen = self.cloud_builder.generator(batch["joints"].device) if train else None
         out = self.stage2_batcher(batch, train=train, generator=gen)
-        out["stage1"] = self.cloud_builder(self._stage1_view(batch), train=train)
+        codes = None if self.code_lookup is None else self.code_lookup(batch)
+        if codes is not None:  # every pair's codes are cached: the stage-1 view is not built at all
+            out["code_targets"] = codes
+        else:
+            out["stage1"] = self.cloud_builder(self._stage1_view(batch), train=train)
         return out
 
     # ------------------------------------------------------------------------------------------------ stage 2
@@ -658,12 +671,13 @@ class GalaDataModule(pl.LightningDataModule):
             actions, mask = self.action_statistics("train")
             norm = ActionNormalizer.fit(actions, mask, action_keys)
         slots = embodiment_slots(self.embodiment_names)
-        self.stage2_batcher = Stage2Batcher(state_keys, norm, slots,
-                                            video=GR1VideoTransform(**self.stage2_config.get("video", {})))
+        video = GR1VideoTransform(**self.stage2_config.get("video", {}))
+        self.stage2_batcher = Stage2Batcher(state_keys, norm, slots, video=video)
         self._stage2_metadata = {embs[0]: {"embodiment_id": slots[self.embodiment_names.index(embs[0])],
                                            "action": norm.to_dict(),
                                            "state_keys": [[k, d] for k, d in state_keys],
-                                           "state_encoding": "sin_cos", "action_horizon": self.action_horizon}}
+                                           "state_encoding": "sin_cos", "action_horizon": self.action_horizon,
+                                           "video": video.to_dict()}}
 
     def stage2_metadata(self) -> dict[str, Any]:
         """Per embodiment with actions: its head slot, the action normaliser (``ActionNormalizer.to_dict``) and

@@ -7,6 +7,10 @@ action_key, fps) plus the keys only the DataModule needs::
     state_groups:   [left_arm, ...] | null GR00T modality.json groups that make the batch's `state`, in this order
                                            (null: the whole state vector)
     action_groups:  [left_arm, ...] | null the same for `action`
+    privileged_key: observation.environment_state | null
+                                           a numeric feature appended to the batch's `state` after the groups,
+                                           as one more state key, ``environment`` (the privileged control: the
+                                           simulator's object poses; never set for the image-based recipe)
 
 Opening (`PairSource(...)`, in the main process at `setup()`) checks everything a worker would otherwise trip over
 mid-epoch and raises one clear error naming the source: a missing root (with where to put it), a Hub id, an unknown
@@ -38,7 +42,9 @@ __all__ = ["BatchLayout", "PairSource", "SourceConfig", "resize_frames"]
 DEFAULT_STATE_KEY = "observation.state"
 DEFAULT_ACTION_KEY = "action"
 _HUB_ID = re.compile(r"^[A-Za-z0-9][\w.-]*/[\w.-]+$")
-_EXTRA_KEYS = ("hands", "state_groups", "action_groups")
+_EXTRA_KEYS = ("hands", "state_groups", "action_groups", "privileged_key")
+#: the state key a source's ``privileged_key`` feature takes (stage 2's per-key state encoding)
+PRIVILEGED_STATE = "environment"
 
 
 @dataclass(frozen=True)
@@ -49,6 +55,7 @@ class SourceConfig:
     hands: bool | None = None
     state_groups: tuple[str, ...] | None = None
     action_groups: tuple[str, ...] | None = None
+    privileged_key: str | None = None
 
     @property
     def name(self) -> str:
@@ -86,7 +93,10 @@ class SourceConfig:
                                  f"got {value!r}")
             else:
                 groups[key] = tuple(value)
-        return cls(spec, hands=hands, **groups)
+        privileged = extra.get("privileged_key")
+        if privileged is not None and (not isinstance(privileged, str) or not privileged):
+            raise ValueError(f"source {spec.name!r}: privileged_key must be a feature name or null, got {privileged!r}")
+        return cls(spec, hands=hands, privileged_key=privileged, **groups)
 
 
 @dataclass(frozen=True)
@@ -189,6 +199,9 @@ class PairSource:
         self.raw_action_dim = self._width(self.action_key)
         self.state_groups, self.action_groups = cfg.state_groups, cfg.action_groups
         self.state_index = self._group_index(cfg.state_groups, "state", self.state_key, self.raw_state_dim)
+        self.privileged_key = (None if cfg.privileged_key is None else
+                               self._feature_key(cfg.privileged_key, None, numeric, "privileged_key", required=True))
+        self.privileged_dim = self._width(self.privileged_key)
         self.action_index = self._group_index(cfg.action_groups, "action", self.action_key, self.raw_action_dim)
 
         self.joint_dims: dict[str, int] = {}
@@ -268,7 +281,10 @@ class PairSource:
         if groups is None:
             return None
         table = self.reader.modality[kind]
-        return [(str(g), int(table[g]["end"]) - int(table[g]["start"])) for g in groups]
+        keys = [(str(g), int(table[g]["end"]) - int(table[g]["start"])) for g in groups]
+        if kind == "state" and self.privileged_key is not None:
+            keys.append((PRIVILEGED_STATE, self.privileged_dim))
+        return keys
 
     def _group_index(self, groups, kind: str, key: str | None, width: int) -> np.ndarray:
         if groups is None:
@@ -300,8 +316,9 @@ class PairSource:
 
     def check_layout(self, layout: BatchLayout, *, need_action: bool = False) -> None:
         """Raise a clear ValueError where this source does not fit the configured padded widths."""
-        if len(self.state_index) > layout.state_dim:
-            raise ValueError(f"source {self.name!r}: state has {len(self.state_index)} dims > state_dim "
+        if len(self.state_index) + self.privileged_dim > layout.state_dim:
+            raise ValueError(f"source {self.name!r}: state has {len(self.state_index) + self.privileged_dim} dims "
+                             f"(privileged: {self.privileged_dim}) > state_dim "
                              f"{layout.state_dim}; raise data.state_dim or pick state_groups")
         if len(self.action_index) > layout.action_dim:
             raise ValueError(f"source {self.name!r}: action has {len(self.action_index)} dims > action_dim "
@@ -357,7 +374,7 @@ class PairSource:
         length = self.reader.episode(episode).length
         horizon = layout.action_horizon
         chunk = np.minimum(np.arange(t, t + horizon), length - 1)
-        keys = [k for k in (self.state_key, self.action_key) if k is not None]
+        keys = [k for k in (self.state_key, self.action_key, self.privileged_key) if k is not None]
         rows = self.reader.get_frames(episode, np.concatenate([[t, g], chunk]), keys) if keys else {}
 
         state = np.zeros(S, dtype=np.float32)
@@ -367,6 +384,10 @@ class PairSource:
             raw_state = np.asarray(rows[self.state_key], dtype=np.float64).reshape(len(chunk) + 2, -1)[:2]
             s = raw_state[0, self.state_index]
             ok = np.isfinite(s)
+            if self.privileged_key is not None:  # the frame's privileged vector, after the groups
+                p = np.asarray(rows[self.privileged_key], dtype=np.float64).reshape(len(chunk) + 2, -1)[0]
+                s = np.concatenate([s, p])
+                ok = np.isfinite(s)
             state[: s.shape[0]] = np.where(ok, s, 0.0)
             state_mask[: s.shape[0]] = ok
         out["state"], out["state_mask"] = state, state_mask

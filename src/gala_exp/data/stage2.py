@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 import torch
@@ -213,6 +213,10 @@ class GR1VideoTransform:
                              "inside the frame (fractions of its height)")
         if not 0 < self.crop_scale <= 1:
             raise ValueError(f"crop_scale must be in (0, 1], got {self.crop_scale}")
+
+    def to_dict(self) -> dict[str, float | int]:
+        """The settings, for a checkpoint's metadata (a policy must crop and resize as training did)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
 
     def content_rows(self, H: int) -> tuple[int, int]:
         """(first, end) content rows of an H-row frame, both edges rounded half up (as the embedded suite

@@ -126,6 +126,10 @@ class FakeSimEnv(gym.Env):
     def get_sim_state(self) -> np.ndarray:
         return np.concatenate([self.q, [self.goal, self.t]])
 
+    def environment_state(self) -> np.ndarray:
+        """The privileged 6 values the demonstration writer records: here the goal, then zeros."""
+        return np.array([self.goal, 0.0, 0.0, 0.0, 0.0, 0.0])
+
     def set_sim_state(self, state) -> None:
         state = np.asarray(state, np.float64)
         self.q, self.goal, self.t = state[:29].copy(), float(state[29]), int(state[30])

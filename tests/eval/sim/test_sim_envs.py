@@ -285,3 +285,23 @@ def test_contact_sheet_tiles_are_the_reset_views(tmp_path, ego_env):
         np.testing.assert_array_equal(sheet[4 + 14:4 + 14 + 64, x:x + 64], obs["video.ego_view"])
     assert main(["contact-sheet", "--out", str(tmp_path / "cli.png"), "--tasks", "gala_sim/PnPCanFromPlateToBin",
                  "--seeds", "3", "--size", "32"]) == 0 and (tmp_path / "cli.png").stat().st_size > 500
+
+
+def test_the_privileged_observation_is_the_simulators_object_positions():
+    from gala_exp.eval.sim.envs import GR1TabletopEnv
+
+    env = GR1TabletopEnv("gala_sim/PnPCanFromPlateToBin", render=False, privileged=True)
+    try:
+        obs, _ = env.reset(seed=5)
+        m, d = env.scene.sim.model._model, env.scene.sim.data._data
+        can = d.xpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, env.scene.obj.root_body)]
+        rec = d.xpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, env.scene.receptacle.root_body)]
+        np.testing.assert_array_equal(obs["state.environment"], np.concatenate([can, rec]))
+        assert env.observation_space.contains(obs)
+        obs2, *_ = env.step(env.home)
+        assert obs2["state.environment"].shape == (6,)
+        plain = GR1TabletopEnv("gala_sim/PnPCanFromPlateToBin", render=False)
+        assert "state.environment" not in plain.reset(seed=5)[0]
+        plain.close()
+    finally:
+        env.close()

@@ -99,3 +99,71 @@ def test_served_over_the_policy_server(module):
         client.kill_server()
         client.close()
         thread.join(20)
+
+
+def test_a_privileged_policy_reads_the_environment_state(module):
+    """A model trained with the privileged control (state keys + ``environment``) asks for ``state.environment``
+    and hands it to the model after the joints, sin/cos-encoded like every key."""
+    import copy
+
+    from gala_exp.data.stage2 import encode_state
+
+    seen = {}
+
+    class Spy:
+        model = copy.deepcopy(module.model.metadata) and type("M", (), {})()
+
+        def eval(self):
+            return self
+
+        def predict_action(self, batch, **kw):
+            seen.update(batch)
+            return torch.zeros(len(batch["language"]), 16, 128)
+
+    meta = copy.deepcopy(module.model.metadata)
+    meta["gr1_fourier"]["state_keys"] = [list(k) for k in KEYS] + [["environment", 6]]
+    spy = Spy()
+    spy.model.metadata = meta
+    policy = VLAPolicy(spy)
+    o = obs(2)
+    with pytest.raises(ObservationError, match="state.environment"):
+        policy.get_action(o)
+    o["state.environment"] = np.array([-0.2, -0.25, 0.9, -0.17, 0.05, 0.88])
+    policy.get_action(o)
+    raw = np.concatenate([o[f"state.{k}"] for k, _ in KEYS] + [o["state.environment"]])
+    want, _ = encode_state(torch.from_numpy(raw)[None], None, KEYS + [("environment", 6)])
+    assert torch.equal(seen["state"], want)
+
+
+def test_the_policy_crops_and_resizes_as_the_training_data_did(module):
+    """The frame transform's settings ride in the metadata (the datamodule writes them): a model trained at 112
+    is handed 112 x 112 frames, the eval crop of the training transform; older metadata without them means 224."""
+    import copy
+
+    from gala_exp.data.stage2 import GR1VideoTransform
+
+    seen = {}
+
+    class Spy:
+        model = type("M", (), {})()
+
+        def eval(self):
+            return self
+
+        def predict_action(self, batch, **kw):
+            seen.update(batch)
+            return torch.zeros(len(batch["language"]), 16, 128)
+
+    o = obs(3)
+    for video, side in (({"size": 112, "crop_scale": 0.9}, 112), (None, 224)):
+        meta = copy.deepcopy(module.model.metadata)
+        if video is not None:
+            meta["gr1_fourier"]["video"] = GR1VideoTransform(**video).to_dict()
+        spy = Spy()
+        spy.model.metadata = meta
+        VLAPolicy(spy).get_action(o)
+        assert seen["image"].shape == (1, side, side, 3)
+        ref = GR1VideoTransform(**(video or {}))(torch.from_numpy(o["video.ego_view"]).permute(2, 0, 1)[None],
+                                                 train=False)
+        want = (ref * 255).round().clamp(0, 255).to(torch.uint8).permute(0, 2, 3, 1)
+        assert torch.equal(seen["image"], want)

@@ -133,6 +133,18 @@ def test_the_code_cache_computes_each_pairs_codes_once_per_tokenizer(gr1, tmp_pa
     assert counting.calls == 1
     assert torch.equal(module.code_targets(b1), first) and torch.equal(module.code_targets(b2), first)
     assert counting.calls == 1 and module.code_cache.hits == 8 and module.code_cache.misses == 4
+    # with the cache's lookup (what VLAModule.on_fit_start hands the datamodule), cached pairs skip the stage-1
+    # view altogether and carry the same codes; a batch with an uncached pair still builds it
+    views = []
+    build = dm._stage1_view
+    dm._stage1_view = lambda batch: views.append(1) or build(batch)
+    dm.code_lookup = module.code_cache.lookup
+    b3 = dm.make_geometry(raw, train=True)
+    assert "stage1" not in b3 and not views and torch.equal(b3["code_targets"], first)
+    assert torch.equal(module.code_targets(b3), first) and counting.calls == 1
+    fresh = next(iter(dm.val_dataloader()))
+    assert "stage1" in dm.make_geometry(fresh, train=False) and views == [1]
+    dm.code_lookup, dm._stage1_view = None, build
     path = module.code_cache.save()
     assert path.name == module.code_cache.digest[:16] + ".pt"
     # a new run with the same tokenizer reads the file; another tokenizer has another digest, so another file
@@ -144,3 +156,52 @@ def test_the_code_cache_computes_each_pairs_codes_once_per_tokenizer(gr1, tmp_pa
     assert tokenizer_digest(other) != module.code_cache.digest
     with pytest.raises(ValueError, match="belongs to tokenizer"):
         CodeCache(module.code_cache.digest, module.spec.num_tokens + 1, tmp_path / "codes")
+
+
+def test_the_privileged_control_appends_the_environment_state(tmp_path):
+    import pyarrow.parquet as pq
+
+    from gala_exp.data.stage2 import encode_state
+
+    ds = make_gr1_v20(tmp_path / "ds", episodes=4, length=40, image_hw=(64, 64), environment_state=True)
+    dm = make_dm(ds, privileged_key="observation.environment_state", state_dim=35)
+    dm.setup()
+    raw = next(iter(dm.train_dataloader()))
+    import json
+
+    groups = json.loads((ds.root / "meta" / "modality.json").read_text())["state"]
+    cols = np.concatenate([np.arange(groups[g]["start"], groups[g]["end"]) for g in ORDER])
+    for i in range(raw["state"].shape[0]):  # against the parquet, read with pyarrow alone
+        e, t = int(raw["episode"][i]), int(raw["frame"][i])
+        table = pq.read_table(ds.root / "data" / "chunk-000" / f"episode_{e:06d}.parquet")
+        env = np.asarray(table.column("observation.environment_state").to_pylist()[t], dtype=np.float64)
+        state = np.asarray(table.column("observation.state").to_pylist()[t], dtype=np.float64)
+        np.testing.assert_allclose(raw["state"][i, 29:35].numpy(), env, rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(raw["state"][i, :29].numpy(), state[cols], rtol=1e-6, atol=1e-6)
+        assert raw["state_mask"][i, :35].all() and not raw["state_mask"][i, 35:].any()
+    keys = dm.stage2_metadata()["gr1_fourier"]["state_keys"]
+    assert keys == [[k, d] for k, d in [("right_arm", 7), ("right_hand", 6), ("left_arm", 7), ("left_hand", 6),
+                                        ("waist", 3), ("environment", 6)]]
+    b = dm.make_geometry(raw, train=True)
+    want, _ = encode_state(raw["state"], raw["state_mask"], [tuple(k) for k in keys])
+    assert torch.equal(b["state"], want)
+    torch.testing.assert_close(b["state"][:, 58:64], torch.sin(raw["state"][:, 29:35].double()).float())
+    # without the option the state is the 29 joints, as before
+    plain = make_dm(ds)
+    plain.setup()
+    assert [k for k, _ in plain.stage2_metadata()["gr1_fourier"]["state_keys"]] == ORDER
+    # a dataset without the feature: one clear error naming it
+    with pytest.raises(KeyError, match="privileged_key"):
+        make_dm(gr1_plain := make_gr1_v20(tmp_path / "plain", episodes=2, length=40, image_hw=(64, 64)),
+                privileged_key="observation.environment_state", state_dim=35).setup()
+    del gr1_plain
+
+
+def test_the_metadata_carries_the_frame_transform(gr1):
+    dm = make_dm(gr1, stage2={"stage1_input": {"image_size": [96, 96], "num_views": 2},
+                              "video": {"size": 112}})
+    dm.setup()
+    raw = next(iter(dm.train_dataloader()))
+    assert dm.make_geometry(raw, train=True)["image"].shape[1:3] == (112, 112)
+    video = dm.stage2_metadata()["gr1_fourier"]["video"]
+    assert video["size"] == 112 and video["crop_scale"] == 0.95

@@ -14,7 +14,9 @@ RoboCasa's GR-1 tabletop data is): ``python run.py experiment=make_sim_demos``.
              renamed to <root>/<task> when complete, with meta/sim_demos.json (the settings) as its marker
 
     <root>/<task>/  meta/{info.json, episodes.jsonl, tasks.jsonl, modality.json, stats.json, sim_demos.json}
-                    data/chunk-000/episode_NNNNNN.parquet   observation.state, action (T, 44) float64; timestamp;
+                    data/chunk-000/episode_NNNNNN.parquet   observation.state, action (T, 44) float64;
+                        observation.environment_state (T, 6) float64: the can's and the receptacle's centres
+                        (world frame, metres; privileged, for the state-based control only); timestamp;
                         annotation.human.action.task_description, annotation.human.validity,
                         annotation.human.coarse_action (int64 indices into tasks.jsonl); task_index; episode_index;
                         index; next.reward; next.done
@@ -165,9 +167,30 @@ def rollout(env, expert, *, task: str, attempt: int, seed: int, max_steps: int =
     return r
 
 
+#: the privileged per-frame environment state (LeRobot's ``observation.environment_state``, as its PushT datasets
+#: carry): what a policy that sees the simulator would know. *Reading*: the can's centre and the receptacle's
+#: centre, world frame, metres — not part of RoboCasa's data, and never read by the image-based recipe.
+ENV_STATE_KEY = "observation.environment_state"
+ENV_STATE_NAMES = ("object_x", "object_y", "object_z", "receptacle_x", "receptacle_y", "receptacle_z")
+
+
+def environment_state(env) -> np.ndarray:
+    """(6,) float64 :data:`ENV_STATE_NAMES` of ``env``'s current simulator state (``env.environment_state()``)."""
+    v = np.asarray(env.environment_state(), dtype=np.float64).reshape(-1)
+    if v.shape != (len(ENV_STATE_NAMES),) or not np.all(np.isfinite(v)):
+        raise ValueError(f"environment_state: expected {len(ENV_STATE_NAMES)} finite values, got {v}")
+    return v
+
+
 def _features(image_size: int) -> dict[str, dict]:
     video = {"dtype": "video", "shape": [image_size, image_size, 3], "names": ["height", "width", "channel"]}
-    return gr00t_features(video, ANNOTATIONS)
+    feats = gr00t_features(video, ANNOTATIONS)
+    out = {}
+    for k, v in feats.items():  # beside the 44-d state, after the reference's columns
+        out[k] = v
+        if k == "observation.state":
+            out[ENV_STATE_KEY] = {"dtype": "float64", "shape": [len(ENV_STATE_NAMES)], "names": list(ENV_STATE_NAMES)}
+    return out
 
 
 def _modality() -> dict:
@@ -209,14 +232,16 @@ def _attempt_job(task: str, attempt: int, seed: int, path: str, max_steps: int, 
     return {"task": task, "attempt": attempt, "success": r.success, "steps": r.steps, "error": r.error}
 
 
-def render_rollout(env, r: Rollout) -> np.ndarray:
-    """(T, H, W, 3) uint8: the ego view of every saved simulator state of ``r`` (phase 2)."""
+def render_rollout(env, r: Rollout) -> tuple[np.ndarray, np.ndarray]:
+    """(T, H, W, 3) uint8: the ego view of every saved simulator state of ``r`` (phase 2), and (T, 6) float64: the
+    :func:`environment_state` of each."""
     env.reset(seed=r.seed)
-    frames = []
+    frames, env_states = [], []
     for s in r.sim_states:
         env.set_sim_state(s)
         frames.append(np.asarray(env.render_ego(), dtype=np.uint8))
-    return np.stack(frames)
+        env_states.append(environment_state(env))
+    return np.stack(frames), np.stack(env_states)
 
 
 def _write_job(task: str, attempts: list[str], final: str, image_size: int, marker: dict) -> dict:
@@ -235,12 +260,12 @@ def _write_job(task: str, attempts: list[str], final: str, image_size: int, mark
                               show_progress=False) as w:
         for path in attempts:
             r = Rollout.load(Path(path))
-            video = render_rollout(env, r)
+            video, env_state = render_rollout(env, r)
             T = r.steps
             reward, done = np.zeros(T), np.zeros(T, dtype=bool)
             reward[-1], done[-1] = 1.0, True
-            w.add_episode({"observation.state": r.states, "action": r.actions, "next.reward": reward,
-                           "next.done": done}, videos={VIDEO_KEY: video}, task=r.instruction,
+            w.add_episode({"observation.state": r.states, ENV_STATE_KEY: env_state, "action": r.actions,
+                           "next.reward": reward, "next.done": done}, videos={VIDEO_KEY: video}, task=r.instruction,
                           annotations={"annotation.human.action.task_description": r.instruction,
                                        "annotation.human.validity": "valid",
                                        "annotation.human.coarse_action": WAIST_PREFIX + r.instruction})
@@ -285,7 +310,8 @@ def make_demos(tasks: Sequence[str], root: str | os.PathLike, *, env_factory: Ca
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
     settings = {"seed": int(seed), "episodes_per_task": int(episodes_per_task), "max_steps": int(max_steps),
-                "action_steps": int(action_steps), "image_size": int(image_size), "fps": FPS}
+                "action_steps": int(action_steps), "image_size": int(image_size), "fps": FPS,
+                "environment_state": list(ENV_STATE_NAMES)}
     prog = root / PROGRESS
     settings_file = prog / "settings.json"
     keyed = {k: settings[k] for k in ("seed", "max_steps", "action_steps")}  # what an attempt's outcome depends on

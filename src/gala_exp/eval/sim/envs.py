@@ -51,10 +51,13 @@ import numpy as np
 from gala_exp.eval.sim.policies import GR1_BODY_PARTS, LANGUAGE_KEY, VIDEO_KEY
 from gala_exp.eval.sim.tasks import TASKS, get_task
 
-__all__ = ["EGO_CAMERA", "EGO_CONTENT_ROWS", "GR1TabletopEnv", "PhysicsUnstableError", "SimEnvFactory", "contact_sheet", "letterbox_rows",
+__all__ = ["EGO_CAMERA", "EGO_CONTENT_ROWS", "PRIVILEGED_KEY", "GR1TabletopEnv", "PhysicsUnstableError", "SimEnvFactory", "contact_sheet", "letterbox_rows",
            "main"]
 
 EGO_CAMERA = "robot0_robotview"
+#: with ``privileged=True``: the :meth:`GR1TabletopEnv.environment_state` in every observation, under the state key
+#: the privileged control trains with (the demonstrations' ``observation.environment_state``)
+PRIVILEGED_KEY = "state.environment"
 #: MuJoCo resets the simulation after NaN / Inf / huge positions, velocities or accelerations (these warnings)
 _RESET_WARNINGS = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
                                          mujoco.mjtWarning.mjWARN_BADQACC))
@@ -91,14 +94,18 @@ class GR1TabletopEnv(gym.Env):
         max_steps: env steps before ``truncated`` (App. C: 720). control_freq: Hz (robosuite's 20, as RoboCasa).
         settle_steps: steps of the home pose run inside ``reset`` so the placed objects come to rest.
         head_target: the head's fixed joint target (yaw, roll, pitch), rad (default HEAD_TARGET).
+        visual_max_faces: the robot's visual-mesh face budget (scene.VISUAL_MAX_FACES; None: the shipped meshes).
+        privileged: observations also carry ``state.environment`` (:meth:`environment_state`): the privileged
+            control only, never a policy that should act from the image.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
 
     def __init__(self, task: str, image_size: int = 128, render: bool = True, max_steps: int = 720, *,
-                 control_freq: int = 20, settle_steps: int = 5, head_target=HEAD_TARGET) -> None:
+                 control_freq: int = 20, settle_steps: int = 5, head_target=HEAD_TARGET,
+                 visual_max_faces: int | None | str = "default", privileged: bool = False) -> None:
         from gala_exp.eval.sim.adapter import GR1Adapter
-        from gala_exp.eval.sim.scene import TabletopScene
+        from gala_exp.eval.sim.scene import VISUAL_MAX_FACES, TabletopScene
 
         if max_steps < 1:
             raise ValueError(f"max_steps must be >= 1, got {max_steps}")
@@ -106,17 +113,20 @@ class GR1TabletopEnv(gym.Env):
         self.task = self.task_spec.id
         self.instruction = self.task_spec.instruction
         self.image_size, self.render_images = int(image_size), bool(render)
+        self.privileged = bool(privileged)
         self.rows = letterbox_rows(self.image_size)
         self.max_steps, self.settle_steps = int(max_steps), int(settle_steps)
         self.render_mode = "rgb_array" if render else None
         self.metadata = {**self.metadata, "render_fps": control_freq}
-        self.scene = TabletopScene(self.task_spec, render=render, control_freq=control_freq)
+        faces = VISUAL_MAX_FACES if visual_max_faces == "default" else visual_max_faces
+        self.scene = TabletopScene(self.task_spec, render=render, control_freq=control_freq, visual_max_faces=faces)
         for name in list(self.scene._observables):  # we read MuJoCo directly; robosuite's sensors only cost time
             self.scene.modify_observable(name, "enabled", False)
         if render:
-            # the scene has 628k mesh triangles, which the software GL of a CPU machine rasterises once more for the
-            # table's reflection: without it a 128x128 ego frame renders 2x faster, its pixels move by 0.17 of 255
-            # on average (measured), and the lights cast no shadows either way
+            # the software GL of a CPU machine rasterises the scene's mesh triangles once more for the table's
+            # reflection: without it a 128x128 ego frame renders 2x faster, its pixels move by 0.17 of 255 on
+            # average (measured), and the lights cast no shadows either way (the robot's visual meshes are
+            # decimated besides: scene.VISUAL_MAX_FACES)
             ctx = self.scene.sim._render_context_offscreen
             ctx.scn.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
         self.adapter = GR1Adapter.from_scene(self.scene, head_target=head_target)
@@ -128,6 +138,8 @@ class GR1TabletopEnv(gym.Env):
         for part, d in GR1_BODY_PARTS.items():
             lo, hi = self.adapter.limits[part]
             spaces[f"state.{part}"] = gym.spaces.Box(lo - STATE_MARGIN, hi + STATE_MARGIN, (d,), np.float64)
+        if self.privileged:
+            spaces[PRIVILEGED_KEY] = gym.spaces.Box(-np.inf, np.inf, (6,), np.float64)
         spaces[LANGUAGE_KEY] = gym.spaces.Text(max_length=256, min_length=1, charset=CHARSET)
         self.observation_space = gym.spaces.Dict(spaces)
         self.action_space = gym.spaces.Dict({f"action.{p}": gym.spaces.Box(*(x.astype(np.float32) for x in self.adapter.limits[p]), (d,), np.float32)
@@ -161,6 +173,11 @@ class GR1TabletopEnv(gym.Env):
         frame[top:end] = content[::-1]  # MuJoCo's offscreen buffer is bottom-up
         return frame
 
+    def environment_state(self) -> np.ndarray:
+        """(6,) float64, privileged: the can's centre and the receptacle's centre (world frame, metres) — what the
+        demonstrations record as ``observation.environment_state`` for the state-based control."""
+        return np.concatenate([self.scene.object_pos(), self.scene.receptacle_frame()[0]]).astype(np.float64)
+
     def skip_next_frame(self) -> None:
         """The next ``step``'s observation comes without ``video.ego_view`` (not rendered: a 128x128 frame costs
         ~7x the step). App. C's protocol calls it for every step of a chunk but its last, after which the policy
@@ -173,6 +190,8 @@ class GR1TabletopEnv(gym.Env):
         if self.render_images and not skip:
             obs[VIDEO_KEY] = self.render_ego()
         obs.update(self.adapter.read_state(self.scene.sim.data._data))
+        if self.privileged:
+            obs[PRIVILEGED_KEY] = self.environment_state()
         obs[LANGUAGE_KEY] = self.instruction
         return obs
 

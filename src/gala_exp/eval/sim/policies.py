@@ -55,7 +55,8 @@ class Policy(Protocol):
 
 
 def gr1_modality_config(parts: Mapping[str, int] | None = None, *, video_keys=(VIDEO_KEY,),
-                        language_keys=(LANGUAGE_KEY,), horizon: int = ACTION_HORIZON) -> dict[str, Any]:
+                        language_keys=(LANGUAGE_KEY,), horizon: int = ACTION_HORIZON,
+                        state_parts: Mapping[str, int] | None = None) -> dict[str, Any]:
     """GR00T's modality config for the GR-1 layout, as plain dicts (msgpack-safe)::
 
         {"video": {"modality_keys": [...], "delta_indices": [0]}, "state": {..., "shapes": {"state.waist": [3]}},
@@ -65,10 +66,11 @@ def gr1_modality_config(parts: Mapping[str, int] | None = None, *, video_keys=(V
     checks and what the action arrays' last dimension is.
     """
     parts = dict(GR1_BODY_PARTS if parts is None else parts)
+    states = dict(parts if state_parts is None else state_parts)  # the observed keys, when not the commanded ones
     return {
         "video": {"modality_keys": list(video_keys), "delta_indices": [0]},
-        "state": {"modality_keys": [f"state.{p}" for p in parts], "delta_indices": [0],
-                  "shapes": {f"state.{p}": [d] for p, d in parts.items()}},
+        "state": {"modality_keys": [f"state.{p}" for p in states], "delta_indices": [0],
+                  "shapes": {f"state.{p}": [d] for p, d in states.items()}},
         "action": {"modality_keys": [f"action.{p}" for p in parts], "delta_indices": list(range(horizon)),
                    "shapes": {f"action.{p}": [d] for p, d in parts.items()}},
         "language": {"modality_keys": list(language_keys), "delta_indices": [0]},

@@ -92,10 +92,11 @@ class VLAPolicy:
         self.normalizer = ActionNormalizer.from_dict(m["action"])
         self.state_keys = [(str(k), int(d)) for k, d in m["state_keys"]]
         self.slot = int(m["embodiment_id"])
-        self.video = GR1VideoTransform()
+        self.video = GR1VideoTransform(**m.get("video", {}))  # training's crop and size (older checkpoints: 224)
         self.num_steps, self.seed = num_steps, int(seed)
         self._gen = torch.Generator().manual_seed(self.seed)
-        self._modality = gr1_modality_config({k: d for k, d in self.normalizer.keys})
+        self._modality = gr1_modality_config({k: d for k, d in self.normalizer.keys},
+                                             state_parts=dict(self.state_keys))
 
     def get_modality_config(self) -> dict[str, Any]:
         return self._modality

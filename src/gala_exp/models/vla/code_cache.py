@@ -63,15 +63,28 @@ class CodeCache:
     def __len__(self) -> int:
         return len(self.table)
 
-    def __call__(self, batch: Mapping[str, Any], compute: Callable[[Mapping[str, Any]], Tensor]) -> Tensor:
+    @staticmethod
+    def _keys(batch: Mapping[str, Any]) -> list[tuple[int, int, int]]:
         missing = [k for k in PAIR_KEYS if k not in batch]
         if missing:
-            raise KeyError(f"code cache: the stage-1 batch has no {missing} (the pair's identity)")
-        keys = [tuple(int(x) for x in row) for row in torch.stack([batch[k].long().cpu() for k in PAIR_KEYS], 1)]
+            raise KeyError(f"code cache: the batch has no {missing} (the pair's identity)")
+        return [tuple(int(x) for x in row) for row in torch.stack([batch[k].long().cpu() for k in PAIR_KEYS], 1)]
+
+    def lookup(self, batch: Mapping[str, Any]) -> Tensor | None:
+        """(B, N) int64 codes of the batch's pairs (any batch with ``dataset``, ``episode``, ``frame``: the
+        datamodule's, before any stage-1 view is built) when every pair is cached, else None."""
+        keys = self._keys(batch)
+        if not all(k in self.table for k in keys):
+            return None
+        self.hits += len(keys)
+        return torch.stack([self.table[k] for k in keys]).to(batch[PAIR_KEYS[0]].device)
+
+    def __call__(self, batch: Mapping[str, Any], compute: Callable[[Mapping[str, Any]], Tensor]) -> Tensor:
+        cached = self.lookup(batch)
+        if cached is not None:
+            return cached
+        keys = self._keys(batch)
         device = batch[PAIR_KEYS[0]].device
-        if all(k in self.table for k in keys):
-            self.hits += len(keys)
-            return torch.stack([self.table[k] for k in keys]).to(device)
         codes = compute(batch)
         if codes.shape != (len(keys), self.num_tokens):
             raise ValueError(f"code cache: the tokenizer gave {tuple(codes.shape)}, expected ({len(keys)}, "

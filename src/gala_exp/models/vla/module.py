@@ -274,11 +274,14 @@ class VLAModule(pl.LightningModule):
 
     def on_fit_start(self) -> None:
         """Take the data's normalisation statistics (a stage-2 datamodule's ``stage2_metadata``) into the model's
-        metadata, so checkpoints and ``save_pretrained`` carry what turns outputs back into joint targets."""
+        metadata, so checkpoints and ``save_pretrained`` carry what turns outputs back into joint targets; hand the
+        code cache's lookup to the datamodule."""
         dm = getattr(self.trainer, "datamodule", None)
         meta = getattr(dm, "stage2_metadata", None)
         if callable(meta):
             self.model.metadata = {**dict(self.model.metadata or {}), **meta()}
+        if self.code_cache is not None and dm is not None and hasattr(dm, "code_lookup"):
+            dm.code_lookup = self.code_cache.lookup  # cached pairs: the datamodule skips their stage-1 view
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         """The normalisation statistics ride along in Lightning checkpoints too (they are no tensors); the code
