@@ -10,6 +10,8 @@
    step) as the floor, so the ratio shows robosuite's controller/Python overhead.
 4. one 720-step episode (App. C's cap): measured, or in --quick extrapolated from the steps measured.
 5. the expert: one whole episode with its IK planning vs the same actions replayed (the expert's own cost).
+6. the ego render with the robot's shipped visual meshes against the decimated ones (scene.VISUAL_MAX_FACES), in
+   the same run, and the mean pixel difference between the two frames of one state.
 
 Prints a table and writes bench/results/sim.json. Timings on a shared 2-core machine are pessimistic: the load
 average before/after is recorded.
@@ -140,6 +142,16 @@ def main() -> None:
     res["step_render128_s"] = replay(env_r, actions, min(n, 160), args.seed)
     res["render128_s"] = float(np.median([timed(env_r.render_ego)[1] for _ in range(20)]))
     env_r.close()
+    env_ship = GR1TabletopEnv(TASK, render=True, image_size=128, visual_max_faces=None)
+    env_ship.reset(seed=0)
+    env_ship.render_ego()
+    res["render128_shipped_meshes_s"] = float(np.median([timed(env_ship.render_ego)[1] for _ in range(20)]))
+    env_r2 = GR1TabletopEnv(TASK, render=True, image_size=128)
+    env_r2.reset(seed=0)
+    res["decimated_vs_shipped_mean_abs_pixel"] = float(np.abs(env_r2.render_ego().astype(np.int16)
+                                                              - env_ship.render_ego().astype(np.int16)).mean())
+    env_r2.close()
+    env_ship.close()
     env_256 = GR1TabletopEnv(TASK, render=True, image_size=256)
     env_256.reset(seed=0)
     res["render256_s"] = float(np.median([timed(env_256.render_ego)[1] for _ in range(10)]))
@@ -164,6 +176,9 @@ def main() -> None:
          f"{res['step_render128_s'] / res['step_s']:.1f}x the no-render step"),
         ("one ego render, 128x128 / 256x256", f"{res['render128_s'] * 1e3:.0f} / {res['render256_s'] * 1e3:.0f} ms",
          f"{res['render256_s'] / res['render128_s']:.1f}x for 4x the pixels (EGL / llvmpipe)"),
+        ("one ego render 128x128, shipped meshes", f"{res['render128_shipped_meshes_s'] * 1e3:.0f} ms",
+         f"{res['render128_shipped_meshes_s'] / res['render128_s']:.2f}x the decimated scene's (visual meshes <= "
+         f"1,000 faces); mean |pixel difference| {res['decimated_vs_shipped_mean_abs_pixel']:.2f} / 255"),
         ("720-step episode, no rendering", f"{res['episode720_s']:.1f} s", "extrapolated" if args.quick else ""),
         ("720-step episode, 128x128 frames", f"{res['episode720_render128_s']:.1f} s", "from the steps/s above"),
         (f"expert episode ({res['expert_steps']} steps, success={res['expert_success']})",

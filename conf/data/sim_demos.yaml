@@ -73,6 +73,8 @@ privileged_key: null       # the privileged control: observation.environment_sta
                            # centres, metres) appended to the state as the key `environment` (state_dim 35)
 stage2:                    # the VLA's view of a batch (gala_exp.data.stage2)
   video: {}                # GR1VideoTransform defaults: RoboCasa's content rows, 0.95 crop, 224, training jitter
+  relative_actions: false  # true: chunks relative to the current joints (action - state per key; *reading*: the
+                           # released model predicts absolute targets)
   stage1_input:            # the frozen stage-1 tokenizer's data contract (zoo/*.mini cards: data.contract)
     image_size: [96, 96]
     num_views: 2

@@ -23,3 +23,4 @@ env:
   image_size: 128        # ego view, letterboxed as RoboCasa stores it (content rows 43/256..211/256 of the frame)
   render: true           # false: no camera (no video.ego_view; only for state-only policies such as the expert)
   max_steps: ${..max_steps}
+  privileged: false      # true: observations carry state.environment (the privileged control's policies only)

@@ -281,9 +281,10 @@ class GalaDataModule(pl.LightningDataModule):
             raise TypeError(f"GalaDataModule: augment must be a PairAugment or None, got {type(augment).__name__}")
         self.data_stage = stage
         self.stage2_config = dict(stage2 or {})
-        unknown = set(self.stage2_config) - {"video", "stage1_input"}
+        unknown = set(self.stage2_config) - {"video", "stage1_input", "relative_actions"}
         if unknown:
-            raise ValueError(f"GalaDataModule: unknown stage2 keys {sorted(unknown)} (video, stage1_input)")
+            raise ValueError(f"GalaDataModule: unknown stage2 keys {sorted(unknown)} (video, stage1_input, "
+                             "relative_actions)")
         self.stage2_batcher = None
         self._stage2_metadata: dict[str, Any] | None = None
         #: stage 2: ``batch -> (B, N) codes | None`` (the model's code cache, set by VLAModule at fit start): a batch
@@ -559,6 +560,39 @@ class GalaDataModule(pl.LightningDataModule):
             raise ValueError(f"action_statistics: no source of {list(self.source_names)} has actions in {split!r}")
         return np.concatenate(rows), np.concatenate(masks)
 
+    def relative_action_statistics(self, split: str = "train") -> tuple[np.ndarray, np.ndarray]:
+        """As :meth:`action_statistics`, for chunks taken relative to the current joints: every (frame t, chunk
+        step i) offset ``action[t + i] - state[t]`` of ``split``'s episodes in the action columns (the state's first
+        columns are the action keys' joints), steps past an episode's end left out, as the batches mask them."""
+        self._require_setup(split)
+        rows, masks = [], []
+        H = self.action_horizon
+        for s in self.sources:
+            if s.action_key is None:
+                continue
+            for e in self.splits[s.name][split].tolist():
+                n = s.reader.episode(e).length
+                frames = s.reader.get_frames(e, np.arange(n), [s.action_key, s.state_key])
+                a = np.asarray(frames[s.action_key], dtype=np.float64).reshape(n, -1)[:, s.action_index]
+                st = np.asarray(frames[s.state_key], dtype=np.float64).reshape(n, -1)[:, s.state_index]
+                d = a.shape[1]
+                if st.shape[1] < d:
+                    raise ValueError(f"relative actions: source {s.name!r} has {st.shape[1]} state values for "
+                                     f"{d} action values")
+                for i in range(H):
+                    t = np.arange(n - i)
+                    off = a[t + i] - st[t, :d]
+                    out = np.zeros((len(t), self.action_dim))
+                    m = np.zeros((len(t), self.action_dim), dtype=bool)
+                    out[:, :d] = np.where(np.isfinite(off), off, 0.0)
+                    m[:, :d] = np.isfinite(off)
+                    rows.append(out)
+                    masks.append(m)
+        if not rows:
+            raise ValueError(f"relative_action_statistics: no source of {list(self.source_names)} has actions in "
+                             f"{split!r}")
+        return np.concatenate(rows), np.concatenate(masks)
+
     # ------------------------------------------------------------------------------------------------ loaders
     def _require_setup(self, split: str) -> None:
         if not self.datasets:
@@ -658,26 +692,31 @@ class GalaDataModule(pl.LightningDataModule):
 
         state_keys, action_keys = self.stage2_keys()
         meta = self._stage2_metadata
+        relative = bool(self.stage2_config.get("relative_actions", False))
         embs = sorted({s.embodiment.name for s in self.sources if s.action_key is not None})
         if len(embs) != 1:
             raise ValueError(f"stage 2: actions from several embodiments {embs} need one normaliser each; this "
                              "version normalises one embodiment's actions (mix others in as action-free sources)")
         if meta is not None and embs[0] in meta:
+            if bool(meta[embs[0]].get("relative_actions", False)) != relative:
+                raise ValueError(f"stage 2: the restored statistics are for {'relative' if not relative else 'absolute'}"
+                                 f" chunks, the data config asks for {'relative' if relative else 'absolute'} ones")
             norm = ActionNormalizer.from_dict(meta[embs[0]]["action"])
             if [tuple(k) for k in norm.keys] != [tuple(k) for k in action_keys]:
                 raise ValueError(f"stage 2: the restored normaliser's keys {norm.keys} are not the data's "
                                  f"{action_keys}")
         else:
-            actions, mask = self.action_statistics("train")
+            stats = self.relative_action_statistics if relative else self.action_statistics
+            actions, mask = stats("train")
             norm = ActionNormalizer.fit(actions, mask, action_keys)
         slots = embodiment_slots(self.embodiment_names)
         video = GR1VideoTransform(**self.stage2_config.get("video", {}))
-        self.stage2_batcher = Stage2Batcher(state_keys, norm, slots, video=video)
+        self.stage2_batcher = Stage2Batcher(state_keys, norm, slots, video=video, relative=relative)
         self._stage2_metadata = {embs[0]: {"embodiment_id": slots[self.embodiment_names.index(embs[0])],
                                            "action": norm.to_dict(),
                                            "state_keys": [[k, d] for k, d in state_keys],
                                            "state_encoding": "sin_cos", "action_horizon": self.action_horizon,
-                                           "video": video.to_dict()}}
+                                           "video": video.to_dict(), "relative_actions": relative}}
 
     def stage2_metadata(self) -> dict[str, Any]:
         """Per embodiment with actions: its head slot, the action normaliser (``ActionNormalizer.to_dict``) and

@@ -293,7 +293,9 @@ class Stage2Batcher:
     trains the bridge alone).
 
     ``state_keys``: (name, dim) of the data config's ``state_groups`` in order (the normaliser holds the action
-    keys). ``slots``: :func:`embodiment_slots` of the vocabulary.
+    keys). ``slots``: :func:`embodiment_slots` of the vocabulary. ``relative``: the chunk is taken relative to the
+    current joints (``action - state`` per key; the normaliser is then fitted on such offsets) — a *reading* for
+    the CPU scale (the released model predicts absolute targets), needing the state to start with the action keys.
     """
 
     state_keys: list[tuple[str, int]]
@@ -301,6 +303,18 @@ class Stage2Batcher:
     slots: list[int]
     video: GR1VideoTransform = field(default_factory=GR1VideoTransform)
     view: int = 0
+    relative: bool = False
+
+    def __post_init__(self) -> None:
+        if self.relative and not self.actions_follow_state():
+            raise ValueError(f"Stage2Batcher: relative actions need the state to start with the action keys "
+                             f"{self.normalizer.keys}, got state keys {self.state_keys}")
+
+    def actions_follow_state(self) -> bool:
+        """Whether the state's first keys are the action keys, in order (the current joints of every commanded
+        part: what the copy-the-state baseline and relative chunks subtract)."""
+        n = len(self.normalizer.keys)
+        return [tuple(k) for k in self.state_keys[:n]] == [tuple(k) for k in self.normalizer.keys]
 
     def __call__(self, batch: Mapping, *, train: bool, generator: torch.Generator | None = None) -> dict:
         for k in ("image", "image_mask", "state", "state_mask", "action", "action_mask", "embodiment", "language"):
@@ -312,7 +326,15 @@ class Stage2Batcher:
         if not bool(batch["image_mask"][:, self.view].all()):
             raise ValueError(f"Stage2Batcher: some samples have no view {self.view} (the ego view)")
         state, state_mask = encode_state(batch["state"], batch["state_mask"], self.state_keys)
-        action, action_mask = self.normalizer.normalize(batch["action"], batch["action_mask"])
+        chunk, chunk_mask = batch["action"], batch["action_mask"]
+        d = self.normalizer.dim
+        if self.relative:  # the chunk minus the current joints, per key (valid where both are)
+            now = batch["state"][:, None, :d].to(chunk.dtype)
+            ok = batch["state_mask"][:, None, :d].bool() & chunk_mask[..., :d].bool()
+            chunk, chunk_mask = chunk.clone(), chunk_mask.clone()
+            chunk[..., :d] = torch.where(ok, chunk[..., :d] - now, 0.0)
+            chunk_mask[..., :d] = ok
+        action, action_mask = self.normalizer.normalize(chunk, chunk_mask)
         ids = batch["embodiment"].long()
         slots = torch.as_tensor(self.slots, device=ids.device)
         if ids.numel() and (int(ids.min()) < 0 or int(ids.max()) >= len(self.slots)):
@@ -322,10 +344,12 @@ class Stage2Batcher:
                "language": [instruction_text(t) for t in batch["language"]],
                "state": state, "state_mask": state_mask, "action": action, "action_mask": action_mask,
                "embodiment_id": slots[ids], "has_action": action_mask.flatten(1).any(1)}
-        if [tuple(k) for k in self.state_keys] == [tuple(k) for k in self.normalizer.keys]:
-            # the copy-the-current-state baseline (absolute joint targets = where the joints are now), normalised
-            d, T = self.normalizer.dim, batch["action"].shape[1]
+        if self.actions_follow_state():
+            # the copy-the-current-state baseline (absolute joint targets = where the joints are now; relative: a
+            # zero offset), normalised
+            T = batch["action"].shape[1]
             now = batch["state"][:, None, :d].expand(-1, T, -1)
             ok = batch["state_mask"][:, None, :d].expand(-1, T, -1) & batch["action_mask"][..., :d].bool()
-            out["copy_action"], _ = self.normalizer.normalize(torch.where(ok, now, 0.0), ok)
+            hold = torch.zeros_like(now) if self.relative else torch.where(ok, now, 0.0)
+            out["copy_action"], _ = self.normalizer.normalize(hold, ok)
         return out

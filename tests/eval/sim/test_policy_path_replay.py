@@ -61,12 +61,14 @@ def demo(tmp_path_factory):
     return root
 
 
-def test_a_demonstration_replayed_through_the_policy_path_succeeds(demo):
+@pytest.mark.parametrize("relative", [False, True], ids=["absolute", "relative"])
+def test_a_demonstration_replayed_through_the_policy_path_succeeds(demo, relative):
     src = {"demo": {"embodiment": "gr1_fourier", "root": str(demo / TASK.split("/")[-1]),
                     "cameras": {"observation.images.ego_view": 0}, "state_groups": ORDER, "action_groups": ORDER}}
     dm = GalaDataModule(src, stage="stage2", image_size=(128, 128), num_views=1, num_points=256, batch_size=1,
                         num_workers=0, state_dim=29, action_dim=29, val_fraction=0.5, min_val_episodes=1,
-                        augment=None, seed=0, stage2={"stage1_input": {"image_size": [96, 96], "num_views": 2}})
+                        augment=None, seed=0, stage2={"stage1_input": {"image_size": [96, 96], "num_views": 2},
+                                                      "relative_actions": relative})
     dm.setup()
     episode = 0
     attempt = sorted((demo / ".progress" / TASK.split("/")[-1]).glob("attempt_*.npz"))[0]

@@ -167,3 +167,20 @@ def test_the_policy_crops_and_resizes_as_the_training_data_did(module):
                                                  train=False)
         want = (ref * 255).round().clamp(0, 255).to(torch.uint8).permute(0, 2, 3, 1)
         assert torch.equal(seen["image"], want)
+
+
+def test_a_relative_model_adds_the_current_joints(module):
+    """A model trained on relative chunks (metadata relative_actions): its de-normalised offsets plus the observed
+    joints of each part are the commanded targets; with a zero output that is mean offset + state."""
+    import copy
+
+    meta = copy.deepcopy(module.model.metadata)
+    meta["gr1_fourier"]["relative_actions"] = True
+    zero = type("Z", (), {"predict_action": lambda self, b, **kw: torch.zeros(len(b["language"]), 16, 128),
+                          "eval": lambda self: self, "model": type("M", (), {"metadata": meta})()})()
+    policy = VLAPolicy(zero)
+    o = obs(4)
+    a = policy.get_action(o)
+    for k, d in KEYS:
+        want = o[f"state.{k}"][None, :] + policy.normalizer.mean[k][None, :]
+        np.testing.assert_allclose(a[f"action.{k}"], np.broadcast_to(want, (16, d)), atol=1e-5)

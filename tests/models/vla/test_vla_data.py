@@ -205,3 +205,46 @@ def test_the_metadata_carries_the_frame_transform(gr1):
     assert dm.make_geometry(raw, train=True)["image"].shape[1:3] == (112, 112)
     video = dm.stage2_metadata()["gr1_fourier"]["video"]
     assert video["size"] == 112 and video["crop_scale"] == 0.95
+
+
+def test_relative_chunks_are_offsets_from_the_current_joints(gr1):
+    """data.stage2.relative_actions: the normaliser is fitted on every (t, i) offset action[t+i] - state[t]
+    (checked against numpy over the parquet), and a batch's chunk de-normalised plus its state is the raw chunk."""
+    import json
+
+    import pyarrow.parquet as pq
+
+    dm = make_dm(gr1, stage2={"stage1_input": {"image_size": [96, 96], "num_views": 2}, "relative_actions": True})
+    dm.setup()
+    meta = dm.stage2_metadata()["gr1_fourier"]
+    assert meta["relative_actions"] is True
+    groups = json.loads((gr1.root / "meta" / "modality.json").read_text())
+    scols = np.concatenate([np.arange(groups["state"][g]["start"], groups["state"][g]["end"]) for g in ORDER])
+    acols = np.concatenate([np.arange(groups["action"][g]["start"], groups["action"][g]["end"]) for g in ORDER])
+    offsets = []
+    for e in dm.splits[dm.sources[0].name]["train"].tolist():
+        table = pq.read_table(gr1.root / "data" / "chunk-000" / f"episode_{e:06d}.parquet")
+        st = np.asarray(table.column("observation.state").to_pylist())[:, scols]
+        ac = np.asarray(table.column("action").to_pylist())[:, acols]
+        n = len(st)
+        offsets += [ac[t + i] - st[t] for t in range(n) for i in range(16) if t + i < n]
+    offsets = np.stack(offsets)
+    norm = dm.stage2_batcher.normalizer
+    np.testing.assert_allclose(np.concatenate([norm.mean[k] for k in ORDER]), offsets.mean(0), atol=1e-9)
+    np.testing.assert_allclose(np.concatenate([norm.std[k] for k in ORDER]), offsets.std(0), atol=1e-9)
+    raw = next(iter(dm.train_dataloader()))
+    b = dm.make_geometry(raw, train=True)
+    back = norm.denormalize(b["action"]).double() + raw["state"][:, None, :29].double()
+    m = b["action_mask"][..., :29]
+    torch.testing.assert_close(back[m], raw["action"][..., :29].double()[m], atol=1e-5, rtol=0)
+    # the hold-still baseline is a zero offset
+    torch.testing.assert_close(norm.denormalize(b["copy_action"])[m], torch.zeros(int(m.sum())), atol=1e-5,
+                               rtol=0)
+    # a checkpoint's absolute statistics cannot be reused for relative chunks
+    abs_dm = make_dm(gr1)
+    abs_dm.setup()
+    dm2 = make_dm(gr1, stage2={"stage1_input": {"image_size": [96, 96], "num_views": 2}, "relative_actions": True})
+    dm2.setup()
+    dm2.load_stage2_metadata(abs_dm.stage2_metadata())
+    with pytest.raises(ValueError, match="relative"):
+        dm2.make_geometry(raw, train=False)

@@ -8,7 +8,8 @@ joint-target chunks out, so the in-process evaluator and the policy server run i
       -> ego view through the GR-1 transform (evaluation: centred crop), state per key as [sin, cos] (the keys and
          their order from the checkpoint's metadata), the instruction after its "prefix:"
       -> VLAModule.predict_action (num_steps Euler steps from noise seeded per episode and query)
-      -> de-normalised with the checkpoint's statistics -> {"action.<part>": (16, d)} (or (B, 16, d))
+      -> de-normalised with the checkpoint's statistics (+ the current joints where the model was trained on
+         relative chunks) -> {"action.<part>": (16, d)} (or (B, 16, d))
 
 The statistics, the state keys and the embodiment slot come from the model's ``metadata`` (what the stage-2
 datamodule fitted and the checkpoint carries), never from the evaluation data.
@@ -92,6 +93,7 @@ class VLAPolicy:
         self.normalizer = ActionNormalizer.from_dict(m["action"])
         self.state_keys = [(str(k), int(d)) for k, d in m["state_keys"]]
         self.slot = int(m["embodiment_id"])
+        self.relative = bool(m.get("relative_actions", False))
         self.video = GR1VideoTransform(**m.get("video", {}))  # training's crop and size (older checkpoints: 224)
         self.num_steps, self.seed = num_steps, int(seed)
         self._gen = torch.Generator().manual_seed(self.seed)
@@ -127,7 +129,12 @@ class VLAPolicy:
                     "embodiment_id": torch.full((B,), self.slot, dtype=torch.long)}
         with torch.no_grad():
             z = self.module.predict_action(batch_in, generator=self._gen, num_steps=self.num_steps)
-        parts = self.normalizer.split(self.normalizer.denormalize(z.cpu()))
+        chunk = self.normalizer.denormalize(z.cpu())
+        if self.relative:  # offsets from the current joints of each commanded part (the metadata says so)
+            now = np.stack([np.concatenate([np.asarray(o[f"state.{k}"], dtype=np.float64).reshape(-1)
+                                            for k, _ in self.normalizer.keys]) for o in items])
+            chunk = chunk.double() + torch.from_numpy(now)[:, None, :]
+        parts = self.normalizer.split(chunk)
         out = {f"action.{k}": v.numpy().astype(np.float32) for k, v in parts.items()}
         if not all(np.isfinite(v).all() for v in out.values()):
             raise FloatingPointError("the VLA produced a non-finite action")
