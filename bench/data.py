@@ -149,7 +149,7 @@ def decode_from_start(path: str, from_ts: float, last_ts: float, fps: float) -> 
 
 
 def video_rates(dm, n_pairs: int) -> dict:
-    from gala_exp.data.lerobot import open_dataset
+    from gala_exp.lerobot import open_dataset
 
     out = {}
     for src in dm.sources:

@@ -29,9 +29,9 @@ import numpy as np
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
-from gala_exp.eval.sim.envs import GR1TabletopEnv
-from gala_exp.eval.sim.experts import ScriptedExpert
-from gala_exp.eval.sim.protocol import run_episode
+from gala_exp.envs.gr1_tabletop import GR1TabletopEnv
+from gala_exp.envs.experts import ScriptedExpert
+from gala_exp.eval.rollout import run_episode
 
 RESULTS = Path(__file__).resolve().parent / "results" / "sim.json"
 TASK = "gala_sim/PnPCanFromPlateToBin"
@@ -98,8 +98,8 @@ def server_round_trip(obs: dict, n: int) -> dict:
     policy: the protocol's cost, not a model's), and the same call in-process."""
     import threading
 
-    from gala_exp.eval.sim.policies import ConstantPolicy
-    from gala_exp.eval.sim.server import PolicyClient, PolicyServer
+    from gala_exp.policies.base import ConstantPolicy
+    from gala_exp.policies.server import PolicyClient, PolicyServer
 
     policy = ConstantPolicy()
     server = PolicyServer(policy, port=0)

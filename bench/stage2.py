@@ -32,7 +32,7 @@ KEYS = [("right_arm", 7), ("right_hand", 6), ("left_arm", 7), ("left_hand", 6), 
 def build(tmp: Path):
     import hydra
 
-    from gala_exp.data.stage2 import ActionNormalizer
+    from gala_exp.processors.stage2 import ActionNormalizer
     from gala_testing import compose_config
 
     cfg = compose_config(["model=vla", "model.stage1=null",
@@ -94,8 +94,8 @@ def main(argv=None) -> dict:
         step()
     step_s = (time.perf_counter() - t) / steps
 
-    from gala_exp.eval.sim.policies import ACTION_HORIZON
-    from gala_exp.eval.sim.vla_policy import VLAPolicy
+    from gala_exp.policies.base import ACTION_HORIZON
+    from gala_exp.policies.vla import VLAPolicy
 
     module.eval()
     policy = VLAPolicy(module)

@@ -8,6 +8,9 @@ import pytest
 
 from gala_testing import compose_config  # also sets the environment every test relies on (GALA_ROOT, MUJOCO_GL, ...)
 
+#: the session-scoped LeRobot datasets (tests/fixtures/datasets.py) for every test folder
+pytest_plugins = ["fixtures.datasets"]
+
 
 @pytest.fixture(scope="module")
 def one_thread():
@@ -40,7 +43,7 @@ def tiny_data_dir(tmp_path_factory) -> Path:
 
     Pass it as `paths.data_dir` with `data.mini_scale=tiny`, so `data=mini` finds a complete corpus of that size.
     """
-    from gala_exp.data.mini.corpus import ensure_corpus
+    from gala_exp.synth.mini.corpus import ensure_corpus
 
     data_dir = tmp_path_factory.mktemp("data")
     ensure_corpus(data_dir / "mini", seed=0, scale="tiny", progress=False)

@@ -1,4 +1,4 @@
-# The embedded default: the four mini sources (`gala_exp.data.mini`), built under ${paths.data_dir}/mini on first
+# The embedded default: the four mini sources (`gala_exp.synth.mini`), built under ${paths.data_dir}/mini on first
 # use (about 6 min on 2 cores, with a progress bar). CPU-friendly sizes; stage1_paper sets the paper's values.
 _target_: gala_exp.data.datamodule.GalaDataModule
 stage: stage1              # stage1 | probe | stage2: which splits, what is required (experiments override it)

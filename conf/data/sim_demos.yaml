@@ -4,7 +4,7 @@
 # hand); the ego view is read at its rendered 128x128 and cropped by the stage-2 transform (fractions of the frame).
 _target_: gala_exp.data.datamodule.GalaDataModule
 stage: stage2              # every source has actions
-sources:                   # the embedded suite's tasks (gala_exp.eval.sim.tasks.TASKS), in its order
+sources:                   # the embedded suite's tasks (gala_exp.envs.tasks.TASKS), in its order
   PnPCanFromPlateToBin:
     embodiment: gr1_fourier
     root: ${paths.data_dir}/sim_demos/PnPCanFromPlateToBin
@@ -69,7 +69,7 @@ mini_scale: default       # only used by build_if_missing
 mini_seed: 0
 frame_cache: true          # decode+resize every frame once into a uint8 memmap cache (a small corpus)
 frame_cache_dir: ${paths.data_dir}/cache/frames
-stage2:                    # the VLA's view of a batch (gala_exp.data.stage2)
+stage2:                    # the VLA's view of a batch (gala_exp.processors.stage2)
   video: {}                # GR1VideoTransform defaults: RoboCasa's content rows, 0.95 crop, 224, training jitter
   stage1_input:            # the frozen stage-1 tokenizer's data contract (zoo/*.mini cards: data.contract)
     image_size: [96, 96]

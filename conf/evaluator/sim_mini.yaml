@@ -1,9 +1,9 @@
 # The embedded GR-1 tabletop suite in closed loop (App. C's protocol at a size a 2-core machine finishes in minutes):
 # python run.py experiment=eval evaluator=sim_mini policy=scripted      (or policy=random, or evaluator.server.port=N)
 # Outputs in <run dir>/sim: episodes.jsonl, per_task.{md,csv}, success.png, videos/<task>/ep000_*.mp4, metrics.json.
-_target_: gala_exp.eval.sim.evaluator.SimEvaluator
+_target_: gala_exp.eval.simulation.SimEvaluator
 name: sim_mini
-tasks:                   # the embedded suite (gala_exp.eval.sim.tasks.TASKS); null = every task the env factory lists
+tasks:                   # the embedded suite (gala_exp.envs.tasks.TASKS); null = every task the env factory lists
   - gala_sim/PnPCanFromPlateToBin
   - gala_sim/PnPCanFromCuttingboardToPan
   - gala_sim/PnPCanFromPlacematToBasket
@@ -19,7 +19,7 @@ server: null             # {host: 127.0.0.1, port: 5555, api_token: null, timeou
 out_subdir: sim
 progress: true           # a progress bar over episodes (stderr)
 env:
-  _target_: gala_exp.eval.sim.envs.SimEnvFactory
+  _target_: gala_exp.envs.gr1_tabletop.SimEnvFactory
   image_size: 128        # ego view, letterboxed as RoboCasa stores it (content rows 43/256..211/256 of the frame)
   render: true           # false: no camera (no video.ego_view; only for state-only policies such as the expert)
   max_steps: ${..max_steps}

@@ -4,7 +4,7 @@
 # 1.0 + bridge 0.1, FlashAttention-2 (SDPA with a log line where it is not installed), FSDP without activation
 # checkpointing (4.83B parameters with fp32 AdamW state are ~77 GB: plain DDP cannot hold them per GPU).
 #   python run.py experiment=stage2_paper model.backbone.path=/path/to/Qwen2.5-VL-3B-Instruct \
-#       model.stage1._target_=gala_exp.eval.sources.load_stage1 +model.stage1.source=<35k-step stage-1 checkpoint>
+#       model.stage1._target_=gala_exp.sources.load_stage1 +model.stage1.source=<35k-step stage-1 checkpoint>
 # Readings (Table VII is silent): bf16-mixed, AdamW with weight decay 1e-5, constant learning rate, no warmup.
 defaults:
   - override /data: robocasa_gr1

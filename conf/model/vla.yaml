@@ -16,7 +16,7 @@ tokenizer:                             # the text tokenizer: the tiny local BPE,
   pretrained: ${..backbone.pretrained} # false: the tiny byte-level BPE built here (deterministic, no download)
 # stage1 / visual_stage1: the frozen stage-1 tokenizer whose codes the bridge predicts, and the visual one for a
 # tokenizer without a visual latent (OPFA takes GALA w/o PC's): the model/tokenizer group (conf/model/tokenizer/),
-# or a checkpoint: model.stage1='{_target_:gala_exp.eval.sources.load_stage1,source:<ckpt>}'
+# or a checkpoint: model.stage1='{_target_:gala_exp.sources.load_stage1,source:<ckpt>}'
 bridge_streams: null                   # null: N and the targets come from model.stage1 (a list here is checked
                                        # against it). *reading*: GALA = 4 visual (K=16) + 4 geometric (K=8) = Table
                                        # VII's 8 supervised tokens, App. E-b's "four" read as four per branch;

@@ -2,7 +2,7 @@
 # App. C's near-zero control. Radians. Arms and waist: robosuite's gr1/robot.xml ranges (shoulder pitch, roll, yaw,
 # elbow, wrist yaw, roll, pitch; waist yaw, pitch, roll). Hands: the 6 actuated Fourier-hand joints, [0, 1.5]
 # (fourier_*_hand.xml: 0..1.22-1.74 by joint; one range for all is our simplification).
-_target_: gala_exp.eval.sim.policies.RandomPolicy
+_target_: gala_exp.policies.base.RandomPolicy
 seed: ${seed}
 joint_limits:
   left_arm: [[-3.0, 0.0, -3.0, -3.0, -3.0, -1.5, -1.5], [3.0, 3.0, 3.0, 0.0, 3.0, 1.5, 1.5]]

@@ -1,8 +1,8 @@
 # A trained stage-2 VLA (experiment=stage2) as a policy: GR00T observations in, absolute joint-target chunks out,
-# de-normalised with the statistics its checkpoint carries (gala_exp.eval.sim.vla_policy).
+# de-normalised with the statistics its checkpoint carries (gala_exp.policies.vla).
 # python run.py experiment=eval evaluator=sim_mini policy=vla policy.module=<run>/checkpoints/last.ckpt
 # python run.py experiment=serve_policy policy=vla policy.module=<ckpt>
-_target_: gala_exp.eval.sim.vla_policy.VLAPolicy
+_target_: gala_exp.policies.vla.VLAPolicy
 _partial_: true            # a factory: each evaluation worker loads its own copy (a module does not pickle)
 module: ???                # a Lightning checkpoint of experiment=stage2 (its run's .hydra/config.yaml rebuilds it)
 config: null               # the run config, when the checkpoint is not inside its run directory

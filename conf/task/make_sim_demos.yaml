@@ -1,5 +1,5 @@
 # Scripted demonstrations of the embedded GR-1 suite -> ${root}/<task>/ (LeRobot v2.0, RoboCasa-GR1 modality.json,
-# 20 fps, only successful episodes; gala_exp.eval.sim.demos). Resumable; deterministic per seed.
+# 20 fps, only successful episodes; gala_exp.synth.sim_demos). Resumable; deterministic per seed.
 _target_: gala_exp.tasks.make_sim_demos.make_sim_demos_task
 _partial_: true
 root: ${paths.data_dir}/sim_demos
@@ -13,6 +13,6 @@ image_size: 128                # ego view (RoboCasa records 256: image_size=256 
 workers: 2                     # processes: expert attempts, then one task's rendering each
 progress: true
 env:                           # built twice: without a renderer (the expert) and with one (the replay)
-  _target_: gala_exp.eval.sim.envs.SimEnvFactory
+  _target_: gala_exp.envs.gr1_tabletop.SimEnvFactory
   _partial_: true
   max_steps: ${..max_steps}

@@ -27,7 +27,7 @@ from gala_exp import embodiments
 from gala_exp.batch import BATCH_KEYS, ID_KEYS, SAMPLE_KEYS, SIDES
 from gala_exp.data.datamodule import GalaDataModule
 from gala_exp.data.hands import HandSidecar
-from gala_exp.data.lerobot import LeRobotWriter
+from gala_exp.lerobot import LeRobotWriter
 from gala_exp.geometry.augment import PairAugment
 
 CONF = Path(__file__).resolve().parents[2] / "conf" / "data"
@@ -646,7 +646,7 @@ def test_bad_inputs_give_clear_errors_at_setup(corpus, tmp_path, case):
 def test_build_if_missing_builds_the_mini_corpus_under_the_roots_parent(corpus, tmp_path, monkeypatch):
     import shutil
 
-    from gala_exp.data.mini import corpus as mini_corpus
+    from gala_exp.synth.mini import corpus as mini_corpus
 
     calls = []
 
@@ -877,7 +877,7 @@ def test_action_statistics_are_the_train_episodes_actions_in_group_order(corpus)
     assert np.array_equal(actions[:, :29], ref)
     assert len(d.splits["gr1"]["val"]) >= 1 and len(ref) < 4 * 30  # validation episodes excluded
     # ... and the stage-2 batcher turns its batches into the VLA's inputs
-    from gala_exp.data.stage2 import ActionNormalizer, Stage2Batcher, embodiment_slots
+    from gala_exp.processors.stage2 import ActionNormalizer, Stage2Batcher, embodiment_slots
 
     keys = [(g, modality[g]["end"] - modality[g]["start"]) for g in order]
     norm = ActionNormalizer.fit(actions, mask, keys)

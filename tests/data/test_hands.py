@@ -10,7 +10,7 @@ import pytest
 
 from fixtures.dataset_factories import HUMAN_CAMERA, octahedron_mesh, synthetic_hand_keypoints
 from gala_exp.data.hands import HandSidecar, HandSidecarWriter
-from gala_exp.data.lerobot import open_dataset
+from gala_exp.lerobot import open_dataset
 from gala_exp.geometry.hand import OPENPOSE_KEYPOINT_NAMES
 
 # Offsets from the wrist below 0.25 m are stored in float16, whose spacing on [0.125, 0.25) is 2**-13: rounding

@@ -40,7 +40,7 @@ def _perp(d: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 
 def human_directions(side: str) -> dict[str, np.ndarray]:
-    from gala_exp.data.mini.procedural_hand import ProceduralHand
+    from gala_exp.embodiments.procedural_hand import ProceduralHand
 
     hand = ProceduralHand(side)
     kp = {p: torch.as_tensor(hand.keypoints(hand.pose(p)), dtype=torch.float64) for p in ("open", "fist")}

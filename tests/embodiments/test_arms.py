@@ -39,7 +39,7 @@ def _check(emb, state: torch.Tensor, side: str, expect: list[np.ndarray]) -> Non
 
 
 def test_robotiq_wrist_pose_by_fk_matches_mujoco_on_the_mini_corpus_scene():
-    from gala_exp.data.mini.scenes import robotiq_scene
+    from gala_exp.synth.mini.scenes import robotiq_scene
 
     scene = robotiq_scene((16, 16))
     emb = embodiments.get("robotiq_2f85")
@@ -58,8 +58,8 @@ def test_robotiq_wrist_pose_by_fk_matches_mujoco_on_the_mini_corpus_scene():
 
 
 def test_gr1_wrist_poses_by_fk_match_mujoco_on_the_mini_corpus_scene():
-    from gala_exp.data.mini.scenes import gr1_scene
-    from gala_exp.data.mini.sources.gr1 import GR1
+    from gala_exp.synth.mini.scenes import gr1_scene
+    from gala_exp.synth.mini.sources.gr1 import GR1
 
     scene = gr1_scene((16, 16))
     emb = embodiments.get("gr1_fourier")

@@ -393,7 +393,7 @@ def test_xhand_with_a_standin_urdf(tmp_path, monkeypatch, restore_xhand):
 
 
 def test_human_hand_cloud_from_mesh():
-    from gala_exp.data.mini.procedural_hand import ProceduralHand
+    from gala_exp.embodiments.procedural_hand import ProceduralHand
     from gala_exp.geometry.hand import canonicalize
     from gala_exp.geometry.mesh_sampling import sample_surface
     from scipy.spatial.transform import Rotation

@@ -42,7 +42,7 @@ def _build_small_corpus(root: Path) -> None:
     """The tiny mini corpus (4 episodes per source: the probe needs train, val and test episodes, and stage 1
     keeps 2 for validation). Its manifest says `tiny`, and every job below passes data.mini_scale=tiny: a job
     asking for another scale would rebuild the corpus at that scale (the default one: minutes)."""
-    from gala_exp.data.mini import corpus
+    from gala_exp.synth.mini import corpus
 
     corpus.ensure_corpus(root, seed=0, scale="tiny", progress=False, workers=1)
 

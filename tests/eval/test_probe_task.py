@@ -1,4 +1,4 @@
-"""The probe task's bookkeeping and inputs (gala_exp.tasks.probe, gala_exp.eval.probe, gala_exp.eval.sources): which
+"""The probe task's bookkeeping and inputs (gala_exp.tasks.probe, gala_exp.eval.probe, gala_exp.sources): which
 stage-1 models it probes, how it loads them, and the App. B numbers its config pins."""
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ def test_stage1_sources():
 def test_load_stage1_rebuilds_from_the_run_config_and_loads_strictly(tmp_path):
     from omegaconf import OmegaConf
 
-    from gala_exp.eval.sources import load_stage1
+    from gala_exp.sources import load_stage1
 
     run = tmp_path / "run"
     (run / ".hydra").mkdir(parents=True)

@@ -127,7 +127,7 @@ def test_missing_fingerprint_file_is_named(tmp_path):
 
 
 def test_data_contract_is_read_from_the_resolved_config(tmp_path):
-    from gala_exp.data.mini.corpus import CORPUS_VERSION
+    from gala_exp.synth.mini.corpus import CORPUS_VERSION
 
     cfg = compose_config(["experiment=zoo_publish", "model=gala"], tmp_path=tmp_path)
     data = OmegaConf.to_container(cfg.data, resolve=True)

@@ -407,7 +407,7 @@ class GalaDataModule(pl.LightningDataModule):
         root = parents.pop()
         if not missing and not (root / "corpus.json").is_file():
             return
-        from gala_exp.data.mini.corpus import ensure_corpus
+        from gala_exp.synth.mini.corpus import ensure_corpus
 
         if missing:
             log.info("building the mini corpus under %s (first use; a few minutes)", root)
@@ -641,7 +641,7 @@ class GalaDataModule(pl.LightningDataModule):
         return {**batch, "image": image, "image_mask": mask}
 
     def _setup_stage2(self) -> None:
-        from gala_exp.data.stage2 import ActionNormalizer, GR1VideoTransform, Stage2Batcher, embodiment_slots
+        from gala_exp.processors.stage2 import ActionNormalizer, GR1VideoTransform, Stage2Batcher, embodiment_slots
 
         state_keys, action_keys = self.stage2_keys()
         meta = self._stage2_metadata

@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from gala_exp.data.lerobot import LeRobotSource
+    from gala_exp.lerobot import LeRobotSource
 
 log = logging.getLogger(__name__)
 

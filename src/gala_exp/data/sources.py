@@ -146,7 +146,7 @@ class PairSource:
 
     def __init__(self, cfg: SourceConfig, *, dataset_id: int, embodiment_id: int) -> None:
         from gala_exp import embodiments
-        from gala_exp.data.lerobot import open_dataset
+        from gala_exp.lerobot import open_dataset
 
         spec = cfg.spec
         self.cfg, self.spec, self.name = cfg, spec, spec.name

@@ -15,7 +15,7 @@ with a ``name``, the ``split`` it measures and a ``protocol`` sentence — what 
 number (:func:`card_metrics`). ``recon`` is :class:`gala_exp.eval.recon.ReconEvaluator`; ``motion_probe`` is
 :class:`MotionProbeEvaluator` (App. B's probe on the frozen model, through :mod:`gala_exp.eval.probe`).
 
-Both sources go through :func:`gala_exp.eval.sources.load_stage1`, as the motion probe's do.
+Both sources go through :func:`gala_exp.sources.load_stage1`, as the motion probe's do.
 """
 
 from __future__ import annotations
@@ -67,10 +67,10 @@ def model_source(cfg: DictConfig) -> ModelSource:
 
 
 def load_model(source: ModelSource, cfg: DictConfig | None = None) -> torch.nn.Module:
-    """The model of ``source``, frozen and in eval mode (:func:`gala_exp.eval.sources.load_stage1`): a zoo entry
+    """The model of ``source``, frozen and in eval mode (:func:`gala_exp.sources.load_stage1`): a zoo entry
     (hash-checked, strict), or a checkpoint rebuilt from its run's composed config (``cfg.ckpt_config`` overrides
     where that config is) and loaded strictly."""
-    from gala_exp.eval.sources import ZOO_PREFIX, load_stage1
+    from gala_exp.sources import ZOO_PREFIX, load_stage1
 
     if source.zoo is not None:
         return load_stage1(ZOO_PREFIX + source.zoo)

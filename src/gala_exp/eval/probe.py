@@ -9,7 +9,7 @@ What the ``probe`` task (:mod:`gala_exp.tasks.probe`) and the ``motion_probe`` e
    it: a re-run sweep resumes, only missing, failed or stale jobs (e.g. a zoo entry republished since) are
    computed again; ``probe.rerun=true`` forces the work.
 2. Load the frozen stage-1 model of ``probe.method`` (:func:`stage1_sources`, then
-   :func:`gala_exp.eval.sources.load_stage1`): a Lightning checkpoint rebuilt from the config of the run that wrote
+   :func:`gala_exp.sources.load_stage1`): a Lightning checkpoint rebuilt from the config of the run that wrote
    it, or a zoo entry (``gala_exp.zoo.load``). OPFA also loads GALA w/o PC, whose visual latent it is paired with.
 3. Build ``cfg.data`` with ``stage=probe`` (App. B's train/val/test proportions), no augmentation, and the fixed
    ``probe.embedding_seed`` for on-device draws, so the three probe seeds share one split and one embedding cache.
@@ -38,7 +38,7 @@ import hydra
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from gala_exp.eval.sources import ZOO_PREFIX, load_stage1
+from gala_exp.sources import ZOO_PREFIX, load_stage1
 from gala_exp.trainer import build_trainer, instantiate_nodes
 
 log = logging.getLogger(__name__)

@@ -19,7 +19,7 @@ only when some job has it: a probe split without grippers has no gripper column,
 
 CLI: ``python -m gala_exp.eval.tables <sweep_dir> [--out DIR] [--metrics a b ...] [--ignore seed ...]``.
 Simulation (App. C): ``python -m gala_exp.eval.tables --robocasa <run_dir> [<run_dir> ...]`` puts the per-task
-success of closed-loop runs (:mod:`gala_exp.eval.sim.protocol`'s ``per_task.csv``) beside GR00T N1.6's published
+success of closed-loop runs (:mod:`gala_exp.eval.rollout`'s ``per_task.csv``) beside GR00T N1.6's published
 column (:func:`robocasa_table`).
 Hydra hook: :class:`TableCallback` under ``hydra.callbacks`` writes the table when a multirun ends
 (``conf/experiment/probe_table.yaml``). Hydra raises before ``on_multirun_end`` when a job failed, so after a
@@ -321,8 +321,8 @@ def robocasa_table(run_dirs: Sequence[str | Path], out_dir: str | Path | None = 
 
     Writes ``robocasa_table.md`` and ``robocasa_table.csv`` in ``out_dir`` (default: the first run dir).
     """
-    from gala_exp.eval.sim.protocol import short_name
-    from gala_exp.eval.sim.robocasa_client import ROBOCASA_TASKS
+    from gala_exp.eval.rollout import short_name
+    from gala_exp.eval.robocasa import ROBOCASA_TASKS
 
     runs = [Path(d) for d in run_dirs]
     labels = list(labels or [r.name for r in runs])

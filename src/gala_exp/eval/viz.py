@@ -102,7 +102,7 @@ def embodiment_clouds(names: Sequence[str] | None = None, *, num_configs: int = 
 
 
 def _human_rows(emb, num_configs: int, num_points: int, gen: torch.Generator):
-    from gala_exp.data.mini.procedural_hand import ProceduralHand
+    from gala_exp.embodiments.procedural_hand import ProceduralHand
 
     rows = []
     for side in SIDES:

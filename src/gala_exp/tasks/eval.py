@@ -101,7 +101,7 @@ def _vla_source(cfg: DictConfig) -> str | None:
 
         from omegaconf import OmegaConf
 
-        from gala_exp.eval.sources import run_config_of
+        from gala_exp.sources import run_config_of
 
         path = Path(str(ckpt))
         if path.is_dir():  # a released-layout directory is a VLA by construction
@@ -133,7 +133,7 @@ def evaluate_policy(cfg: DictConfig) -> tuple[dict[str, float], str]:
                 raise ValueError(f"evaluate: both a stage-2 model ({vla_source}) and policy= are given; pass one")
             import functools
 
-            from gala_exp.eval.sim.vla_policy import VLAPolicy
+            from gala_exp.policies.vla import VLAPolicy
 
             policy = functools.partial(VLAPolicy, module=vla_source, config=cfg.get("ckpt_config"), seed=int(cfg.seed))
             label = f"VLA {vla_source}"

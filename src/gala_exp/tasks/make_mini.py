@@ -6,7 +6,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from gala_exp.data.mini.corpus import SOURCES, build_corpus, dir_bytes, is_complete, load_manifest
+from gala_exp.synth.mini.corpus import SOURCES, build_corpus, dir_bytes, is_complete, load_manifest
 
 __all__ = ["make_mini_task"]
 

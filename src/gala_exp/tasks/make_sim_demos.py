@@ -1,5 +1,5 @@
 """The `make_sim_demos` task (`python run.py experiment=make_sim_demos`): scripted demonstrations of the embedded
-GR-1 suite as LeRobot v2.0 GR00T datasets, one per task (:mod:`gala_exp.eval.sim.demos`)."""
+GR-1 suite as LeRobot v2.0 GR00T datasets, one per task (:mod:`gala_exp.synth.sim_demos`)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from typing import Any
 import hydra
 from omegaconf import DictConfig
 
-from gala_exp.eval.sim.demos import make_demos
+from gala_exp.synth.sim_demos import make_demos
 
 __all__ = ["make_sim_demos_task"]
 

@@ -47,7 +47,7 @@ _FROM_CONFIG = ("image_size", "num_views", "num_points", "num_keypoints", "nativ
 
 def data_contract(data: Mapping[str, Any], *, corpus: str | None) -> dict[str, Any]:
     """The contract of the resolved data config ``data`` (``cfg.data``), ``corpus`` being its name (the ``data``
-    group choice). The ``corpus_*`` fields are the generated mini corpus's (``gala_exp.data.mini.corpus``:
+    group choice). The ``corpus_*`` fields are the generated mini corpus's (``gala_exp.synth.mini.corpus``:
     ``CORPUS_VERSION``, ``data.mini_seed``, ``data.mini_scale``) when the config builds it
     (``build_if_missing``), else None: a real dataset has no generator version or seed. ``frames`` is the batch
     contract's frame order (``gala_exp.batch.FRAMES``): the pair is (t, t + k), k = round(goal_offset_s * fps)."""
@@ -60,7 +60,7 @@ def data_contract(data: Mapping[str, Any], *, corpus: str | None) -> dict[str, A
     generated = bool(data.get("build_if_missing"))
     version = None
     if generated:
-        from gala_exp.data.mini.corpus import CORPUS_VERSION
+        from gala_exp.synth.mini.corpus import CORPUS_VERSION
 
         version = CORPUS_VERSION
     out: dict[str, Any] = {
@@ -175,7 +175,7 @@ def finished_run(ckpt_path: str, cfg: DictConfig) -> tuple[dict[str, Any], str, 
     card then records the run's own git sha (its metrics.json), not the publishing checkout's."""
     import json
 
-    from gala_exp.eval.sources import run_config_of
+    from gala_exp.sources import run_config_of
 
     ckpt = Path(ckpt_path)
     if not ckpt.is_file():

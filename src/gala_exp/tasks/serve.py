@@ -1,7 +1,7 @@
 """The `serve` task: serve ``cfg.policy`` over GR00T's policy-server protocol until a client calls ``kill``.
 
 ``python run.py experiment=serve_policy [policy=random|constant|replay] [server.port=5555]`` (settings:
-``conf/experiment/serve_policy.yaml``; protocol: :mod:`gala_exp.eval.sim.server`). Returns the request and error
+``conf/experiment/serve_policy.yaml``; protocol: :mod:`gala_exp.policies.server`). Returns the request and error
 counts, which ``metrics.json`` records when the server stops.
 """
 
@@ -11,7 +11,7 @@ import logging
 
 import hydra
 
-from gala_exp.eval.sim.server import serve
+from gala_exp.policies.server import serve
 
 log = logging.getLogger(__name__)
 

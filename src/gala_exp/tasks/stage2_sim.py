@@ -5,7 +5,7 @@ VLA offline, then in closed loop in the simulator — one row of ``experiment=ap
 
     fit (experiment=stage2, model/tokenizer=<method>) ──► checkpoint
         ──► cfg.offline (gala_exp.eval.vla_offline): denoised action error beside its baselines, bridge accuracy
-        ──► cfg.evaluator (sim_mini) with the checkpoint as a policy (gala_exp.eval.sim.vla_policy, one copy per
+        ──► cfg.evaluator (sim_mini) with the checkpoint as a policy (gala_exp.policies.vla, one copy per
             episode worker): success per task with Wilson intervals, videos
         ──► metrics.json: offline/<metric> + the simulator's success_rate, success_rate/<task>, ...
 
@@ -45,7 +45,7 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], str]:
         results = offline(model=model, cfg=cfg, source=ModelSource(ckpt_path=str(ckpt)))
         metrics.update({f"offline/{k}": float(v) for k, v in results.items()})
         del model
-    from gala_exp.eval.sim.vla_policy import VLAPolicy
+    from gala_exp.policies.vla import VLAPolicy
 
     evaluator = hydra.utils.instantiate(cfg.evaluator, _convert_="all")
     policy = functools.partial(VLAPolicy, module=str(ckpt), seed=int(cfg.seed))  # its run's config rebuilds it

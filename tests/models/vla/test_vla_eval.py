@@ -96,7 +96,7 @@ def test_offline_evaluator_refuses_a_stage1_model_and_stage1_data(trained, tmp_p
 
 
 def test_a_released_layout_directory_is_a_policy_module(trained, tmp_path, one_thread):
-    from gala_exp.eval.sim.vla_policy import load_vla_module
+    from gala_exp.policies.vla import load_vla_module
     from gala_exp.models.vla.module import VLAModule
 
     module, cfg = trained

@@ -1,0 +1,264 @@
+"""The robosuite side of the embedded GR-1 tabletop suite: one ``ManipulationEnv`` subclass for every task.
+
+:class:`TabletopScene` builds, from a :class:`~gala_exp.envs.tasks.TaskSpec`, robosuite's ``TableArena``, the
+``GR1FixedLowerBody`` robot with its Fourier hands under the BASIC composite controller (arms, torso and head as
+absolute ``JOINT_POSITION`` parts: :func:`controller_config`), a source slab (plate / cutting board / placemat /
+tray: robosuite ``CylinderObject`` / ``BoxObject``), a receptacle (robosuite ``Bin`` composites, or the
+:class:`LiddedBox`) and robosuite's ``CanObject``, placed per reset by a ``SequentialCompositeSampler`` of
+``UniformRandomSampler``s drawing from ``self.rng`` (so seeding that generator seeds the layout). The source and
+receptacle regions are disjoint by construction (their rotated footprints never meet: tested), so the samplers'
+own overlap test — circumscribed circles, which rejects most layouts of a long tray beside a box — is off for the
+receptacle.
+
+Success (:meth:`TabletopScene.success_terms`, the environment's own check) = the object's centre lies inside the
+receptacle's inner walls (in the receptacle's own frame, which may have been pushed), between its floor and its rim
+plus half the object's height, the object touches the receptacle, no geom of either hand touches the object, and,
+for a closing task, the lid's hinge angle is below ``LID_CLOSED_RAD``.
+
+*Readings* (RoboCasa's scenes are not available here): table top at ``TABLE_TOP_Z`` = 0.85 m (a kitchen counter;
+at robosuite's 0.8 m the expert needs > 0.6 rad of waist pitch), 0.8 x 1.2 m, robot at robosuite's own table offset
+(pelvis at x = -0.55); the receptacles are robosuite ``Bin`` composites with opaque walls.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+
+import numpy as np
+
+from robosuite.controllers import load_composite_controller_config
+from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
+from robosuite.models.arenas import TableArena
+from robosuite.models.objects import Bin, BoxObject, CanObject, CompositeBodyObject, CylinderObject
+from robosuite.models.tasks import ManipulationTask
+from robosuite.utils.mjcf_utils import CustomMaterial, array_to_string
+from robosuite.utils.placement_samplers import SequentialCompositeSampler, UniformRandomSampler
+
+from gala_exp.envs.tasks import TaskSpec
+
+
+class _KnownRobosuiteNotes(logging.Filter):
+    """Drop robosuite's per-build notes that say nothing here: GR1FixedLowerBody has no base and no legs (so the
+    BASIC composite config's parts for them are skipped, by design), and the controller file it loaded. Every other
+    robosuite message passes."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        msg = record.getMessage()
+        return not ("but the robot does not have this component" in msg
+                    or msg.startswith("Loading controller configuration from"))
+
+
+logging.getLogger("robosuite_logs").addFilter(_KnownRobosuiteNotes())
+
+__all__ = ["LID_CLOSED_RAD", "LID_OPEN_RAD", "ROBOT", "TABLE_TOP_Z", "LiddedBox", "TabletopScene",
+           "controller_config"]
+
+ROBOT = "GR1FixedLowerBody"
+TABLE_TOP_Z = 0.85
+TABLE_SIZE = (0.8, 1.2, 0.05)
+LID_OPEN_RAD = 1.9  # the lid rests on its joint limit, ~19 degrees past vertical, leaning outwards
+LID_CLOSED_RAD = 0.15  # ~9 degrees: "closed" (the lid lies on the walls at 0)
+#: source kind -> (half sizes x, y, z in metres — the plate: radius, radius, half height — , robosuite texture)
+SOURCE_SIZES = {"plate": ((0.085, 0.085, 0.006), "Ceramic"), "cutting_board": ((0.11, 0.08, 0.009), "WoodLight"),
+                "placemat": ((0.12, 0.09, 0.002), "FeltGray"), "tray": ((0.10, 0.085, 0.006), "SteelBrushed")}
+SOURCE_ROTATION = (-0.15, 0.15)  # rad about z, uniform
+RECEPTACLE_ROTATION = (-0.12, 0.12)
+#: receptacle kind -> (outer size x, y, z in metres, wall thickness, rgba)
+RECEPTACLE_SIZES = {
+    "bin": ((0.17, 0.17, 0.07), 0.008, (0.35, 0.22, 0.12, 1.0)),
+    "pan": ((0.19, 0.19, 0.035), 0.006, (0.18, 0.18, 0.2, 1.0)),
+    "basket": ((0.16, 0.19, 0.09), 0.008, (0.72, 0.55, 0.32, 1.0)),
+    "lidded_box": ((0.15, 0.15, 0.10), 0.008, (0.2, 0.35, 0.6, 1.0)),
+}
+
+
+def controller_config(kp: float = 1000.0) -> dict:
+    """robosuite's BASIC composite config for GR1FixedLowerBody with arms, torso and head as absolute
+    ``JOINT_POSITION`` parts (fixed impedance ``kp``, critically damped); the hands keep BASIC's GRIP controllers.
+    Action layout (32): right arm 0:7, left arm 7:14, torso 14:17, head 17:20, right hand 20:26, left hand 26:32."""
+    cfg = copy.deepcopy(load_composite_controller_config(controller="BASIC", robot=ROBOT))
+    for part in ("right", "left", "torso", "head"):
+        old = cfg["body_parts"][part]
+        new = {"type": "JOINT_POSITION", "input_type": "absolute", "impedance_mode": "fixed", "kp": kp,
+               "damping_ratio": 1.0, "input_max": 1, "input_min": -1, "output_max": 1, "output_min": -1,
+               "interpolation": None}
+        if "gripper" in old:
+            new["gripper"] = old["gripper"]
+        cfg["body_parts"][part] = new
+    return cfg
+
+
+def _material(name: str, texture: str, repeat: str = "1 1") -> CustomMaterial:
+    return CustomMaterial(texture=texture, tex_name=f"{name}_tex", mat_name=f"{name}_mat",
+                          tex_attrib={"type": "cube"}, mat_attrib={"texrepeat": repeat, "specular": "0.2",
+                                                                  "shininess": "0.1"})
+
+
+class LiddedBox(CompositeBodyObject):
+    """An open box (robosuite ``Bin``) with a ``BoxObject`` lid on a hinge along the box's +y top edge.
+
+    The hinge angle is 0 with the lid lying on the walls and grows as the lid's free (-y) edge lifts; its range is
+    [0, ``open_limit``], and past 90 degrees gravity holds the lid open against the limit, so closing it means
+    pushing it back over the vertical (then it falls shut). Assembled as robosuite's ``HingedBoxObject`` is
+    (``CompositeBodyObject`` with ``body_joints``), whose base is a solid block.
+    """
+
+    def __init__(self, name: str, size=(0.15, 0.15, 0.10), wall: float = 0.008, lid_thickness: float = 0.01,
+                 rgba=(0.2, 0.35, 0.6, 1.0), open_limit: float = LID_OPEN_RAD + 0.05, density: float = 600.0):
+        self.size, self.wall, self.lid_thickness = np.asarray(size, float), float(wall), float(lid_thickness)
+        base = Bin(name="base", bin_size=self.size, wall_thickness=wall, transparent_walls=False, use_texture=False,
+                   rgba=rgba, density=density)
+        lid = BoxObject(name="lid", size=(self.size[0] / 2, self.size[1] / 2, lid_thickness / 2),
+                        rgba=(0.85, 0.65, 0.3, 1.0), density=300.0)
+        hinge = {"name": "lid_hinge", "type": "hinge", "axis": "-1 0 0",
+                 "pos": array_to_string([0.0, self.size[1] / 2, -lid_thickness / 2]), "limited": "true",
+                 "range": f"0 {open_limit}", "damping": "0.02", "armature": "0.0005"}
+        super().__init__(name=name, objects=[base, lid],
+                         object_locations=[np.zeros(3), np.array([0.0, 0.0, self.size[2] / 2 + lid_thickness / 2])],
+                         object_quats=[None, None], object_parents=[None, base.root_body],
+                         body_joints={lid.root_body: [hinge]})
+        self.lid_joint = self.naming_prefix + "lid_hinge"
+
+
+class TabletopScene(ManipulationEnv):
+    """A GR-1 tabletop pick-and-place (and close) task from a TaskSpec; see the module docstring.
+
+    Built with ``hard_reset=False`` (a reset re-places objects in the same compiled model: ~10x faster than a
+    rebuild, and set/get of the flattened MuJoCo state stays meaningful across resets) and ``ignore_done`` (the
+    gymnasium wrapper owns the step limit).
+    """
+
+    def __init__(self, spec: TaskSpec, *, render: bool = False, control_freq: int = 20, seed: int | None = None,
+                 kp: float = 1000.0):
+        self.spec = spec
+        self.table_offset = np.array((0.0, 0.0, TABLE_TOP_Z))
+        super().__init__(robots=ROBOT, controller_configs=controller_config(kp), initialization_noise=None,
+                         use_camera_obs=False, has_renderer=False, has_offscreen_renderer=render,
+                         render_camera=None, control_freq=control_freq, horizon=10**9, ignore_done=True,
+                         hard_reset=False, renderer="mujoco", seed=seed)
+
+    # ---------------------------------------------------------------------------------------------- model
+    def _make_source(self):
+        kind, n = self.spec.source, "source"
+        size, tex = SOURCE_SIZES[kind]
+        if kind == "plate":
+            return CylinderObject(n, size=(size[0], size[2]), material=_material(n, tex), density=1500,
+                                  friction=(1.0, 0.005, 0.0001))
+        return BoxObject(n, size=size, material=_material(n, tex), density=1500, friction=(1.0, 0.005, 0.0001))
+
+    def _make_receptacle(self):
+        kind = self.spec.receptacle
+        size, wall, rgba = RECEPTACLE_SIZES[kind]
+        if kind == "lidded_box":
+            return LiddedBox("receptacle", size=size, wall=wall, rgba=rgba)
+        return Bin("receptacle", bin_size=size, wall_thickness=wall, transparent_walls=False, use_texture=False,
+                   rgba=rgba, density=800.0)
+
+    def _load_model(self):
+        super()._load_model()
+        robot = self.robots[0].robot_model
+        robot.set_base_xpos(robot.base_xpos_offset["table"](TABLE_SIZE[0]))
+        arena = TableArena(table_full_size=TABLE_SIZE, table_offset=self.table_offset)
+        arena.set_origin([0, 0, 0])
+        self.source = self._make_source()
+        self.receptacle = self._make_receptacle()
+        if self.spec.obj != "can":
+            raise ValueError(f"{self.spec.id}: only the can is supported as the object (got {self.spec.obj!r})")
+        self.obj = CanObject("object")
+        self.model = ManipulationTask(mujoco_arena=arena, mujoco_robots=[robot],
+                                      mujoco_objects=[self.source, self.receptacle, self.obj])
+        (sx, sy), (rx, ry) = self.spec.source_region, self.spec.receptacle_region
+        z = self.table_offset
+        sampler = SequentialCompositeSampler("layout")
+        sampler.append_sampler(UniformRandomSampler(
+            "source_sampler", mujoco_objects=self.source, x_range=sx, y_range=sy, rotation=SOURCE_ROTATION,
+            ensure_object_boundary_in_range=False, ensure_valid_placement=True, reference_pos=z, z_offset=0.001,
+            rng=self.rng))
+        sampler.append_sampler(UniformRandomSampler(
+            "receptacle_sampler", mujoco_objects=self.receptacle, x_range=rx, y_range=ry, rotation=RECEPTACLE_ROTATION,
+            ensure_object_boundary_in_range=False, ensure_valid_placement=False, reference_pos=z, z_offset=0.001,
+            rng=self.rng))
+        o = self.spec.object_offset
+        sampler.append_sampler(UniformRandomSampler(
+            "object_sampler", mujoco_objects=self.obj, x_range=(-o, o), y_range=(-o, o), rotation=None,
+            ensure_object_boundary_in_range=False, ensure_valid_placement=False, z_offset=0.002, rng=self.rng),
+            sample_args={"reference": self.source.name, "on_top": True})
+        self.placement_initializer = sampler
+
+    def _setup_references(self):
+        super()._setup_references()
+        m = self.sim.model
+        self.obj_body_id = m.body_name2id(self.obj.root_body)
+        self.receptacle_body_id = m.body_name2id(self.receptacle.root_body)
+        self.source_body_id = m.body_name2id(self.source.root_body)
+        self.lid_qpos_addr = (m.get_joint_qpos_addr(self.receptacle.lid_joint)
+                              if isinstance(self.receptacle, LiddedBox) else None)
+        grippers = self.robots[0].gripper
+        ids = lambda names: np.array(sorted(m.geom_name2id(g) for g in names), dtype=np.int64)
+        self.hand_geom_ids = ids([g for arm in ("right", "left") for g in grippers[arm].contact_geoms])
+        self.obj_geom_ids = ids(self.obj.contact_geoms)
+        self.receptacle_geom_ids = ids(self.receptacle.contact_geoms)
+        # the can's model says its bottom is 6 cm below its centre, its collision mesh 4.07 cm: place it by the mesh
+        self.obj_half_height = float(max(m.geom_size[i][2] for i in self.obj_geom_ids))
+        self.placement_initializer.samplers["object_sampler"].z_offset = (
+            0.002 + self.obj_half_height + float(self.obj.bottom_offset[2]))
+
+    def touching(self, geoms_a: np.ndarray, geoms_b: np.ndarray) -> bool:
+        """Whether any active contact joins a geom id of ``geoms_a`` to one of ``geoms_b`` (either order)."""
+        d = self.sim.data._data
+        n = d.ncon
+        if n == 0:
+            return False
+        g1, g2 = d.contact.geom1[:n], d.contact.geom2[:n]
+        a1, b1 = np.isin(g1, geoms_a), np.isin(g1, geoms_b)
+        a2, b2 = np.isin(g2, geoms_a), np.isin(g2, geoms_b)
+        return bool(np.any((a1 & b2) | (b1 & a2)))
+
+    def _reset_internal(self):
+        super()._reset_internal()
+        for pos, quat, obj in self.placement_initializer.sample().values():
+            self.sim.data.set_joint_qpos(obj.joints[0], np.concatenate([np.array(pos), np.array(quat)]))
+        if self.lid_qpos_addr is not None:
+            self.sim.data.qpos[self.lid_qpos_addr] = LID_OPEN_RAD
+        self.sim.forward()
+
+    def reward(self, action=None) -> float:
+        return float(self._check_success())
+
+    # ---------------------------------------------------------------------------------------------- success
+    def receptacle_frame(self) -> tuple[np.ndarray, np.ndarray]:
+        """(centre (3,), rotation (3, 3)) of the receptacle body in the world."""
+        d = self.sim.data
+        return np.array(d.body_xpos[self.receptacle_body_id]), np.array(d.body_xmat[self.receptacle_body_id]).reshape(3, 3)
+
+    def receptacle_interior(self) -> tuple[np.ndarray, np.ndarray]:
+        """The inner box in the receptacle's frame: (low (3,), high (3,)) — walls, floor top, rim + half the can."""
+        size, wall = (self.receptacle.size, self.receptacle.wall) if isinstance(self.receptacle, LiddedBox) else (
+            self.receptacle.bin_size, self.receptacle.wall_thickness)
+        half_obj = self.obj_half_height
+        inner = np.asarray(size) / 2 - wall
+        low = np.array([-inner[0], -inner[1], -size[2] / 2 + wall])
+        high = np.array([inner[0], inner[1], size[2] / 2 + half_obj])
+        return low, high
+
+    def object_pos(self) -> np.ndarray:
+        return np.array(self.sim.data.body_xpos[self.obj_body_id])
+
+    def lid_angle(self) -> float | None:
+        return None if self.lid_qpos_addr is None else float(self.sim.data.qpos[self.lid_qpos_addr])
+
+    def success_terms(self) -> dict[str, bool]:
+        """The parts of the success check (module docstring), each a bool."""
+        c, rot = self.receptacle_frame()
+        local = rot.T @ (self.object_pos() - c)
+        low, high = self.receptacle_interior()
+        terms = {"in_receptacle": bool(np.all(local >= low) and np.all(local <= high)
+                                       and self.touching(self.obj_geom_ids, self.receptacle_geom_ids)),
+                 "released": not self.touching(self.obj_geom_ids, self.hand_geom_ids)}
+        if self.spec.close_lid:
+            terms["lid_closed"] = bool(self.lid_angle() < LID_CLOSED_RAD)
+        return terms
+
+    def _check_success(self) -> bool:
+        return all(self.success_terms().values())

@@ -1,0 +1,478 @@
+"""App. C's closed-loop protocol: :func:`evaluate` a policy on simulated tasks, per-task success and their mean.
+
+::
+
+    for task in tasks, episode in range(episodes):            (in worker processes when workers > 0)
+        obs = env.reset(seed=episode_seed(seed, task, episode)); policy.reset(seed=...)
+        repeat until success, termination or max_steps (720) env steps:
+            chunk = policy.get_action(obs)                      {"action.<part>": (16, d)}
+            execute actions 0..action_steps-1 of it whole       (16: n_action_steps of App. C / GR00T)
+            success |= info["success"] at every executed step   (OR-accumulated per env step in the chunk)
+    -> episodes.jsonl (one line per episode, appended as it ends) -> per_task.{md,csv}, success.png, metrics.json
+
+Readings (App. C is silent): success is OR-accumulated over every executed env step, and the episode ends at the
+end of the chunk in which it first appeared (GR00T's MultiStepWrapper does the same); a chunk is cut short only by
+the env terminating or truncating, or by ``max_steps``. An episode whose env (or policy) raises is recorded as a
+failure with its error and counts in n; a policy server that stops answering aborts the evaluation instead
+(:class:`~gala_exp.policies.server.PolicyServerTimeout`), since every later episode would fail the same way.
+An env with ``skip_next_frame()`` (the embedded suite) renders only the steps after which the policy is queried
+(the last of each chunk), except in the episodes recorded as video; the policy sees the same observations.
+
+Resuming: ``episodes.jsonl`` in ``out_dir`` is append-only, one complete JSON line per finished episode, written by
+the main process alone; a torn last line (a kill mid-write) is dropped. Running again with the same settings skips
+the (task, episode) pairs already there, so a killed evaluation continues where it stopped; other settings are
+refused (``eval_config.json``). Each episode's seed depends only on (seed, task, episode), so serial and parallel
+runs of a deterministic policy give the same records.
+
+Light on purpose: numpy, gymnasium's API and the stdlib. matplotlib (the plot), PyAV (videos) and tqdm (the
+progress bar) are imported lazily, and each is skipped with a warning where missing, so this module runs inside
+RoboCasa's own environment (:mod:`gala_exp.eval.robocasa`).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import math
+import os
+import re
+import sys
+import time
+import traceback
+import zlib
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+__all__ = ["ACTION_STEPS", "MAX_STEPS", "EpisodeResult", "episode_seed", "evaluate", "load_records", "run_episode",
+           "short_name", "summarize", "wilson_interval", "write_outputs"]
+
+MAX_STEPS = 720  # App. C: "Each episode is limited to 720 simulation steps"
+ACTION_STEPS = 16  # App. C / DESIGN §10: an action chunk of 16 executed whole
+EPISODES_FILE = "episodes.jsonl"
+CONFIG_FILE = "eval_config.json"
+Z95 = 1.959963984540054  # the standard normal's 97.5% quantile
+
+
+@dataclass
+class EpisodeResult:
+    """One episode: ``success`` (OR-accumulated), ``steps`` executed, ``success_step`` (1-based env step at which
+    success first showed, or None), ``error`` (the exception that ended it, or None)."""
+
+    task: str
+    episode: int
+    seed: int
+    success: bool
+    steps: int = 0
+    chunks: int = 0
+    success_step: int | None = None
+    instruction: str = ""
+    error: str | None = None
+    seconds: float = 0.0
+    video: str | None = None
+
+
+def episode_seed(seed: int, task: str, episode: int) -> int:
+    """The env seed of one episode: depends only on (seed, task name, episode index), not on order or worker."""
+    return int(np.random.SeedSequence([int(seed), zlib.crc32(task.encode()), int(episode)]).generate_state(1)[0])
+
+
+def short_name(task: str) -> str:
+    """``gr1_unified/PnPCanToDrawerClose_GR1ArmsAndWaistFourierHands_Env`` -> ``PnPCanToDrawerClose``."""
+    return task.split("/")[-1].removesuffix("_GR1ArmsAndWaistFourierHands_Env")
+
+
+def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (95% by default); (0, 1) when n = 0."""
+    if n <= 0:
+        return 0.0, 1.0
+    p = successes / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z / denom * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def _instruction(obs: Mapping[str, Any], key: str) -> str:
+    v = obs.get(key, "")
+    if isinstance(v, (list, tuple, np.ndarray)):
+        v = np.asarray(v).ravel()
+        v = v[0] if v.size else ""
+    return str(v)
+
+
+def _slug(text: str, n: int = 60) -> str:
+    return re.sub(r"[^a-z0-9]+", "_", text.lower()).strip("_")[:n] or "no_instruction"
+
+
+def run_episode(env, policy, *, task: str, episode: int, seed: int, max_steps: int = MAX_STEPS,
+                action_steps: int = ACTION_STEPS, video_key: str | None = None,
+                language_key: str = "annotation.human.coarse_action") -> tuple[EpisodeResult, list[np.ndarray]]:
+    """One closed-loop episode (module docstring). Returns the record and, when ``video_key`` is given, the
+    frames seen (the reset frame, then one per env step). Exceptions propagate (the caller records them).
+
+    A policy with a ``bind_env(env)`` method (the scripted experts, which read privileged simulator state) is
+    bound to the episode's env before the reset."""
+    start = time.time()
+    s = episode_seed(seed, task, episode)
+    bind = getattr(policy, "bind_env", None)
+    if bind is not None:  # an in-process policy that reads privileged state (the scripted experts)
+        bind(env)
+    obs, _info = env.reset(seed=s)
+    reset = getattr(policy, "reset", None)
+    if reset is not None:
+        try:
+            reset(seed=s)
+        except TypeError:  # a policy whose reset takes no seed
+            reset()
+    rec = EpisodeResult(task, episode, s, False, instruction=_instruction(obs, language_key))
+    frames = [np.asarray(obs[video_key])] if video_key and video_key in obs else []
+    # an env that can skip rendering (the embedded suite) renders only where the policy looks, unless recording
+    skip = getattr(getattr(env, "unwrapped", env), "skip_next_frame", None)
+    lazy_frames = callable(skip) and not frames
+    done = False
+    while rec.steps < max_steps and not done and not rec.success:
+        chunk = policy.get_action(obs)
+        if not chunk:
+            raise ValueError("the policy returned no action")
+        for k, v in chunk.items():
+            if np.ndim(v) < 2 or len(v) < action_steps:
+                raise ValueError(f"{k}: an action chunk needs >= {action_steps} steps (action_steps), got shape "
+                                 f"{np.shape(v)}")
+        rec.chunks += 1
+        for i in range(action_steps):
+            if rec.steps >= max_steps:
+                break
+            if lazy_frames and i < action_steps - 1:
+                skip()  # no frame for a step the policy does not look at (the chunk's last one it does)
+            obs, _reward, terminated, truncated, info = env.step({k: np.asarray(v[i]) for k, v in chunk.items()})
+            rec.steps += 1
+            if frames:
+                frames.append(np.asarray(obs[video_key]))
+            if bool(np.any(info.get("success", False))) and not rec.success:
+                rec.success, rec.success_step = True, rec.steps
+            if terminated or truncated:
+                done = True
+                break
+    rec.seconds = time.time() - start
+    return rec, frames
+
+
+# ---------------------------------------------------------------------------------------------------- workers
+_WORKER: dict[str, Any] = {}
+
+
+def die_with_parent() -> None:
+    """Linux: this worker process gets SIGTERM when its parent dies (a killed evaluation or demo run must not
+    leave workers rendering and writing on their own). Elsewhere a no-op."""
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+            import signal
+
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signal.SIGTERM))  # 1 = PR_SET_PDEATHSIG
+        except OSError:  # no libc by that name: keep the default
+            pass
+
+
+def _init_worker(env_factory: Callable[[str], Any], policy: Any, settings: dict) -> None:
+    die_with_parent()
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    _WORKER.clear()
+    _WORKER.update(env_factory=env_factory, policy=policy() if _is_factory(policy) else policy, envs={},
+                   settings=settings)
+
+
+def _is_factory(policy: Any) -> bool:
+    return callable(policy) and not hasattr(policy, "get_action")
+
+
+def _write_video(path: Path, frames: list[np.ndarray], fps: float) -> str | None:
+    try:
+        from gala_exp.lerobot.video import encode_video
+    except ImportError as exc:  # RoboCasa's environment without PyAV / pyarrow
+        log.warning("no video written (%s): pip install av pyarrow", exc)
+        return None
+    arr = np.stack(frames).astype(np.uint8)
+    h, w = arr.shape[1] - arr.shape[1] % 2, arr.shape[2] - arr.shape[2] % 2  # yuv420p needs even sizes
+    encode_video(path, np.ascontiguousarray(arr[:, :h, :w]), fps)
+    return str(path)
+
+
+def _episode_job(task: str, episode: int) -> dict:
+    """Run one episode in this process's worker state; never raises except for a dead policy server."""
+    w, st = _WORKER, _WORKER["settings"]
+    want_video = episode < st["videos_per_task"] and st["video_key"] is not None
+    start = time.time()
+    try:
+        env = w["envs"].get(task)
+        if env is None:
+            env = w["envs"][task] = w["env_factory"](task)
+        rec, frames = run_episode(env, w["policy"], task=task, episode=episode, seed=st["seed"],
+                                  max_steps=st["max_steps"], action_steps=st["action_steps"],
+                                  video_key=st["video_key"] if want_video else None, language_key=st["language_key"])
+    except Exception as exc:
+        if type(exc).__name__ == "PolicyServerTimeout":
+            raise
+        bad = w["envs"].pop(task, None)
+        try:
+            if bad is not None:
+                bad.close()
+        except Exception:  # noqa: BLE001
+            pass
+        tb = traceback.format_exception_only(type(exc), exc)[-1].strip()
+        return asdict(EpisodeResult(task, episode, episode_seed(st["seed"], task, episode), False, error=tb,
+                                    seconds=time.time() - start))
+    if frames:
+        name = f"ep{episode:03d}_{'success' if rec.success else 'failure'}_{_slug(rec.instruction)}.mp4"
+        try:
+            rec.video = _write_video(Path(st["out_dir"]) / "videos" / short_name(task) / name, frames, st["fps"])
+        except Exception as exc:  # noqa: BLE001 - a video is a picture of the result, not the result
+            log.warning("video of %s episode %d not written: %s", task, episode, exc)
+    return asdict(rec)
+
+
+# ---------------------------------------------------------------------------------------------------- records
+def load_records(path: str | Path, *, repair: bool = False) -> list[dict]:
+    """Every complete line of an episodes.jsonl; a torn last line is ignored (and cut off when ``repair``)."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    data = path.read_bytes()
+    good_end = data.rfind(b"\n") + 1
+    records = []
+    for line in data[:good_end].splitlines():
+        if line.strip():
+            try:
+                records.append(json.loads(line))
+            except json.JSONDecodeError:
+                log.warning("%s: skipping an unreadable line", path)
+    if good_end < len(data):
+        log.warning("%s: dropping a torn last line (%d bytes) from an interrupted run", path, len(data) - good_end)
+        if repair:
+            with path.open("r+b") as fh:
+                fh.truncate(good_end)
+    return records
+
+
+def _append(path: Path, record: dict) -> None:
+    line = (json.dumps(record, sort_keys=True) + "\n").encode()
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        os.write(fd, line)  # one write of one whole line: readers never see half a record (a kill aside)
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+class _Progress:
+    def __init__(self, total: int, initial: int, enabled: bool) -> None:
+        self.bar = None
+        self.n, self.total, self.enabled = initial, total, enabled
+        if enabled:
+            try:
+                from tqdm.auto import tqdm
+
+                self.bar = tqdm(total=total, initial=initial, desc="episodes", unit="ep", dynamic_ncols=True)
+            except ImportError:
+                pass
+
+    def update(self, successes: int) -> None:
+        self.n += 1
+        if self.bar is not None:
+            self.bar.set_postfix(success=successes)
+            self.bar.update(1)
+        elif self.enabled:
+            print(f"\repisodes {self.n}/{self.total} (successes {successes})", end="", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+        elif self.enabled:
+            print(file=sys.stderr)
+
+
+# ---------------------------------------------------------------------------------------------------- evaluate
+def evaluate(policy: Any, tasks: Sequence[str], episodes: int = 50, max_steps: int = MAX_STEPS,
+             action_steps: int = ACTION_STEPS, seed: int = 0, *, env_factory: Callable[[str], Any],
+             out_dir: str | Path, workers: int = 0, videos_per_task: int = 1, video_key: str | None = "video.ego_view",
+             language_key: str = "annotation.human.coarse_action", fps: float = 20.0, progress: bool = True,
+             mp_context: str = "spawn", reference: Mapping[str, float] | None = None) -> dict:
+    """Run App. C's protocol and write its outputs in ``out_dir``; returns the metrics dict of metrics.json.
+
+    Args:
+        policy: a Policy (``get_action``, ``get_modality_config``, ``reset``) or a zero-argument factory of one;
+            with ``workers > 0`` it is pickled into each worker (a PolicyClient reconnects there).
+        tasks: task ids ``env_factory`` understands (e.g. the 24 RoboCasa ``gr1_unified/...`` ids).
+        episodes: per task (App. C: 50). max_steps: env steps per episode (App. C: 720).
+        action_steps: actions executed per chunk (App. C: 16).
+        env_factory: ``task -> gymnasium env``, picklable (a module-level class or function); each worker keeps
+            one env per task and rebuilds it after it raised.
+        workers: 0 = in this process; N = N worker processes (``mp_context``: spawn, safe with EGL and ZMQ).
+        videos_per_task: the first this many episodes of each task are recorded from ``video_key`` (at ``fps``).
+        reference: optional published success rate per task, shown beside ours in the table.
+    """
+    if episodes < 1 or max_steps < 1 or action_steps < 1:
+        raise ValueError(f"episodes, max_steps and action_steps must be >= 1 (got {episodes}, {max_steps}, "
+                         f"{action_steps})")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    settings = {"seed": int(seed), "max_steps": int(max_steps), "action_steps": int(action_steps),
+                "videos_per_task": int(videos_per_task), "video_key": video_key, "language_key": language_key,
+                "fps": float(fps), "out_dir": str(out)}
+    protocol = {k: settings[k] for k in ("seed", "max_steps", "action_steps")}
+    cfg_path = out / CONFIG_FILE
+    if cfg_path.exists():
+        before = json.loads(cfg_path.read_text()).get("protocol", {})
+        if before != protocol:
+            raise ValueError(f"{out} holds episodes of another protocol ({before}, now {protocol}): use another "
+                             f"out_dir, or delete {EPISODES_FILE} to start over")
+    cfg_path.write_text(json.dumps({"protocol": protocol, "tasks": list(tasks), "episodes": int(episodes)}, indent=2))
+
+    jsonl = out / EPISODES_FILE
+    done = {(r["task"], int(r["episode"])) for r in load_records(jsonl, repair=True)}
+    todo = [(t, e) for t in tasks for e in range(episodes) if (t, e) not in done]
+    total = len(tasks) * episodes
+    if done:
+        log.info("resuming %s: %d of %d episodes already recorded", jsonl, total - len(todo), total)
+    successes = 0
+    bar = _Progress(total, total - len(todo), progress)
+    try:
+        if workers <= 0:
+            _init_worker(env_factory, policy, settings)
+            try:
+                for t, e in todo:
+                    rec = _episode_job(t, e)
+                    _append(jsonl, rec)
+                    successes += bool(rec["success"])
+                    bar.update(successes)
+            finally:
+                for env in _WORKER.get("envs", {}).values():
+                    env.close()
+                _WORKER.clear()
+        elif todo:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor, as_completed
+
+            with ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=mp.get_context(mp_context),
+                                     initializer=_init_worker, initargs=(env_factory, policy, settings)) as pool:
+                futures = [pool.submit(_episode_job, t, e) for t, e in todo]
+                try:
+                    for fut in as_completed(futures):
+                        rec = fut.result()
+                        _append(jsonl, rec)
+                        successes += bool(rec["success"])
+                        bar.update(successes)
+                except BaseException:
+                    for f in futures:
+                        f.cancel()
+                    raise
+    finally:
+        bar.close()
+    records = [r for r in load_records(jsonl) if r["task"] in set(tasks) and int(r["episode"]) < episodes]
+    summary = summarize(records, tasks)
+    metrics = write_outputs(summary, out, protocol={**protocol, "episodes": int(episodes)}, reference=reference)
+    return metrics
+
+
+# ---------------------------------------------------------------------------------------------------- outputs
+@dataclass
+class TaskSummary:
+    task: str
+    n: int
+    successes: int
+    errors: int
+    rate: float
+    low: float
+    high: float
+    instructions: list[str] = field(default_factory=list)
+
+
+def summarize(records: Sequence[Mapping[str, Any]], tasks: Sequence[str]) -> list[TaskSummary]:
+    """Per-task n, successes, errors, rate and Wilson 95% interval (first record per (task, episode) wins)."""
+    seen: dict[tuple[str, int], Mapping[str, Any]] = {}
+    for r in records:
+        seen.setdefault((r["task"], int(r["episode"])), r)
+    out = []
+    for t in tasks:
+        rs = [r for (tt, _), r in sorted(seen.items()) if tt == t]
+        k = sum(bool(r["success"]) for r in rs)
+        lo, hi = wilson_interval(k, len(rs))
+        out.append(TaskSummary(t, len(rs), k, sum(r.get("error") is not None for r in rs),
+                               k / len(rs) if rs else math.nan, lo, hi,
+                               sorted({r.get("instruction", "") for r in rs if r.get("instruction")})))
+    return out
+
+
+def write_outputs(summary: Sequence[TaskSummary], out_dir: str | Path, *, protocol: Mapping[str, Any] | None = None,
+                  reference: Mapping[str, float] | None = None) -> dict:
+    """``per_task.md``, ``per_task.csv``, ``success.png`` (bars with Wilson intervals) and ``metrics.json``."""
+    out = Path(out_dir)
+    rated = [s for s in summary if s.n > 0]
+    mean = float(np.mean([s.rate for s in rated])) if rated else math.nan  # App. C: unweighted over tasks
+    ref = dict(reference or {})
+    with (out / "per_task.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["task", "n", "successes", "errors", "success_rate", "wilson95_low", "wilson95_high",
+                    "reference_success_rate"])
+        for s in summary:
+            w.writerow([s.task, s.n, s.successes, s.errors, s.rate, s.low, s.high, ref.get(s.task, "")])
+    head = ["task", "n", "success rate", "Wilson 95%", "errors"] + (["published"] if ref else [])
+    lines = ["# Closed-loop success per task", "",
+             f"Protocol: {json.dumps(dict(protocol or {}))}; mean = unweighted over tasks (App. C).", "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for s in summary:
+        cells = [short_name(s.task), str(s.n), "n/a" if s.n == 0 else f"{s.rate:.3f}",
+                 f"[{s.low:.3f}, {s.high:.3f}]", str(s.errors)]
+        if ref:
+            cells.append(f"{ref[s.task]:.3f}" if s.task in ref else "")
+        lines.append("| " + " | ".join(cells) + " |")
+    mean_cells = ["**mean**", str(sum(s.n for s in summary)), f"**{mean:.3f}**", "", str(sum(s.errors for s in summary))]
+    if ref:
+        common = [ref[s.task] for s in summary if s.task in ref]
+        mean_cells.append(f"{np.mean(common):.3f}" if common else "")
+    lines.append("| " + " | ".join(mean_cells) + " |")
+    (out / "per_task.md").write_text("\n".join(lines) + "\n")
+    _plot(summary, out / "success.png", mean)
+    metrics = {"success_rate_mean": mean, "episodes": int(sum(s.n for s in summary)),
+               "errors": int(sum(s.errors for s in summary)),
+               **{f"success_rate/{short_name(s.task)}": s.rate for s in summary}}
+    record = {"status": "ok", "metrics": metrics, "protocol": dict(protocol or {}),
+              "per_task": [asdict(s) for s in summary]}
+    text = json.dumps(record, indent=2, default=str).replace("NaN", '"nan"')
+    tmp = out / ".metrics.json.tmp"
+    tmp.write_text(text)
+    os.replace(tmp, out / "metrics.json")
+    return metrics
+
+
+def _plot(summary: Sequence[TaskSummary], path: Path, mean: float) -> None:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg", force=True)
+        from matplotlib.figure import Figure
+    except ImportError as exc:
+        log.warning("no plot written (%s): pip install matplotlib", exc)
+        return
+    names = [short_name(s.task) for s in summary]
+    rates = [0.0 if s.n == 0 else s.rate for s in summary]
+    err = [[r - s.low for r, s in zip(rates, summary)], [s.high - r for r, s in zip(rates, summary)]]
+    fig = Figure(figsize=(max(4.0, 0.45 * len(summary) + 2), 4.2), layout="constrained")
+    ax = fig.subplots()
+    x = np.arange(len(summary))
+    ax.bar(x, rates, yerr=err, capsize=3, color="tab:blue", label="success rate (Wilson 95%)")
+    if not math.isnan(mean):
+        ax.axhline(mean, color="tab:red", ls="--", lw=1, label=f"mean over tasks {mean:.3f}")
+    ax.set_xticks(x, names, rotation=60, ha="right", fontsize=7)
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("success rate")
+    fig.suptitle(f"closed-loop success, n = {', '.join(sorted({str(s.n) for s in summary}))} per task", fontsize=9)
+    ax.legend(fontsize=7, loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=2, frameon=False)
+    fig.savefig(path, dpi=110)

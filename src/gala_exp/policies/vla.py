@@ -1,0 +1,133 @@
+"""A trained stage-2 VLA as a :class:`~gala_exp.policies.base.Policy`: GR00T's observation dict in, absolute
+joint-target chunks out, so the in-process evaluator and the policy server run it like any other policy.
+
+::
+
+    obs: video.ego_view (H, W, 3) | (1, H, W, 3) | (B, 1, H, W, 3) uint8, state.<part> (d,) | (1, d) | (B, 1, d),
+         annotation.human.coarse_action str | [str] * B
+      -> ego view through the GR-1 transform (evaluation: centred crop), state per key as [sin, cos] (the keys and
+         their order from the checkpoint's metadata), the instruction after its "prefix:"
+      -> VLAModule.predict_action (num_steps Euler steps from noise seeded per episode and query)
+      -> de-normalised with the checkpoint's statistics -> {"action.<part>": (16, d)} (or (B, 16, d))
+
+The statistics, the state keys and the embodiment slot come from the model's ``metadata`` (what the stage-2
+datamodule fitted and the checkpoint carries), never from the evaluation data.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from gala_exp.processors.stage2 import ActionNormalizer, GR1VideoTransform, encode_state, instruction_text
+from gala_exp.policies.base import (LANGUAGE_KEY, VIDEO_KEY, ObservationError, check_observation,
+                                        gr1_modality_config, split_batch)
+
+__all__ = ["VLAPolicy", "load_vla_module"]
+
+
+def load_vla_module(ckpt_path: str | os.PathLike, config: str | os.PathLike | None = None):
+    """A VLAModule, in eval mode, from ``zoo:<name>`` (a zoo entry, hash-checked), a directory in the released
+    layout (``config.json`` + safetensors + ``experiment_cfg/metadata.json``: :meth:`VLAModule.from_pretrained`),
+    or a Lightning checkpoint of ``experiment=stage2``, rebuilt from its run's composed config
+    (``<run>/.hydra/config.yaml`` above the checkpoint, or ``config``) and loaded strictly."""
+    from omegaconf import OmegaConf
+
+    from gala_exp.sources import ZOO_PREFIX, run_config_of
+    from gala_exp.models.factory import load_checkpoint
+
+    text = str(ckpt_path)
+    if text.startswith(ZOO_PREFIX):
+        from gala_exp import zoo
+
+        name = text[len(ZOO_PREFIX):]
+        module = zoo.load(name)
+        if not hasattr(module, "predict_action"):
+            raise TypeError(f"zoo entry {name!r} is a {type(module).__name__}, not a stage-2 VLA")
+        return module.eval()
+    ckpt = Path(ckpt_path)
+    if ckpt.is_dir():
+        from gala_exp.models.vla.module import VLAModule
+
+        return VLAModule.from_pretrained(ckpt)
+    if not ckpt.is_file():
+        raise FileNotFoundError(f"no checkpoint at {ckpt}")
+    if config is None:
+        try:
+            config = run_config_of(ckpt)
+        except FileNotFoundError as exc:
+            raise FileNotFoundError(f"no run config for {ckpt}: pass the run's .hydra/config.yaml "
+                                    "(policy.config)") from exc
+    if not Path(config).is_file():
+        raise FileNotFoundError(f"no run config at {config}")
+    return load_checkpoint(ckpt, OmegaConf.load(config).model)  # strict; + the statistics (on_load_checkpoint)
+
+
+class VLAPolicy:
+    """Serve a stage-2 VLAModule (module docstring).
+
+    Args:
+        module: a VLAModule, or where to load one (:func:`load_vla_module`): ``zoo:<name>``, a released-layout
+            directory or a Lightning checkpoint.
+        embodiment: which entry of the model's metadata (its statistics and head slot) to act as.
+        num_steps: Euler steps (None: the head's own, 4).
+        seed: the noise seed; ``reset(seed)`` re-seeds it per episode.
+    """
+
+    def __init__(self, module: Any, *, embodiment: str = "gr1_fourier", num_steps: int | None = None,
+                 seed: int = 0, config: str | None = None) -> None:
+        if isinstance(module, (str, os.PathLike)):
+            module = load_vla_module(module, config)
+        self.module = module.eval()
+        meta = dict(getattr(module.model, "metadata", None) or {})
+        if embodiment not in meta:
+            raise ValueError(f"the model's metadata has no statistics for {embodiment!r} (it has {sorted(meta)}): "
+                             "was it trained by experiment=stage2 (whose datamodule fits them)?")
+        m = meta[embodiment]
+        self.normalizer = ActionNormalizer.from_dict(m["action"])
+        self.state_keys = [(str(k), int(d)) for k, d in m["state_keys"]]
+        self.slot = int(m["embodiment_id"])
+        self.video = GR1VideoTransform()
+        self.num_steps, self.seed = num_steps, int(seed)
+        self._gen = torch.Generator().manual_seed(self.seed)
+        self._modality = gr1_modality_config({k: d for k, d in self.normalizer.keys})
+
+    def get_modality_config(self) -> dict[str, Any]:
+        return self._modality
+
+    def reset(self, seed: int | None = None) -> None:
+        self._gen = torch.Generator().manual_seed(self.seed if seed is None else int(seed))
+
+    def get_action(self, observation: Mapping[str, Any]) -> dict[str, np.ndarray]:
+        obs, batch = check_observation(observation, self._modality)
+        items = [obs] if batch is None else split_batch(obs, batch, self._modality)
+        frames, states, texts = [], [], []
+        for o in items:
+            img = np.asarray(o[VIDEO_KEY])
+            img = img[0] if img.ndim == 4 else img
+            if img.dtype != np.uint8 or img.ndim != 3 or img.shape[-1] != 3:
+                raise ObservationError(f"{VIDEO_KEY}: need uint8 (H, W, 3), got {img.dtype} {img.shape}")
+            frames.append(img)
+            states.append(np.concatenate([np.asarray(o[f"state.{k}"], dtype=np.float64).reshape(-1)
+                                          for k, _ in self.state_keys]))
+            text = o.get(LANGUAGE_KEY, "")
+            texts.append(instruction_text(text[0] if isinstance(text, (list, tuple, np.ndarray)) else text))
+        image = torch.from_numpy(np.stack(frames)).permute(0, 3, 1, 2).contiguous()
+        x = self.video(image, train=False)
+        image = (x * 255).round_().clamp_(0, 255).to(torch.uint8).permute(0, 2, 3, 1).contiguous()
+        state, state_mask = encode_state(torch.from_numpy(np.stack(states)), None, self.state_keys)
+        B = len(items)
+        batch_in = {"image": image, "language": texts, "state": state, "state_mask": state_mask,
+                    "embodiment_id": torch.full((B,), self.slot, dtype=torch.long)}
+        with torch.no_grad():
+            z = self.module.predict_action(batch_in, generator=self._gen, num_steps=self.num_steps)
+        parts = self.normalizer.split(self.normalizer.denormalize(z.cpu()))
+        out = {f"action.{k}": v.numpy().astype(np.float32) for k, v in parts.items()}
+        if not all(np.isfinite(v).all() for v in out.values()):
+            raise FloatingPointError("the VLA produced a non-finite action")
+        return out if batch is not None else {k: v[0] for k, v in out.items()}

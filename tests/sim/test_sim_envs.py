@@ -1,0 +1,287 @@
+"""GR1TabletopEnv on robosuite: the RoboCasa GR-1 observation layout (the fake env's), seeded layouts, success both
+ways on teleported states, termination/truncation, gymnasium's env checker and vector envs, the letterboxed upright
+ego view against MuJoCo's own renderer, and replay of saved simulator states."""
+
+from __future__ import annotations
+
+import functools
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("robosuite")
+mujoco = pytest.importorskip("mujoco")
+
+from fake_envs import FakeGR1Env
+
+from gala_exp.envs.gr1_tabletop import EGO_CAMERA, SimEnvFactory, letterbox_rows
+from gala_exp.envs.experts import GRASP_OFFSET
+from gala_exp.envs.scene import LID_OPEN_RAD
+from gala_exp.envs.tasks import TASKS, get_task
+
+
+def obj_free_qpos(env):
+    sc = env.scene
+    return sc.sim.model.get_joint_qpos_addr(sc.obj.joints[0])
+
+
+def teleport_into_receptacle(env, lid: float | None = None):
+    """Put the can upright on the receptacle's floor (centre), optionally set the lid angle."""
+    sc = env.scene
+    c, rot = sc.receptacle_frame()
+    low, _ = sc.receptacle_interior()
+    pos = c + rot @ np.array([0.0, 0.0, low[2] + sc.obj_half_height + 0.002])
+    a, b = obj_free_qpos(env)
+    d = sc.sim.data._data
+    d.qpos[a:b] = np.concatenate([pos, [1.0, 0.0, 0.0, 0.0]])
+    d.qvel[sc.sim.model.get_joint_qvel_addr(sc.obj.joints[0])[0]:][:6] = 0.0
+    if lid is not None:
+        d.qpos[sc.lid_qpos_addr] = lid
+    sc.sim.forward()
+
+
+def run_home(env, n):
+    out = []
+    for _ in range(n):
+        out.append(env.step(env.home))
+        if out[-1][2] or out[-1][3]:
+            break
+    return out
+
+
+def test_registry_and_instructions():
+    assert len(TASKS) >= 4 and all(t.startswith("gala_sim/") for t in TASKS)
+    assert get_task("PnPCanToBoxClose").close_lid and not get_task("gala_sim/PnPCanFromPlateToBin").close_lid
+    assert get_task("gala_sim/PnPCanFromPlateToBin").instruction == "pick the can from the plate and place it in the bin"
+    with pytest.raises(KeyError, match="unknown embedded sim task"):
+        get_task("gala_sim/Nope")
+
+
+def test_observation_layout_is_robocasa_gr1(ego_env):
+    obs, info = ego_env.reset(seed=0)
+    fake, _ = FakeGR1Env(frame=64).reset(seed=0)
+    assert set(obs) == set(fake)
+    for k, v in fake.items():
+        if isinstance(v, str):
+            assert isinstance(obs[k], str)
+        else:
+            assert obs[k].shape == v.shape and obs[k].dtype == v.dtype, k
+    assert obs["annotation.human.coarse_action"] == "pick the can from the plate and place it in the bin"
+    assert ego_env.observation_space.contains(obs)
+    assert set(ego_env.action_space.spaces) == set(FakeGR1Env().action_space.spaces)
+    assert info["layout_seed"] == 0 and info["success"] is False
+
+
+def test_render_false_has_no_camera(plate_env):
+    obs, _ = plate_env.reset(seed=0)
+    assert "video.ego_view" not in obs and "video.ego_view" not in plate_env.observation_space.spaces
+    with pytest.raises(RuntimeError, match="render=False"):
+        plate_env.render_ego()
+
+
+def test_same_seed_same_layout(plate_env):
+    plate_env.reset(seed=3)
+    a = plate_env.get_sim_state()
+    plate_env.reset(seed=4)
+    b = plate_env.get_sim_state()
+    plate_env.reset(seed=3)
+    np.testing.assert_array_equal(plate_env.get_sim_state(), a)
+    assert np.abs(a - b).max() > 0.01
+    # the can rests on the source, inside its footprint
+    sc = plate_env.scene
+    src = sc.sim.data.body_xpos[sc.source_body_id]
+    assert np.linalg.norm(sc.object_pos()[:2] - src[:2]) < 0.03
+
+
+def footprint(pos, quat, half):
+    """Corners (4, 2) of a z-rotated rectangle of half sizes ``half`` (x, y) at ``pos`` with wxyz ``quat``."""
+    yaw = 2 * np.arctan2(quat[3], quat[0])
+    c, s = np.cos(yaw), np.sin(yaw)
+    corners = np.array([[sx * half[0], sy * half[1]] for sx in (-1, 1) for sy in (-1, 1)])
+    return corners @ np.array([[c, s], [-s, c]]) + np.asarray(pos[:2])
+
+
+@pytest.mark.parametrize("task", list(TASKS))
+def test_source_and_receptacle_never_overlap(task):
+    """The regions are disjoint by construction (the receptacle sampler's own overlap test is off): 300 draws of
+    the samplers' ranges and rotations, rectangles (the plate: its bounding square), 5 mm apart at least."""
+    from gala_exp.envs.scene import RECEPTACLE_ROTATION, RECEPTACLE_SIZES, SOURCE_ROTATION, SOURCE_SIZES
+
+    spec = get_task(task)
+    src_half = SOURCE_SIZES[spec.source][0][:2]
+    rec_half = np.asarray(RECEPTACLE_SIZES[spec.receptacle][0][:2]) / 2
+    rng = np.random.default_rng(0)
+    (sx, sy), (rx, ry) = spec.source_region, spec.receptacle_region
+    for _ in range(300):
+        ys, yr = rng.uniform(*sy), rng.uniform(*ry)
+        a, b = rng.uniform(*SOURCE_ROTATION), rng.uniform(*RECEPTACLE_ROTATION)
+        s = footprint((rng.uniform(*sx), ys), (np.cos(a / 2), 0, 0, np.sin(a / 2)), src_half)
+        r = footprint((rng.uniform(*rx), yr), (np.cos(b / 2), 0, 0, np.sin(b / 2)), rec_half)
+        assert s[:, 1].max() < r[:, 1].min() - 0.005
+
+
+def test_success_when_the_can_is_in_the_bin_and_not_otherwise(plate_env):
+    for seed in (0, 1, 2):
+        plate_env.reset(seed=seed)
+        steps = run_home(plate_env, 10)  # the untouched layout: never a success
+        assert not any(s[4]["success"] or s[2] for s in steps)
+        plate_env.reset(seed=seed)
+        teleport_into_receptacle(plate_env)
+        steps = run_home(plate_env, 5)
+        assert steps[-1][4]["success"] and steps[-1][2] and not steps[-1][3]  # terminated on success
+        assert len(steps) <= 3 and steps[-1][1] == 1.0
+        assert plate_env.success_terms() == {"in_receptacle": True, "released": True}
+
+
+def test_a_physics_blow_up_voids_the_episode(plate_env):
+    """MuJoCo resets the whole simulation when the state blows up (mjWARN_BADQPOS/QVEL/QACC): the objects jump back
+    to their model positions, which may even pass the success check. The env raises instead (the protocol records a failed
+    episode with the error), and a plain episode never trips it."""
+    from gala_exp.envs.gr1_tabletop import PhysicsUnstableError
+
+    plate_env.reset(seed=0)
+    run_home(plate_env, 3)  # healthy steps raise nothing
+    data = plate_env.scene.sim.data._data
+    data.qvel[:] = 1e12  # far beyond MuJoCo's mjMAXVAL: the next step resets the simulation
+    with pytest.raises(PhysicsUnstableError, match="physics became unstable at step 4"):
+        plate_env.step(plate_env.home)
+    with pytest.raises(RuntimeError, match="call reset"):
+        plate_env.step(plate_env.home)
+    plate_env.reset(seed=0)
+    assert not any(s[2] for s in run_home(plate_env, 3))  # usable again after a reset
+
+
+def test_a_held_can_is_not_released(plate_env):
+    plate_env.reset(seed=0)
+    sc = plate_env.scene
+    d = sc.sim.data._data
+    grip = d.site_xpos[sc.sim.model.site_name2id("gripper0_right_grip_site")]
+    rot = d.site_xmat[sc.sim.model.site_name2id("gripper0_right_grip_site")].reshape(3, 3)
+    a, b = obj_free_qpos(plate_env)
+    d.qpos[a:b] = np.concatenate([grip + rot @ (GRASP_OFFSET - [0, 0, 0.014]), [1, 0, 0, 0]])  # against the palm
+    sc.sim.forward()
+    assert sc.success_terms()["released"] is False
+
+
+def test_lid_task_needs_the_lid_closed(lid_env):
+    for seed in (0, 1):
+        lid_env.reset(seed=seed)
+        assert lid_env.scene.lid_angle() == pytest.approx(LID_OPEN_RAD, abs=0.06)
+        teleport_into_receptacle(lid_env, lid=LID_OPEN_RAD)
+        steps = run_home(lid_env, 5)
+        assert not steps[-1][4]["success"] and len(steps) == 5
+        assert lid_env.success_terms() == {"in_receptacle": True, "released": True, "lid_closed": False}
+        lid_env.reset(seed=seed)
+        teleport_into_receptacle(lid_env, lid=0.0)
+        steps = run_home(lid_env, 5)
+        assert steps[-1][4]["success"] and steps[-1][2] and len(steps) <= 3
+        lid_env.reset(seed=seed)
+        d = lid_env.scene.sim.data._data
+        d.qpos[lid_env.scene.lid_qpos_addr] = 0.0  # closed, but the can is still on the tray
+        lid_env.scene.sim.forward()
+        assert not any(s[4]["success"] for s in run_home(lid_env, 5))
+
+
+def test_truncation_at_max_steps(plate_env):
+    plate_env.max_steps = 40
+    try:
+        plate_env.reset(seed=1)
+        steps = run_home(plate_env, 45)
+        assert len(steps) == 40 and steps[-1][3] and not steps[-1][2]  # truncated at max_steps, not terminated
+        assert not any(s[3] for s in steps[:-1])
+        with pytest.raises(RuntimeError, match="call reset"):
+            plate_env.step(plate_env.home)
+        plate_env.reset(seed=1)
+        plate_env.step(plate_env.home)
+    finally:
+        plate_env.max_steps = 720
+
+
+def test_letterboxed_upright_ego_view_matches_mujoco_renderer(ego_env):
+    assert letterbox_rows(256) == (43, 211) and letterbox_rows(128) == (22, 106) and letterbox_rows(64) == (11, 53)
+    obs, _ = ego_env.reset(seed=2)
+    frame = obs["video.ego_view"]
+    top, end = letterbox_rows(64)
+    assert frame.shape == (64, 64, 3) and frame.dtype == np.uint8
+    assert frame[:top].max() == 0 and frame[end:].max() == 0 and frame[top:end].mean() > 40
+    # MuJoCo's own Renderer returns images upright: our band must be the same picture
+    sc = ego_env.scene
+    with mujoco.Renderer(sc.sim.model._model, end - top, 64) as r:
+        r.update_scene(sc.sim.data._data, camera=EGO_CAMERA)
+        ref = r.render()
+    diff = np.abs(frame[top:end].astype(int) - ref.astype(int)).mean()
+    flipped = np.abs(frame[top:end][::-1].astype(int) - ref.astype(int)).mean()
+    assert diff < 3.0 < flipped
+    np.testing.assert_array_equal(ego_env.render(), frame)
+
+
+def test_replayed_sim_states_reproduce_the_frames(ego_env):
+    rng = np.random.default_rng(0)
+    obs, _ = ego_env.reset(seed=7)
+    states, frames = [ego_env.get_sim_state()], [obs["video.ego_view"]]
+    action = {k: np.array(v, float) for k, v in ego_env.home.items()}
+    for _ in range(12):
+        action["action.right_arm"] = action["action.right_arm"] + rng.normal(0, 0.05, 7)
+        action["action.waist"] = action["action.waist"] + rng.normal(0, 0.02, 3)
+        obs, *_ = ego_env.step(action)
+        states.append(ego_env.get_sim_state())
+        frames.append(obs["video.ego_view"])
+    assert np.abs(frames[-1].astype(int) - frames[0].astype(int)).mean() > 0.5  # the arm moved in view
+    ego_env.reset(seed=7)
+    for k in (12, 5, 0):
+        ego_env.set_sim_state(states[k])
+        np.testing.assert_array_equal(ego_env.render_ego(), frames[k])
+    with pytest.raises(ValueError, match="sim state"):
+        ego_env.set_sim_state(states[0][:-1])
+
+
+def test_gymnasium_env_checker(ego_env):
+    from gymnasium.utils.env_checker import check_env
+
+    check_env(ego_env, skip_render_check=False)
+
+
+def test_sync_vector_env(plate_env, lid_env):
+    """Two tasks side by side (the session envs, not closed here): batched states, per-env success flags."""
+    venv = gym.vector.SyncVectorEnv([lambda: plate_env, lambda: lid_env])
+    obs, info = venv.reset(seed=[0, 1])
+    assert obs["state.right_arm"].shape == (2, 7) and len(obs["annotation.human.coarse_action"]) == 2
+    act = {k: np.stack([v, v]) for k, v in plate_env.home.items()}
+    for _ in range(3):
+        obs, _, term, trunc, info = venv.step(act)
+    assert term.shape == (2,) and not term.any() and not trunc.any() and info["success"].tolist() == [False, False]
+
+
+def test_async_vector_env_and_a_picklable_factory():
+    factory = SimEnvFactory(render=False, max_steps=4)
+    assert pickle.loads(pickle.dumps(factory)).max_steps == 4
+    fn = functools.partial(factory, "gala_sim/PnPCanFromCuttingboardToPan")
+    venv = gym.vector.AsyncVectorEnv([fn, fn], shared_memory=False)
+    try:
+        obs, _ = venv.reset(seed=[5, 5])
+        np.testing.assert_array_equal(obs["state.left_arm"][0], obs["state.left_arm"][1])  # same seed, same state
+        home = venv.call("home")[0]
+        act = {k: np.stack([v, v]) for k, v in home.items()}
+        truncs = [venv.step(act)[3] for _ in range(4)]
+        assert truncs[-1].all() and not truncs[0].any()  # truncated at max_steps=4 in both workers
+    finally:
+        venv.close()
+
+
+@pytest.mark.slow
+def test_contact_sheet_tiles_are_the_reset_views(tmp_path, ego_env):
+    from PIL import Image
+
+    from gala_exp.envs.gr1_tabletop import contact_sheet, main
+
+    path = contact_sheet(tmp_path / "sheet.png", tasks=["gala_sim/PnPCanFromPlateToBin"], seeds=(0, 1), image_size=64)
+    sheet = np.asarray(Image.open(path).convert("RGB"))
+    assert sheet.shape == (4 + 64 + 14 + 4, 4 + 2 * (64 + 4), 3)  # one row of two labelled tiles
+    for c, seed in enumerate((0, 1)):
+        obs, _ = ego_env.reset(seed=seed)
+        x = 4 + c * (64 + 4)
+        np.testing.assert_array_equal(sheet[4 + 14:4 + 14 + 64, x:x + 64], obs["video.ego_view"])
+    assert main(["contact-sheet", "--out", str(tmp_path / "cli.png"), "--tasks", "gala_sim/PnPCanFromPlateToBin",
+                 "--seeds", "3", "--size", "32"]) == 0 and (tmp_path / "cli.png").stat().st_size > 500

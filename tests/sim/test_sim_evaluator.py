@@ -1,0 +1,94 @@
+"""`python run.py experiment=eval evaluator=sim_mini policy=...` through the real Hydra config and task entry point,
+on fake envs of known success timing (the real embedded suite's env factory is swapped for the fake one): the
+task's metrics.json holds the protocol's numbers, the protocol's outputs go to <run>/sim, a served policy is
+evaluated the same way, and missing or wrong inputs are clear errors."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+
+import pytest
+
+from gala_testing import compose_config
+
+FAKE_ENV = ["~evaluator.env", "+evaluator.env={_target_: fake_envs.FakeEnvFactory, success_step: 40}",
+            "evaluator.tasks=[pnp_a,pnp_b]", "evaluator.episodes=2", "evaluator.max_steps=48", "evaluator.workers=0",
+            "evaluator.videos_per_task=0", "evaluator.progress=false"]
+
+
+def run_eval(tmp_path, overrides):
+    from gala_exp.tasks import main
+
+    cfg = compose_config(["experiment=eval", "evaluator=sim_mini", *FAKE_ENV, *overrides], tmp_path=tmp_path)
+    metrics = main(cfg)
+    return cfg, metrics
+
+
+def test_sim_mini_config_is_app_c_at_a_small_size(tmp_path):
+    cfg = compose_config(["experiment=eval", "evaluator=sim_mini", "policy=random"], tmp_path=tmp_path)
+    ev = cfg.evaluator
+    assert (ev.max_steps, ev.action_steps, ev.episodes) == (720, 16, 5)
+    assert ev.env.max_steps == 720 and ev.env._target_.endswith("SimEnvFactory") and ev.server is None
+    assert cfg.policy._target_.endswith("RandomPolicy")
+
+
+def test_eval_task_runs_the_protocol_on_the_configured_policy(tmp_path):
+    cfg, metrics = run_eval(tmp_path, ["policy=random"])
+    assert metrics["episodes"] == 4 and metrics["success_rate_mean"] == 1.0  # success at step 40 <= 48
+    assert metrics["success_rate/pnp_a"] == 1.0 and metrics["errors"] == 0
+    out = tmp_path / "out"
+    task_record = json.loads((out / "metrics.json").read_text())
+    assert task_record["metrics"]["success_rate_mean"] == 1.0 and "seed" in json.dumps(task_record)
+    sim = out / "sim"
+    assert (sim / "per_task.md").exists() and (sim / "success.png").exists()
+    assert json.loads((sim / "metrics.json").read_text())["metrics"]["episodes"] == 4
+    assert len((sim / "episodes.jsonl").read_text().splitlines()) == 4
+
+
+def test_a_late_success_is_not_counted(tmp_path):
+    _, metrics = run_eval(tmp_path, ["policy=constant", "evaluator.max_steps=32"])  # success at 40 > 32 steps
+    assert metrics["success_rate_mean"] == 0.0 and metrics["episodes"] == 4
+
+
+def test_missing_policy_and_a_stage1_model_are_clear_errors(tmp_path):
+    with pytest.raises(ValueError, match="needs a policy: pass policy=scripted"):
+        run_eval(tmp_path / "a", [])
+    with pytest.raises(ValueError, match="is a stage-1 model"):
+        run_eval(tmp_path / "b", ["policy=random", "zoo=gala.mini"])
+
+
+def test_a_served_policy_is_evaluated_through_the_client(tmp_path):
+    from gala_exp.tasks import main
+
+    ready = tmp_path / "ready"
+    serve_cfg = compose_config(["experiment=serve_policy", "server.port=0", f"server.ready_file={ready}"],
+                               tmp_path=tmp_path / "server")
+    result = {}
+    thread = threading.Thread(target=lambda: result.update(main(serve_cfg)), daemon=True)
+    thread.start()
+    deadline = time.time() + 60
+    while not ready.exists() and time.time() < deadline:
+        time.sleep(0.05)
+    port = int(ready.read_text().rsplit(":", 1)[1])
+    try:
+        _, metrics = run_eval(tmp_path / "client", [f"evaluator.server={{port: {port}, timeout_ms: 10000}}"])
+    finally:
+        from gala_exp.policies.server import PolicyClient
+
+        client = PolicyClient(port=port, timeout_ms=10000)
+        client.kill_server()
+        client.close()
+        thread.join(30)
+    assert metrics["episodes"] == 4 and metrics["success_rate_mean"] == 1.0
+    # per episode: one reset and 3 chunks of 16 for 48 steps; plus the kill
+    assert result["errors"] == 0 and result["requests"] == 4 * (1 + 3) + 1
+
+
+def test_the_scripted_expert_is_never_served(tmp_path):
+    from gala_exp.tasks.serve import serve_task
+
+    cfg = compose_config(["experiment=serve_policy", "policy=scripted", "server.port=0"], tmp_path=tmp_path)
+    with pytest.raises(ValueError, match="in-process only and cannot be served"):
+        serve_task(cfg)
