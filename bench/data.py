@@ -8,7 +8,7 @@ Settings are the main job's (`experiment=stage1`: its data config, batch, points
 `torch_threads`, set as `tasks.main` sets it for the run). Data: the mini corpus when it is complete under data/mini
 (`python run.py experiment=make_mini`), else small fixture datasets written to a temporary folder on the real
 schemas (GR1 v2.0 with modality.json, DROID v3.0 with two cameras, human v3.0 with its hand sidecar;
-tests/fixtures/dataset_factories.py).
+gala_exp.synth.sample_datasets).
 
 1. Loader alone: batches/s delivered by `train_dataloader()` in-process and with the config's worker processes,
    each batch finished by the on-device geometry (`make_geometry`, here on the CPU), after a warm-up (worker
@@ -57,8 +57,7 @@ def mini_sources(root: Path) -> dict | None:
 
 def fixture_sources(tmp: Path) -> dict:
     """Small datasets on the real schemas, sized like the mini corpus (128x128 frames, 60-frame episodes)."""
-    sys.path.insert(0, str(REPO / "tests"))
-    from fixtures.dataset_factories import make_droid_v30, make_gr1_v20, make_human_v30
+    from gala_exp.synth.sample_datasets import make_droid_v30, make_gr1_v20, make_human_v30
 
     make_gr1_v20(tmp / "gr1", episodes=6, length=60, image_hw=(128, 128))
     make_droid_v30(tmp / "droid", episodes=6, length=60, image_hw=(128, 128))

@@ -31,7 +31,7 @@ os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
 from gala_exp.envs.gr1_tabletop import GR1TabletopEnv
 from gala_exp.envs.experts import ScriptedExpert
-from gala_exp.eval.rollout import run_episode
+from gala_exp.contracts.rollout import run_episode
 
 RESULTS = Path(__file__).resolve().parent / "results" / "sim.json"
 TASK = "gala_sim/PnPCanFromPlateToBin"

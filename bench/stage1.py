@@ -34,7 +34,6 @@ from omegaconf import OmegaConf
 
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "tests"))
 os.environ.setdefault("GALA_ROOT", str(REPO))
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -140,8 +139,7 @@ def paper_shapes_on_gpu(models, n_steps: int) -> dict:
     DINOv2-S/14 (randomly initialised: the timing does not depend on the weights), on synthetic contract batches."""
     import hydra
 
-    sys.path.insert(0, str(REPO / "tests" / "models"))
-    from test_latent_action import make_batch
+    from gala_exp.synth.batches import contract_batch as make_batch
 
     out = {"device": torch.cuda.get_device_name(0)}
     batch = make_batch(B=8, V=2, H=224, W=224, N=1024, K=11, J=12, seed=0)

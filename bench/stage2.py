@@ -23,21 +23,21 @@ import numpy as np
 import torch
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "tests"))
+sys.path.insert(0, str(REPO / "bench"))  # bench/stage1.py: compose
 os.environ.setdefault("GALA_ROOT", str(REPO))
 
-KEYS = [("right_arm", 7), ("right_hand", 6), ("left_arm", 7), ("left_hand", 6), ("waist", 3)]
+from gala_exp.contracts.gr1 import RELEASED_KEYS as KEYS  # noqa: E402  (the released (key, dim) order)
 
 
 def build(tmp: Path):
     import hydra
 
     from gala_exp.processors.stage2 import ActionNormalizer
-    from gala_testing import compose_config
+    from stage1 import compose
 
-    cfg = compose_config(["model=vla", "model.stage1=null",
-                          "model.bridge_streams=[{name: visual, num_tokens: 4, codebook_size: 16},"
-                          "{name: geometric, num_tokens: 4, codebook_size: 8}]"], tmp_path=tmp)
+    cfg = compose(["model=vla", "model.stage1=null",
+                   "model.bridge_streams=[{name: visual, num_tokens: 4, codebook_size: 16},"
+                   "{name: geometric, num_tokens: 4, codebook_size: 8}]", f"paths.work_dir={tmp}"])
     torch.manual_seed(0)
     module = hydra.utils.instantiate(cfg.model)
     g = np.random.default_rng(0)
@@ -94,7 +94,7 @@ def main(argv=None) -> dict:
         step()
     step_s = (time.perf_counter() - t) / steps
 
-    from gala_exp.policies.base import ACTION_HORIZON
+    from gala_exp.contracts.gr00t import ACTION_HORIZON
     from gala_exp.policies.vla import VLAPolicy
 
     module.eval()

@@ -11,6 +11,8 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 CONF = REPO / "conf"
+#: reference data kept with the tests: GR00T's RoboCasa-GR1 meta, a dataset lerobot 0.4.4 wrote, the RoboCasa tasks
+REFERENCE = REPO / "tests" / "artifacts" / "reference"
 os.environ.setdefault("GALA_ROOT", str(REPO))
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])

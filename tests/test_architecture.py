@@ -1,4 +1,5 @@
-"""The import graph of gala_exp: no cycles and no upward imports (DESIGN §1, issue 12).
+"""The import graph of gala_exp: no cycles and no upward imports (docs/design.md §2); nothing under bench/ imports
+tests/.
 
 Every ``import`` / ``from ... import`` in src/gala_exp is read with `ast` (absolute and relative, at module level and
 inside functions and ``if TYPE_CHECKING`` blocks alike: each is a dependency a reader has to know about). A package's
@@ -160,17 +161,32 @@ def _p(*names: str) -> tuple[str, ...]:
     return tuple(f"{PACKAGE}.{n}" if n else PACKAGE for n in names)
 
 
-#: The layering of DESIGN §1: geometry <- embodiments <- data; geometry + batch <- models; everything <- tasks;
-#: the zoo a leaf store.
+#: The layering of docs/design.md §2 (bottom to top): batch, contracts, geometry <- embodiments, lerobot, processors
+#: <- data, synth, envs <- models <- sources, zoo, policies <- eval <- tasks.
 RULES = (
-    Rule(*_p("models"), _p("data", "tasks", "eval", "zoo"), "models import geometry and the batch contract, never "
-         "data, tasks, eval or the zoo"),
+    Rule(*_p("batch"), _p(""), "the batch contract sits below every package: it imports nothing of gala_exp"),
+    Rule(*_p("contracts"), _p(""), "the GR-1 / GR00T contracts sit below every package: they import only each other",
+         allowed=_p("contracts")),
     Rule(*_p("geometry"), _p(""), "geometry is pure tensors: it imports nothing of gala_exp but itself",
          allowed=_p("geometry")),
-    Rule(*_p("batch"), _p(""), "the batch contract sits below every package: it imports nothing of gala_exp"),
-    Rule(*_p("zoo"), _p("tasks", "eval", "train"), "the zoo is a leaf store: no task, evaluator or training code"),
-    Rule(*_p("embodiments"), _p("data", "models", "eval", "tasks"), "embodiments sit below data and models"),
-    Rule(*_p("data"), _p("models", "eval", "tasks", "zoo"), "data sits below models, evaluation, tasks and the zoo"),
+    Rule(*_p("embodiments"), _p(""), "embodiments import only geometry, the batch contract and the GR-1 layout",
+         allowed=_p("embodiments", "geometry", "batch", "contracts")),
+    Rule(*_p("lerobot"), _p(""), "the LeRobot format library imports only geometry and the batch contract",
+         allowed=_p("lerobot", "geometry", "batch")),
+    Rule(*_p("processors"), _p(""), "the stage-2 processors sit below data, models and policies",
+         allowed=_p("processors", "contracts", "batch")),
+    Rule(*_p("envs"), _p(""), "envs import only embodiments, geometry and the contracts (and the simulator libraries)",
+         allowed=_p("envs", "embodiments", "geometry", "contracts", "batch")),
+    Rule(*_p("synth"), _p("eval", "tasks", "models", "data", "policies", "zoo"), "synth makes training data: no "
+         "evaluation, task, model, training pipeline, policy or zoo code"),
+    Rule(*_p("data"), _p("models", "eval", "tasks", "zoo", "policies", "envs"), "data sits below models, policies, "
+         "evaluation, tasks and the zoo"),
+    Rule(*_p("models"), _p("data", "tasks", "eval", "zoo", "synth", "envs", "policies", "lerobot"), "models import "
+         "geometry, the batch contract and the processors, never data, tasks, eval or the zoo"),
+    Rule(*_p("zoo"), _p("tasks", "eval", "train", "policies", "envs", "synth"), "the zoo is a leaf store: no task, "
+         "evaluator, policy or training code"),
+    Rule(*_p("policies"), _p("eval", "tasks"), "policies import neither eval nor tasks"),
+    Rule(*_p("eval"), _p("tasks"), "eval never imports tasks"),
 )
 
 
@@ -240,3 +256,24 @@ def test_checker_finds_cycles_and_violations_and_passes_allowed_edges(tmp_path):
     # allowed edges are not flagged: high -> high, low -> low
     assert not any(s == "toy.high.d" for s, _, _ in bad) and not any(s == "toy.low.b" for s, _, _ in bad)
     assert under("toy.low.a", "toy.low") and not under("toy.lower", "toy.low")
+
+
+# ------------------------------------------------------------------------------------------------ bench/
+def test_bench_imports_nothing_from_tests():
+    bench = SRC.parent / "bench"
+    bad = []
+    for path in sorted(bench.rglob("*.py")):
+        tree = ast.parse(path.read_text(), filename=str(path))
+        for node in ast.walk(tree):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
+                [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            if any(n.split(".")[0] in TEST_MODULES for n in names):
+                bad.append(f"{path.relative_to(SRC.parent)}:{node.lineno}: imports {names}")
+        if '"tests"' in path.read_text():
+            bad.append(f"{path.relative_to(SRC.parent)}: names the tests/ folder (a sys.path entry?)")
+    assert not bad, "bench/ imports test code:" + _report(bad)
+
+
+#: what tests/ holds that bench could import: its top-level modules and folders
+TEST_MODULES = {"tests", "gala_testing", "conftest", "fixtures"} | {
+    p.stem for p in (SRC.parent / "tests").iterdir() if p.suffix == ".py" or p.is_dir()}

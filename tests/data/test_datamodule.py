@@ -22,11 +22,11 @@ import trimesh
 from omegaconf import OmegaConf
 from scipy.spatial.transform import Rotation
 
-from fixtures.dataset_factories import make_droid_v30, make_gr1_v20, make_human_v30, smooth_video
+from gala_exp.synth.sample_datasets import make_droid_v30, make_gr1_v20, make_human_v30, smooth_video
 from gala_exp import embodiments
 from gala_exp.batch import BATCH_KEYS, ID_KEYS, SAMPLE_KEYS, SIDES
 from gala_exp.data.datamodule import GalaDataModule
-from gala_exp.data.hands import HandSidecar
+from gala_exp.lerobot.hands import HandSidecar
 from gala_exp.lerobot import LeRobotWriter
 from gala_exp.geometry.augment import PairAugment
 
@@ -231,10 +231,10 @@ def test_worker_processes_deliver_the_same_batches(corpus):
     assert not torch.equal(firsts[0], firsts[1])
 
 
-def test_reads_the_dataset_lerobot_wrote(shared):
-    """shared/reference/lerobot_written/droid_v30: written by lerobot 0.4.4 itself (AV1, files rolled over)."""
-    root = shared / "reference" / "lerobot_written" / "droid_v30"
-    expected = np.load(shared / "reference" / "lerobot_written" / "droid_v30.expected.npz")
+def test_reads_the_dataset_lerobot_wrote(reference):
+    """tests/artifacts/reference/lerobot_written/droid_v30: written by lerobot 0.4.4 itself (AV1, files rolled over)."""
+    root = reference / "lerobot_written" / "droid_v30"
+    expected = np.load(reference / "lerobot_written" / "droid_v30.expected.npz")
     d = GalaDataModule({"droid": {"embodiment": "robotiq_2f85", "root": str(root),
                                   "cameras": {"observation.images.exterior_1_left": 0,
                                               "observation.images.wrist_left": 1}}},
@@ -732,11 +732,12 @@ def test_config_contents_follow_the_paper(tmp_path):
     assert emb == {"droid": "robotiq_2f85", "egodex": "human_hand", "hoi4d": "human_hand",
                    "robocasa_gr1": "gr1_fourier", "v2r_robot": "xhand", "v2r_human": "human_hand"}
     cfg, d = _load("robocasa_gr1", tmp_path)
-    tsv = (Path(__file__).resolve().parents[3] / "shared" / "reference" / "robocasa_gr1_tabletop_tasks.tsv")
-    if tsv.is_file():
-        envs = [line.split("\t")[0] for line in tsv.read_text().splitlines()[1:] if line.strip()]
-        roots = [Path(s.root).name for s in cfg.data.sources.values()]
-        assert roots == [e.split("/", 1)[1].removesuffix("_Env") for e in envs]
+    from gala_testing import REFERENCE
+
+    tsv = REFERENCE / "robocasa_gr1_tabletop_tasks.tsv"
+    envs = [line.split("\t")[0] for line in tsv.read_text().splitlines()[1:] if line.strip()]
+    roots = [Path(s.root).name for s in cfg.data.sources.values()]
+    assert roots == [e.split("/", 1)[1].removesuffix("_Env") for e in envs]
     assert len(cfg.data.sources) == 24 and cfg.data.weighting == "uniform" and cfg.data.stage == "stage2"
     cfg, d = _load("v2r_probe", tmp_path)
     assert cfg.data.stage == "probe" and list(cfg.data.probe_fractions) == [43580, 7008, 6884]

@@ -16,7 +16,7 @@ import pytest
 import pytorch_lightning as pl
 import torch
 
-from fixtures.dataset_factories import make_human_v30
+from gala_exp.synth.sample_datasets import make_human_v30
 from gala_exp.data.datamodule import GalaDataModule
 
 EPOCHS = 2

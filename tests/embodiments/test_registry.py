@@ -212,12 +212,10 @@ def test_gr1_mapping_follows_robosuite_format_action(side):
 
 def _modality_slices():
     import json
-    from pathlib import Path
 
-    meta = Path(__file__).resolve().parents[2].parent / "shared" / "reference" / "gr1_tabletop_v2.0_meta"
-    f = meta / "modality.json"
-    if not f.is_file():
-        pytest.skip("shared/reference/gr1_tabletop_v2.0_meta is not beside the checkout")
+    from gala_testing import REFERENCE
+
+    f = REFERENCE / "gr1_tabletop_v2.0_meta" / "modality.json"
     state = json.loads(f.read_text())["state"]
     return {s: slice(state[f"{s}_hand"]["start"], state[f"{s}_hand"]["end"]) for s in ("left", "right")}
 

@@ -12,7 +12,7 @@ import pyarrow.parquet as pq
 import pytest
 import torch
 
-from fixtures.dataset_factories import (
+from gala_exp.synth.sample_datasets import (
     DROID_CAMERAS,
     droid_features,
     gr1_reference_meta,
@@ -37,8 +37,8 @@ CODEC_MEAN_TOL, CODEC_MAX_TOL = 4.0, 48
 
 
 @pytest.fixture(scope="module")
-def reference(shared):
-    root = shared / "reference" / "lerobot_written" / "droid_v30"
+def lerobot_written(reference):
+    root = reference / "lerobot_written" / "droid_v30"
     return root, np.load(root.parent / "droid_v30.expected.npz")
 
 
@@ -47,8 +47,8 @@ def reference(shared):
 # --------------------------------------------------------------------------------------------------------------
 
 
-def test_reads_lerobot_written_v30_like_lerobot(reference):
-    root, exp = reference
+def test_reads_lerobot_written_v30_like_lerobot(lerobot_written):
+    root, exp = lerobot_written
     ds = open_dataset(root)
     assert (ds.version, ds.fps, len(ds), ds.num_episodes) == ("v3.0", 15.0, 143, 3)
     keys = [k for k in exp.files if k.startswith("img::")]
@@ -72,8 +72,8 @@ def test_reads_lerobot_written_v30_like_lerobot(reference):
     assert np.abs(a - b).mean() > 0.02
 
 
-def test_reference_metadata(reference):
-    root, _ = reference
+def test_reference_metadata(lerobot_written):
+    root, _ = lerobot_written
     ds = open_dataset(root)
     assert ds.tasks == {0: "put the marker in the cup", 1: "close the drawer", 2: "wipe the table"}
     assert [(e.episode_index, e.length, e.dataset_from_index, e.dataset_to_index) for e in ds.episodes] == [
@@ -89,11 +89,11 @@ def test_reference_metadata(reference):
     np.testing.assert_array_equal(frames["observation.state"][1], ds[54]["observation.state"].numpy())
 
 
-def test_stats_computation_matches_lerobot_on_reference(reference):
+def test_stats_computation_matches_lerobot_on_reference(lerobot_written):
     """Our stats formulas (min/max/mean/population std/count, pooled aggregation) against lerobot's stats.json."""
     from gala_exp.lerobot import aggregate_stats, compute_episode_stats
 
-    root, _ = reference
+    root, _ = lerobot_written
     ds = open_dataset(root, video_keys=[])
     per_ep = [compute_episode_stats(ds.get_frames(e.episode_index, np.arange(e.length),
                                                   keys=["observation.state", "index"]), ds.features)
@@ -174,9 +174,9 @@ def test_v30_writer_round_trips(rolled_droid):
                                       ds.get_video_frames(3, [5], k)[0])
 
 
-def test_v30_writer_schema_matches_lerobot(reference, tmp_path):
+def test_v30_writer_schema_matches_lerobot(lerobot_written, tmp_path):
     """Written with the reference's own features, every schema element equals what lerobot 0.4.4 wrote."""
-    ref_root, _ = reference
+    ref_root, _ = lerobot_written
     ref_info = json.loads((ref_root / "meta" / "info.json").read_text())
     feats = {k: {x: y for x, y in f.items() if x != "info"} for k, f in ref_info["features"].items()
              if k not in DEFAULT_FEATURES}

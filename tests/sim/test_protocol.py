@@ -11,7 +11,8 @@ import pytest
 from fake_envs import FakeEnvFactory, FakeGR1Env
 
 from gala_exp.policies.base import ConstantPolicy, RandomPolicy
-from gala_exp.eval.rollout import evaluate, load_records, run_episode, wilson_interval
+from gala_exp.contracts.rollout import run_episode
+from gala_exp.eval.rollout import evaluate, load_records, wilson_interval
 
 LIMITS = {"left_arm": [-1, 1], "right_arm": [-1, 1], "left_hand": [0, 1.5], "right_hand": [0, 1.5],
           "waist": [-0.5, 0.5]}
@@ -197,7 +198,7 @@ def test_workers_die_with_their_parent(tmp_path):
     script = textwrap.dedent(f"""
         import os, time, multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
-        from gala_exp.eval.rollout import die_with_parent
+        from gala_exp.contracts.rollout import die_with_parent
         def job():
             open({str(pidfile)!r}, "w").write(str(os.getpid()))
             time.sleep(120)

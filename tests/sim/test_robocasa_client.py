@@ -17,17 +17,15 @@ import pytest
 from gala_exp.policies.base import ConstantPolicy
 from gala_exp.eval.robocasa import ROBOCASA_TASKS, RoboCasaEnvFactory, RoboCasaNotInstalled
 from gala_exp.policies.server import PolicyServer
-from gala_testing import REPO
+from gala_testing import REFERENCE, REPO
 
 HERE = Path(__file__).resolve().parent
-TSV = REPO.parent / "shared" / "reference" / "robocasa_gr1_tabletop_tasks.tsv"
+TSV = REFERENCE / "robocasa_gr1_tabletop_tasks.tsv"
 BLOCKED = ["torch", "hydra", "omegaconf", "pytorch_lightning", "robosuite", "mujoco", "pyarrow", "av", "matplotlib",
            "tqdm", "scipy"]
 
 
 def test_task_ids_match_the_reference():
-    if not TSV.exists():
-        pytest.skip("shared/reference is not beside the checkout")
     rows = list(csv.DictReader(TSV.open(), delimiter="\t"))
     assert [(r["env_id"], r["group"], float(r["gr00t_n1.6_success_rate"])) for r in rows] == list(ROBOCASA_TASKS)
 

@@ -14,7 +14,9 @@ import numpy as np
 import pytest
 import zmq
 
-from gala_exp.policies.base import GR1_BODY_PARTS, ConstantPolicy, RandomPolicy, gr1_modality_config
+from gala_exp.contracts.gr00t import gr1_modality_config
+from gala_exp.contracts.gr1 import BODY_PARTS as GR1_BODY_PARTS
+from gala_exp.policies.base import ConstantPolicy, RandomPolicy
 from gala_exp.policies.server import PolicyClient, PolicyServer, PolicyServerError, PolicyServerTimeout, packb, unpackb
 
 

@@ -5,7 +5,6 @@ through the adapter reaching MuJoCo's joint qpos (read by joint name, independen
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,7 +13,7 @@ pytest.importorskip("robosuite")
 mujoco = pytest.importorskip("mujoco")
 
 from gala_exp.envs.adapter import STATE_44, state_44
-from gala_exp.policies.base import GR1_BODY_PARTS
+from gala_exp.contracts.gr1 import BODY_PARTS as GR1_BODY_PARTS
 
 ARM = ["shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow_pitch", "wrist_yaw", "wrist_roll", "wrist_pitch"]
 FINGERS = ["pinky_proximal", "ring_proximal", "middle_proximal", "index_proximal", "thumb_proximal_pitch",
@@ -121,9 +120,9 @@ def test_bad_actions_are_refused_by_name(plate_env, bad, match):
 
 
 def test_state_44_matches_robocasa_modality():
-    meta = Path(__file__).resolve().parents[3].parent / "shared" / "reference" / "gr1_tabletop_v2.0_meta"
-    if not (meta / "modality.json").exists():
-        pytest.skip("shared/reference/gr1_tabletop_v2.0_meta is not beside the checkout")
+    from gala_testing import REFERENCE
+
+    meta = REFERENCE / "gr1_tabletop_v2.0_meta"
     ref = json.loads((meta / "modality.json").read_text())["state"]
     assert {k: (v["start"], v["end"]) for k, v in ref.items()} == STATE_44
     obs = {f"state.{p}": np.arange(d, dtype=float) + 10 * (i + 1) for i, (p, d) in enumerate(GR1_BODY_PARTS.items())}

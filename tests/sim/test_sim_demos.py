@@ -1,24 +1,23 @@
 """Scripted demonstrations written as LeRobot v2.0 GR00T data (gala_exp.synth.sim_demos), on a fake replayable env
 with a privileged expert of known success rate: only successes kept (the first ones in attempt order), the
-RoboCasa-GR1 schema of shared/reference (44-d layout, modality.json, annotation columns as task indices), frames
+RoboCasa-GR1 schema of tests/artifacts/reference (44-d layout, modality.json, annotation columns as task indices), frames
 replayed from the saved simulator states, deterministic per seed (serial = parallel), resumable, settings checked."""
 
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
 from fake_envs import FakeExpert, FakeSimEnv, FakeSimEnvFactory
-from fixtures.dataset_factories import shared_dir
+from gala_exp.synth.sample_datasets import reference_dir
 
 from gala_exp.synth.sim_demos import (MODALITY_GROUPS, PARTS, WAIST_PREFIX, Rollout, digest, from_44, make_demos,
                                      rollout, to_44)
-from gala_exp.eval.rollout import episode_seed
+from gala_exp.contracts.rollout import episode_seed
 
-REFERENCE = shared_dir() / "reference" / "gr1_tabletop_v2.0_meta"
+REFERENCE = reference_dir() / "gr1_tabletop_v2.0_meta"
 TASKS = ["suite/TaskA", "suite/TaskB"]
 
 

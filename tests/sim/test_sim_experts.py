@@ -15,8 +15,8 @@ mujoco = pytest.importorskip("mujoco")
 from fake_envs import FakeGR1Env
 
 from gala_exp.envs.experts import ArmIK, ScriptedExpert, measure_success
-from gala_exp.policies.base import GR1_BODY_PARTS
-from gala_exp.eval.rollout import run_episode
+from gala_exp.contracts.gr1 import BODY_PARTS as GR1_BODY_PARTS
+from gala_exp.contracts.rollout import run_episode
 from gala_exp.envs.tasks import TASKS
 
 

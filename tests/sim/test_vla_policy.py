@@ -11,7 +11,7 @@ import torch
 pytest.importorskip("transformers", reason="stage 2 needs transformers")
 
 from gala_exp.processors.stage2 import ActionNormalizer  # noqa: E402
-from gala_exp.policies.base import ObservationError  # noqa: E402
+from gala_exp.contracts.gr00t import ObservationError  # noqa: E402
 from gala_exp.policies.vla import VLAPolicy  # noqa: E402
 from gala_testing import compose_config  # noqa: E402
 

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 import torch
 
-from gala_exp.data.hands import HandSidecar
+from gala_exp.lerobot.hands import HandSidecar
 from gala_exp.lerobot import open_dataset
 from gala_exp.synth.mini import corpus as B
 
@@ -99,9 +99,9 @@ def test_robotiq_state_layout(tiny):
     assert g.min() >= 0.0 and g.max() <= 1.0
 
 
-def test_gr1_groot_layout(tiny, shared):
+def test_gr1_groot_layout(tiny, reference):
     ds = open_dataset(tiny / "gr1")
-    ref = json.loads((shared / "reference" / "gr1_tabletop_v2.0_meta" / "modality.json").read_text())
+    ref = json.loads((reference / "gr1_tabletop_v2.0_meta" / "modality.json").read_text())
     assert ds.modality["state"] == ref["state"] and ds.modality["action"] == ref["action"]
     assert ds.modality["video"] == ref["video"] and set(ds.modality["annotation"]) == set(ref["annotation"])
     cols = _all_columns(tiny / "gr1")

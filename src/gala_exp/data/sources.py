@@ -219,14 +219,14 @@ class PairSource:
         if self.kind == "human" and not want_hands:
             raise ValueError(f"source {self.name!r}: embodiment human_hand needs the hand sidecar (hands: true)")
         if want_hands:
-            from gala_exp.data.hands import HandSidecar
+            from gala_exp.lerobot.hands import HandSidecar
 
             try:
                 self.hands = HandSidecar(reader.root)
             except FileNotFoundError as err:
                 raise FileNotFoundError(
                     f"source {self.name!r}: {err}. Human-video sources need the hand reconstruction sidecar "
-                    f"(hands/info.json + one npz per episode, see gala_exp.data.hands); run the reconstructor "
+                    f"(hands/info.json + one npz per episode, see gala_exp.lerobot.hands); run the reconstructor "
                     f"over the dataset first") from None
         self.num_vertices = 0 if self.hands is None else int(self.hands.num_vertices)
 

@@ -37,6 +37,7 @@ from __future__ import annotations
 import torch
 
 from gala_exp.batch import SIDES
+from gala_exp.contracts.gr1 import ARM_JOINTS, STATE_44_GROUPS  # the GR-1 layout's one home
 from gala_exp.embodiments.keypoints import Slot, dexterous_slots
 from gala_exp.embodiments.registry import Embodiment, hand_rotation, robosuite_gripper_text
 from gala_exp.geometry.end_effector import EndEffector
@@ -44,10 +45,6 @@ from gala_exp.geometry.end_effector import EndEffector
 __all__ = ["ACTUATED_TO_JOINT", "FACTORIES", "HAND_SLICES", "MODEL_FILES", "STATE_44_GROUPS", "make"]
 
 MODEL_FILES = {"left": "fourier_left_hand.xml", "right": "fourier_right_hand.xml"}
-#: GR00T / RoboCasa-GR1 modality.json: the groups of the 44-d state and action, (start, end)
-#: (shared/reference/gr1_tabletop_v2.0_meta/modality.json); every 44-d writer and reader of the project uses this.
-STATE_44_GROUPS = {"left_arm": (0, 7), "left_hand": (7, 13), "left_leg": (13, 19), "neck": (19, 22),
-                   "right_arm": (22, 29), "right_hand": (29, 35), "right_leg": (35, 41), "waist": (41, 44)}
 #: GR00T modality.json slices of the 44-d state.
 HAND_SLICES = {side: slice(*STATE_44_GROUPS[f"{side}_hand"]) for side in ("left", "right")}
 #: For each of the 11 MJCF joints (in joint_names order), which of the 6 actuated values drives it.
@@ -77,8 +74,6 @@ def _end_effector(side: str) -> EndEffector:
 
 #: GR00T modality.json slices of the arms: [shoulder pitch, roll, yaw, elbow pitch, wrist yaw, roll, pitch] (rad).
 ARM_SLICES = {side: slice(*STATE_44_GROUPS[f"{side}_arm"]) for side in ("left", "right")}
-ARM_JOINTS = ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow_pitch", "wrist_yaw", "wrist_roll",
-              "wrist_pitch")
 
 
 def _arm(side: str):

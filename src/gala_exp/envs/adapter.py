@@ -34,14 +34,11 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from gala_exp.embodiments.fourier import STATE_44_GROUPS
-from gala_exp.policies.base import GR1_BODY_PARTS
+from gala_exp.contracts.gr1 import ARM_JOINTS, STATE_44_GROUPS
+from gala_exp.contracts.gr1 import BODY_PARTS as GR1_BODY_PARTS
 
 __all__ = ["ARM_JOINTS", "HAND_DRIVING_JOINTS", "WAIST_JOINTS", "GR1Adapter", "state_44"]
 
-#: GR00T's arm joint order (gr1_fourier ARM_JOINTS), robosuite names without the robot0_{r,l}_ prefix.
-ARM_JOINTS = ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow_pitch", "wrist_yaw", "wrist_roll",
-              "wrist_pitch")
 WAIST_JOINTS = ("waist_yaw", "waist_pitch", "waist_roll")
 #: the joint whose angle each of the six hand values is (module docstring)
 HAND_DRIVING_JOINTS = ("pinky_proximal", "ring_proximal", "middle_proximal", "index_proximal",
@@ -51,7 +48,7 @@ _PART_OF = {"right": "right_arm", "left": "left_arm", "torso": "waist", "head": 
             "right_gripper": "right_hand", "left_gripper": "left_hand"}
 _SIDE = {"right": ("r", "R"), "left": ("l", "L")}
 
-#: RoboCasa's 44-d state (reference/gr1_tabletop_v2.0_meta/modality.json): the gr1_fourier embodiment's table
+#: RoboCasa's 44-d state layout (gala_exp.contracts.gr1)
 STATE_44 = STATE_44_GROUPS
 
 

@@ -45,7 +45,8 @@ from typing import Any
 
 import numpy as np
 
-from gala_exp.policies.base import ACTION_HORIZON, GR1_BODY_PARTS, gr1_modality_config
+from gala_exp.contracts.gr00t import ACTION_HORIZON, gr1_modality_config
+from gala_exp.contracts.gr1 import BODY_PARTS as GR1_BODY_PARTS
 
 __all__ = ["SUCCESS_RATES", "ArmIK", "ScriptedExpert", "measure_success"]
 
@@ -372,7 +373,7 @@ def measure_success(task: str, seeds, *, env=None, max_steps: int = 720, verbose
     :func:`~gala_exp.eval.rollout.run_episode` (chunks of 16, success OR-accumulated; the episode seed is
     ``episode_seed(0, task, s)``). Returns ``{"task", "n", "successes", "rate", "failed", "steps"}``."""
     from gala_exp.envs.gr1_tabletop import GR1TabletopEnv
-    from gala_exp.eval.rollout import run_episode
+    from gala_exp.contracts.rollout import run_episode
 
     own = env is None
     env = env or GR1TabletopEnv(task, render=False, max_steps=max_steps)

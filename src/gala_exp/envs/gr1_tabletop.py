@@ -48,7 +48,8 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from gala_exp.policies.base import GR1_BODY_PARTS, LANGUAGE_KEY, VIDEO_KEY
+from gala_exp.contracts.gr00t import LANGUAGE_KEY, VIDEO_KEY
+from gala_exp.contracts.gr1 import BODY_PARTS as GR1_BODY_PARTS
 from gala_exp.envs.tasks import TASKS, get_task
 
 __all__ = ["EGO_CAMERA", "EGO_CONTENT_ROWS", "GR1TabletopEnv", "PhysicsUnstableError", "SimEnvFactory", "contact_sheet", "letterbox_rows",

@@ -31,7 +31,8 @@ from typing import Any
 
 import gymnasium as gym
 
-from gala_exp.eval.rollout import ACTION_STEPS, MAX_STEPS, evaluate
+from gala_exp.contracts.rollout import ACTION_STEPS, MAX_STEPS
+from gala_exp.eval.rollout import evaluate
 
 log = logging.getLogger(__name__)
 

@@ -3,16 +3,11 @@
 ::
 
     for task in tasks, episode in range(episodes):            (in worker processes when workers > 0)
-        obs = env.reset(seed=episode_seed(seed, task, episode)); policy.reset(seed=...)
-        repeat until success, termination or max_steps (720) env steps:
-            chunk = policy.get_action(obs)                      {"action.<part>": (16, d)}
-            execute actions 0..action_steps-1 of it whole       (16: n_action_steps of App. C / GR00T)
-            success |= info["success"] at every executed step   (OR-accumulated per env step in the chunk)
+        gala_exp.contracts.rollout.run_episode(env, policy, ...)   the rollout step: reset with the episode's seed,
+                                                                   chunks of 16 executed whole, success OR-ed
     -> episodes.jsonl (one line per episode, appended as it ends) -> per_task.{md,csv}, success.png, metrics.json
 
-Readings (App. C is silent): success is OR-accumulated over every executed env step, and the episode ends at the
-end of the chunk in which it first appeared (GR00T's MultiStepWrapper does the same); a chunk is cut short only by
-the env terminating or truncating, or by ``max_steps``. An episode whose env (or policy) raises is recorded as a
+The step's *readings* are in :mod:`gala_exp.contracts.rollout`. An episode whose env (or policy) raises is recorded as a
 failure with its error and counts in n; a policy server that stops answering aborts the evaluation instead
 (:class:`~gala_exp.policies.server.PolicyServerTimeout`), since every later episode would fail the same way.
 An env with ``skip_next_frame()`` (the embedded suite) renders only the steps after which the policy is queried
@@ -40,7 +35,6 @@ import re
 import sys
 import time
 import traceback
-import zlib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -48,39 +42,16 @@ from typing import Any
 
 import numpy as np
 
+from gala_exp.contracts.rollout import (ACTION_STEPS, MAX_STEPS, EpisodeResult, die_with_parent, episode_seed,
+                                       run_episode)
+
 log = logging.getLogger(__name__)
 
-__all__ = ["ACTION_STEPS", "MAX_STEPS", "EpisodeResult", "episode_seed", "evaluate", "load_records", "run_episode",
-           "short_name", "summarize", "wilson_interval", "write_outputs"]
+__all__ = ["evaluate", "load_records", "short_name", "summarize", "wilson_interval", "write_outputs"]
 
-MAX_STEPS = 720  # App. C: "Each episode is limited to 720 simulation steps"
-ACTION_STEPS = 16  # App. C / DESIGN §10: an action chunk of 16 executed whole
 EPISODES_FILE = "episodes.jsonl"
 CONFIG_FILE = "eval_config.json"
 Z95 = 1.959963984540054  # the standard normal's 97.5% quantile
-
-
-@dataclass
-class EpisodeResult:
-    """One episode: ``success`` (OR-accumulated), ``steps`` executed, ``success_step`` (1-based env step at which
-    success first showed, or None), ``error`` (the exception that ended it, or None)."""
-
-    task: str
-    episode: int
-    seed: int
-    success: bool
-    steps: int = 0
-    chunks: int = 0
-    success_step: int | None = None
-    instruction: str = ""
-    error: str | None = None
-    seconds: float = 0.0
-    video: str | None = None
-
-
-def episode_seed(seed: int, task: str, episode: int) -> int:
-    """The env seed of one episode: depends only on (seed, task name, episode index), not on order or worker."""
-    return int(np.random.SeedSequence([int(seed), zlib.crc32(task.encode()), int(episode)]).generate_state(1)[0])
 
 
 def short_name(task: str) -> str:
@@ -99,86 +70,12 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
-def _instruction(obs: Mapping[str, Any], key: str) -> str:
-    v = obs.get(key, "")
-    if isinstance(v, (list, tuple, np.ndarray)):
-        v = np.asarray(v).ravel()
-        v = v[0] if v.size else ""
-    return str(v)
-
-
 def _slug(text: str, n: int = 60) -> str:
     return re.sub(r"[^a-z0-9]+", "_", text.lower()).strip("_")[:n] or "no_instruction"
 
 
-def run_episode(env, policy, *, task: str, episode: int, seed: int, max_steps: int = MAX_STEPS,
-                action_steps: int = ACTION_STEPS, video_key: str | None = None,
-                language_key: str = "annotation.human.coarse_action") -> tuple[EpisodeResult, list[np.ndarray]]:
-    """One closed-loop episode (module docstring). Returns the record and, when ``video_key`` is given, the
-    frames seen (the reset frame, then one per env step). Exceptions propagate (the caller records them).
-
-    A policy with a ``bind_env(env)`` method (the scripted experts, which read privileged simulator state) is
-    bound to the episode's env before the reset."""
-    start = time.time()
-    s = episode_seed(seed, task, episode)
-    bind = getattr(policy, "bind_env", None)
-    if bind is not None:  # an in-process policy that reads privileged state (the scripted experts)
-        bind(env)
-    obs, _info = env.reset(seed=s)
-    reset = getattr(policy, "reset", None)
-    if reset is not None:
-        try:
-            reset(seed=s)
-        except TypeError:  # a policy whose reset takes no seed
-            reset()
-    rec = EpisodeResult(task, episode, s, False, instruction=_instruction(obs, language_key))
-    frames = [np.asarray(obs[video_key])] if video_key and video_key in obs else []
-    # an env that can skip rendering (the embedded suite) renders only where the policy looks, unless recording
-    skip = getattr(getattr(env, "unwrapped", env), "skip_next_frame", None)
-    lazy_frames = callable(skip) and not frames
-    done = False
-    while rec.steps < max_steps and not done and not rec.success:
-        chunk = policy.get_action(obs)
-        if not chunk:
-            raise ValueError("the policy returned no action")
-        for k, v in chunk.items():
-            if np.ndim(v) < 2 or len(v) < action_steps:
-                raise ValueError(f"{k}: an action chunk needs >= {action_steps} steps (action_steps), got shape "
-                                 f"{np.shape(v)}")
-        rec.chunks += 1
-        for i in range(action_steps):
-            if rec.steps >= max_steps:
-                break
-            if lazy_frames and i < action_steps - 1:
-                skip()  # no frame for a step the policy does not look at (the chunk's last one it does)
-            obs, _reward, terminated, truncated, info = env.step({k: np.asarray(v[i]) for k, v in chunk.items()})
-            rec.steps += 1
-            if frames:
-                frames.append(np.asarray(obs[video_key]))
-            if bool(np.any(info.get("success", False))) and not rec.success:
-                rec.success, rec.success_step = True, rec.steps
-            if terminated or truncated:
-                done = True
-                break
-    rec.seconds = time.time() - start
-    return rec, frames
-
-
 # ---------------------------------------------------------------------------------------------------- workers
 _WORKER: dict[str, Any] = {}
-
-
-def die_with_parent() -> None:
-    """Linux: this worker process gets SIGTERM when its parent dies (a killed evaluation or demo run must not
-    leave workers rendering and writing on their own). Elsewhere a no-op."""
-    if sys.platform.startswith("linux"):
-        try:
-            import ctypes
-            import signal
-
-            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signal.SIGTERM))  # 1 = PR_SET_PDEATHSIG
-        except OSError:  # no libc by that name: keep the default
-            pass
 
 
 def _init_worker(env_factory: Callable[[str], Any], policy: Any, settings: dict) -> None:

@@ -21,7 +21,8 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from gala_exp.eval.rollout import ACTION_STEPS, MAX_STEPS, evaluate
+from gala_exp.contracts.rollout import ACTION_STEPS, MAX_STEPS
+from gala_exp.eval.rollout import evaluate
 
 log = logging.getLogger(__name__)
 

@@ -26,9 +26,13 @@ from typing import Any
 
 import torch
 
+from gala_exp.contracts.gr1 import RELEASED_ORDER
 from gala_exp.models.vla.bridge import CodeHistogram
 
 log = logging.getLogger(__name__)
+
+#: the action keys drawn in action_chunks.png by default: four of the five, one row each
+FIGURE_KEYS = tuple(k for k in RELEASED_ORDER if k != "left_hand")
 
 __all__ = ["VLAOfflineEvaluator", "plot_action_chunks"]
 
@@ -49,7 +53,7 @@ class VLAOfflineEvaluator:
 
     def __init__(self, split: str = "val", max_batches: int | None = None, num_steps: int | None = None,
                  seed: int = 10_000, figure_samples: int = 4,
-                 figure_keys: tuple[str, ...] = ("right_arm", "right_hand", "left_arm", "waist")) -> None:
+                 figure_keys: tuple[str, ...] = FIGURE_KEYS) -> None:
         if split not in ("val", "test"):
             raise ValueError(f"vla_offline: split must be 'val' or 'test', got {split!r}")
         self.split, self.max_batches, self.num_steps = split, max_batches, num_steps

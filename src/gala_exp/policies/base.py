@@ -1,18 +1,20 @@
-"""What the policy server serves: the :class:`Policy` protocol, the RoboCasa GR-1 observation/action layout, and
-light policies (random, constant, replay). numpy only — this module runs inside RoboCasa's own environment too.
+"""The policy interface and the light policies (random, constant, replay). numpy only — this module runs inside
+RoboCasa's own environment too. The observation/action contract is :mod:`gala_exp.contracts.gr00t`'s.
 
-The layout is GR00T's ``gr1`` / RoboCasa GR-1 tabletop one (reference/gr1_tabletop_v2.0_meta/modality.json)::
+GR00T's shape (``gr00t/policy/policy.py``): :meth:`BasePolicy.get_action` validates around
+:meth:`BasePolicy._get_action`, which computes on a **batch, B first**::
 
-    observation (one env, unbatched)                      action (one chunk)
-      video.ego_view                 (H, W, 3) uint8        action.left_arm    (16, 7) float  absolute joint targets
-      state.left_arm / right_arm     (7,)  float            action.right_arm   (16, 7)
-      state.left_hand / right_hand   (6,)  float (rad)      action.left_hand   (16, 6)
-      state.waist                    (3,)  float            action.right_hand  (16, 6)
-      annotation.human.coarse_action str                    action.waist       (16, 3)
+    get_action(observation)            one env: video (H, W, 3), state.<part> (d,), instruction str
+                                       or GR00T's batched form: (B, 1, H, W, 3), (B, 1, d), [str] * B
+      -> check_observation             what the policy reads (:meth:`reads`), the batch size
+      -> batch_first                   video (B, H, W, 3) uint8, state.<part> (B, d), instruction [str] * B
+      -> _get_action(batch, B)         {"action.<part>": (B, 16, d) float32}
+      -> check_action                  every action key, (B, horizon, d), finite
+      -> one env: {"action.<part>": (16, d)};  batched: (B, 16, d)
 
-A leading time axis of one frame (``(1, H, W, 3)``, ``(1, 7)``) is accepted, as GR00T's clients send it; a batch
-axis in front of that (``(B, 1, ...)``) is served element by element and answered with ``(B, 16, d)`` arrays
-(:func:`split_batch`, :func:`stack_actions`).
+So the server answers B observations with one call (:meth:`get_action_batch`), the in-process rollout one
+observation at a time, through the same interface. ``reset(seed=...)`` is called at the start of each episode with
+the episode's seed, so a stochastic policy is reproducible per episode whatever the order or the worker.
 """
 
 from __future__ import annotations
@@ -22,30 +24,18 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["ACTION_HORIZON", "GR1_BODY_PARTS", "LANGUAGE_KEY", "VIDEO_KEY", "ConstantPolicy", "ObservationError",
-           "Policy", "RandomPolicy", "ReplayPolicy", "check_observation", "gr1_modality_config", "split_batch",
-           "stack_actions"]
+from gala_exp.contracts.gr00t import ACTION_HORIZON, batch_first, check_observation, gr1_modality_config
+from gala_exp.contracts.gr1 import BODY_PARTS
 
-ACTION_HORIZON = 16  # App. C: chunks of 16 actions, executed whole
-#: body part -> dimension, in GR00T's gr1 modality order.
-GR1_BODY_PARTS: dict[str, int] = {"left_arm": 7, "right_arm": 7, "left_hand": 6, "right_hand": 6, "waist": 3}
-VIDEO_KEY = "video.ego_view"
-LANGUAGE_KEY = "annotation.human.coarse_action"
-
-
-class ObservationError(ValueError):
-    """An observation the policy cannot use: a missing key, a wrong shape or dtype. The server replies with it."""
+__all__ = ["BasePolicy", "ConstantPolicy", "Policy", "RandomPolicy", "ReplayPolicy"]
 
 
 @runtime_checkable
 class Policy(Protocol):
-    """Anything the server (or the in-process evaluator) can query.
-
-    ``get_action(observation)`` takes one env's observation (module docstring; validated by
-    :func:`check_observation` first) and returns ``{"action.<part>": (16, d) float32}`` for every action key of
-    ``get_modality_config()``. ``reset(seed=...)`` is called at the start of each episode with the episode's
-    seed, so a stochastic policy is reproducible per episode whatever the order or the worker.
-    """
+    """Anything the server (or the in-process evaluator) can query: ``get_action(observation)`` returns
+    ``{"action.<part>": (16, d) float32}`` for every action key of ``get_modality_config()`` (``(B, 16, d)`` for a
+    batched observation); ``reset(seed=...)`` starts an episode. :class:`BasePolicy` implements it; the scripted
+    experts (:mod:`gala_exp.envs.experts`) and the server's client speak it without subclassing."""
 
     def get_action(self, observation: Mapping[str, Any]) -> dict[str, np.ndarray]: ...
 
@@ -54,138 +44,54 @@ class Policy(Protocol):
     def reset(self, seed: int | None = None) -> None: ...
 
 
-def gr1_modality_config(parts: Mapping[str, int] | None = None, *, video_keys=(VIDEO_KEY,),
-                        language_keys=(LANGUAGE_KEY,), horizon: int = ACTION_HORIZON) -> dict[str, Any]:
-    """GR00T's modality config for the GR-1 layout, as plain dicts (msgpack-safe)::
+class BasePolicy:
+    """A policy that computes on B-first batches (module docstring). Subclasses implement
+    :meth:`get_modality_config` and :meth:`_get_action`; :meth:`reads` narrows what is validated (default: every
+    video, state and language key of the modality config)."""
 
-        {"video": {"modality_keys": [...], "delta_indices": [0]}, "state": {..., "shapes": {"state.waist": [3]}},
-         "action": {..., "delta_indices": [0..15], "shapes": {...}}, "language": {...}}
+    def get_modality_config(self) -> dict[str, Any]:
+        raise NotImplementedError
 
-    ``shapes`` is ours (GR00T's ModalityConfig has only the two other fields): what :func:`check_observation`
-    checks and what the action arrays' last dimension is.
-    """
-    parts = dict(GR1_BODY_PARTS if parts is None else parts)
-    return {
-        "video": {"modality_keys": list(video_keys), "delta_indices": [0]},
-        "state": {"modality_keys": [f"state.{p}" for p in parts], "delta_indices": [0],
-                  "shapes": {f"state.{p}": [d] for p, d in parts.items()}},
-        "action": {"modality_keys": [f"action.{p}" for p in parts], "delta_indices": list(range(horizon)),
-                   "shapes": {f"action.{p}": [d] for p, d in parts.items()}},
-        "language": {"modality_keys": list(language_keys), "delta_indices": [0]},
-    }
+    def reset(self, seed: int | None = None) -> None:
+        pass
 
+    def reads(self) -> dict[str, Any]:
+        """The part of the modality config the policy reads (and :meth:`check_observation` requires)."""
+        return self.get_modality_config()
 
-def _flatten(observation: Mapping[str, Any]) -> dict[str, Any]:
-    """GR00T N1.6's nested form ``{"video": {"ego_view": a}}`` -> ``{"video.ego_view": a}``; flat keys pass."""
-    out: dict[str, Any] = {}
-    for k, v in observation.items():
-        if isinstance(v, Mapping) and k in ("video", "state", "language", "annotation"):
-            out.update({f"{k}.{kk}": vv for kk, vv in v.items()})
-        else:
-            out[k] = v
-    return out
+    def check_observation(self, observation: Mapping[str, Any]) -> tuple[dict[str, Any], int | None]:
+        """``(observation, batch)``: batch None for one env, else B (:func:`gala_exp.contracts.gr00t.check_observation`)."""
+        return check_observation(observation, self.reads())
 
+    def check_action(self, action: Mapping[str, np.ndarray], batch: int) -> None:
+        """Every action key of the modality config, each ``(batch, horizon, d)`` (ValueError) and finite
+        (FloatingPointError)."""
+        spec = self.get_modality_config()["action"]
+        horizon = len(spec["delta_indices"])
+        missing = [k for k in spec["modality_keys"] if k not in action]
+        if missing:
+            raise ValueError(f"{type(self).__name__}: the action lacks {missing}")
+        for k in spec["modality_keys"]:
+            v = np.asarray(action[k])
+            want = (batch, horizon, *spec.get("shapes", {}).get(k, [v.shape[-1]]))
+            if v.shape != want:
+                raise ValueError(f"{type(self).__name__}: {k} has shape {v.shape}, expected {want}")
+            if not np.all(np.isfinite(v)):
+                raise FloatingPointError(f"{type(self).__name__}: {k} is not finite")
 
-def _batch_of(key: str, value: Any, frame_ndim: int) -> int | None:
-    """None for an unbatched value (frame, or (1, frame)); B for a (B, 1, frame) one."""
-    extra = value.ndim - frame_ndim
-    if extra == 0 or (extra == 1 and value.shape[0] == 1):
-        return None
-    if extra == 2 and value.shape[1] == 1:
-        return int(value.shape[0])
-    raise ObservationError(f"{key}: shape {tuple(value.shape)} is not a frame of {frame_ndim} dims, (1, frame) or "
-                           f"(B, 1, frame)")
+    def get_action_batch(self, batch: Mapping[str, Any], size: int) -> dict[str, np.ndarray]:
+        """A B-first batch (:func:`gala_exp.contracts.gr00t.batch_first`) -> ``{"action.<part>": (B, 16, d)}``."""
+        out = self._get_action(batch, size)
+        self.check_action(out, size)
+        return out
 
+    def get_action(self, observation: Mapping[str, Any]) -> dict[str, np.ndarray]:
+        obs, batch = self.check_observation(observation)
+        out = self.get_action_batch(batch_first(obs, batch, self.get_modality_config()), 1 if batch is None else batch)
+        return out if batch is not None else {k: v[0] for k, v in out.items()}
 
-def check_observation(observation: Mapping[str, Any], modality: Mapping[str, Any]) -> tuple[dict[str, Any], int | None]:
-    """Validate an observation against a modality config; returns ``(observation, batch)``.
-
-    ``batch`` is None for one env (every value then reduced to its frame: ``(H, W, 3)``, ``(d,)``, ``str``) or B
-    for a batched request (values keep their ``(B, 1, ...)`` shape; :func:`split_batch` cuts it). Extra keys pass
-    through. Raises :class:`ObservationError` naming the key for a missing key, a wrong dtype or a wrong shape.
-    """
-    if not isinstance(observation, Mapping):
-        raise ObservationError(f"the observation must be a dict of arrays, got {type(observation).__name__}")
-    obs = _flatten(observation)
-    batches: dict[str, int | None] = {}
-    frame_ndim: dict[str, int] = {}
-    for key in modality.get("video", {}).get("modality_keys", []):
-        if key not in obs:
-            raise ObservationError(f"missing observation key {key!r} (have {sorted(obs)})")
-        v = obs[key]
-        if not isinstance(v, np.ndarray) or v.dtype != np.uint8:
-            raise ObservationError(f"{key}: expected a uint8 array (H, W, 3), got "
-                                   f"{getattr(v, 'dtype', type(v).__name__)}")
-        if v.ndim < 3 or v.shape[-1] != 3:
-            raise ObservationError(f"{key}: expected (H, W, 3) RGB frames, got shape {tuple(v.shape)}")
-        batches[key], frame_ndim[key] = _batch_of(key, v, 3), 3
-    state = modality.get("state", {})
-    for key in state.get("modality_keys", []):
-        if key not in obs:
-            raise ObservationError(f"missing observation key {key!r} (have {sorted(obs)})")
-        v = obs[key]
-        if not isinstance(v, np.ndarray) or v.dtype.kind != "f":
-            raise ObservationError(f"{key}: expected a float array, got {getattr(v, 'dtype', type(v).__name__)}")
-        want = state.get("shapes", {}).get(key)
-        if v.ndim < 1 or (want is not None and list(v.shape[-len(want):]) != list(want)):
-            raise ObservationError(f"{key}: expected shape (..., {', '.join(map(str, want or ['d']))}), got "
-                                   f"{tuple(v.shape)}")
-        if not np.all(np.isfinite(v)):
-            raise ObservationError(f"{key}: non-finite values")
-        frame_ndim[key] = len(want) if want else 1
-        batches[key] = _batch_of(key, v, frame_ndim[key])
-    for key in modality.get("language", {}).get("modality_keys", []):
-        if key not in obs:
-            raise ObservationError(f"missing observation key {key!r} (have {sorted(obs)})")
-        v = obs[key]
-        if isinstance(v, str):
-            batches[key] = None
-        elif isinstance(v, (list, tuple, np.ndarray)) and all(isinstance(s, str) for s in np.asarray(v).ravel()):
-            flat = [str(s) for s in np.asarray(v).ravel()]
-            obs[key] = flat
-            batches[key] = None if len(flat) == 1 else len(flat)
-        else:
-            raise ObservationError(f"{key}: expected a string (or one per env), got {type(v).__name__}")
-    found = {b for b in batches.values() if b is not None}
-    batch = found.pop() if len(found) == 1 else None
-    # a one-string language value fits a batch of 1 as well as an unbatched request
-    if len(found) > 1 or (batch is not None and any(
-            b is None and not (batch == 1 and isinstance(obs[k], (str, list))) for k, b in batches.items())):
-        raise ObservationError(f"observation keys disagree on the batch size: {batches}")
-    if batch is not None:
-        for k in batches:
-            if isinstance(obs[k], str):
-                obs[k] = [obs[k]]
-    if batch is None:  # reduce every checked value to its frame
-        for key in batches:
-            v = obs[key]
-            if isinstance(v, list):
-                obs[key] = v[0]
-            elif isinstance(v, np.ndarray):
-                obs[key] = v.reshape(v.shape[v.ndim - frame_ndim[key]:])
-    return obs, batch
-
-
-def split_batch(observation: Mapping[str, Any], batch: int, modality: Mapping[str, Any]) -> list[dict[str, Any]]:
-    """A checked batched observation -> ``batch`` unbatched ones (frames, vectors, strings)."""
-    keys = [k for m in ("video", "state", "language") for k in modality.get(m, {}).get("modality_keys", [])]
-    out = []
-    for b in range(batch):
-        one = {}
-        for k, v in observation.items():
-            if k in keys and isinstance(v, np.ndarray):
-                one[k] = v[b, -1]
-            elif k in keys and isinstance(v, list):
-                one[k] = v[b]
-            else:
-                one[k] = v
-        out.append(one)
-    return out
-
-
-def stack_actions(actions: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
-    """Per-env ``(16, d)`` chunks -> ``(B, 16, d)``."""
-    return {k: np.stack([a[k] for a in actions]) for k in actions[0]}
+    def _get_action(self, batch: Mapping[str, Any], size: int) -> dict[str, np.ndarray]:
+        raise NotImplementedError
 
 
 def _limits(limits: Mapping[str, Any], parts: Mapping[str, int]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -200,56 +106,63 @@ def _limits(limits: Mapping[str, Any], parts: Mapping[str, int]) -> dict[str, tu
     return out
 
 
-class RandomPolicy:
+class _BlindPolicy(BasePolicy):
+    """A control that reads no observation: nothing is required of it (the modality config still says what it
+    answers)."""
+
+    parts: dict[str, int]
+    horizon: int
+
+    def get_modality_config(self) -> dict[str, Any]:
+        return gr1_modality_config(self.parts, horizon=self.horizon)
+
+    def reads(self) -> dict[str, Any]:
+        return {}
+
+
+class RandomPolicy(_BlindPolicy):
     """Uniform absolute joint targets within ``joint_limits`` (``{part: [low, high]}``, scalars or per joint),
     independently per step of the chunk: the near-zero control of App. C's success rates."""
 
     def __init__(self, joint_limits: Mapping[str, Any], *, parts: Mapping[str, int] | None = None, seed: int = 0,
                  horizon: int = ACTION_HORIZON) -> None:
-        self.parts = dict(GR1_BODY_PARTS if parts is None else parts)
+        self.parts = dict(BODY_PARTS if parts is None else parts)
         self.limits = _limits(joint_limits, self.parts)
         self.seed, self.horizon = int(seed), int(horizon)
         self.rng = np.random.default_rng(self.seed)
-
-    def get_modality_config(self) -> dict[str, Any]:
-        return gr1_modality_config(self.parts, horizon=self.horizon)
 
     def reset(self, seed: int | None = None) -> None:
         """A fresh stream per episode seed (the same episode gets the same actions in any order or worker)."""
         self.rng = np.random.default_rng(self.seed if seed is None else [self.seed, int(seed)])
 
-    def get_action(self, observation: Mapping[str, Any]) -> dict[str, np.ndarray]:
-        return {f"action.{p}": self.rng.uniform(lo, hi, size=(self.horizon, len(lo))).astype(np.float32)
-                for p, (lo, hi) in self.limits.items()}
+    def _get_action(self, batch: Mapping[str, Any], size: int) -> dict[str, np.ndarray]:
+        # env after env, each drawing its parts in turn: a batch of B draws what B single queries would
+        chunks = [{p: self.rng.uniform(lo, hi, size=(self.horizon, len(lo))).astype(np.float32)
+                   for p, (lo, hi) in self.limits.items()} for _ in range(size)]
+        return {f"action.{p}": np.stack([c[p] for c in chunks]) for p in self.limits}
 
 
-class ConstantPolicy:
+class ConstantPolicy(_BlindPolicy):
     """The same target every step (``{part: value or (d,) list}``; default zeros): a stand-still control."""
 
     def __init__(self, targets: Mapping[str, Any] | None = None, *, parts: Mapping[str, int] | None = None,
                  horizon: int = ACTION_HORIZON) -> None:
-        self.parts = dict(GR1_BODY_PARTS if parts is None else parts)
+        self.parts = dict(BODY_PARTS if parts is None else parts)
         targets = dict(targets or {})
         self.targets = {p: np.broadcast_to(np.asarray(targets.get(p, 0.0), np.float32), (d,)).copy()
                         for p, d in self.parts.items()}
         self.horizon = int(horizon)
-        self.calls = 0
+        self.calls = 0  # observations answered
 
-    def get_modality_config(self) -> dict[str, Any]:
-        return gr1_modality_config(self.parts, horizon=self.horizon)
-
-    def reset(self, seed: int | None = None) -> None:
-        pass
-
-    def get_action(self, observation: Mapping[str, Any]) -> dict[str, np.ndarray]:
-        self.calls += 1
-        return {f"action.{p}": np.tile(v, (self.horizon, 1)) for p, v in self.targets.items()}
+    def _get_action(self, batch: Mapping[str, Any], size: int) -> dict[str, np.ndarray]:
+        self.calls += size
+        return {f"action.{p}": np.tile(v, (size, self.horizon, 1)) for p, v in self.targets.items()}
 
 
-class ReplayPolicy:
+class ReplayPolicy(_BlindPolicy):
     """Replays recorded action sequences ``{part: (T, d)}`` (or an ``.npz`` with ``action.<part>`` arrays) chunk
     by chunk from the start of each episode; past the end it holds the last action. For tests and for replaying a
-    demonstration through the server."""
+    demonstration through the server (each observation of a batch takes the next chunk)."""
 
     def __init__(self, actions: Mapping[str, Any] | str, *, horizon: int = ACTION_HORIZON) -> None:
         if isinstance(actions, str):
@@ -262,14 +175,13 @@ class ReplayPolicy:
         self.parts = {p: a.shape[1] for p, a in self.actions.items()}
         self.horizon, self.t = int(horizon), 0
 
-    def get_modality_config(self) -> dict[str, Any]:
-        return gr1_modality_config(self.parts, horizon=self.horizon)
-
     def reset(self, seed: int | None = None) -> None:
         self.t = 0
 
-    def get_action(self, observation: Mapping[str, Any]) -> dict[str, np.ndarray]:
+    def _get_action(self, batch: Mapping[str, Any], size: int) -> dict[str, np.ndarray]:
         n = len(next(iter(self.actions.values())))
-        idx = np.minimum(np.arange(self.t, self.t + self.horizon), n - 1)
-        self.t += self.horizon
-        return {f"action.{p}": a[idx] for p, a in self.actions.items()}
+        idx = []
+        for _ in range(size):
+            idx.append(np.minimum(np.arange(self.t, self.t + self.horizon), n - 1))
+            self.t += self.horizon
+        return {f"action.{p}": np.stack([a[i] for i in idx]) for p, a in self.actions.items()}

@@ -35,7 +35,8 @@ import msgpack
 import numpy as np
 import zmq
 
-from gala_exp.policies.base import Policy, check_observation, split_batch, stack_actions
+from gala_exp.contracts.gr00t import batch_first, check_observation, split_batch, stack_actions
+from gala_exp.policies.base import BasePolicy, Policy
 
 log = logging.getLogger(__name__)
 
@@ -153,6 +154,8 @@ class PolicyServer:
             batch = None
         if batch is None:
             action = self.policy.get_action(observation)
+        elif isinstance(self.policy, BasePolicy):  # B observations, one call
+            action = self.policy.get_action_batch(batch_first(observation, batch, self.modality), batch)
         else:
             action = stack_actions([self.policy.get_action(o) for o in split_batch(observation, batch,
                                                                                    self.modality)])

@@ -1,10 +1,10 @@
-"""A trained stage-2 VLA as a :class:`~gala_exp.policies.base.Policy`: GR00T's observation dict in, absolute
+"""A trained stage-2 VLA as a :class:`~gala_exp.policies.base.BasePolicy`: GR00T's observation dict in, absolute
 joint-target chunks out, so the in-process evaluator and the policy server run it like any other policy.
 
 ::
 
     obs: video.ego_view (H, W, 3) | (1, H, W, 3) | (B, 1, H, W, 3) uint8, state.<part> (d,) | (1, d) | (B, 1, d),
-         annotation.human.coarse_action str | [str] * B
+         annotation.human.coarse_action str | [str] * B     -> the B-first batch (BasePolicy.get_action)
       -> ego view through the GR-1 transform (evaluation: centred crop), state per key as [sin, cos] (the keys and
          their order from the checkpoint's metadata), the instruction after its "prefix:"
       -> VLAModule.predict_action (num_steps Euler steps from noise seeded per episode and query)
@@ -25,8 +25,8 @@ import numpy as np
 import torch
 
 from gala_exp.processors.stage2 import ActionNormalizer, GR1VideoTransform, encode_state, instruction_text
-from gala_exp.policies.base import (LANGUAGE_KEY, VIDEO_KEY, ObservationError, check_observation,
-                                        gr1_modality_config, split_batch)
+from gala_exp.contracts.gr00t import LANGUAGE_KEY, VIDEO_KEY, ObservationError, gr1_modality_config
+from gala_exp.policies.base import BasePolicy
 
 __all__ = ["VLAPolicy", "load_vla_module"]
 
@@ -68,7 +68,7 @@ def load_vla_module(ckpt_path: str | os.PathLike, config: str | os.PathLike | No
     return load_checkpoint(ckpt, OmegaConf.load(config).model)  # strict; + the statistics (on_load_checkpoint)
 
 
-class VLAPolicy:
+class VLAPolicy(BasePolicy):
     """Serve a stage-2 VLAModule (module docstring).
 
     Args:
@@ -103,31 +103,23 @@ class VLAPolicy:
     def reset(self, seed: int | None = None) -> None:
         self._gen = torch.Generator().manual_seed(self.seed if seed is None else int(seed))
 
-    def get_action(self, observation: Mapping[str, Any]) -> dict[str, np.ndarray]:
-        obs, batch = check_observation(observation, self._modality)
-        items = [obs] if batch is None else split_batch(obs, batch, self._modality)
-        frames, states, texts = [], [], []
-        for o in items:
-            img = np.asarray(o[VIDEO_KEY])
-            img = img[0] if img.ndim == 4 else img
-            if img.dtype != np.uint8 or img.ndim != 3 or img.shape[-1] != 3:
-                raise ObservationError(f"{VIDEO_KEY}: need uint8 (H, W, 3), got {img.dtype} {img.shape}")
-            frames.append(img)
-            states.append(np.concatenate([np.asarray(o[f"state.{k}"], dtype=np.float64).reshape(-1)
-                                          for k, _ in self.state_keys]))
-            text = o.get(LANGUAGE_KEY, "")
-            texts.append(instruction_text(text[0] if isinstance(text, (list, tuple, np.ndarray)) else text))
-        image = torch.from_numpy(np.stack(frames)).permute(0, 3, 1, 2).contiguous()
+    def _get_action(self, batch: Mapping[str, Any], size: int) -> dict[str, np.ndarray]:
+        frames = np.asarray(batch[VIDEO_KEY])
+        if frames.dtype != np.uint8 or frames.ndim != 4 or frames.shape[-1] != 3:
+            raise ObservationError(f"{VIDEO_KEY}: need uint8 (H, W, 3), got {frames.dtype} {frames.shape[1:]}")
+        states = np.concatenate([np.asarray(batch[f"state.{k}"], dtype=np.float64).reshape(size, -1)
+                                 for k, _ in self.state_keys], axis=1)
+        texts = [instruction_text(t) for t in batch.get(LANGUAGE_KEY, [""] * size)]
+        image = torch.from_numpy(frames).permute(0, 3, 1, 2).contiguous()
         x = self.video(image, train=False)
         image = (x * 255).round_().clamp_(0, 255).to(torch.uint8).permute(0, 2, 3, 1).contiguous()
-        state, state_mask = encode_state(torch.from_numpy(np.stack(states)), None, self.state_keys)
-        B = len(items)
+        state, state_mask = encode_state(torch.from_numpy(states), None, self.state_keys)
         batch_in = {"image": image, "language": texts, "state": state, "state_mask": state_mask,
-                    "embodiment_id": torch.full((B,), self.slot, dtype=torch.long)}
+                    "embodiment_id": torch.full((size,), self.slot, dtype=torch.long)}
         with torch.no_grad():
             z = self.module.predict_action(batch_in, generator=self._gen, num_steps=self.num_steps)
         parts = self.normalizer.split(self.normalizer.denormalize(z.cpu()))
         out = {f"action.{k}": v.numpy().astype(np.float32) for k, v in parts.items()}
         if not all(np.isfinite(v).all() for v in out.values()):
             raise FloatingPointError("the VLA produced a non-finite action")
-        return out if batch is not None else {k: v[0] for k, v in out.items()}
+        return out

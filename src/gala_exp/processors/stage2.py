@@ -29,12 +29,14 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from gala_exp.contracts.gr1 import RELEASED_ORDER
+
 __all__ = ["GR1_EMBODIMENT_ID", "PAD_DIM", "RELEASED_ACTION_KEYS", "ActionNormalizer", "GR1VideoTransform",
            "Stage2Batcher", "embodiment_slots", "encode_state", "instruction_text"]
 
 GR1_EMBODIMENT_ID = 24  # the released checkpoint's GR-1 slot of its 32 per-embodiment MLPs
 PAD_DIM = 128  # state and action vectors are padded to this width
-RELEASED_ACTION_KEYS = ("right_arm", "right_hand", "left_arm", "left_hand", "waist")
+RELEASED_ACTION_KEYS = RELEASED_ORDER  # the released key order of the state and action vectors
 #: RoboCasa's letterbox: content rows 43..210 of a 256-row frame (168 rows), every column.
 CONTENT_TOP, CONTENT_HEIGHT = 43 / 256, 168 / 256
 

@@ -53,8 +53,8 @@ import numpy as np
 
 from gala_exp.synth.mini.sources.gr1 import ANNOTATIONS as REFERENCE_ANNOTATIONS
 from gala_exp.synth.mini.sources.gr1 import gr00t_features, gr00t_modality
-from gala_exp.embodiments.fourier import STATE_44_GROUPS
-from gala_exp.eval.rollout import ACTION_STEPS, MAX_STEPS, die_with_parent, episode_seed
+from gala_exp.contracts.gr1 import BODY_PARTS, STATE_44_GROUPS
+from gala_exp.contracts.rollout import ACTION_STEPS, MAX_STEPS, die_with_parent, episode_seed
 
 log = logging.getLogger(__name__)
 
@@ -66,7 +66,7 @@ MODALITY_GROUPS = STATE_44_GROUPS
 #: the reference's annotation columns plus GR00T's coarse action (its "prefix: instruction" strings)
 ANNOTATIONS = (*REFERENCE_ANNOTATIONS, "human.coarse_action")
 #: The parts the suite observes and commands (GR1ArmsAndWaist); legs and neck stay zero in the 44-d vector.
-PARTS = ("left_arm", "right_arm", "left_hand", "right_hand", "waist")
+PARTS = tuple(BODY_PARTS)
 WAIST_PREFIX = "unlocked_waist: "
 LANGUAGE_KEY = "annotation.human.coarse_action"
 VIDEO_KEY = "observation.images.ego_view"

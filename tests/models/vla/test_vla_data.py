@@ -14,7 +14,7 @@ import torch
 
 pytest.importorskip("transformers", reason="stage 2 needs transformers (DESIGN §9)")
 
-from fixtures.dataset_factories import make_gr1_v20  # noqa: E402
+from gala_exp.synth.sample_datasets import make_gr1_v20  # noqa: E402
 
 from gala_exp.data.datamodule import GalaDataModule  # noqa: E402
 from gala_testing import compose_config  # noqa: E402

@@ -15,7 +15,7 @@ from omegaconf import OmegaConf
 
 pytest.importorskip("transformers", reason="stage 2 needs transformers (DESIGN §9)")
 
-from fixtures.dataset_factories import make_gr1_v20  # noqa: E402
+from gala_exp.synth.sample_datasets import make_gr1_v20  # noqa: E402
 
 from gala_exp import zoo  # noqa: E402
 from gala_exp.eval.vla_offline import VLAOfflineEvaluator  # noqa: E402

@@ -10,7 +10,7 @@ from gala_exp.batch import SIDES
 from gala_exp.synth.mini import motions
 from gala_exp.synth.mini.motions import Task
 from gala_exp.synth.mini.sources.base import Source, bodies_under, closure_keys, idle_keys, in_view, next_state
-from gala_exp.embodiments.fourier import STATE_44_GROUPS
+from gala_exp.contracts.gr1 import STATE_44_GROUPS
 
 __all__ = ["GR1", "gr00t_features", "gr00t_modality"]
 

@@ -51,7 +51,7 @@ class Human(Source):
         self._base = axis_rotation("z", -90.0)
 
     def sidecar_writer(self, root: Path):
-        from gala_exp.data.hands import HandSidecarWriter
+        from gala_exp.lerobot.hands import HandSidecarWriter
 
         return HandSidecarWriter(root, self.faces, topology="procedural_capsule_hand", frame="camera",
                                  source="gala_exp.embodiments.procedural_hand (synthetic reconstruction)")

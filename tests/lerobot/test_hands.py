@@ -8,8 +8,8 @@ import logging
 import numpy as np
 import pytest
 
-from fixtures.dataset_factories import HUMAN_CAMERA, octahedron_mesh, synthetic_hand_keypoints
-from gala_exp.data.hands import HandSidecar, HandSidecarWriter
+from gala_exp.synth.sample_datasets import HUMAN_CAMERA, octahedron_mesh, synthetic_hand_keypoints
+from gala_exp.lerobot.hands import HandSidecar, HandSidecarWriter
 from gala_exp.lerobot import open_dataset
 from gala_exp.geometry.hand import OPENPOSE_KEYPOINT_NAMES
 
@@ -76,7 +76,7 @@ def test_non_finite_hand_marked_invalid_and_counted_once(tmp_path, caplog):
     HandSidecarWriter(tmp_path, faces).write_episode(3, *_hands(10, seed=2)[:2])
 
     hs = HandSidecar(tmp_path)
-    with caplog.at_level(logging.WARNING, logger="gala_exp.data.hands"):
+    with caplog.at_level(logging.WARNING, logger="gala_exp.lerobot.hands"):
         ep = hs.episode(2)
         hs.frames(2, [3, 5])
         hs.episode(3)
