@@ -20,9 +20,10 @@ os.environ.setdefault("WANDB_MODE", "offline")  # never the network in tests
 os.environ.setdefault("WANDB_SILENT", "true")
 
 
-def compose_config(overrides=(), *, tmp_path: Path, data_dir: Path | None = None, conf_dir: Path = CONF):
+def compose_config(overrides=(), *, tmp_path: Path, data_dir: Path | None = None, conf_dir: Path = CONF,
+                   return_hydra_config: bool = False):
     """Compose conf/config.yaml as run.py would, with every output path inside `tmp_path`. `conf_dir` is another
-    config tree (a test's edited copy of conf/)."""
+    config tree (a test's edited copy of conf/); `return_hydra_config` keeps the `hydra` node (sweeper params)."""
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
@@ -35,7 +36,8 @@ def compose_config(overrides=(), *, tmp_path: Path, data_dir: Path | None = None
         paths.append(f"paths.data_dir={data_dir}")
     try:
         with initialize_config_dir(config_dir=str(conf_dir), version_base="1.3"):
-            return compose(config_name="config", overrides=[*paths, *overrides])
+            return compose(config_name="config", overrides=[*paths, *overrides],
+                           return_hydra_config=return_hydra_config)
     finally:
         GlobalHydra.instance().clear()
 

@@ -161,16 +161,17 @@ def _p(*names: str) -> tuple[str, ...]:
     return tuple(f"{PACKAGE}.{n}" if n else PACKAGE for n in names)
 
 
-#: The layering of docs/design.md §2 (bottom to top): batch, contracts, geometry <- embodiments, lerobot, processors
-#: <- data, synth, envs <- models <- sources, zoo, policies <- eval <- tasks.
+#: The layering of docs/design.md §2 (bottom to top): batch, contracts, geometry, resolvers <- embodiments, lerobot,
+#: processors <- data, synth, envs <- models <- sources, zoo, policies <- eval <- tasks.
 RULES = (
     Rule(*_p("batch"), _p(""), "the batch contract sits below every package: it imports nothing of gala_exp"),
     Rule(*_p("contracts"), _p(""), "the GR-1 / GR00T contracts sit below every package: they import only each other",
          allowed=_p("contracts")),
     Rule(*_p("geometry"), _p(""), "geometry is pure tensors: it imports nothing of gala_exp but itself",
          allowed=_p("geometry")),
-    Rule(*_p("embodiments"), _p(""), "embodiments import only geometry, the batch contract and the GR-1 layout",
-         allowed=_p("embodiments", "geometry", "batch", "contracts")),
+    Rule(*_p("resolvers"), _p(""), "the config resolver's table sits below every registry that adds keys to it"),
+    Rule(*_p("embodiments"), _p(""), "embodiments import only geometry, the batch contract, the GR-1 layout and the "
+         "config resolver's table", allowed=_p("embodiments", "geometry", "batch", "contracts", "resolvers")),
     Rule(*_p("lerobot"), _p(""), "the LeRobot format library imports only geometry and the batch contract",
          allowed=_p("lerobot", "geometry", "batch")),
     Rule(*_p("processors"), _p(""), "the stage-2 processors sit below data, models and policies",

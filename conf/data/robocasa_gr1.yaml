@@ -11,146 +11,146 @@ sources:                   # name -> source; container_closing tasks first, then
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PnPBottleToCabinetClose_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PnPCanToDrawerClose:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PnPCanToDrawerClose_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PnPCupToDrawerClose:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PnPCupToDrawerClose_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PnPMilkToMicrowaveClose:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PnPMilkToMicrowaveClose_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PnPPotatoToMicrowaveClose:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PnPPotatoToMicrowaveClose_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PnPWineToCabinetClose:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PnPWineToCabinetClose_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PosttrainPnPNovelFromCuttingboardToBasketSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromCuttingboardToBasketSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PosttrainPnPNovelFromCuttingboardToCardboardboxSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromCuttingboardToCardboardboxSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PosttrainPnPNovelFromCuttingboardToPanSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromCuttingboardToPanSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PosttrainPnPNovelFromCuttingboardToPotSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromCuttingboardToPotSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PosttrainPnPNovelFromCuttingboardToTieredbasketSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromCuttingboardToTieredbasketSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PosttrainPnPNovelFromPlacematToBasketSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromPlacematToBasketSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PosttrainPnPNovelFromPlacematToBowlSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromPlacematToBowlSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PosttrainPnPNovelFromPlacematToPlateSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromPlacematToPlateSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PosttrainPnPNovelFromPlacematToTieredshelfSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromPlacematToTieredshelfSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PosttrainPnPNovelFromPlateToBowlSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromPlateToBowlSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PosttrainPnPNovelFromPlateToCardboardboxSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromPlateToCardboardboxSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PosttrainPnPNovelFromPlateToPanSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromPlateToPanSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PosttrainPnPNovelFromPlateToPlateSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromPlateToPlateSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PosttrainPnPNovelFromTrayToCardboardboxSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromTrayToCardboardboxSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PosttrainPnPNovelFromTrayToPlateSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromTrayToPlateSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PosttrainPnPNovelFromTrayToPotSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromTrayToPotSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PosttrainPnPNovelFromTrayToTieredbasketSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromTrayToTieredbasketSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PosttrainPnPNovelFromTrayToTieredshelfSplitA:
     embodiment: gr1_fourier
     root: ${oc.env:GALA_ROBOCASA_GR1_ROOT,${paths.data_dir}/robocasa_gr1}/PosttrainPnPNovelFromTrayToTieredshelfSplitA_GR1ArmsAndWaistFourierHands
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
 weighting: uniform         # "uniform sampling weights across tasks" (App. E-b): one source per task
 embodiments: ${gala:embodiments}  # the id vocabulary, from the embodiment registry (embodiments.vocabulary())
 num_embodiments: ${gala:num_embodiments}  # len(embodiments), for model configs

@@ -9,26 +9,26 @@ sources:                   # the embedded suite's tasks (gala_exp.envs.tasks.TAS
     embodiment: gr1_fourier
     root: ${paths.data_dir}/sim_demos/PnPCanFromPlateToBin
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PnPCanFromCuttingboardToPan:
     embodiment: gr1_fourier
     root: ${paths.data_dir}/sim_demos/PnPCanFromCuttingboardToPan
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PnPCanFromPlacematToBasket:
     embodiment: gr1_fourier
     root: ${paths.data_dir}/sim_demos/PnPCanFromPlacematToBasket
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PnPCanToBoxClose:
     embodiment: gr1_fourier
     root: ${paths.data_dir}/sim_demos/PnPCanToBoxClose
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
 weighting: uniform         # "uniform sampling weights across tasks" (App. E-b): one source per task
 embodiments: ${gala:embodiments}  # the id vocabulary, from the embodiment registry (embodiments.vocabulary())
 num_embodiments: ${gala:num_embodiments}  # len(embodiments), for model configs

@@ -21,7 +21,7 @@ hydra:
     subdir: ${hydra:runtime.choices.model/tokenizer}_seed${seed}
   sweeper:
     params:
-      model/tokenizer: gala,gala_wo_pc,opfa,metis,native_kinematics
+      model/tokenizer: ${gala:methods}   # every registered method's stage-1 tokenizer (conf/model/tokenizer/)
   callbacks:
     app_c_table:
       _target_: gala_exp.eval.tables.TableCallback

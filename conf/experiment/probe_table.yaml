@@ -1,5 +1,5 @@
 # @package _global_
-# App. B's ablation table: the probe for the five methods x seeds 42, 43, 44, then table.md/csv/png in the sweep dir.
+# App. B's ablation table: the probe for every registered method (the paper's five) x seeds 42, 43, 44, then table.md/csv/png in the sweep dir.
 # python run.py experiment=probe_table probe.checkpoints.gala=<ckpt> probe.checkpoints.gala_wo_pc=<ckpt> \
 #     probe.checkpoints.opfa=<ckpt> probe.checkpoints.metis=<ckpt> probe.checkpoints.native_kinematics=<ckpt>
 #   (an entry may be zoo:<name>); add hydra/launcher=submitit_slurm (or submitit_local) to run it through submitit.
@@ -16,7 +16,7 @@ hydra:
     subdir: ${probe.method}_seed${seed}               # keyed by the job's overrides, not its number
   sweeper:
     params:
-      probe.method: gala,gala_wo_pc,opfa,metis,native_kinematics
+      probe.method: ${gala:methods}   # every registered method (gala_exp.models.methods): gala,gala_wo_pc,...
       seed: 42,43,44
   callbacks:
     probe_table:           # writes the table when the sweep ends (gala_exp.eval.tables.TableCallback)

@@ -7,9 +7,5 @@ defaults:
   - probe_table
   - _self_
 probe:
-  checkpoints:
-    gala: zoo:gala.mini
-    gala_wo_pc: zoo:gala_wo_pc.mini
-    opfa: zoo:opfa.mini                  # paired with gala_wo_pc.mini's visual latent (App. B)
-    metis: zoo:metis.mini
-    native_kinematics: zoo:native_kinematics.mini
+  checkpoints: ${gala:zoo_checkpoints}   # {method: zoo:<method>.mini} for every registered method (OPFA is paired
+                                         # with gala_wo_pc.mini's visual latent, App. B)

@@ -1,11 +1,11 @@
 # The fine-grained motion probe, App. B exactly (eq. 20-22 and the optimisation protocol); *reading* = our choice
 # where the appendix is silent (DESIGN §8). Used by task=probe (gala_exp.tasks.probe) and evaluator=motion_probe.
-method: gala               # gala | gala_wo_pc | opfa | metis | native_kinematics (which frozen latents are probed)
+method: gala               # a registered method (gala_exp.models.methods): which frozen latents are probed
 stage1_ckpt: null          # the probed stage-1 Lightning checkpoint (or set zoo=<entry>, or checkpoints.<method>)
 stage1_config: null        # its run's composed config; null = <run>/.hydra/config.yaml above the checkpoint
 visual_ckpt: null          # OPFA only: GALA w/o PC's checkpoint, whose visual latent OPFA is paired with (App. B)
 visual_config: null        # ... and its config (null = found beside it)
-checkpoints:               # method -> stage-1 checkpoint path or zoo:<entry>; what the probe_table sweep reads
+checkpoints:               # method -> stage-1 checkpoint path or zoo:<entry>; one slot per registered method (a test checks)
   gala: null
   gala_wo_pc: null
   opfa: null

@@ -68,7 +68,7 @@ def test_load_stage1_rebuilds_from_the_run_config_and_loads_strictly(tmp_path):
 def test_zoo_source_is_a_clean_call_or_a_clear_error(monkeypatch):
     import importlib.util
 
-    from gala_exp.eval import sources
+    from gala_exp import sources
 
     if importlib.util.find_spec("gala_exp.zoo") is None:
         with pytest.raises(RuntimeError, match="gala_exp.zoo is not available"):

@@ -12,8 +12,8 @@ import pytest
 from omegaconf import OmegaConf
 
 from gala_exp.eval import tables
-from gala_exp.eval.tables import METHOD_NAMES, TableCallback, aggregate, collect, write_table
-from gala_exp.models.probe.module import METHODS
+from gala_exp.eval.tables import TableCallback, aggregate, collect, write_table
+from gala_exp.models import methods
 
 COMMON = ["experiment=probe_table", "probe.checkpoints.gala=/ckpt/g.ckpt"]
 
@@ -132,8 +132,12 @@ def test_plain_sweep_without_method_or_multirun_yaml(tmp_path):
         collect(tmp_path / "nope")
 
 
-def test_method_names_cover_the_probe_methods_in_order():
-    assert list(METHOD_NAMES) == list(METHODS)
+def test_rows_are_named_and_ordered_by_the_method_registry():
+    keys = [(f"probe.method={m}",) for m in reversed(methods.names())]
+    labels = tables._labels(keys)
+    ordered = sorted(keys, key=lambda k: tables._order(k, labels[k]))
+    assert [labels[k] for k in ordered] == [methods.get(m).display for m in methods.names()]
+    assert labels[keys[-1]] == "GALA" and methods.names()[0] == "gala"
 
 
 

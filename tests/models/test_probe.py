@@ -12,10 +12,10 @@ import torch
 from scipy.spatial.transform import Rotation
 from torch import nn
 
+from gala_exp.models import methods
 from gala_exp.models.probe.module import (
     FINGER_METRICS,
     FINGER_UNITS,
-    METHODS,
     MotionProbe,
     MotionProbeModule,
     StreamBranch,
@@ -47,7 +47,7 @@ def expected_parameter_count(streams) -> int:
 
 
 # ---------------------------------------------------------------------------------------------------- structure
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("method", methods.names())
 def test_parameter_count_and_layers_follow_app_b(method):
     shapes = streams_for(method)
     assert list(shapes.values()) == APP_B_STREAMS[method]

@@ -523,7 +523,7 @@ def test_stage1_module_round_trip(arch, zdir, tmp_path):
     counters) travel with the parameters, and the variant comes back."""
     import hydra
 
-    from gala_exp.eval.probe import GEOMETRY_OF
+    from gala_exp.models import methods
 
     cfg = compose_config([f"model={arch}", "model.latent_dim=32"], tmp_path=tmp_path)
     model = hydra.utils.instantiate(cfg.model)
@@ -536,7 +536,7 @@ def test_stage1_module_round_trip(arch, zdir, tmp_path):
                        zoo_dir=zdir, code_version="x")
     assert card.config.resolved["latent_dim"] == 32 and "${" not in (zdir / f"{arch}.test.yaml").read_text()
     loaded = zoo.load(f"{arch}.test", zoo_dir=zdir)
-    assert type(loaded) is type(model) and loaded.geometry.name == GEOMETRY_OF[arch]
+    assert type(loaded) is type(model) and loaded.geometry.name == methods.get(arch).geometry
     original = model.state_dict()
     assert set(loaded.state_dict()) == set(original)
     for k, v in loaded.state_dict().items():

@@ -13,7 +13,7 @@ import pytest
 
 from gala_testing import REPO, compose_config
 from gala_exp import tasks, zoo
-from gala_exp.eval.probe import GEOMETRY_OF
+from gala_exp.models import methods
 
 REPO_ZOO = REPO / "zoo"
 #: The entries the repository ships (zoo/README.md: one rebuild command each).
@@ -46,8 +46,8 @@ def test_card_verifies_and_loads_strictly(name, monkeypatch):
     assert zoo.verify(name, zoo_dir=REPO_ZOO).stat().st_size == card.weights.size
     model = zoo.load(name, zoo_dir=REPO_ZOO)
     assert not model.training
-    if card.arch in GEOMETRY_OF:  # the stage-1 entries: the arch names the geometry variant it must have
-        assert model.geometry.name == GEOMETRY_OF[card.arch]
+    if card.arch in methods.names():  # the stage-1 entries: the arch names the geometry variant it must have
+        assert model.geometry.name == methods.get(card.arch).geometry
     assert card.metrics, f"{name} records no metrics"
 
 

@@ -1,10 +1,10 @@
 """The config layer: structured-config schemas for conf/ (`schemas`) and the command-line keys that moved
 (`legacy`). Importing this package readies everything conf/ names: the schemas in Hydra's ConfigStore (the defaults
-lists name them) and the embodiment registry's `${gala:...}` resolver (the data configs read the id vocabulary
-through it). Whatever composes conf/config.yaml (run.py, the tests' compose_config, bench/stage1.py) imports it
+lists name them) and the `${gala:...}` resolver keys of the embodiment and method registries (gala_exp.resolvers). Whatever composes conf/config.yaml (run.py, the tests' compose_config, bench/stage1.py) imports it
 first, and only it."""
 
-import gala_exp.embodiments  # noqa: F401  (importing it registers the ${gala:...} resolver)
+import gala_exp.embodiments  # noqa: F401  (registers ${gala:embodiments}, ${gala:gr1_released_order}, ...)
+import gala_exp.models.methods  # noqa: F401  (registers ${gala:methods})
 from gala_exp.config.legacy import MovedOverrideError, check_overrides, exit_on_moved_overrides
 from gala_exp.config.schemas import register_schemas
 

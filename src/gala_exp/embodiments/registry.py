@@ -503,24 +503,19 @@ def vocabulary() -> tuple[str, ...]:
     return tuple(_REGISTRY)
 
 
-def _config_value(key: str):
-    from omegaconf import ListConfig
-
-    if key == "embodiments":  # a ListConfig, not a list: OmegaConf.resolve() can only put a container in place
-        return ListConfig(list(vocabulary()))
-    if key == "num_embodiments":
-        return len(vocabulary())
-    raise KeyError(f"${{gala:{key}}}: unknown key; known: embodiments, num_embodiments")
-
-
 def register_config_resolver() -> None:
-    """Register the OmegaConf resolver ``gala`` (``${gala:embodiments}``, ``${gala:num_embodiments}``) once.
+    """Register the OmegaConf resolver ``gala`` (:mod:`gala_exp.resolvers`) with the keys the embodiment registry
+    answers: ``${gala:embodiments}``, ``${gala:num_embodiments}`` and the GR-1 layout's
+    ``${gala:gr1_released_order}`` (the data configs' state and action groups).
 
     Not cached: a config resolved after a :func:`register` sees the new vocabulary."""
-    from omegaconf import OmegaConf
+    from gala_exp import resolvers
+    from gala_exp.contracts.gr1 import RELEASED_ORDER
 
-    if not OmegaConf.has_resolver("gala"):
-        OmegaConf.register_new_resolver("gala", _config_value)
+    resolvers.add("embodiments", lambda: list(vocabulary()))
+    resolvers.add("num_embodiments", lambda: len(vocabulary()))
+    resolvers.add("gr1_released_order", lambda: list(RELEASED_ORDER))
+    resolvers.register_resolver()
 
 
 def names() -> list[str]:

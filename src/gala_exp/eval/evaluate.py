@@ -148,6 +148,7 @@ class MotionProbeEvaluator:
 
     def __call__(self, model: torch.nn.Module, cfg: DictConfig, source: ModelSource) -> dict[str, float]:
         from gala_exp.eval import probe as probe_protocol
+        from gala_exp.models import methods
 
         if cfg.get("probe") is None:
             raise KeyError("evaluator=motion_probe needs the probe group (conf/probe/app_b.yaml); experiment=eval "
@@ -158,12 +159,13 @@ class MotionProbeEvaluator:
 
             card = zoo.card(source.zoo)
         method = self.method or (card.arch if card is not None else str(cfg.probe.method))
-        if method not in probe_protocol.GEOMETRY_OF:
-            raise ValueError(f"motion_probe: method {method!r} is not one of {list(probe_protocol.GEOMETRY_OF)}; set "
+        if method not in methods.names():
+            raise ValueError(f"motion_probe: method {method!r} is not one of {list(methods.names())}; set "
                              "evaluator.method")
         partner = self.visual_partner or cfg.probe.get("visual_ckpt")
-        if method == "opfa" and not partner and card is not None:
-            partner = f"{probe_protocol.ZOO_PREFIX}gala_wo_pc.{card.tag}"
+        visual_partner = methods.get(method).visual_partner
+        if visual_partner is not None and not partner and card is not None:
+            partner = f"{probe_protocol.ZOO_PREFIX}{visual_partner}.{card.tag}"
         sub = copy.deepcopy(cfg)
         with open_dict(sub):
             sub.zoo = source.zoo

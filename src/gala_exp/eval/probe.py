@@ -38,17 +38,15 @@ import hydra
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from gala_exp.models import methods
 from gala_exp.sources import ZOO_PREFIX, load_stage1
 from gala_exp.trainer import build_trainer, instantiate_nodes
 
 log = logging.getLogger(__name__)
 
-__all__ = ["GEOMETRY_OF", "INPUTS_FILE", "ZOO_PREFIX", "build_datamodule", "completed_metrics", "finger_units",
+__all__ = ["INPUTS_FILE", "ZOO_PREFIX", "build_datamodule", "completed_metrics", "finger_units",
            "fit_probe", "resumable", "run_probe", "stage1_sources"]
 
-#: The stage-1 geometry variant (DESIGN §7) each probed method's checkpoint must have.
-GEOMETRY_OF = {"gala": "points_shared", "gala_wo_pc": "none", "opfa": "opfa", "metis": "hand_motion",
-               "native_kinematics": "native"}
 #: Beside a probe job's metrics.json: the digests of what it was computed from (see :func:`resumable`).
 INPUTS_FILE = "probe_inputs.json"
 
@@ -92,12 +90,13 @@ def stage1_sources(cfg: DictConfig) -> tuple[str, str | None]:
     """(source of the probed model, source of OPFA's visual partner or None); a source is a path or ``zoo:<name>``.
 
     The probed model: ``cfg.zoo`` (a zoo entry) if set, else ``probe.stage1_ckpt``, else
-    ``probe.checkpoints[probe.method]``. OPFA's partner: ``probe.visual_ckpt``, else ``probe.checkpoints.gala_wo_pc``.
+    ``probe.checkpoints[probe.method]``. The visual partner of a method without a visual latent (OPFA:
+    ``gala_wo_pc``, :mod:`gala_exp.models.methods`): ``probe.visual_ckpt``, else ``probe.checkpoints.<partner>``.
     """
     pc = cfg.probe
     method = str(pc.method)
-    if method not in GEOMETRY_OF:
-        raise ValueError(f"probe.method must be one of {list(GEOMETRY_OF)}, got {method!r}")
+    if method not in methods.names():
+        raise ValueError(f"probe.method must be one of {list(methods.names())}, got {method!r}")
     table = dict(pc.get("checkpoints") or {})
     if cfg.get("zoo"):
         primary = ZOO_PREFIX + str(cfg.zoo)
@@ -109,11 +108,12 @@ def stage1_sources(cfg: DictConfig) -> tuple[str, str | None]:
         raise ValueError(f"no stage-1 model for probe.method={method!r}: set probe.stage1_ckpt=<Lightning ckpt>, "
                          f"probe.checkpoints.{method}=<ckpt or zoo:name>, or zoo=<entry>")
     partner = None
-    if method == "opfa":
-        partner = pc.get("visual_ckpt") or table.get("gala_wo_pc")
+    visual_partner = methods.get(method).visual_partner
+    if visual_partner is not None:
+        partner = pc.get("visual_ckpt") or table.get(visual_partner)
         if not partner:
-            raise ValueError("OPFA has no visual latent; App. B pairs it with GALA w/o PC's: set probe.visual_ckpt "
-                             "(or probe.checkpoints.gala_wo_pc) to that checkpoint or zoo:name")
+            raise ValueError(f"{method} has no visual latent; App. B pairs it with {visual_partner}'s: set "
+                             f"probe.visual_ckpt (or probe.checkpoints.{visual_partner}) to that checkpoint or zoo:name")
         partner = str(partner)
     return primary, partner
 
@@ -189,9 +189,10 @@ def run_probe(cfg: DictConfig) -> tuple[dict[str, Any], str | None]:
     output_dir = Path(cfg.paths.output_dir)
     method = str(pc.method)
     primary_src, partner_src = stage1_sources(cfg)
-    encoder = load_stage1(primary_src, config=pc.get("stage1_config"), expect_geometry=GEOMETRY_OF[method])
-    partner = (load_stage1(partner_src, config=pc.get("visual_config"), expect_geometry=GEOMETRY_OF["gala_wo_pc"])
-               if partner_src else None)
+    entry = methods.get(method)
+    encoder = load_stage1(primary_src, config=pc.get("stage1_config"), expect_geometry=entry.geometry)
+    partner = (load_stage1(partner_src, config=pc.get("visual_config"),
+                           expect_geometry=methods.get(entry.visual_partner).geometry) if partner_src else None)
 
     data_node = {**OmegaConf.to_container(cfg.data, resolve=True), **_data_overrides(cfg, encoder)}
     data_hash = config_digest(data_node)

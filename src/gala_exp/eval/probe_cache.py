@@ -43,7 +43,8 @@ from torch import Tensor, nn
 from torch.utils.data import DataLoader, Dataset, Sampler
 
 from gala_exp.batch import SIDES as HAND_SLOTS
-from gala_exp.models.probe.module import METHODS, OPFA_STREAMS
+from gala_exp.models import methods
+from gala_exp.models.probe.module import OPFA_STREAMS
 
 log = logging.getLogger(__name__)
 
@@ -303,17 +304,18 @@ def assemble_streams(method: str, cache: Mapping[str, Any], visual_cache: Mappin
     """The probe's input streams (``streams_for(method)`` names) from cached latents; invalid streams zero-filled.
 
     Args:
-        method: one of ``METHODS``.
+        method: a registered method (:mod:`gala_exp.models.methods`).
         cache: this method's cache (:func:`extract_split`).
         visual_cache: OPFA only — GALA w/o PC's cache of the same split, whose visual latent OPFA is paired with
             (matched by (dataset, episode, frame), App. B).
 
     Returns ``{name: (N, T_m, D_m) float32}``; GALA's ``left`` and ``right`` are the same tensor.
     """
-    if method not in METHODS:
-        raise ValueError(f"unknown probe method {method!r}; choose one of {METHODS}")
+    if method not in methods.names():
+        raise ValueError(f"unknown probe method {method!r}; choose one of {methods.names()}")
+    layout = methods.get(method).streams
     lat = cache["latents"]
-    if method == "opfa":
+    if layout == "per_frame":
         if visual_cache is None:
             raise ValueError("method 'opfa' has no visual latent of its own: pass GALA w/o PC's cache as "
                              "visual_cache (App. B)")
@@ -330,12 +332,12 @@ def assemble_streams(method: str, cache: Mapping[str, Any], visual_cache: Mappin
             streams[name] = g[:, ("start", "goal").index(frame), HAND_SLOTS.index(side)].unsqueeze(1)
         return streams
     if visual_cache is not None:
-        raise ValueError(f"visual_cache is only for method 'opfa', not {method!r}")
+        raise ValueError(f"visual_cache is only for a method without a visual latent (opfa), not {method!r}")
     streams = {"visual": _masked(_need(lat, "visual", 3, method, "visual"), lat.get("visual_mask"))}
-    if method == "gala":
+    if layout == "shared":
         shared = _masked(_need(lat, "geometric", 3, method, "shared geometric"), lat.get("geometric_mask"))
         streams.update(left=shared, right=shared)  # one bimanual latent through both hand slots (App. B)
-    elif method in ("metis", "native_kinematics"):
+    elif layout == "per_hand":
         for side in HAND_SLOTS:
             streams[side] = _masked(_need(lat, side, 3, method, f"{side}-hand"), lat.get(f"{side}_mask"))
     return streams

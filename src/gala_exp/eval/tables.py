@@ -11,7 +11,7 @@ Nothing is dropped silently: a job directory without ``metrics.json`` (killed, s
 is a ``missing`` record; both are counted per row and listed under the table. A group with one finished job
 has std "n/a" (NaN in the CSV), never a crash.
 
-Rows of a probe sweep are labelled with the paper's method names, in the paper's order (:data:`METHOD_NAMES`);
+Rows of a probe sweep are labelled with the paper's method names, in the paper's order (:mod:`gala_exp.models.methods`);
 the md and png name the probe's metrics with their units (:data:`METRIC_LABELS`: "finger error (rad, revolute
 joints)"), the csv keeps the metric keys (``finger_err_rad_mean``) for programs. A metric of
 :data:`OPTIONAL_METRICS` (the wrist errors, the gripper opening error, the prismatic finger error) gets a column
@@ -40,17 +40,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from gala_exp.models import methods
+
 log = logging.getLogger(__name__)
 
-__all__ = ["METHOD_NAMES", "METRIC_LABELS", "OPTIONAL_METRICS", "JobRecord", "Row", "TableCallback", "aggregate",
+__all__ = ["METRIC_LABELS", "OPTIONAL_METRICS", "JobRecord", "Row", "TableCallback", "aggregate",
            "collect", "expected_jobs", "main", "robocasa_table", "write_table"]
 
 METRICS_FILE = "metrics.json"
-#: Probe methods in the paper's row order, with the names the paper's table uses.
-METHOD_NAMES = {"gala": "GALA", "gala_wo_pc": "GALA w/o PC", "opfa": "OPFA", "metis": "METIS",
-                "native_kinematics": "Native Kinematics"}
 METHOD_KEY = "probe.method"
-#: Override keys whose value is a method of :data:`METHOD_NAMES`: the probe's, and App. C's stage-1 tokenizer choice.
+#: Override keys whose value is a registered method (gala_exp.models.methods, which also gives the rows' names and
+#: order): the probe's, and App. C's stage-1 tokenizer choice.
 METHOD_KEYS = (METHOD_KEY, "model/tokenizer")
 #: Column headers of the probe's metrics (``gala_exp.models.probe.module``): the finger block is scored per unit.
 METRIC_LABELS = {"pos_err_m": "wrist position error (m)", "rot_err_deg": "rotation error (deg)",
@@ -198,6 +198,11 @@ def _group_key(overrides: Sequence[str], group_by: Sequence[str] | None, ignore:
     return tuple(sorted(o for o in overrides if _key(o) not in drop))
 
 
+def _display(method: str) -> str:
+    """The paper's name of a registered method (:mod:`gala_exp.models.methods`), else the name itself."""
+    return methods.get(method).display if method in methods.names() else method
+
+
 def _labels(keys: Sequence[tuple[str, ...]]) -> dict[tuple[str, ...], str]:
     """Row labels: the paper's method name, then the overrides that differ between groups."""
     common = set.intersection(*(set(k) for k in keys)) if keys else set()
@@ -205,7 +210,7 @@ def _labels(keys: Sequence[tuple[str, ...]]) -> dict[tuple[str, ...], str]:
     for key in keys:
         method = next((o.split("=", 1)[1] for o in key if _key(o) in METHOD_KEYS), None)
         rest = [o for o in key if o not in common and _key(o) not in METHOD_KEYS]
-        name = METHOD_NAMES.get(method, method) if method is not None else None
+        name = _display(method) if method is not None else None
         label = ", ".join(rest) if rest else ""
         out[key] = (f"{name} ({label})" if label else name) if name else (label or "all")
     return out
@@ -213,7 +218,8 @@ def _labels(keys: Sequence[tuple[str, ...]]) -> dict[tuple[str, ...], str]:
 
 def _order(key: tuple[str, ...], label: str) -> tuple[int, str]:
     method = next((o.split("=", 1)[1] for o in key if _key(o) in METHOD_KEYS), None)
-    rank = list(METHOD_NAMES).index(method) if method in METHOD_NAMES else len(METHOD_NAMES)
+    order = methods.names()  # the registry's order is the paper's table order
+    rank = order.index(method) if method in order else len(order)
     return rank, label
 
 

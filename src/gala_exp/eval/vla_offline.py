@@ -46,18 +46,19 @@ class VLAOfflineEvaluator:
         num_steps: Euler steps (None: the head's own, 4).
         seed: the noise seed (batch i draws from ``seed + i``: the same noise for every model).
         figure_samples: samples drawn in ``action_chunks.png`` (0: no picture); figure_keys: the action keys drawn
-            (one joint each: the one that moves most in the drawn samples).
+            (one joint each: the one that moves most in the drawn samples; None: :data:`FIGURE_KEYS`).
     """
 
     name = "vla_offline"
 
     def __init__(self, split: str = "val", max_batches: int | None = None, num_steps: int | None = None,
                  seed: int = 10_000, figure_samples: int = 4,
-                 figure_keys: tuple[str, ...] = FIGURE_KEYS) -> None:
+                 figure_keys: tuple[str, ...] | None = None) -> None:
         if split not in ("val", "test"):
             raise ValueError(f"vla_offline: split must be 'val' or 'test', got {split!r}")
         self.split, self.max_batches, self.num_steps = split, max_batches, num_steps
-        self.seed, self.figure_samples, self.figure_keys = int(seed), int(figure_samples), tuple(figure_keys)
+        self.seed, self.figure_samples, self.figure_keys = int(seed), int(figure_samples), tuple(
+            FIGURE_KEYS if figure_keys is None else figure_keys)
 
     @property
     def protocol(self) -> str:

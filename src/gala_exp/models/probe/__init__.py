@@ -4,7 +4,6 @@ no datasets or caches); the task that runs it is ``gala_exp.tasks.probe``."""
 
 from gala_exp.models.probe.module import (
     BLOCKS,
-    METHODS,
     MotionProbe,
     MotionProbeModule,
     TargetNormalizer,
@@ -12,4 +11,4 @@ from gala_exp.models.probe.module import (
     streams_for,
 )
 
-__all__ = ["BLOCKS", "METHODS", "MotionProbe", "MotionProbeModule", "TargetNormalizer", "probe_loss", "streams_for"]
+__all__ = ["BLOCKS", "MotionProbe", "MotionProbeModule", "TargetNormalizer", "probe_loss", "streams_for"]

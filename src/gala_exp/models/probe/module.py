@@ -43,6 +43,7 @@ from torch import Tensor, nn
 from torch.nn import functional as F
 from torchmetrics import Metric
 
+from gala_exp.models import methods
 from gala_exp.batch import FRAMES, SIDES
 from gala_exp.geometry.rotations import geodesic_angle, rotvec_to_matrix
 
@@ -50,7 +51,6 @@ __all__ = [
     "BLOCKS",
     "FINGER_METRICS",
     "FINGER_UNITS",
-    "METHODS",
     "MotionProbe",
     "MotionProbeModule",
     "StreamBranch",
@@ -63,8 +63,6 @@ __all__ = [
     "streams_for",
 ]
 
-#: The five probed representations, in the paper's table order (Table IV / App. B).
-METHODS = ("gala", "gala_wo_pc", "opfa", "metis", "native_kinematics")
 #: Target blocks of y (18,): wrist translation, wrist rotation vector, finger articulation (up to 12 dims).
 BLOCKS: dict[str, slice] = {"pos": slice(0, 3), "rot": slice(3, 6), "finger": slice(6, 18)}
 TARGET_DIM = 18
@@ -84,16 +82,17 @@ def streams_for(method: str, *, num_tokens: int = 4, dim: int = 128, opfa_dim: i
     """The probe's input streams for ``method``: ``{name: (T_m, D_m)}`` in concatenation order (after the state).
 
     Args:
-        method: one of :data:`METHODS`.
+        method: a registered method (:mod:`gala_exp.models.methods`); its ``streams`` layout decides the inputs.
         num_tokens, dim: the visual and hand latents' token count and width (App. B: 4 x 128).
         opfa_dim: the width of one OPFA post-quantisation embedding (App. B: 1024).
     """
-    if method not in METHODS:
-        raise ValueError(f"unknown probe method {method!r}; choose one of {METHODS}")
-    streams = {"visual": (num_tokens, dim)}
-    if method == "opfa":
+    if method not in methods.names():
+        raise ValueError(f"unknown probe method {method!r}; choose one of {methods.names()}")
+    layout = methods.get(method).streams
+    streams = {"visual": (num_tokens, dim)}  # its own visual latent, or its partner's
+    if layout == "per_frame":
         streams.update({name: (1, opfa_dim) for name in OPFA_STREAMS})
-    elif method != "gala_wo_pc":  # gala (shared latent, twice), metis, native_kinematics
+    elif layout in ("shared", "per_hand"):  # a shared latent goes to both hand slots, the same tensor twice
         streams.update({name: (num_tokens, dim) for name in SIDES})
     return streams
 

@@ -31,11 +31,12 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from gala_exp.models import methods
+
 __all__ = ["BRIDGE_HEAD_MODES", "BridgeHeads", "BridgeSpec", "BridgeStream", "BridgeTargets", "CodeHistogram",
            "add_bridge_tokens", "bridge_spec", "bridge_token_names", "code_targets", "mask_embedding_rows"]
 
 BRIDGE_HEAD_MODES = ("per_codebook", "single")
-_PER_HAND = ("hand_motion", "native")
 _HANDS = ("left", "right")
 
 
@@ -125,6 +126,14 @@ def _geometry(model: nn.Module) -> str:
     return name
 
 
+def _layout(geometry: str) -> str:
+    """The geometric stream layout of a stage-1 geometry variant (the method registry's ``streams``)."""
+    try:
+        return methods.by_geometry(geometry).streams
+    except KeyError:
+        raise ValueError(f"no bridge reading for stage-1 geometry {geometry!r}") from None
+
+
 def _has_visual(model: nn.Module) -> bool:
     return getattr(model, "visual_codebook", None) is not None
 
@@ -133,6 +142,7 @@ def bridge_spec(stage1_model: nn.Module, visual_model: nn.Module | None = None) 
     """The bridge streams of a stage-1 model (module docstring). ``visual_model`` supplies the visual codes of a
     model without a visual branch (OPFA: GALA w/o PC's); giving one to a model with its own is an error."""
     geometry = _geometry(stage1_model)
+    layout = _layout(geometry)
     streams: list[BridgeStream] = []
     if visual_model is not None:
         if _has_visual(stage1_model):
@@ -143,21 +153,20 @@ def bridge_spec(stage1_model: nn.Module, visual_model: nn.Module | None = None) 
     if _has_visual(source):
         q = source.latent_spec()["visual"][0]
         streams.append(BridgeStream("visual", q, int(source.visual_codebook.num_codes), "visual"))
-    elif geometry == "opfa":
-        raise ValueError("OPFA has no visual latent: pass visual_model (App. B pairs it with GALA w/o PC's, "
+    elif methods.by_geometry(geometry).visual_partner is not None:
+        partner = methods.by_geometry(geometry).visual_partner
+        raise ValueError(f"{geometry!r} has no visual latent: pass visual_model (App. B pairs it with {partner}'s, "
                          "bridge.visual_stage1 in the config)")
-    if geometry != "none":
+    if layout != "none":
         k = int(stage1_model.geometric_codebook.num_codes)
         spec = stage1_model.latent_spec()
-        if geometry == "points_shared":
+        if layout == "shared":
             streams.append(BridgeStream("geometric", spec["geometric"][0], k, "geometric"))
-        elif geometry in _PER_HAND:
+        elif layout == "per_hand":
             streams += [BridgeStream(f"geometric_{h}", spec[h][0], k, "geometric") for h in _HANDS]
-        elif geometry == "opfa":
+        else:  # per_frame: the goal frame's codes per hand
             t = int(stage1_model.geometry.sizes.point_tokens)
             streams += [BridgeStream(f"geometric_{h}", t, k, "geometric") for h in _HANDS]
-        else:
-            raise ValueError(f"no bridge reading for stage-1 geometry {geometry!r}")
     if not streams:
         raise ValueError(f"stage-1 model ({geometry!r}) gives no code stream to supervise")
     return BridgeSpec(tuple(streams))
@@ -168,20 +177,21 @@ def _stream_codes(geometry: str, tokens: Mapping[str, Tensor], B: int) -> dict[s
     out: dict[str, Tensor] = {}
     if "visual" in tokens:
         out["visual"] = tokens["visual"]
-    if geometry == "none":
+    layout = _layout(geometry)
+    if layout == "none":
         return out
     g = tokens.get("geometric")
     if g is None:
         raise KeyError(f"the stage-1 tokenizer ({geometry!r}) returned no 'geometric' codes")
-    if geometry == "points_shared":
+    if layout == "shared":
         out["geometric"] = g
-    elif geometry in _PER_HAND:
+    elif layout == "per_hand":
         if g.ndim != 3 or g.shape[1] != 2:
             raise ValueError(f"{geometry!r} codes must be (B, 2, Q), got {tuple(g.shape)}")
         out.update({f"geometric_{h}": g[:, i] for i, h in enumerate(_HANDS)})
-    elif geometry == "opfa":
+    elif layout == "per_frame":
         if g.ndim != 4 or g.shape[1:3] != (2, 2):
-            raise ValueError(f"opfa codes must be (B, 2, 2, T) (start|goal, left|right), got {tuple(g.shape)}")
+            raise ValueError(f"{geometry!r} codes must be (B, 2, 2, T) (start|goal, left|right), got {tuple(g.shape)}")
         out.update({f"geometric_{h}": g[:, 1, i] for i, h in enumerate(_HANDS)})  # the goal frame's codes
     return out
 
