@@ -169,6 +169,7 @@ RULES = (
          allowed=_p("contracts")),
     Rule(*_p("geometry"), _p(""), "geometry is pure tensors: it imports nothing of gala_exp but itself",
          allowed=_p("geometry")),
+    Rule(*_p("moved"), _p(""), "the table of moved modules imports nothing of gala_exp (it finds them by name)"),
     Rule(*_p("resolvers"), _p(""), "the config resolver's table sits below every registry that adds keys to it"),
     Rule(*_p("embodiments"), _p(""), "embodiments import only geometry, the batch contract, the GR-1 layout and the "
          "config resolver's table", allowed=_p("embodiments", "geometry", "batch", "contracts", "resolvers")),

@@ -341,7 +341,7 @@ def test_the_zoo_is_a_leaf_store():
     What it builds models with is gala_exp.models.factory."""
     import ast
 
-    below = ("gala_exp.zoo", "gala_exp.models.factory", "gala_exp.provenance")
+    below = ("gala_exp.zoo", "gala_exp.models.factory", "gala_exp.provenance", "gala_exp.moved")
     for path in sorted((REPO / "src" / "gala_exp" / "zoo").glob("*.py")):
         for node in ast.walk(ast.parse(path.read_text())):
             names = ([a.name for a in node.names] if isinstance(node, ast.Import)

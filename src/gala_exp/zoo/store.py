@@ -27,10 +27,12 @@ import difflib
 import hashlib
 import logging
 import os
+import warnings
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from gala_exp.moved import new_target as moved_target
 from gala_exp.models.factory import NotAModuleError, check_state_dict, instantiate_model, load_state_dict_strict
 from gala_exp.zoo.card import (
     ARCH,
@@ -193,9 +195,28 @@ def _instantiate(resolved: Mapping[str, Any], *, what: str) -> torch.nn.Module:
         raise CardError(str(exc)) from exc
 
 
+def moved_targets(node: Any, *, what: str) -> Any:
+    """``node`` with every ``_target_`` whose module moved (:data:`gala_exp.moved.MOVED_MODULES`) rewritten to
+    its new path, each with a warning: a card written before a rename loads without being republished."""
+    if isinstance(node, Mapping):
+        out = {k: moved_targets(v, what=what) for k, v in node.items()}
+        target = out.get("_target_")
+        new = moved_target(target) if isinstance(target, str) else None
+        if new is not None:
+            warnings.warn(f"{what}: _target_ {target} moved to {new} (read through gala_exp.moved)", FutureWarning,
+                          stacklevel=2)
+            out["_target_"] = new
+        return out
+    if isinstance(node, (builtins.list, tuple)):  # `list` is this module's zoo listing
+        return type(node)(moved_targets(v, what=what) for v in node)
+    return node
+
+
 def build(c: Card) -> torch.nn.Module:
-    """A freshly initialised model from the card's resolved config (``instantiate_model``, as training does)."""
-    return _instantiate(c.config.resolved, what=f"zoo entry {c.name!r}")
+    """A freshly initialised model from the card's resolved config (``instantiate_model``, as training does); a
+    ``_target_`` whose module moved since the card was written is read at its new path (:func:`moved_targets`)."""
+    what = f"zoo entry {c.name!r}"
+    return _instantiate(moved_targets(c.config.resolved, what=what), what=what)
 
 
 def _read_weights(path: Path, w: Weights, *, verify_hash: bool) -> dict[str, torch.Tensor]:
