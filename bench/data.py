@@ -1,4 +1,4 @@
-"""Data-pipeline benchmarks: can the GalaDataModule keep the real training step fed? (DESIGN §2, §6)
+"""Data-pipeline benchmarks: can the GalaDataModule keep the real training step fed? (docs/design.md §4, §6)
 
     /work/main/.venv/bin/python bench/data.py             # ~1-2 min on 2 CPU cores
     /work/main/.venv/bin/python bench/data.py --quick     # smoke mode, a few seconds of measuring

@@ -1,4 +1,4 @@
-"""The fresh-machine robustness sweep (issue 11): every test that trains, samples or thresholds a stochastic result,
+"""The fresh-machine robustness sweep: every test that trains, samples or thresholds a stochastic result,
 over 5 seeds x ATEN_CPU_CAPABILITY=default|avx2 x 1|2 torch threads (other CPUs' kernels and reduction orders).
 
     python scripts/robustness_sweep.py                 # the whole sweep (~30-60 min on 2 cores)

@@ -32,7 +32,7 @@ native_dim: 12             # padded native joint vector per hand (inspire 12, gr
 num_keypoints: 11          # hand keypoints per hand (wrist, 5 MCP-level joints, 5 fingertips): METIS input
 state_dim: 44              # padded proprioception (gr1's 44-d is the widest)
 action_dim: 44             # padded action
-action_horizon: 16         # absolute action chunk length (DESIGN §9)
+action_horizon: 16         # absolute action chunk length (docs/design.md §10)
 batch_size: 16             # per device
 num_workers: 2             # DataLoader workers (decoding + resizing)
 pin_memory: null           # null: when CUDA is available
@@ -46,7 +46,7 @@ eval_stride: 1             # ... of the validation/test pairs
 val_fraction: 0.01         # 1% of each dataset's episodes for validation (App. E-b)
 min_val_episodes: 2        # ... but at least 2 episodes per source on the mini corpus
 probe_fractions: [43580, 7008, 6884]  # probe train/val/test proportions (App. B)
-point_scale: 10.0          # clouds in metres x 10: a hand spans about ±1 (DESIGN §3)
+point_scale: 10.0          # clouds in metres x 10: a hand spans about ±1 (docs/design.md §3)
 pair_frame: own            # own: each frame in its own wrist/root frame | start: goal in the start's frame
 keypoint_frame: ${oc.select:model.geometry.keypoint_frame,own}  # the model's; start: + keypoints_in_start
 augment:                   # pair-consistent point-cloud augmentation, training batches only (Table VI); null disables

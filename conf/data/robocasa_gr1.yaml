@@ -1,5 +1,5 @@
 # Stage 2 (App. E-b): the 24 RoboCasa GR-1 tabletop teleoperation datasets (LeRobot v2.0, GR00T layout), one
-# source per task, uniform over tasks. Task ids: shared/reference/robocasa_gr1_tabletop_tasks.tsv. Each dataset is
+# source per task, uniform over tasks. Task ids: tests/artifacts/reference/robocasa_gr1_tabletop_tasks.tsv. Each dataset is
 # expected at $GALA_ROBOCASA_GR1_ROOT/<env id without "gr1_unified/" and "_Env"> (default root
 # ${paths.data_dir}/robocasa_gr1); symlink or override data.sources.<task>.root where your copy differs.
 # GR1ArmsAndWaist: state and action are the arm, hand and waist groups of meta/modality.json (29 of the 44 dims),
@@ -164,7 +164,7 @@ native_dim: 12             # padded native joint vector per hand (gr1: 6 actuate
 num_keypoints: 11          # hand keypoints per hand (wrist, 5 MCP-level joints, 5 fingertips): METIS input
 state_dim: 29              # left_arm 7 + left_hand 6 + right_arm 7 + right_hand 6 + waist 3
 action_dim: 29             # absolute joint targets, same groups
-action_horizon: 16         # absolute action chunk length (DESIGN §9)
+action_horizon: 16         # absolute action chunk length (docs/design.md §10)
 batch_size: 32             # per GPU (Table VII: 32 x 8 GPUs)
 num_workers: 8             # DataLoader workers (decoding + resizing)
 pin_memory: null           # null: when CUDA is available
@@ -178,7 +178,7 @@ eval_stride: 1             # ... of the validation/test pairs
 val_fraction: 0.01         # 1% of each dataset's episodes for validation (App. E-b)
 min_val_episodes: 1        # ... and at least one episode per task
 probe_fractions: [43580, 7008, 6884]  # probe train/val/test proportions (App. B)
-point_scale: 10.0          # clouds in metres x 10: a hand spans about ±1 (DESIGN §3)
+point_scale: 10.0          # clouds in metres x 10: a hand spans about ±1 (docs/design.md §3)
 pair_frame: own            # own: each frame in its own wrist/root frame | start: goal in the start's frame
 keypoint_frame: ${oc.select:model.geometry.keypoint_frame,own}  # the model's; start: + keypoints_in_start
 augment:                   # pair-consistent point-cloud augmentation, training batches only (Table VI); null disables

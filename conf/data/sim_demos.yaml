@@ -42,7 +42,7 @@ native_dim: 12             # padded native joint vector per hand (gr1: 6 actuate
 num_keypoints: 11          # hand keypoints per hand (wrist, 5 MCP-level joints, 5 fingertips): METIS input
 state_dim: 29              # left_arm 7 + left_hand 6 + right_arm 7 + right_hand 6 + waist 3
 action_dim: 29             # absolute joint targets, same groups
-action_horizon: 16         # absolute action chunk length (DESIGN §9)
+action_horizon: 16         # absolute action chunk length (docs/design.md §10)
 batch_size: 8              # per device (CPU)
 num_workers: 1             # DataLoader workers (decoding + resizing)
 pin_memory: null           # null: when CUDA is available
@@ -56,7 +56,7 @@ eval_stride: 1             # ... of the validation/test pairs
 val_fraction: 0.01         # 1% of each dataset's episodes for validation (App. E-b)
 min_val_episodes: 1        # ... and at least one episode per task
 probe_fractions: [43580, 7008, 6884]  # probe train/val/test proportions (App. B)
-point_scale: 10.0          # clouds in metres x 10: a hand spans about ±1 (DESIGN §3)
+point_scale: 10.0          # clouds in metres x 10: a hand spans about ±1 (docs/design.md §3)
 pair_frame: own            # own: each frame in its own wrist/root frame | start: goal in the start's frame
 keypoint_frame: ${oc.select:model.geometry.keypoint_frame,own}  # the model's; start: + keypoints_in_start
 augment: null              # stage 2 takes no stage-1 point-cloud augmentation (App. E-b; the datamodule ignores one)

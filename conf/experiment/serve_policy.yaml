@@ -3,7 +3,7 @@
 # python run.py experiment=serve_policy                              -> random policy on tcp://127.0.0.1:5555
 # python run.py experiment=serve_policy policy=constant server.port=5556 server.api_token=secret
 defaults:
-  - /policy: random          # random | constant | replay (scripted and checkpoint policies: later issues)
+  - /policy: random          # random | constant | replay | vla (the scripted experts run in-process only)
   - override /task: serve
 task_name: serve_policy
 server:

@@ -1,11 +1,11 @@
-# Stage 2 (App. E-b, Table VII; DESIGN §9): the geometry-aware VLA co-trained on actions (flow matching) and on a
+# Stage 2 (App. E-b, Table VII; docs/design.md §10): the geometry-aware VLA co-trained on actions (flow matching) and on a
 # frozen stage-1 tokenizer's codes (bridge tokens). CPU default: a tiny random-initialised Qwen2.5-VL + tiny head;
 # the authors' model: `model/backbone=qwen2_5_vl_3b model/action_head=released` (local weights, never downloaded).
 # Another stage-1 tokenizer: `model/tokenizer=metis` (conf/model/tokenizer/: the zoo entries; OPFA with GALA w/o
 # PC's visual codes).
 defaults:
   - backbone: tiny                     # model/backbone: tiny (CPU, random init) | qwen2_5_vl_3b (a local directory)
-  - action_head: tiny                  # model/action_head: tiny (CPU) | released (DESIGN §9: 1,078,721,536 params)
+  - action_head: tiny                  # model/action_head: tiny (CPU) | released (docs/design.md §10: 1,078,721,536 params)
   - tokenizer: gala                    # model/tokenizer: gala | gala_wo_pc | opfa | metis | native_kinematics
   - _self_                             # this file's values win
 

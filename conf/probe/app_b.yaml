@@ -1,5 +1,5 @@
 # The fine-grained motion probe, App. B exactly (eq. 20-22 and the optimisation protocol); *reading* = our choice
-# where the appendix is silent (DESIGN §8). Used by task=probe (gala_exp.tasks.probe) and evaluator=motion_probe.
+# where the appendix is silent (docs/design.md §9). Used by task=probe (gala_exp.tasks.probe) and evaluator=motion_probe.
 method: gala               # a registered method (gala_exp.models.methods): which frozen latents are probed
 stage1_ckpt: null          # the probed stage-1 Lightning checkpoint (or set zoo=<entry>, or checkpoints.<method>)
 stage1_config: null        # its run's composed config; null = <run>/.hydra/config.yaml above the checkpoint

@@ -11,8 +11,8 @@ defaults:
   - stage1_schema                      # the stage-1 recipe's keys and types (gala_exp.config.schemas.Stage1Recipe)
   - _self_
 
-motion_tokens: false                   # the encoder reads start and goal tokens only (DESIGN §7)
-point_decoder_start_tokens: true       # *reading* (DESIGN §7: decoders predict the goal from the start and the
+motion_tokens: false                   # the encoder reads start and goal tokens only (docs/design.md §8)
+point_decoder_start_tokens: true       # *reading* (docs/design.md §8: decoders predict the goal from the start and the
                                        # latent): the point decoder reads the latent and the start cloud's tokens
 point_decoder_latent_norm: false       # the latent enters the point decoder's FiLM MLP as it is
 cosine_codes: false                    # Euclidean nearest-code lookup (VQ-VAE, as the paper)

@@ -1,4 +1,4 @@
-# The spatio-temporal transformer of the latent action model (DESIGN §7): start/goal tokens of every stream in,
+# The spatio-temporal transformer of the latent action model (docs/design.md §8): start/goal tokens of every stream in,
 # learned visual and geometric query tokens out. Placed at model.transformer by every transition model file
 # (`- /transformer@transformer: spatio_temporal`); `..` below is the model node.
 _target_: gala_exp.models.components.transformer.SpatioTemporalTransformer  # learned-query transformer

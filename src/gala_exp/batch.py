@@ -1,4 +1,4 @@
-"""The batch contract shared by data, models and evaluation (DESIGN §3).
+"""The batch contract shared by data, models and evaluation (docs/design.md §3).
 
 It sits below every package of gala_exp: it imports nothing of the project, so `models/` and `eval/` can depend on
 it without depending on `data/`.
@@ -38,7 +38,7 @@ class SampleBatch(TypedDict):
     """The collated CPU batch (`gala_exp.data.collate.collate`), before the on-device geometry.
 
     Joint vectors and meshes, never clouds: workers stay free of FK and mesh sampling, which the device does for the
-    whole batch at once (DESIGN §2).
+    whole batch at once (docs/design.md §4).
 
     - ``image`` (B, 2, V, 3, H, W) uint8 — (start|goal, view slot, RGB); ``image_mask`` (B, V) bool
     - ``joints`` (B, 2, 2, J) float32 — robots' model joints (start|goal, left|right); ``joints_mask`` (B, 2, 2) bool
@@ -88,7 +88,7 @@ class SampleBatch(TypedDict):
 
 
 class Batch(TypedDict):
-    """The DESIGN §3 contract a model receives (`GalaDataModule.make_geometry`, on the model's device).
+    """The docs/design.md §3 contract a model receives (`GalaDataModule.make_geometry`, on the model's device).
 
     - ``image`` (B, 2, V, 3, H, W) uint8 — (start|goal, view slot, RGB), resized to the config's H x W;
       ``image_mask`` (B, V) bool — the view slot holds a camera (empty slots are zeros)
@@ -96,11 +96,11 @@ class Batch(TypedDict):
       metres x ``point_scale``; ``points_mask`` (B, 2, 2) bool — validity m_t^h; invalid hands are all-zero clouds
     - ``keypoints`` (B, 2, 2, K, 3) float32 — wrist, MCPs, fingertips in the clouds' frame (hand-motion variant);
       ``keypoints_mask`` (B, 2, 2) bool; ``keypoints_slot_mask`` (B, 2, 2, K) bool — which slots the hand has
-      (a gripper has no fingertips; not in DESIGN's table)
+      (a gripper has no fingertips; not in docs/design.md §3's table)
     - ``keypoints_in_start`` (B, 2, 2, K, 3) float32 — both frames' keypoints in the START frame's wrist frame
       (the goal's wrist slot is the wrist displacement; the hand-motion variant's input, `data.clouds`);
       ``keypoints_in_start_slot_mask`` (B, 2, 2, K) bool — as ``keypoints_slot_mask``, and the goal's wrist slot
-      false where a wrist pose is unknown (the goal then keeps its own-frame keypoints; not in DESIGN's table).
+      false where a wrist pose is unknown (the goal then keeps its own-frame keypoints; not in docs/design.md §3's table).
       Built only when asked for (``GalaDataModule(keypoint_frame="start")``, set from ``model.geometry.keypoint_frame``
       by the data configs): the only consumer is the hand-motion variant, and only it pays for the arm FK; absent
       from the batch otherwise
@@ -109,8 +109,8 @@ class Batch(TypedDict):
     - ``state`` (B, S) float32 — proprioception at t, padded (the probe reads its 21-d prefix); ``state_mask``
       (B, S) bool
     - ``motion_target`` (B, 18) float32 — probe target [dp | dr | dq_finger]; ``motion_mask`` (B, 3) bool per block;
-      ``motion_dim_mask`` (B, 18) bool per dimension (not in DESIGN's table)
-    - ``action`` (B, 16, A) float32 + ``action_mask`` (B, 16, A) bool — the stage-2 action chunk (DESIGN §9)
+      ``motion_dim_mask`` (B, 18) bool per dimension (not in docs/design.md §3's table)
+    - ``action`` (B, 16, A) float32 + ``action_mask`` (B, 16, A) bool — the stage-2 action chunk (docs/design.md §10)
     - ``embodiment``, ``dataset``, ``episode``, ``frame``, ``task`` (B,) int64 — identity, for balancing, splits
       and audits (:data:`ID_KEYS`)
     - ``language`` list[str] of length B — the task instruction

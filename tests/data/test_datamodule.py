@@ -1,4 +1,4 @@
-"""GalaDataModule: the DESIGN §3 batch contract, checked against independent references.
+"""GalaDataModule: the docs/design.md §3 batch contract, checked against independent references.
 
 - robot clouds: the registry's `EndEffector.point_cloud` of the joints of the *written* state (fixture arrays, not
   the reader), rotated by the canonical rotation and scaled;
@@ -745,7 +745,7 @@ def test_config_contents_follow_the_paper(tmp_path):
 
 
 def test_keypoints_in_start_wrist_poses_per_source(dm):
-    """METIS' start-frame keypoints (issue 11): arm sources (gr1, droid) get their wrist pose by FK, full-pose and
+    """METIS' start-frame keypoints: arm sources (gr1, droid) get their wrist pose by FK, full-pose and
     human sources from the state / the palm frame, so every valid goal has its wrist slot; the start frame is the
     own-frame keypoints; and a goal's wrist slot is the wrist displacement, non-zero where the wrist moved."""
     raw = raw_batches(dm, n=1)[0]

@@ -1,4 +1,4 @@
-"""`keypoints_in_start` (the hand-motion variant's input, issue 11) against closed forms on synthetic pairs.
+"""`keypoints_in_start` (the hand-motion variant's input) against closed forms on synthetic pairs.
 
 A hand that translates rigidly by ``d`` between start and goal (same joints / same hand shape): in the start's
 wrist frame the goal's wrist slot is ``C R_can R_start^T d`` (x point_scale) and every other slot moves by the same
@@ -70,7 +70,7 @@ def test_rigid_wrist_translation_of_a_robot_hand_is_the_goal_wrist_slot_in_the_s
     slots = m[1]
     torch.testing.assert_close(kin[1, slots] - kin[0, slots], expect.expand(int(slots.sum()), 3), rtol=0, atol=1e-5)
     torch.testing.assert_close(kin[0], out["keypoints"][0, 0, 1].double(), rtol=0, atol=0)  # the start: own frame
-    # each frame's own-frame keypoints (METIS' input before issue 11) keep the goal's wrist at zero
+    # each frame's own-frame keypoints (METIS' earlier input, keypoint_frame=own) keep the goal's wrist at zero
     assert torch.equal(out["keypoints"][0, 1, 1, 0], torch.zeros(3))
 
 

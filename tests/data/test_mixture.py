@@ -12,7 +12,7 @@ from gala_exp.data.mixture import (
     SourceSpec,
 )
 
-# Table VIII retyped from shared/paper/gala_appendix.md, independently of the module's constant.
+# Table VIII retyped from the paper's appendix, independently of the module's constant.
 PAPER_ROWS = [
     ("DROID", "Gripper", 27044326),
     ("EgoDex", "Human hand", 15649158),

@@ -134,7 +134,7 @@ def test_episode_table_validation():
 
 
 def test_from_task_lists_takes_the_first_task():
-    # GR00T's RoboCasa-GR1 layout: instruction first, then a "valid" annotation (shared/reference).
+    # GR00T's RoboCasa-GR1 layout: instruction first, then a "valid" annotation (tests/artifacts/reference).
     vocab = ["pick the squash", "valid", "pick the ketchup"]
     table = EpisodeTable.from_task_lists(
         "gr1", 20, [416, 470, 470], [["pick the squash", "valid"], ["pick the ketchup", "valid"], "pick the squash"],

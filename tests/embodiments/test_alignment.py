@@ -1,4 +1,4 @@
-"""Robot hands in the canonical frame agree with the human hand of the same side (DESIGN §3).
+"""Robot hands in the canonical frame agree with the human hand of the same side (docs/design.md §3).
 
 The human reference is the procedural hand of the mini corpus, canonicalised by eq. 16 (``hand.palm_frame``) from
 its own keypoints. For each hand, in canonical coordinates:

@@ -1,4 +1,4 @@
-"""Negative controls for the motion probe (issue 11): App. B's probe, trained and tested by the project's own protocol
+"""Negative controls for the motion probe: App. B's probe, trained and tested by the project's own protocol
 (:func:`gala_exp.eval.probe.fit_probe`: the ``experiment=probe`` config's network, AdamW, balanced sampling, early
 stopping on ``val/loss``, best checkpoint, test metrics) on synthetic cached embeddings this test makes.
 

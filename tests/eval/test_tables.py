@@ -1,4 +1,4 @@
-"""Sweep tables (DESIGN §10) from hand-written metrics.json files: mean, ddof=1 std, n, failed and missing jobs."""
+"""Sweep tables (docs/design.md §13) from hand-written metrics.json files: mean, ddof=1 std, n, failed and missing jobs."""
 
 from __future__ import annotations
 
@@ -142,7 +142,7 @@ def test_rows_are_named_and_ordered_by_the_method_registry():
 
 
 def test_finger_columns_say_their_unit_and_a_gripper_column_only_when_present(sweep, tmp_path):
-    """Issue 11: the finger error is revolute joints only, and says so; the gripper opening error (absent from
+    """the finger error is revolute joints only, and says so; the gripper opening error (absent from
     metrics.json when a split has no gripper sample) gets a column only when some job has it."""
     metrics = ["pos_err_m", "rot_err_deg", "finger_err_rad", "gripper_err_opening", "finger_err_m"]
     paths = write_table(aggregate(collect(sweep), metrics=metrics), tmp_path / "dex", title="probe")

@@ -1,4 +1,4 @@
-"""DDP is equivalent (issue 11): the real stage-1 model (GALA at `experiment=stage1`, depth 1, 48x48 views) trained
+"""DDP is equivalent: the real stage-1 model (GALA at `experiment=stage1`, depth 1, 48x48 views) trained
 by Lightning with 2 CPU processes (gloo, `ddp_spawn`) at batch B gives the same loss and the same gradients as one
 process at batch 2B over the same samples.
 
@@ -53,7 +53,7 @@ def _model(restarts: bool, tmp_path: Path):
 
 
 def _samples(n: int, seed: int, view_valid, hand_valid) -> list[dict]:
-    """n samples of the DESIGN §3 batch; `view_valid(i) -> (V,) bools`, `hand_valid(i) -> (2, 2) bools`."""
+    """n samples of the docs/design.md §3 batch; `view_valid(i) -> (V,) bools`, `hand_valid(i) -> (2, 2) bools`."""
     g = torch.Generator().manual_seed(seed)
     out = []
     for i in range(n):

@@ -31,22 +31,22 @@ NEW_KEYS: dict[str, str] = {
     # stage 1's post-fit latent checks, hard-coded in train.fit before, are a callback the stage config chooses
     # (gala_exp.config.schemas.StageConfig.callbacks; stage1: gala_exp.callbacks.CollapseChecks)
     "stage.callbacks": "the stage's own callbacks, instantiated by the fit task",
-    # issue 11: the datamodule builds keypoints_in_start (and runs the arm FK) only for a model that reads them;
+    # the datamodule builds keypoints_in_start (and runs the arm FK) only for a model that reads them;
     # every data config reads it from the model, `${oc.select:model.geometry.keypoint_frame,own}`
     "data.keypoint_frame": "new: the hand-motion variant's keypoint frame, mirrored for the datamodule",
-    # issue 11: the optional decoded-frame cache (gala_exp.data.frame_cache); on in data=mini, off elsewhere
+    # the optional decoded-frame cache (gala_exp.data.frame_cache); on in data=mini, off elsewhere
     "data.frame_cache": "decode + resize every frame once into a uint8 memmap (the decode path's values)",
     "data.frame_cache_dir": "where the frame caches live",
 }
 # `_target_` strings (and any other string value) that moved: old -> new.
 TARGETS_MOVED: dict[str, str] = {
-    # the Hydra tasks, one module each under gala_exp/tasks (issue 12)
+    # the Hydra tasks, one module each under gala_exp/tasks
     "gala_exp.train.fit": "gala_exp.tasks.fit.fit",
     "gala_exp.zoo.publish_task": "gala_exp.tasks.publish.publish",
     "gala_exp.eval.evaluate.evaluate": "gala_exp.tasks.eval.evaluate",
     "gala_exp.eval.probe_task.probe": "gala_exp.tasks.probe.probe",
     "gala_exp.eval.viz.show_embodiments": "gala_exp.tasks.show_embodiments.show_embodiments",
-    # issue 11 (after the redesign): Lightning's CSVLogger deleted metrics.csv on `ckpt_path=last`; the subclass
+    # after the redesign: Lightning's CSVLogger deleted metrics.csv on `ckpt_path=last`; the subclass
     # keeps the rows before the resume (same arguments, same file otherwise)
     "pytorch_lightning.loggers.CSVLogger": "gala_exp.loggers.ResumableCSVLogger",
 }

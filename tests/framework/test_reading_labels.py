@@ -1,4 +1,4 @@
-"""What the "exact" stage-1 recipe switches on beyond Tables VI/VII is labelled a *reading* where it is set (issue 11).
+"""What the "exact" stage-1 recipe switches on beyond Tables VI/VII is labelled a *reading* where it is set.
 
 experiment=stage1_paper pins Table VI (tests/framework/test_stage1_paper.py), but the appendix does not give every
 value the model needs: the visual backbone of stage 1, the codebooks' dead-code restart and data-dependent init,
@@ -79,7 +79,7 @@ def test_every_codebook_key_is_a_table_value_off_or_a_labelled_reading(paper, co
     values = OmegaConf.to_container(paper.model[codebook])
     assert set(comments) == set(values)
     assert unlabelled(comments, values) == {}
-    # the two the issue names: on in the "exact" recipe, and labelled
+    # the two the recipe names: on in the "exact" recipe, and labelled
     assert values["restart"] is True and values["init_from_data"] is True
     assert READING in comments["restart"] and READING in comments["init_from_data"]
 

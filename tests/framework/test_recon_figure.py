@@ -1,4 +1,4 @@
-"""recon.png as a reader sees it (issue 11): every row names its source and embodiment, the start, goal and prediction
+"""recon.png as a reader sees it: every row names its source and embodiment, the start, goal and prediction
 of a hand share one equal-aspect box, and a hand without a valid pair is a labelled empty panel, not the zero cloud.
 
 The figure is read through its artists (titles, limits, collections), not its pixels: the model path draws a small
@@ -104,7 +104,7 @@ def test_an_invalid_hand_is_a_labelled_empty_panel_not_the_zero_cloud(gala):
 
 def test_metis_draws_only_the_valid_keypoint_slots(tmp_path):
     """A gripper has 3 of the 11 keypoint slots: its panels show 3 points each (a dexterous hand all 11), and the
-    empty slots' zeros are never drawn at the origin (issue 11)."""
+    empty slots' zeros are never drawn at the origin."""
     from gala_exp.embodiments.keypoints import NUM_KEYPOINT_SLOTS as K
 
     cfg = compose_config(["model=metis", "++data.num_views=1", "model.transformer.depth=1"], tmp_path=tmp_path)

@@ -1,4 +1,4 @@
-"""Resume is exact (issue 11): 6 uninterrupted training steps equal 4 steps + `ckpt_path=last` for 2 more — the same
+"""Resume is exact: 6 uninterrupted training steps equal 4 steps + `ckpt_path=last` for 2 more — the same
 final weights and the same logged losses at steps 5-6, not only the step counter — and the same seed twice gives
 the same metrics.json numbers.
 

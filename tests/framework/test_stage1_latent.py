@@ -1,4 +1,4 @@
-"""Slow (~9 min on 2 cores): the default `python run.py experiment=stage1` run, then the stage-1 issue's latent
+"""Slow (~9 min on 2 cores): the default `python run.py experiment=stage1` run, then the stage-1 latent
 thresholds on its validation diagnostics (gala_exp.eval.collapse): pred at least 5% below copy-the-start and below
 shuffled codes, codebook perplexity >= 3 of 16 (visual) and >= 2 of 8 (geometric).
 

@@ -365,7 +365,7 @@ def test_point_cloud_is_differentiable_in_q(boxes):
 
 
 # ----------------------------------------------------------------------------------------------------------------
-# the per-frame resample (App. A-b: "resample the resulting set"; issue 11). These use the default build, the way the
+# the per-frame resample (App. A-b: "resample the resulting set"). These use the default build, the way the
 # registry builds its end effectors, and find each point's link by its posed bank point, so that they also run (and
 # fail) on the bank == N default this replaced.
 

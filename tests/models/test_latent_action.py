@@ -1,4 +1,4 @@
-"""LatentActionModule: the five configs (GALA and its four ablations) on contract batches (DESIGN §3)."""
+"""LatentActionModule: the five configs (GALA and its four ablations) on contract batches (docs/design.md §3)."""
 
 from __future__ import annotations
 
@@ -294,7 +294,7 @@ def test_overfit_two_samples_geometric_latent_carries_the_motion(record_property
     With experiment=stage1's cosine codes and motion tokens, and judged after a fixed 300 steps (not at the first
     check that happens to pass). With the paper's Euclidean lookup and no motion tokens the two samples' codes
     separate and then merge again on some CPUs and seeds (measured here: ratio 0.11 at step 150, 1.0 from step 200
-    on), the knife's edge that failed on a fresh machine (issue 11)."""
+    on), the knife's edge that failed on a fresh machine."""
     _assert_geometric_overfit(seed=0, record=record_property)
 
 
@@ -454,7 +454,7 @@ def _metis_outputs(model, batch):
 
 
 def test_metis_empty_keypoint_slots_change_neither_loss_nor_latent_nor_prediction(tmp_path):
-    """Whatever an empty slot holds (huge values, NaN) changes no loss, latent or decoded keypoint (issue 11)."""
+    """Whatever an empty slot holds (huge values, NaN) changes no loss, latent or decoded keypoint."""
     model = build("metis", tmp_path)
     batch = make_batch()
     empty = batch["keypoints_mask"][..., None] & ~batch[SLOTS]  # slots of valid hands, empty

@@ -1,4 +1,4 @@
-"""Negative controls for the stage-1 latent (issue 11): the real `LatentActionModule` with its latent cut out of the
+"""Negative controls for the stage-1 latent: the real `LatentActionModule` with its latent cut out of the
 decoders (`latent_ablation="zeros"`: zeros instead of the codes; `"shuffled"`: another sample's codes, a fresh random
 derangement per call) gives pred ≈ shuffled and FAILS `gala_exp.eval.collapse.collapse_checks`, while the same model
 uncut, trained the same way on the same data, passes the geometric checks. So the checks detect an unused latent on
@@ -35,7 +35,7 @@ BATCH = 4
 
 def _pairs(signs: list[int], N: int = 64, S: int = 16) -> dict:
     """One sample per sign: the same start cloud (N points), the x > 0 half moved by 0.6 * sign along y; the image's
-    square moves right (+1) or left (-1). Shapes as the DESIGN §3 batch: points (B, 2, 2, N, 3), image
+    square moves right (+1) or left (-1). Shapes as the docs/design.md §3 batch: points (B, 2, 2, N, 3), image
     (B, 2, 1, 3, S, S) uint8."""
     base = torch.randn(N, 3, generator=torch.Generator().manual_seed(0)) * 0.5
     B = len(signs)

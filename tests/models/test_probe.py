@@ -305,7 +305,7 @@ def test_finger_slot_units_follow_motion_target_layout():
 
 @pytest.mark.filterwarnings("ignore:You are trying to `self.log")  # no Trainer here, on purpose
 def test_gripper_opening_error_never_enters_finger_err_rad():
-    """Issue 11: one test batch with a Robotiq sample (its 1 finger slot an opening in [0, 1]) and a dexterous
+    """one test batch with a Robotiq sample (its 1 finger slot an opening in [0, 1]) and a dexterous
     sample (inspire, 12 revolute slots). Units from the registry (``gala_exp.eval.probe.finger_units``, as the probe
     protocol builds them), ids from its vocabulary. ``finger_err_rad`` must equal a brute-force mean over the
     revolute entries only, and not move when the gripper's error grows 1000x; the opening error is its own metric."""

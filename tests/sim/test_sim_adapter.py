@@ -26,7 +26,7 @@ def qpos_by_name(model, data, name):
 
 def test_layout_and_ranges_from_the_model(plate_env):
     a, m = plate_env.adapter, plate_env.adapter.model
-    # robosuite's 32-d action: right arm, left arm, torso, head, right hand, left hand (FIELD_NOTES)
+    # robosuite's 32-d action: right arm, left arm, torso, head, right hand, left hand (docs/design.md §14)
     assert {p: (s.start, s.stop) for p, s in a.slices.items()} == {
         "right_arm": (0, 7), "left_arm": (7, 14), "waist": (14, 17), "head": (17, 20), "right_hand": (20, 26),
         "left_hand": (26, 32)}

@@ -56,7 +56,7 @@ def test_card_records_its_data_contract(name):
 def _nudged(param: str, *, element: bool) -> torch.nn.Module:
     """gala.mini with parameter ``param`` nudged by 1e-3 (its largest-magnitude element, or the whole tensor).
 
-    The element is the largest one, not the first: after the issue-11 republish the first element of
+    The element is the largest one, not the first: after the republish the first element of
     point_mlp.0.weight fed a channel whose 1e-3 change no output showed beyond the tolerance (the LayerNorm after
     it and the max pool absorb it), and so is any single input-layer weight; an output layer's weight moves its
     output directly."""

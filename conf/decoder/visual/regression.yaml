@@ -1,5 +1,5 @@
 # Visual decoder: start patch features + visual latent -> goal features, regressed against stop-gradient
-# encoder features (DESIGN §7). Placed at model.visual_decoder by the model files with a visual branch
+# encoder features (docs/design.md §8). Placed at model.visual_decoder by the model files with a visual branch
 # (`- /decoder/visual@visual_decoder: regression`); `..` below is the model node.
 _target_: gala_exp.models.components.decoders.VisualDecoder  # regression decoder
 _partial_: true               # the module supplies feature_dim, num_views and dim

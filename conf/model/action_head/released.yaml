@@ -1,4 +1,4 @@
-# Stage-2 action head (conf/model/vla.yaml): the released one (DESIGN §9): 1,078,721,536 parameters, 314 state-dict
+# Stage-2 action head (conf/model/vla.yaml): the released one (docs/design.md §10): 1,078,721,536 parameters, 314 state-dict
 # keys with a 2048-d backbone.
 _target_: gala_exp.models.vla.action_head.FlowMatchingActionHead
 _partial_: true                        # backbone_embedding_dim comes from the backbone (2048 for Qwen2.5-VL-3B)

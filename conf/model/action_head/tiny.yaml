@@ -1,8 +1,8 @@
-# Stage-2 action head (conf/model/vla.yaml): a tiny flow-matching head (the same modules as the released one, DESIGN
-# §9): the CPU default.
+# Stage-2 action head (conf/model/vla.yaml): a tiny flow-matching head (the same modules as the released one,
+# docs/design.md §10): the CPU default.
 _target_: gala_exp.models.vla.action_head.FlowMatchingActionHead
 _partial_: true                        # backbone_embedding_dim comes from the backbone
-action_dim: 128                        # padded action width (DESIGN §9)
+action_dim: 128                        # padded action width (docs/design.md §10)
 action_horizon: 16                     # action chunk (App. C: 16 steps)
 max_state_dim: 128                     # padded state width
 hidden_size: 64                        # DiT output / decoder width
@@ -19,11 +19,11 @@ num_target_vision_tokens: 0
 dropout: 0.2                           # *reading*: GR00T N1.5's config value; the appendix gives none
 vl_dropout: 0.2                        # *reading*: as dropout
 final_dropout: true
-noise_beta_alpha: 1.5                  # t = (s - Beta(1.5, 1)) / s (DESIGN §9)
+noise_beta_alpha: 1.5                  # t = (s - Beta(1.5, 1)) / s (docs/design.md §10)
 noise_beta_beta: 1.0
 noise_s: 0.999
 num_timestep_buckets: 1000             # bucket = floor(1000 t)
-num_inference_timesteps: 4             # Euler steps at inference (DESIGN §9)
+num_inference_timesteps: 4             # Euler steps at inference (docs/design.md §10)
 mask_context: true                     # *reading*: context padding is masked out (GR00T's code attends to it)
 category_init_std: null                # *reading*: per-embodiment layers at fan-in std 1/sqrt(in); GR00T's constant
                                        # 0.02 is fan-in at the released widths but 4-8x too small here: the head

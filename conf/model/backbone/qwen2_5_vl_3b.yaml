@@ -1,4 +1,4 @@
-# Stage-2 backbone (conf/model/vla.yaml): the authors' (DESIGN §9): Qwen2.5-VL-3B (3,754,622,976 parameters), weights
+# Stage-2 backbone (conf/model/vla.yaml): the authors' (docs/design.md §10): Qwen2.5-VL-3B (3,754,622,976 parameters), weights
 # from a local directory: `model.backbone.path=/path/to/Qwen2.5-VL-3B-Instruct` or $GALA_BACKBONE_PATH (config.json,
 # *.safetensors, tokenizer.json). Nothing is downloaded; a missing or incomplete directory is one error naming what is
 # missing. `model.backbone.pretrained=false` builds the same layout randomly (e.g. to count it on the meta device).

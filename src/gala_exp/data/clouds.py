@@ -1,4 +1,4 @@
-"""On-device point clouds: the collated CPU batch (`collate`) -> the DESIGN §3 batch contract.
+"""On-device point clouds: the collated CPU batch (`collate`) -> the docs/design.md §3 batch contract.
 
 Runs in `GalaDataModule.on_after_batch_transfer`, on whatever device the batch is on::
 
@@ -11,7 +11,7 @@ Runs in `GalaDataModule.on_after_batch_transfer`, on whatever device the batch i
     both    keypoints (K = 11, `keypoints`) in the same frame; PairAugment on training batches only, one transform
             per (sample, hand) shared by start and goal and by the keypoints; invalid hands all zero, masks false.
 
-Frames (DESIGN §3, *reading*, `pair_frame`):
+Frames (docs/design.md §3, *reading*, `pair_frame`):
     "own"   each frame's cloud in that frame's own wrist/root frame (default).
     "start" the goal in the start's frame. Humans: the goal mesh canonicalised with the start's palm frame. Robots:
             goal root-frame points mapped through the recorded wrist poses, ``x_s = R_t^T (R_g x + p_g - p_t)``
@@ -40,7 +40,7 @@ Output keys (B = batch, N = num_points, K = 11, the rest as collated):
     keypoints_in_start (B,2,2,K,3) float32 + keypoints_in_start_slot_mask (B,2,2,K) bool (addition; when built),
     native (B,2,2,Jn) + native_mask (B,2,2), state (B,S) + state_mask (B,S),
     motion_target (B,18) + motion_mask (B,3) + motion_dim_mask (B,18) (addition),
-    action (B,16,A) + action_mask (B,16,A) (stage 2, DESIGN §9),
+    action (B,16,A) + action_mask (B,16,A) (stage 2, docs/design.md §10),
     embodiment, dataset, episode, frame, task (B,) int64, language list[str].
 """
 
@@ -86,7 +86,7 @@ class CloudBuilder:
         bank_oversample: k; robot banks hold k x N points (eq. 17) and every frame draws N of them (App. A-b:
             "resample the resulting set"), as human clouds are drawn from their mesh every frame; 1 makes a robot
             cloud the whole bank every frame (deterministic, no draws). See ``geometry.end_effector``'s docstring.
-        point_scale: clouds and keypoints are metres x this (DESIGN §3: 10).
+        point_scale: clouds and keypoints are metres x this (docs/design.md §3: 10).
         pair_frame: "own" | "start".
         augment: a PairAugment for training batches, or None.
         convention: (3, 3) axis convention after eq. 16 / the robot root rotation (default AXIS_CONVENTION).

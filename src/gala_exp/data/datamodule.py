@@ -1,4 +1,4 @@
-"""`GalaDataModule`: the one LightningDataModule for stage 1, the motion probe and stage 2 (DESIGN §2, §3, §6).
+"""`GalaDataModule`: the one LightningDataModule for stage 1, the motion probe and stage 2 (docs/design.md §4, §3, §6).
 
 ::
 
@@ -10,7 +10,7 @@
         └─ workers: PairSource.sample -> uint8 frames, state/action rows, joint vectors, hand meshes -> collate
            └─ on_after_batch_transfer (model's device): CloudBuilder -> points, keypoints, masks (and, for
               keypoint_frame="start", the arm FK and keypoints_in_start); PairAugment on
-              training batches only -> the DESIGN §3 batch contract (`gala_exp.batch.Batch`: every key and shape)
+              training batches only -> the docs/design.md §3 batch contract (`gala_exp.batch.Batch`: every key and shape)
 
 `stage` picks the splits and what is required: "stage1" (train/val), "probe" (train/val/test in App. B's
 proportions), "stage2" (train/val; every source must have actions). The same batch contract comes out of all three.
@@ -178,7 +178,7 @@ class GalaDataModule(pl.LightningDataModule):
         bank_oversample: robot banks hold bank_oversample x N points and each frame resamples N of them (App. A-b,
             eq. 17-19: "resample the resulting set"; `clouds.CloudBuilder`); 1 = deterministic robot clouds.
         native_dim, state_dim, action_dim: padded widths of `native`, `state`, `action`.
-        action_horizon: steps of the `action` chunk (16, DESIGN §9).
+        action_horizon: steps of the `action` chunk (16, docs/design.md §10).
         batch_size: per device.
         num_workers, pin_memory (None: when CUDA is available), persistent_workers, prefetch_factor: DataLoader.
         seed: the training sampler and the on-device draws (resampling, mesh sampling, augmentation).
@@ -189,7 +189,7 @@ class GalaDataModule(pl.LightningDataModule):
         val_fraction, min_val_episodes: `split_episodes` (stage 1/2).
         probe_fractions: `probe_split` train/val/test sizes (App. B's 43,580 / 7,008 / 6,884).
         point_scale: clouds in metres x this (10).
-        pair_frame: "own" | "start" (DESIGN §3; `clouds`).
+        pair_frame: "own" | "start" (docs/design.md §3; `clouds`).
         keypoint_frame: the keypoint frame the model reads, "own" | "start" (the data configs set it from
             ``model.geometry.keypoint_frame``, "own" where the model has none): "start" also builds
             ``keypoints_in_start`` and runs the arm FK it needs, batched on the device (`clouds`); "own" builds
@@ -608,7 +608,7 @@ class GalaDataModule(pl.LightningDataModule):
 
     # ------------------------------------------------------------------------------------------------ device
     def make_geometry(self, batch: SampleBatch, *, train: bool) -> Batch:
-        """Collated batch (on any device) -> the DESIGN §3 contract; `train` turns on PairAugment. Stage 2: the
+        """Collated batch (on any device) -> the docs/design.md §3 contract; `train` turns on PairAugment. Stage 2: the
         VLA's inputs with that contract (at the stage-1 tokenizer's image size and views) under ``"stage1"``."""
         if self.cloud_builder is None:
             self.setup()

@@ -1,4 +1,4 @@
-"""Robot hand keypoints by forward kinematics: the 11 slots of the batch contract (DESIGN §3, the hand-motion
+"""Robot hand keypoints by forward kinematics: the 11 slots of the batch contract (docs/design.md §3, the hand-motion
 variant) evaluated on a batch of joint configurations.
 
 The slot layout (wrist, thumb CMC + 4 MCPs, 5 fingertips) and the human slots' OpenPose indices live in

@@ -1,4 +1,4 @@
-"""Dataset mixtures: the sources of a run and their sampling weights (DESIGN §6; App. F, Table VIII).
+"""Dataset mixtures: the sources of a run and their sampling weights (docs/design.md §4; App. F, Table VIII).
 
 A `SourceSpec` describes one source — where it lives, which embodiment produced it, how its cameras map to the
 batch's view slots — and a `Mixture` turns a list of them into normalised source weights for
@@ -58,7 +58,7 @@ TABLE_VIII: tuple[TableVIIIRow, ...] = (
 )
 TABLE_VIII_TOTAL_FRAMES = 50_625_003  # the table's printed total
 
-# Table VIII's embodiment labels -> our embodiment registry (DESIGN §5). *Reading*: DROID's "Gripper" is the
+# Table VIII's embodiment labels -> our embodiment registry (docs/design.md §7). *Reading*: DROID's "Gripper" is the
 # Franka's Robotiq 2F-85; "RoboCasa hand" is the GR-1's Fourier hand.
 TABLE_VIII_EMBODIMENTS: dict[str, str] = {
     "DROID": "robotiq_2f85",

@@ -1,4 +1,4 @@
-"""(t, t+k) start/goal pairs within episodes (DESIGN §6).
+"""(t, t+k) start/goal pairs within episodes (docs/design.md §4).
 
 The goal frame lies `goal_offset_s` seconds after the start frame, converted per source fps:
 `k = max(1, round_half_up(goal_offset_s * fps))`. *Reading*: the appendix does not state the offset; the default

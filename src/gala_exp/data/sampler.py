@@ -1,4 +1,4 @@
-"""Samplers over a mixture of sources, each a `PairIndex` (DESIGN §6; App. B, E-b).
+"""Samplers over a mixture of sources, each a `PairIndex` (docs/design.md §4; App. B, E-b).
 
 Global ids follow the `torch.utils.data.ConcatDataset` convention: with `offsets = [0, len(s0), len(s0)+len(s1),
 ...]`, pair `p` of source `s` has global id `offsets[s] + p`. A ConcatDataset of per-source datasets whose i-th

@@ -1,5 +1,5 @@
 """Embodiments: state -> joint configuration, hand models, frame conventions, keypoints, wrist poses and the units
-of each native dimension — everything embodiment-specific (DESIGN §5, App. A-b).
+of each native dimension — everything embodiment-specific (docs/design.md §7, App. A-b).
 
     >>> from gala_exp import embodiments
     >>> emb = embodiments.get("gr1_fourier")

@@ -12,7 +12,7 @@ State, one hand (21-d, the right hand)::
 
 Two hands (42-d): ``[left hand 21 | right hand 21]``, each laid out as above. ``state_to_joints`` returns the 12
 finger joints of each hand present ({"right"} for 21-d, {"left", "right"} for 42-d); the wrist pose does not enter
-the cloud (clouds are in the hand's root frame, DESIGN §3) but feeds the motion probe's translation/rotation
+the cloud (clouds are in the hand's root frame, docs/design.md §3) but feeds the motion probe's translation/rotation
 targets: :func:`wrist_pose`. ``native`` is the same 12 joints. Model: robosuite's ``InspireLeftHand`` /
 ``InspireRightHand`` (``inspire_{left,right}_hand.xml``; 12 joints — robosuite drives them from 6 actuated values,
 but the probe embodiment records all 12), collision meshes (the same STL files as the visual ones, ~110k faces per

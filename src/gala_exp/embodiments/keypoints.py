@@ -1,4 +1,4 @@
-"""The K = 11 hand keypoint slots of the batch contract (DESIGN §3, the hand-motion variant), one layout for every
+"""The K = 11 hand keypoint slots of the batch contract (docs/design.md §3, the hand-motion variant), one layout for every
 embodiment, so METIS-style models see the same interface everywhere::
 
     slot  0 wrist | 1 thumb_cmc  2 index_mcp  3 middle_mcp  4 ring_mcp  5 pinky_mcp

@@ -2,7 +2,7 @@
 
 Why this exists. GALA's human data (App. A-a) is video in which a reconstructor (WiLoR) outputs, per frame and hand,
 a MANO mesh (778 vertices, fixed topology) and 21 OpenPose keypoints. MANO cannot be downloaded here, so the mini
-corpus (DESIGN.md §6 "mini/") builds its own hand with the same two outputs:
+corpus (docs/design.md §4 "mini/") builds its own hand with the same two outputs:
 
 * ``keypoints(q)``: the 21 OpenPose keypoints are exactly the joint centres of the kinematic chain (plus the
   fingertip ends of the distal capsules), so eq. 15-16 see what they would see on WiLoR output;
@@ -49,7 +49,7 @@ Left hand. ``ProceduralHand("left")`` is the mirror image of the right hand acro
 the same ``q`` means the same anatomical motion and ``keypoints_left(q, (p, R)) == M keypoints_right(q, (M p,
 M R M))``. Palm down, fingers +y: the right thumb points to world -x, the left thumb to world +x. Eq. 16's frame
 (``z = N(x̃ × ỹ)``) then points out of the palm for the right hand and out of the back for the left, as it does on
-real hands (DESIGN.md §3: "the palm faces +z on one side and -z on the other").
+real hands (docs/design.md §3: "the palm faces +z on one side and -z on the other").
 
 Dimensions. Rounded, approximate average-adult values (sexes pooled), in centimetres, gathered from the usual hand
 anthropometry (hand length wrist crease to middle fingertip ~18-19 cm, palm breadth at the metacarpal heads ~8 cm,

@@ -3,14 +3,14 @@
 App. A-b: "embodiment-specific processing is restricted to converting the recorded state into the joint
 configuration required for forward kinematics". An :class:`Embodiment` is that conversion (``state_to_joints``)
 plus the per-hand :class:`~gala_exp.geometry.end_effector.EndEffector` models and the fixed rotation from each
-model's root frame into the canonical hand frame of DESIGN §3; everything downstream is shared.
+model's root frame into the canonical hand frame of docs/design.md §3; everything downstream is shared.
 
 ::
 
     state (B, S) ──state_to_joints──> {side: q (B, J)} ──EndEffector.point_cloud──> root-frame (B, N, 3)
                                                        ──canonical_rotation[side]──> canonical (B, N, 3), metres
 
-Canonical frame (DESIGN §3, eq. 16 as written, no mirroring): fingers point along +y, the thumb side is +x on both
+Canonical frame (docs/design.md §3, eq. 16 as written, no mirroring): fingers point along +y, the thumb side is +x on both
 sides, the palm faces +z on a right hand and -z on a left hand. Dexterous hands get there by applying eq. 16 itself
 to the model at its open pose, computed once when the model is built (:func:`hand_rotation`: wrist = root origin,
 MCPs = the joint origins of the proximal finger links), so they match the human hand of the same side by

@@ -21,7 +21,7 @@ Each phase lasts a whole number of 16-step chunks and is planned from the simula
 has been executed (closed loop at chunk boundaries). Within a phase the hand's path is a straight line with
 smoothstep timing; every step's joint targets come from damped least squares on MuJoCo's site Jacobian
 (``mj_jacSite``) over the waist (3) and one arm (7), position and orientation of the grip site, with a weak pull
-towards a rest posture (arm-only reach falls short of the table: FIELD_NOTES). The hand keeps robosuite's initial
+towards a rest posture (arm-only reach falls short of the table, docs/design.md §14). The hand keeps robosuite's initial
 "handshake" orientation (fingers forward, palm facing the body's midline, thumb up).
 
 Measured success (the positive control: ``python -m gala_exp.envs.experts --episodes 10``, render=False,
@@ -34,7 +34,7 @@ episodes 0..9 of protocol seed 0, 2026-12-17)::
 
 No task or object failed in these 40 episodes; before the thumb was turned back at release, 1 lid episode in 10
 failed (the thumb hooked the can's rim and dragged it onto the wall, where the lid jammed on it). Only the can is
-used: FIELD_NOTES measured a side grasp at can 10/10, box 2/5, bread 1/5.
+used: measured a side grasp at can 10/10, box 2/5, bread 1/5.
 """
 
 from __future__ import annotations

@@ -28,7 +28,7 @@ Replay: ``get_sim_state()`` (MuJoCo's flattened ``[time, qpos, qvel]``) / ``set_
 ``render_ego()``: after ``reset(seed=s)`` (which compiles nothing: the model is built once, ``hard_reset=False``),
 setting a state saved during an episode of seed s and rendering gives the frame that episode showed.
 
-Why not robosuite's GymWrapper (FIELD_NOTES): it reports the horizon as ``terminated``, has no success, does not
+Why not robosuite's GymWrapper (docs/design.md §14): it reports the horizon as ``terminated``, has no success, does not
 seed the placement on ``reset(seed=)``, and its ``metadata = None`` breaks gymnasium's vector envs.
 
 CLI: ``python -m gala_exp.envs.gr1_tabletop contact-sheet --out sheet.png`` renders each task's reset view for

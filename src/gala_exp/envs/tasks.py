@@ -12,7 +12,7 @@ Layout (world frame: table centre at the origin, +x away from the robot, +y the 
 stands at x = -0.55): the source (plate, board, mat, tray) is sampled on the robot's right, the receptacle on the
 centre-left, each centre uniformly in its region with a small random yaw; the object sits on the source with a
 small random offset and any yaw. The regions keep the two footprints apart for every draw (tested).
-Every task uses robosuite's ``CanObject`` because the scripted expert grasps it reliably (FIELD_NOTES: can 10/10,
+Every task uses robosuite's ``CanObject`` because the scripted expert grasps it reliably (docs/design.md §14: can 10/10,
 box 2/5, bread 1/5 with a side grasp).
 
 *Readings* (App. C / RoboCasa give no geometry for an embedded suite): the receptacles are robosuite ``Bin``

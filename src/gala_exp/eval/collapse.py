@@ -1,4 +1,4 @@
-"""Does the latent carry each sample's motion? The stage-1 collapse checks (DESIGN §7, the stage-1 issue).
+"""Does the latent carry each sample's motion? The stage-1 collapse checks (docs/design.md §8).
 
 From the validation diagnostics a run logs (``val/<metric>_{pred,copy,shuffled}`` and
 ``val/codebook/<book>/perplexity``), one :class:`Check` per criterion:
@@ -26,7 +26,7 @@ from pathlib import Path
 
 __all__ = ["DEFAULT_MARGIN", "MIN_PERPLEXITY", "Check", "collapse_checks", "format_checks", "main"]
 
-#: Minimum codebook perplexity per codebook (the stage-1 issue: 3 of 16 visual codes, 2 of 8 geometric codes).
+#: Minimum codebook perplexity per codebook (3 of 16 visual codes, 2 of 8 geometric codes).
 MIN_PERPLEXITY: dict[str, float] = {"visual": 3.0, "geometric": 2.0}
 #: "Clearly below": pred must be at least this fraction below copy and shuffled.
 DEFAULT_MARGIN = 0.05

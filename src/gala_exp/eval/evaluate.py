@@ -1,4 +1,4 @@
-"""Evaluators and their plumbing: measure a zoo entry (or a Lightning checkpoint) without training (DESIGN §10).
+"""Evaluators and their plumbing: measure a zoo entry (or a Lightning checkpoint) without training (docs/design.md §13).
 
 The ``eval`` task (:mod:`gala_exp.tasks.eval`) runs them::
 

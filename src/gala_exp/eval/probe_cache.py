@@ -166,7 +166,7 @@ def compute_embeddings(encoder: nn.Module, batches: Iterable[Mapping[str, Any]],
     for batch in batches:
         missing = [k for k in (*ID_KEYS, *TARGET_KEYS) if k not in batch]
         if missing:
-            raise KeyError(f"probe batches need {missing} (DESIGN §3 contract, data stage 'probe')")
+            raise KeyError(f"probe batches need {missing} (docs/design.md §3 contract, data stage 'probe')")
         for k in ID_KEYS:
             ids[k].append(batch[k].to(torch.int64).cpu())
         for k in TARGET_KEYS:

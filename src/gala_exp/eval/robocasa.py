@@ -1,6 +1,6 @@
 """Run App. C's protocol on RoboCasa GR-1 tabletop against a policy server — inside RoboCasa's own environment.
 
-RoboCasa pins mujoco 3.2.6 and robosuite from git (FIELD_NOTES), so it cannot live in gala-exp's environment. This
+RoboCasa pins mujoco 3.2.6 and robosuite from git (docs/design.md §14), so it cannot live in gala-exp's environment. This
 client imports only numpy, pyzmq, msgpack, gymnasium and the stdlib (plus, lazily and optionally, matplotlib / PyAV
 / tqdm for the plot, the videos and the progress bar), and runs the same protocol code as the embedded suite
 (:func:`gala_exp.eval.rollout.evaluate`)::
@@ -39,7 +39,7 @@ log = logging.getLogger(__name__)
 __all__ = ["ROBOCASA_INSTALL", "ROBOCASA_TASKS", "RoboCasaEnvFactory", "RoboCasaNotInstalled", "main",
            "published_rates"]
 
-#: (env id, group, GR00T N1.6's published success rate), as shared/reference/robocasa_gr1_tabletop_tasks.tsv.
+#: (env id, group, GR00T N1.6's published success rate), as tests/artifacts/reference/robocasa_gr1_tabletop_tasks.tsv.
 ROBOCASA_TASKS: tuple[tuple[str, str, float], ...] = tuple(
     (f"gr1_unified/{name}_GR1ArmsAndWaistFourierHands_Env", group, rate) for name, group, rate in (
         ("PnPBottleToCabinetClose", "container_closing", 0.515),

@@ -1,4 +1,4 @@
-"""Sweep -> table (DESIGN §10): every job's ``metrics.json``, grouped by its overrides minus the seed.
+"""Sweep -> table (docs/design.md §13): every job's ``metrics.json``, grouped by its overrides minus the seed.
 
 ::
 
@@ -230,7 +230,7 @@ def aggregate(records: Sequence[JobRecord], group_by: Sequence[str] | None = Non
     Args:
         records: from :func:`collect`.
         group_by: override keys that define a group (e.g. ``["probe.method"]``); None = every override except
-            ``ignore`` (DESIGN §10: "overrides minus seed").
+            ``ignore`` (docs/design.md §13: "overrides minus seed").
         ignore: override keys left out of the group key when ``group_by`` is None.
         metrics: which metrics (default: every numeric metric of any ok job, in first-seen order).
 
@@ -343,7 +343,7 @@ def robocasa_table(run_dirs: Sequence[str | Path], out_dir: str | Path | None = 
     out.mkdir(parents=True, exist_ok=True)
     head = ["task", "group", *labels, "GR00T N1.6 (published)"]
     lines = ["# RoboCasa GR-1 tabletop: closed-loop success per task", "",
-             "Ours: success rate (n) [Wilson 95%]; published: GR00T N1.6 (shared/reference). Mean: unweighted over "
+             "Ours: success rate (n) [Wilson 95%]; published: GR00T N1.6 (tests/artifacts/reference). Mean: unweighted over "
              "tasks (App. C).", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     rows = []
     for task, group, published in ROBOCASA_TASKS:

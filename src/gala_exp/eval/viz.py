@@ -18,7 +18,7 @@ from gala_exp.batch import SIDES
 
 log = logging.getLogger(__name__)
 
-# Canonical-frame axes (DESIGN §3): fingers +y, thumb side +x, palm +z (right) / -z (left).
+# Canonical-frame axes (docs/design.md §3): fingers +y, thumb side +x, palm +z (right) / -z (left).
 _VIEW = dict(elev=25.0, azim=-65.0)
 
 

@@ -10,7 +10,7 @@ augmentation changes where a hand is seen from but never the motion between the 
              +-------- sample
 
 Table VI: rotation within ±5° about each axis, isotropic scale in [0.97, 1.03], translation in [-0.01, 0.01] per
-axis of the normalised coordinates (metres x ``point_scale``, DESIGN.md §3).
+axis of the normalised coordinates (metres x ``point_scale``, docs/design.md §3).
 """
 
 from __future__ import annotations

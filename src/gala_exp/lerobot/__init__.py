@@ -3,8 +3,8 @@
 Why the project does this itself: `lerobot` cannot share robosuite's environment. Every lerobot release for
 Python 3.11 caps torch below 2.11/2.12 and pulls numpy >= 2 (rerun-sdk), while robosuite 1.5.2 pins mink 0.0.5,
 which needs numpy < 2; lerobot's dataset module also imports torchvision, which fails beside the torch 2.13 CPU
-build (shared/FIELD_NOTES.md). The on-disk format is plain parquet + mp4 + json, so we implement it and prove
-compatibility on a dataset lerobot 0.4.4 wrote itself (`shared/reference/lerobot_written/`, with the values
+build (docs/design.md §14). The on-disk format is plain parquet + mp4 + json, so we implement it and prove
+compatibility on a dataset lerobot 0.4.4 wrote itself (`tests/artifacts/reference/lerobot_written/`, with the values
 lerobot's reader returned), in `tests/data/test_lerobot_io.py`.
 
 ::

@@ -3,7 +3,7 @@
 A reconstructor (WiLoR, or the mini corpus' synthetic hand) turns each frame of a human video into, per hand,
 a mesh of fixed topology (778 vertices for MANO; any fixed topology is allowed), 21 keypoints in OpenPose order,
 and a validity flag (the hand was detected). Point clouds are sampled from these meshes on the device at training
-time (DESIGN.md §2), so only the meshes are stored.
+time (docs/design.md §4), so only the meshes are stored.
 
 On-disk layout, inside the LeRobot dataset root::
 

@@ -1,4 +1,4 @@
-"""Stage 2's view of a batch (App. E-b; DESIGN §9, the authors' released GR-1 pipeline): the ego-view transform,
+"""Stage 2's view of a batch (App. E-b; docs/design.md §10, the authors' released GR-1 pipeline): the ego-view transform,
 the sin/cos state encoding, per-key action normalisation in the released key order, and the instruction text.
 
 ::
@@ -9,7 +9,7 @@ the sin/cos state encoding, per-key action normalisation in the released key ord
       action  (B, 16, A) in action_keys order ────────► ActionNormalizer ──► action (B, 16, 128), mean-std per key
       language (instruction)  ────────────────────────► instruction_text (the text after "prefix:")
 
-Facts from the released code (DESIGN §9): GR-1 is embodiment id 24; state keys each as [sin(values), cos(values)],
+Facts from the released code (docs/design.md §10): GR-1 is embodiment id 24; state keys each as [sin(values), cos(values)],
 not normalised, 58-d padded to 128; actions mean-std normalised per key, 29-d in the order right_arm, right_hand,
 left_arm, left_hand, waist, padded to 128; the ego view is RoboCasa's letterboxed 256x256 frame whose content is
 rows 43..210 (168 x 256), cropped to it, then a 0.95 crop (random in training, centred in evaluation), resized to
@@ -284,7 +284,7 @@ def embodiment_slots(vocabulary: Sequence[str], slots: int = 32) -> list[int]:
 
 @dataclass
 class Stage2Batcher:
-    """The datamodule's batch (``stage="stage2"``: the DESIGN §3 contract plus ``state`` / ``action`` chunks) ->
+    """The datamodule's batch (``stage="stage2"``: the docs/design.md §3 contract plus ``state`` / ``action`` chunks) ->
     the VLA's inputs (module docstring): the start frame's first view through :class:`GR1VideoTransform`, the state
     through :func:`encode_state`, the action chunk through the :class:`ActionNormalizer`, the instruction text, the
     embodiment's head slot, and ``has_action`` (a sample with any valid action entry; human video has none and

@@ -27,7 +27,7 @@ from gala_exp.zoo.store import IntegrityError, UnknownEntryError, card, list, ve
 
 __all__ = ["KEY_METRICS", "main"]
 
-#: Metrics the ``list`` table shows first, when a card has them (the collapse diagnostics of DESIGN §7).
+#: Metrics the ``list`` table shows first, when a card has them (the collapse diagnostics of docs/design.md §8).
 KEY_METRICS = ("chamfer_pred", "chamfer_shuffled", "keypoints_pred", "native_pred", "visual_pred",
                "pos_err_m", "rot_err_deg", "finger_err_rad", "gripper_err_opening", "finger_err_m",
                # stage 2 (gala_exp.eval.vla_offline): the denoised error beside its two baselines

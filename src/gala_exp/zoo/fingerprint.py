@@ -4,7 +4,7 @@ artifacts), re-measured in the default test suite in about a second per entry.
 ::
 
     zoo/<name>.fingerprint.safetensors   (its sha256 and size in the card's ``fingerprint`` block)
-      input/<key>       a tiny Batch (DESIGN §3, gala_exp.batch), e.g. 4 validation pairs, one per source
+      input/<key>       a tiny Batch (docs/design.md §3, gala_exp.batch), e.g. 4 validation pairs, one per source
       output/<key>      what the model computes on it, deterministically (eval mode, codebooks not updated):
                           encode/*          LatentActionModule.encode: post-quantisation latents, code indices, masks
                           codebook/<m>.<i>  pre-quantisation latents: the i-th input of codebook module <m> in

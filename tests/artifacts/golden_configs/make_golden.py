@@ -1,6 +1,6 @@
 """Golden resolved configs: the five models under the default, stage1, stage1_paper and zoo_publish experiments.
 
-They were written from commit 6eec5d8, the last commit before the house redesign (issue 12), and pin what that pure
+They were written from commit 6eec5d8, the last commit before the house redesign, and pin what that pure
 refactor must keep: every resolved value a run reads. `tests/framework/test_golden_configs.py` composes the same
 command lines with today's tree and compares them with these files, through the one documented list of renames
 (`RENAMED` there).

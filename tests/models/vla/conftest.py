@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-pytest.importorskip("transformers", reason="stage 2 needs transformers (DESIGN §9)")
+pytest.importorskip("transformers", reason="stage 2 needs transformers (docs/design.md §10)")
 
 INSTRUCTIONS = ["pick up the red cup", "open the drawer with the left hand and put the apple in it", "x",
                 "place the bowl on the shelf"]

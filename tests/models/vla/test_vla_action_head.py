@@ -1,4 +1,4 @@
-"""The stage-2 flow-matching action head (DESIGN §9): the released layout counted on the meta device, and the
+"""The stage-2 flow-matching action head (docs/design.md §10): the released layout counted on the meta device, and the
 flow-matching math against closed forms and brute force."""
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from gala_exp.models.vla.action_head import (
     timestep_projection,
 )
 
-# DESIGN §9, counted by hand from the module list (width W = 1536, context C = 2048, FF x4, 32 slots):
+# docs/design.md §10, counted by hand from the module list (width W = 1536, context C = 2048, FF x4, 32 slots):
 #   DiT: timestep encoder 2,755,584 + 8 cross blocks x 34,619,904 + 8 self blocks x 33,047,040 + proj_out 6,295,552
 #   state_encoder 54,607,872; action_encoder 232,931,328; action_decoder 37,785,600; position_embedding 1,572,864;
 #   vlln 4,096; vl_self_attention 4 x 50,358,272

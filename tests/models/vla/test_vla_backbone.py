@@ -1,4 +1,4 @@
-"""The stage-2 backbone and text tokenizer (DESIGN §9): the tiny local BPE, prompts and image tokens as the
+"""The stage-2 backbone and text tokenizer (docs/design.md §10): the tiny local BPE, prompts and image tokens as the
 Qwen2.5-VL model expects them, the backbone's forward against transformers' own, local weights only."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import json
 import pytest
 import torch
 
-pytest.importorskip("transformers", reason="stage 2 needs transformers (DESIGN §9)")
+pytest.importorskip("transformers", reason="stage 2 needs transformers (docs/design.md §10)")
 
 from transformers import Qwen2_5_VLModel
 

@@ -1,4 +1,4 @@
-"""Bridge tokens (App. E-b, Table VII; DESIGN §9): the spec and code targets of every stage-1 zoo entry, the
+"""Bridge tokens (App. E-b, Table VII; docs/design.md §10): the spec and code targets of every stage-1 zoo entry, the
 tokens' positions, the embedding-row mask under AdamW with weight decay, and the masked cross-entropy."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-pytest.importorskip("transformers", reason="stage 2 needs transformers (DESIGN §9)")
+pytest.importorskip("transformers", reason="stage 2 needs transformers (docs/design.md §10)")
 
 from gala_exp import zoo
 from gala_exp.models.vla.bridge import (

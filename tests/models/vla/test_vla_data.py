@@ -1,5 +1,5 @@
 """Stage 2 end to end on data: the stage-2 datamodule over a RoboCasa-GR1-layout dataset (the real meta schema of
-shared/reference) feeds the tiny VLA with the real frozen `gala.mini` tokenizer; Lightning fits and validates, the
+tests/artifacts/reference) feeds the tiny VLA with the real frozen `gala.mini` tokenizer; Lightning fits and validates, the
 normaliser reaches the model's metadata and the checkpoint, and the validation reports the denoised action error
 beside its baselines and the bridge accuracy beside majority and chance."""
 
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-pytest.importorskip("transformers", reason="stage 2 needs transformers (DESIGN §9)")
+pytest.importorskip("transformers", reason="stage 2 needs transformers (docs/design.md §10)")
 
 from gala_exp.synth.sample_datasets import make_gr1_v20  # noqa: E402
 

@@ -13,7 +13,7 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
-pytest.importorskip("transformers", reason="stage 2 needs transformers (DESIGN §9)")
+pytest.importorskip("transformers", reason="stage 2 needs transformers (docs/design.md §10)")
 
 from gala_exp.synth.sample_datasets import make_gr1_v20  # noqa: E402
 

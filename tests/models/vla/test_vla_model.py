@@ -1,4 +1,4 @@
-"""The stage-2 VLA (App. E-b, Table VII; DESIGN §9): the released layout counted on the meta device, the trainable
+"""The stage-2 VLA (App. E-b, Table VII; docs/design.md §10): the released layout counted on the meta device, the trainable
 set, the loss, and save / load in the released checkpoint layout."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import hydra
 import pytest
 import torch
 
-pytest.importorskip("transformers", reason="stage 2 needs transformers (DESIGN §9)")
+pytest.importorskip("transformers", reason="stage 2 needs transformers (docs/design.md §10)")
 
 from gala_exp.models.factory import StateDictMismatchError
 from gala_exp.models.vla.bridge import BridgeSpec

@@ -1,7 +1,7 @@
 """Decoders of the latent action model: predict the other frame of a transition from one frame and the latent.
 
 - :class:`VisualDecoder`: start patch features + visual latent -> predicted goal features, by regression against
-  stop-gradient encoder features of the goal (DESIGN §7). MSE by default (``loss="smooth_l1"`` optional), averaged
+  stop-gradient encoder features of the goal (docs/design.md §8). MSE by default (``loss="smooth_l1"`` optional), averaged
   over patches and channels per view; it predicts a residual on the start features, zero-initialised, so it starts
   as the copy-the-start baseline and any gain over that baseline is carried by the latent.
 - :class:`PointOffsetDecoder`: start cloud + its encoder tokens + geometric latent -> predicted goal cloud, as

@@ -1,4 +1,4 @@
-"""Transformer building blocks and the stage-1 spatio-temporal latent-action transformer (DESIGN §7).
+"""Transformer building blocks and the stage-1 spatio-temporal latent-action transformer (docs/design.md §8).
 
 Standard pre-LN ViT blocks; their sub-module names (``norm1``, ``attn.qkv``, ``attn.proj``, ``ls1.gamma``,
 ``mlp.fc1`` / ``mlp.w12`` ...) are those of the official DINOv2 checkpoints, so :class:`~.visual.DINOv2` is built from

@@ -34,7 +34,7 @@ __all__ = ["MAX_POINTS", "draw_reconstruction", "figure_rows", "row_label"]
 
 #: At most this many points per drawn cloud (every k-th point): more only darkens the panel.
 MAX_POINTS = 512
-# Canonical hand frame (DESIGN §3): fingers +y, thumb side +x, palm +z (right) / -z (left); the same view as
+# Canonical hand frame (docs/design.md §3): fingers +y, thumb side +x, palm +z (right) / -z (left); the same view as
 # gala_exp.eval.viz's embodiment pictures.
 _VIEW = {"elev": 25.0, "azim": -65.0}
 _STYLE = {"start": "0.45", "goal": "tab:blue", "pred": "tab:red"}

@@ -1,4 +1,4 @@
-"""Geometry variants of the stage-1 latent action model: GALA and its ablations as config swaps (DESIGN §7).
+"""Geometry variants of the stage-1 latent action model: GALA and its ablations as config swaps (docs/design.md §8).
 
 A variant turns the geometric inputs of a batch into per-frame, per-hand tokens for the spatio-temporal
 transformer, decodes the other frame from one frame plus the geometric latent, and measures the error. The module
@@ -136,7 +136,7 @@ class FrameSet:
 
 def _require(batch: Mapping[str, Any], key: str, ndim: int, dtype: torch.dtype | None = None) -> Tensor:
     if key not in batch:
-        raise KeyError(f"batch has no {key!r} (required by this geometry variant; DESIGN §3)")
+        raise KeyError(f"batch has no {key!r} (required by this geometry variant; docs/design.md §3)")
     x = batch[key]
     if not isinstance(x, Tensor) or x.ndim != ndim:
         raise ValueError(f"batch[{key!r}] must be a {ndim}-d tensor, got {getattr(x, 'shape', type(x))}")
@@ -563,7 +563,7 @@ class HandMotionGeometry(PerHandGeometry):
     arm's FK (gr1_fourier, panda_gripper, robotiq_2f85) or the sidecar's palm frame (human_hand); where it is
     unknown (xhand's 12-/18-d layouts) the goal keeps its own-frame keypoints and its wrist slot is masked
     (``data.clouds``). ``"own"`` reads ``keypoints``, each frame in its own wrist frame (the wrist slot is always
-    zero, so wrist motion is invisible: the reading before issue 11, kept for comparison).
+    zero, so wrist motion is invisible: the earlier reading, kept for comparison).
 
     Args:
         sizes: needs ``num_keypoints``.

@@ -1,8 +1,8 @@
-"""Stage-1 latent action model (App. E-a, Table VI; DESIGN §7), built from components so ablations are config swaps.
+"""Stage-1 latent action model (App. E-a, Table VI; docs/design.md §8), built from components so ablations are config swaps.
 
 ::
 
-    batch (DESIGN §3)
+    batch (docs/design.md §3)
       image (B, 2, V, 3, H, W) ──► visual encoder ──► patch features (B, 2, V, P, F) ──► proj + view embedding ─┐
       points / keypoints / native ──► geometry variant ──► tokens (B, 2, H, T, D) ────────────────────────────┤
                                                                                                                ▼
@@ -28,7 +28,7 @@ Loss (per direction d in {forward, backward}, summed with ``loss_weights[d]``)::
 each term a mean over its valid entries (views with an image, hands valid in both frames, latents with a target).
 The VQ terms contain the commitment coefficient beta (Table VI 0.25) inside the codebooks.
 
-Collapse diagnostics (validation and test, DESIGN §7): the decoders' error with the sample's own codes
+Collapse diagnostics (validation and test, docs/design.md §8): the decoders' error with the sample's own codes
 (``*_pred``), with the codes of another sample of the batch (``*_shuffled``, a cyclic shift) and the copy-the-start
 baseline (``*_copy``), each over the same entries. A latent that carries the sample's motion shows
 ``pred < copy`` and ``pred < shuffled``; ``pred ≈ shuffled`` means the codes are ignored (collapse).
@@ -277,13 +277,13 @@ class LatentActionModule(pl.LightningModule):
         for key in ("image", "points", "keypoints", "native", "state"):
             if isinstance(batch.get(key), Tensor):
                 return batch[key].shape[0]
-        raise KeyError("batch holds none of image / points / keypoints / native / state (DESIGN §3)")
+        raise KeyError("batch holds none of image / points / keypoints / native / state (docs/design.md §3)")
 
     def _visual_features(self, batch: Mapping[str, Any]) -> tuple[Tensor, Tensor, Tensor]:
         """-> features (B, 2, V, P, F) (zeros for empty view slots), their stop-gradient targets (same shape; from
         the target encoder if there is one), view mask (B, V)."""
         if "image" not in batch or "image_mask" not in batch:
-            raise KeyError("batch needs 'image' and 'image_mask' for the visual branch (DESIGN §3)")
+            raise KeyError("batch needs 'image' and 'image_mask' for the visual branch (docs/design.md §3)")
         img, vm = batch["image"], batch["image_mask"]
         if img.ndim != 6 or img.shape[1] != 2 or img.shape[3] != 3:
             raise ValueError(f"batch['image'] must be (B, 2, V, 3, H, W), got {tuple(img.shape)}")
@@ -379,7 +379,7 @@ class LatentActionModule(pl.LightningModule):
             valid = view_mask.any(dim=1)
             lmask = valid[:, None].expand(-1, v_lat.shape[1])
             vq = self.visual_codebook(v_lat, lmask, update=update, reduction="none")
-            src, tgt, copy_src = feats[:, 0], targets[:, 1], targets[:, 0]  # targets: stop-gradient (DESIGN §7)
+            src, tgt, copy_src = feats[:, 0], targets[:, 1], targets[:, 0]  # targets: stop-gradient (docs/design.md §8)
             pred = err = None
             if decode:
                 pred = self.visual_decoder(src, view_mask, self.decoder_latent(vq.quantized, B))

@@ -1,4 +1,4 @@
-"""The fine-grained motion probe (App. B, eq. 20-22; DESIGN §8): a small MLP on frozen post-quantisation latents.
+"""The fine-grained motion probe (App. B, eq. 20-22; docs/design.md §9): a small MLP on frozen post-quantisation latents.
 
 ::
 
@@ -13,7 +13,7 @@
 Streams per method (:func:`streams_for`; App. B):
 
     gala               visual (4, 128); its one shared bimanual geometric latent (4, 128) fed to BOTH hand slots
-                       ``left`` and ``right`` (*reading*: the same tensor twice, DESIGN §8)
+                       ``left`` and ``right`` (*reading*: the same tensor twice, docs/design.md §9)
     gala_wo_pc         visual (4, 128) only
     opfa               GALA w/o PC's visual latent (4, 128), matched by sample id, + four (1, 1024) streams
                        ``left_start``, ``right_start``, ``left_goal``, ``right_goal``

@@ -1,4 +1,4 @@
-"""Stage 2 (App. E-b, Table VII; DESIGN §9): the geometry-aware VLA, in the layout of the authors' release.
+"""Stage 2 (App. E-b, Table VII; docs/design.md §10): the geometry-aware VLA, in the layout of the authors' release.
 
     backbone.py      Qwen2.5-VL (transformers' ``Qwen2_5_VLModel``), image processing without torchvision
     tokenizer.py     the tiny local BPE (CPU default) or the local model directory's tokenizer; chat prompts

@@ -1,4 +1,4 @@
-"""The stage-2 action head (DESIGN §9): a GR00T-N1.5-style flow-matching DiT, in plain torch, with the module
+"""The stage-2 action head (docs/design.md §10): a GR00T-N1.5-style flow-matching DiT, in plain torch, with the module
 names of the authors' released checkpoint (``action_head.*``: 314 state-dict keys, 1,078,721,536 parameters at the
 released sizes).
 

@@ -1,4 +1,4 @@
-"""The stage-2 vision-language backbone (DESIGN §9): transformers' ``Qwen2_5_VLModel`` as ``eagle_model``, so its
+"""The stage-2 vision-language backbone (docs/design.md §10): transformers' ``Qwen2_5_VLModel`` as ``eagle_model``, so its
 parameters carry the released names ``backbone.eagle_model.{visual,language_model}.*``.
 
 ::
@@ -37,13 +37,13 @@ __all__ = ["BACKBONE_PATH_ENV", "QWEN2_5_VL_3B_TEXT", "QWEN2_5_VL_3B_VISION", "B
 
 BACKBONE_PATH_ENV = "GALA_BACKBONE_PATH"
 
-#: Qwen2.5-VL-3B's language model (DESIGN §9): 3,085,938,688 parameters.
+#: Qwen2.5-VL-3B's language model (docs/design.md §10): 3,085,938,688 parameters.
 QWEN2_5_VL_3B_TEXT: dict[str, Any] = {
     "vocab_size": 151936, "hidden_size": 2048, "intermediate_size": 11008, "num_hidden_layers": 36,
     "num_attention_heads": 16, "num_key_value_heads": 2, "max_position_embeddings": 128000, "rms_norm_eps": 1e-6,
     "rope_parameters": {"rope_type": "default", "rope_theta": 1000000.0, "mrope_section": [16, 24, 24]},
 }
-#: Qwen2.5-VL-3B's vision tower (DESIGN §9): 668,684,288 parameters.
+#: Qwen2.5-VL-3B's vision tower (docs/design.md §10): 668,684,288 parameters.
 QWEN2_5_VL_3B_VISION: dict[str, Any] = {
     "depth": 32, "hidden_size": 1280, "intermediate_size": 3420, "num_heads": 16, "patch_size": 14,
     "temporal_patch_size": 2, "spatial_merge_size": 2, "out_hidden_size": 2048,

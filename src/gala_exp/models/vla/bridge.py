@@ -1,4 +1,4 @@
-"""Bridge tokens (App. E-b, Table VII; DESIGN §9): N special tokens after the prompt whose last hidden states
+"""Bridge tokens (App. E-b, Table VII; docs/design.md §10): N special tokens after the prompt whose last hidden states
 predict the frozen stage-1 tokenizer's code indices.
 
 ::
@@ -198,7 +198,7 @@ def _stream_codes(geometry: str, tokens: Mapping[str, Tensor], B: int) -> dict[s
 
 def code_targets(batch: Mapping[str, Any], stage1_model: nn.Module, visual_model: nn.Module | None = None,
                  spec: BridgeSpec | None = None) -> Tensor:
-    """(B, N) int64 code indices of a stage-1 batch (DESIGN §3), stream after stream as in ``spec`` (default:
+    """(B, N) int64 code indices of a stage-1 batch (docs/design.md §3), stream after stream as in ``spec`` (default:
     :func:`bridge_spec`); -1 where a code is absent (no valid hand / geometry). Stream shapes or code ranges
     that do not fit the spec are errors."""
     spec = spec or bridge_spec(stage1_model, visual_model)

@@ -1,4 +1,4 @@
-"""The stage-2 VLA (App. E-b, Table VII; DESIGN §9) as a plain ``nn.Module`` with the released checkpoint's
+"""The stage-2 VLA (App. E-b, Table VII; docs/design.md §10) as a plain ``nn.Module`` with the released checkpoint's
 layout, and its ``save_pretrained`` / ``load_pretrained`` (training lives in :mod:`~.module`).
 
 ::

@@ -1,4 +1,4 @@
-"""Stage-2 co-training (App. E-b, Table VII; DESIGN §9): the LightningModule around :class:`~.model.GalaVLA`.
+"""Stage-2 co-training (App. E-b, Table VII; docs/design.md §10): the LightningModule around :class:`~.model.GalaVLA`.
 
 Batch contract of stage 2 (B = batch; the data side builds it, any input may also come pre-processed)::
 
@@ -12,7 +12,7 @@ Batch contract of stage 2 (B = batch; the data side builds it, any input may als
     has_action      (B,) bool                   False: the sample adds the bridge loss only
     embodiment_id   (B,) int64                  the action head's per-embodiment slot (< 32; GR1: 24)
     code_targets    (B, N) int64                stage-1 code indices, -1 absent; or
-    stage1          a stage-1 batch (DESIGN §3) of the same samples: the frozen stage-1 tokenizer computes them
+    stage1          a stage-1 batch (docs/design.md §3) of the same samples: the frozen stage-1 tokenizer computes them
 
 Loss = ``loss_weights.action`` · L_action + ``loss_weights.bridge`` · L_bridge (Table VII: 1.0 and 0.1),
 halved with ``halve_loss`` (the released code divides the sum by 2; *reading*: off by default, Table VII gives

@@ -1,4 +1,4 @@
-"""Text tokenizers for the stage-2 VLA; nothing is ever downloaded (DESIGN §9).
+"""Text tokenizers for the stage-2 VLA; nothing is ever downloaded (docs/design.md §10).
 
 - Tiny default (:func:`tiny_tokenizer`): a byte-level BPE trained here, in about a second, on a fixed built-in
   corpus of manipulation instructions, with Qwen2.5-VL's special tokens and a chat template in Qwen's format.
