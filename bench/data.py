@@ -1,8 +1,8 @@
-"""Data-pipeline benchmarks: can the GalaDataModule keep the real training step fed? (docs/design.md §4, §6)
+"""Data-pipeline benchmarks: can the GalaDataModule keep the real training step fed? (docs/design.md §4)
 
-    /work/main/.venv/bin/python bench/data.py             # ~1-2 min on 2 CPU cores
-    /work/main/.venv/bin/python bench/data.py --quick     # smoke mode, a few seconds of measuring
-    /work/main/.venv/bin/python bench/data.py data.frame_cache=false   # config overrides after experiment=stage1
+    python bench/data.py             # ~1-2 min on 2 CPU cores
+    python bench/data.py --quick     # smoke mode, a few seconds of measuring
+    python bench/data.py data.frame_cache=false   # config overrides after experiment=stage1
 
 Settings are the main job's (`experiment=stage1`: its data config, batch, points, image size, `num_workers`, and
 `torch_threads`, set as `tasks.main` sets it for the run). Data: the mini corpus when it is complete under data/mini

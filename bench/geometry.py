@@ -1,7 +1,7 @@
 """Geometry benchmarks: batched torch paths against the naive per-frame ones (App. A).
 
-    /work/main/.venv/bin/python bench/geometry.py            # full run, ~1-2 min on 2 CPU cores
-    /work/main/.venv/bin/python bench/geometry.py --quick    # smoke mode, a few seconds
+    python bench/geometry.py            # full run, ~1-2 min on 2 CPU cores
+    python bench/geometry.py --quick    # smoke mode, a few seconds
 
 1. human hand clouds: canonicalize + area-weighted sampling of 1,000 frames of a 778-vertex / 1538-face mesh with
    21 keypoints, batched, vs per frame numpy canonicalisation + ``trimesh.sample.sample_surface`` (goal >= 5x).

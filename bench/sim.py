@@ -1,7 +1,7 @@
-"""Embedded GR-1 tabletop suite benchmarks (robosuite 1.5.2 + MuJoCo on CPU; gala_exp.eval.sim).
+"""Embedded GR-1 tabletop suite benchmarks (robosuite 1.5.2 + MuJoCo on CPU; gala_exp.envs).
 
-    /work/main/.venv/bin/python bench/sim.py            # full run: a 720-step episode with and without rendering
-    /work/main/.venv/bin/python bench/sim.py --quick    # smoke mode: 64 steps, extrapolated to 720
+    python bench/sim.py            # full run: a 720-step episode with and without rendering
+    python bench/sim.py --quick    # smoke mode: 64 steps, extrapolated to 720
 
 1. env build: ``GR1TabletopEnv(task)`` (robosuite model + MuJoCo compile), first in the process and a second one.
 2. reset: ``reset(seed)`` without and with the ego camera (robosuite's reset + 5 settle steps + the first frame).

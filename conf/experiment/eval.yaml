@@ -3,7 +3,7 @@
 # python run.py experiment=eval zoo=gala.mini evaluator=recon
 # python run.py experiment=eval zoo=metis.mini evaluator=motion_probe
 # python run.py experiment=eval ckpt_path=logs/train/runs/<time>/checkpoints/last.ckpt evaluator=recon
-# python run.py experiment=eval evaluator=sim_mini policy=scripted   (closed loop, App. C; eval/sim/evaluator.py)
+# python run.py experiment=eval evaluator=sim_mini policy=scripted   (closed loop, App. C; eval/simulation.py)
 defaults:
   - /probe: app_b          # the motion_probe evaluator's settings (App. B); unused by recon
   - /evaluator: recon      # recon | motion_probe | sim_mini (closed loop: measures a policy, not a model)

@@ -1,4 +1,4 @@
-"""`GalaDataModule`: the one LightningDataModule for stage 1, the motion probe and stage 2 (docs/design.md §4, §3, §6).
+"""`GalaDataModule`: the one LightningDataModule for stage 1, the motion probe and stage 2 (docs/design.md §3, §4).
 
 ::
 

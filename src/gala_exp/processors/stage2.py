@@ -218,7 +218,7 @@ class GR1VideoTransform:
 
     def content_rows(self, H: int) -> tuple[int, int]:
         """(first, end) content rows of an H-row frame, both edges rounded half up (as the embedded suite
-        letterboxes its renders: ``eval.sim.envs.letterbox_rows``)."""
+        letterboxes its renders: ``gala_exp.envs.gr1_tabletop.letterbox_rows``)."""
         top = int(math.floor(self.content_top * H + 0.5))
         end = int(math.floor((self.content_top + self.content_height) * H + 0.5))
         return top, max(end, top + 1)
