@@ -9,4 +9,4 @@ max_batches: null          # null = the whole split
 num_steps: null            # Euler steps; null = the head's (4)
 seed: 10000                # batch i's noise from seed + i (the training run's denoised validation uses the same)
 figure_samples: 4          # rows of action_chunks.png (0: no picture)
-figure_keys: null          # the action keys drawn; null = gala_exp.eval.vla_offline.FIGURE_KEYS (four of the five parts)
+figure_keys: [right_arm, right_hand, left_arm, waist]  # the parts drawn (null: gala_exp.eval.vla_offline.FIGURE_KEYS, the same four)

@@ -60,8 +60,14 @@ class BasePolicy:
         return self.get_modality_config()
 
     def check_observation(self, observation: Mapping[str, Any]) -> tuple[dict[str, Any], int | None]:
-        """``(observation, batch)``: batch None for one env, else B (:func:`gala_exp.contracts.gr00t.check_observation`)."""
-        return check_observation(observation, self.reads())
+        """``(observation, batch)``: batch None for one env, else B (:func:`gala_exp.contracts.gr00t.check_observation`).
+
+        The keys of :meth:`reads` are required; the other keys of the modality config that are present are checked
+        too, so that a policy reading nothing still sees a batched request as one."""
+        reads = self.reads()
+        if reads == self.get_modality_config():
+            return check_observation(observation, reads)
+        return check_observation(observation, _present(self.get_modality_config(), reads, observation))
 
     def check_action(self, action: Mapping[str, np.ndarray], batch: int) -> None:
         """Every action key of the modality config, each ``(batch, horizon, d)`` (ValueError) and finite
@@ -92,6 +98,18 @@ class BasePolicy:
 
     def _get_action(self, batch: Mapping[str, Any], size: int) -> dict[str, np.ndarray]:
         raise NotImplementedError
+
+
+def _present(modality: Mapping[str, Any], reads: Mapping[str, Any], observation: Mapping[str, Any]) -> dict:
+    """``modality`` narrowed to the keys ``reads`` requires plus those of ``observation`` (flat or GR00T-nested)."""
+    have = set(observation) | {f"{k}.{kk}" for k, v in observation.items() if isinstance(v, Mapping) for kk in v}
+    out = {}
+    for group in ("video", "state", "language"):
+        spec = dict(modality.get(group, {}))
+        need = set(reads.get(group, {}).get("modality_keys", []))
+        spec["modality_keys"] = [k for k in spec.get("modality_keys", []) if k in need or k in have]
+        out[group] = spec
+    return out
 
 
 def _limits(limits: Mapping[str, Any], parts: Mapping[str, int]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
