@@ -37,7 +37,9 @@ REPO = Path(__file__).resolve().parents[1]
 os.environ.setdefault("GALA_ROOT", str(REPO))
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-MODELS = ["gala", "gala_wo_pc", "opfa", "metis", "native_kinematics"]
+from gala_exp.models import methods  # noqa: E402  (after the environment above)
+
+MODELS = list(methods.names())  # every registered method, in table order
 
 
 def compose(overrides):
