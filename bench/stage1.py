@@ -15,8 +15,8 @@ Per model, in the run's own settings (`torch_threads` from the config, as `tasks
   wait + geometry + (step beside the loader - step alone): what the worker's decoding costs the step.
 
 Both run after a warm-up (worker start-up, the prefetched first batches, first-call initialisations), alternating
-in `--rounds` blocks (medians reported) so that load from other processes falls on both alike. Writes bench/results/stage1.json and
-prints a table with the load average (other processes share the cores: quote it with the figures).
+in `--rounds` blocks (medians reported) so that load from other processes falls on both alike. Writes
+bench/results/stage1.json and prints a table with the load average (other processes share the cores: quote it).
 """
 
 from __future__ import annotations
@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 import time
 from pathlib import Path
 

@@ -100,10 +100,10 @@ class Batch(TypedDict):
     - ``keypoints_in_start`` (B, 2, 2, K, 3) float32 — both frames' keypoints in the START frame's wrist frame
       (the goal's wrist slot is the wrist displacement; the hand-motion variant's input, `data.clouds`);
       ``keypoints_in_start_slot_mask`` (B, 2, 2, K) bool — as ``keypoints_slot_mask``, and the goal's wrist slot
-      false where a wrist pose is unknown (the goal then keeps its own-frame keypoints; not in docs/design.md §3's table).
-      Built only when asked for (``GalaDataModule(keypoint_frame="start")``, set from ``model.geometry.keypoint_frame``
-      by the data configs): the only consumer is the hand-motion variant, and only it pays for the arm FK; absent
-      from the batch otherwise
+      false where a wrist pose is unknown (the goal then keeps its own-frame keypoints; not in docs/design.md §3's
+      table). Built only when asked for (``GalaDataModule(keypoint_frame="start")``, set from
+      ``model.geometry.keypoint_frame`` by the data configs): the only consumer is the hand-motion variant, and only it
+      pays for the arm FK; absent from the batch otherwise
     - ``native`` (B, 2, 2, Jn) float32 — embodiment-native joint vector per hand, padded (native-kinematics
       variant); ``native_mask`` (B, 2, 2) bool
     - ``state`` (B, S) float32 — proprioception at t, padded (the probe reads its 21-d prefix); ``state_mask``

@@ -2,9 +2,9 @@
 
     ${gala:embodiments}        the embodiment id vocabulary (gala_exp.embodiments)
     ${gala:num_embodiments}    its length
-    ${gala:methods}            the registered methods as one sweep value, ``gala,gala_wo_pc,...`` (gala_exp.models.methods)
-    ${gala:zoo_checkpoints}    {method: "zoo:<method>.<tag>"}, the published entry of every method
-    ${gala:gr1_released_order} the GR-1 body parts in the released key order (gala_exp.contracts.gr1)
+    ${gala:methods}            the registered methods as one sweep value, ``gala,gala_wo_pc,...``
+    (gala_exp.models.methods) ${gala:zoo_checkpoints}    {method: "zoo:<method>.<tag>"}, the published entry of every
+    method ${gala:gr1_released_order} the GR-1 body parts in the released key order (gala_exp.contracts.gr1)
 
 Each registry adds its keys with :func:`add` when it is imported; :func:`register_resolver` installs the resolver
 once. Values are computed at resolution time, so a config resolved after a registration sees it. Standard library

@@ -7,8 +7,8 @@ How the code weights things (why the batches are built as they are):
   hands, the codebook terms over valid latents), and DDP averages the ranks' gradients. The mean of two per-rank
   means is the global masked mean only when the ranks hold equal valid counts, so the training test gives both
   ranks the same number of valid views and hands (rank r takes samples r, r + 2, ...: a sampler that shards by
-  itself, as the project's do, since Lightning shuffles the training loaders it shards) and turns the codebooks' restarts and data-dependent init off (they replace
-  codes from the batch, which is not the same batch in the two runs).
+  itself, as the project's do, since Lightning shuffles the training loaders it shards) and turns the codebooks'
+  restarts and data-dependent init off (they replace codes from the batch, which is not the same batch in the two runs).
 - Codebook restarts and data-dependent init are drawn on rank 0 and broadcast, and usage counts are all-reduced
   (`VectorQuantizer`), so the codebooks agree across ranks: a separate test turns both on (dead-code threshold 1, so
   codes restart within 3 steps), feeds the ranks different data, and compares the two ranks' codebooks.

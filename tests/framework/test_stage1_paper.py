@@ -8,7 +8,8 @@ from omegaconf import OmegaConf
 from gala_testing import compose_config
 
 MODELS = ["gala", "gala_wo_pc", "opfa", "metis", "native_kinematics"]
-# The stage-1 recipe switches at the paper's values (App. E-a, Table VI; docs/design.md §8) or off: conf/recipe/stage1_paper.
+# The stage-1 recipe switches at the paper's values (App. E-a, Table VI; docs/design.md §8) or off:
+# conf/recipe/stage1_paper.
 PAPER_RECIPE = {
     "motion_tokens": False,               # the encoder reads start and goal tokens only
     "point_decoder_start_tokens": True,   # the point decoder reads the start cloud's tokens

@@ -98,8 +98,9 @@ def _assert_controls(seed: int, record=None) -> None:
     assert all(c.passed for c in checks), (uncut, [str(c) for c in checks])
     # measured (seeds 0-2 x ATEN_CPU_CAPABILITY default/avx2, one thread, 300 steps): pred / min(copy, shuffled)
     # 0.006-0.009 (worst: seed 2 under the default kernel) against the checks' 0.95, pred 0.001-0.0015 vs copy 0.157
-    # and shuffled ~0.39; geometric perplexity 2.0-4.5 against its floor 2.0 (the two motions take at least two codes). The codes separate by step 100-200
-    # (at lr 5e-3 they separated and merged again on seed 0 under the default kernel: hence lr 2e-3 and 300 steps).
+    # and shuffled ~0.39; geometric perplexity 2.0-4.5 against its floor 2.0 (the two motions take at least two codes).
+    # The codes separate by step 100-200 (at lr 5e-3 they separated and merged again on seed 0 under the default kernel:
+    # hence lr 2e-3 and 300 steps).
     for ablation in ("zeros", "shuffled"):
         cut = _train_and_measure(ablation, seed)
         checks = {c.name: c for c in collapse_checks(cut)}

@@ -1,6 +1,6 @@
-"""Stage 2's batch transforms (gala_exp.processors.stage2) against closed forms and brute force: the instruction text, the
-sin/cos state encoding, per-key action normalisation, and the GR-1 ego-view crop (RoboCasa's letterbox, as
-fractions of the frame) with its training-time randomness."""
+"""Stage 2's batch transforms (gala_exp.processors.stage2) against closed forms and brute force: the instruction text,
+the sin/cos state encoding, per-key action normalisation, and the GR-1 ego-view crop (RoboCasa's letterbox, as fractions
+of the frame) with its training-time randomness."""
 
 from __future__ import annotations
 

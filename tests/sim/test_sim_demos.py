@@ -1,7 +1,7 @@
 """Scripted demonstrations written as LeRobot v2.0 GR00T data (gala_exp.synth.sim_demos), on a fake replayable env
 with a privileged expert of known success rate: only successes kept (the first ones in attempt order), the
-RoboCasa-GR1 schema of tests/artifacts/reference (44-d layout, modality.json, annotation columns as task indices), frames
-replayed from the saved simulator states, deterministic per seed (serial = parallel), resumable, settings checked."""
+RoboCasa-GR1 schema of tests/artifacts/reference (44-d layout, modality.json, annotation columns as task indices),
+frames replayed from the saved simulator states, deterministic per seed (serial = parallel), resumable, checked."""
 
 from __future__ import annotations
 

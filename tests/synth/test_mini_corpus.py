@@ -1,4 +1,4 @@
-"""The embedded mini corpus (gala_exp.synth.mini.corpus and sources/): schema, determinism, completeness, vision == geometry.
+"""The embedded mini corpus (gala_exp.synth.mini): schema, determinism, completeness, vision == geometry.
 
 Fast tests share one tiny corpus (4 episodes per source, 96x96). References are independent of the builder: the
 LeRobot reader, the GR00T reference modality.json, the embodiment registry's own forward kinematics, MuJoCo's

@@ -1,7 +1,7 @@
 """The config layer: structured-config schemas for conf/ (`schemas`) and the command-line keys that moved
 (`legacy`). Importing this package readies everything conf/ names: the schemas in Hydra's ConfigStore (the defaults
-lists name them) and the `${gala:...}` resolver keys of the embodiment and method registries (gala_exp.resolvers). Whatever composes conf/config.yaml (run.py, the tests' compose_config, bench/stage1.py) imports it
-first, and only it."""
+lists name them) and the `${gala:...}` resolver keys of the embodiment and method registries (gala_exp.resolvers).
+Whatever composes conf/config.yaml (run.py, the tests' compose_config, bench/stage1.py) imports it first."""
 
 import gala_exp.embodiments  # noqa: F401  (registers ${gala:embodiments}, ${gala:gr1_released_order}, ...)
 import gala_exp.models.methods  # noqa: F401  (registers ${gala:methods})

@@ -2,8 +2,8 @@
 
 Every worker sample carries exactly `gala_exp.batch.SAMPLE_KEYS`; the result is a `gala_exp.batch.SampleBatch`
 (its docstring lists every key, shape and dtype: B stacked in front). Joint vectors and meshes, never clouds: workers
-stay free of FK and mesh sampling, which the device does for the whole batch at once (docs/design.md §4). A batch of 16 at
-96x96 with two views and MANO meshes is ~2.4 MB.
+stay free of FK and mesh sampling, which the device does for the whole batch at once (docs/design.md §4). A batch of 16
+at 96x96 with two views and MANO meshes is ~2.4 MB.
 """
 
 from __future__ import annotations

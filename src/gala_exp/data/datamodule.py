@@ -10,7 +10,8 @@
         └─ workers: PairSource.sample -> uint8 frames, state/action rows, joint vectors, hand meshes -> collate
            └─ on_after_batch_transfer (model's device): CloudBuilder -> points, keypoints, masks (and, for
               keypoint_frame="start", the arm FK and keypoints_in_start); PairAugment on
-              training batches only -> the docs/design.md §3 batch contract (`gala_exp.batch.Batch`: every key and shape)
+              training batches only -> the docs/design.md §3 batch contract (`gala_exp.batch.Batch`: every key and
+              shape)
 
 `stage` picks the splits and what is required: "stage1" (train/val), "probe" (train/val/test in App. B's
 proportions), "stage2" (train/val; every source must have actions). The same batch contract comes out of all three.
@@ -33,8 +34,9 @@ state of the on-device training generator (robot bank resampling, human mesh sam
 `load_state_dict` makes the resumed epoch's sampler skip the consumed batches and puts the generator back, so steps
 after a resume see the same samples and the same draws as an uninterrupted run. Lightning's own answer for a
 mid-epoch restart is to start the epoch's iteration again from its first batch (with a warning), which repeats the
-first batches and changes every later step. Under DDP Lightning saves rank 0's state only: every rank's sampler position is restored (the batch
-counts are equal), the generator of rank 0 only (the others restart theirs from their seeds, with a warning).
+first batches and changes every later step. Under DDP Lightning saves rank 0's state only: every rank's sampler position
+is restored (the batch counts are equal), the generator of rank 0 only (the others restart theirs from their seeds, with
+a warning).
 
 Models must not override `on_after_batch_transfer` themselves: Lightning then uses the DataModule's (with a warning),
 which is the one that makes the point clouds.

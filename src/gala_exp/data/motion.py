@@ -4,13 +4,14 @@
                                                          motion_dim_mask (18,) = per-dimension validity
 
 - ``dp = R_t^T (p_{t+k} - p_t)`` (metres) and ``dr = log(R_t^T R_{t+k})`` (rotation vector, rad): the wrist's motion
-  in the start wrist frame (*reading*, docs/design.md §9). Only a *full-pose* source has them: one whose state records the
-  wrist pose (``Embodiment.has_wrist_pose(state_dim)``; the pose itself is ``Embodiment.wrist_pose(state)``).
+  in the start wrist frame (*reading*, docs/design.md §9). Only a *full-pose* source has them: one whose state records
+  the wrist pose (``Embodiment.has_wrist_pose(state_dim)``; the pose itself is ``Embodiment.wrist_pose(state)``).
 - ``dq_finger = q_{t+k} - q_t`` over the embodiment-native joint vectors (``Embodiment.native``), up to 12 dims:
   a full-pose source gives its motion hand's joints (inspire: the 12 finger joints); a source with only native
   annotations gives every hand's native values, left then right (gr1_fourier: 6 + 6 actuated values, robotiq: the
   gripper position), and supervises this block only. Unused finger dims are zero and false in
-  ``motion_dim_mask`` (an addition to the docs/design.md §3 contract: the finger block of a 1-d gripper has 11 padded dims).
+  ``motion_dim_mask`` (an addition to the docs/design.md §3 contract: the finger block of a 1-d gripper has 11 padded
+  dims).
 - Humans: no target (all masks false).
 
 *Reading*: a bimanual full-pose state supervises one hand, the right one (the paper's probe embodiment, XHand, is a

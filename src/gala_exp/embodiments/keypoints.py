@@ -1,5 +1,5 @@
-"""The K = 11 hand keypoint slots of the batch contract (docs/design.md §3, the hand-motion variant), one layout for every
-embodiment, so METIS-style models see the same interface everywhere::
+"""The K = 11 hand keypoint slots of the batch contract (docs/design.md §3, the hand-motion variant), one layout for
+every embodiment, so METIS-style models see the same interface everywhere::
 
     slot  0 wrist | 1 thumb_cmc  2 index_mcp  3 middle_mcp  4 ring_mcp  5 pinky_mcp
                   | 6 thumb_tip  7 index_tip  8 middle_tip  9 ring_tip  10 pinky_tip

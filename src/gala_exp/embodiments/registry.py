@@ -10,12 +10,12 @@ model's root frame into the canonical hand frame of docs/design.md §3; everythi
     state (B, S) ──state_to_joints──> {side: q (B, J)} ──EndEffector.point_cloud──> root-frame (B, N, 3)
                                                        ──canonical_rotation[side]──> canonical (B, N, 3), metres
 
-Canonical frame (docs/design.md §3, eq. 16 as written, no mirroring): fingers point along +y, the thumb side is +x on both
-sides, the palm faces +z on a right hand and -z on a left hand. Dexterous hands get there by applying eq. 16 itself
-to the model at its open pose, computed once when the model is built (:func:`hand_rotation`: wrist = root origin,
-MCPs = the joint origins of the proximal finger links), so they match the human hand of the same side by
-construction. Grippers carry a hard-coded constant (the approach direction on +y, the jaw axis on x with
-robosuite's "left" jaw — the finger its dexterous hands call the thumb — on +x), checked against the geometry by
+Canonical frame (docs/design.md §3, eq. 16 as written, no mirroring): fingers point along +y, the thumb side is +x on
+both sides, the palm faces +z on a right hand and -z on a left hand. Dexterous hands get there by applying eq. 16 itself
+to the model at its open pose, computed once when the model is built (:func:`hand_rotation`: wrist = root origin, MCPs =
+the joint origins of the proximal finger links), so they match the human hand of the same side by construction. Grippers
+carry a hard-coded constant (the approach direction on +y, the jaw axis on x with robosuite's "left" jaw — the finger
+its dexterous hands call the thumb — on +x), checked against the geometry by
 :func:`gripper_rotation` in the tests. ``tests/embodiments/test_alignment.py`` compares every robot hand with the
 procedural human hand of the same side.
 

@@ -1,4 +1,4 @@
-"""App. B's motion probe, end to end (docs/design.md §9): frozen stage-1 model -> cached embeddings -> trained probe -> test.
+"""App. B's motion probe, end to end (docs/design.md §9): frozen stage-1 model -> cached embeddings -> probe -> test.
 
 What the ``probe`` task (:mod:`gala_exp.tasks.probe`) and the ``motion_probe`` evaluator
 (:class:`gala_exp.eval.evaluate.MotionProbeEvaluator`) both run: :func:`run_probe`.

@@ -9,8 +9,8 @@
             loss, forward/*, backward/*                              the training objective's terms
             codebook/{visual, geometric}/{perplexity, used_codes, dead_codes}
 
-Nothing is re-derived here: the module defines its diagnostics (docs/design.md §8) and this evaluator only runs them over a
-whole split, so a number in a zoo card means what the training logs mean. A latent that carries the sample's
+Nothing is re-derived here: the module defines its diagnostics (docs/design.md §8) and this evaluator only runs them
+over a whole split, so a number in a zoo card means what the training logs mean. A latent that carries the sample's
 motion shows ``*_pred < *_copy`` and ``*_pred < *_shuffled``; ``*_pred ≈ *_shuffled`` is collapse.
 
 Reproducible: validation batches come in a fixed order (``SequentialPairSampler``), the on-device draws from the

@@ -1,7 +1,7 @@
 """Run App. C's protocol on RoboCasa GR-1 tabletop against a policy server — inside RoboCasa's own environment.
 
-RoboCasa pins mujoco 3.2.6 and robosuite from git (docs/design.md §14), so it cannot live in gala-exp's environment. This
-client imports only numpy, pyzmq, msgpack, gymnasium and the stdlib (plus, lazily and optionally, matplotlib / PyAV
+RoboCasa pins mujoco 3.2.6 and robosuite from git (docs/design.md §14), so it cannot live in gala-exp's environment.
+This client imports only numpy, pyzmq, msgpack, gymnasium and the stdlib (plus, lazily and optionally, matplotlib / PyAV
 / tqdm for the plot, the videos and the progress bar), and runs the same protocol code as the embedded suite
 (:func:`gala_exp.eval.rollout.evaluate`)::
 

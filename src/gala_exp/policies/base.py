@@ -60,7 +60,8 @@ class BasePolicy:
         return self.get_modality_config()
 
     def check_observation(self, observation: Mapping[str, Any]) -> tuple[dict[str, Any], int | None]:
-        """``(observation, batch)``: batch None for one env, else B (:func:`gala_exp.contracts.gr00t.check_observation`).
+        """``(observation, batch)``: batch None for one env, else B
+        (:func:`gala_exp.contracts.gr00t.check_observation`).
 
         The keys of :meth:`reads` are required; the other keys of the modality config that are present are checked
         too, so that a policy reading nothing still sees a batched request as one."""

@@ -1,5 +1,5 @@
-"""Stage 2's view of a batch (App. E-b; docs/design.md §10, the authors' released GR-1 pipeline): the ego-view transform,
-the sin/cos state encoding, per-key action normalisation in the released key order, and the instruction text.
+"""Stage 2's view of a batch (App. E-b; docs/design.md §10, the authors' released GR-1 pipeline): the ego-view
+transform, the sin/cos state encoding, per-key action normalisation in the released key order, and the instruction text.
 
 ::
 
@@ -9,12 +9,12 @@ the sin/cos state encoding, per-key action normalisation in the released key ord
       action  (B, 16, A) in action_keys order ────────► ActionNormalizer ──► action (B, 16, 128), mean-std per key
       language (instruction)  ────────────────────────► instruction_text (the text after "prefix:")
 
-Facts from the released code (docs/design.md §10): GR-1 is embodiment id 24; state keys each as [sin(values), cos(values)],
-not normalised, 58-d padded to 128; actions mean-std normalised per key, 29-d in the order right_arm, right_hand,
-left_arm, left_hand, waist, padded to 128; the ego view is RoboCasa's letterboxed 256x256 frame whose content is
-rows 43..210 (168 x 256), cropped to it, then a 0.95 crop (random in training, centred in evaluation), resized to
-224, colour jitter in training only. The crop is written as fractions of the frame, so the embedded suite's 128x128
-renders (letterboxed the same way) crop alike. *Readings*: the jitter's strengths (brightness 0.3, contrast 0.4,
+Facts from the released code (docs/design.md §10): GR-1 is embodiment id 24; state keys each as [sin(values),
+cos(values)], not normalised, 58-d padded to 128; actions mean-std normalised per key, 29-d in the order right_arm,
+right_hand, left_arm, left_hand, waist, padded to 128; the ego view is RoboCasa's letterboxed 256x256 frame whose
+content is rows 43..210 (168 x 256), cropped to it, then a 0.95 crop (random in training, centred in evaluation),
+resized to 224, colour jitter in training only. The crop is written as fractions of the frame, so the embedded suite's
+128x128 renders (letterboxed the same way) crop alike. *Readings*: the jitter's strengths (brightness 0.3, contrast 0.4,
 saturation 0.5, hue 0.08: GR00T's GR-1 transform values as we read them) and its hue rotation in YIQ space (no
 torchvision here); a dimension whose std is below ``min_std`` is only centred.
 """

@@ -20,10 +20,10 @@ RoboCasa's GR-1 tabletop data is): ``python run.py experiment=make_sim_demos``.
                         index; next.reward; next.done
                     videos/chunk-000/observation.images.ego_view/episode_NNNNNN.mp4   (image_size, 20 fps)
 
-Layout and columns are the RoboCasa-GR1 ones of ``tests/artifacts/reference/gr1_tabletop_v2.0_meta`` (44-d state and action
-split by ``modality.json``: arms 7, hands 6 actuated joints in radians, legs 6 and neck 3 (zero here: the fixed
-lower body and the held head), waist 3). ``annotation.human.coarse_action`` carries GR00T's "prefix: instruction"
-form, ``unlocked_waist: <instruction>`` (our suite moves the waist).
+Layout and columns are the RoboCasa-GR1 ones of ``tests/artifacts/reference/gr1_tabletop_v2.0_meta`` (44-d state and
+action split by ``modality.json``: arms 7, hands 6 actuated joints in radians, legs 6 and neck 3 (zero here: the fixed
+lower body and the held head), waist 3). ``annotation.human.coarse_action`` carries GR00T's "prefix: instruction" form,
+``unlocked_waist: <instruction>`` (our suite moves the waist).
 
 Readings: frame t holds the observation *before* action t and the simulator state it
 was rendered from, so an episode of T executed steps has T frames; the episode ends at the step whose ``info``

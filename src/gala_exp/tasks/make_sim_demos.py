@@ -20,9 +20,9 @@ def make_sim_demos_task(cfg: DictConfig, *, root: str, env: Any, tasks=None, epi
                         progress: bool = True) -> dict:
     """Build (or resume) the demonstrations under ``root`` with the expert ``cfg.policy`` (``policy=scripted``).
 
-    ``env`` is the env-factory node (``_partial_``: ``_target_`` + its settings); it is built twice, without a renderer for the
-    expert's rollouts and with one at ``image_size`` for the replay. Returns per task ``<task>/{episodes, frames,
-    attempts, success_rate}`` and ``total/{episodes, frames, wall_seconds}``.
+    ``env`` is the env-factory node (``_partial_``: ``_target_`` + its settings); it is built twice, without a renderer
+    for the expert's rollouts and with one at ``image_size`` for the replay. Returns per task ``<task>/{episodes,
+    frames, attempts, success_rate}`` and ``total/{episodes, frames, wall_seconds}``.
     """
     t0 = time.time()
     if cfg.get("policy") is None:

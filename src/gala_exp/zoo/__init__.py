@@ -1,4 +1,4 @@
-"""The model zoo (docs/design.md §13): ``zoo/<arch>.<tag>.yaml`` cards, safetensors weights, strict hash-checked loading.
+"""The model zoo (docs/design.md §13): ``zoo/<arch>.<tag>.yaml`` cards, safetensors weights, strict hashed loading.
 
 ::
 

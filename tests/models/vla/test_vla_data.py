@@ -1,6 +1,6 @@
 """Stage 2 end to end on data: the stage-2 datamodule over a RoboCasa-GR1-layout dataset (the real meta schema of
-tests/artifacts/reference) feeds the tiny VLA with the real frozen `gala.mini` tokenizer; Lightning fits and validates, the
-normaliser reaches the model's metadata and the checkpoint, and the validation reports the denoised action error
+tests/artifacts/reference) feeds the tiny VLA with the real frozen `gala.mini` tokenizer; Lightning fits and validates,
+the normaliser reaches the model's metadata and the checkpoint, and the validation reports the denoised action error
 beside its baselines and the bridge accuracy beside majority and chance."""
 
 from __future__ import annotations

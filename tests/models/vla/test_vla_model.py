@@ -1,5 +1,5 @@
-"""The stage-2 VLA (App. E-b, Table VII; docs/design.md §10): the released layout counted on the meta device, the trainable
-set, the loss, and save / load in the released checkpoint layout."""
+"""The stage-2 VLA (App. E-b, Table VII; docs/design.md §10): the released layout counted on the meta device, the
+trainable set, the loss, and save / load in the released checkpoint layout."""
 
 from __future__ import annotations
 

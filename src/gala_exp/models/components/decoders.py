@@ -1,9 +1,9 @@
 """Decoders of the latent action model: predict the other frame of a transition from one frame and the latent.
 
 - :class:`VisualDecoder`: start patch features + visual latent -> predicted goal features, by regression against
-  stop-gradient encoder features of the goal (docs/design.md §8). MSE by default (``loss="smooth_l1"`` optional), averaged
-  over patches and channels per view; it predicts a residual on the start features, zero-initialised, so it starts
-  as the copy-the-start baseline and any gain over that baseline is carried by the latent.
+  stop-gradient encoder features of the goal (docs/design.md §8). MSE by default (``loss="smooth_l1"`` optional),
+  averaged over patches and channels per view; it predicts a residual on the start features, zero-initialised, so it
+  starts as the copy-the-start baseline and any gain over that baseline is carried by the latent.
 - :class:`PointOffsetDecoder`: start cloud + its encoder tokens + geometric latent -> predicted goal cloud, as
   per-point offsets of the start cloud (zero-initialised, so again it starts at the copy baseline); trained by the
   Chamfer distance (App. E-a, coefficient 1.0), masked by validity.
@@ -45,8 +45,9 @@ class VisualDecoder(nn.Module):
         dim, depth, num_heads, mlp_ratio: the decoder transformer.
         loss: ``"mse"`` or ``"smooth_l1"`` (beta 1) for :meth:`error`.
         film: also modulate every patch token by FiLM from ``LayerNorm(vec(latent))`` (off by default: the latent
-            enters only as Q extra tokens; the FiLM MLP's last layer starts at zero). Why: attention may leave Q latent tokens among V * P patch tokens unread,
-            and the shuffled-codes diagnostic then matches the own-codes error; FiLM puts the latent on every patch.
+            enters only as Q extra tokens; the FiLM MLP's last layer starts at zero). Why: attention may leave Q latent
+            tokens among V * P patch tokens unread, and the shuffled-codes diagnostic then matches the own-codes error;
+            FiLM puts the latent on every patch.
         num_latent_tokens: Q (only used by ``film``).
 
     ``forward(start (B, V, P, F), view_mask (B, V) bool, latent (B, Q, dim)) -> (B, V, P, F)``.

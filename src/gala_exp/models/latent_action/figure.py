@@ -12,9 +12,9 @@ directly. A hand without a valid start -> goal pair (``valid`` false: ``points_m
 ``native_mask`` false in a frame) is one labelled empty panel: the all-zero cloud that stands in for it in the batch
 is not data and is never drawn; likewise an absent start of a pair whose goal is drawn (OPFA reconstructs each
 frame alone) is a "start: not present" panel, and a keypoint cloud shows its valid slots only (a gripper's 3 of 11:
-METIS's empty slots are zeros in the batch, not points at the origin). Each row names the sample's source (the batch's ``dataset`` id)
-and embodiment (its ``embodiment`` id) through the vocabularies the caller passes: the model knows ids, the data
-config knows names (``GalaDataModule.source_names`` / ``embodiment_names``;
+METIS's empty slots are zeros in the batch, not points at the origin). Each row names the sample's source (the batch's
+``dataset`` id) and embodiment (its ``embodiment`` id) through the vocabularies the caller passes: the model knows ids,
+the data config knows names (``GalaDataModule.source_names`` / ``embodiment_names``;
 :class:`gala_exp.callbacks.ReconstructionFigure` hands them over), and a name the caller did not give shows as its
 id.
 """

@@ -1,4 +1,4 @@
-"""Stage-1 latent action model (App. E-a, Table VI; docs/design.md §8), built from components so ablations are config swaps.
+"""Stage-1 latent action model (App. E-a, Table VI; docs/design.md §8), built from components: ablations are swaps.
 
 ::
 

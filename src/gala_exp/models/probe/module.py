@@ -1,4 +1,4 @@
-"""The fine-grained motion probe (App. B, eq. 20-22; docs/design.md §9): a small MLP on frozen post-quantisation latents.
+"""The fine-grained motion probe (App. B, eq. 20-22; docs/design.md §9): an MLP on frozen post-quantisation latents.
 
 ::
 
@@ -343,10 +343,10 @@ class MotionProbeModule(pl.LightningModule):
     Call :meth:`fit_normalizer` on the training targets before ``Trainer.fit`` (an unfitted normaliser is an
     error). Logged: ``train/loss``, ``val/loss`` (eq. 22 over the whole validation set, from epoch sums, so it does
     not depend on how the set is batched) and its block terms; test: ``test/pos_err_m``, ``test/rot_err_deg`` (present
-    only when the test split has a wrist entry; ``n_test_wrist`` always), per finger unit its :data:`FINGER_METRICS` error (``finger_err_rad``: revolute joints only;
-    ``gripper_err_opening``; ``finger_err_m``), present only when the test split has an entry of that unit, and the
-    counts behind each (``n_test_finger_entries_<unit>``, ``n_test_finger_samples_<unit>``, always present), also
-    kept in :attr:`test_results`.
+    only when the test split has a wrist entry; ``n_test_wrist`` always), per finger unit its :data:`FINGER_METRICS`
+    error (``finger_err_rad``: revolute joints only; ``gripper_err_opening``; ``finger_err_m``), present only when the
+    test split has an entry of that unit, and the counts behind each (``n_test_finger_entries_<unit>``,
+    ``n_test_finger_samples_<unit>``, always present), also kept in :attr:`test_results`.
     """
 
     def __init__(self, stream_shapes: Mapping[str, Sequence[int]], method: str | None = None,

@@ -1,5 +1,5 @@
-"""The stage-2 vision-language backbone (docs/design.md §10): transformers' ``Qwen2_5_VLModel`` as ``eagle_model``, so its
-parameters carry the released names ``backbone.eagle_model.{visual,language_model}.*``.
+"""The stage-2 vision-language backbone (docs/design.md §10): transformers' ``Qwen2_5_VLModel`` as ``eagle_model``, so
+its parameters carry the released names ``backbone.eagle_model.{visual,language_model}.*``.
 
 ::
 

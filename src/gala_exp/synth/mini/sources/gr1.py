@@ -19,8 +19,9 @@ ANNOTATIONS = ("human.action.task_description", "human.validity")
 
 
 def gr00t_features(video: dict, annotations: Sequence[str] = ANNOTATIONS) -> dict[str, dict]:
-    """The LeRobot v2.0 features of a RoboCasa-GR1 dataset (tests/artifacts/reference/gr1_tabletop_v2.0_meta): the ego view
-    (``video``: its feature dict), 44-d float64 state and action, GR00T's ``annotation.*`` columns, reward, done."""
+    """The LeRobot v2.0 features of a RoboCasa-GR1 dataset (tests/artifacts/reference/gr1_tabletop_v2.0_meta): the ego
+    view (``video``: its feature dict), 44-d float64 state and action, GR00T's ``annotation.*`` columns, reward,
+    done."""
     names = [f"motor_{i}" for i in range(44)]
     scalar = {"shape": [1]}
     if list(annotations[:2]) != list(ANNOTATIONS):
