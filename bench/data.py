@@ -1,14 +1,14 @@
-"""Data-pipeline benchmarks: can the GalaDataModule keep the real training step fed? (DESIGN §2, §6)
+"""Data-pipeline benchmarks: can the GalaDataModule keep the real training step fed? (docs/design.md §4)
 
-    /work/main/.venv/bin/python bench/data.py             # ~1-2 min on 2 CPU cores
-    /work/main/.venv/bin/python bench/data.py --quick     # smoke mode, a few seconds of measuring
-    /work/main/.venv/bin/python bench/data.py data.frame_cache=false   # config overrides after experiment=stage1
+    python bench/data.py             # ~1-2 min on 2 CPU cores
+    python bench/data.py --quick     # smoke mode, a few seconds of measuring
+    python bench/data.py data.frame_cache=false   # config overrides after experiment=stage1
 
 Settings are the main job's (`experiment=stage1`: its data config, batch, points, image size, `num_workers`, and
 `torch_threads`, set as `tasks.main` sets it for the run). Data: the mini corpus when it is complete under data/mini
 (`python run.py experiment=make_mini`), else small fixture datasets written to a temporary folder on the real
 schemas (GR1 v2.0 with modality.json, DROID v3.0 with two cameras, human v3.0 with its hand sidecar;
-tests/fixtures/dataset_factories.py).
+gala_exp.synth.sample_datasets).
 
 1. Loader alone: batches/s delivered by `train_dataloader()` in-process and with the config's worker processes,
    each batch finished by the on-device geometry (`make_geometry`, here on the CPU), after a warm-up (worker
@@ -57,8 +57,7 @@ def mini_sources(root: Path) -> dict | None:
 
 def fixture_sources(tmp: Path) -> dict:
     """Small datasets on the real schemas, sized like the mini corpus (128x128 frames, 60-frame episodes)."""
-    sys.path.insert(0, str(REPO / "tests"))
-    from fixtures.dataset_factories import make_droid_v30, make_gr1_v20, make_human_v30
+    from gala_exp.synth.sample_datasets import make_droid_v30, make_gr1_v20, make_human_v30
 
     make_gr1_v20(tmp / "gr1", episodes=6, length=60, image_hw=(128, 128))
     make_droid_v30(tmp / "droid", episodes=6, length=60, image_hw=(128, 128))
@@ -149,7 +148,7 @@ def decode_from_start(path: str, from_ts: float, last_ts: float, fps: float) -> 
 
 
 def video_rates(dm, n_pairs: int) -> dict:
-    from gala_exp.data.lerobot import open_dataset
+    from gala_exp.lerobot import open_dataset
 
     out = {}
     for src in dm.sources:

@@ -1,7 +1,7 @@
-"""Embedded GR-1 tabletop suite benchmarks (robosuite 1.5.2 + MuJoCo on CPU; gala_exp.eval.sim).
+"""Embedded GR-1 tabletop suite benchmarks (robosuite 1.5.2 + MuJoCo on CPU; gala_exp.envs).
 
-    /work/main/.venv/bin/python bench/sim.py            # full run: a 720-step episode with and without rendering
-    /work/main/.venv/bin/python bench/sim.py --quick    # smoke mode: 64 steps, extrapolated to 720
+    python bench/sim.py            # full run: a 720-step episode with and without rendering
+    python bench/sim.py --quick    # smoke mode: 64 steps, extrapolated to 720
 
 1. env build: ``GR1TabletopEnv(task)`` (robosuite model + MuJoCo compile), first in the process and a second one.
 2. reset: ``reset(seed)`` without and with the ego camera (robosuite's reset + 5 settle steps + the first frame).
@@ -31,9 +31,9 @@ import numpy as np
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
-from gala_exp.eval.sim.envs import GR1TabletopEnv
-from gala_exp.eval.sim.experts import ScriptedExpert
-from gala_exp.eval.sim.protocol import run_episode
+from gala_exp.envs.gr1_tabletop import GR1TabletopEnv
+from gala_exp.envs.experts import ScriptedExpert
+from gala_exp.contracts.rollout import run_episode
 
 RESULTS = Path(__file__).resolve().parent / "results" / "sim.json"
 TASK = "gala_sim/PnPCanFromPlateToBin"
@@ -100,8 +100,8 @@ def server_round_trip(obs: dict, n: int) -> dict:
     policy: the protocol's cost, not a model's), and the same call in-process."""
     import threading
 
-    from gala_exp.eval.sim.policies import ConstantPolicy
-    from gala_exp.eval.sim.server import PolicyClient, PolicyServer
+    from gala_exp.policies.base import ConstantPolicy
+    from gala_exp.policies.server import PolicyClient, PolicyServer
 
     policy = ConstantPolicy()
     server = PolicyServer(policy, port=0)

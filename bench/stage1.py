@@ -15,8 +15,8 @@ Per model, in the run's own settings (`torch_threads` from the config, as `tasks
   wait + geometry + (step beside the loader - step alone): what the worker's decoding costs the step.
 
 Both run after a warm-up (worker start-up, the prefetched first batches, first-call initialisations), alternating
-in `--rounds` blocks (medians reported) so that load from other processes falls on both alike. Writes bench/results/stage1.json and
-prints a table with the load average (other processes share the cores: quote it with the figures).
+in `--rounds` blocks (medians reported) so that load from other processes falls on both alike. Writes
+bench/results/stage1.json and prints a table with the load average (other processes share the cores: quote it).
 """
 
 from __future__ import annotations
@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 import time
 from pathlib import Path
 
@@ -34,11 +33,12 @@ from omegaconf import OmegaConf
 
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "tests"))
 os.environ.setdefault("GALA_ROOT", str(REPO))
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-MODELS = ["gala", "gala_wo_pc", "opfa", "metis", "native_kinematics"]
+from gala_exp.models import methods  # noqa: E402  (after the environment above)
+
+MODELS = list(methods.names())  # every registered method, in table order
 
 
 def compose(overrides):
@@ -140,8 +140,7 @@ def paper_shapes_on_gpu(models, n_steps: int) -> dict:
     DINOv2-S/14 (randomly initialised: the timing does not depend on the weights), on synthetic contract batches."""
     import hydra
 
-    sys.path.insert(0, str(REPO / "tests" / "models"))
-    from test_latent_action import make_batch
+    from gala_exp.synth.batches import contract_batch as make_batch
 
     out = {"device": torch.cuda.get_device_name(0)}
     batch = make_batch(B=8, V=2, H=224, W=224, N=1024, K=11, J=12, seed=0)

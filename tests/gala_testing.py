@@ -11,6 +11,8 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 CONF = REPO / "conf"
+#: reference data kept with the tests: GR00T's RoboCasa-GR1 meta, a dataset lerobot 0.4.4 wrote, the RoboCasa tasks
+REFERENCE = REPO / "tests" / "artifacts" / "reference"
 os.environ.setdefault("GALA_ROOT", str(REPO))
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
@@ -18,9 +20,10 @@ os.environ.setdefault("WANDB_MODE", "offline")  # never the network in tests
 os.environ.setdefault("WANDB_SILENT", "true")
 
 
-def compose_config(overrides=(), *, tmp_path: Path, data_dir: Path | None = None, conf_dir: Path = CONF):
+def compose_config(overrides=(), *, tmp_path: Path, data_dir: Path | None = None, conf_dir: Path = CONF,
+                   return_hydra_config: bool = False):
     """Compose conf/config.yaml as run.py would, with every output path inside `tmp_path`. `conf_dir` is another
-    config tree (a test's edited copy of conf/)."""
+    config tree (a test's edited copy of conf/); `return_hydra_config` keeps the `hydra` node (sweeper params)."""
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
@@ -33,7 +36,8 @@ def compose_config(overrides=(), *, tmp_path: Path, data_dir: Path | None = None
         paths.append(f"paths.data_dir={data_dir}")
     try:
         with initialize_config_dir(config_dir=str(conf_dir), version_base="1.3"):
-            return compose(config_name="config", overrides=[*paths, *overrides])
+            return compose(config_name="config", overrides=[*paths, *overrides],
+                           return_hydra_config=return_hydra_config)
     finally:
         GlobalHydra.instance().clear()
 

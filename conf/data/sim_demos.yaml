@@ -4,31 +4,31 @@
 # hand); the ego view is read at its rendered 128x128 and cropped by the stage-2 transform (fractions of the frame).
 _target_: gala_exp.data.datamodule.GalaDataModule
 stage: stage2              # every source has actions
-sources:                   # the embedded suite's tasks (gala_exp.eval.sim.tasks.TASKS), in its order
+sources:                   # the embedded suite's tasks (gala_exp.envs.tasks.TASKS), in its order
   PnPCanFromPlateToBin:
     embodiment: gr1_fourier
     root: ${paths.data_dir}/sim_demos/PnPCanFromPlateToBin
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PnPCanFromCuttingboardToPan:
     embodiment: gr1_fourier
     root: ${paths.data_dir}/sim_demos/PnPCanFromCuttingboardToPan
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PnPCanFromPlacematToBasket:
     embodiment: gr1_fourier
     root: ${paths.data_dir}/sim_demos/PnPCanFromPlacematToBasket
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
   PnPCanToBoxClose:
     embodiment: gr1_fourier
     root: ${paths.data_dir}/sim_demos/PnPCanToBoxClose
     cameras: {observation.images.ego_view: 0}
-    state_groups: [right_arm, right_hand, left_arm, left_hand, waist]
-    action_groups: [right_arm, right_hand, left_arm, left_hand, waist]
+    state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
+    action_groups: ${gala:gr1_released_order}
 weighting: uniform         # "uniform sampling weights across tasks" (App. E-b): one source per task
 embodiments: ${gala:embodiments}  # the id vocabulary, from the embodiment registry (embodiments.vocabulary())
 num_embodiments: ${gala:num_embodiments}  # len(embodiments), for model configs
@@ -42,7 +42,7 @@ native_dim: 12             # padded native joint vector per hand (gr1: 6 actuate
 num_keypoints: 11          # hand keypoints per hand (wrist, 5 MCP-level joints, 5 fingertips): METIS input
 state_dim: 29              # left_arm 7 + left_hand 6 + right_arm 7 + right_hand 6 + waist 3
 action_dim: 29             # absolute joint targets, same groups
-action_horizon: 16         # absolute action chunk length (DESIGN §9)
+action_horizon: 16         # absolute action chunk length (docs/design.md §10)
 batch_size: 8              # per device (CPU)
 num_workers: 1             # DataLoader workers (decoding + resizing)
 pin_memory: null           # null: when CUDA is available
@@ -56,7 +56,7 @@ eval_stride: 1             # ... of the validation/test pairs
 val_fraction: 0.01         # 1% of each dataset's episodes for validation (App. E-b)
 min_val_episodes: 1        # ... and at least one episode per task
 probe_fractions: [43580, 7008, 6884]  # probe train/val/test proportions (App. B)
-point_scale: 10.0          # clouds in metres x 10: a hand spans about ±1 (DESIGN §3)
+point_scale: 10.0          # clouds in metres x 10: a hand spans about ±1 (docs/design.md §3)
 pair_frame: own            # own: each frame in its own wrist/root frame | start: goal in the start's frame
 keypoint_frame: ${oc.select:model.geometry.keypoint_frame,own}  # the model's; start: + keypoints_in_start
 augment: null              # stage 2 takes no stage-1 point-cloud augmentation (App. E-b; the datamodule ignores one)
@@ -71,7 +71,7 @@ frame_cache: true          # decode+resize every frame once into a uint8 memmap 
 frame_cache_dir: ${paths.data_dir}/cache/frames
 privileged_key: null       # the privileged control: observation.environment_state (the can's and the receptacle's
                            # centres, metres) appended to the state as the key `environment` (state_dim 35)
-stage2:                    # the VLA's view of a batch (gala_exp.data.stage2)
+stage2:                    # the VLA's view of a batch (gala_exp.processors.stage2)
   video: {}                # GR1VideoTransform defaults: RoboCasa's content rows, 0.95 crop, 224, training jitter
   relative_actions: false  # true: chunks relative to the current joints (action - state per key; *reading*: the
                            # released model predicts absolute targets)

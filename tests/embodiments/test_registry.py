@@ -212,12 +212,10 @@ def test_gr1_mapping_follows_robosuite_format_action(side):
 
 def _modality_slices():
     import json
-    from pathlib import Path
 
-    meta = Path(__file__).resolve().parents[2].parent / "shared" / "reference" / "gr1_tabletop_v2.0_meta"
-    f = meta / "modality.json"
-    if not f.is_file():
-        pytest.skip("shared/reference/gr1_tabletop_v2.0_meta is not beside the checkout")
+    from gala_testing import REFERENCE
+
+    f = REFERENCE / "gr1_tabletop_v2.0_meta" / "modality.json"
     state = json.loads(f.read_text())["state"]
     return {s: slice(state[f"{s}_hand"]["start"], state[f"{s}_hand"]["end"]) for s in ("left", "right")}
 
@@ -393,7 +391,7 @@ def test_xhand_with_a_standin_urdf(tmp_path, monkeypatch, restore_xhand):
 
 
 def test_human_hand_cloud_from_mesh():
-    from gala_exp.data.mini.procedural_hand import ProceduralHand
+    from gala_exp.embodiments.procedural_hand import ProceduralHand
     from gala_exp.geometry.hand import canonicalize
     from gala_exp.geometry.mesh_sampling import sample_surface
     from scipy.spatial.transform import Rotation

@@ -1,4 +1,4 @@
-"""Sweep tables (DESIGN §10) from hand-written metrics.json files: mean, ddof=1 std, n, failed and missing jobs."""
+"""Sweep tables (docs/design.md §13) from hand-written metrics.json files: mean, ddof=1 std, n, failed and missing jobs."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ import pytest
 from omegaconf import OmegaConf
 
 from gala_exp.eval import tables
-from gala_exp.eval.tables import METHOD_NAMES, TableCallback, aggregate, collect, write_table
-from gala_exp.models.probe.module import METHODS
+from gala_exp.eval.tables import TableCallback, aggregate, collect, write_table
+from gala_exp.models import methods
 
 COMMON = ["experiment=probe_table", "probe.checkpoints.gala=/ckpt/g.ckpt"]
 
@@ -132,13 +132,17 @@ def test_plain_sweep_without_method_or_multirun_yaml(tmp_path):
         collect(tmp_path / "nope")
 
 
-def test_method_names_cover_the_probe_methods_in_order():
-    assert list(METHOD_NAMES) == list(METHODS)
+def test_rows_are_named_and_ordered_by_the_method_registry():
+    keys = [(f"probe.method={m}",) for m in reversed(methods.names())]
+    labels = tables._labels(keys)
+    ordered = sorted(keys, key=lambda k: tables._order(k, labels[k]))
+    assert [labels[k] for k in ordered] == [methods.get(m).display for m in methods.names()]
+    assert labels[keys[-1]] == "GALA" and methods.names()[0] == "gala"
 
 
 
 def test_finger_columns_say_their_unit_and_a_gripper_column_only_when_present(sweep, tmp_path):
-    """Issue 11: the finger error is revolute joints only, and says so; the gripper opening error (absent from
+    """the finger error is revolute joints only, and says so; the gripper opening error (absent from
     metrics.json when a split has no gripper sample) gets a column only when some job has it."""
     metrics = ["pos_err_m", "rot_err_deg", "finger_err_rad", "gripper_err_opening", "finger_err_m"]
     paths = write_table(aggregate(collect(sweep), metrics=metrics), tmp_path / "dex", title="probe")

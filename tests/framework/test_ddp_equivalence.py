@@ -1,4 +1,4 @@
-"""DDP is equivalent (issue 11): the real stage-1 model (GALA at `experiment=stage1`, depth 1, 48x48 views) trained
+"""DDP is equivalent: the real stage-1 model (GALA at `experiment=stage1`, depth 1, 48x48 views) trained
 by Lightning with 2 CPU processes (gloo, `ddp_spawn`) at batch B gives the same loss and the same gradients as one
 process at batch 2B over the same samples.
 
@@ -7,8 +7,8 @@ How the code weights things (why the batches are built as they are):
   hands, the codebook terms over valid latents), and DDP averages the ranks' gradients. The mean of two per-rank
   means is the global masked mean only when the ranks hold equal valid counts, so the training test gives both
   ranks the same number of valid views and hands (rank r takes samples r, r + 2, ...: a sampler that shards by
-  itself, as the project's do, since Lightning shuffles the training loaders it shards) and turns the codebooks' restarts and data-dependent init off (they replace
-  codes from the batch, which is not the same batch in the two runs).
+  itself, as the project's do, since Lightning shuffles the training loaders it shards) and turns the codebooks'
+  restarts and data-dependent init off (they replace codes from the batch, which is not the same batch in the two runs).
 - Codebook restarts and data-dependent init are drawn on rank 0 and broadcast, and usage counts are all-reduced
   (`VectorQuantizer`), so the codebooks agree across ranks: a separate test turns both on (dead-code threshold 1, so
   codes restart within 3 steps), feeds the ranks different data, and compares the two ranks' codebooks.
@@ -53,7 +53,7 @@ def _model(restarts: bool, tmp_path: Path):
 
 
 def _samples(n: int, seed: int, view_valid, hand_valid) -> list[dict]:
-    """n samples of the DESIGN §3 batch; `view_valid(i) -> (V,) bools`, `hand_valid(i) -> (2, 2) bools`."""
+    """n samples of the docs/design.md §3 batch; `view_valid(i) -> (V,) bools`, `hand_valid(i) -> (2, 2) bools`."""
     g = torch.Generator().manual_seed(seed)
     out = []
     for i in range(n):

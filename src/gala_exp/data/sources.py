@@ -156,7 +156,7 @@ class PairSource:
 
     def __init__(self, cfg: SourceConfig, *, dataset_id: int, embodiment_id: int) -> None:
         from gala_exp import embodiments
-        from gala_exp.data.lerobot import open_dataset
+        from gala_exp.lerobot import open_dataset
 
         spec = cfg.spec
         self.cfg, self.spec, self.name = cfg, spec, spec.name
@@ -232,14 +232,14 @@ class PairSource:
         if self.kind == "human" and not want_hands:
             raise ValueError(f"source {self.name!r}: embodiment human_hand needs the hand sidecar (hands: true)")
         if want_hands:
-            from gala_exp.data.hands import HandSidecar
+            from gala_exp.lerobot.hands import HandSidecar
 
             try:
                 self.hands = HandSidecar(reader.root)
             except FileNotFoundError as err:
                 raise FileNotFoundError(
                     f"source {self.name!r}: {err}. Human-video sources need the hand reconstruction sidecar "
-                    f"(hands/info.json + one npz per episode, see gala_exp.data.hands); run the reconstructor "
+                    f"(hands/info.json + one npz per episode, see gala_exp.lerobot.hands); run the reconstructor "
                     f"over the dataset first") from None
         self.num_vertices = 0 if self.hands is None else int(self.hands.num_vertices)
 

@@ -3,19 +3,19 @@
 App. A-b: "embodiment-specific processing is restricted to converting the recorded state into the joint
 configuration required for forward kinematics". An :class:`Embodiment` is that conversion (``state_to_joints``)
 plus the per-hand :class:`~gala_exp.geometry.end_effector.EndEffector` models and the fixed rotation from each
-model's root frame into the canonical hand frame of DESIGN §3; everything downstream is shared.
+model's root frame into the canonical hand frame of docs/design.md §3; everything downstream is shared.
 
 ::
 
     state (B, S) ──state_to_joints──> {side: q (B, J)} ──EndEffector.point_cloud──> root-frame (B, N, 3)
                                                        ──canonical_rotation[side]──> canonical (B, N, 3), metres
 
-Canonical frame (DESIGN §3, eq. 16 as written, no mirroring): fingers point along +y, the thumb side is +x on both
-sides, the palm faces +z on a right hand and -z on a left hand. Dexterous hands get there by applying eq. 16 itself
-to the model at its open pose, computed once when the model is built (:func:`hand_rotation`: wrist = root origin,
-MCPs = the joint origins of the proximal finger links), so they match the human hand of the same side by
-construction. Grippers carry a hard-coded constant (the approach direction on +y, the jaw axis on x with
-robosuite's "left" jaw — the finger its dexterous hands call the thumb — on +x), checked against the geometry by
+Canonical frame (docs/design.md §3, eq. 16 as written, no mirroring): fingers point along +y, the thumb side is +x on
+both sides, the palm faces +z on a right hand and -z on a left hand. Dexterous hands get there by applying eq. 16 itself
+to the model at its open pose, computed once when the model is built (:func:`hand_rotation`: wrist = root origin, MCPs =
+the joint origins of the proximal finger links), so they match the human hand of the same side by construction. Grippers
+carry a hard-coded constant (the approach direction on +y, the jaw axis on x with robosuite's "left" jaw — the finger
+its dexterous hands call the thumb — on +x), checked against the geometry by
 :func:`gripper_rotation` in the tests. ``tests/embodiments/test_alignment.py`` compares every robot hand with the
 procedural human hand of the same side.
 
@@ -503,24 +503,19 @@ def vocabulary() -> tuple[str, ...]:
     return tuple(_REGISTRY)
 
 
-def _config_value(key: str):
-    from omegaconf import ListConfig
-
-    if key == "embodiments":  # a ListConfig, not a list: OmegaConf.resolve() can only put a container in place
-        return ListConfig(list(vocabulary()))
-    if key == "num_embodiments":
-        return len(vocabulary())
-    raise KeyError(f"${{gala:{key}}}: unknown key; known: embodiments, num_embodiments")
-
-
 def register_config_resolver() -> None:
-    """Register the OmegaConf resolver ``gala`` (``${gala:embodiments}``, ``${gala:num_embodiments}``) once.
+    """Register the OmegaConf resolver ``gala`` (:mod:`gala_exp.resolvers`) with the keys the embodiment registry
+    answers: ``${gala:embodiments}``, ``${gala:num_embodiments}`` and the GR-1 layout's
+    ``${gala:gr1_released_order}`` (the data configs' state and action groups).
 
     Not cached: a config resolved after a :func:`register` sees the new vocabulary."""
-    from omegaconf import OmegaConf
+    from gala_exp import resolvers
+    from gala_exp.contracts.gr1 import RELEASED_ORDER
 
-    if not OmegaConf.has_resolver("gala"):
-        OmegaConf.register_new_resolver("gala", _config_value)
+    resolvers.add("embodiments", lambda: list(vocabulary()))
+    resolvers.add("num_embodiments", lambda: len(vocabulary()))
+    resolvers.add("gr1_released_order", lambda: list(RELEASED_ORDER))
+    resolvers.register_resolver()
 
 
 def names() -> list[str]:

@@ -1,4 +1,4 @@
-"""Evaluators and their plumbing: measure a zoo entry (or a Lightning checkpoint) without training (DESIGN §10).
+"""Evaluators and their plumbing: measure a zoo entry (or a Lightning checkpoint) without training (docs/design.md §13).
 
 The ``eval`` task (:mod:`gala_exp.tasks.eval`) runs them::
 
@@ -15,7 +15,7 @@ with a ``name``, the ``split`` it measures and a ``protocol`` sentence — what 
 number (:func:`card_metrics`). ``recon`` is :class:`gala_exp.eval.recon.ReconEvaluator`; ``motion_probe`` is
 :class:`MotionProbeEvaluator` (App. B's probe on the frozen model, through :mod:`gala_exp.eval.probe`).
 
-Both sources go through :func:`gala_exp.eval.sources.load_stage1`, as the motion probe's do.
+Both sources go through :func:`gala_exp.sources.load_stage1`, as the motion probe's do.
 """
 
 from __future__ import annotations
@@ -67,10 +67,10 @@ def model_source(cfg: DictConfig) -> ModelSource:
 
 
 def load_model(source: ModelSource, cfg: DictConfig | None = None) -> torch.nn.Module:
-    """The model of ``source``, frozen and in eval mode (:func:`gala_exp.eval.sources.load_stage1`): a zoo entry
+    """The model of ``source``, frozen and in eval mode (:func:`gala_exp.sources.load_stage1`): a zoo entry
     (hash-checked, strict), or a checkpoint rebuilt from its run's composed config (``cfg.ckpt_config`` overrides
     where that config is) and loaded strictly."""
-    from gala_exp.eval.sources import ZOO_PREFIX, load_stage1
+    from gala_exp.sources import ZOO_PREFIX, load_stage1
 
     if source.zoo is not None:
         return load_stage1(ZOO_PREFIX + source.zoo)
@@ -148,6 +148,7 @@ class MotionProbeEvaluator:
 
     def __call__(self, model: torch.nn.Module, cfg: DictConfig, source: ModelSource) -> dict[str, float]:
         from gala_exp.eval import probe as probe_protocol
+        from gala_exp.models import methods
 
         if cfg.get("probe") is None:
             raise KeyError("evaluator=motion_probe needs the probe group (conf/probe/app_b.yaml); experiment=eval "
@@ -158,12 +159,13 @@ class MotionProbeEvaluator:
 
             card = zoo.card(source.zoo)
         method = self.method or (card.arch if card is not None else str(cfg.probe.method))
-        if method not in probe_protocol.GEOMETRY_OF:
-            raise ValueError(f"motion_probe: method {method!r} is not one of {list(probe_protocol.GEOMETRY_OF)}; set "
+        if method not in methods.names():
+            raise ValueError(f"motion_probe: method {method!r} is not one of {list(methods.names())}; set "
                              "evaluator.method")
         partner = self.visual_partner or cfg.probe.get("visual_ckpt")
-        if method == "opfa" and not partner and card is not None:
-            partner = f"{probe_protocol.ZOO_PREFIX}gala_wo_pc.{card.tag}"
+        visual_partner = methods.get(method).visual_partner
+        if visual_partner is not None and not partner and card is not None:
+            partner = f"{probe_protocol.ZOO_PREFIX}{visual_partner}.{card.tag}"
         sub = copy.deepcopy(cfg)
         with open_dict(sub):
             sub.zoo = source.zoo

@@ -18,7 +18,7 @@ from gala_exp.batch import SIDES
 
 log = logging.getLogger(__name__)
 
-# Canonical-frame axes (DESIGN §3): fingers +y, thumb side +x, palm +z (right) / -z (left).
+# Canonical-frame axes (docs/design.md §3): fingers +y, thumb side +x, palm +z (right) / -z (left).
 _VIEW = dict(elev=25.0, azim=-65.0)
 
 
@@ -102,7 +102,7 @@ def embodiment_clouds(names: Sequence[str] | None = None, *, num_configs: int = 
 
 
 def _human_rows(emb, num_configs: int, num_points: int, gen: torch.Generator):
-    from gala_exp.data.mini.procedural_hand import ProceduralHand
+    from gala_exp.embodiments.procedural_hand import ProceduralHand
 
     rows = []
     for side in SIDES:

@@ -1,5 +1,5 @@
 """The `make_sim_demos` task (`python run.py experiment=make_sim_demos`): scripted demonstrations of the embedded
-GR-1 suite as LeRobot v2.0 GR00T datasets, one per task (:mod:`gala_exp.eval.sim.demos`)."""
+GR-1 suite as LeRobot v2.0 GR00T datasets, one per task (:mod:`gala_exp.synth.sim_demos`)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from typing import Any
 import hydra
 from omegaconf import DictConfig
 
-from gala_exp.eval.sim.demos import make_demos
+from gala_exp.synth.sim_demos import make_demos
 
 __all__ = ["make_sim_demos_task"]
 
@@ -20,9 +20,9 @@ def make_sim_demos_task(cfg: DictConfig, *, root: str, env: Any, tasks=None, epi
                         progress: bool = True) -> dict:
     """Build (or resume) the demonstrations under ``root`` with the expert ``cfg.policy`` (``policy=scripted``).
 
-    ``env`` is the env-factory node (``_partial_``: ``_target_`` + its settings); it is built twice, without a renderer for the
-    expert's rollouts and with one at ``image_size`` for the replay. Returns per task ``<task>/{episodes, frames,
-    attempts, success_rate}`` and ``total/{episodes, frames, wall_seconds}``.
+    ``env`` is the env-factory node (``_partial_``: ``_target_`` + its settings); it is built twice, without a renderer
+    for the expert's rollouts and with one at ``image_size`` for the replay. Returns per task ``<task>/{episodes,
+    frames, attempts, success_rate}`` and ``total/{episodes, frames, wall_seconds}``.
     """
     t0 = time.time()
     if cfg.get("policy") is None:

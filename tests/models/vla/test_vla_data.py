@@ -1,6 +1,6 @@
 """Stage 2 end to end on data: the stage-2 datamodule over a RoboCasa-GR1-layout dataset (the real meta schema of
-shared/reference) feeds the tiny VLA with the real frozen `gala.mini` tokenizer; Lightning fits and validates, the
-normaliser reaches the model's metadata and the checkpoint, and the validation reports the denoised action error
+tests/artifacts/reference) feeds the tiny VLA with the real frozen `gala.mini` tokenizer; Lightning fits and validates,
+the normaliser reaches the model's metadata and the checkpoint, and the validation reports the denoised action error
 beside its baselines and the bridge accuracy beside majority and chance."""
 
 from __future__ import annotations
@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 import torch
 
-pytest.importorskip("transformers", reason="stage 2 needs transformers (DESIGN §9)")
+pytest.importorskip("transformers", reason="stage 2 needs transformers (docs/design.md §10)")
 
-from fixtures.dataset_factories import make_gr1_v20  # noqa: E402
+from gala_exp.synth.sample_datasets import make_gr1_v20  # noqa: E402
 
 from gala_exp.data.datamodule import GalaDataModule  # noqa: E402
 from gala_testing import compose_config  # noqa: E402
@@ -161,7 +161,7 @@ def test_the_code_cache_computes_each_pairs_codes_once_per_tokenizer(gr1, tmp_pa
 def test_the_privileged_control_appends_the_environment_state(tmp_path):
     import pyarrow.parquet as pq
 
-    from gala_exp.data.stage2 import encode_state
+    from gala_exp.processors.stage2 import encode_state
 
     ds = make_gr1_v20(tmp_path / "ds", episodes=4, length=40, image_hw=(64, 64), environment_state=True)
     dm = make_dm(ds, privileged_key="observation.environment_state", state_dim=35)

@@ -13,9 +13,9 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
-pytest.importorskip("transformers", reason="stage 2 needs transformers (DESIGN §9)")
+pytest.importorskip("transformers", reason="stage 2 needs transformers (docs/design.md §10)")
 
-from fixtures.dataset_factories import make_gr1_v20  # noqa: E402
+from gala_exp.synth.sample_datasets import make_gr1_v20  # noqa: E402
 
 from gala_exp import zoo  # noqa: E402
 from gala_exp.eval.vla_offline import VLAOfflineEvaluator  # noqa: E402
@@ -96,7 +96,7 @@ def test_offline_evaluator_refuses_a_stage1_model_and_stage1_data(trained, tmp_p
 
 
 def test_a_released_layout_directory_is_a_policy_module(trained, tmp_path, one_thread):
-    from gala_exp.eval.sim.vla_policy import load_vla_module
+    from gala_exp.policies.vla import load_vla_module
     from gala_exp.models.vla.module import VLAModule
 
     module, cfg = trained

@@ -1,4 +1,4 @@
-"""The fine-grained motion probe (App. B, eq. 20-22; DESIGN §8): a small MLP on frozen post-quantisation latents.
+"""The fine-grained motion probe (App. B, eq. 20-22; docs/design.md §9): an MLP on frozen post-quantisation latents.
 
 ::
 
@@ -13,7 +13,7 @@
 Streams per method (:func:`streams_for`; App. B):
 
     gala               visual (4, 128); its one shared bimanual geometric latent (4, 128) fed to BOTH hand slots
-                       ``left`` and ``right`` (*reading*: the same tensor twice, DESIGN §8)
+                       ``left`` and ``right`` (*reading*: the same tensor twice, docs/design.md §9)
     gala_wo_pc         visual (4, 128) only
     opfa               GALA w/o PC's visual latent (4, 128), matched by sample id, + four (1, 1024) streams
                        ``left_start``, ``right_start``, ``left_goal``, ``right_goal``
@@ -43,6 +43,7 @@ from torch import Tensor, nn
 from torch.nn import functional as F
 from torchmetrics import Metric
 
+from gala_exp.models import methods
 from gala_exp.batch import FRAMES, SIDES
 from gala_exp.geometry.rotations import geodesic_angle, rotvec_to_matrix
 
@@ -50,7 +51,6 @@ __all__ = [
     "BLOCKS",
     "FINGER_METRICS",
     "FINGER_UNITS",
-    "METHODS",
     "MotionProbe",
     "MotionProbeModule",
     "StreamBranch",
@@ -63,8 +63,6 @@ __all__ = [
     "streams_for",
 ]
 
-#: The five probed representations, in the paper's table order (Table IV / App. B).
-METHODS = ("gala", "gala_wo_pc", "opfa", "metis", "native_kinematics")
 #: Target blocks of y (18,): wrist translation, wrist rotation vector, finger articulation (up to 12 dims).
 BLOCKS: dict[str, slice] = {"pos": slice(0, 3), "rot": slice(3, 6), "finger": slice(6, 18)}
 TARGET_DIM = 18
@@ -84,16 +82,17 @@ def streams_for(method: str, *, num_tokens: int = 4, dim: int = 128, opfa_dim: i
     """The probe's input streams for ``method``: ``{name: (T_m, D_m)}`` in concatenation order (after the state).
 
     Args:
-        method: one of :data:`METHODS`.
+        method: a registered method (:mod:`gala_exp.models.methods`); its ``streams`` layout decides the inputs.
         num_tokens, dim: the visual and hand latents' token count and width (App. B: 4 x 128).
         opfa_dim: the width of one OPFA post-quantisation embedding (App. B: 1024).
     """
-    if method not in METHODS:
-        raise ValueError(f"unknown probe method {method!r}; choose one of {METHODS}")
-    streams = {"visual": (num_tokens, dim)}
-    if method == "opfa":
+    if method not in methods.names():
+        raise ValueError(f"unknown probe method {method!r}; choose one of {methods.names()}")
+    layout = methods.get(method).streams
+    streams = {"visual": (num_tokens, dim)}  # its own visual latent, or its partner's
+    if layout == "per_frame":
         streams.update({name: (1, opfa_dim) for name in OPFA_STREAMS})
-    elif method != "gala_wo_pc":  # gala (shared latent, twice), metis, native_kinematics
+    elif layout in ("shared", "per_hand"):  # a shared latent goes to both hand slots, the same tensor twice
         streams.update({name: (num_tokens, dim) for name in SIDES})
     return streams
 
@@ -344,10 +343,10 @@ class MotionProbeModule(pl.LightningModule):
     Call :meth:`fit_normalizer` on the training targets before ``Trainer.fit`` (an unfitted normaliser is an
     error). Logged: ``train/loss``, ``val/loss`` (eq. 22 over the whole validation set, from epoch sums, so it does
     not depend on how the set is batched) and its block terms; test: ``test/pos_err_m``, ``test/rot_err_deg`` (present
-    only when the test split has a wrist entry; ``n_test_wrist`` always), per finger unit its :data:`FINGER_METRICS` error (``finger_err_rad``: revolute joints only;
-    ``gripper_err_opening``; ``finger_err_m``), present only when the test split has an entry of that unit, and the
-    counts behind each (``n_test_finger_entries_<unit>``, ``n_test_finger_samples_<unit>``, always present), also
-    kept in :attr:`test_results`.
+    only when the test split has a wrist entry; ``n_test_wrist`` always), per finger unit its :data:`FINGER_METRICS`
+    error (``finger_err_rad``: revolute joints only; ``gripper_err_opening``; ``finger_err_m``), present only when the
+    test split has an entry of that unit, and the counts behind each (``n_test_finger_entries_<unit>``,
+    ``n_test_finger_samples_<unit>``, always present), also kept in :attr:`test_results`.
     """
 
     def __init__(self, stream_shapes: Mapping[str, Sequence[int]], method: str | None = None,
