@@ -93,6 +93,11 @@ def test_demos_keep_the_first_successes_in_the_robocasa_schema(tmp_path):
                     assert np.allclose(state[k + 1], state[k] + 0.5 * (action[k] - state[k]))
             assert abs(state[-1, 0] + 0.5 * (action[-1, 0] - state[-1, 0]) - env.goal) < 0.01  # succeeded
             assert t["next.done"][-1] and not any(t["next.done"][:-1]) and t["next.reward"][-1] == 1.0
+            # the privileged environment state of every frame: the fake's goal, then zeros
+            env_state = np.array(t["observation.environment_state"])
+            assert env_state.shape == (len(action), 6)
+            np.testing.assert_array_equal(env_state, np.tile([env.goal, 0, 0, 0, 0, 0], (len(action), 1)))
+        assert info["features"]["observation.environment_state"]["shape"] == [6]
         assert out["tasks"][task]["episodes"] == 3 and out["tasks"][task]["successes"] >= 3
 
 
