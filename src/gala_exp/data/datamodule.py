@@ -539,60 +539,41 @@ class GalaDataModule(pl.LightningDataModule):
             raise ValueError(f"stage 2: no source of {list(self.source_names)} has actions")
         return seen[1]
 
-    def action_statistics(self, split: str = "train") -> tuple[np.ndarray, np.ndarray]:
+    def action_statistics(self, split: str = "train", *, relative: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Every frame's action vector of ``split``'s episodes (sources with actions), in the layout's
         ``action_dim`` columns (each source's ``action_groups`` order): (N, action_dim) float64 and its validity
-        mask (finite, inside the source's width). What stage 2's per-key normalisation is fitted on."""
-        self._require_setup(split)
-        rows, masks = [], []
-        for s in self.sources:
-            if s.action_key is None:
-                continue
-            for e in self.splits[s.name][split].tolist():
-                n = s.reader.episode(e).length
-                a = np.asarray(s.reader.get_frames(e, np.arange(n), [s.action_key])[s.action_key],
-                               dtype=np.float64).reshape(n, -1)[:, s.action_index]
-                out = np.zeros((n, self.action_dim))
-                m = np.zeros((n, self.action_dim), dtype=bool)
-                out[:, : a.shape[1]] = np.where(np.isfinite(a), a, 0.0)
-                m[:, : a.shape[1]] = np.isfinite(a)
-                rows.append(out)
-                masks.append(m)
-        if not rows:
-            raise ValueError(f"action_statistics: no source of {list(self.source_names)} has actions in {split!r}")
-        return np.concatenate(rows), np.concatenate(masks)
+        mask (finite, inside the source's width). What stage 2's per-key normalisation is fitted on.
 
-    def relative_action_statistics(self, split: str = "train") -> tuple[np.ndarray, np.ndarray]:
-        """As :meth:`action_statistics`, for chunks taken relative to the current joints: every (frame t, chunk
-        step i) offset ``action[t + i] - state[t]`` of ``split``'s episodes in the action columns (the state's first
+        ``relative``: instead, every (frame t, chunk step i) offset ``action[t + i] - state[t]`` (the state's first
         columns are the action keys' joints), steps past an episode's end left out, as the batches mask them."""
         self._require_setup(split)
         rows, masks = [], []
-        H = self.action_horizon
+        steps = range(self.action_horizon) if relative else range(1)
         for s in self.sources:
             if s.action_key is None:
                 continue
             for e in self.splits[s.name][split].tolist():
                 n = s.reader.episode(e).length
-                frames = s.reader.get_frames(e, np.arange(n), [s.action_key, s.state_key])
+                keys = [s.action_key, s.state_key] if relative else [s.action_key]
+                frames = s.reader.get_frames(e, np.arange(n), keys)
                 a = np.asarray(frames[s.action_key], dtype=np.float64).reshape(n, -1)[:, s.action_index]
-                st = np.asarray(frames[s.state_key], dtype=np.float64).reshape(n, -1)[:, s.state_index]
                 d = a.shape[1]
-                if st.shape[1] < d:
-                    raise ValueError(f"relative actions: source {s.name!r} has {st.shape[1]} state values for "
-                                     f"{d} action values")
-                for i in range(H):
+                if relative:
+                    st = np.asarray(frames[s.state_key], dtype=np.float64).reshape(n, -1)[:, s.state_index]
+                    if st.shape[1] < d:
+                        raise ValueError(f"relative actions: source {s.name!r} has {st.shape[1]} state values "
+                                         f"for {d} action values")
+                for i in steps:
                     t = np.arange(n - i)
-                    off = a[t + i] - st[t, :d]
+                    v = a[t + i] - st[t, :d] if relative else a
                     out = np.zeros((len(t), self.action_dim))
                     m = np.zeros((len(t), self.action_dim), dtype=bool)
-                    out[:, :d] = np.where(np.isfinite(off), off, 0.0)
-                    m[:, :d] = np.isfinite(off)
+                    out[:, :d] = np.where(np.isfinite(v), v, 0.0)
+                    m[:, :d] = np.isfinite(v)
                     rows.append(out)
                     masks.append(m)
         if not rows:
-            raise ValueError(f"relative_action_statistics: no source of {list(self.source_names)} has actions in "
-                             f"{split!r}")
+            raise ValueError(f"action_statistics: no source of {list(self.source_names)} has actions in {split!r}")
         return np.concatenate(rows), np.concatenate(masks)
 
     # ------------------------------------------------------------------------------------------------ loaders
@@ -708,8 +689,7 @@ class GalaDataModule(pl.LightningDataModule):
                 raise ValueError(f"stage 2: the restored normaliser's keys {norm.keys} are not the data's "
                                  f"{action_keys}")
         else:
-            stats = self.relative_action_statistics if relative else self.action_statistics
-            actions, mask = stats("train")
+            actions, mask = self.action_statistics("train", relative=relative)
             norm = ActionNormalizer.fit(actions, mask, action_keys)
         slots = embodiment_slots(self.embodiment_names)
         video = GR1VideoTransform(**self.stage2_config.get("video", {}))
