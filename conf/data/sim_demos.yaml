@@ -75,6 +75,8 @@ stage2:                    # the VLA's view of a batch (gala_exp.processors.stag
   video: {}                # GR1VideoTransform defaults: RoboCasa's content rows, 0.95 crop, 224, training jitter
   relative_actions: false  # true: chunks relative to the current joints (action - state per key; *reading*: the
                            # released model predicts absolute targets)
+  min_std: 1.0e-6          # an action dimension whose std is below this is only centred, not scaled (a hand that
+                           # never closes would otherwise become unit-variance tracking noise to predict)
   stage1_input:            # the frozen stage-1 tokenizer's data contract (zoo/*.mini cards: data.contract)
     image_size: [96, 96]
     num_views: 2

@@ -125,3 +125,23 @@ def test_training_crops_are_random_seeded_and_jittered():
     assert torch.allclose(hue_only.jitter(grey, torch.Generator().manual_seed(3)), grey, atol=1e-5)
     with pytest.raises(ValueError, match="uint8"):
         plain(img.float(), train=False)
+
+
+def test_a_dimension_below_min_std_is_only_centred():
+    import numpy as np
+
+    from gala_exp.processors.stage2 import ActionNormalizer
+
+    g = np.random.default_rng(0)
+    a = np.concatenate([g.normal(0.5, 0.3, (500, 2)), g.normal(-1.0, 3e-4, (500, 1))], axis=1)
+    keys = [("arm", 2), ("hand", 1)]
+    loose = ActionNormalizer.fit(a, None, keys)  # the default floor: the still hand's jitter becomes unit variance
+    floor = ActionNormalizer.fit(a, None, keys, min_std=0.01)
+    x = torch.from_numpy(a[:4]).float()
+    z_loose, _ = loose.normalize(x)
+    z_floor, _ = floor.normalize(x)
+    torch.testing.assert_close(z_floor[:, :2], z_loose[:, :2])
+    torch.testing.assert_close(z_floor[:, 2], (x[:, 2] - float(a[:, 2].mean())), atol=1e-6, rtol=0)
+    assert float(z_loose[:, 2].abs().max()) > 0.3  # amplified noise without the floor
+    back = ActionNormalizer.from_dict(floor.to_dict())
+    torch.testing.assert_close(back.denormalize(z_floor), x, atol=1e-6, rtol=0)

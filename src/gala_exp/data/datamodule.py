@@ -283,10 +283,10 @@ class GalaDataModule(pl.LightningDataModule):
             raise TypeError(f"GalaDataModule: augment must be a PairAugment or None, got {type(augment).__name__}")
         self.data_stage = stage
         self.stage2_config = dict(stage2 or {})
-        unknown = set(self.stage2_config) - {"video", "stage1_input", "relative_actions"}
+        unknown = set(self.stage2_config) - {"video", "stage1_input", "relative_actions", "min_std"}
         if unknown:
             raise ValueError(f"GalaDataModule: unknown stage2 keys {sorted(unknown)} (video, stage1_input, "
-                             "relative_actions)")
+                             "relative_actions, min_std)")
         self.stage2_batcher = None
         self._stage2_metadata: dict[str, Any] | None = None
         #: stage 2: ``batch -> (B, N) codes | None`` (the model's code cache, set by VLAModule at fit start): a batch
@@ -690,7 +690,8 @@ class GalaDataModule(pl.LightningDataModule):
                                  f"{action_keys}")
         else:
             actions, mask = self.action_statistics("train", relative=relative)
-            norm = ActionNormalizer.fit(actions, mask, action_keys)
+            norm = ActionNormalizer.fit(actions, mask, action_keys,
+                                        min_std=float(self.stage2_config.get("min_std", 1e-6)))
         slots = embodiment_slots(self.embodiment_names)
         video = GR1VideoTransform(**self.stage2_config.get("video", {}))
         self.stage2_batcher = Stage2Batcher(state_keys, norm, slots, video=video, relative=relative)

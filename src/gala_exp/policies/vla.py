@@ -66,7 +66,10 @@ def load_vla_module(ckpt_path: str | os.PathLike, config: str | os.PathLike | No
                                     "(policy.config)") from exc
     if not Path(config).is_file():
         raise FileNotFoundError(f"no run config at {config}")
-    return load_checkpoint(ckpt, OmegaConf.load(config).model)  # strict; + the statistics (on_load_checkpoint)
+    model_cfg = OmegaConf.load(config).model
+    if "code_cache" in model_cfg:  # a training-time cache (its path may name the run's Hydra output dir, which
+        model_cfg.code_cache = None  # resolves only inside that run): a policy needs no bridge targets
+    return load_checkpoint(ckpt, model_cfg)  # strict; + the statistics (on_load_checkpoint)
 
 
 class VLAPolicy(BasePolicy):

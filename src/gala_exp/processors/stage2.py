@@ -123,8 +123,9 @@ class ActionNormalizer:
 
     @classmethod
     def fit(cls, actions: np.ndarray, mask: np.ndarray | None, keys: Sequence[tuple[str, int]],
-            pad: int = PAD_DIM) -> ActionNormalizer:
-        """Statistics of (N, sum dims) ``actions`` over their valid entries (``mask``), per dimension."""
+            pad: int = PAD_DIM, min_std: float = 1e-6) -> ActionNormalizer:
+        """Statistics of (N, sum dims) ``actions`` over their valid entries (``mask``), per dimension; a dimension
+        whose std is below ``min_std`` is only centred."""
         keys = _check_keys(keys, "ActionNormalizer.fit")
         a = np.asarray(actions, dtype=np.float64).reshape(-1, np.shape(actions)[-1])
         total = sum(d for _, d in keys)
@@ -140,7 +141,7 @@ class ActionNormalizer:
         for k, d in keys:
             out_mean[k], out_std[k] = mean[i:i + d], np.sqrt(var[i:i + d])
             i += d
-        return cls(keys, out_mean, out_std, pad=pad)
+        return cls(keys, out_mean, out_std, pad=pad, min_std=min_std)
 
     def _tensors(self, like: Tensor) -> tuple[Tensor, Tensor]:
         mean, std = self._vec
