@@ -4,8 +4,8 @@ the frozen tokenizer's codes), the tiny VLA's forward and backward, AdamW — fo
 
     python bench/stage2_data.py [--steps 40] [--threads 2]
 
-1. the earlier recipe: 224-px frames, frozen random vision tower, codes computed for every batch;
-2. experiment=stage2's recipe (112-px frames, trained vision tower) with the codes computed for every batch;
+1. experiment=stage2: 224-px frames, frozen random vision tower, codes computed for every batch;
+2. experiment=stage2_screen (112-px frames, trained vision tower) with the codes computed for every batch;
 3. the same with every pair's codes already in the code cache: the stage-1 view is not built at all.
 
 Needs the demonstrations (python run.py experiment=make_sim_demos). Prints a table with the load average and writes
@@ -30,8 +30,8 @@ os.environ.setdefault("GALA_ROOT", str(REPO))
 RESULTS = REPO / "bench" / "results" / "stage2_data.json"
 
 RECIPES = {
-    "earlier: 224 px, frozen vision": ["+data.stage2.video.size=224", "model.backbone.tune_visual=false"],
-    "stage2: 112 px, trained vision": [],
+    "experiment=stage2: 224 px, frozen vision": ["experiment=stage2"],
+    "experiment=stage2_screen: 112 px, trained vision": ["experiment=stage2_screen"],
 }
 
 
@@ -40,10 +40,9 @@ def build(overrides, tmp: Path, cache: Path | None):
 
     from stage1 import compose
 
-    ov = ["experiment=stage2", f"paths.work_dir={tmp}", f"paths.output_dir={tmp / 'out'}",
+    ov = [f"paths.work_dir={tmp}", f"paths.output_dir={tmp / 'out'}",
           f"paths.data_dir={REPO / 'data'}", "data.num_workers=1", *overrides]
-    if cache is not None:
-        ov.append(f"model.code_cache={cache}")
+    ov.append(f"model.code_cache={cache if cache is not None else 'null'}")
     cfg = compose(ov)
     dm = hydra.utils.instantiate(cfg.data)
     dm.setup()
@@ -86,11 +85,12 @@ def main(argv=None) -> dict:
             s = timed_steps(dm, module, args.steps)
             rows.append((name + ", codes computed", s, dm.batch_size))
         # the cached path: fill the cache with the pairs the timed steps will draw, then time the same draws
-        dm, module = build(RECIPES["stage2: 112 px, trained vision"], tmp / "cached", tmp / "codes")
+        dm, module = build(RECIPES["experiment=stage2_screen: 112 px, trained vision"], tmp / "cached",
+                           tmp / "codes")
         timed_steps(dm, module, args.steps + 3, warm=0)  # computes and caches the codes of this loader order
         s = timed_steps(dm, module, args.steps)  # the same loader order: every pair cached
         assert module.code_cache.hits > 0
-        rows.append(("stage2: 112 px, trained vision, codes cached (no stage-1 view)", s, dm.batch_size))
+        rows.append(("experiment=stage2_screen, codes cached (no stage-1 view)", s, dm.batch_size))
     base = rows[0][1]
     print(f"{'recipe':<66} {'s/step':>8} {'samples/s':>10} {'vs earlier':>10}")
     for name, s, bs in rows:
