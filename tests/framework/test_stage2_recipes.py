@@ -1,0 +1,32 @@
+"""The embedded stage-2 recipes instantiate as their files say: the screened recipe trains the vision tower under
+a cosine schedule over its steps with 112-px frames and relative chunks; the privileged control adds the
+environment state to a 35-d state; both keep every checkpoint for the learning curve."""
+
+from __future__ import annotations
+
+import hydra
+import pytest
+import torch
+
+pytest.importorskip("transformers")
+
+from gala_testing import compose_config  # noqa: E402
+
+
+@pytest.mark.parametrize("name", ["stage2_screen", "stage2_privileged"])
+def test_the_embedded_stage2_recipes_instantiate(name, tmp_path):
+    cfg = compose_config([f"experiment={name}"], tmp_path=tmp_path)
+    assert cfg.data.stage2.video.size == 112 and cfg.data.stage2.relative_actions is True
+    assert cfg.callbacks.model_checkpoint.save_top_k == -1 and cfg.trainer.max_steps == 6000
+    if name == "stage2_privileged":
+        assert cfg.data.privileged_key == "observation.environment_state" and cfg.data.state_dim == 35
+    dm = hydra.utils.instantiate(cfg.data)
+    assert dm.stage2_config["relative_actions"] is True
+    module = hydra.utils.instantiate(cfg.model)
+    visual = [p for n, p in module.model.backbone.named_parameters() if ".visual." in f".{n}"]
+    assert visual and all(p.requires_grad for p in visual)  # the vision tower trains
+    opt = module.configure_optimizers()
+    sched = opt["lr_scheduler"]["scheduler"]
+    assert isinstance(sched, torch.optim.lr_scheduler.CosineAnnealingLR) and sched.T_max == 6000
+    assert opt["lr_scheduler"]["interval"] == "step"
+    assert str(module.code_cache.path).startswith(str(tmp_path))
