@@ -208,8 +208,8 @@ def test_letterboxed_upright_ego_view_matches_mujoco_renderer(ego_env):
     assert frame[:top].max() == 0 and frame[end:].max() == 0 and frame[top:end].mean() > 40
     # MuJoCo's own Renderer returns images upright: our band must be the same picture
     sc = ego_env.scene
-    with mujoco.Renderer(sc.sim.model._model, end - top, 64) as r:
-        r.update_scene(sc.sim.data._data, camera=EGO_CAMERA)
+    with mujoco.Renderer(sc.sim.model._model, end - top, 64) as r:  # the env's geom groups: visual, no collision
+        r.update_scene(sc.sim.data._data, camera=EGO_CAMERA, scene_option=sc.sim._render_context_offscreen.vopt)
         ref = r.render()
     diff = np.abs(frame[top:end].astype(int) - ref.astype(int)).mean()
     flipped = np.abs(frame[top:end][::-1].astype(int) - ref.astype(int)).mean()

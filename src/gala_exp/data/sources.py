@@ -317,9 +317,9 @@ class PairSource:
     def check_layout(self, layout: BatchLayout, *, need_action: bool = False) -> None:
         """Raise a clear ValueError where this source does not fit the configured padded widths."""
         if len(self.state_index) + self.privileged_dim > layout.state_dim:
-            raise ValueError(f"source {self.name!r}: state has {len(self.state_index) + self.privileged_dim} dims "
-                             f"(privileged: {self.privileged_dim}) > state_dim "
-                             f"{layout.state_dim}; raise data.state_dim or pick state_groups")
+            extra = f" ({self.privileged_dim} of them privileged)" if self.privileged_dim else ""
+            raise ValueError(f"source {self.name!r}: state has {len(self.state_index) + self.privileged_dim} dims > "
+                             f"state_dim {layout.state_dim}{extra}; raise data.state_dim or pick state_groups")
         if len(self.action_index) > layout.action_dim:
             raise ValueError(f"source {self.name!r}: action has {len(self.action_index)} dims > action_dim "
                              f"{layout.action_dim}; raise data.action_dim or pick action_groups")
