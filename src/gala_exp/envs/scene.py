@@ -84,6 +84,10 @@ RECEPTACLE_SIZES = {
 VISUAL_MAX_FACES = 1000
 
 
+#: bumped whenever the decimation changes, so no cached mesh of an earlier version is served
+DECIMATION_VERSION = "v2"
+
+
 def mesh_cache_dir() -> Path:
     """Where decimated meshes are kept: ``$GALA_MESH_CACHE``, else ``$XDG_CACHE_HOME/gala_exp/meshes``."""
     env = os.environ.get("GALA_MESH_CACHE")
@@ -102,10 +106,12 @@ def decimated_mesh(path: str | os.PathLike, max_faces: int, cache: Path | None =
     if max_faces < 4:
         raise ValueError(f"max_faces must be >= 4, got {max_faces}")
     key = hashlib.sha256(src.read_bytes()).hexdigest()[:16]
-    out = (cache or mesh_cache_dir()) / f"{src.stem}-{key}-f{max_faces}.stl"
+    out = (cache or mesh_cache_dir()) / f"{src.stem}-{key}-f{max_faces}-{DECIMATION_VERSION}.stl"
     if out.exists():
         return out
-    mesh = trimesh.load(src, force="mesh", process=False)
+    # STL stores three vertices per face: merge the shared ones first, or every face is its own island and the
+    # decimation shreds the surface (the robot then renders as scattered specks)
+    mesh = trimesh.load(src, force="mesh", process=True)
     if len(mesh.faces) <= max_faces:
         return src
     import fast_simplification

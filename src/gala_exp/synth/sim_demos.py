@@ -278,6 +278,14 @@ def _write_job(task: str, attempts: list[str], final: str, image_size: int, mark
 
 
 # ---------------------------------------------------------------------------------------------------- driver
+def _render_version() -> dict:
+    """What the frames depend on beyond the states: the scene's visual-mesh budget and decimation version (a
+    dataset rendered otherwise is re-rendered from its saved states; the expert's attempts are reused)."""
+    from gala_exp.envs.scene import DECIMATION_VERSION, VISUAL_MAX_FACES
+
+    return {"visual_max_faces": VISUAL_MAX_FACES, "decimation": DECIMATION_VERSION}
+
+
 def _dir_name(task: str) -> str:
     return task.rsplit("/", 1)[-1]
 
@@ -311,7 +319,7 @@ def make_demos(tasks: Sequence[str], root: str | os.PathLike, *, env_factory: Ca
     root.mkdir(parents=True, exist_ok=True)
     settings = {"seed": int(seed), "episodes_per_task": int(episodes_per_task), "max_steps": int(max_steps),
                 "action_steps": int(action_steps), "image_size": int(image_size), "fps": FPS,
-                "environment_state": list(ENV_STATE_NAMES)}
+                "environment_state": list(ENV_STATE_NAMES), "render": _render_version()}
     prog = root / PROGRESS
     settings_file = prog / "settings.json"
     keyed = {k: settings[k] for k in ("seed", "max_steps", "action_steps")}  # what an attempt's outcome depends on
