@@ -6,6 +6,9 @@
 #   python run.py experiment=stage2_paper model.backbone.path=/path/to/Qwen2.5-VL-3B-Instruct \
 #       model.stage1._target_=gala_exp.sources.load_stage1 +model.stage1.source=<35k-step stage-1 checkpoint>
 # Readings (Table VII is silent): bf16-mixed, AdamW with weight decay 1e-5, constant learning rate, no warmup.
+# Precision: the weights load in fp32 and Lightning's bf16-mixed runs the forward under bf16 autocast; with FSDP the
+# same setting is FSDP mixed precision (bf16 compute) over the fp32 sharded parameters, so the optimiser updates
+# fp32 masters (~77 GB with AdamW state, ~9.7 GB per GPU sharded over 8).
 defaults:
   - override /data: robocasa_gr1
   - override /model: vla
@@ -26,7 +29,8 @@ data:
 model:
   backbone:
     attn_implementation: flash_attention_2  # Table VII (falls back to SDPA with a log line)
-    dtype: bfloat16
+    dtype: float32                        # fp32 master weights; bf16-mixed computes in bf16 (in bf16 storage
+                                          # 0.02 + 5e-5 == 0.02: AdamW at lr 5e-5 would not move most weights)
   optimizer:
     lr: 5.0e-5                            # Table VII
   loss_weights:

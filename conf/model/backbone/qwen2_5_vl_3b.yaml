@@ -35,4 +35,5 @@ tune_projector: true                   # Table VII: tune multimodal projector (t
 tune_visual: false                     # Table VII: the visual encoder stays frozen
 min_pixels: 3136                       # image processor bounds (Qwen2-VL's defaults)
 max_pixels: 1003520
-dtype: bfloat16                        # *reading*: the weights' own dtype; the trainer's precision decides compute
+dtype: float32                         # the parameters' (master weights') dtype; the trainer's precision decides
+                                       # compute (bf16-mixed: bf16 autocast over fp32 weights)

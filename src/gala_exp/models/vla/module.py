@@ -273,9 +273,13 @@ class VLAModule(pl.LightningModule):
                 "lr_scheduler": {"scheduler": self._scheduler_factory(optimizer), "interval": "step"}}
 
     def on_fit_start(self) -> None:
-        """Take the data's normalisation statistics (a stage-2 datamodule's ``stage2_metadata``) into the model's
-        metadata, so checkpoints and ``save_pretrained`` carry what turns outputs back into joint targets; hand the
+        """Refuse bf16-stored trainable weights under a mixed precision
+        (:func:`~gala_exp.models.precision.check_fp32_masters`). Take the data's normalisation statistics (a stage-2
+        datamodule's ``stage2_metadata``) into the model's metadata, so checkpoints and ``save_pretrained`` carry what turns outputs back into joint targets; hand the
         code cache's lookup to the datamodule."""
+        from gala_exp.models.precision import check_fp32_masters
+
+        check_fp32_masters(self, getattr(self.trainer, "precision", None))
         dm = getattr(self.trainer, "datamodule", None)
         meta = getattr(dm, "stage2_metadata", None)
         if callable(meta):
