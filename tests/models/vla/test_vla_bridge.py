@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
@@ -21,7 +22,7 @@ from gala_exp.models.vla.bridge import (
     bridge_spec,
     bridge_token_names,
     code_targets,
-    mask_embedding_rows,
+    zero_frozen_rows_,
 )
 from gala_exp.models.vla.tokenizer import chat_prompts, encode_prompts, tiny_tokenizer
 from gala_exp.zoo import fingerprint as fp
@@ -132,6 +133,8 @@ def test_only_bridge_rows_move_under_adamw_with_weight_decay(tiny_vla, batch_fac
     lm_before = m.model.backbone.eagle_model.language_model.layers[0].mlp.up_proj.weight.detach().clone()
     opt = torch.optim.AdamW(m.param_groups(), lr=1e-2, weight_decay=0.1)
     m.losses(batch_factory(3))["loss"].backward()
+    assert bool((emb.grad[:start].abs().sum(1) > 0).any())  # the prompt's rows get gradient from the loss ...
+    m.on_before_optimizer_step(opt)  # ... which the module masks before the step
     opt.step()
     changed = (emb.detach() != before).any(dim=1)
     want = torch.zeros_like(changed)
@@ -144,6 +147,7 @@ def test_only_bridge_rows_move_under_adamw_with_weight_decay(tiny_vla, batch_fac
     m.losses(batch_factory(3))["loss"].backward()
     mid = emb.detach().clone()
     plain.step()
+    m.on_before_optimizer_step(plain)
     nonzero = mid[:start].abs().sum(1) > 0  # (the pad row is all zeros: decay cannot move it)
     assert bool((emb.detach()[:start] != mid[:start]).any(dim=1)[nonzero].all()) and int(nonzero.sum()) > 400
 
@@ -190,10 +194,26 @@ def test_the_released_single_head_offsets_each_codebook():
         BridgeHeads(spec, 16, mode="single", single_codebook_size=20)
 
 
-def test_embedding_row_mask_zeroes_the_other_rows_gradient():
-    emb = torch.nn.Embedding(10, 4)
-    mask_embedding_rows(emb.weight, 7, 10)
-    emb(torch.arange(10)).pow(2).sum().backward()
-    assert bool((emb.weight.grad[:7] == 0).all()) and bool((emb.weight.grad[7:] != 0).all())
+def test_the_row_mask_on_the_full_gradient_and_on_flattened_shards():
+    """Against an independent reference (a row mask built with numpy): the full (V, D) gradient, and every 1-D
+    slice of the flattened gradient as FSDP's sharded views hold it (offsets cutting rows in the middle, a shard
+    inside the bridge rows, an empty shard)."""
+    V, D, start, end = 10, 4, 7, 9
+    g = torch.randn(V, D, dtype=torch.float64)
+    keep = np.zeros((V, D), dtype=bool)
+    keep[start:end] = True
+    want = np.where(keep, g.numpy(), 0.0)
+    full = zero_frozen_rows_(g.clone(), start, end, (V, D))
+    assert np.array_equal(full.numpy(), want)
+    flat = g.flatten()
+    for lo, hi in [(0, 40), (0, 13), (13, 29), (29, 31), (30, 33), (33, 40), (20, 20), (26, 37)]:
+        shard = zero_frozen_rows_(flat[lo:hi].clone(), start, end, (V, D), flat_offset=lo)
+        assert np.array_equal(shard.numpy(), want.reshape(-1)[lo:hi]), (lo, hi)
     with pytest.raises(ValueError, match="do not fit"):
-        mask_embedding_rows(emb.weight, 8, 11)
+        zero_frozen_rows_(g.clone(), 8, 11, (V, D))
+    with pytest.raises(ValueError, match="cannot map"):
+        zero_frozen_rows_(torch.zeros(5, 8), start, end, (V, D))
+    with pytest.raises(ValueError, match="cannot map"):
+        zero_frozen_rows_(torch.zeros(8), start, end, (V, D), flat_offset=36)
+
+

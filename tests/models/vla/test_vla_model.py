@@ -78,10 +78,13 @@ def test_loss_is_action_plus_a_tenth_of_bridge_and_the_action_loss_reaches_the_b
     assert all(p.grad is None for p in bb.visual.blocks.parameters())
     # the bridge tokens come last and the LM is causal: the action loss never reaches their rows, the bridge loss does
     emb = bb.language_model.embed_tokens.weight
+    m.model.mask_frozen_embedding_grad()  # what VLAModule.on_before_optimizer_step does before every step
     assert emb.grad.abs().sum() == 0
     m.zero_grad()
     terms["bridge"].backward()
     start, end = m.model.bridge_rows
+    assert bool((emb.grad[start:end].abs().sum(1) > 0).all())
+    m.model.mask_frozen_embedding_grad()  # what VLAModule.on_before_optimizer_step does before every step
     assert emb.grad[:start].abs().sum() == 0 and bool((emb.grad[start:end].abs().sum(1) > 0).all())
 
 

@@ -15,8 +15,9 @@ METIS / Native Kinematics: visual 4 + 4 per hand; OPFA: w/o PC's visual 4 (``vis
 codes per hand (8 each). :func:`code_targets` / :class:`BridgeTargets` give the (B, N) indices from the model's
 ``tokenize``.
 
-Only the bridge rows of the input embedding train (:func:`mask_embedding_rows`; the module also keeps them out of
-weight decay's reach, see ``VLAModule.configure_optimizers``); the rows are ids [len(tokenizer) - N,
+Only the bridge rows of the input embedding train (:func:`zero_frozen_rows_` on the gradient the optimiser is
+about to read, ``VLAModule.on_before_optimizer_step``; the module also keeps the matrix out of weight decay's
+reach, see ``VLAModule.param_groups``); the rows are ids [len(tokenizer) - N,
 len(tokenizer)): the tokens are added last, and the embedding is never resized (151,936 rows exceed Qwen's
 tokenizer).
 """
@@ -34,7 +35,7 @@ from torch import Tensor, nn
 from gala_exp.models import methods
 
 __all__ = ["BRIDGE_HEAD_MODES", "BridgeHeads", "BridgeSpec", "BridgeStream", "BridgeTargets", "CodeHistogram",
-           "add_bridge_tokens", "bridge_spec", "bridge_token_names", "code_targets", "mask_embedding_rows"]
+           "add_bridge_tokens", "bridge_spec", "bridge_token_names", "code_targets", "zero_frozen_rows_"]
 
 BRIDGE_HEAD_MODES = ("per_codebook", "single")
 _HANDS = ("left", "right")
@@ -298,17 +299,28 @@ def add_bridge_tokens(tokenizer, n: int) -> tuple[int, int]:
     return start, end
 
 
-def mask_embedding_rows(weight: nn.Parameter, start: int, end: int):
-    """Zero the gradient of every row of ``weight`` (V, D) outside [start, end); -> the hook handle."""
-    if not 0 <= start < end <= weight.shape[0]:
-        raise ValueError(f"bridge rows [{start}, {end}) do not fit an embedding of {weight.shape[0]} rows")
-    keep = torch.zeros(weight.shape[0], 1, dtype=torch.bool)
-    keep[start:end] = True
+def zero_frozen_rows_(grad: Tensor, start: int, end: int, shape: tuple[int, int], flat_offset: int = 0) -> Tensor:
+    """In place: zero the gradient of every row of a (V, D) embedding outside the bridge rows [start, end).
 
-    def hook(grad: Tensor) -> Tensor:
-        return torch.where(keep.to(grad.device), grad, torch.zeros((), dtype=grad.dtype, device=grad.device))
-
-    return weight.register_hook(hook)
+    ``grad`` is the full (V, D) gradient (one process, DDP: the all-reduced gradient the optimiser reads), or a
+    1-D slice of the row-major flattened (V, D) gradient whose first entry is flat index ``flat_offset`` (FSDP's
+    sharded view of an original parameter, ``use_orig_params``; an empty slice on a rank without it). Applied to the
+    gradient right before the optimiser step, so it holds whichever way the strategy wraps the parameter."""
+    V, D = (int(x) for x in shape)
+    if not 0 <= start < end <= V:
+        raise ValueError(f"bridge rows [{start}, {end}) do not fit an embedding of {V} rows")
+    if tuple(grad.shape) == (V, D):
+        grad[:start].zero_()
+        grad[end:].zero_()
+        return grad
+    if grad.ndim == 1 and 0 <= flat_offset and flat_offset + grad.numel() <= V * D:
+        lo = min(max(start * D - flat_offset, 0), grad.numel())
+        hi = min(max(end * D - flat_offset, lo), grad.numel())
+        grad[:lo].zero_()
+        grad[hi:].zero_()
+        return grad
+    raise ValueError(f"cannot map a gradient of shape {tuple(grad.shape)} (flat offset {flat_offset}) onto the rows "
+                     f"of a ({V}, {D}) embedding; refusing to let every embedding row train")
 
 
 def _head(dim: int, hidden: int, codes: int) -> nn.Sequential:

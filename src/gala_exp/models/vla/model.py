@@ -38,7 +38,7 @@ from torch import Tensor, nn
 from gala_exp.models.factory import StateDictMismatchError
 from gala_exp.models.vla.action_head import FlowMatchingActionHead
 from gala_exp.models.vla.backbone import QwenVLBackbone, plain
-from gala_exp.models.vla.bridge import BridgeHeads, BridgeSpec, mask_embedding_rows
+from gala_exp.models.vla.bridge import BridgeHeads, BridgeSpec, zero_frozen_rows_
 
 __all__ = ["BRIDGE_PREFIX", "CHECKPOINT_FORMAT", "MODEL_TYPE", "GalaVLA", "read_state_dir", "write_state_dir"]
 
@@ -61,7 +61,9 @@ class GalaVLA(nn.Module):
         action_head: :class:`~.action_head.FlowMatchingActionHead` with ``backbone_embedding_dim`` = D.
         bridge: the :class:`~.bridge.BridgeSpec` (N tokens, their streams).
         bridge_rows: ids [start, end) of the bridge tokens (end - start = N), or None (no gradient mask: a layout
-            built without a tokenizer, e.g. on the meta device).
+            built without a tokenizer, e.g. on the meta device). The mask is :meth:`mask_frozen_embedding_grad`,
+            applied to the gradient before each optimiser step (not a hook on the parameter, which FSDP's
+            flattened parameters may bypass).
         bridge_head: ``per_codebook`` | ``single`` (:class:`~.bridge.BridgeHeads`); single_codebook_size: its K.
         tune_all_llm_embedding: train every embedding row, not only the bridge rows.
         tune_action_head: the action model trains (Table VII: yes).
@@ -86,7 +88,6 @@ class GalaVLA(nn.Module):
         self.tune_all_llm_embedding = tune_all_llm_embedding
         self.metadata = plain(dict(metadata or {}))
         self.bridge_rows = None
-        self._hook = None
         if bridge_rows is not None:
             start, end = (int(x) for x in bridge_rows)
             if end - start != bridge.num_tokens:
@@ -98,12 +99,20 @@ class GalaVLA(nn.Module):
             self.bridge_rows = (start, end)
             emb = self.embedding_weight
             emb.requires_grad_(True)  # Table VII: the bridge embedding trains, even with a frozen LLM
-            if not tune_all_llm_embedding:
-                self._hook = mask_embedding_rows(emb, start, end)
 
     @property
     def embedding_weight(self) -> nn.Parameter:
         return self.backbone.eagle_model.get_input_embeddings().weight
+
+    def mask_frozen_embedding_grad(self, flat_offset: int = 0) -> None:
+        """Zero the embedding gradient outside the bridge rows (:func:`~.bridge.zero_frozen_rows_`) unless every
+        row trains; call it between backward and the optimiser step (``VLAModule.on_before_optimizer_step``).
+        ``flat_offset``: where a sharded 1-D view of the gradient starts in the flattened matrix (FSDP)."""
+        emb = self.embedding_weight
+        if self.bridge_rows is None or self.tune_all_llm_embedding or emb.grad is None:
+            return
+        zero_frozen_rows_(emb.grad, *self.bridge_rows, (self.backbone.vocab_rows, self.backbone.hidden_size),
+                          flat_offset)
 
     @property
     def num_bridge_tokens(self) -> int:

@@ -20,7 +20,8 @@ the weights only). Trainable (Table VII): the LLM, the multimodal projector (the
 Table VII "Yes" — the released code freezes the whole vision tower, merger included), the action model, the
 image-type embedding, the bridge embedding rows and the bridge heads; frozen: the vision blocks and the stage-1
 tokenizer. The embedding matrix goes to a no-weight-decay group when only the bridge rows train (AdamW's decay
-would otherwise move the frozen rows).
+would otherwise move the frozen rows), and its gradient outside the bridge rows is zeroed right before each
+optimiser step (:meth:`VLAModule.on_before_optimizer_step`).
 """
 
 from __future__ import annotations
@@ -46,6 +47,22 @@ log = logging.getLogger(__name__)
 
 #: Table VII: action 1.0, bridge 0.1.
 DEFAULT_LOSS_WEIGHTS = {"action": 1.0, "bridge": 0.1}
+
+
+def _sharded_view_offset(root: nn.Module, param: nn.Parameter) -> int:
+    """Where FSDP's (``use_orig_params=True``, Lightning's default) sharded 1-D view of ``param`` starts in the
+    flattened parameter: its flat parameter's ``_shard_param_infos`` (torch's FSDP internals). Not exercised
+    without an accelerator: CPU tests cover the full-gradient path and the flat-slice arithmetic."""
+    from torch.distributed.fsdp import FullyShardedDataParallel
+
+    for m in root.modules():
+        if isinstance(m, FullyShardedDataParallel):
+            flat = getattr(getattr(m, "_handle", None), "flat_param", None)
+            for p, info in zip(getattr(flat, "_params", None) or (), getattr(flat, "_shard_param_infos", ())):
+                if p is param:
+                    return int(info.intra_param_start_idx or 0)
+    raise ValueError("the embedding's gradient is not the full matrix and no FSDP flat parameter holds it; cannot "
+                     "mask the frozen embedding rows (use_orig_params=True is needed)")
 
 
 class VLAModule(pl.LightningModule):
@@ -262,6 +279,18 @@ class VLAModule(pl.LightningModule):
             return [{"params": params}]
         rest = [p for p in params if p is not emb]
         return [{"params": rest}, {"params": [emb], "weight_decay": 0.0}]
+
+    def on_before_optimizer_step(self, optimizer) -> None:
+        """Only the bridge rows of the embedding train: their gradient is masked here, after backward (and DDP's
+        all-reduce, or FSDP's reduce-scatter) and before gradient clipping and the step, on the tensor the
+        optimiser reads, so it holds for every strategy (docs/design.md §10)."""
+        emb = self.model.embedding_weight
+        grad = emb.grad
+        if grad is None or self.model.bridge_rows is None or self.model.tune_all_llm_embedding:
+            return
+        full = (self.model.backbone.vocab_rows, self.model.backbone.hidden_size)
+        offset = 0 if tuple(grad.shape) == full else _sharded_view_offset(self.trainer.strategy.model, emb)
+        self.model.mask_frozen_embedding_grad(offset)
 
     def configure_optimizers(self):
         if self._optimizer_factory is None:
