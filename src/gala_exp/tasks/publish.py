@@ -37,7 +37,7 @@ from gala_exp.zoo.card import CONTRACT_KEYS, freeze, thaw
 log = logging.getLogger(__name__)
 
 __all__ = ["FINGERPRINT_BATCHES", "data_contract", "entry_config", "fingerprint_pool", "main", "publish",
-           "stage2_record", "write_fingerprint"]
+           "stage2_record", "text_tokenizer_record", "write_fingerprint"]
 
 #: Validation batches the fingerprint's samples are chosen from (gala_exp.zoo.fingerprint.make).
 FINGERPRINT_BATCHES = 2
@@ -152,13 +152,36 @@ def _stage1_record(node: Any) -> dict[str, Any] | None:
     return {"source": target, "sha256": None, "steps": None, "code_version": None}
 
 
+def text_tokenizer_record(tokenizer_node: Any) -> dict[str, Any]:
+    """The text tokenizer a stage-2 model reads, by digest: the pinned tiny BPE's shipped file, or the local model
+    directory's ``tokenizer.json`` (None where the directory has none)."""
+    import hashlib
+
+    from gala_exp.models.vla import tokenizer as tk
+    from gala_exp.models.vla.backbone import resolve_model_dir
+
+    node = dict(tokenizer_node or {})
+    if not node.get("pretrained", True):
+        size = int(node.get("vocab_size", 768))
+        if size != 768:
+            return {"source": f"tiny_bpe (vocab_size {size}, trained on load)", "sha256": None}
+        return {"source": f"gala_exp/models/vla/{tk.TINY_BPE_FILE.name}", "sha256": tk.TINY_BPE_SHA256}
+    root = resolve_model_dir(node.get("path"))
+    file = None if root is None else root / "tokenizer.json"
+    if file is None or not file.is_file():
+        return {"source": str(root), "sha256": None}
+    return {"source": str(file), "sha256": hashlib.sha256(file.read_bytes()).hexdigest()}
+
+
 def stage2_record(model_cfg: DictConfig, model: Any) -> dict[str, Any]:
     """What a stage-2 card records beside its data contract: the frozen stage-1 tokenizer (and the separate visual
-    one) by digest and step count (Table VII's 35,000 for the paper's), the bridge streams, and each embodiment's
-    head slot. The normalisation statistics are in ``config.resolved.metadata`` (they build into the model)."""
+    one) by digest and step count (Table VII's 35,000 for the paper's), the text tokenizer by digest, the bridge
+    streams, and each embodiment's head slot. The normalisation statistics are in ``config.resolved.metadata``
+    (they build into the model)."""
     node = OmegaConf.to_container(model_cfg, resolve=True)
     meta = dict(model.model.metadata or {})
     return {"tokenizer": _stage1_record(node.get("stage1")), "visual_tokenizer": _stage1_record(node.get("visual_stage1")),
+            "text_tokenizer": text_tokenizer_record(node.get("tokenizer")),
             "bridge_streams": model.spec.to_list(),
             "embodiment_ids": {k: int(v["embodiment_id"]) for k, v in meta.items()}}
 

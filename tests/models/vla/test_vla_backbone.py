@@ -56,7 +56,7 @@ def backbone(tok):
 def test_tiny_tokenizer_is_deterministic_and_has_qwens_special_tokens(tok):
     from gala_exp.models.vla import tokenizer as tmod
 
-    tmod._tiny_tokenizer_json.cache_clear()
+    tmod._pinned_tokenizer_json.cache_clear()  # read the shipped file again
     again = tiny_tokenizer()
     assert again.backend_tokenizer.to_str() == tok.backend_tokenizer.to_str()
     for t in QWEN_SPECIAL_TOKENS:

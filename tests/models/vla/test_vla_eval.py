@@ -155,6 +155,10 @@ def test_a_vla_zoo_entry_round_trips_with_its_statistics(trained, tmp_path, one_
     assert record["tokenizer"] == {"source": "zoo:gala.mini", "sha256": gala.weights.sha256,
                                    "steps": gala.data["steps"], "code_version": gala.code_version}
     assert record["embodiment_ids"] == {"gr1_fourier": 24} and record["visual_tokenizer"] is None
+    from gala_exp.models.vla.tokenizer import TINY_BPE_SHA256
+
+    assert record["text_tokenizer"] == {"source": "gala_exp/models/vla/tiny_bpe_768.json", "sha256": TINY_BPE_SHA256}
+    assert c.data["stage2"]["text_tokenizer"]["sha256"] == TINY_BPE_SHA256  # on the card
     loaded = zoo.load(c.name, zoo_dir=tmp_path)
     assert loaded.model.metadata == module.model.metadata
     for k, v in module.state_dict().items():

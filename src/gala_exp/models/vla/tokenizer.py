@@ -1,8 +1,10 @@
 """Text tokenizers for the stage-2 VLA; nothing is ever downloaded (docs/design.md §10).
 
-- Tiny default (:func:`tiny_tokenizer`): a byte-level BPE trained here, in about a second, on a fixed built-in
-  corpus of manipulation instructions, with Qwen2.5-VL's special tokens and a chat template in Qwen's format.
-  Deterministic: the same vocabulary on every machine.
+- Tiny default (:func:`tiny_tokenizer`): a byte-level BPE of a fixed built-in corpus of manipulation instructions,
+  with Qwen2.5-VL's special tokens and a chat template in Qwen's format. The default (768 entries asked, 510 made)
+  is *pinned*: read from the shipped ``tiny_bpe_768.json`` (sha256 :data:`TINY_BPE_SHA256`, checked on load; the
+  VLA cards record it), so a ``tokenizers`` release that trains differently cannot change what ``gala_vla.mini``
+  reads. The file is what ``tokenizers`` 0.23 trains from :func:`_corpus`; other sizes are still trained here.
 - Real runs (:func:`load_tokenizer` with a path): the tokenizer files of the local model directory
   (``tokenizer.json`` / ``tokenizer_config.json``), read with ``local_files_only``.
 
@@ -14,14 +16,16 @@ with ``<|image_pad|>`` expanded to the image's merged-token count, and an option
 from __future__ import annotations
 
 import functools
+import hashlib
 import itertools
 import os
 from collections.abc import Sequence
+from pathlib import Path
 
 from torch import Tensor
 
-__all__ = ["IMAGE_PAD", "QWEN_SPECIAL_TOKENS", "TINY_CHAT_TEMPLATE", "chat_prompts", "encode_prompts",
-           "load_tokenizer", "special_token_ids", "tiny_tokenizer"]
+__all__ = ["IMAGE_PAD", "QWEN_SPECIAL_TOKENS", "TINY_BPE_FILE", "TINY_BPE_SHA256", "TINY_CHAT_TEMPLATE",
+           "chat_prompts", "encode_prompts", "load_tokenizer", "special_token_ids", "tiny_tokenizer"]
 
 IMAGE_PAD = "<|image_pad|>"
 #: Qwen2.5-VL's control tokens the prompts use (the pad token first).
@@ -64,8 +68,28 @@ def _corpus() -> list[str]:
     return [SYSTEM_PROMPT, *lines, "0123456789 user assistant system"]
 
 
-@functools.lru_cache(maxsize=4)
+#: The pinned tiny BPE (the default vocab_size): the tokenizer.json ``gala_vla.mini`` was trained with.
+TINY_BPE_FILE = Path(__file__).with_name("tiny_bpe_768.json")
+TINY_BPE_SHA256 = "6f641a4fd2fe8de5659a43dbbb38412551b7539fc6ba3f07f156bdbc219e5842"
+_PINNED_VOCAB_SIZE = 768
+
+
+@functools.lru_cache(maxsize=1)
+def _pinned_tokenizer_json() -> str:
+    data = TINY_BPE_FILE.read_bytes()
+    digest = hashlib.sha256(data).hexdigest()
+    if digest != TINY_BPE_SHA256:
+        raise ValueError(f"{TINY_BPE_FILE} has sha256 {digest}, not the pinned {TINY_BPE_SHA256}: the tiny "
+                         "tokenizer's ids would differ from the ones the stage-2 models were trained on")
+    return data.decode("utf-8")
+
+
 def _tiny_tokenizer_json(vocab_size: int) -> str:
+    return _pinned_tokenizer_json() if vocab_size == _PINNED_VOCAB_SIZE else _trained_tokenizer_json(vocab_size)
+
+
+@functools.lru_cache(maxsize=4)
+def _trained_tokenizer_json(vocab_size: int) -> str:
     from tokenizers import Tokenizer, decoders, models, pre_tokenizers, trainers
 
     tok = Tokenizer(models.BPE())
@@ -78,8 +102,8 @@ def _tiny_tokenizer_json(vocab_size: int) -> str:
 
 
 def tiny_tokenizer(vocab_size: int = 768):
-    """A fresh ``PreTrainedTokenizerFast``: byte-level BPE of ``vocab_size`` entries (256 bytes + merges + the 7
-    special tokens), pad ``<|endoftext|>``, left padding, Qwen-format chat template. Each call returns a new
+    """A fresh ``PreTrainedTokenizerFast``: byte-level BPE of up to ``vocab_size`` entries (256 bytes + merges + the 7
+    special tokens; 768, the default, is the pinned file), pad ``<|endoftext|>``, left padding, Qwen-format chat template. Each call returns a new
     object (adding bridge tokens to one does not change another)."""
     from tokenizers import AddedToken, Tokenizer
     from transformers import PreTrainedTokenizerFast
