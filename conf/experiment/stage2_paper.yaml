@@ -4,7 +4,11 @@
 # 1.0 + bridge 0.1, FlashAttention-2 (SDPA with a log line where it is not installed), FSDP without activation
 # checkpointing (4.83B parameters with fp32 AdamW state are ~77 GB: plain DDP cannot hold them per GPU).
 #   python run.py experiment=stage2_paper model.backbone.path=/path/to/Qwen2.5-VL-3B-Instruct \
-#       model.stage1._target_=gala_exp.sources.load_stage1 +model.stage1.source=<35k-step stage-1 checkpoint>
+#       model.stage1.source=<the stage-1 run>/checkpoints/step0035000.ckpt
+# The stage-1 tokenizer has no default here (Table VII: the 35,000-step checkpoint of experiment=stage1_paper):
+# without model.stage1.source the run stops, naming that key. Its step count (the checkpoint's global_step, or a
+# zoo card's data.steps for model.stage1.source=zoo:<name>) must be 35,000: another count is refused unless
+# model.stage1.expect_steps=null.
 # Readings (Table VII is silent): bf16-mixed, AdamW with weight decay 1e-5, constant learning rate, no warmup.
 # Precision: the weights load in fp32 and Lightning's bf16-mixed runs the forward under bf16 autocast; with FSDP the
 # same setting is FSDP mixed precision (bf16 compute) over the fp32 sharded parameters, so the optimiser updates
@@ -14,6 +18,7 @@ defaults:
   - override /model: vla
   - override /model/backbone: qwen2_5_vl_3b
   - override /model/action_head: released
+  - override /model/tokenizer: null     # no zoo entry: the stage-1 checkpoint below, given explicitly
   - override /stage: stage2
   - override /trainer: paper_8gpu
   - override /callbacks: none
@@ -27,6 +32,11 @@ data:
       image_size: [224, 224]
       num_views: 2
 model:
+  stage1:                                 # the frozen stage-1 tokenizer (Table VII: its 35,000-step checkpoint)
+    _target_: gala_exp.sources.load_stage1
+    source: ???                           # required: a stage-1 Lightning checkpoint (or zoo:<name>)
+    expect_steps: 35000                   # Table VII; a different recorded count is refused (null: no check)
+  visual_stage1: null                     # GALA has its own visual codes
   backbone:
     attn_implementation: flash_attention_2  # Table VII (falls back to SDPA with a log line)
     dtype: float32                        # fp32 master weights; bf16-mixed computes in bf16 (in bf16 storage

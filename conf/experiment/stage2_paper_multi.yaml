@@ -5,6 +5,7 @@
 # need one normaliser each (this version normalises one embodiment's actions), action-free sources (human video,
 # App. F's co-training) add the bridge loss only.
 #   python run.py experiment=stage2_paper_multi model.backbone.path=/path/to/Qwen2.5-VL-3B-Instruct \
+#       model.stage1.source=<the stage-1 run>/checkpoints/step0035000.ckpt \
 #       +data.sources.human_video='{embodiment: human_hand, root: /data/egodex_lerobot, cameras: {observation.images.ego: 0}}'
 defaults:
   - stage2_paper
