@@ -26,6 +26,8 @@ task_name: stage2_paper
 data:
   batch_size: ${stage.batch_size}         # Table VII: per-GPU batch size 32
   image_size: [256, 256]                  # RoboCasa's recorded ego view; the GR-1 transform crops and resizes to 224
+  denoised_fraction: ${stage.denoised_fraction}    # App. E-b: the 0.1% denoised split beside the 1% one
+  eval_samples: ${stage.validation_samples}        # App. E-b: each evaluation 10 x 32 samples, over all ranks
   stage2:
     video: {}
     stage1_input:                         # the stage-1 tokenizer's contract (Table VI: 224 x 224 views)
@@ -43,6 +45,7 @@ model:
                                           # 0.02 + 5e-5 == 0.02: AdamW at lr 5e-5 would not move most weights)
   optimizer:
     lr: 5.0e-5                            # Table VII
+  denoised_validation_every: ${stage.denoised_validation_every}  # App. E-b: the 4-step inference every 10,000 steps
   loss_weights:
     action: 1.0                           # Table VII
     bridge: 0.1                           # Table VII
@@ -56,7 +59,7 @@ trainer:
                                           # (Table VII: FSDP activation checkpointing disabled)
   val_check_interval: ${stage.validation_every}
   check_val_every_n_epoch: null
-  limit_val_batches: ${stage.validation_batches}
+  limit_val_batches: 1.0                  # every batch of data.eval_samples (limit_val_batches would count per rank)
 callbacks:
   model_checkpoint:
     _target_: pytorch_lightning.callbacks.ModelCheckpoint

@@ -39,6 +39,8 @@ metadata: null                         # normalisation statistics per embodiment
 denoised_validation: true              # validation also runs the 4-step inference: val/denoised_action_mse beside
                                        # the mean-action and copy-the-state baselines; bridge accuracy beside
                                        # the majority code and chance
+denoised_validation_every: null        # the inference only at validations whose step is a multiple of this
+                                       # (App. E-b: 10,000; experiment=stage2_paper); null: at every validation
 code_cache: null                       # a directory: each training pair's stage-1 codes computed once and kept
                                        # there, keyed by the tokenizer's digest (models/vla/code_cache.py); null:
                                        # computed for every batch (the robot clouds' resampling draws anew)

@@ -189,6 +189,10 @@ class GalaDataModule(pl.LightningDataModule):
         goal_offset_s: goal frame offset (0.8 s; `pairs`).
         stride, eval_stride: start-frame stride of the training / validation+test pair indices.
         val_fraction, min_val_episodes: `split_episodes` (stage 1/2).
+        denoised_fraction: stage 1/2: a further seeded share of each source's episodes as a "denoised" split
+            (App. E-b: 0.1%), the second validation loader; 0: none (validation is the one loader).
+        eval_samples: the samples one evaluation draws from each evaluation split, in total over the ranks (App.
+            E-b: 10 batches of 32 = 320); None: every pair.
         probe_fractions: `probe_split` train/val/test sizes (App. B's 43,580 / 7,008 / 6,884).
         point_scale: clouds in metres x this (10).
         pair_frame: "own" | "start" (docs/design.md §3; `clouds`).
@@ -248,6 +252,8 @@ class GalaDataModule(pl.LightningDataModule):
         eval_stride: int = 1,
         val_fraction: float = 0.01,
         min_val_episodes: int = 1,
+        denoised_fraction: float = 0.0,
+        eval_samples: int | None = None,
         probe_fractions: Sequence[float] = PROBE_SPLIT_SAMPLES,
         point_scale: float = 10.0,
         pair_frame: str = "own",
@@ -331,6 +337,11 @@ class GalaDataModule(pl.LightningDataModule):
         self.eval_stride = _int(eval_stride, "eval_stride")
         self.val_fraction = float(val_fraction)
         self.min_val_episodes = _int(min_val_episodes, "min_val_episodes")
+        self.denoised_fraction = float(denoised_fraction or 0.0)
+        if self.denoised_fraction > 0 and stage != "stage2":
+            raise ValueError(f"GalaDataModule: denoised_fraction is stage 2's denoised split (App. E-b); stage "
+                             f"{stage!r} has none, got {denoised_fraction!r}")
+        self.eval_samples = None if eval_samples is None else _int(eval_samples, "eval_samples")
         self.probe_fractions = tuple(float(f) for f in probe_fractions)
         self.point_scale = float(point_scale)
         if not self.point_scale > 0:
@@ -396,7 +407,9 @@ class GalaDataModule(pl.LightningDataModule):
 
     @property
     def split_names(self) -> tuple[str, ...]:
-        return ("train", "val", "test") if self.data_stage == "probe" else ("train", "val")
+        if self.data_stage == "probe":
+            return ("train", "val", "test")
+        return ("train", "val", "denoised") if self.denoised_fraction > 0 else ("train", "val")
 
     # ------------------------------------------------------------------------------------------------ setup
     def prepare_data(self) -> None:
@@ -506,8 +519,9 @@ class GalaDataModule(pl.LightningDataModule):
         if self.data_stage == "probe":
             return probe_split(source.table, self.probe_fractions, self.split_seed, goal_offset_s=self.goal_offset_s,
                                stride=self.stride)
-        out = split_episodes(source.table, self.val_fraction, self.split_seed, self.min_val_episodes)
-        return {"train": out["train"], "val": out["val"]}
+        out = split_episodes(source.table, self.val_fraction, self.split_seed, self.min_val_episodes,
+                             denoised_fraction=self.denoised_fraction)
+        return {k: out[k] for k in self.split_names}
 
     def _check_leaks(self) -> None:
         """No episode in two splits (the splitters guarantee it; this guards against future edits)."""
@@ -635,7 +649,8 @@ class GalaDataModule(pl.LightningDataModule):
         self._require_setup(split)
         world, rank = self._world()
         # A fixed seeded order: every pair once, batches mixing sources and episodes (see SequentialPairSampler).
-        return SequentialPairSampler(self.indices[split], num_replicas=world, rank=rank, shuffle_seed=self.split_seed)
+        return SequentialPairSampler(self.indices[split], num_replicas=world, rank=rank, shuffle_seed=self.split_seed,
+                                     max_total=self.eval_samples)
 
     def train_dataloader(self) -> DataLoader:
         loader = self._loader("train", self.train_sampler(), train=True)
@@ -643,8 +658,11 @@ class GalaDataModule(pl.LightningDataModule):
             loader.sampler.resume_at(self._train_epoch, self._train_batches * self.batch_size)
         return loader
 
-    def val_dataloader(self) -> DataLoader:
-        return self._loader("val", self.eval_sampler("val"), train=False)
+    def val_dataloader(self) -> DataLoader | list[DataLoader]:
+        """The validation split's loader; with a denoised split, ``[val, denoised]`` (dataloader_idx 0 and 1)."""
+        loaders = [self._loader(s, self.eval_sampler(s), train=False) for s in ("val", "denoised")
+                   if s in self.datasets]
+        return loaders[0] if len(loaders) == 1 else loaders
 
     def test_dataloader(self) -> DataLoader:
         """The probe's test split; stage 1/2 have none and test on the validation split."""

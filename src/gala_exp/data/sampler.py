@@ -256,6 +256,9 @@ class SequentialPairSampler(Sampler[int]):
     disjoint, cover every id, and differ in length by at most one. Nothing is padded, so a metric reduced across
     ranks sees each pair once; with `sync_dist` logging, a rank with one step fewer is the caller's to handle
     (pass `pad=True` to repeat the block's first ids up to `ceil(P/R)` instead, then deduplicate by identity).
+
+    `max_total` keeps the first `max_total` ids of that order before the ranks split them, so an evaluation sees
+    the same samples in total whatever the number of ranks (App. E-b's 10 batches of 32: `max_total=320`).
     """
 
     def __init__(
@@ -266,21 +269,25 @@ class SequentialPairSampler(Sampler[int]):
         rank: int | None = None,
         pad: bool = False,
         shuffle_seed: int | None = None,
+        max_total: int | None = None,
     ) -> None:
         where = "SequentialPairSampler"
         self.sources = _check_sources(sources, where)
         self.offsets = source_offsets(self.sources)
         self.num_replicas, self.rank = _resolve_ddp(num_replicas, rank, where)
-        total = int(self.offsets[-1])
-        if total == 0:
+        pairs = int(self.offsets[-1])
+        if pairs == 0:
             raise ValueError(f"{where}: the sources {[s.table.name for s in self.sources]} have no pairs")
+        if max_total is not None and int(max_total) < 1:
+            raise ValueError(f"{where}: max_total must be >= 1 or None, got {max_total!r}")
+        total = pairs if max_total is None else min(pairs, int(max_total))
         self.begin = self.rank * total // self.num_replicas
         self.end = (self.rank + 1) * total // self.num_replicas
         self.pad = bool(pad)
         self._len = math.ceil(total / self.num_replicas) if self.pad else self.end - self.begin
         self.shuffle_seed = None if shuffle_seed is None else int(shuffle_seed)
         self._order = (None if self.shuffle_seed is None else
-                       np.random.default_rng(self.shuffle_seed).permutation(total).astype(np.int64))
+                       np.random.default_rng(self.shuffle_seed).permutation(pairs).astype(np.int64))
 
     def indices(self) -> np.ndarray:
         """(len(self),) int64 global ids of this rank."""

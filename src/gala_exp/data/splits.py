@@ -42,20 +42,26 @@ def split_episodes(
     val_fraction: float = 0.01,
     seed: int = 42,
     min_val_episodes: int = 1,
+    denoised_fraction: float = 0.0,
 ) -> dict[str, np.ndarray]:
-    """Split one source's episodes into train and validation.
+    """Split one source's episodes into train and validation (and, with ``denoised_fraction``, a denoised split).
 
     `n_val = max(min_val_episodes, round_half_up(val_fraction * E))` episodes, chosen by a seeded shuffle, go to
-    validation; the rest to training.
+    validation; the rest to training. With `denoised_fraction` > 0 (App. E-b: "additionally sample 0.1% for
+    denoised validation"), the next `max(1, round_half_up(denoised_fraction * E))` episodes of the same shuffle
+    form the "denoised" split (*reading*: disjoint from both, counted in episodes as the 1% is); the validation
+    split is the same with or without it.
 
     Args:
         table: the source's episodes (E of them).
         val_fraction: fraction of episodes for validation, in [0, 1).
         seed: shuffle seed, >= 0 (42 in the paper).
         min_val_episodes: validation never has fewer episodes, >= 1 (the mini corpus asks for 2).
+        denoised_fraction: fraction of episodes for the denoised split, in [0, 1); 0: none.
 
     Returns:
-        {"train": (E - n_val,) int64, "val": (n_val,) int64} episode ids, each ascending.
+        {"train": (E - n_val,) int64, "val": (n_val,) int64} episode ids, each ascending; with a denoised split
+        also "denoised": (n_den,) int64, and train has E - n_val - n_den.
 
     Raises:
         ValueError: bad arguments, or too few episodes to keep at least one for training.
@@ -67,15 +73,22 @@ def split_episodes(
     if isinstance(min_val_episodes, bool) or not isinstance(min_val_episodes, (int, np.integer)) \
             or min_val_episodes < 1:
         raise ValueError(f"{where}: min_val_episodes must be an integer >= 1, got {min_val_episodes!r}")
+    if not (isinstance(denoised_fraction, (int, float, np.floating)) and 0.0 <= float(denoised_fraction) < 1.0):
+        raise ValueError(f"{where}: denoised_fraction must be in [0, 1), got {denoised_fraction!r}")
     n = table.num_episodes
     n_val = max(int(min_val_episodes), int(math.floor(float(val_fraction) * n + 0.5)))
-    if n_val >= n:
+    n_den = max(1, int(math.floor(float(denoised_fraction) * n + 0.5))) if denoised_fraction > 0 else 0
+    if n_val + n_den >= n:
         raise ValueError(
-            f"{where}: {n} episodes cannot give {n_val} validation episodes and keep one for training "
-            f"(val_fraction={val_fraction}, min_val_episodes={min_val_episodes})"
+            f"{where}: {n} episodes cannot give {n_val} validation and {n_den} denoised episodes and keep one for "
+            f"training (val_fraction={val_fraction}, min_val_episodes={min_val_episodes}, "
+            f"denoised_fraction={denoised_fraction})"
         )
     ids = _shuffled_ids(table, seed)
-    return {"val": np.sort(ids[:n_val]), "train": np.sort(ids[n_val:])}
+    out = {"val": np.sort(ids[:n_val]), "train": np.sort(ids[n_val + n_den:])}
+    if n_den:
+        out["denoised"] = np.sort(ids[n_val:n_val + n_den])
+    return out
 
 
 def probe_split(

@@ -84,6 +84,9 @@ class VLAModule(pl.LightningModule):
         metadata: normalisation statistics per embodiment (saved with :meth:`save_pretrained`).
         denoised_validation: also run the full inference on validation batches (module docstring of
             :meth:`_denoised_metrics`: ``val/denoised_action_mse`` beside its baselines).
+        denoised_validation_every: run it only at validations whose global step is a multiple of this (App. E-b:
+            10,000, with standard validation every 200); None: at every validation. With a second validation
+            loader (the datamodule's denoised split, dataloader_idx 1) the inference runs on that loader only.
         code_cache: a directory for the stage-1 codes per pair, keyed by the tokenizer's digest
             (:mod:`~.code_cache`); None computes them for every batch.
     """
@@ -97,9 +100,12 @@ class VLAModule(pl.LightningModule):
                  optimizer: Callable[..., torch.optim.Optimizer] | None = None,
                  scheduler: Callable[[torch.optim.Optimizer], Any] | None = None,
                  metadata: Mapping[str, Any] | None = None, denoised_validation: bool = True,
-                 code_cache: str | None = None) -> None:
+                 denoised_validation_every: int | None = None, code_cache: str | None = None) -> None:
         super().__init__()
         self.denoised_validation = bool(denoised_validation)
+        if denoised_validation_every is not None and int(denoised_validation_every) < 1:
+            raise ValueError(f"denoised_validation_every must be >= 1 or None, got {denoised_validation_every!r}")
+        self.denoised_validation_every = None if denoised_validation_every is None else int(denoised_validation_every)
         self._val_code_hist: CodeHistogram | None = None
         self.tokenizer = tokenizer if tokenizer is not None else tiny_tokenizer()
         self.bridge_targets = BridgeTargets(stage1, visual_stage1) if stage1 is not None else None
@@ -205,7 +211,8 @@ class VLAModule(pl.LightningModule):
         if train and not bool(torch.isfinite(terms["loss"].detach())):
             raise FloatingPointError(f"non-finite stage-2 loss at global step {self.global_step}: "
                                      f"action {float(terms['action'])}, bridge {float(terms['bridge'])}")
-        kw = {"on_step": train, "on_epoch": not train, "batch_size": B, "sync_dist": not train}
+        kw = {"on_step": train, "on_epoch": not train, "batch_size": B, "sync_dist": not train,
+              "add_dataloader_idx": False}  # the denoised split's loader logs other keys
         self.log(f"{stage}/loss", terms["loss"], prog_bar=True, **kw)
         self.log_dict({f"{stage}/{k}": v.float() for k, v in terms.items() if k != "loss"}, **kw)
         return terms["loss"]
@@ -213,16 +220,43 @@ class VLAModule(pl.LightningModule):
     def training_step(self, batch: Mapping[str, Any], batch_idx: int) -> Tensor:
         return self._step(batch, "train")
 
-    def validation_step(self, batch: Mapping[str, Any], batch_idx: int) -> Tensor:
+    def denoised_due(self) -> bool:
+        """Whether this validation runs the full inference (``denoised_validation_every``; never in the sanity
+        check when a cadence is set)."""
+        if not self.denoised_validation:
+            return False
+        every = self.denoised_validation_every
+        if every is None:
+            return True
+        trainer = self._trainer
+        if trainer is None:
+            return True
+        step = int(trainer.global_step)
+        return not trainer.sanity_checking and step > 0 and step % every == 0
+
+    def _separate_denoised_split(self) -> bool:
+        trainer = self._trainer
+        return trainer is not None and len(trainer.num_val_batches) > 1  # one entry per validation loader
+
+    def validation_step(self, batch: Mapping[str, Any], batch_idx: int, dataloader_idx: int = 0) -> Tensor | None:
+        """Loader 0 (the 1% split): the losses, bridge accuracy and its baselines; the denoised action error too
+        when there is no separate denoised split and it is due. Loader 1 (the 0.1% denoised split): the denoised
+        action error only, when due (:meth:`denoised_due`); other validations skip its batches."""
+        if dataloader_idx == 1:
+            if self.denoised_due():
+                self._denoised_metrics(batch, batch_idx, bridge_baselines=False)
+            return None
         if self.denoised_validation and "code_targets" not in batch:  # the frozen tokenizer runs once per batch
             batch = {**batch, "code_targets": self.code_targets(batch)}
         loss = self._step(batch, "val")
         if self.denoised_validation:
-            self._denoised_metrics(batch, batch_idx)
+            inference = self.denoised_due() and not self._separate_denoised_split()
+            self._denoised_metrics(batch, batch_idx, inference=inference)
         return loss
 
     @torch.no_grad()
-    def _denoised_metrics(self, batch: Mapping[str, Any], batch_idx: int) -> None:
+    def _denoised_metrics(self, batch: Mapping[str, Any], batch_idx: int, *, inference: bool = True,
+                          bridge_baselines: bool = True) -> None:
         """The full inference (``num_steps`` Euler steps from seeded noise) against the ground-truth chunk, in the
         normalised action space, with its baselines: the training mean action (0 there) and, where the batch has
         it, the copy-the-current-state chunk (``copy_action``). Also the bridge's majority-code baseline (per
@@ -231,7 +265,7 @@ class VLAModule(pl.LightningModule):
         has = batch.get("has_action", torch.ones(B, dtype=torch.bool, device=batch["state"].device))
         m = batch["action_mask"].bool() & has[:, None, None]
         n = m.sum()
-        if int(n) > 0:
+        if inference and int(n) > 0:
             g = torch.Generator(device=self.device).manual_seed(10_000 + batch_idx)  # same noise every epoch
             pred = self.predict_action(batch, generator=g).to(batch["action"].dtype)
             target = batch["action"]
@@ -239,11 +273,14 @@ class VLAModule(pl.LightningModule):
             def mse(x: Tensor) -> Tensor:
                 return torch.where(m, (x - target) ** 2, 0.0).sum() / n
 
-            kw = {"on_step": False, "on_epoch": True, "batch_size": int(n), "sync_dist": True}
+            kw = {"on_step": False, "on_epoch": True, "batch_size": int(n), "sync_dist": True,
+                  "add_dataloader_idx": False}
             self.log("val/denoised_action_mse", mse(pred), prog_bar=True, **kw)
             self.log("val/baseline_mean_action_mse", mse(torch.zeros_like(target)), **kw)
             if "copy_action" in batch:
                 self.log("val/baseline_copy_state_mse", mse(batch["copy_action"].to(target.dtype)), **kw)
+        if not bridge_baselines:
+            return
         if self._val_code_hist is None:
             self._val_code_hist = CodeHistogram(self.spec)
         self._val_code_hist.update(self.code_targets(batch))
