@@ -75,7 +75,9 @@ def test_one_expert_episode_through_the_protocol(plate_env):
     ex = ScriptedExpert()
     rec, _ = run_episode(plate_env, ex, task=plate_env.task, episode=0, seed=0, max_steps=720)
     assert ex.env is plate_env
-    assert rec.success and rec.steps < 400 and rec.steps % 16 == 0 or rec.success_step == rec.steps
+    # the bound holds in every case; the episode ends with the chunk (a multiple of 16) or at the success step
+    assert rec.success and rec.steps < 400, (rec.success, rec.steps)
+    assert rec.steps % 16 == 0 or rec.success_step == rec.steps, (rec.steps, rec.success_step)
     assert rec.success_step is not None and rec.success_step <= rec.steps
 
 
