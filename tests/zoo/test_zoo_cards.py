@@ -75,8 +75,9 @@ def test_card_metrics_reproduce(name, tmp_path, monkeypatch):
     monkeypatch.delenv("GALA_ZOO", raising=False)
     card = zoo.card(name, zoo_dir=REPO_ZOO)
     if card.data["dataset"] == "sim_demos" and not (REPO / "data" / "sim_demos").is_dir():
-        pytest.skip(f"{name} was trained on the embedded demonstrations: build them first with "
-                    "`python run.py experiment=make_sim_demos` (~11 min)")
+        # a failure, not a skip: a skipped re-measurement would leave the card's numbers unchecked in every run
+        pytest.fail(f"{name} was trained on the embedded demonstrations and {REPO / 'data' / 'sim_demos'} does not "
+                    "exist: build them first with `python run.py experiment=make_sim_demos` (~11 min), then rerun")
     problems = []
     for evaluator in sorted({m.evaluator for m in card.metrics}):
         assert evaluator in TOLERANCE, f"{name}: no stated tolerance for evaluator {evaluator!r}"
