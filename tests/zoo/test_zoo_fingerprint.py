@@ -174,3 +174,21 @@ def test_schema_version_1_cards_still_read_and_version_2_fields_need_version_2()
     bad = {**raw, "data": {**raw["data"], "contract": {"num_points": 256}}}
     with pytest.raises(zoo.CardError, match=r"data.contract lacks \['corpus'"):
         zoo.Card.from_dict(bad)
+
+
+@pytest.mark.parametrize("name", CARDS)
+def test_every_cards_contract_is_the_one_its_config_gives(name, tmp_path):
+    """The contract stored on each card equals the one computed from the config the card says built it (its
+    publishing overrides and its data overrides, composed now): a config change that would feed a published
+    model other data fails here, by key."""
+    c = zoo.card(name, zoo_dir=REPO_ZOO)
+    overrides = [*c.config.overrides, *c.data.get("overrides", ())]
+    cfg = compose_config(overrides, tmp_path=tmp_path)
+    assert cfg.data.get("_target_", "").endswith("GalaDataModule"), cfg.data.get("_target_")
+    got = data_contract(OmegaConf.to_container(cfg.data, resolve=True), corpus=c.data["dataset"])
+    assert not contract_differences(c.data["contract"], got), contract_differences(c.data["contract"], got)
+    assert got["num_points"] == cfg.data.num_points and got["sources"] == list(cfg.data.sources)  # not vacuous
+    # the control: one changed data value is a named difference
+    other = compose_config([*overrides, f"data.num_points={cfg.data.num_points * 2}"], tmp_path=tmp_path / "other")
+    changed = data_contract(OmegaConf.to_container(other.data, resolve=True), corpus=c.data["dataset"])
+    assert any("num_points" in d for d in contract_differences(c.data["contract"], changed))
