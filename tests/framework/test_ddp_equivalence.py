@@ -36,6 +36,9 @@ from gala_testing import compose_config
 pytestmark = [pytest.mark.filterwarnings("ignore::UserWarning"), pytest.mark.filterwarnings("ignore::DeprecationWarning")]
 
 B = 4          # per rank; the single process takes 2B
+PER_TENSOR_RTOL = 5e-4  # a tensor's largest gradient difference / its own largest gradient (measured worst:
+                        # 3.4e-5, a decoder bias)
+FLOOR = 1e-3   # tensors with gradients below FLOOR x the largest anywhere are compared at that scale
 S = 48         # view size
 N = 64         # points per hand
 
@@ -166,22 +169,28 @@ def test_two_processes_at_b_give_the_loss_and_gradients_of_one_at_2b(tmp_path):
     # every gradient (all-reduced by DDP: the same on both ranks) equals the 2B gradient
     assert ref["grads"].keys() == ranks[0]["grads"].keys() == ranks[1]["grads"].keys()
     assert len(ref["grads"]) > 20
-    # float tolerance: the two runs sum in a different order, so each difference is compared with the gradient's
-    # overall size (a tensor whose true gradient is ~0, e.g. a bias the loss is symmetric in, differs by rounding)
+    # float tolerance, per tensor: the two runs sum in a different order, so each tensor's difference is compared
+    # with that tensor's own size; a tensor whose true gradient is ~0 (a bias the loss is symmetric in) differs by
+    # rounding only, so its scale is floored at FLOOR x the largest gradient anywhere
     overall = max(float(g.abs().max()) for g in ref["grads"].values())
     worst = {}
     for name, g in ref["grads"].items():
         torch.testing.assert_close(ranks[0]["grads"][name], ranks[1]["grads"][name], rtol=0, atol=0)
-        worst[name] = float((ranks[0]["grads"][name] - g).abs().max()) / overall
-    print("worst gradient differences / largest gradient:", sorted(worst.items(), key=lambda kv: -kv[1])[:3])
-    # measured: 2.1e-6 (the point decoder's last layer), 50x inside the bound
-    assert max(worst.values()) < 1e-4, sorted(worst.items(), key=lambda kv: -kv[1])[:3]
+        scale = max(float(g.abs().max()), FLOOR * overall)
+        worst[name] = float((ranks[0]["grads"][name] - g).abs().max()) / scale
+    print("worst gradient differences / the tensor's largest gradient:",
+          sorted(worst.items(), key=lambda kv: -kv[1])[:3])
+    assert max(worst.values()) < PER_TENSOR_RTOL, sorted(worst.items(), key=lambda kv: -kv[1])[:3]
     # the bound separates rounding from another objective: one rank's half alone moves the gradient by far more
     half = tmp_path / "half"
     half.mkdir()
     _trainer(1, half).fit(_model(False, tmp_path), _loader(data[0::2], B))
     alone = torch.load(half / "fit_rank0_of1.pt")["grads"]
     assert max(float((alone[k] - g).abs().max()) for k, g in ref["grads"].items()) / overall > 1e-2
+    # per tensor: with half the data, many tensors move 100x past the per-tensor bound
+    moved = [float((alone[k] - g).abs().max()) / max(float(g.abs().max()), FLOOR * overall) > 100 * PER_TENSOR_RTOL
+             for k, g in ref["grads"].items()]
+    assert sum(moved) > 0.25 * len(moved), (sum(moved), len(moved))
 
 
 def test_codebook_restarts_and_data_init_agree_across_ranks(tmp_path):
