@@ -32,6 +32,11 @@ def module(tmp_path_factory):
     return m
 
 
+def _fit_data() -> np.ndarray:
+    """The actions the fixture's normaliser was fitted on (the same draw)."""
+    return np.random.default_rng(0).normal(size=(200, 29)) * 0.3 + 0.5
+
+
 def obs(seed=0, size=128):
     g = np.random.default_rng(seed)
     o = {f"state.{k}": g.normal(size=d) * 0.2 for k, d in KEYS}
@@ -184,3 +189,30 @@ def test_a_relative_model_adds_the_current_joints(module):
     for k, d in KEYS:
         want = o[f"state.{k}"][None, :] + policy.normalizer.mean[k][None, :]
         np.testing.assert_allclose(a[f"action.{k}"], np.broadcast_to(want, (16, d)), atol=1e-5)
+
+
+def test_every_key_is_denormalised_with_its_own_columns_statistics(module):
+    """Against numpy: a model output whose every column holds a different value, de-normalised, equals
+    output * std + mean of that column of the fitting data (population std), key by key in the metadata's order;
+    swapping two keys' statistics (e.g. left and right arm) would fail."""
+    data = _fit_data()
+    mean, std = data.mean(0), data.std(0)
+    out = torch.zeros(2, 16, 128)
+    out[:, :, :29] = (torch.arange(29, dtype=torch.float32) * 0.1 - 1.4)[None, None] \
+        + torch.arange(16, dtype=torch.float32)[None, :, None] * 0.01 + torch.tensor([0.0, 0.5])[:, None, None]
+    policy = VLAPolicy(module)
+    policy.module = type("Fixed", (), {"predict_action": lambda self, b, **kw: out[: len(b["language"])],
+                                       "eval": lambda self: self})()
+    batched = {k: (np.stack([obs(0)[k], obs(1)[k]])[:, None] if not isinstance(obs(0)[k], str)
+                   else [obs(0)[k], obs(1)[k]]) for k in obs(0)}
+    got = policy.get_action(batched)
+    assert set(got) == {f"action.{k}" for k, _ in KEYS}
+    off = 0
+    for k, d in KEYS:
+        want = out[:, :, off:off + d].double().numpy() * std[off:off + d] + mean[off:off + d]
+        assert got[f"action.{k}"].shape == (2, 16, d)
+        assert np.allclose(got[f"action.{k}"], want, atol=1e-5), k
+        off += d
+    # the check can fail: the left arm's columns de-normalised with the right arm's statistics differ
+    right = out[:, :, 13:20].double().numpy() * std[0:7] + mean[0:7]
+    assert not np.allclose(got["action.left_arm"], right, atol=1e-3)
