@@ -68,7 +68,7 @@ def test_offline_evaluator_against_brute_force_baselines(trained, tmp_path, one_
         if i >= 2:
             break
         b = dm.make_geometry(raw, train=False)
-        m = b["action_mask"]
+        m = b["action_mask"] & b["has_action"][:, None, None]
         sq_mean += float((b["action"][m] ** 2).sum())
         sq_copy += float(((b["copy_action"] - b["action"])[m] ** 2).sum())
         pred = module.predict_action(b, generator=torch.Generator().manual_seed(10_000 + i))
@@ -238,3 +238,103 @@ def test_publishing_a_finished_run_checks_its_recipe(tmp_path):
     (run / "metrics.json").write_text(json.dumps({**record, "git_sha": "a" * 40 + "-dirty"}))
     with pytest.raises(ValueError, match="not a clean commit"):
         finished_run(str(ckpt), cfg)
+
+
+class _Recorded(torch.nn.Module):
+    """A stand-in VLA for the offline evaluator: its predictions are a fixed function of the batch plus seeded
+    noise, its bridge codes are constructed, and it saves both, so the metrics can be recomputed in numpy from what
+    it saved. Its bridge head answers the code at even token positions and the next code at odd ones."""
+
+    def __init__(self, metadata, spec):
+        super().__init__()
+        from types import SimpleNamespace
+
+        self.model = SimpleNamespace(metadata=metadata, infer=self._infer, bridge_ce_predictors=self._bridge)
+        self.spec, self.bridge_targets, self.device = spec, object(), torch.device("cpu")
+        self.saved, self._codes, self._batches = [], None, 0
+
+    def predict_action(self, *a, **kw):  # the evaluator only checks it exists
+        raise AssertionError("the evaluator runs one infer() per batch")
+
+    def backbone_inputs(self, b):
+        return b
+
+    def _infer(self, b, *, state, state_mask, embodiment_id, generator, num_steps):
+        noise = torch.randn(b["action"].shape, generator=generator)
+        pred = 0.5 * b["action"] + 0.3 * noise
+        self.saved.append({k: (v.numpy().copy() if torch.is_tensor(v) else v) for k, v in {
+            "pred": pred, "action": b["action"], "mask": b["action_mask"], "has_action": b["has_action"],
+            "copy": b["copy_action"]}.items()})
+        return pred, {"bridge_hidden": torch.zeros(pred.shape[0], self.spec.num_tokens, 1)}
+
+    def code_targets(self, b):
+        B, N = b["state"].shape[0], self.spec.num_tokens
+        i = self._batches
+        self._batches += 1
+        sizes = torch.tensor([s.codebook_size for s in self.spec.streams for _ in range(s.num_tokens)])
+        row = torch.arange(B)[:, None] + 4 * i
+        codes = (row * 3 + torch.arange(N)[None] * 5) % 3 + (row % 2)  # codes 0..3, two positions' worth each
+        codes = torch.minimum(codes, sizes - 1)
+        codes[(row + torch.arange(N)[None]) % 7 == 0] = -1  # some absent
+        self.saved[-1]["codes"] = codes.numpy().copy()
+        return codes
+
+    def _bridge(self, hidden, codes):
+        valid = codes >= 0
+        pos = torch.arange(codes.shape[1])[None].expand_as(codes)
+        right = valid & (pos % 2 == 0)
+        return {"accuracy": right.sum() / valid.sum().clamp(min=1), "count": valid.sum()}
+
+
+def test_offline_metrics_recomputed_in_numpy_from_saved_predictions(trained, tmp_path, monkeypatch):
+    """Independent of the model and of the evaluator's code: a stand-in saves its predictions and the batches'
+    targets, masks and codes; numpy recomputes every metric. Two samples per batch have no actions (has_action
+    false): they must count nowhere in the action metrics."""
+    from gala_exp.data.datamodule import GalaDataModule
+    from gala_exp.models.vla.bridge import BridgeSpec
+
+    module, cfg = trained
+    original = GalaDataModule.make_geometry
+
+    def fewer_actions(self, batch, *, train):
+        b = original(self, batch, train=train)
+        b["has_action"] = b["has_action"].clone()
+        b["has_action"][::2] = False
+        return b
+
+    monkeypatch.setattr(GalaDataModule, "make_geometry", fewer_actions)
+    spec = BridgeSpec.from_list([{"name": "visual", "num_tokens": 4, "codebook_size": 16},
+                                 {"name": "geometric", "num_tokens": 4, "codebook_size": 8}])
+    stub = _Recorded(module.model.metadata, spec)
+    out = VLAOfflineEvaluator(max_batches=3, figure_samples=0)(model=stub, cfg=cfg)
+    saved = stub.saved
+    assert len(saved) == 3 and all(not s["has_action"].all() and s["has_action"].any() for s in saved)
+    m = np.concatenate([s["mask"] & s["has_action"][:, None, None] for s in saved])
+    pred, act, copy = (np.concatenate([s[k] for s in saved]).astype(np.float64) for k in ("pred", "action", "copy"))
+    n = m.sum()
+    assert out["action_entries"] == n < np.concatenate([s["mask"] for s in saved]).sum()
+    assert out["denoised_action_mse"] == pytest.approx(((pred - act) ** 2)[m].sum() / n, rel=1e-6)
+    assert out["baseline_mean_action_mse"] == pytest.approx((act ** 2)[m].sum() / n, rel=1e-6)
+    assert out["baseline_copy_state_mse"] == pytest.approx(((copy - act) ** 2)[m].sum() / n, rel=1e-6)
+    # per key, in radians: de-normalised with the metadata's statistics (mean + z * std, keys in metadata order)
+    stats = module.model.metadata["gr1_fourier"]["action"]
+    off = 0
+    for key, d in stats["keys"]:
+        mean, std = np.asarray(stats["mean"][key]), np.asarray(stats["std"][key])
+        std = np.where(std < 1e-6, 1.0, std)
+        err = ((pred[..., off:off + d] - act[..., off:off + d]) * std) ** 2
+        mk = m[..., off:off + d]
+        assert out[f"action_rmse_rad/{key}"] == pytest.approx(np.sqrt(err[mk].mean()), rel=1e-5), key
+        assert np.isfinite(mean).all()
+        off += d
+    # the bridge on constructed codes: right at even positions only; majority and chance from the code counts
+    codes = np.concatenate([s["codes"] for s in saved])
+    valid = codes >= 0
+    pos = np.broadcast_to(np.arange(codes.shape[1]), codes.shape)
+    assert out["bridge_accuracy"] == pytest.approx((valid & (pos % 2 == 0)).sum() / valid.sum(), rel=1e-6)
+    sizes = np.array([16] * 4 + [8] * 4)
+    majority = sum(np.bincount(codes[valid[:, j], j]).max() for j in range(8)) / valid.sum()
+    chance = sum(valid[:, j].sum() / sizes[j] for j in range(8)) / valid.sum()
+    assert out["bridge_majority_accuracy"] == pytest.approx(majority, rel=1e-9)
+    assert out["bridge_chance_accuracy"] == pytest.approx(chance, rel=1e-9)
+    assert 0 < out["bridge_accuracy"] < 1 and out["bridge_majority_accuracy"] < 1  # not a degenerate answer
