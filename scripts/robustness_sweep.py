@@ -34,7 +34,8 @@ REPO = Path(__file__).resolve().parents[1]
 TESTS = [
     "tests/models/test_latent_action.py::test_overfit_two_samples_geometric_latent_carries_the_motion",
     "tests/models/test_latent_action.py::test_overfit_geometric_latent_holds_for_other_seeds",
-    "tests/models/test_latent_action.py::test_overfit_two_samples_visual_latent_carries_the_motion_and_targets_do_not_collapse",
+    "tests/models/test_latent_action.py::"
+    "test_overfit_two_samples_visual_latent_carries_the_motion_and_targets_do_not_collapse",
     "tests/models/test_negative_controls.py",
     "tests/eval/test_probe_controls.py",
     "tests/framework/test_ddp_equivalence.py",

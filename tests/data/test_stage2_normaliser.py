@@ -12,8 +12,8 @@ import pytest
 
 pytest.importorskip("transformers", reason="stage 2 needs transformers (docs/design.md §10)")
 
-from gala_exp.data.datamodule import GalaDataModule  # noqa: E402
-from gala_exp.synth.sample_datasets import make_gr1_v20  # noqa: E402
+from gala_exp.data.datamodule import GalaDataModule
+from gala_exp.synth.sample_datasets import make_gr1_v20
 
 ORDER = ["right_arm", "right_hand", "left_arm", "left_hand", "waist"]
 

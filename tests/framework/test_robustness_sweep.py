@@ -56,4 +56,4 @@ def test_the_list_names_existing_tests_including_the_zoo_and_the_visual_overfit(
         path, _, name = entry.partition("::")
         assert (REPO / path).exists(), entry
         if name:
-            assert re.search(rf"^def {re.escape(name)}\(", (REPO / path).read_text(), re.M), entry
+            assert re.search(rf"^def {re.escape(name)}\(", (REPO / path).read_text(), re.MULTILINE), entry

@@ -97,9 +97,8 @@ def test_the_paper_config_names_the_missing_stage1_checkpoint(tmp_path):
     from gala_exp.models.factory import instantiate_model
 
     cfg = compose_config(["experiment=stage2_paper", "model.backbone.pretrained=false"], tmp_path=tmp_path)
-    with pytest.raises(MissingMandatoryValue, match=r"model\.stage1\.source"):
-        with torch.device("meta"):
-            instantiate_model(cfg.model)
+    with pytest.raises(MissingMandatoryValue, match=r"model\.stage1\.source"), torch.device("meta"):
+        instantiate_model(cfg.model)
 
 
 def test_a_tokenizer_of_another_step_count_is_refused(tmp_path, stage1_ckpts, caplog):

@@ -16,10 +16,10 @@ import torch
 
 pytest.importorskip("transformers", reason="stage 2 needs transformers (docs/design.md §10)")
 
-from gala_exp.data.sampler import SequentialPairSampler  # noqa: E402
-from gala_exp.data.splits import split_episodes  # noqa: E402
-from gala_exp.synth.sample_datasets import make_gr1_v20  # noqa: E402
-from gala_testing import compose_config  # noqa: E402
+from gala_exp.data.sampler import SequentialPairSampler
+from gala_exp.data.splits import split_episodes
+from gala_exp.synth.sample_datasets import make_gr1_v20
+from gala_testing import compose_config
 
 pytestmark = [pytest.mark.filterwarnings("ignore::UserWarning"),
               pytest.mark.filterwarnings("ignore::DeprecationWarning")]
@@ -66,7 +66,7 @@ def test_an_evaluation_draws_the_same_samples_in_total_for_any_rank_count():
     from gala_exp.data.pairs import PairIndex
 
     class Pairs(PairIndex):  # n pairs of one source (the sampler reads the count and the table's name)
-        def __init__(self, n):  # noqa: D107 (no episode table behind it)
+        def __init__(self, n):
             self.n = n
             self.table = type("T", (), {"name": "s"})()
 

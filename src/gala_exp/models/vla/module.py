@@ -341,8 +341,8 @@ class VLAModule(pl.LightningModule):
     def on_fit_start(self) -> None:
         """Refuse bf16-stored trainable weights under a mixed precision
         (:func:`~gala_exp.models.precision.check_fp32_masters`). Take the data's normalisation statistics (a stage-2
-        datamodule's ``stage2_metadata``) into the model's metadata, so checkpoints and ``save_pretrained`` carry what turns outputs back into joint targets; hand the
-        code cache's lookup to the datamodule."""
+        datamodule's ``stage2_metadata``) into the model's metadata, so checkpoints and ``save_pretrained`` carry
+        what turns outputs back into joint targets; hand the code cache's lookup to the datamodule."""
         from gala_exp.models.precision import check_fp32_masters
 
         check_fp32_masters(self, getattr(self.trainer, "precision", None))
