@@ -20,7 +20,8 @@ the weights only). Trainable (Table VII): the LLM, the multimodal projector (the
 Table VII "Yes" — the released code freezes the whole vision tower, merger included), the action model, the
 image-type embedding, the bridge embedding rows and the bridge heads; frozen: the vision blocks and the stage-1
 tokenizer. The embedding matrix goes to a no-weight-decay group when only the bridge rows train (AdamW's decay
-would otherwise move the frozen rows).
+would otherwise move the frozen rows), and its gradient outside the bridge rows is zeroed right before each
+optimiser step (:meth:`VLAModule.on_before_optimizer_step`).
 """
 
 from __future__ import annotations
@@ -48,6 +49,22 @@ log = logging.getLogger(__name__)
 DEFAULT_LOSS_WEIGHTS = {"action": 1.0, "bridge": 0.1}
 
 
+def _sharded_view_offset(root: nn.Module, param: nn.Parameter) -> int:
+    """Where FSDP's (``use_orig_params=True``, Lightning's default) sharded 1-D view of ``param`` starts in the
+    flattened parameter: its flat parameter's ``_shard_param_infos`` (torch's FSDP internals). Not exercised
+    without an accelerator: CPU tests cover the full-gradient path and the flat-slice arithmetic."""
+    from torch.distributed.fsdp import FullyShardedDataParallel
+
+    for m in root.modules():
+        if isinstance(m, FullyShardedDataParallel):
+            flat = getattr(getattr(m, "_handle", None), "flat_param", None)
+            for p, info in zip(getattr(flat, "_params", None) or (), getattr(flat, "_shard_param_infos", ())):
+                if p is param:
+                    return int(info.intra_param_start_idx or 0)
+    raise ValueError("the embedding's gradient is not the full matrix and no FSDP flat parameter holds it; cannot "
+                     "mask the frozen embedding rows (use_orig_params=True is needed)")
+
+
 class VLAModule(pl.LightningModule):
     """GALA's stage-2 VLA (module docstring).
 
@@ -67,6 +84,9 @@ class VLAModule(pl.LightningModule):
         metadata: normalisation statistics per embodiment (saved with :meth:`save_pretrained`).
         denoised_validation: also run the full inference on validation batches (module docstring of
             :meth:`_denoised_metrics`: ``val/denoised_action_mse`` beside its baselines).
+        denoised_validation_every: run it only at validations whose global step is a multiple of this (App. E-b:
+            10,000, with standard validation every 200); None: at every validation. With a second validation
+            loader (the datamodule's denoised split, dataloader_idx 1) the inference runs on that loader only.
         code_cache: a directory for the stage-1 codes per pair, keyed by the tokenizer's digest
             (:mod:`~.code_cache`); None computes them for every batch.
     """
@@ -80,9 +100,12 @@ class VLAModule(pl.LightningModule):
                  optimizer: Callable[..., torch.optim.Optimizer] | None = None,
                  scheduler: Callable[[torch.optim.Optimizer], Any] | None = None,
                  metadata: Mapping[str, Any] | None = None, denoised_validation: bool = True,
-                 code_cache: str | None = None) -> None:
+                 denoised_validation_every: int | None = None, code_cache: str | None = None) -> None:
         super().__init__()
         self.denoised_validation = bool(denoised_validation)
+        if denoised_validation_every is not None and int(denoised_validation_every) < 1:
+            raise ValueError(f"denoised_validation_every must be >= 1 or None, got {denoised_validation_every!r}")
+        self.denoised_validation_every = None if denoised_validation_every is None else int(denoised_validation_every)
         self._val_code_hist: CodeHistogram | None = None
         self.tokenizer = tokenizer if tokenizer is not None else tiny_tokenizer()
         self.bridge_targets = BridgeTargets(stage1, visual_stage1) if stage1 is not None else None
@@ -188,7 +211,8 @@ class VLAModule(pl.LightningModule):
         if train and not bool(torch.isfinite(terms["loss"].detach())):
             raise FloatingPointError(f"non-finite stage-2 loss at global step {self.global_step}: "
                                      f"action {float(terms['action'])}, bridge {float(terms['bridge'])}")
-        kw = {"on_step": train, "on_epoch": not train, "batch_size": B, "sync_dist": not train}
+        kw = {"on_step": train, "on_epoch": not train, "batch_size": B, "sync_dist": not train,
+              "add_dataloader_idx": False}  # the denoised split's loader logs other keys
         self.log(f"{stage}/loss", terms["loss"], prog_bar=True, **kw)
         self.log_dict({f"{stage}/{k}": v.float() for k, v in terms.items() if k != "loss"}, **kw)
         return terms["loss"]
@@ -196,16 +220,43 @@ class VLAModule(pl.LightningModule):
     def training_step(self, batch: Mapping[str, Any], batch_idx: int) -> Tensor:
         return self._step(batch, "train")
 
-    def validation_step(self, batch: Mapping[str, Any], batch_idx: int) -> Tensor:
+    def denoised_due(self) -> bool:
+        """Whether this validation runs the full inference (``denoised_validation_every``; never in the sanity
+        check when a cadence is set)."""
+        if not self.denoised_validation:
+            return False
+        every = self.denoised_validation_every
+        if every is None:
+            return True
+        trainer = self._trainer
+        if trainer is None:
+            return True
+        step = int(trainer.global_step)
+        return not trainer.sanity_checking and step > 0 and step % every == 0
+
+    def _separate_denoised_split(self) -> bool:
+        trainer = self._trainer
+        return trainer is not None and len(trainer.num_val_batches) > 1  # one entry per validation loader
+
+    def validation_step(self, batch: Mapping[str, Any], batch_idx: int, dataloader_idx: int = 0) -> Tensor | None:
+        """Loader 0 (the 1% split): the losses, bridge accuracy and its baselines; the denoised action error too
+        when there is no separate denoised split and it is due. Loader 1 (the 0.1% denoised split): the denoised
+        action error only, when due (:meth:`denoised_due`); other validations skip its batches."""
+        if dataloader_idx == 1:
+            if self.denoised_due():
+                self._denoised_metrics(batch, batch_idx, bridge_baselines=False)
+            return None
         if self.denoised_validation and "code_targets" not in batch:  # the frozen tokenizer runs once per batch
             batch = {**batch, "code_targets": self.code_targets(batch)}
         loss = self._step(batch, "val")
         if self.denoised_validation:
-            self._denoised_metrics(batch, batch_idx)
+            inference = self.denoised_due() and not self._separate_denoised_split()
+            self._denoised_metrics(batch, batch_idx, inference=inference)
         return loss
 
     @torch.no_grad()
-    def _denoised_metrics(self, batch: Mapping[str, Any], batch_idx: int) -> None:
+    def _denoised_metrics(self, batch: Mapping[str, Any], batch_idx: int, *, inference: bool = True,
+                          bridge_baselines: bool = True) -> None:
         """The full inference (``num_steps`` Euler steps from seeded noise) against the ground-truth chunk, in the
         normalised action space, with its baselines: the training mean action (0 there) and, where the batch has
         it, the copy-the-current-state chunk (``copy_action``). Also the bridge's majority-code baseline (per
@@ -214,7 +265,7 @@ class VLAModule(pl.LightningModule):
         has = batch.get("has_action", torch.ones(B, dtype=torch.bool, device=batch["state"].device))
         m = batch["action_mask"].bool() & has[:, None, None]
         n = m.sum()
-        if int(n) > 0:
+        if inference and int(n) > 0:
             g = torch.Generator(device=self.device).manual_seed(10_000 + batch_idx)  # same noise every epoch
             pred = self.predict_action(batch, generator=g).to(batch["action"].dtype)
             target = batch["action"]
@@ -222,11 +273,14 @@ class VLAModule(pl.LightningModule):
             def mse(x: Tensor) -> Tensor:
                 return torch.where(m, (x - target) ** 2, 0.0).sum() / n
 
-            kw = {"on_step": False, "on_epoch": True, "batch_size": int(n), "sync_dist": True}
+            kw = {"on_step": False, "on_epoch": True, "batch_size": int(n), "sync_dist": True,
+                  "add_dataloader_idx": False}
             self.log("val/denoised_action_mse", mse(pred), prog_bar=True, **kw)
             self.log("val/baseline_mean_action_mse", mse(torch.zeros_like(target)), **kw)
             if "copy_action" in batch:
                 self.log("val/baseline_copy_state_mse", mse(batch["copy_action"].to(target.dtype)), **kw)
+        if not bridge_baselines:
+            return
         if self._val_code_hist is None:
             self._val_code_hist = CodeHistogram(self.spec)
         self._val_code_hist.update(self.code_targets(batch))
@@ -263,6 +317,18 @@ class VLAModule(pl.LightningModule):
         rest = [p for p in params if p is not emb]
         return [{"params": rest}, {"params": [emb], "weight_decay": 0.0}]
 
+    def on_before_optimizer_step(self, optimizer) -> None:
+        """Only the bridge rows of the embedding train: their gradient is masked here, after backward (and DDP's
+        all-reduce, or FSDP's reduce-scatter) and before gradient clipping and the step, on the tensor the
+        optimiser reads, so it holds for every strategy (docs/design.md §10)."""
+        emb = self.model.embedding_weight
+        grad = emb.grad
+        if grad is None or self.model.bridge_rows is None or self.model.tune_all_llm_embedding:
+            return
+        full = (self.model.backbone.vocab_rows, self.model.backbone.hidden_size)
+        offset = 0 if tuple(grad.shape) == full else _sharded_view_offset(self.trainer.strategy.model, emb)
+        self.model.mask_frozen_embedding_grad(offset)
+
     def configure_optimizers(self):
         if self._optimizer_factory is None:
             raise ValueError("no optimizer configured (model.optimizer)")
@@ -273,9 +339,13 @@ class VLAModule(pl.LightningModule):
                 "lr_scheduler": {"scheduler": self._scheduler_factory(optimizer), "interval": "step"}}
 
     def on_fit_start(self) -> None:
-        """Take the data's normalisation statistics (a stage-2 datamodule's ``stage2_metadata``) into the model's
-        metadata, so checkpoints and ``save_pretrained`` carry what turns outputs back into joint targets; hand the
-        code cache's lookup to the datamodule."""
+        """Refuse bf16-stored trainable weights under a mixed precision
+        (:func:`~gala_exp.models.precision.check_fp32_masters`). Take the data's normalisation statistics (a stage-2
+        datamodule's ``stage2_metadata``) into the model's metadata, so checkpoints and ``save_pretrained`` carry
+        what turns outputs back into joint targets; hand the code cache's lookup to the datamodule."""
+        from gala_exp.models.precision import check_fp32_masters
+
+        check_fp32_masters(self, getattr(self.trainer, "precision", None))
         dm = getattr(self.trainer, "datamodule", None)
         meta = getattr(dm, "stage2_metadata", None)
         if callable(meta):
