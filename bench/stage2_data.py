@@ -80,8 +80,8 @@ def main(argv=None) -> dict:
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         rows = []
-        for name, ov in RECIPES.items():
-            dm, module = build(ov, tmp / name.split(":")[0], None)
+        for i, (name, ov) in enumerate(RECIPES.items()):
+            dm, module = build(ov, tmp / f"recipe{i}", None)
             s = timed_steps(dm, module, args.steps)
             rows.append((name + ", codes computed", s, dm.batch_size))
         # the cached path: fill the cache with the pairs the timed steps will draw, then time the same draws

@@ -700,8 +700,9 @@ class GalaDataModule(pl.LightningDataModule):
                              "version normalises one embodiment's actions (mix others in as action-free sources)")
         if meta is not None and embs[0] in meta:
             if bool(meta[embs[0]].get("relative_actions", False)) != relative:
-                raise ValueError(f"stage 2: the restored statistics are for {'relative' if not relative else 'absolute'}"
-                                 f" chunks, the data config asks for {'relative' if relative else 'absolute'} ones")
+                want, got = ("relative", "absolute") if relative else ("absolute", "relative")
+                raise ValueError(f"stage 2: the restored statistics are for {got} chunks, the data config asks for "
+                                 f"{want} ones")
             norm = ActionNormalizer.from_dict(meta[embs[0]]["action"])
             if [tuple(k) for k in norm.keys] != [tuple(k) for k in action_keys]:
                 raise ValueError(f"stage 2: the restored normaliser's keys {norm.keys} are not the data's "

@@ -52,8 +52,8 @@ from gala_exp.contracts.gr00t import LANGUAGE_KEY, VIDEO_KEY
 from gala_exp.contracts.gr1 import BODY_PARTS as GR1_BODY_PARTS
 from gala_exp.envs.tasks import TASKS, get_task
 
-__all__ = ["EGO_CAMERA", "EGO_CONTENT_ROWS", "PRIVILEGED_KEY", "GR1TabletopEnv", "PhysicsUnstableError", "SimEnvFactory", "contact_sheet", "letterbox_rows",
-           "main"]
+__all__ = ["EGO_CAMERA", "EGO_CONTENT_ROWS", "PRIVILEGED_KEY", "GR1TabletopEnv", "PhysicsUnstableError",
+           "SimEnvFactory", "contact_sheet", "letterbox_rows", "main"]
 
 EGO_CAMERA = "robot0_robotview"
 #: with ``privileged=True``: the :meth:`GR1TabletopEnv.environment_state` in every observation, under the state key

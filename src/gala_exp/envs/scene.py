@@ -78,9 +78,9 @@ RECEPTACLE_SIZES = {
 
 #: *reading*: the robot's and hands' visual meshes (group 1; no collision geom uses them) are decimated to at most
 #: this many faces each before the model compiles. The shipped meshes carry 503k visual faces (the waist-roll link
-#: alone 174k) that a software rasteriser draws for a 128-px ego frame; at 1,000 faces per mesh the frame renders
-#: ~2.3x faster and its pixels move by 1.2/255 on average (bench/sim.py). Physics is untouched: masses, inertias
-#: and collision geoms are the model's own (tested). None keeps the shipped meshes.
+#: alone 174k) that a software rasteriser draws for a 128-px ego frame; at 1,000 faces per mesh (63k in all) the
+#: frame renders 3.5x faster and its pixels move by 1.2/255 on average (bench/sim.py). Physics is untouched:
+#: masses, inertias and collision geoms are the model's own (tested). None keeps the shipped meshes.
 VISUAL_MAX_FACES = 1000
 
 

@@ -129,8 +129,9 @@ def plot(rows: Sequence[dict], path: Path, title: str = "") -> None:
         pts = [(r["step"], r[key]) for r in rows if key in r and not math.isnan(r[key])]
         if pts:
             ax2.plot([s for s, _ in pts], [v for _, v in pts], style, label=label)
+    ax2.set_yscale("log")  # the baselines can sit orders of magnitude apart (relative chunks: holding is far off)
     ax2.set_xlabel("training step")
-    ax2.set_ylabel("validation MSE (normalised actions)")
+    ax2.set_ylabel("validation MSE (normalised actions, log)")
     ax2.set_title("offline: denoised action error", fontsize=9)
     ax2.legend(fontsize=7)
     if steps:
