@@ -2,7 +2,7 @@
 # Stage 2 on the embedded suite, the screening recipe measured in docs/results.md §5 (each change a *reading* of
 # the CPU scale, measured there against closed-loop success; experiment=stage2 stays the earlier recipe that
 # gala_vla.mini was trained with until a recipe meets the closed-loop goal):
-#   python run.py experiment=stage2_screen                    # ~45 min on 2 cores (two such runs side by side)
+#   python run.py experiment=stage2_screen                    # 42 min with a second run beside it, one thread each
 #   python run.py experiment=eval evaluator=sim_mini ckpt_path=<run>/checkpoints/last.ckpt evaluator.episodes=10
 #   python -m gala_exp.eval.learning_curve <run>             # success and denoised error per checkpoint
 defaults:
