@@ -116,7 +116,7 @@ def test_a_privileged_policy_reads_the_environment_state(module):
     seen = {}
 
     class Spy:
-        model = copy.deepcopy(module.model.metadata) and type("M", (), {})()
+        model = type("M", (), {})()
 
         def eval(self):
             return self

@@ -25,7 +25,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from gala_exp.processors.stage2 import ActionNormalizer, GR1VideoTransform, encode_state, instruction_text
+from gala_exp.processors.stage2 import (ActionNormalizer, GR1VideoTransform, actions_follow_state, encode_state,
+                                        instruction_text)
 from gala_exp.contracts.gr00t import LANGUAGE_KEY, VIDEO_KEY, ObservationError, gr1_modality_config
 from gala_exp.policies.base import BasePolicy
 
@@ -97,6 +98,9 @@ class VLAPolicy(BasePolicy):
         self.state_keys = [(str(k), int(d)) for k, d in m["state_keys"]]
         self.slot = int(m["embodiment_id"])
         self.relative = bool(m.get("relative_actions", False))
+        if self.relative and not actions_follow_state(self.state_keys, self.normalizer.keys):
+            raise ValueError(f"relative chunks need the state to start with the action keys {self.normalizer.keys}, "
+                             f"the metadata's state keys are {self.state_keys}")
         self.video = GR1VideoTransform(**m.get("video", {}))  # training's crop and size (older checkpoints: 224)
         self.num_steps, self.seed = num_steps, int(seed)
         self._gen = torch.Generator().manual_seed(self.seed)
@@ -126,9 +130,7 @@ class VLAPolicy(BasePolicy):
             z = self.module.predict_action(batch_in, generator=self._gen, num_steps=self.num_steps)
         chunk = self.normalizer.denormalize(z.cpu())
         if self.relative:  # offsets from the current joints of each commanded part (the metadata says so)
-            now = np.concatenate([np.asarray(batch[f"state.{k}"], dtype=np.float64).reshape(size, -1)
-                                  for k, _ in self.normalizer.keys], axis=1)
-            chunk = chunk.double() + torch.from_numpy(now)[:, None, :]
+            chunk = chunk.double() + torch.from_numpy(states[:, :self.normalizer.dim])[:, None, :]
         parts = self.normalizer.split(chunk)
         out = {f"action.{k}": v.numpy().astype(np.float32) for k, v in parts.items()}
         if not all(np.isfinite(v).all() for v in out.values()):

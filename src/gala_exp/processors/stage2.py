@@ -32,7 +32,7 @@ from torch import Tensor
 from gala_exp.contracts.gr1 import RELEASED_ORDER
 
 __all__ = ["GR1_EMBODIMENT_ID", "PAD_DIM", "RELEASED_ACTION_KEYS", "ActionNormalizer", "GR1VideoTransform",
-           "Stage2Batcher", "embodiment_slots", "encode_state", "instruction_text"]
+           "Stage2Batcher", "actions_follow_state", "embodiment_slots", "encode_state", "instruction_text"]
 
 GR1_EMBODIMENT_ID = 24  # the released checkpoint's GR-1 slot of its 32 per-embodiment MLPs
 PAD_DIM = 128  # state and action vectors are padded to this width
@@ -277,6 +277,13 @@ class GR1VideoTransform:
 
 
 # ---------------------------------------------------------------------------------------------------- batcher
+def actions_follow_state(state_keys: Sequence[tuple[str, int]], action_keys: Sequence[tuple[str, int]]) -> bool:
+    """Whether the state's first keys are the action keys, in order (the current joints of every commanded part:
+    what the copy-the-state baseline and relative chunks subtract, and what a policy adds back)."""
+    n = len(action_keys)
+    return [tuple(k) for k in state_keys[:n]] == [tuple(k) for k in action_keys]
+
+
 def embodiment_slots(vocabulary: Sequence[str], slots: int = 32) -> list[int]:
     """The action head's per-embodiment slot of each embodiment of the id vocabulary: GR-1 (``gr1_fourier``) is the
     released checkpoint's 24; the others (which it never saw) take their vocabulary index (*reading*). Two
@@ -314,10 +321,7 @@ class Stage2Batcher:
                              f"{self.normalizer.keys}, got state keys {self.state_keys}")
 
     def actions_follow_state(self) -> bool:
-        """Whether the state's first keys are the action keys, in order (the current joints of every commanded
-        part: what the copy-the-state baseline and relative chunks subtract)."""
-        n = len(self.normalizer.keys)
-        return [tuple(k) for k in self.state_keys[:n]] == [tuple(k) for k in self.normalizer.keys]
+        return actions_follow_state(self.state_keys, self.normalizer.keys)
 
     def __call__(self, batch: Mapping, *, train: bool, generator: torch.Generator | None = None) -> dict:
         for k in ("image", "image_mask", "state", "state_mask", "action", "action_mask", "embodiment", "language"):
