@@ -2,13 +2,16 @@
 # Stage 2 on the embedded suite, the screening recipe measured in docs/results.md §5 (each change a *reading* of
 # the CPU scale, measured there against closed-loop success; experiment=stage2 stays the earlier recipe that
 # gala_vla.mini was trained with until a recipe meets the closed-loop goal):
-#   python run.py experiment=stage2_screen                    # 42 min with a second run beside it, one thread each
+#   python run.py experiment=stage2_screen                    # 6,000 x 32: 92 min wall with other jobs on the 2 cores
 #   python run.py experiment=eval evaluator=sim_mini ckpt_path=<run>/checkpoints/last.ckpt evaluator.episodes=10
+#   (8/40 at 10 episodes per task; batch 8 on one thread, the earlier scene: 3/40 — docs/results.md §5.1)
 #   python -m gala_exp.eval.learning_curve <run>             # success and denoised error per checkpoint
 defaults:
   - stage2
 task_name: stage2_screen
 data:
+  batch_size: 32             # *reading*: 4x stage2's 8 (192k samples over 6,000 steps, 3.6 passes); the VLA
+                             # underfits the demonstrations (docs/results.md §5.2), so samples move it
   stage2:
     video: {size: 112}       # *reading*: the resize after the crop; the tiny backbone's tokens scale with its square
                              # (224 -> 64 merged tokens, 112 -> 16): the training step is ~5x cheaper
@@ -21,9 +24,11 @@ model:
     _target_: torch.optim.lr_scheduler.CosineAnnealingLR
     _partial_: true
     T_max: ${trainer.max_steps}
+torch_threads: 2             # one run on both cores
 trainer:
   max_steps: 6000
   val_check_interval: 1000
+  limit_val_batches: 4       # 128 validation samples, as stage2's 16 batches of 8
 callbacks:
   model_checkpoint:
     every_n_train_steps: 1000

@@ -18,6 +18,7 @@ def test_the_embedded_stage2_recipes_instantiate(name, tmp_path):
     cfg = compose_config([f"experiment={name}"], tmp_path=tmp_path)
     assert cfg.data.stage2.video.size == 112 and cfg.data.stage2.relative_actions is True
     assert cfg.callbacks.model_checkpoint.save_top_k == -1 and cfg.trainer.max_steps == 6000
+    assert cfg.data.batch_size == 32 and cfg.torch_threads == 2 and cfg.trainer.limit_val_batches == 4
     if name == "stage2_privileged":
         assert cfg.data.privileged_key == "observation.environment_state" and cfg.data.state_dim == 35
     dm = hydra.utils.instantiate(cfg.data)

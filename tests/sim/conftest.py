@@ -35,3 +35,20 @@ def ego_env():
     env = _make("gala_sim/PnPCanFromPlateToBin", render=True, image_size=64, max_steps=720)
     yield env
     env.close()
+
+
+@pytest.fixture(scope="session")
+def plate_demos(tmp_path_factory):
+    """Two real scripted demonstrations of PnPCanFromPlateToBin written by ``make_demos`` (LeRobot v2.0, the
+    RoboCasa-GR1 layout, 128-px ego view; demonstration seed 0): ``root/PnPCanFromPlateToBin`` and its
+    ``root/.progress`` attempts."""
+    pytest.importorskip("robosuite")
+    from gala_exp.envs.experts import ScriptedExpert
+    from gala_exp.envs.gr1_tabletop import SimEnvFactory
+    from gala_exp.synth.sim_demos import make_demos
+
+    root = tmp_path_factory.mktemp("plate_demos")
+    make_demos(["gala_sim/PnPCanFromPlateToBin"], root, env_factory=SimEnvFactory(render=False),
+               render_factory=SimEnvFactory(), expert=ScriptedExpert(), episodes_per_task=2, seed=0, workers=0,
+               progress=False)
+    return root

@@ -1,8 +1,8 @@
 """A demonstration's own actions, replayed through the stage-2 policy path, reproduce its success.
 
-One real scripted demonstration of the embedded suite is written by ``make_demos``; the stage-2 datamodule reads it
-(the same path training takes: sample -> collate -> Stage2Batcher: encoded state, normalised chunk); a stand-in
-module answers each query with the datamodule's normalised chunk for the frame the env is at, and checks on the way
+One real scripted demonstration of the embedded suite is written by ``make_demos`` (conftest's ``plate_demos``);
+the stage-2 datamodule reads it (the same path training takes: sample -> collate -> Stage2Batcher: encoded state,
+normalised chunk); a stand-in module answers each query with the datamodule's normalised chunk for the frame the env is at, and checks on the way
 that the state it was handed is the state training saw at that frame and that the frame it sees is the frame
 training decodes there; :class:`VLAPolicy` de-normalises with the datamodule's statistics and the protocol executes
 16 actions per query on the demonstration's own layout. Any off-by-one in the chunk timing, any key-order or
@@ -20,10 +20,9 @@ pytest.importorskip("transformers", reason="the VLA policy path needs transforme
 from gala_exp.data.collate import collate  # noqa: E402
 from gala_exp.data.datamodule import GalaDataModule  # noqa: E402
 from gala_exp.contracts.rollout import ACTION_STEPS, episode_seed, run_episode  # noqa: E402
-from gala_exp.envs.experts import ScriptedExpert  # noqa: E402
 from gala_exp.envs.gr1_tabletop import SimEnvFactory  # noqa: E402
 from gala_exp.policies.vla import VLAPolicy  # noqa: E402
-from gala_exp.synth.sim_demos import Rollout, make_demos  # noqa: E402
+from gala_exp.synth.sim_demos import Rollout  # noqa: E402
 
 TASK = "gala_sim/PnPCanFromPlateToBin"
 ORDER = ["right_arm", "right_hand", "left_arm", "left_hand", "waist"]
@@ -53,16 +52,9 @@ class TeacherModule:
         return b["action"]
 
 
-@pytest.fixture(scope="module")
-def demo(tmp_path_factory):
-    root = tmp_path_factory.mktemp("replay_demos")
-    make_demos([TASK], root, env_factory=SimEnvFactory(render=False), render_factory=SimEnvFactory(),
-               expert=ScriptedExpert(), episodes_per_task=2, seed=0, workers=0, progress=False)
-    return root
-
-
 @pytest.mark.parametrize("relative", [False, True], ids=["absolute", "relative"])
-def test_a_demonstration_replayed_through_the_policy_path_succeeds(demo, relative):
+def test_a_demonstration_replayed_through_the_policy_path_succeeds(plate_demos, relative):
+    demo = plate_demos
     src = {"demo": {"embodiment": "gr1_fourier", "root": str(demo / TASK.split("/")[-1]),
                     "cameras": {"observation.images.ego_view": 0}, "state_groups": ORDER, "action_groups": ORDER}}
     dm = GalaDataModule(src, stage="stage2", image_size=(128, 128), num_views=1, num_points=256, batch_size=1,

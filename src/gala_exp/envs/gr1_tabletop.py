@@ -185,6 +185,11 @@ class GR1TabletopEnv(gym.Env):
         is queried: the policy sees a fresh frame each time it looks, and the episode runs ~5x faster."""
         self._skip_frame = True
 
+    def observation(self) -> dict[str, Any]:
+        """The observation of the simulator's current state, as ``step`` returns it (e.g. after
+        :meth:`set_sim_state`: a demonstration's frame as a policy would have seen it)."""
+        return self._obs()
+
     def _obs(self) -> dict[str, Any]:
         obs: dict[str, Any] = {}
         skip, self._skip_frame = getattr(self, "_skip_frame", False), False
