@@ -4,4 +4,3 @@
 _target_: gala_exp.policies.state_mlp.StateMLPPolicy
 _partial_: true
 path: ???                  # <run>/state_mlp.pt
-seed: ${seed}

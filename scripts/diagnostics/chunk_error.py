@@ -8,52 +8,44 @@ Frames: 12 per episode of episodes 0, 25 and 49 of each task of ``data/sim_demos
 at that frame, given the frame's image, joints, environment state and instruction, and compared with the next 16
 recorded actions (the last repeated past the episode's end). Prints one row per policy.
 """
-import json
 import sys
 from pathlib import Path
 
-import av
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "src"))
-from gala_exp.lerobot.fileio import read_jsonl, read_parquet, table_to_numpy  # noqa: E402
+from gala_exp.contracts.gr00t import LANGUAGE_KEY, PRIVILEGED_KEY, VIDEO_KEY  # noqa: E402
+from gala_exp.contracts.gr1 import ENV_STATE_KEY  # noqa: E402
+from gala_exp.lerobot.reader import LeRobotSource  # noqa: E402
 from gala_exp.policies.state_mlp import PARTS, StateMLPPolicy  # noqa: E402
 
 ROOT = REPO / "data" / "sim_demos"
 TASKS = ["PnPCanFromPlateToBin", "PnPCanFromCuttingboardToPan", "PnPCanFromPlacematToBasket", "PnPCanToBoxClose"]
-
-
-def frames_of(path, idx):
-    c = av.open(str(path)); out = {}
-    for i, f in enumerate(c.decode(video=0)):
-        if i in idx:
-            out[i] = f.to_ndarray(format="rgb24")
-        if i > max(idx):
-            break
-    c.close(); return out
+CAMERA = "observation.images.ego_view"
 
 
 def samples(episodes=(0, 25, 49), per_ep=12, seed=0):
-    rng = np.random.default_rng(seed); out = []
+    rng = np.random.default_rng(seed)
+    out = []
     for t in TASKS:
-        mod = json.loads((ROOT / t / "meta/modality.json").read_text())
-        task = {r["task_index"]: r["task"] for r in read_jsonl(ROOT / t / "meta/tasks.jsonl")}
+        src = LeRobotSource(ROOT / t, video_keys=[CAMERA])
+        mod = src.modality
         for e in episodes:
-            f = ROOT / t / f"data/chunk-000/episode_{e:06d}.parquet"
-            d = table_to_numpy(read_parquet(f), f)
-            n = len(d["action"])
+            n = src.episode(e).length
+            d = src.get_frames(e, np.arange(n), ["observation.state", "action", ENV_STATE_KEY, "task_index"])
             ts = sorted(rng.choice(n, per_ep, replace=False).tolist())
-            fr = frames_of(ROOT / t / f"videos/chunk-000/observation.images.ego_view/episode_{e:06d}.mp4", set(ts))
-            for ti in ts:
+            frames = src.get_video_frames(e, ts, CAMERA)
+            for ti, frame in zip(ts, frames):
                 obs = {f"state.{p}": d["observation.state"][ti, mod["state"][p]["start"]:mod["state"][p]["end"]]
                        for p in mod["state"]}
-                obs["state.environment"] = d["observation.environment_state"][ti]
-                obs["video.ego_view"] = fr[ti]
-                obs["annotation.human.coarse_action"] = task[int(d["task_index"][ti])]
+                obs[PRIVILEGED_KEY] = d[ENV_STATE_KEY][ti]
+                obs[VIDEO_KEY] = frame
+                obs[LANGUAGE_KEY] = src.tasks[int(d["task_index"][ti])]
                 idx = np.minimum(np.arange(ti, ti + 16), n - 1)
                 want = {p: d["action"][idx, mod["action"][p]["start"]:mod["action"][p]["end"]] for p in PARTS}
                 out.append((t, obs, want))
+        src.close()
     return out
 
 

@@ -11,11 +11,10 @@ import pytest
 
 pytest.importorskip("robosuite")
 
-from gala_exp.contracts.gr00t import ObservationError  # noqa: E402
+from gala_exp.contracts.gr00t import PRIVILEGED_KEY, ObservationError  # noqa: E402
 from gala_exp.contracts.rollout import episode_seed, run_episode  # noqa: E402
-from gala_exp.envs.gr1_tabletop import PRIVILEGED_KEY, GR1TabletopEnv  # noqa: E402
-from gala_exp.policies.state_mlp import (PARTS, PRIVILEGED_OBS_KEY, StateMLPPolicy, load_demo_chunks,  # noqa: E402
-                                         train_state_mlp)
+from gala_exp.envs.gr1_tabletop import GR1TabletopEnv  # noqa: E402
+from gala_exp.policies.state_mlp import PARTS, StateMLPPolicy, load_demo_chunks, train_state_mlp  # noqa: E402
 from gala_exp.synth.sim_demos import Rollout, from_44  # noqa: E402
 
 TASK = "gala_sim/PnPCanFromPlateToBin"
@@ -26,10 +25,6 @@ STEPS = 1500  # 384k samples over the two demonstrations' ~490 frames (600 was t
 def _attempts(root):
     return [Rollout.load(p) for p in sorted((root / ".progress" / NAME).glob("attempt_*.npz"))
             if Rollout.load(p, arrays=False).success]
-
-
-def test_the_key_names_agree_with_the_env():
-    assert PRIVILEGED_OBS_KEY == PRIVILEGED_KEY
 
 
 def test_the_training_pairs_are_the_demonstrations_own_actions(plate_demos):
@@ -115,11 +110,11 @@ def test_the_control_refuses_what_it_cannot_read(plate_demos, tmp_path):
     policy = StateMLPPolicy(path)
     assert "video" not in str(policy.get_modality_config()["video"]["modality_keys"])
     obs = {f"state.{p}": np.zeros(d) for p, d in data["dims"].items()}
-    obs[PRIVILEGED_OBS_KEY] = np.zeros(6)
+    obs[PRIVILEGED_KEY] = np.zeros(6)
     obs["annotation.human.coarse_action"] = data["instructions"][0]
     chunk = policy.get_action(obs)
     assert set(chunk) == {f"action.{p}" for p in PARTS} and chunk["action.right_arm"].shape == (16, 7)
     with pytest.raises(ObservationError, match="not one the control was trained on"):
         policy.get_action({**obs, "annotation.human.coarse_action": "juggle the can"})
     with pytest.raises(ObservationError, match="environment"):
-        policy.get_action({k: v for k, v in obs.items() if k != PRIVILEGED_OBS_KEY})
+        policy.get_action({k: v for k, v in obs.items() if k != PRIVILEGED_KEY})

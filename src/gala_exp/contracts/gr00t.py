@@ -28,12 +28,15 @@ import numpy as np
 
 from gala_exp.contracts.gr1 import BODY_PARTS
 
-__all__ = ["ACTION_HORIZON", "LANGUAGE_KEY", "VIDEO_KEY", "ObservationError", "batch_first", "check_observation",
-           "gr1_modality_config", "split_batch", "stack_actions"]
+__all__ = ["ACTION_HORIZON", "LANGUAGE_KEY", "PRIVILEGED_KEY", "VIDEO_KEY", "ObservationError", "batch_first",
+           "check_observation", "gr1_modality_config", "split_batch", "stack_actions"]
 
 ACTION_HORIZON = 16  # App. C: a policy answers each query with a chunk of 16 actions
 VIDEO_KEY = "video.ego_view"
 LANGUAGE_KEY = "annotation.human.coarse_action"
+#: ours, not GR00T's: the privileged observation (the embedded env's ``privileged=True``: the can's and the
+#: receptacle's centres), what the privileged controls read in closed loop; a dataset's ``ENV_STATE_KEY`` column
+PRIVILEGED_KEY = "state.environment"
 
 
 class ObservationError(ValueError):

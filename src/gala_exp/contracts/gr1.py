@@ -14,7 +14,12 @@ Hands are the six actuated joint angles (rad); arms follow :data:`ARM_JOINTS`. S
 
 from __future__ import annotations
 
-__all__ = ["ARM_JOINTS", "BODY_PARTS", "RELEASED_KEYS", "RELEASED_ORDER", "STATE_44_GROUPS", "part_dims"]
+__all__ = ["ARM_JOINTS", "BODY_PARTS", "ENV_STATE_KEY", "RELEASED_KEYS", "RELEASED_ORDER", "STATE_44_GROUPS",
+           "part_dims"]
+
+#: the privileged per-frame environment state column of the embedded demonstrations (LeRobot's
+#: ``observation.environment_state``, as its PushT datasets carry; not part of RoboCasa's data)
+ENV_STATE_KEY = "observation.environment_state"
 
 #: The groups of the 44-d state and action, (start, end).
 STATE_44_GROUPS: dict[str, tuple[int, int]] = {

@@ -48,7 +48,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from gala_exp.contracts.gr00t import LANGUAGE_KEY, VIDEO_KEY
+from gala_exp.contracts.gr00t import LANGUAGE_KEY, PRIVILEGED_KEY, VIDEO_KEY
 from gala_exp.contracts.gr1 import BODY_PARTS as GR1_BODY_PARTS
 from gala_exp.envs.tasks import TASKS, get_task
 
@@ -56,9 +56,8 @@ __all__ = ["EGO_CAMERA", "EGO_CONTENT_ROWS", "PRIVILEGED_KEY", "GR1TabletopEnv",
            "SimEnvFactory", "contact_sheet", "letterbox_rows", "main"]
 
 EGO_CAMERA = "robot0_robotview"
-#: with ``privileged=True``: the :meth:`GR1TabletopEnv.environment_state` in every observation, under the state key
-#: the privileged control trains with (the demonstrations' ``observation.environment_state``)
-PRIVILEGED_KEY = "state.environment"
+# PRIVILEGED_KEY (re-exported from contracts.gr00t): with ``privileged=True``, the
+# :meth:`GR1TabletopEnv.environment_state` in every observation (the demonstrations' ``observation.environment_state``)
 #: MuJoCo resets the simulation after NaN / Inf / huge positions, velocities or accelerations (these warnings)
 _RESET_WARNINGS = tuple(int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
                                          mujoco.mjtWarning.mjWARN_BADQACC))

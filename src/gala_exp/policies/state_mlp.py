@@ -20,7 +20,6 @@ stage-2 datamodule pads). The whole set sits in memory (57k frames: 25 MB).
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -30,72 +29,71 @@ import numpy as np
 import torch
 from torch import nn
 
-from gala_exp.contracts.gr00t import ACTION_HORIZON, LANGUAGE_KEY, ObservationError, gr1_modality_config
-from gala_exp.contracts.gr1 import BODY_PARTS
+from gala_exp.contracts.gr00t import ACTION_HORIZON, LANGUAGE_KEY, PRIVILEGED_KEY, ObservationError, gr1_modality_config
+from gala_exp.contracts.gr1 import BODY_PARTS, ENV_STATE_KEY
 from gala_exp.policies.base import BasePolicy
 
-__all__ = ["ENV_STATE_COLUMN", "PARTS", "PRIVILEGED_OBS_KEY", "StateMLP", "StateMLPPolicy", "load_demo_chunks",
-           "train_state_mlp"]
+__all__ = ["PARTS", "StateMLP", "StateMLPPolicy", "load_demo_chunks", "train_state_mlp"]
 
 #: the commanded parts, in the order the inputs and targets concatenate them
 PARTS: tuple[str, ...] = tuple(BODY_PARTS)
-ENV_STATE_COLUMN = "observation.environment_state"
-PRIVILEGED_OBS_KEY = "state.environment"  # gala_exp.envs.gr1_tabletop.PRIVILEGED_KEY (numpy-only import here)
 
 
-def _columns(modality: Mapping[str, Any], group: str, parts: Sequence[str], root: Path) -> np.ndarray:
-    spec = modality.get(group, {})
+def _columns(modality: Mapping[str, Any] | None, group: str, parts: Sequence[str], root: Path) -> np.ndarray:
+    spec = (modality or {}).get(group, {})
     missing = [p for p in parts if p not in spec]
     if missing:
-        raise ValueError(f"{root}/meta/modality.json: {group} has no {missing} (it has {sorted(spec)})")
+        raise ValueError(f"{root}/meta/modality.json: {group} has no {missing} (it has {sorted(spec)}; the control "
+                         "reads GR00T-layout datasets, as python run.py experiment=make_sim_demos writes them)")
     return np.concatenate([np.arange(int(spec[p]["start"]), int(spec[p]["end"])) for p in parts])
 
 
 def load_demo_chunks(roots: Sequence[str | os.PathLike], *, parts: Sequence[str] = PARTS,
                      horizon: int = ACTION_HORIZON, relative: bool = True,
                      privileged: bool = True) -> dict[str, Any]:
-    """Every frame of the LeRobot datasets under ``roots`` (v2.0 GR00T layout: ``meta/modality.json``, per-episode
-    parquet) as (inputs, target chunk) pairs (module docstring).
+    """Every frame of the LeRobot datasets under ``roots`` (read by :class:`~gala_exp.lerobot.reader.LeRobotSource`;
+    the GR00T layout's ``meta/modality.json`` names the parts' columns) as (inputs, target chunk) pairs (module
+    docstring).
 
     Returns ``x`` (N, F) float32, ``y`` (N, horizon * A) float32, ``episode`` (N,) int (a running index over all
-    datasets), ``instructions`` (the one-hot's vocabulary, in first-seen order), ``dims`` {part: d}."""
-    from gala_exp.lerobot.fileio import read_jsonl, read_parquet, table_to_numpy
+    datasets), ``instructions`` (the one-hot's vocabulary, in first-seen order), ``dims`` {part: d}, and the
+    settings the pairs were built with (``horizon``, ``relative``, ``privileged``)."""
+    from gala_exp.lerobot.reader import LeRobotSource
 
     if not roots:
         raise ValueError("load_demo_chunks: no dataset roots")
-    frames = []  # (file, state, action chunk, environment state or None, instruction)
-    for root in map(Path, roots):
-        mod_path = root / "meta" / "modality.json"
-        if not mod_path.is_file():
-            raise FileNotFoundError(f"{root}: no meta/modality.json (a LeRobot v2.0 GR00T dataset; "
-                                    "python run.py experiment=make_sim_demos writes them)")
-        modality = json.loads(mod_path.read_text())
-        sidx, aidx = _columns(modality, "state", parts, root), _columns(modality, "action", parts, root)
-        dims = {p: int(modality["state"][p]["end"]) - int(modality["state"][p]["start"]) for p in parts}
-        tasks = {int(r["task_index"]): str(r["task"]) for r in read_jsonl(root / "meta" / "tasks.jsonl")}
-        files = sorted((root / "data").glob("chunk-*/episode_*.parquet"))
-        if not files:
-            raise FileNotFoundError(f"{root}: no data/chunk-*/episode_*.parquet")
-        for f in files:
-            d = table_to_numpy(read_parquet(f), f)
-            for col in ("observation.state", "action", "task_index") + ((ENV_STATE_COLUMN,) if privileged else ()):
-                if col not in d:
-                    raise ValueError(f"{f}: no column {col!r}" + (" (the privileged control needs the "
-                                     "demonstrations' environment state)" if col == ENV_STATE_COLUMN else ""))
-            s = d["observation.state"][:, sidx].astype(np.float32)
-            a = d["action"][:, aidx].astype(np.float32)
-            n = len(s)
+    frames = []  # per episode: (state, action chunk, environment state or None, instruction)
+    dims: dict[str, int] | None = None
+    for root in roots:
+        src = LeRobotSource(root, video_keys=[])
+        sidx, aidx = _columns(src.modality, "state", parts, src.root), _columns(src.modality, "action", parts, src.root)
+        d_root = {p: int(src.modality["state"][p]["end"]) - int(src.modality["state"][p]["start"]) for p in parts}
+        if dims is not None and d_root != dims:
+            raise ValueError(f"{src.root}: part widths {d_root} differ from the other datasets' {dims}")
+        dims = d_root
+        keys = ["observation.state", "action", "task_index"] + ([ENV_STATE_KEY] if privileged else [])
+        for ep in src.episodes:
+            n = ep.length
+            try:
+                d = src.get_frames(ep.episode_index, np.arange(n), keys)
+            except KeyError as exc:
+                extra = " (the privileged control needs the demonstrations' environment state)" if privileged else ""
+                raise ValueError(f"{src.root}, episode {ep.episode_index}: {exc.args[0]}{extra}") from None
+            s = d["observation.state"].reshape(n, -1)[:, sidx].astype(np.float32)
+            a = d["action"].reshape(n, -1)[:, aidx].astype(np.float32)
             ti = np.unique(d["task_index"])
-            if n == 0 or len(ti) != 1 or int(ti[0]) not in tasks:
-                raise ValueError(f"{f}: expected frames of one task_index listed in meta/tasks.jsonl, got "
-                                 f"{ti.tolist()}")
+            if n == 0 or len(ti) != 1 or int(ti[0]) not in src.tasks:
+                raise ValueError(f"{src.root}, episode {ep.episode_index}: expected frames of one task_index listed "
+                                 f"in the dataset's tasks, got {ti.tolist()}")
             chunk = a[np.minimum(np.arange(n)[:, None] + np.arange(horizon)[None], n - 1)]
             if relative:
                 chunk = chunk - s[:, None, :]
-            env = d[ENV_STATE_COLUMN].astype(np.float32).reshape(n, -1) if privileged else None
+            env = d[ENV_STATE_KEY].astype(np.float32).reshape(n, -1) if privileged else None
             if not (np.isfinite(s).all() and np.isfinite(chunk).all() and (env is None or np.isfinite(env).all())):
-                raise ValueError(f"{f}: non-finite state, action or environment state")
-            frames.append((s, chunk, env, tasks[int(ti[0])]))
+                raise ValueError(f"{src.root}, episode {ep.episode_index}: non-finite state, action or environment "
+                                 "state")
+            frames.append((s, chunk, env, src.tasks[int(ti[0])]))
+        src.close()
     vocab = list(dict.fromkeys(t for *_, t in frames))  # the instructions episodes carry, first seen first
     xs, ys, eps = [], [], []
     for i, (s, chunk, env, text) in enumerate(frames):
@@ -105,7 +103,8 @@ def load_demo_chunks(roots: Sequence[str | os.PathLike], *, parts: Sequence[str]
         ys.append(chunk.reshape(len(s), -1))
         eps.append(np.full(len(s), i))
     return {"x": np.concatenate(xs), "y": np.concatenate(ys), "episode": np.concatenate(eps),
-            "instructions": vocab, "dims": dims}
+            "instructions": vocab, "dims": dims, "horizon": int(horizon), "relative": bool(relative),
+            "privileged": bool(privileged)}
 
 
 class StateMLP(nn.Module):
@@ -143,10 +142,10 @@ class StateMLP(nn.Module):
 
 def train_state_mlp(data: Mapping[str, Any], *, steps: int = 6000, batch_size: int = 256, lr: float = 1e-3,
                     width: int = 512, depth: int = 3, weight_decay: float = 1e-4, seed: int = 42,
-                    relative: bool = True, privileged: bool = True, horizon: int = ACTION_HORIZON,
                     min_std: float = 1e-3, progress: bool = True, log_every: int = 500) -> tuple[StateMLP, list]:
-    """AdamW with cosine decay to 0 over ``steps`` on :func:`load_demo_chunks`'s pairs; returns the model (eval
-    mode) and the loss curve ``[(step, standardised MSE of the batch)]`` at step 1, every ``log_every`` steps
+    """AdamW with cosine decay to 0 over ``steps`` on :func:`load_demo_chunks`'s pairs (whose settings the model
+    records, so the policy undoes what the pairs did); returns the model (eval mode) and the loss curve
+    ``[(step, standardised MSE of the batch)]`` at step 1, every ``log_every`` steps
     and at the last."""
     if steps < 1 or batch_size < 1:
         raise ValueError(f"steps and batch_size must be >= 1, got {steps}, {batch_size}")
@@ -156,7 +155,8 @@ def train_state_mlp(data: Mapping[str, Any], *, steps: int = 6000, batch_size: i
     g = torch.Generator().manual_seed(int(seed))
     torch.manual_seed(int(seed))
     model = StateMLP({"in_dim": x.shape[1], "out_dim": y.shape[1], "width": width, "depth": depth,
-                      "horizon": int(horizon), "relative": bool(relative), "privileged": bool(privileged),
+                      "horizon": int(data["horizon"]), "relative": bool(data["relative"]),
+                      "privileged": bool(data["privileged"]),
                       "parts": dict(data["dims"]), "instructions": list(data["instructions"])})
     with torch.no_grad():
         model.x_mean.copy_(x.mean(0)), model.x_std.copy_(x.std(0).clamp_min(min_std))
@@ -199,13 +199,13 @@ class StateMLPPolicy(BasePolicy):
         path: ``state_mlp.pt`` as ``experiment=state_control`` writes it.
     """
 
-    def __init__(self, path: str | os.PathLike, *, seed: int = 0) -> None:  # deterministic: the seed is unused
+    def __init__(self, path: str | os.PathLike) -> None:
         self.model = StateMLP.load(path)
         c = self.model.config
         self.parts = {str(k): int(v) for k, v in c["parts"].items()}
         self.horizon, self.relative, self.privileged = int(c["horizon"]), bool(c["relative"]), bool(c["privileged"])
         self.instructions = [str(t) for t in c["instructions"]]
-        states = {**self.parts, **({PRIVILEGED_OBS_KEY.split(".", 1)[1]: int(c["in_dim"]) - sum(self.parts.values())
+        states = {**self.parts, **({PRIVILEGED_KEY.split(".", 1)[1]: int(c["in_dim"]) - sum(self.parts.values())
                                      - len(self.instructions)} if self.privileged else {})}
         self._modality = gr1_modality_config(self.parts, video_keys=(), horizon=self.horizon, state_parts=states)
 
@@ -225,10 +225,10 @@ class StateMLPPolicy(BasePolicy):
             onehot[i, self.instructions.index(str(t))] = 1.0
         feats = [s, onehot]
         if self.privileged:
-            if PRIVILEGED_OBS_KEY not in batch:
-                raise ObservationError(f"the privileged control reads {PRIVILEGED_OBS_KEY}: evaluate with "
+            if PRIVILEGED_KEY not in batch:
+                raise ObservationError(f"the privileged control reads {PRIVILEGED_KEY}: evaluate with "
                                        "evaluator.env.privileged=true")
-            feats.append(np.asarray(batch[PRIVILEGED_OBS_KEY], np.float64).reshape(size, -1))
+            feats.append(np.asarray(batch[PRIVILEGED_KEY], np.float64).reshape(size, -1))
         x = torch.from_numpy(np.concatenate(feats, 1).astype(np.float32))
         with torch.no_grad():
             y = self.model(x).double().numpy().reshape(size, self.horizon, -1)

@@ -55,7 +55,7 @@ import numpy as np
 
 from gala_exp.synth.mini.sources.gr1 import ANNOTATIONS as REFERENCE_ANNOTATIONS
 from gala_exp.synth.mini.sources.gr1 import gr00t_features, gr00t_modality
-from gala_exp.contracts.gr1 import BODY_PARTS, STATE_44_GROUPS
+from gala_exp.contracts.gr1 import BODY_PARTS, ENV_STATE_KEY, STATE_44_GROUPS
 from gala_exp.contracts.rollout import ACTION_STEPS, MAX_STEPS, die_with_parent, episode_seed
 
 log = logging.getLogger(__name__)
@@ -167,10 +167,9 @@ def rollout(env, expert, *, task: str, attempt: int, seed: int, max_steps: int =
     return r
 
 
-#: the privileged per-frame environment state (LeRobot's ``observation.environment_state``, as its PushT datasets
-#: carry): what a policy that sees the simulator would know. *Reading*: the can's centre and the receptacle's
-#: centre, world frame, metres — not part of RoboCasa's data, and never read by the image-based recipe.
-ENV_STATE_KEY = "observation.environment_state"
+#: the names of the privileged per-frame environment state (``ENV_STATE_KEY``, from contracts.gr1): what a policy
+#: that sees the simulator would know. *Reading*: the can's centre and the receptacle's centre, world frame,
+#: metres — not part of RoboCasa's data, and never read by the image-based recipe.
 ENV_STATE_NAMES = ("object_x", "object_y", "object_z", "receptacle_x", "receptacle_y", "receptacle_z")
 
 

@@ -8,6 +8,7 @@ import logging
 import time
 from collections.abc import Sequence
 
+from gala_exp.contracts.gr00t import ACTION_HORIZON
 from gala_exp.policies.state_mlp import load_demo_chunks, train_state_mlp
 
 log = logging.getLogger(__name__)
@@ -16,8 +17,9 @@ __all__ = ["state_control"]
 
 
 def state_control(cfg, *, roots: Sequence[str], out: str, privileged: bool = True, relative: bool = True,
-                  horizon: int = 16, steps: int = 6000, batch_size: int = 256, lr: float = 1e-3, width: int = 512,
-                  depth: int = 3, seed: int = 42, threads: int | None = None, progress: bool = True) -> dict:
+                  horizon: int = ACTION_HORIZON, steps: int = 6000, batch_size: int = 256, lr: float = 1e-3,
+                  width: int = 512, depth: int = 3, seed: int = 42, threads: int | None = None,
+                  progress: bool = True) -> dict:
     """Load every frame of ``roots``, train, save ``out``; returns sizes, the loss curve's ends and the time."""
     import torch
 
@@ -27,8 +29,7 @@ def state_control(cfg, *, roots: Sequence[str], out: str, privileged: bool = Tru
     data = load_demo_chunks(list(roots), horizon=horizon, relative=relative, privileged=privileged)
     t_load = time.time() - t0
     model, curve = train_state_mlp(data, steps=steps, batch_size=batch_size, lr=lr, width=width, depth=depth,
-                                   seed=seed, relative=relative, privileged=privileged, horizon=horizon,
-                                   progress=progress)
+                                   seed=seed, progress=progress)
     model.save(out)
     log.info("wrote %s (%d frames, %d episodes, final loss %.4f)", out, len(data["x"]), int(data["episode"].max()) + 1,
              curve[-1][1])
