@@ -639,6 +639,14 @@ class GalaDataModule(pl.LightningDataModule):
             loader.sampler.resume_at(self._train_epoch, self._train_batches * self.batch_size)
         return loader
 
+    def pair_dataloader(self, split: str = "train") -> DataLoader:
+        """Every pair of ``split`` once (this rank's share), in id order, nothing dropped: for a pass that
+        precomputes something per pair (the stage-2 code cache, :meth:`VLAModule.prefill_code_cache`)."""
+        self._require_setup(split)
+        world, rank = self._world()
+        return self._loader(split, SequentialPairSampler(self.indices[split], num_replicas=world, rank=rank),
+                            train=False)
+
     def val_dataloader(self) -> DataLoader | list[DataLoader]:
         """The validation split's loader; with a denoised split, ``[val, denoised]`` (dataloader_idx 0 and 1)."""
         loaders = [self._loader(s, self.eval_sampler(s), train=False) for s in ("val", "denoised")

@@ -158,6 +158,47 @@ def test_the_code_cache_computes_each_pairs_codes_once_per_tokenizer(gr1, tmp_pa
         CodeCache(module.code_cache.digest, module.spec.num_tokens + 1, tmp_path / "codes")
 
 
+def test_prefilling_the_code_cache_covers_every_training_pair_with_the_tokenizers_codes(gr1, tmp_path, one_thread):
+    """One pass before training computes each training pair's codes once (the tokenizer's own codes for the pair),
+    after which every training batch skips the stage-1 view; a second pass computes nothing."""
+    from gala_exp.models.vla.bridge import code_targets
+
+    cfg = compose_config(["model=vla"], tmp_path=tmp_path)
+    module = hydra.utils.instantiate(cfg.model, code_cache=str(tmp_path / "codes"))
+    dm = make_dm(gr1)
+    dm.setup()
+    bt = module.bridge_targets
+    pairs = sum(len(ix) for ix in dm.indices["train"])
+    assert module.prefill_code_cache(dm, progress=False) == pairs == len(module.code_cache)
+    assert module.code_cache.path.is_file()
+    assert module.prefill_code_cache(dm, progress=False) == 0
+    dm.code_lookup = module.code_cache.lookup
+    views = []
+    build = dm._stage1_view
+    dm._stage1_view = lambda batch: views.append(1) or build(batch)
+    it = iter(dm.train_dataloader())
+    agree = []
+    for _ in range(3):
+        raw = next(it)
+        b = dm.make_geometry(raw, train=True)
+        assert "stage1" not in b
+        dm.code_lookup = None
+        fresh = dm.make_geometry(raw, train=True)
+        dm.code_lookup = module.code_cache.lookup
+        # the cached codes are the tokenizer's on the pair: the image streams' exactly; the geometric streams'
+        # depend on the robot clouds' resampling draw (another draw here), so they agree far above chance
+        direct = code_targets(fresh["stage1"], bt.stage1_model, bt.visual_model, bt.spec)
+        assert b["code_targets"].shape == direct.shape
+        for name, sl in bt.spec.slices().items():
+            same = (b["code_targets"][:, sl] == direct[:, sl]).float().mean()
+            if name.startswith("visual"):
+                assert same == 1, name
+            else:
+                agree.append(float(same))
+    assert np.mean(agree) > 0.5 and len(views) == 3  # only the three direct encodings built a stage-1 view
+    dm._stage1_view = build
+
+
 def test_the_privileged_control_appends_the_environment_state(tmp_path):
     import pyarrow.parquet as pq
 

@@ -89,6 +89,8 @@ class VLAModule(pl.LightningModule):
             loader (the datamodule's denoised split, dataloader_idx 1) the inference runs on that loader only.
         code_cache: a directory for the stage-1 codes per pair, keyed by the tokenizer's digest
             (:mod:`~.code_cache`); None computes them for every batch.
+        prefill_cache: with a code cache, compute every training pair's codes before the first step
+            (:meth:`prefill_code_cache`); False fills the cache as batches come.
     """
 
     def __init__(self, backbone: QwenVLBackbone | Callable[..., QwenVLBackbone],
@@ -100,7 +102,8 @@ class VLAModule(pl.LightningModule):
                  optimizer: Callable[..., torch.optim.Optimizer] | None = None,
                  scheduler: Callable[[torch.optim.Optimizer], Any] | None = None,
                  metadata: Mapping[str, Any] | None = None, denoised_validation: bool = True,
-                 denoised_validation_every: int | None = None, code_cache: str | None = None) -> None:
+                 denoised_validation_every: int | None = None, code_cache: str | None = None,
+                 prefill_cache: bool = True) -> None:
         super().__init__()
         self.denoised_validation = bool(denoised_validation)
         if denoised_validation_every is not None and int(denoised_validation_every) < 1:
@@ -120,6 +123,7 @@ class VLAModule(pl.LightningModule):
             raise ValueError("the bridge needs a stage-1 tokenizer (model.stage1) or its streams "
                              "(model.bridge_streams)")
         self.code_cache = None
+        self.prefill_cache = bool(prefill_cache)
         if code_cache is not None and self.bridge_targets is not None:
             from gala_exp.models.vla.code_cache import CodeCache, tokenizer_digest
 
@@ -352,6 +356,38 @@ class VLAModule(pl.LightningModule):
             self.model.metadata = {**dict(self.model.metadata or {}), **meta()}
         if self.code_cache is not None and dm is not None and hasattr(dm, "code_lookup"):
             dm.code_lookup = self.code_cache.lookup  # cached pairs: the datamodule skips their stage-1 view
+            if self.prefill_cache and hasattr(dm, "pair_dataloader"):
+                self.prefill_code_cache(dm)
+
+    @torch.no_grad()
+    def prefill_code_cache(self, dm, split: str = "train", progress: bool = True) -> int:
+        """Compute the codes of every ``split`` pair not yet in the code cache, in one pass before training, and
+        save the cache; -> pairs computed. Training draws pairs with replacement, so a cache filled on the way
+        serves a whole batch only late (after 3 passes ~96% of the pairs are cached, and ~27% of 32-pair batches):
+        without this pass most steps still build the stage-1 view."""
+        if self.code_cache is None:
+            raise ValueError("prefill_code_cache needs model.code_cache (a directory)")
+        targets = self.bridge_targets.to(self.device)
+        loader = dm.pair_dataloader(split)
+        bar = None
+        if progress:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(total=len(loader), desc="stage-1 codes", unit="batch", leave=False)
+        before = self.code_cache.misses
+        for raw in loader:
+            if self.code_cache.lookup(raw) is None:
+                raw = {k: v.to(self.device) if isinstance(v, Tensor) else v for k, v in raw.items()}
+                self.code_cache(dm.make_geometry(raw, train=True)["stage1"], targets)
+            if bar is not None:
+                bar.update()
+        if bar is not None:
+            bar.close()
+        path = self.code_cache.save()
+        done = self.code_cache.misses - before
+        log.info("stage-1 code cache: %d pairs computed before training, %d in all%s", done, len(self.code_cache),
+                 f" ({path})" if path else "")
+        return done
 
     def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         """The normalisation statistics ride along in Lightning checkpoints too (they are no tensors); the code
