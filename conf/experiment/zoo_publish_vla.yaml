@@ -25,3 +25,6 @@ publish:
   overrides: null
   ckpt_path: null          # a finished run of exactly this recipe (checked: model, data, trainer, stage, seed) to
                            # publish without training again; the card records that run's git sha
+  closed_loop: null        # a finished closed-loop evaluation of ckpt_path's checkpoint (python run.py experiment=eval
+                           # evaluator=sim_mini ckpt_path=<it> evaluator.episodes=50): its success per task goes on
+                           # the card (n, rate, Wilson interval, evaluation seed, episodes)

@@ -36,7 +36,7 @@ from gala_exp.zoo.card import CONTRACT_KEYS, freeze, thaw
 
 log = logging.getLogger(__name__)
 
-__all__ = ["FINGERPRINT_BATCHES", "data_contract", "entry_config", "fingerprint_pool", "main", "publish",
+__all__ = ["FINGERPRINT_BATCHES", "closed_loop_metrics", "data_contract", "entry_config", "fingerprint_pool", "main", "publish",
            "stage2_record", "text_tokenizer_record", "write_fingerprint"]
 
 #: Validation batches the fingerprint's samples are chosen from (gala_exp.zoo.fingerprint.make).
@@ -223,6 +223,55 @@ def finished_run(ckpt_path: str, cfg: DictConfig) -> tuple[dict[str, Any], str, 
     return dict(record.get("metrics", {})), str(ckpt), str(sha)
 
 
+def closed_loop_metrics(eval_dir: str | os.PathLike, ckpt: str, *, seeds: list[int]) -> list[dict[str, Any]]:
+    """Card metric entries for a finished closed-loop evaluation of ``ckpt`` (``python run.py experiment=eval
+    evaluator=sim_mini ckpt_path=<ckpt>`` wrote ``eval_dir``): ``closed_loop/success`` (the unweighted mean over
+    tasks, App. C) and ``closed_loop/success/<task>`` per task, each protocol naming the episodes, the steps, the
+    actions per query, the evaluation seed, and per task its successes out of n with the Wilson 95% interval.
+
+    Refuses an evaluation that did not finish, one of another checkpoint (its ``ckpt_path``, compared by file
+    content), and one with errored episodes left unexplained (they count as failures; the protocol says how many)."""
+    import hashlib
+    import json
+
+    root = Path(eval_dir)
+    record_path = root / "sim" / "metrics.json"
+    if not record_path.is_file():
+        raise FileNotFoundError(f"publish.closed_loop: no {record_path} (a finished experiment=eval "
+                                "evaluator=sim_mini run directory)")
+    record = json.loads(record_path.read_text())
+    if record.get("status") != "ok" or not record.get("per_task"):
+        raise ValueError(f"publish.closed_loop: {record_path} is not a finished evaluation "
+                         f"(status {record.get('status')!r})")
+    run_cfg = OmegaConf.load(root / ".hydra" / "config.yaml")
+    evaluated = run_cfg.get("ckpt_path")
+    if not evaluated or not Path(str(evaluated)).is_file():
+        raise ValueError(f"publish.closed_loop: the evaluation in {root} names no checkpoint file (ckpt_path "
+                         f"{evaluated!r}); evaluate the published run's checkpoint with ckpt_path=")
+
+    def digest(path: str) -> str:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+    if digest(str(evaluated)) != digest(ckpt):
+        raise ValueError(f"publish.closed_loop: the evaluation in {root} is of {evaluated}, not of the published "
+                         f"checkpoint {ckpt}")
+    proto = record["protocol"]
+    where = (f"App. C closed loop: {proto['episodes']} episodes per task, {proto['max_steps']} steps, "
+             f"{proto['action_steps']} actions per query, evaluation seed {proto['seed']}")
+    total = sum(int(t["n"]) for t in record["per_task"])
+    wins = sum(int(t["successes"]) for t in record["per_task"])
+    errors = sum(int(t["errors"]) for t in record["per_task"])
+    out = [{"name": "closed_loop/success", "value": float(record["metrics"]["success_rate_mean"]),
+            "evaluator": "sim_mini", "protocol": f"{where}; {wins}/{total} episodes succeeded, {errors} errored "
+            "(counted as failures); mean over tasks", "seeds": list(seeds), "split": "closed_loop"}]
+    for t in record["per_task"]:
+        name = str(t["task"]).split("/")[-1]
+        out.append({"name": f"closed_loop/success/{name}", "value": float(t["rate"]), "evaluator": "sim_mini",
+                    "protocol": f"{where}; {t['successes']}/{t['n']}, Wilson 95% [{t['low']:.3f}, {t['high']:.3f}]"
+                                f", {t['errors']} errored", "seeds": list(seeds), "split": "closed_loop"})
+    return out
+
+
 def publish(cfg: DictConfig) -> tuple[dict[str, Any], str]:
     """Train stage 1, evaluate the result, publish it as a zoo entry (module docstring).
 
@@ -280,10 +329,13 @@ def publish(cfg: DictConfig) -> tuple[dict[str, Any], str]:
     if fp.is_vla(model):  # stage 2: the statistics build into the model; the card names the frozen tokenizer
         resolved["metadata"] = model.model.metadata
         data["stage2"] = stage2_record(cfg.model, model)
+    metrics = card_metrics(results, evaluator, seeds=[int(cfg.seed)])
+    if pc.get("closed_loop"):  # a closed-loop evaluation of this very checkpoint (experiment=eval evaluator=sim_mini)
+        metrics += closed_loop_metrics(str(pc.closed_loop), str(ckpt), seeds=[int(cfg.seed)])
     c = zoo.publish(
         model, name=name, description=str(pc.description).format(arch=arch, tag=pc.tag), overrides=job_overrides,
         resolved_config=resolved, data=data,
-        metrics=card_metrics(results, evaluator, seeds=[int(cfg.seed)]),
+        metrics=metrics,
         license=str(pc.license), zoo_dir=pc.get("zoo_dir"), paper=pc.get("paper"), notes=pc.get("notes"),
         url=pc.get("url"), hub_id=pc.get("hub_id"), fingerprint=fingerprint, code_version=code_version,
     )

@@ -28,7 +28,8 @@ from gala_exp.zoo.store import IntegrityError, UnknownEntryError, card, list, ve
 __all__ = ["KEY_METRICS", "main"]
 
 #: Metrics the ``list`` table shows first, when a card has them (the collapse diagnostics of docs/design.md §8).
-KEY_METRICS = ("chamfer_pred", "chamfer_shuffled", "keypoints_pred", "native_pred", "visual_pred",
+KEY_METRICS = ("closed_loop/success",  # stage 2 in closed loop (gala_exp.tasks.publish.closed_loop_metrics)
+               "chamfer_pred", "chamfer_shuffled", "keypoints_pred", "native_pred", "visual_pred",
                "pos_err_m", "rot_err_deg", "finger_err_rad", "gripper_err_opening", "finger_err_m",
                # stage 2 (gala_exp.eval.vla_offline): the denoised error beside its two baselines
                "denoised_action_mse", "baseline_copy_state_mse", "baseline_mean_action_mse")
