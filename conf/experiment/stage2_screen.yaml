@@ -19,6 +19,10 @@ data:
 model:
   backbone:
     tune_visual: true        # *reading*: a random-initialised vision tower cannot meaningfully stay frozen
+  action_head:               # *reading*: the DiT at width 128 (tiny: 64): the head alone fits the chunks at 0.062
+    hidden_size: 128         # against 0.098 at equal samples (docs/results.md §5.2), for +24% of a training step
+    input_embedding_dim: 128
+    num_heads: 8             # x head_dim 16 = 128
   code_cache: ${paths.output_dir}/code_cache   # each pair's bridge codes once; cached pairs skip the stage-1 view
   scheduler:                 # *reading*: cosine decay to 0 over the run (App. E-b names no schedule)
     _target_: torch.optim.lr_scheduler.CosineAnnealingLR

@@ -19,11 +19,15 @@ def test_the_embedded_stage2_recipes_instantiate(name, tmp_path):
     assert cfg.data.stage2.video.size == 112 and cfg.data.stage2.relative_actions is True
     assert cfg.callbacks.model_checkpoint.save_top_k == -1 and cfg.trainer.max_steps == 6000
     assert cfg.data.batch_size == 32 and cfg.torch_threads == 2 and cfg.trainer.limit_val_batches == 4
+    head = cfg.model.action_head
+    assert head.hidden_size == head.input_embedding_dim == head.num_heads * head.head_dim == 128
     if name == "stage2_privileged":
         assert cfg.data.privileged_key == "observation.environment_state" and cfg.data.state_dim == 35
     dm = hydra.utils.instantiate(cfg.data)
     assert dm.stage2_config["relative_actions"] is True
     module = hydra.utils.instantiate(cfg.model)
+    assert module.model.action_head.action_encoder.width == 128
+    assert module.prefill_cache  # every pair's codes before the first step
     visual = [p for n, p in module.model.backbone.named_parameters() if ".visual." in f".{n}"]
     assert visual and all(p.requires_grad for p in visual)  # the vision tower trains
     opt = module.configure_optimizers()
