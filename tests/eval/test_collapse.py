@@ -68,6 +68,13 @@ def test_cli_exit_status_follows_the_checks(tmp_path, capsys):
     assert "FAIL  visual: pred < shuffled" in out and "PASS  chamfer: pred < copy" in out
     with pytest.raises(FileNotFoundError, match="metrics.json"):
         main([str(tmp_path / "missing")])
+    # --help prints the usage (it is no run directory); no argument is a usage error
+    with pytest.raises(SystemExit) as help_exit:
+        main(["--help"])
+    assert help_exit.value.code == 0 and "RUN" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as empty:
+        main([])
+    assert empty.value.code == 2
 
 
 def test_the_callback_logs_the_checks_at_the_end_of_fit(caplog):

@@ -106,13 +106,15 @@ def _load(path: Path) -> Mapping[str, float]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """CLI: the checks of each run given; exit status 1 if any check fails."""
-    args = list(sys.argv[1:] if argv is None else argv)
-    if not args:
-        print("usage: python -m gala_exp.eval.collapse <run dir | metrics.json> ...", file=sys.stderr)
-        return 2
+    """CLI: the checks of each run given; exit status 1 if any check fails (2 for bad arguments)."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m gala_exp.eval.collapse",
+                                     description="The stage-1 collapse checks of finished runs (docs/design.md §8).")
+    parser.add_argument("runs", nargs="+", metavar="RUN", help="a run directory or its metrics.json")
+    args = parser.parse_args(sys.argv[1:] if argv is None else list(argv))
     ok = True
-    for arg in args:
+    for arg in args.runs:
         checks = collapse_checks(_load(Path(arg)))
         print(f"{arg}\n{format_checks(checks)}")
         ok &= all(c.passed for c in checks)
