@@ -14,8 +14,9 @@ from fake_envs import FakeExpert, FakeSimEnv, FakeSimEnvFactory
 from gala_exp.synth.sample_datasets import reference_dir
 
 from gala_exp.synth.sim_demos import (MODALITY_GROUPS, PARTS, WAIST_PREFIX, Rollout, digest, from_44, make_demos,
-                                     rollout, to_44)
+                                     rollout)
 from gala_exp.contracts.rollout import episode_seed
+from gala_exp.envs.adapter import state_44
 
 REFERENCE = reference_dir() / "gr1_tabletop_v2.0_meta"
 TASKS = ["suite/TaskA", "suite/TaskB"]
@@ -45,15 +46,15 @@ def test_the_44_d_layout_is_robocasas():
     assert {k: (v["start"], v["end"]) for k, v in ref["action"].items()} == MODALITY_GROUPS
     parts = {f"state.{p}": np.arange(b - a) + 10 * i for i, (p, (a, b)) in
              enumerate((p, MODALITY_GROUPS[p]) for p in PARTS)}
-    v = to_44(parts)
+    v = state_44(parts, prefix="state.")
     assert v[0:7].tolist() == list(range(7)) and v[41:44].tolist() == [40, 41, 42]  # left_arm, waist (5th part)
     assert not v[13:22].any() and not v[35:41].any()  # legs and neck stay zero
     back = from_44(v, "state.")
     assert all(np.array_equal(back[k], parts[k]) for k in parts)
-    with pytest.raises(ValueError, match="state.waist: expected 3"):
-        to_44({**parts, "state.waist": np.zeros(2)})
-    with pytest.raises(ValueError, match="not finite"):
-        to_44({**parts, "state.left_arm": np.full(7, np.nan)})
+    with pytest.raises(ValueError, match=r"state.waist must have shape \(3,\)"):
+        state_44({**parts, "state.waist": np.zeros(2)}, prefix="state.")
+    with pytest.raises(ValueError, match="state.left_arm is not finite"):
+        state_44({**parts, "state.left_arm": np.full(7, np.nan)}, prefix="state.")
 
 
 def test_demos_keep_the_first_successes_in_the_robocasa_schema(tmp_path):

@@ -66,6 +66,8 @@ def state_44(obs: Mapping[str, np.ndarray], *, prefix: str = "state.", neck=None
         v = np.asarray(obs[key], np.float64)
         if v.shape != (d,):
             raise ValueError(f"state_44: {key} must have shape ({d},), got {v.shape}")
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"state_44: {key} is not finite: {v}")
         a, b = STATE_44[part]
         out[a:b] = v
     if neck is not None:

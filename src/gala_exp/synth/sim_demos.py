@@ -57,10 +57,11 @@ from gala_exp.synth.mini.sources.gr1 import ANNOTATIONS as REFERENCE_ANNOTATIONS
 from gala_exp.synth.mini.sources.gr1 import gr00t_features, gr00t_modality
 from gala_exp.contracts.gr1 import BODY_PARTS, ENV_STATE_KEY, STATE_44_GROUPS
 from gala_exp.contracts.rollout import ACTION_STEPS, MAX_STEPS, die_with_parent, episode_seed
+from gala_exp.envs.adapter import state_44
 
 log = logging.getLogger(__name__)
 
-__all__ = ["FPS", "MODALITY_GROUPS", "PARTS", "WAIST_PREFIX", "Rollout", "from_44", "make_demos", "rollout", "to_44"]
+__all__ = ["FPS", "MODALITY_GROUPS", "PARTS", "WAIST_PREFIX", "Rollout", "from_44", "make_demos", "rollout"]
 
 FPS = 20.0  # RoboCasa GR-1 data
 #: RoboCasa-GR1 / GR00T modality.json: slices of the 44-d state and action (reference/gr1_tabletop_v2.0_meta).
@@ -76,22 +77,8 @@ MARKER = "meta/sim_demos.json"
 PROGRESS = ".progress"
 
 
-def to_44(parts: Mapping[str, Any], prefix: str = "state.") -> np.ndarray:
-    """``{prefix + part: (d,)}`` for the five :data:`PARTS` -> the (44,) float64 RoboCasa-GR1 vector."""
-    out = np.zeros(44, dtype=np.float64)
-    for p in PARTS:
-        a, b = MODALITY_GROUPS[p]
-        v = np.asarray(parts[prefix + p], dtype=np.float64).reshape(-1)
-        if v.shape != (b - a,):
-            raise ValueError(f"{prefix}{p}: expected {b - a} values, got shape {v.shape}")
-        if not np.all(np.isfinite(v)):
-            raise ValueError(f"{prefix}{p} is not finite: {v}")
-        out[a:b] = v
-    return out
-
-
 def from_44(vec: np.ndarray, prefix: str = "action.") -> dict[str, np.ndarray]:
-    """The inverse of :func:`to_44` for the five parts: (..., 44) -> ``{prefix + part: (..., d)}``."""
+    """The inverse of :func:`gala_exp.envs.adapter.state_44` for the five parts: (..., 44) -> ``{prefix + part: (..., d)}``."""
     vec = np.asarray(vec)
     if vec.shape[-1] != 44:
         raise ValueError(f"expected a 44-d vector, got shape {vec.shape}")
@@ -152,8 +139,8 @@ def rollout(env, expert, *, task: str, attempt: int, seed: int, max_steps: int =
             if len(actions) >= max_steps:
                 break
             act = {k: np.asarray(v[i]) for k, v in chunk.items()}
-            states.append(to_44(obs, "state."))
-            actions.append(to_44(act, "action."))
+            states.append(state_44(obs, prefix="state."))
+            actions.append(state_44(act, prefix="action."))
             sims.append(np.asarray(env.get_sim_state(), dtype=np.float64).copy())
             obs, _r, terminated, truncated, info = env.step(act)
             if bool(info.get("success", False)):
