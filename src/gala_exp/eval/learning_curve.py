@@ -115,8 +115,19 @@ def plot(rows: Sequence[dict], path: Path, title: str = "") -> None:
         ax1.plot([s for s, _ in pts], [p["rate"] for _, p in pts], marker=".", lw=1, alpha=0.7,
                  label=f"{t.split('/')[-1]}")
     if evald:
-        ax1.plot([r["step"] for r in evald], [r["success_mean"] for r in evald], color="k", lw=2.2, marker="o",
-                 label="mean over tasks")
+        from gala_exp.eval.rollout import wilson_interval
+
+        xs, ys = [r["step"] for r in evald], [r["success_mean"] for r in evald]
+        lo, hi = [], []
+        for r, y in zip(evald, ys):  # the pooled episodes' Wilson 95% interval around the mean over tasks
+            k = sum(int(p["successes"]) for p in r["per_task"].values())
+            n = sum(int(p["n"]) for p in r["per_task"].values())
+            a, b = wilson_interval(k, n)
+            lo.append(max(y - a, 0.0))
+            hi.append(max(b - y, 0.0))
+            ax1.annotate(f"n={n}", (r["step"], y), textcoords="offset points", xytext=(4, 6), fontsize=7)
+        ax1.errorbar(xs, ys, yerr=[lo, hi], color="k", lw=2.2, marker="o", capsize=3,
+                     label="mean over tasks (Wilson 95%, pooled)")
         n = sorted({p["n"] for r in evald for p in r["per_task"].values()})
         ax1.set_title(f"closed-loop success (n = {', '.join(map(str, n))} per task)", fontsize=9)
     ax1.set_ylim(-0.02, 1.02)
