@@ -2,9 +2,9 @@
 # Stage 2 on the embedded suite, the screening recipe measured in docs/results.md §5 (each change a *reading* of
 # the CPU scale, measured there against closed-loop success; experiment=stage2 stays the earlier recipe that
 # gala_vla.mini was trained with until a recipe meets the closed-loop goal):
-#   python run.py experiment=stage2_screen                    # 6,000 x 32: 92 min wall with other jobs on the 2 cores
-#   python run.py experiment=eval evaluator=sim_mini ckpt_path=<run>/checkpoints/last.ckpt evaluator.episodes=10
-#   (8/40 at 10 episodes per task; batch 8 on one thread, the earlier scene: 3/40 — docs/results.md §5.1)
+#   python run.py experiment=stage2_screen                    # 52.2 min on 2 idle cores (codes cached first: 10 min)
+#   python run.py experiment=eval evaluator=sim_mini ckpt_path=<run>/checkpoints/last.ckpt evaluator.episodes=50
+#   (68/200 = 0.34 at App. C's 50 episodes per task, seed 42; 47.5 min with 2 workers — docs/results.md §5.1)
 #   python -m gala_exp.eval.learning_curve <run>             # success and denoised error per checkpoint
 defaults:
   - stage2
