@@ -368,7 +368,9 @@ def _ddp_worker(rank: int, world: int, init_file: str, queue) -> None:
     vq(z, update=True)
     cand = torch.randn(6, 3) + 100 * (rank + 1)
     vq(cand, update=True)
-    queue.put((rank, vq.codebook.detach().clone(), cand))
+    # numpy arrays travel by value: a torch tensor travels as a shared-memory handle the receiver fetches from this
+    # process, which may have exited by then (FileNotFoundError in queue.get, seen once in a full suite run)
+    queue.put((rank, vq.codebook.detach().numpy().copy(), cand.numpy().copy()))
     dist.destroy_process_group()
 
 
@@ -380,7 +382,8 @@ def test_dead_code_restart_is_identical_across_ddp_ranks(tmp_path):
     procs = [ctx.Process(target=_ddp_worker, args=(r, 2, str(tmp_path / "pg"), queue)) for r in range(2)]
     for p in procs:
         p.start()
-    results = {r: (cb, cand) for r, cb, cand in (queue.get(timeout=120) for _ in procs)}
+    results = {r: (torch.from_numpy(cb), torch.from_numpy(cand))
+               for r, cb, cand in (queue.get(timeout=120) for _ in procs)}
     for p in procs:
         p.join(timeout=60)
         assert p.exitcode == 0
