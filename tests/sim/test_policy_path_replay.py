@@ -2,17 +2,15 @@
 
 One real scripted demonstration of the embedded suite is written by ``make_demos`` (conftest's ``plate_demos``);
 the stage-2 datamodule reads it (the same path training takes: sample -> collate -> Stage2Batcher: encoded state,
-normalised chunk); a stand-in module answers each query with the datamodule's normalised chunk for the frame the env is at, and checks on the way
-that the state it was handed is the state training saw at that frame and that the frame it sees is the frame
-training decodes there; :class:`VLAPolicy` de-normalises with the datamodule's statistics and the protocol executes
-16 actions per query on the demonstration's own layout. Any off-by-one in the chunk timing, any key-order or
+normalised chunk); a stand-in module answers each query with the datamodule's normalised chunk for the frame the
+env is at, and checks on the way that the state it was handed is the state training saw at that frame and that
+the frame it sees is the frame training decodes there; :class:`VLAPolicy` de-normalises with the datamodule's
+statistics and the protocol executes 16 actions per query on the demonstration's own layout. Any off-by-one in the chunk timing, any key-order or
 normalisation mismatch, or a frame from another step shows up as a failed episode or a failed check."""
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
-import torch
 
 pytest.importorskip("robosuite")
 pytest.importorskip("transformers", reason="the VLA policy path needs transformers")

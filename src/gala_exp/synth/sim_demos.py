@@ -78,7 +78,8 @@ PROGRESS = ".progress"
 
 
 def from_44(vec: np.ndarray, prefix: str = "action.") -> dict[str, np.ndarray]:
-    """The inverse of :func:`gala_exp.envs.adapter.state_44` for the five parts: (..., 44) -> ``{prefix + part: (..., d)}``."""
+    """The inverse of :func:`gala_exp.envs.adapter.state_44` for the five parts: (..., 44) ->
+    ``{prefix + part: (..., d)}``."""
     vec = np.asarray(vec)
     if vec.shape[-1] != 44:
         raise ValueError(f"expected a 44-d vector, got shape {vec.shape}")

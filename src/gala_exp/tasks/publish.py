@@ -33,11 +33,12 @@ from gala_exp.models.factory import load_checkpoint
 from gala_exp.tasks import fit as fit_task
 from gala_exp.tasks.runs import hydra_choices, overrides
 from gala_exp.zoo.card import CONTRACT_KEYS, freeze, thaw
+from gala_exp.zoo.store import file_sha256
 
 log = logging.getLogger(__name__)
 
-__all__ = ["FINGERPRINT_BATCHES", "closed_loop_metrics", "data_contract", "entry_config", "fingerprint_pool", "main", "publish",
-           "stage2_record", "text_tokenizer_record", "write_fingerprint"]
+__all__ = ["FINGERPRINT_BATCHES", "closed_loop_metrics", "data_contract", "entry_config", "fingerprint_pool", "main",
+           "publish", "stage2_record", "text_tokenizer_record", "write_fingerprint"]
 
 #: Validation batches the fingerprint's samples are chosen from (gala_exp.zoo.fingerprint.make).
 FINGERPRINT_BATCHES = 2
@@ -135,8 +136,6 @@ def write_fingerprint(name: str, *, zoo_dir: str | os.PathLike | None = None) ->
 def _stage1_record(node: Any) -> dict[str, Any] | None:
     """Name, weights digest, training steps and code version of a stage-1 tokenizer config node (a zoo entry's
     card, or a checkpoint file's sha256)."""
-    import hashlib
-
     if node is None:
         return None
     node = dict(node)
@@ -147,16 +146,13 @@ def _stage1_record(node: Any) -> dict[str, Any] | None:
                 "code_version": c.code_version}
     path = node.get("source") or node.get("ckpt_path") or node.get("path")
     if path and Path(str(path)).is_file():
-        return {"source": str(path), "sha256": hashlib.sha256(Path(str(path)).read_bytes()).hexdigest(), "steps": None,
-                "code_version": None}
+        return {"source": str(path), "sha256": file_sha256(str(path)), "steps": None, "code_version": None}
     return {"source": target, "sha256": None, "steps": None, "code_version": None}
 
 
 def text_tokenizer_record(tokenizer_node: Any) -> dict[str, Any]:
     """The text tokenizer a stage-2 model reads, by digest: the pinned tiny BPE's shipped file, or the local model
     directory's ``tokenizer.json`` (None where the directory has none)."""
-    import hashlib
-
     from gala_exp.models.vla import tokenizer as tk
     from gala_exp.models.vla.backbone import resolve_model_dir
 
@@ -170,7 +166,7 @@ def text_tokenizer_record(tokenizer_node: Any) -> dict[str, Any]:
     file = None if root is None else root / "tokenizer.json"
     if file is None or not file.is_file():
         return {"source": str(root), "sha256": None}
-    return {"source": str(file), "sha256": hashlib.sha256(file.read_bytes()).hexdigest()}
+    return {"source": str(file), "sha256": file_sha256(file)}
 
 
 def stage2_record(model_cfg: DictConfig, model: Any) -> dict[str, Any]:
@@ -229,9 +225,8 @@ def closed_loop_metrics(eval_dir: str | os.PathLike, ckpt: str, *, seeds: list[i
     tasks, App. C) and ``closed_loop/success/<task>`` per task, each protocol naming the episodes, the steps, the
     actions per query, the evaluation seed, and per task its successes out of n with the Wilson 95% interval.
 
-    Refuses an evaluation that did not finish, one of another checkpoint (its ``ckpt_path``, compared by file
-    content), and one with errored episodes left unexplained (they count as failures; the protocol says how many)."""
-    import hashlib
+    Refuses an evaluation that did not finish and one of another checkpoint (its ``ckpt_path``, compared by file
+    content). Errored episodes count as failures; each protocol says how many there were."""
     import json
 
     root = Path(eval_dir)
@@ -249,10 +244,7 @@ def closed_loop_metrics(eval_dir: str | os.PathLike, ckpt: str, *, seeds: list[i
         raise ValueError(f"publish.closed_loop: the evaluation in {root} names no checkpoint file (ckpt_path "
                          f"{evaluated!r}); evaluate the published run's checkpoint with ckpt_path=")
 
-    def digest(path: str) -> str:
-        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-    if digest(str(evaluated)) != digest(ckpt):
+    if file_sha256(str(evaluated)) != file_sha256(ckpt):
         raise ValueError(f"publish.closed_loop: the evaluation in {root} is of {evaluated}, not of the published "
                          f"checkpoint {ckpt}")
     proto = record["protocol"]

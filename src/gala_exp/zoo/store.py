@@ -57,8 +57,8 @@ if TYPE_CHECKING:  # torch, hydra and safetensors load lazily: `python -m gala_e
 log = logging.getLogger(__name__)
 
 __all__ = ["CODE_PATHS", "FINGERPRINT_SUFFIX", "IntegrityError", "UnknownEntryError", "WeightsNotFoundError", "build",
-           "card", "check_fingerprint", "fingerprint_path", "list", "load", "publish", "verify", "weights_path",
-           "write_fingerprint", "zoo_root"]
+           "card", "check_fingerprint", "file_sha256", "fingerprint_path", "list", "load", "publish", "verify",
+           "weights_path", "write_fingerprint", "zoo_root"]
 
 _REPO_ROOT = Path(__file__).resolve().parents[3]  # src/gala_exp/zoo/store.py -> the checkout (editable install)
 #: What a card's code_version vouches for: uncommitted changes here make it ``<sha>-dirty``.
@@ -134,7 +134,8 @@ def weights_path(name: str, *, zoo_dir: str | os.PathLike | None = None) -> Path
         f"with `python run.py {' '.join(c.config.overrides)}` (zoo/README.md)")
 
 
-def _file_sha256(path: Path, chunk: int = 1 << 20) -> str:
+def file_sha256(path: str | os.PathLike, chunk: int = 1 << 20) -> str:
+    """The sha256 hex digest of a file's bytes, read in chunks."""
     h = hashlib.sha256()
     with open(path, "rb") as f:
         while block := f.read(chunk):
@@ -179,11 +180,11 @@ def verify(name: str, *, zoo_dir: str | os.PathLike | None = None) -> Path:
     c = card(name, zoo_dir=root)
     path = weights_path(name, zoo_dir=root)
     _check_size(path, c.weights.size, path.stat().st_size)  # cheap, and spares hashing a wrong multi-GB file
-    _check_hash(path, c.weights.sha256, _file_sha256(path))
+    _check_hash(path, c.weights.sha256, file_sha256(path))
     fp = fingerprint_path(name, zoo_dir=root)
     if fp is not None:
         _check_size(fp, c.fingerprint.size, fp.stat().st_size, "fingerprint")
-        _check_hash(fp, c.fingerprint.sha256, _file_sha256(fp), "fingerprint")
+        _check_hash(fp, c.fingerprint.sha256, file_sha256(fp), "fingerprint")
     return path
 
 
@@ -364,7 +365,7 @@ def publish(model: torch.nn.Module, *, name: str, description: str, overrides: I
         save_file(state, str(tmp_weights), metadata={"zoo_name": name, "arch": arch, "code_version": code_version,
                                                      "format": "pt"})
         os.chmod(tmp_weights, 0o644)  # safetensors writes owner-only; a published file is for everyone to read
-        raw["weights"].update(sha256=_file_sha256(tmp_weights), size=tmp_weights.stat().st_size)
+        raw["weights"].update(sha256=file_sha256(tmp_weights), size=tmp_weights.stat().st_size)
         if fingerprint is not None:
             raw["fingerprint"] = _save_fingerprint(tmp_fp, fp_file.name, name, fingerprint, code_version)
         c = Card.from_dict(raw, source=f"{name} (publish)", stem=name, path=card_file)  # every field checked
@@ -395,7 +396,7 @@ def _save_fingerprint(tmp: Path, file: str, name: str, fingerprint: tuple[Mappin
     tensors, meta = fingerprint
     fpmod.save_file(tensors, tmp, {**meta, "zoo_name": name, "code_version": code_version})
     os.chmod(tmp, 0o644)
-    return {"file": file, "sha256": _file_sha256(tmp), "size": tmp.stat().st_size, "rtol": float(meta["rtol"]),
+    return {"file": file, "sha256": file_sha256(tmp), "size": tmp.stat().st_size, "rtol": float(meta["rtol"]),
             "atol": float(meta["atol"]), "samples": int(meta["samples"]), "code_version": code_version}
 
 
@@ -411,7 +412,7 @@ def write_fingerprint(name: str, fingerprint: tuple[Mapping[str, torch.Tensor], 
     existing = card(name, zoo_dir=root)
     path = weights_path(name, zoo_dir=root)
     _check_size(path, existing.weights.size, path.stat().st_size)
-    _check_hash(path, existing.weights.sha256, _file_sha256(path))
+    _check_hash(path, existing.weights.sha256, file_sha256(path))
     if code_version is None:
         from gala_exp.provenance import git_sha
 
