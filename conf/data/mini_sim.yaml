@@ -8,17 +8,17 @@ defaults:
 sources:                   # the four mini sources (from mini.yaml) + one source per simulator task
   sim_plate:               # *reading*: each task one source, drawn as often as each mini source (uniform)
     embodiment: gr1_fourier
-    root: ${paths.data_dir}/sim_demos/PnPCanFromPlateToBin
+    root: ${paths.sim_demos}/PnPCanFromPlateToBin
     cameras: {observation.images.ego_view: 0}
   sim_cuttingboard:
     embodiment: gr1_fourier
-    root: ${paths.data_dir}/sim_demos/PnPCanFromCuttingboardToPan
+    root: ${paths.sim_demos}/PnPCanFromCuttingboardToPan
     cameras: {observation.images.ego_view: 0}
   sim_placemat:
     embodiment: gr1_fourier
-    root: ${paths.data_dir}/sim_demos/PnPCanFromPlacematToBasket
+    root: ${paths.sim_demos}/PnPCanFromPlacematToBasket
     cameras: {observation.images.ego_view: 0}
   sim_box:
     embodiment: gr1_fourier
-    root: ${paths.data_dir}/sim_demos/PnPCanToBoxClose
+    root: ${paths.sim_demos}/PnPCanToBoxClose
     cameras: {observation.images.ego_view: 0}

@@ -1,5 +1,5 @@
 # Stage 2 on the embedded suite's scripted demonstrations (`python run.py experiment=make_sim_demos` writes them:
-# LeRobot v2.0, the RoboCasa-GR1 layout, one dataset per task at ${paths.data_dir}/sim_demos/<task>), uniform over
+# LeRobot v2.0, the RoboCasa-GR1 layout, one dataset per task at ${paths.sim_demos}/<task>), uniform over
 # tasks as App. E-b weights RoboCasa's. Sizes follow the embedded stage-1 tokenizers (zoo/*.mini: 256 points per
 # hand); the ego view is read at its rendered 128x128 and cropped by the stage-2 transform (fractions of the frame).
 _target_: gala_exp.data.datamodule.GalaDataModule
@@ -7,25 +7,25 @@ stage: stage2              # every source has actions
 sources:                   # the embedded suite's tasks (gala_exp.envs.tasks.TASKS), in its order
   PnPCanFromPlateToBin:
     embodiment: gr1_fourier
-    root: ${paths.data_dir}/sim_demos/PnPCanFromPlateToBin
+    root: ${paths.sim_demos}/PnPCanFromPlateToBin
     cameras: {observation.images.ego_view: 0}
     state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
     action_groups: ${gala:gr1_released_order}
   PnPCanFromCuttingboardToPan:
     embodiment: gr1_fourier
-    root: ${paths.data_dir}/sim_demos/PnPCanFromCuttingboardToPan
+    root: ${paths.sim_demos}/PnPCanFromCuttingboardToPan
     cameras: {observation.images.ego_view: 0}
     state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
     action_groups: ${gala:gr1_released_order}
   PnPCanFromPlacematToBasket:
     embodiment: gr1_fourier
-    root: ${paths.data_dir}/sim_demos/PnPCanFromPlacematToBasket
+    root: ${paths.sim_demos}/PnPCanFromPlacematToBasket
     cameras: {observation.images.ego_view: 0}
     state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
     action_groups: ${gala:gr1_released_order}
   PnPCanToBoxClose:
     embodiment: gr1_fourier
-    root: ${paths.data_dir}/sim_demos/PnPCanToBoxClose
+    root: ${paths.sim_demos}/PnPCanToBoxClose
     cameras: {observation.images.ego_view: 0}
     state_groups: ${gala:gr1_released_order}   # the released key order (gala_exp.contracts.gr1)
     action_groups: ${gala:gr1_released_order}

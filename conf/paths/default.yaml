@@ -4,3 +4,5 @@ data_dir: ${paths.root_dir}/data            # the mini corpus and any local data
 log_dir: ${paths.root_dir}/logs             # run and sweep directories
 output_dir: ${hydra:runtime.output_dir}     # this run's directory (metrics.json, checkpoints, pictures)
 work_dir: ${hydra:runtime.cwd}
+sim_demos: ${paths.data_dir}/sim_demos      # the demonstrations stage 2 reads (experiment=make_sim_demos writes
+                                            # them; paths.sim_demos=data/sim_demos_dart for the disturbed ones)

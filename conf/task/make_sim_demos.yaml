@@ -9,6 +9,7 @@ max_attempts_per_task: null    # null = 4 x episodes_per_task expert attempts at
 seed: 0                        # demonstration layouts: a seed stream of their own, not the evaluation's
 max_steps: 720                 # App. C's episode limit
 action_steps: 16               # the expert answers in chunks of 16, as every policy does
+noise: null                    # or ActionNoise settings (experiment=make_sim_demos_dart): disturbed execution
 image_size: 128                # ego view (RoboCasa records 256: image_size=256 for that)
 workers: 2                     # processes: expert attempts, then one task's rendering each
 progress: true

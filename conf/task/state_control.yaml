@@ -3,10 +3,10 @@
 _target_: gala_exp.tasks.state_control.state_control
 _partial_: true
 roots:                         # the demonstrations (python run.py experiment=make_sim_demos)
-  - ${paths.data_dir}/sim_demos/PnPCanFromPlateToBin
-  - ${paths.data_dir}/sim_demos/PnPCanFromCuttingboardToPan
-  - ${paths.data_dir}/sim_demos/PnPCanFromPlacematToBasket
-  - ${paths.data_dir}/sim_demos/PnPCanToBoxClose
+  - ${paths.sim_demos}/PnPCanFromPlateToBin
+  - ${paths.sim_demos}/PnPCanFromCuttingboardToPan
+  - ${paths.sim_demos}/PnPCanFromPlacematToBasket
+  - ${paths.sim_demos}/PnPCanToBoxClose
 out: ${paths.output_dir}/state_mlp.pt
 privileged: true               # + observation.environment_state (evaluate with evaluator.env.privileged=true)
 relative: true                 # chunks relative to the current joints

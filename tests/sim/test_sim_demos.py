@@ -175,3 +175,93 @@ def test_a_policy_without_privileged_access_is_refused():
 
     with pytest.raises(TypeError, match="bind_env"):
         rollout(FakeSimEnv(render=False), ConstantPolicy(), task="t", attempt=0, seed=0)
+
+
+# ---------------------------------------------------------------------------------------------------- disturbed
+def test_action_noise_is_piecewise_linear_between_gaussian_knots_starting_on_the_path():
+    from scipy import stats
+
+    from gala_exp.synth.sim_demos import ActionNoise
+
+    noise = ActionNoise({"right_arm": 0.05, "waist": 0.02}, knot_steps=16)
+    offs = [noise.offsets(s, 200) for s in range(400)]
+    assert set(offs[0]) == {"action.right_arm", "action.waist"}  # only the named parts; hands never
+    arm = np.stack([o["action.right_arm"] for o in offs])  # (400, 200, 7)
+    assert arm.shape == (400, 200, 7) and np.all(arm[:, 0] == 0.0)  # each episode starts on the expert's path
+    # linear in between: the midpoint of two knots is their mean, and the second difference vanishes off the knots
+    assert np.allclose(arm[:, 24], 0.5 * (arm[:, 16] + arm[:, 32]), atol=1e-12)
+    d2 = np.diff(arm, 2, axis=1)
+    off_knot = np.array([(t + 1) % 16 != 0 for t in range(198)])
+    assert np.abs(d2[:, off_knot]).max() < 1e-12
+    # the knots are N(0, std^2), i.i.d. over joints and knots: a chi-square test of the variance per part
+    for key, std in (("action.right_arm", 0.05), ("action.waist", 0.02)):
+        k = np.stack([o[key] for o in offs])[:, 16::16].ravel() / std
+        chi2 = float((k ** 2).sum())
+        lo, hi = stats.chi2.ppf([1e-4, 1 - 1e-4], k.size)
+        assert lo < chi2 < hi, (key, chi2 / k.size)
+        assert abs(k.mean()) < 5 / np.sqrt(k.size)
+    # consecutive knots independent: their correlation is within a few standard errors of 0
+    k = arm[:, 16::16, 0]
+    r = np.corrcoef(k[:, :-1].ravel(), k[:, 1:].ravel())[0, 1]
+    assert abs(r) < 5 / np.sqrt(k[:, :-1].size)
+    # deterministic per seed, and a part's draw does not depend on which others are named
+    same = ActionNoise({"right_arm": 0.05}).offsets(7, 200)["action.right_arm"]
+    assert np.array_equal(same, offs[7]["action.right_arm"])
+
+
+def test_action_noise_disturbs_the_asked_fraction_of_attempts_and_refuses_bad_settings():
+    from gala_exp.synth.sim_demos import ActionNoise
+
+    noise = ActionNoise({"left_arm": 0.1}, fraction=0.3)
+    n = 2000
+    hit = sum(noise.offsets(s, 32) is not None for s in range(n))
+    assert abs(hit - 0.3 * n) < 5 * np.sqrt(n * 0.3 * 0.7), hit  # binomial, 5 sigma
+    assert ActionNoise({"left_arm": 0.1}, fraction=0.0).offsets(3, 32) is None
+    for bad, match in (({"std": {"tail": 0.1}}, "unknown parts"), ({"std": {"waist": -1.0}}, "finite and >= 0"),
+                       ({"std": {"waist": float("nan")}}, "finite and >= 0"),
+                       ({"std": {}, "knot_steps": 0}, "knot_steps"), ({"std": {}, "fraction": 1.5}, "fraction")):
+        with pytest.raises(ValueError, match=match):
+            ActionNoise(**bad)
+
+
+def test_a_disturbed_rollout_executes_label_plus_offset_and_records_the_experts_label():
+    """On the fake env (joints move halfway to their targets), the recorded states follow the *executed* targets,
+    the recorded actions are the expert's commands, and executed - recorded is exactly the drawn offset."""
+    from gala_exp.synth.sim_demos import ActionNoise
+
+    noise = ActionNoise({"right_arm": 0.05, "waist": 0.03})
+    env, expert = FakeSimEnv(render=False, max_steps=64), FakeExpert()
+    seed = episode_seed(0, "demos/suite/TaskA", 0)
+    r = rollout(env, expert, task="suite/TaskA", attempt=0, seed=seed, max_steps=64, noise=noise)
+    assert r.success and r.disturbed and r.executed.shape == r.actions.shape
+    offs = noise.offsets(seed, 64)
+    want = np.zeros_like(r.actions)
+    for key, v in offs.items():
+        a, b = MODALITY_GROUPS[key.split(".", 1)[1]]
+        want[:, a:b] = v[: r.steps]
+    assert np.allclose(r.executed - r.actions, want, atol=1e-6)  # float32 chunks: exact up to their rounding
+    assert np.abs(want).max() > 0.01  # it was disturbed
+    clean = rollout(FakeSimEnv(render=False, max_steps=64), FakeExpert(), task="suite/TaskA", attempt=0, seed=seed,
+                    max_steps=64)
+    assert np.array_equal(r.actions, clean.actions[: r.steps])  # the labels are the expert's, not the disturbance
+    # the states obey the env's own dynamics under the executed targets (q <- q + (target - q) / 2)
+    q = r.states[0]
+    for t in range(r.steps - 1):
+        q = q + 0.5 * (r.executed[t] - q)
+        assert np.allclose(q, r.states[t + 1], atol=1e-5), t
+    assert not np.allclose(r.states, clean.states[: r.steps])
+
+
+def test_disturbed_demos_write_the_labels_and_are_keyed_by_the_noise(tmp_path):
+    noise = {"std": {"right_arm": 0.05}, "knot_steps": 8, "fraction": 1.0}
+    out = run(tmp_path / "d", noise=noise)
+    assert out["tasks"]["suite/TaskA"]["with_regrasp"] == 0  # the fake expert never re-grasps
+    att = Rollout.load(sorted((tmp_path / "d" / ".progress" / "TaskA").glob("*.npz"))[0])
+    table = pq.read_table(sorted((tmp_path / "d" / "TaskA" / "data").glob("*/*.parquet"))[0]).to_pydict()
+    assert np.array_equal(np.asarray(table["action"]), att.actions)  # the labels, not what was executed
+    assert not np.allclose(att.executed, att.actions)
+    assert json.loads((tmp_path / "d" / "TaskA" / "meta" / "sim_demos.json").read_text())["noise"]["knot_steps"] == 8
+    run(tmp_path / "c")
+    with pytest.raises(ValueError, match="other settings"):  # a clean root is not continued with noise
+        run(tmp_path / "c", noise=noise)
+    assert digest(tmp_path / "c") != digest(tmp_path / "d")

@@ -61,7 +61,8 @@ from gala_exp.envs.adapter import state_44
 
 log = logging.getLogger(__name__)
 
-__all__ = ["FPS", "MODALITY_GROUPS", "PARTS", "WAIST_PREFIX", "Rollout", "from_44", "make_demos", "rollout"]
+__all__ = ["FPS", "MODALITY_GROUPS", "PARTS", "WAIST_PREFIX", "ActionNoise", "Rollout", "from_44", "make_demos",
+           "rollout"]
 
 FPS = 20.0  # RoboCasa GR-1 data
 #: RoboCasa-GR1 / GR00T modality.json: slices of the 44-d state and action (reference/gr1_tabletop_v2.0_meta).
@@ -86,10 +87,66 @@ def from_44(vec: np.ndarray, prefix: str = "action.") -> dict[str, np.ndarray]:
     return {prefix + p: vec[..., slice(*MODALITY_GROUPS[p])].copy() for p in PARTS}
 
 
+@dataclass(frozen=True)
+class ActionNoise:
+    """Disturbances of the *executed* joint targets while the recorded action stays the expert's (DART, Laskey et
+    al. 2017): the demonstrations then visit states a little off the expert's path, labelled with where the expert
+    would have the joints go — the corrections a cloned policy needs once its own errors take it off the path.
+
+    Per disturbed attempt and per part in ``std`` (radians), an offset added to every joint target of that part:
+    piecewise linear in time between knots every ``knot_steps`` steps, each knot drawn i.i.d. N(0, std^2) per
+    joint, the first knot 0 (the episode starts on the path). ``fraction`` of the attempts are disturbed (drawn per
+    attempt). The hands are not disturbed unless named. Offsets large enough to make the grasp miss are what make
+    the expert's re-grasp (a lift that did not bring the can: open, back off, approach again) appear in the data.
+    The draw depends only on the attempt's seed (its own stream), so a demonstration set stays deterministic.
+    """
+
+    std: Mapping[str, float]
+    knot_steps: int = 16
+    fraction: float = 1.0
+
+    def __post_init__(self) -> None:
+        bad = sorted(set(self.std) - set(PARTS))
+        if bad:
+            raise ValueError(f"ActionNoise.std names unknown parts {bad}; the parts are {list(PARTS)}")
+        for k, v in self.std.items():
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"ActionNoise.std[{k!r}] must be finite and >= 0, got {v}")
+        if int(self.knot_steps) < 1:
+            raise ValueError(f"ActionNoise.knot_steps must be >= 1, got {self.knot_steps}")
+        if not 0.0 <= float(self.fraction) <= 1.0:
+            raise ValueError(f"ActionNoise.fraction must be in [0, 1], got {self.fraction}")
+
+    def settings(self) -> dict:
+        return {"std": {k: float(v) for k, v in sorted(self.std.items())}, "knot_steps": int(self.knot_steps),
+                "fraction": float(self.fraction)}
+
+    def offsets(self, seed: int, steps: int) -> dict[str, np.ndarray] | None:
+        """``{"action.<part>": (steps, d)}`` for the attempt of ``seed``, or None when it is not disturbed."""
+        rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0xDA47]))
+        if rng.random() >= float(self.fraction):
+            return None
+        k = int(self.knot_steps)
+        n_knots = steps // k + 2
+        t = np.arange(steps)
+        out = {}
+        for part in PARTS:  # a fixed order, so each part's draw does not depend on which others are named
+            lo, hi = MODALITY_GROUPS[part]
+            knots = rng.normal(0.0, 1.0, (n_knots, hi - lo))
+            knots[0] = 0.0
+            if part in self.std:
+                x = np.arange(n_knots) * k
+                out["action." + part] = np.stack([np.interp(t, x, knots[:, j]) for j in range(hi - lo)], 1) * float(
+                    self.std[part])
+        return out
+
+
 @dataclass
 class Rollout:
     """One expert attempt: per executed step t, the observed ``states[t]`` (44-d), ``actions[t]`` (44-d) and the
-    simulator state ``sim_states[t]`` the step started from."""
+    simulator state ``sim_states[t]`` the step started from. With :class:`ActionNoise`, ``executed[t]`` (44-d) is
+    what was sent to the env (``actions[t]``, the label, plus the disturbance) and ``regrasps`` counts the expert's
+    re-grasps."""
 
     task: str
     attempt: int
@@ -102,12 +159,15 @@ class Rollout:
     sim_states: np.ndarray | None = None
     seconds: float = 0.0
     error: str | None = None
+    executed: np.ndarray | None = None
+    disturbed: bool = False
+    regrasps: int = 0
 
     def save(self, path: Path) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         meta = {k: getattr(self, k) for k in ("task", "attempt", "seed", "success", "steps", "instruction",
-                                              "seconds", "error")}
-        arrays = {k: getattr(self, k) for k in ("states", "actions", "sim_states") if getattr(self, k) is not None}
+                                              "seconds", "error", "disturbed", "regrasps")}
+        arrays = {k: getattr(self, k) for k in _ARRAYS if getattr(self, k) is not None}
         tmp = path.with_name(path.name + f".tmp-{os.getpid()}.npz")
         np.savez(tmp, meta=np.array(json.dumps(meta)), **arrays)
         os.replace(tmp, path)
@@ -116,13 +176,17 @@ class Rollout:
     def load(cls, path: Path, *, arrays: bool = True) -> Rollout:
         with np.load(path) as f:
             meta = json.loads(str(f["meta"]))
-            data = {k: f[k] for k in ("states", "actions", "sim_states") if arrays and k in f.files}
+            data = {k: f[k] for k in _ARRAYS if arrays and k in f.files}
         return cls(**meta, **data)
 
 
+_ARRAYS = ("states", "actions", "sim_states", "executed")
+
+
 def rollout(env, expert, *, task: str, attempt: int, seed: int, max_steps: int = MAX_STEPS,
-            action_steps: int = ACTION_STEPS) -> Rollout:
-    """Run the expert on ``env`` from the layout of ``seed`` (module docstring, phase 1)."""
+            action_steps: int = ACTION_STEPS, noise: ActionNoise | None = None) -> Rollout:
+    """Run the expert on ``env`` from the layout of ``seed`` (module docstring, phase 1); with ``noise``, the
+    executed targets are disturbed and the expert's own targets recorded as the actions."""
     start = time.time()
     obs, _ = env.reset(seed=seed)
     bind = getattr(expert, "bind_env", None)
@@ -132,7 +196,8 @@ def rollout(env, expert, *, task: str, attempt: int, seed: int, max_steps: int =
     bind(env)
     expert.reset(seed=seed)
     instruction = str(obs.get(LANGUAGE_KEY, ""))
-    states, actions, sims = [], [], []
+    offsets = noise.offsets(seed, max_steps) if noise is not None else None
+    states, actions, sims, executed = [], [], [], []
     success, done = False, False
     while len(actions) < max_steps and not (success or done):
         chunk = expert.get_action(obs)
@@ -140,18 +205,26 @@ def rollout(env, expert, *, task: str, attempt: int, seed: int, max_steps: int =
             if len(actions) >= max_steps:
                 break
             act = {k: np.asarray(v[i]) for k, v in chunk.items()}
+            t = len(actions)
             states.append(state_44(obs, prefix="state."))
             actions.append(state_44(act, prefix="action."))
             sims.append(np.asarray(env.get_sim_state(), dtype=np.float64).copy())
+            if offsets is not None:
+                act = {k: (v + offsets[k][t].astype(v.dtype) if k in offsets else v) for k, v in act.items()}
+                executed.append(state_44(act, prefix="action."))
             obs, _r, terminated, truncated, info = env.step(act)
             if bool(info.get("success", False)):
                 success = True
             if success or terminated or truncated:
                 done = True
                 break
-    r = Rollout(task, attempt, seed, success, len(actions), instruction, seconds=time.time() - start)
+    regrasps = sum(1 for ph in getattr(expert, "log", ()) if ph == "regrasp")
+    r = Rollout(task, attempt, seed, success, len(actions), instruction, seconds=time.time() - start,
+                disturbed=offsets is not None, regrasps=int(regrasps))
     if success:
         r.states, r.actions, r.sim_states = np.stack(states), np.stack(actions), np.stack(sims)
+        if offsets is not None:
+            r.executed = np.stack(executed)
     return r
 
 
@@ -203,10 +276,11 @@ def _env(task: str, render: bool):
     return _W["envs"][key]
 
 
-def _attempt_job(task: str, attempt: int, seed: int, path: str, max_steps: int, action_steps: int) -> dict:
+def _attempt_job(task: str, attempt: int, seed: int, path: str, max_steps: int, action_steps: int,
+                 noise: ActionNoise | None = None) -> dict:
     try:
         r = rollout(_env(task, False), _W["expert"], task=task, attempt=attempt, seed=seed, max_steps=max_steps,
-                    action_steps=action_steps)
+                    action_steps=action_steps, noise=noise)
     except Exception as exc:  # noqa: BLE001 - an attempt that raises is a failed attempt, recorded with its error
         env = _W["envs"].pop((task, False), None)
         if env is not None:
@@ -216,7 +290,8 @@ def _attempt_job(task: str, attempt: int, seed: int, path: str, max_steps: int, 
                 pass
         r = Rollout(task, attempt, seed, False, 0, "", error=f"{type(exc).__name__}: {exc}")
     r.save(Path(path))
-    return {"task": task, "attempt": attempt, "success": r.success, "steps": r.steps, "error": r.error}
+    return {"task": task, "attempt": attempt, "success": r.success, "steps": r.steps, "error": r.error,
+            "regrasps": r.regrasps}
 
 
 def render_rollout(env, r: Rollout) -> tuple[np.ndarray, np.ndarray]:
@@ -285,7 +360,7 @@ def make_demos(tasks: Sequence[str], root: str | os.PathLike, *, env_factory: Ca
                render_factory: Callable[[str], Any], expert: Any, episodes_per_task: int = 8,
                max_attempts_per_task: int | None = None, seed: int = 0, max_steps: int = MAX_STEPS,
                action_steps: int = ACTION_STEPS, image_size: int = 128, workers: int = 0, progress: bool = True,
-               mp_context: str = "spawn") -> dict:
+               mp_context: str = "spawn", noise: ActionNoise | Mapping[str, Any] | None = None) -> dict:
     """Make (or resume) the demonstrations (module docstring). Returns per-task figures and totals.
 
     Args:
@@ -293,7 +368,11 @@ def make_demos(tasks: Sequence[str], root: str | os.PathLike, *, env_factory: Ca
             at ``image_size`` (phase 2); both picklable, as ``protocol.evaluate``'s.
         expert: the scripted expert (``bind_env``, ``reset``, ``get_action``), pickled into each worker.
         max_attempts_per_task: None = 4 x episodes_per_task; fewer successes than asked is logged as a warning.
+        noise: :class:`ActionNoise` (or its keyword arguments) to disturb the executed targets; part of the
+            settings the attempts and datasets are keyed by (a root made without it is not reused with it).
     """
+    if noise is not None and not isinstance(noise, ActionNoise):
+        noise = ActionNoise(**dict(noise))
     if episodes_per_task < 1:
         raise ValueError(f"episodes_per_task must be >= 1, got {episodes_per_task}")
     tasks = list(tasks)
@@ -307,9 +386,12 @@ def make_demos(tasks: Sequence[str], root: str | os.PathLike, *, env_factory: Ca
     settings = {"seed": int(seed), "episodes_per_task": int(episodes_per_task), "max_steps": int(max_steps),
                 "action_steps": int(action_steps), "image_size": int(image_size), "fps": FPS,
                 "environment_state": list(ENV_STATE_NAMES), "render": _render_version()}
+    if noise is not None:  # absent without noise: roots made before it existed stay valid
+        settings["noise"] = noise.settings()
     prog = root / PROGRESS
     settings_file = prog / "settings.json"
-    keyed = {k: settings[k] for k in ("seed", "max_steps", "action_steps")}  # what an attempt's outcome depends on
+    keyed = {k: settings[k] for k in ("seed", "max_steps", "action_steps", "noise") if k in settings}  # what an
+    # attempt's outcome depends on
     if settings_file.exists() and json.loads(settings_file.read_text()) != keyed:
         raise ValueError(f"{prog} holds attempts made with other settings ({settings_file.read_text()}, now "
                          f"{keyed}): use another root or delete {prog}")
@@ -377,7 +459,7 @@ def make_demos(tasks: Sequence[str], root: str | os.PathLike, *, env_factory: Ca
                 busy = {a for (tt, a) in running.values() if tt == t}
                 for a in next_attempts(t, busy):
                     job = (t, a, episode_seed(seed, "demos/" + t, a), str(attempt_path(t, a)), max_steps,
-                           action_steps)
+                           action_steps, noise)
                     if pool is None:
                         res = _attempt_job(*job)
                         outcome[t][a] = res["success"]
@@ -435,6 +517,10 @@ def make_demos(tasks: Sequence[str], root: str | os.PathLike, *, env_factory: Ca
         n_att = len(outcome[t])
         ok = sum(outcome[t].values())
         figures.setdefault(t, {"episodes": len(kept(t) or []), "reused": True})
+        if noise is not None:  # how many kept demonstrations show a recovery (a re-grasp)
+            ks = kept(t) or []
+            figures[t]["with_regrasp"] = sum(
+                Rollout.load(attempt_path(t, a), arrays=False).regrasps > 0 for a in ks)
         figures[t].update(attempts=n_att, successes=ok, success_rate=ok / n_att if n_att else float("nan"))
     total = {"tasks": len(tasks), "episodes": int(sum(f.get("episodes", 0) for f in figures.values())),
              "frames": int(sum(f.get("frames", 0) for f in figures.values())), "seconds": time.time() - start,
