@@ -12,3 +12,5 @@ server:
   api_token: null            # when set, every request must carry it
   max_message_bytes: 67108864  # 64 MiB: larger requests get an error reply, undecoded
   ready_file: null           # a path: written with the bound address once listening
+  default_wire: main         # replies go out in each request's encoding (np.save: GR00T N1.5; msgpack-numpy: N1.6
+                             # and main); this one only until a request has shown one (a first ping)

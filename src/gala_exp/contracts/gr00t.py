@@ -28,7 +28,7 @@ import numpy as np
 
 from gala_exp.contracts.gr1 import BODY_PARTS
 
-__all__ = ["ACTION_HORIZON", "LANGUAGE_KEY", "PRIVILEGED_KEY", "VIDEO_KEY", "ObservationError", "batch_first",
+__all__ = ["ACTION_HORIZON", "KEY_ALIASES", "LANGUAGE_KEY", "PRIVILEGED_KEY", "VIDEO_KEY", "ObservationError", "batch_first",
            "check_observation", "gr1_modality_config", "split_batch", "stack_actions"]
 
 ACTION_HORIZON = 16  # App. C: a policy answers each query with a chunk of 16 actions
@@ -37,6 +37,10 @@ LANGUAGE_KEY = "annotation.human.coarse_action"
 #: ours, not GR00T's: the privileged observation (the embedded env's ``privileged=True``: the can's and the
 #: receptacle's centres), what the privileged controls read in closed loop; a dataset's ``ENV_STATE_KEY`` column
 PRIVILEGED_KEY = "state.environment"
+#: other names GR00T's clients send for our keys: RoboCasa's raw processed camera (GR00T N1.6's rollout client),
+#: the sim wrapper's ``task`` for the instruction. Read when the key itself is absent.
+KEY_ALIASES: dict[str, tuple[str, ...]] = {VIDEO_KEY: ("video.ego_view_bg_crop_pad_res256_freq20",),
+                                          LANGUAGE_KEY: ("task",)}
 
 
 class ObservationError(ValueError):
@@ -67,10 +71,14 @@ def gr1_modality_config(parts: Mapping[str, int] | None = None, *, video_keys=(V
 
 
 def _flatten(observation: Mapping[str, Any]) -> dict[str, Any]:
-    """GR00T N1.6's nested form ``{"video": {"ego_view": a}}`` -> ``{"video.ego_view": a}``; flat keys pass."""
+    """GR00T's nested form (``Gr00tPolicy``'s own) -> flat keys: ``{"video": {"ego_view": a}}`` ->
+    ``{"video.ego_view": a}``, ``state`` alike; ``{"language": {"annotation.human.coarse_action": [[s]]}}`` keeps
+    the language key's own (already full) name. Flat keys pass."""
     out: dict[str, Any] = {}
     for k, v in observation.items():
-        if isinstance(v, Mapping) and k in ("video", "state", "language", "annotation"):
+        if isinstance(v, Mapping) and k == "language":
+            out.update(dict(v))
+        elif isinstance(v, Mapping) and k in ("video", "state", "annotation"):
             out.update({f"{k}.{kk}": vv for kk, vv in v.items()})
         else:
             out[k] = v
@@ -98,6 +106,11 @@ def check_observation(observation: Mapping[str, Any], modality: Mapping[str, Any
     if not isinstance(observation, Mapping):
         raise ObservationError(f"the observation must be a dict of arrays, got {type(observation).__name__}")
     obs = _flatten(observation)
+    for key, aliases in KEY_ALIASES.items():
+        if key not in obs:
+            alias = next((a for a in aliases if a in obs), None)
+            if alias is not None:
+                obs[key] = obs[alias]
     batches: dict[str, int | None] = {}
     frame_ndim: dict[str, int] = {}
     for key in modality.get("video", {}).get("modality_keys", []):

@@ -1,15 +1,15 @@
 """Run App. C's protocol on RoboCasa GR-1 tabletop against a policy server — inside RoboCasa's own environment.
 
 RoboCasa pins mujoco 3.2.6 and robosuite from git (docs/design.md §14), so it cannot live in gala-exp's environment.
-This client imports only numpy, pyzmq, msgpack, gymnasium and the stdlib (plus, lazily and optionally, matplotlib / PyAV
-/ tqdm for the plot, the videos and the progress bar), and runs the same protocol code as the embedded suite
+This client imports only numpy, pyzmq, msgpack (msgpack-numpy for the N1.6 / main wire), gymnasium and the stdlib
+(plus, lazily and optionally, matplotlib / PyAV / tqdm for the plot, the videos and the progress bar), and runs the same protocol code as the embedded suite
 (:func:`gala_exp.eval.rollout.evaluate`)::
 
     # terminal 1, gala-exp's environment: serve a policy on 127.0.0.1:5555
     python run.py experiment=serve_policy policy=random
     # terminal 2, RoboCasa's environment (robocasa-gr1-tabletop-tasks installed), with gala-exp's src on the path
-    pip install pyzmq msgpack && PYTHONPATH=<gala-exp>/src python -m gala_exp.eval.robocasa \\
-        --out runs/robocasa_random --episodes 50 --workers 4
+    pip install pyzmq msgpack msgpack-numpy && PYTHONPATH=<gala-exp>/src python -m gala_exp.eval.robocasa \\
+        --out runs/robocasa_random --episodes 50 --workers 4 [--envelope n1.6|main|n1.5]
     # back in gala-exp's environment: the table beside the published GR00T N1.6 column
     python -m gala_exp.eval.tables --robocasa runs/robocasa_random
 
@@ -134,7 +134,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=0, help="parallel env processes (0: this process)")
     p.add_argument("--videos-per-task", type=int, default=1)
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--envelope", choices=("n1.6", "main", "n1.5"), default="n1.6",
+                   help="the GR00T generation the server speaks: n1.6 / main (msgpack-numpy, (B, T) arrays, "
+                        "[action, info] replies) or n1.5 (np.save arrays, bare observation and action)")
     args = p.parse_args(argv)
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "egl")  # RoboCasa's env renders offscreen; a display-less GL by default
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
 
     from gala_exp.policies.server import PolicyClient
@@ -150,7 +156,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RoboCasaNotInstalled as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    client = PolicyClient(args.host, args.port, timeout_ms=args.timeout_ms, api_token=args.api_token)
+    client = PolicyClient(args.host, args.port, timeout_ms=args.timeout_ms, api_token=args.api_token,
+                          gr00t_envelope=args.envelope)
     if not client.ping():
         print(f"error: no policy server answers at {client.address} (start one: python run.py "
               f"experiment=serve_policy server.port={args.port})", file=sys.stderr)

@@ -29,6 +29,7 @@ def serve_task(cfg) -> dict:
                          "evaluator=sim_mini policy=scripted`")
     s = cfg.server
     stats = serve(policy, host=str(s.host), port=int(s.port), api_token=s.get("api_token"),
-                  max_message_bytes=int(s.max_message_bytes), ready_file=s.get("ready_file"))
+                  max_message_bytes=int(s.max_message_bytes), ready_file=s.get("ready_file"),
+                  default_wire=str(s.get("default_wire") or "main"))
     log.info("policy server stopped after %d requests (%d errors)", stats["requests"], stats["errors"])
     return stats
