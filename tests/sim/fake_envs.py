@@ -4,7 +4,8 @@ the fake `robocasa` package of the light-client test imports this module too).
 ``FakeGR1Env(success_step=k)``: ``info["success"]`` is True at env step k only (1-based; a momentary success, so
 only OR-accumulation sees it); ``success_step="seeded"`` derives k from the reset seed (some seeds never
 succeed), so episodes differ and serial/parallel runs can be compared. ``raise_on_step`` / ``raise_on_reset``
-make it fail. ``robocasa_keys``: the ego view under RoboCasa's key (``video.ego_view_bg_crop_pad_res256_freq20``,
+make it fail. ``gate``: success also at any step whose ``action.waist[0]`` exceeds it (the outcome then follows the
+policy's random draws). ``robocasa_keys``: the ego view under RoboCasa's key (``video.ego_view_bg_crop_pad_res256_freq20``,
 plus the uncropped ``video.ego_view_pad_res256_freq20``) instead of ``video.ego_view``.
 """
 
@@ -22,8 +23,9 @@ class FakeGR1Env(gym.Env):
 
     def __init__(self, task: str = "fake", success_step=None, raise_on_step: int | None = None,
                  raise_on_reset: bool = False, terminate_on_success: bool = False, frame: int = 16,
-                 robocasa_keys: bool = False) -> None:
+                 robocasa_keys: bool = False, gate: float | None = None) -> None:
         self.task, self.success_step, self.raise_on_step = task, success_step, raise_on_step
+        self.gate = gate
         self.raise_on_reset, self.terminate_on_success = raise_on_reset, terminate_on_success
         self.frame, self.robocasa_keys = frame, robocasa_keys
         self.t, self.k, self.actions = 0, None, []
@@ -62,6 +64,8 @@ class FakeGR1Env(gym.Env):
         if self.raise_on_step is not None and self.t >= self.raise_on_step:
             raise RuntimeError(f"fake env: physics blew up at step {self.t}")
         success = self.k is not None and self.t == self.k
+        if self.gate is not None:  # the outcome follows the policy's draws: success once waist[0] passes the gate
+            success = success or float(np.asarray(action["action.waist"])[0]) > self.gate
         return self._obs(), 0.0, bool(success and self.terminate_on_success), False, {"success": success}
 
 

@@ -288,3 +288,37 @@ def test_a_reply_for_more_envs_than_asked_is_an_error():
     with pytest.raises(PolicyServerError, match="batch 1"):
         strip_batch_axis({"action.waist": np.zeros((2, 16, 3))})
     assert strip_batch_axis({"action.waist": np.zeros((1, 16, 3))})["action.waist"].shape == (16, 3)
+
+
+# ------------------------------------------------------------------------------------- reproducible served evaluations
+def _records(out):
+    rows = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+    return sorted((r["task"], r["episode"], r["seed"], r["success"], r["success_step"], r["steps"]) for r in rows)
+
+
+def test_a_served_evaluation_with_two_workers_draws_exactly_what_an_in_process_one_does(tmp_path):
+    """Episodes of two workers interleave on one server-side policy; the queries' identities sent by our client
+    key its draws, so every episode's outcome (here the step at which a random draw passes the gate) is the one
+    the in-process evaluation gets."""
+    from fake_envs import FakeEnvFactory
+
+    from gala_exp.eval.rollout import evaluate
+    from gala_exp.policies.base import RandomPolicy
+
+    limits = {p: [-1.0, 1.0] for p in BODY_PARTS}
+    kw = dict(tasks=["pnp_a", "pnp_b"], episodes=4, max_steps=96, action_steps=8, seed=3,
+              env_factory=FakeEnvFactory(gate=0.95), videos_per_task=0, progress=False)
+    evaluate(RandomPolicy(limits, seed=5), out_dir=tmp_path / "local", workers=0, **kw)
+    local = _records(tmp_path / "local")
+    steps = [r[4] for r in local]
+    assert len(set(steps)) > 3, steps  # the outcome does follow the draws: episodes differ
+    srv = PolicyServer(RandomPolicy(limits, seed=5), port=0)
+    thread = threading.Thread(target=srv.serve_forever, kwargs={"poll_ms": 10}, daemon=True)
+    thread.start()
+    try:
+        evaluate(PolicyClient(port=srv.port, timeout_ms=20000), out_dir=tmp_path / "served", workers=2, **kw)
+    finally:
+        srv.stop()
+        thread.join(5)
+    assert _records(tmp_path / "served") == local
+    assert srv.stats["errors"] == 0

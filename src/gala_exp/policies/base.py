@@ -15,6 +15,14 @@ GR00T's shape (``gr00t/policy/policy.py``): :meth:`BasePolicy.get_action` valida
 So the server answers B observations with one call (:meth:`get_action_batch`), the in-process rollout one
 observation at a time, through the same interface. ``reset(seed=...)`` is called at the start of each episode with
 the episode's seed, so a stochastic policy is reproducible per episode whatever the order or the worker.
+
+**Keyed randomness.** A stochastic policy draws each query's randomness from :meth:`BasePolicy.query_seeds`: one
+seed per env of the call, a function of (the policy's ``seed``, the episode's seed, the query's index in its
+episode) only — never of a stream shared across episodes. In process the policy counts its queries since
+``reset``; over the wire our client sends the pair as ``options = {"episode_seed": s, "query": q}`` (lists for a
+batch), so a served evaluation with many workers, whose episodes interleave on one server-side policy, draws
+exactly what an in-process one does. A request without them (a foreign client) counts on the policy's own
+counters, as in process. A batch without keys is B consecutive queries of the current episode.
 """
 
 from __future__ import annotations
@@ -27,7 +35,7 @@ import numpy as np
 from gala_exp.contracts.gr00t import ACTION_HORIZON, batch_first, check_observation, gr1_modality_config
 from gala_exp.contracts.gr1 import BODY_PARTS
 
-__all__ = ["BasePolicy", "ConstantPolicy", "Policy", "RandomPolicy", "ReplayPolicy"]
+__all__ = ["QUERY_KEYS", "BasePolicy", "ConstantPolicy", "Policy", "RandomPolicy", "ReplayPolicy", "query_seed"]
 
 
 @runtime_checkable
@@ -44,16 +52,55 @@ class Policy(Protocol):
     def reset(self, seed: int | None = None) -> None: ...
 
 
+#: the request options that carry a query's identity (module docstring: keyed randomness)
+QUERY_KEYS = ("episode_seed", "query")
+
+
+def query_seed(policy_seed: int, episode_seed: int | None, query: int) -> int:
+    """The seed of one query's randomness: depends only on the three values (None: no episode started)."""
+    ep = 0 if episode_seed is None else int(episode_seed) + 1
+    return int(np.random.SeedSequence([int(policy_seed), ep, int(query)]).generate_state(1)[0])
+
+
 class BasePolicy:
     """A policy that computes on B-first batches (module docstring). Subclasses implement
     :meth:`get_modality_config` and :meth:`_get_action`; :meth:`reads` narrows what is validated (default: every
-    video, state and language key of the modality config)."""
+    video, state and language key of the modality config). A stochastic one draws from :meth:`query_seeds` and
+    calls ``super().reset(seed)`` from its own ``reset``."""
+
+    seed: int = 0
+    _episode: int | None = None
+    _query: int = 0
+    _keys: list[tuple[int | None, int]] = [(None, 0)]
 
     def get_modality_config(self) -> dict[str, Any]:
         raise NotImplementedError
 
     def reset(self, seed: int | None = None) -> None:
-        pass
+        """Start an episode: its seed keys the randomness of the queries that follow, counted from 0."""
+        self._episode, self._query = (None if seed is None else int(seed)), 0
+
+    def _take_keys(self, options: Mapping[str, Any] | None, size: int) -> None:
+        """The (episode seed, query) of each env of this call: from ``options`` when it carries them, else the
+        policy's own counters (then advanced by ``size``)."""
+        if isinstance(options, Mapping) and all(k in options for k in QUERY_KEYS):
+            eps, qs = options["episode_seed"], options["query"]
+            eps = list(eps) if isinstance(eps, (list, tuple, np.ndarray)) else [eps] * size
+            qs = list(qs) if isinstance(qs, (list, tuple, np.ndarray)) else [qs] * size
+            if len(eps) != size or len(qs) != size:
+                raise ValueError(f"options: episode_seed and query need one value per env ({size}), got "
+                                 f"{len(eps)} and {len(qs)}")
+            try:
+                self._keys = [(None if e is None else int(e), int(q)) for e, q in zip(eps, qs)]
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"options: episode_seed and query must be integers, got {eps!r}, {qs!r}") from exc
+            return
+        self._keys = [(self._episode, self._query + i) for i in range(size)]
+        self._query += size
+
+    def query_seeds(self) -> list[int]:
+        """One seed per env of the current call (module docstring: keyed randomness)."""
+        return [query_seed(self.seed, e, q) for e, q in self._keys]
 
     def reads(self) -> dict[str, Any]:
         """The part of the modality config the policy reads (and :meth:`check_observation` requires)."""
@@ -86,15 +133,20 @@ class BasePolicy:
             if not np.all(np.isfinite(v)):
                 raise FloatingPointError(f"{type(self).__name__}: {k} is not finite")
 
-    def get_action_batch(self, batch: Mapping[str, Any], size: int) -> dict[str, np.ndarray]:
-        """A B-first batch (:func:`gala_exp.contracts.gr00t.batch_first`) -> ``{"action.<part>": (B, 16, d)}``."""
+    def get_action_batch(self, batch: Mapping[str, Any], size: int,
+                         options: Mapping[str, Any] | None = None) -> dict[str, np.ndarray]:
+        """A B-first batch (:func:`gala_exp.contracts.gr00t.batch_first`) -> ``{"action.<part>": (B, 16, d)}``;
+        ``options`` may carry the queries' identities (:data:`QUERY_KEYS`)."""
+        self._take_keys(options, size)
         out = self._get_action(batch, size)
         self.check_action(out, size)
         return out
 
-    def get_action(self, observation: Mapping[str, Any]) -> dict[str, np.ndarray]:
+    def get_action(self, observation: Mapping[str, Any],
+                   options: Mapping[str, Any] | None = None) -> dict[str, np.ndarray]:
         obs, batch = self.check_observation(observation)
-        out = self.get_action_batch(batch_first(obs, batch, self.get_modality_config()), 1 if batch is None else batch)
+        out = self.get_action_batch(batch_first(obs, batch, self.get_modality_config()), 1 if batch is None else batch,
+                                    options)
         return out if batch is not None else {k: v[0] for k, v in out.items()}
 
     def _get_action(self, batch: Mapping[str, Any], size: int) -> dict[str, np.ndarray]:
@@ -148,16 +200,12 @@ class RandomPolicy(_BlindPolicy):
         self.parts = dict(BODY_PARTS if parts is None else parts)
         self.limits = _limits(joint_limits, self.parts)
         self.seed, self.horizon = int(seed), int(horizon)
-        self.rng = np.random.default_rng(self.seed)
-
-    def reset(self, seed: int | None = None) -> None:
-        """A fresh stream per episode seed (the same episode gets the same actions in any order or worker)."""
-        self.rng = np.random.default_rng(self.seed if seed is None else [self.seed, int(seed)])
 
     def _get_action(self, batch: Mapping[str, Any], size: int) -> dict[str, np.ndarray]:
-        # env after env, each drawing its parts in turn: a batch of B draws what B single queries would
-        chunks = [{p: self.rng.uniform(lo, hi, size=(self.horizon, len(lo))).astype(np.float32)
-                   for p, (lo, hi) in self.limits.items()} for _ in range(size)]
+        # each env from its query's own seed (keyed randomness), drawing its parts in turn
+        rngs = [np.random.default_rng(s) for s in self.query_seeds()]
+        chunks = [{p: rng.uniform(lo, hi, size=(self.horizon, len(lo))).astype(np.float32)
+                   for p, (lo, hi) in self.limits.items()} for rng in rngs]
         return {f"action.{p}": np.stack([c[p] for c in chunks]) for p in self.limits}
 
 

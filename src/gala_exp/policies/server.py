@@ -232,14 +232,16 @@ class PolicyServer:
             raise ValueError(f"get_action needs an observation dict as data, got {type(data).__name__}")
         gr00t_n16 = "observation" in data  # {"observation": obs, "options": ...} -> [action, info]
         observation = data["observation"] if gr00t_n16 else data
+        options = data.get("options") if gr00t_n16 else None  # may carry the queries' identities (keyed draws)
         if self.validate:
             observation, batch = check_observation(observation, self.modality)
         else:
             batch = None
         if batch is None:
-            action = self.policy.get_action(observation)
+            action = (self.policy.get_action(observation, options) if isinstance(self.policy, BasePolicy)
+                      else self.policy.get_action(observation))
         elif isinstance(self.policy, BasePolicy):  # B observations, one call
-            action = self.policy.get_action_batch(batch_first(observation, batch, self.modality), batch)
+            action = self.policy.get_action_batch(batch_first(observation, batch, self.modality), batch, options)
         else:
             action = stack_actions([self.policy.get_action(o) for o in split_batch(observation, batch,
                                                                                    self.modality)])
@@ -401,9 +403,12 @@ class PolicyClient:
 
     - "n1.6" (default) and "main": msgpack-numpy arrays, ``{"observation": obs, "options": None}`` with every value
       given (B=1, T=1) axes (frames uint8 (1, 1, H, W, 3), states float32 (1, 1, d), the instruction a list of one
-      string), answered ``[action, info]`` with (1, horizon, d) arrays, returned as (horizon, d). The two are one
+      string) and, after ``reset(seed)``, ``options = {"episode_seed": seed, "query": i}`` (what keys a stochastic
+      policy's draws, :mod:`gala_exp.policies.base`: a served evaluation with many workers reproduces an in-process
+      one), answered ``[action, info]`` with (1, horizon, d) arrays, returned as (horizon, d). The two are one
       wire (``gr00t/policy/server_client.py`` is shared by both); "main" is accepted as its name today.
-    - "n1.5": np.save arrays, the bare observation as sent, answered with the bare action dict.
+    - "n1.5": np.save arrays, the bare observation as sent, answered with the bare action dict (no options: the
+      server-side policy counts queries itself, so interleaved episodes share its counters).
     """
 
     ENVELOPES = ("n1.5", "n1.6", "main")
@@ -418,6 +423,8 @@ class PolicyClient:
         self.context = zmq.Context()
         self.socket = None
         self._modality: dict | None = None
+        self._episode: int | None = None
+        self._query = 0
         self._connect()
 
     @property
@@ -468,7 +475,9 @@ class PolicyClient:
         return self._modality
 
     def reset(self, seed: int | None = None) -> None:
-        """GR00T's ``reset`` endpoint; ``seed`` travels as ``options.seed`` (our servers re-seed the policy)."""
+        """GR00T's ``reset`` endpoint; ``seed`` travels as ``options.seed`` (our servers re-seed the policy), and
+        keys the queries that follow (:meth:`get_action`)."""
+        self._episode, self._query = (None if seed is None else int(seed)), 0
         self.call("reset", {"options": None if seed is None else {"seed": int(seed)}})
 
     def __reduce__(self):  # a worker process gets its own connection to the same server
@@ -479,7 +488,11 @@ class PolicyClient:
         if self.envelope == "n1.5":
             return self.call("get_action", dict(observation))
         obs, added = add_batch_axes(observation)
-        reply = self.call("get_action", {"observation": obs, "options": None})
+        options = None
+        if added and self._episode is not None:  # one env of ours: the query's identity keys the policy's draws
+            options = {"episode_seed": self._episode, "query": self._query}
+            self._query += 1
+        reply = self.call("get_action", {"observation": obs, "options": options})
         if not (isinstance(reply, (list, tuple)) and len(reply) == 2 and isinstance(reply[0], Mapping)):
             raise PolicyServerError(f"policy server at {self.address}: expected [action, info] to a "
                                     f"{self.envelope} get_action, got {type(reply).__name__}")

@@ -81,7 +81,7 @@ class VLAPolicy(BasePolicy):
             directory or a Lightning checkpoint.
         embodiment: which entry of the model's metadata (its statistics and head slot) to act as.
         num_steps: Euler steps (None: the head's own, 4).
-        seed: the noise seed; ``reset(seed)`` re-seeds it per episode.
+        seed: the noise seed; each query's noise is keyed by (it, the episode's seed, the query's index).
     """
 
     def __init__(self, module: Any, *, embodiment: str = "gr1_fourier", num_steps: int | None = None,
@@ -103,15 +103,22 @@ class VLAPolicy(BasePolicy):
                              f"the metadata's state keys are {self.state_keys}")
         self.video = GR1VideoTransform(**m.get("video", {}))  # training's crop and size (older checkpoints: 224)
         self.num_steps, self.seed = num_steps, int(seed)
-        self._gen = torch.Generator().manual_seed(self.seed)
+        head = getattr(getattr(module, "model", None), "action_head", None)
+        ref = next(head.parameters()) if head is not None else torch.zeros(())
+        # (a stand-in module without a head, in tests: the head's default sizes)
+        self._noise_shape = (int(getattr(head, "action_horizon", 16)), int(getattr(head, "action_dim", 128)))
+        self._noise_to = (ref.device, ref.dtype)
         self._modality = gr1_modality_config({k: d for k, d in self.normalizer.keys},
                                              state_parts=dict(self.state_keys))
 
     def get_modality_config(self) -> dict[str, Any]:
         return self._modality
 
-    def reset(self, seed: int | None = None) -> None:
-        self._gen = torch.Generator().manual_seed(self.seed if seed is None else int(seed))
+    def noise(self) -> torch.Tensor:
+        """(B, 16, A) initial noise of the current call, each env's from its query's own seed (keyed randomness,
+        :mod:`gala_exp.policies.base`): the same in process and served, whatever interleaves."""
+        return torch.stack([torch.randn(self._noise_shape, generator=torch.Generator().manual_seed(s))
+                            for s in self.query_seeds()])
 
     def _get_action(self, batch: Mapping[str, Any], size: int) -> dict[str, np.ndarray]:
         frames = np.asarray(batch[VIDEO_KEY])
@@ -127,7 +134,8 @@ class VLAPolicy(BasePolicy):
         batch_in = {"image": image, "language": texts, "state": state, "state_mask": state_mask,
                     "embodiment_id": torch.full((size,), self.slot, dtype=torch.long)}
         with torch.no_grad():
-            z = self.module.predict_action(batch_in, generator=self._gen, num_steps=self.num_steps)
+            z = self.module.predict_action(batch_in, noise=self.noise().to(*self._noise_to),
+                                           num_steps=self.num_steps)
         chunk = self.normalizer.denormalize(z.cpu())
         if self.relative:  # offsets from the current joints of each commanded part (the metadata says so)
             chunk = chunk.double() + torch.from_numpy(states[:, :self.normalizer.dim])[:, None, :]
