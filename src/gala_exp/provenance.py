@@ -11,7 +11,25 @@ import subprocess
 from collections.abc import Sequence
 from pathlib import Path
 
-__all__ = ["git_sha"]
+__all__ = ["git_sha", "package_versions"]
+
+#: what a closed-loop or training result depends on beyond the code (those installed are recorded)
+PACKAGES = ("numpy", "torch", "mujoco", "robosuite", "gymnasium", "pyzmq", "msgpack", "msgpack-numpy", "transformers",
+            "tokenizers", "robocasa", "gala-exp")
+
+
+def package_versions(names: Sequence[str] = PACKAGES) -> dict[str, str]:
+    """``{name: version}`` of those of ``names`` that are installed, and ``python``."""
+    import platform
+    from importlib import metadata
+
+    out = {"python": platform.python_version()}
+    for n in names:
+        try:
+            out[n] = metadata.version(n)
+        except metadata.PackageNotFoundError:
+            continue
+    return out
 
 
 def git_sha(root: str | os.PathLike | None = None, paths: Sequence[str] | None = None) -> str | None:

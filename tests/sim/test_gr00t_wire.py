@@ -199,7 +199,8 @@ def test_malformed_traffic_gets_an_error_reply_and_the_server_keeps_serving(serv
     obj = {b"nd": True, b"type": "|O", b"kind": b"", b"shape": [1], b"data": b"\x00" * 8}
     assert "object arrays" in main_unpackb(request(server.port, msgpack.packb({"endpoint": "ping", "x": obj})))[
         "error"]
-    assert n15_unpackb(request(server.port, ping)) == {"status": "ok", "message": "Server is running"}
+    pong = n15_unpackb(request(server.port, ping))
+    assert pong["status"] == "ok" and pong["policy"]["class"].endswith("Echo")  # and what it serves
 
 
 # ------------------------------------------------------------------------------------- our client -> GR00T servers

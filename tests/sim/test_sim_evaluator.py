@@ -82,8 +82,8 @@ def test_a_served_policy_is_evaluated_through_the_client(tmp_path):
         client.close()
         thread.join(30)
     assert metrics["episodes"] == 4 and metrics["success_rate_mean"] == 1.0
-    # per episode: one reset and 3 chunks of 16 for 48 steps; plus the kill
-    assert result["errors"] == 0 and result["requests"] == 4 * (1 + 3) + 1
+    # per episode: one reset and 3 chunks of 16 for 48 steps; plus the ping that asks what is served, and the kill
+    assert result["errors"] == 0 and result["requests"] == 4 * (1 + 3) + 1 + 1
 
 
 def test_the_scripted_expert_is_never_served(tmp_path):
@@ -92,3 +92,38 @@ def test_the_scripted_expert_is_never_served(tmp_path):
     cfg = compose_config(["experiment=serve_policy", "policy=scripted", "server.port=0"], tmp_path=tmp_path)
     with pytest.raises(ValueError, match="in-process only and cannot be served"):
         serve_task(cfg)
+
+
+def test_eval_config_records_what_was_evaluated_with_which_versions(tmp_path):
+    """eval_config.json names the policy (here a served one: address, envelope and what the server says it
+    serves), the protocol, the package versions and the git commit; a resumed directory refuses another model."""
+    from gala_exp.eval.rollout import evaluate
+    from gala_exp.policies.base import ConstantPolicy
+    from gala_exp.policies.server import PolicyClient, PolicyServer
+
+    from fake_envs import FakeEnvFactory
+
+    server = PolicyServer(ConstantPolicy(), port=0)
+    thread = threading.Thread(target=server.serve_forever, kwargs={"poll_ms": 10}, daemon=True)
+    thread.start()
+    kw = dict(tasks=["pnp_a"], episodes=1, max_steps=16, env_factory=FakeEnvFactory(success_step=4),
+              out_dir=tmp_path / "ev", videos_per_task=0, progress=False)
+    try:
+        client = PolicyClient(port=server.port, timeout_ms=10000, gr00t_envelope="main")
+        evaluate(client, **kw)
+        client.close()
+    finally:
+        server.stop()
+        thread.join(5)
+    rec = json.loads((tmp_path / "ev" / "eval_config.json").read_text())
+    assert rec["policy"]["served_at"] == f"tcp://127.0.0.1:{server.port}" and rec["policy"]["envelope"] == "main"
+    assert rec["policy"]["server_policy"]["class"].endswith("ConstantPolicy")
+    assert rec["protocol"] == {"seed": 0, "max_steps": 16, "action_steps": 16} and rec["episodes"] == 1
+    import numpy
+
+    assert rec["versions"]["numpy"] == numpy.__version__ and "python" in rec["versions"]
+    assert rec["git_sha"] is None or len(rec["git_sha"].split("-")[0]) == 40
+    # a different model into the same directory is refused, not mixed in
+    evaluate(ConstantPolicy(), **kw, identity={"checkpoint": "a.ckpt", "sha256": "a" * 64})
+    with pytest.raises(ValueError, match="another policy"):
+        evaluate(ConstantPolicy(), **kw, identity={"checkpoint": "b.ckpt", "sha256": "b" * 64})

@@ -47,7 +47,7 @@ from gala_exp.contracts.rollout import (ACTION_STEPS, MAX_STEPS, EpisodeResult, 
 
 log = logging.getLogger(__name__)
 
-__all__ = ["evaluate", "load_records", "short_name", "summarize", "wilson_interval", "write_outputs"]
+__all__ = ["describe_policy", "evaluate", "load_records", "short_name", "summarize", "wilson_interval", "write_outputs"]
 
 EPISODES_FILE = "episodes.jsonl"
 CONFIG_FILE = "eval_config.json"
@@ -196,11 +196,26 @@ class _Progress:
 
 
 # ---------------------------------------------------------------------------------------------------- evaluate
+def describe_policy(policy: Any) -> dict[str, Any]:
+    """What a policy (or a factory of one) is, for the records: its ``describe()`` when it has one (a served
+    policy: the address, the envelope and what the server says it serves), else its class or factory."""
+    describe = getattr(policy, "describe", None)
+    if callable(describe):
+        return dict(describe())
+    func = getattr(policy, "func", None)  # functools.partial: a factory
+    if func is not None:
+        return {"factory": f"{func.__module__}.{func.__qualname__}",
+                **{k: (v if isinstance(v, (int, float, str, bool, type(None))) else repr(v))
+                   for k, v in getattr(policy, "keywords", {}).items()}}
+    return {"class": f"{type(policy).__module__}.{type(policy).__qualname__}"}
+
+
 def evaluate(policy: Any, tasks: Sequence[str], episodes: int = 50, max_steps: int = MAX_STEPS,
              action_steps: int = ACTION_STEPS, seed: int = 0, *, env_factory: Callable[[str], Any],
              out_dir: str | Path, workers: int = 0, videos_per_task: int = 1, video_key: str | None = "video.ego_view",
              language_key: str = "annotation.human.coarse_action", fps: float = 20.0, progress: bool = True,
-             mp_context: str = "spawn", reference: Mapping[str, float] | None = None) -> dict:
+             mp_context: str = "spawn", reference: Mapping[str, float] | None = None,
+             identity: Mapping[str, Any] | None = None) -> dict:
     """Run App. C's protocol and write its outputs in ``out_dir``; returns the metrics dict of metrics.json.
 
     Args:
@@ -214,6 +229,8 @@ def evaluate(policy: Any, tasks: Sequence[str], episodes: int = 50, max_steps: i
         workers: 0 = in this process; N = N worker processes (``mp_context``: spawn, safe with EGL and ZMQ).
         videos_per_task: the first this many episodes of each task are recorded from ``video_key`` (at ``fps``).
         reference: optional published success rate per task, shown beside ours in the table.
+        identity: what is evaluated (e.g. ``{"checkpoint": path, "sha256": ...}``), recorded in ``eval_config.json``
+            beside the protocol, the package versions and the git commit; default: :func:`describe_policy`.
     """
     if episodes < 1 or max_steps < 1 or action_steps < 1:
         raise ValueError(f"episodes, max_steps and action_steps must be >= 1 (got {episodes}, {max_steps}, "
@@ -225,12 +242,23 @@ def evaluate(policy: Any, tasks: Sequence[str], episodes: int = 50, max_steps: i
                 "fps": float(fps), "out_dir": str(out)}
     protocol = {k: settings[k] for k in ("seed", "max_steps", "action_steps")}
     cfg_path = out / CONFIG_FILE
+    identity = dict(identity) if identity is not None else describe_policy(policy)
     if cfg_path.exists():
-        before = json.loads(cfg_path.read_text()).get("protocol", {})
+        earlier = json.loads(cfg_path.read_text())
+        before = earlier.get("protocol", {})
+        was = earlier.get("policy") or {}
+        if "sha256" in was and "sha256" in identity and was["sha256"] != identity["sha256"]:
+            raise ValueError(f"{out} holds episodes of another policy ({was}, now {identity}): use another out_dir, "
+                             f"or delete {EPISODES_FILE} to start over")
         if before != protocol:
             raise ValueError(f"{out} holds episodes of another protocol ({before}, now {protocol}): use another "
                              f"out_dir, or delete {EPISODES_FILE} to start over")
-    cfg_path.write_text(json.dumps({"protocol": protocol, "tasks": list(tasks), "episodes": int(episodes)}, indent=2))
+    from gala_exp.provenance import git_sha, package_versions
+
+    record = {"protocol": protocol, "tasks": list(tasks), "episodes": int(episodes),
+              "policy": identity,
+              "versions": package_versions(), "git_sha": git_sha(Path(__file__).resolve().parents[3])}
+    cfg_path.write_text(json.dumps(record, indent=2, default=str))
 
     jsonl = out / EPISODES_FILE
     done = {(r["task"], int(r["episode"])) for r in load_records(jsonl, repair=True)}

@@ -84,13 +84,13 @@ class SimEvaluator:
         return PolicyClient(s.get("host") or DEFAULT_HOST, int(s["port"]), timeout_ms=int(s.get("timeout_ms") or 15000),
                             api_token=s.get("api_token"), gr00t_envelope=s.get("gr00t_envelope") or "n1.6")
 
-    def __call__(self, *, policy: Any, out_dir: str | Path) -> dict[str, float]:
+    def __call__(self, *, policy: Any, out_dir: str | Path, identity: dict | None = None) -> dict[str, float]:
         out = Path(out_dir) / self.out_subdir
         log.info("closed-loop evaluation: %d tasks x %d episodes (max %d steps, chunks of %d) -> %s", len(self.tasks),
                  self.episodes, self.max_steps, self.action_steps, out)
         metrics = evaluate(policy, self.tasks, episodes=self.episodes, max_steps=self.max_steps,
                            action_steps=self.action_steps, seed=self.seed, env_factory=self.env, out_dir=out,
                            workers=self.workers, videos_per_task=self.videos_per_task, fps=self.fps,
-                           progress=self.progress, reference=self.reference)
+                           progress=self.progress, reference=self.reference, identity=identity)
         log.info("per-task table: %s; plot: %s", out / "per_task.md", out / "success.png")
         return {k: float(v) for k, v in metrics.items()}

@@ -213,7 +213,10 @@ class PolicyServer:
 
     # -- endpoints
     def _ping(self, data: Any) -> dict:
-        return {"status": "ok", "message": "Server is running"}
+        """GR00T's reply, plus what is served (GR00T's clients read only ``status``)."""
+        from gala_exp.eval.rollout import describe_policy
+
+        return {"status": "ok", "message": "Server is running", "policy": describe_policy(self.policy)}
 
     def _reset(self, data: Any) -> dict:
         reset = getattr(self.policy, "reset", None)
@@ -468,6 +471,20 @@ class PolicyClient:
             return True
         except PolicyServerTimeout:
             return False
+
+    def describe(self) -> dict[str, Any]:
+        """For the records: where the policy is served, over which envelope, and what the server says it serves
+        (our servers answer ``ping`` with it; GR00T's do not)."""
+        out: dict[str, Any] = {"served_at": self.address, "envelope": self.envelope}
+        try:
+            reply = self.call("ping")
+        except (PolicyServerError, PolicyServerTimeout):
+            return out
+        if isinstance(reply, Mapping) and isinstance(reply.get("policy"), Mapping):
+            out["server_policy"] = dict(reply["policy"])
+            if "sha256" in reply["policy"]:
+                out["sha256"] = reply["policy"]["sha256"]
+        return out
 
     def get_modality_config(self) -> dict:
         if self._modality is None:

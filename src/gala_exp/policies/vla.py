@@ -73,6 +73,23 @@ def load_vla_module(ckpt_path: str | os.PathLike, config: str | os.PathLike | No
     return load_checkpoint(ckpt, model_cfg)  # strict; + the statistics (on_load_checkpoint)
 
 
+def describe_source(source: str | os.PathLike | None) -> dict[str, Any]:
+    """``{"source", "sha256"}`` of a VLA source: a zoo entry's weights digest (from its card), a checkpoint file's
+    sha256, or no digest (a released-layout directory, an in-memory module)."""
+    out: dict[str, Any] = {"source": None if source is None else str(source)}
+    if source is None:
+        return out
+    from gala_exp.sources import ZOO_PREFIX
+    from gala_exp.zoo.store import card, file_sha256
+
+    text = str(source)
+    if text.startswith(ZOO_PREFIX):
+        out["sha256"] = card(text[len(ZOO_PREFIX):]).weights.sha256
+    elif Path(text).is_file():
+        out["sha256"] = file_sha256(text)
+    return out
+
+
 class VLAPolicy(BasePolicy):
     """Serve a stage-2 VLAModule (module docstring).
 
@@ -86,6 +103,7 @@ class VLAPolicy(BasePolicy):
 
     def __init__(self, module: Any, *, embodiment: str = "gr1_fourier", num_steps: int | None = None,
                  seed: int = 0, config: str | None = None) -> None:
+        self.source = str(module) if isinstance(module, (str, os.PathLike)) else None
         if isinstance(module, (str, os.PathLike)):
             module = load_vla_module(module, config)
         self.module = module.eval()
@@ -113,6 +131,12 @@ class VLAPolicy(BasePolicy):
 
     def get_modality_config(self) -> dict[str, Any]:
         return self._modality
+
+    def describe(self) -> dict[str, Any]:
+        """For the records: the model's source and its digest (a zoo entry's weights, a checkpoint file's bytes),
+        the noise seed, the Euler steps and the embodiment acted as."""
+        return {"class": "gala_exp.policies.vla.VLAPolicy", **describe_source(self.source), "seed": self.seed,
+                "num_steps": self.num_steps, "embodiment_id": self.slot}
 
     def noise(self) -> torch.Tensor:
         """(B, 16, A) initial noise of the current call, each env's from its query's own seed (keyed randomness,

@@ -122,8 +122,10 @@ def evaluate_policy(cfg: DictConfig) -> tuple[dict[str, float], str]:
     vla_source = _vla_source(cfg)
     evaluator = hydra.utils.instantiate(cfg.evaluator, _convert_="all")
     policy = evaluator.policy_from_server()
+    identity: dict | None = None
     if policy is not None:
         label = f"policy server {policy.address}"
+        identity = policy.describe()
         if cfg.get("policy") is not None:
             log.warning("evaluator.server is set: the served policy is evaluated, cfg.policy (%s) is not",
                         cfg.policy.get("_target_"))
@@ -135,8 +137,11 @@ def evaluate_policy(cfg: DictConfig) -> tuple[dict[str, float], str]:
 
             from gala_exp.policies.vla import VLAPolicy
 
+            from gala_exp.policies.vla import describe_source
+
             policy = functools.partial(VLAPolicy, module=vla_source, config=cfg.get("ckpt_config"), seed=int(cfg.seed))
             label = f"VLA {vla_source}"
+            identity = {"class": "gala_exp.policies.vla.VLAPolicy", **describe_source(vla_source), "seed": int(cfg.seed)}
         elif cfg.get("policy") is None:
             raise ValueError(f"evaluate: evaluator {getattr(evaluator, 'name', '?')!r} needs a policy: pass "
                              "policy=scripted (the embedded suite's expert), policy=random, policy=constant, "
@@ -145,7 +150,9 @@ def evaluate_policy(cfg: DictConfig) -> tuple[dict[str, float], str]:
             policy = hydra.utils.instantiate(cfg.policy, _convert_="all")  # a policy, or a factory (per worker)
             label = f"policy {hydra_choices().get('policy') or cfg.policy.get('_target_')}"
     try:
-        metrics = evaluator(policy=policy, out_dir=cfg.paths.output_dir)
+        if identity is not None:
+            identity["label"] = label
+        metrics = evaluator(policy=policy, out_dir=cfg.paths.output_dir, identity=identity)
     finally:
         close = getattr(policy, "close", None)
         if callable(close):
