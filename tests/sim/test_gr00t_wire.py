@@ -317,9 +317,62 @@ def test_a_served_evaluation_with_two_workers_draws_exactly_what_an_in_process_o
     thread = threading.Thread(target=srv.serve_forever, kwargs={"poll_ms": 10}, daemon=True)
     thread.start()
     try:
-        evaluate(PolicyClient(port=srv.port, timeout_ms=20000), out_dir=tmp_path / "served", workers=2, **kw)
+        with PolicyClient(port=srv.port, timeout_ms=20000) as client:
+            evaluate(client, out_dir=tmp_path / "served", workers=2, **kw)
     finally:
         srv.stop()
         thread.join(5)
     assert _records(tmp_path / "served") == local
     assert srv.stats["errors"] == 0
+
+
+class FailsAfter(Echo):
+    """Answers ``n`` queries, then raises: a server whose policy breaks mid-evaluation."""
+
+    def __init__(self, n):
+        super().__init__()
+        self.n = n
+
+    def get_action(self, obs):
+        if len(self.batches) >= self.n:
+            raise RuntimeError("CUDA out of memory (a stand-in)")
+        return super().get_action(obs)
+
+
+@pytest.mark.parametrize("workers", [0, 2])
+def test_a_server_error_aborts_the_evaluation_loudly_and_a_rerun_resumes(tmp_path, workers):
+    """Never a 0% table: the error names the episode and the server's message; no table is written; the episodes
+    done so far stay, and a rerun against a working server completes them."""
+    from fake_envs import FakeEnvFactory
+
+    from gala_exp.eval.rollout import EvaluationAborted, evaluate
+
+    kw = dict(tasks=["pnp_a", "pnp_b"], episodes=3, max_steps=32, env_factory=FakeEnvFactory(success_step=20),
+              out_dir=tmp_path / "ev", videos_per_task=0, progress=False, workers=workers)
+
+    def serve(policy):
+        srv = PolicyServer(policy, port=0)
+        th = threading.Thread(target=srv.serve_forever, kwargs={"poll_ms": 10}, daemon=True)
+        th.start()
+        return srv, th
+
+    srv, th = serve(FailsAfter(5))  # 2 queries per episode: the third episode's second query fails
+    try:
+        with PolicyClient(port=srv.port, timeout_ms=10000) as client, pytest.raises(
+                EvaluationAborted, match=r"aborted at .* episode .*CUDA out of memory.*rerun"):
+            evaluate(client, **kw)
+    finally:
+        srv.stop()
+        th.join(5)
+    out = tmp_path / "ev"
+    assert not (out / "per_task.md").exists()  # no table of a broken run
+    done = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+    assert 1 <= len(done) <= 4 and all(r["error"] is None and r["success"] for r in done)
+    srv, th = serve(Echo())
+    try:
+        with PolicyClient(port=srv.port, timeout_ms=10000) as client:
+            metrics = evaluate(client, **kw)
+    finally:
+        srv.stop()
+        th.join(5)
+    assert metrics["episodes"] == 6 and metrics["success_rate_mean"] == 1.0 and metrics["errors"] == 0

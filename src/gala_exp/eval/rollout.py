@@ -47,7 +47,7 @@ from gala_exp.contracts.rollout import (ACTION_STEPS, MAX_STEPS, EpisodeResult, 
 
 log = logging.getLogger(__name__)
 
-__all__ = ["describe_policy", "evaluate", "load_records", "short_name", "summarize", "wilson_interval", "write_outputs"]
+__all__ = ["EvaluationAborted", "describe_policy", "evaluate", "load_records", "short_name", "summarize", "wilson_interval", "write_outputs"]
 
 EPISODES_FILE = "episodes.jsonl"
 CONFIG_FILE = "eval_config.json"
@@ -102,8 +102,18 @@ def _write_video(path: Path, frames: list[np.ndarray], fps: float) -> str | None
     return str(path)
 
 
+#: a served policy's failures (names: the server module is not imported here): they abort the evaluation, which
+#: would otherwise record every remaining episode as a failure and write a 0% table
+POLICY_SERVER_ERRORS = ("PolicyServerError", "PolicyServerTimeout")
+
+
+class EvaluationAborted(RuntimeError):
+    """The policy server answered an error or nothing: no table is written; the run resumes from episodes.jsonl."""
+
+
 def _episode_job(task: str, episode: int) -> dict:
-    """Run one episode in this process's worker state; never raises except for a dead policy server."""
+    """Run one episode in this process's worker state. An exception of the env or the episode (a physics blow-up)
+    is a recorded failed episode; one of the policy server aborts (:class:`EvaluationAborted`)."""
     w, st = _WORKER, _WORKER["settings"]
     want_video = episode < st["videos_per_task"] and st["video_key"] is not None
     start = time.time()
@@ -115,8 +125,10 @@ def _episode_job(task: str, episode: int) -> dict:
                                   max_steps=st["max_steps"], action_steps=st["action_steps"],
                                   video_key=st["video_key"] if want_video else None, language_key=st["language_key"])
     except Exception as exc:
-        if type(exc).__name__ == "PolicyServerTimeout":
-            raise
+        if type(exc).__name__ in POLICY_SERVER_ERRORS:  # the policy is gone or broken: abort, record nothing
+            raise EvaluationAborted(f"evaluation aborted at {task} episode {episode}: {type(exc).__name__}: {exc}. "
+                                    f"The episodes finished so far are in {Path(st['out_dir']) / EPISODES_FILE}; "
+                                    "fix the server and rerun the same command to resume") from None
         bad = w["envs"].pop(task, None)
         try:
             if bad is not None:

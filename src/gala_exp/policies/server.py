@@ -521,7 +521,14 @@ class PolicyClient:
     def close(self) -> None:
         if self.socket is not None and not self.socket.closed:
             self.socket.close(linger=0)
-        self.context.term()
+        if not self.context.closed:
+            self.context.term()
+
+    def __del__(self) -> None:  # a client dropped unclosed must not hang the interpreter in ZMQ's context term
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - interpreter shutdown
+            pass
 
     def __enter__(self) -> PolicyClient:
         return self
