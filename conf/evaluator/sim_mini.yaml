@@ -10,7 +10,7 @@ tasks:                   # the embedded suite (gala_exp.envs.tasks.TASKS); null 
   - gala_sim/PnPCanToBoxClose
 episodes: 5              # per task (App. C: 50)
 max_steps: 720           # App. C: each episode is limited to 720 simulation steps
-action_steps: 16         # App. C: a chunk of 16 actions executed whole
+action_steps: 16         # *reading* (App. C gives none): GR00T N1.5's 16, the chunk executed whole; N1.6's README: 8
 seed: ${seed}            # episode seeds derive from (seed, task, episode): same seed, same layouts
 workers: 2               # episode worker processes (0 = in this process)
 videos_per_task: 1       # the first episode of each task as mp4 (ego view)

@@ -7,7 +7,7 @@ check and the demonstrations writer all run episodes through :func:`run_episode`
     obs = env.reset(seed=episode_seed(seed, task, episode)); policy.reset(seed=...)
     repeat until success, termination or max_steps (720) env steps:
         chunk = policy.get_action(obs)                      {"action.<part>": (ACTION_HORIZON = 16, d)}
-        execute actions 0..action_steps-1 of it whole       (ACTION_STEPS = 16: n_action_steps of App. C / GR00T)
+        execute actions 0..action_steps-1 of it whole       (ACTION_STEPS = 16: a reading, see below)
         success |= info["success"] at every executed step   (OR-accumulated per env step in the chunk)
 
 *Readings* (App. C is silent): success is OR-accumulated over every executed env step, and the episode ends at the
@@ -32,7 +32,9 @@ from gala_exp.contracts.gr00t import LANGUAGE_KEY
 __all__ = ["ACTION_STEPS", "MAX_STEPS", "EpisodeResult", "die_with_parent", "episode_seed", "run_episode"]
 
 MAX_STEPS = 720  # App. C: "Each episode is limited to 720 simulation steps"
-ACTION_STEPS = 16  # App. C: the steps of each chunk the rollout executes (n_action_steps), here the whole chunk
+#: *reading*: App. C gives no chunk length. 16 = GR00T N1.5's simulation service (n_action_steps, the whole chunk);
+#: GR00T N1.6's README runs 8 (``evaluator.action_steps=8``, ``--action-steps 8``); the records say which ran
+ACTION_STEPS = 16
 
 
 @dataclass

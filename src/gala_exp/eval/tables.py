@@ -341,7 +341,7 @@ def robocasa_table(run_dirs: Sequence[str | Path], out_dir: str | Path | None = 
             per_run.append({row["task"]: row for row in csv.DictReader(fh)})
     out = Path(out_dir or runs[0])
     out.mkdir(parents=True, exist_ok=True)
-    head = ["task", "group", *labels, "GR00T N1.6 (published)"]
+    head = ["task", "group", *labels, "GR00T N1.6 (published; 8 action steps)"]
     lines = ["# RoboCasa GR-1 tabletop: closed-loop success per task", "",
              "Ours: success rate (n) [Wilson 95%]; published: GR00T N1.6 (tests/artifacts/reference). Mean: unweighted over "
              "tasks (App. C).", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
