@@ -13,7 +13,7 @@ max_steps: 720           # App. C: each episode is limited to 720 simulation ste
 action_steps: 16         # *reading* (App. C gives none): GR00T N1.5's 16, the chunk executed whole; N1.6's README: 8
 seed: ${seed}            # episode seeds derive from (seed, task, episode): same seed, same layouts
 workers: 2               # episode worker processes (0 = in this process)
-videos_per_task: 1       # the first episode of each task as mp4 (ego view)
+videos_per_task: 1       # the first episode of each task as mp4 (ego view, captioned); -1: every episode
 fps: 20                  # RoboCasa GR-1 data's rate
 server: null             # {host: 127.0.0.1, port: 5555, api_token: null, timeout_ms: 15000}: a served policy instead
 out_subdir: sim

@@ -7,6 +7,7 @@ import csv
 import json
 import math
 
+import numpy as np
 import pytest
 from fake_envs import FakeEnvFactory, FakeGR1Env
 
@@ -223,3 +224,38 @@ def test_workers_die_with_their_parent(tmp_path):
         time.sleep(0.1)
     os.kill(worker, signal.SIGKILL)
     raise AssertionError("the worker outlived its killed parent")
+
+
+def test_videos_of_every_episode_carry_the_instruction_and_the_outcome(tmp_path):
+    """videos_per_task=-1 records every episode; each frame gets a caption bar (instruction; step and outcome: green
+    from the success step on, red on a failed episode's last frame), small frames enlarged to fit the text."""
+    import av
+
+    from gala_exp.eval.rollout import captioned
+
+    frames = [np.full((16, 16, 3), 40 * i, np.uint8) for i in range(5)]
+    ok = captioned(frames, "pick the can", success_step=3)
+    assert len(ok) == 5 and ok[0].shape == (16 * 16 + 30, 256, 3)  # one line of instruction, one of outcome
+    assert np.array_equal(ok[2][:256, :256], np.full((256, 256, 3), 80, np.uint8))  # the picture itself untouched
+
+    def green(img):
+        bar = img[256:].reshape(-1, 3).astype(int)
+        return bool(np.any((bar[:, 1] > 100) & (bar[:, 0] < 60) & (bar[:, 2] < 60)))
+
+    def red(img):
+        bar = img[256:].reshape(-1, 3).astype(int)
+        return bool(np.any((bar[:, 0] > 150) & (bar[:, 1] < 60) & (bar[:, 2] < 60)))
+
+    assert [green(f) for f in ok] == [False, False, False, True, True]
+    bad = captioned(frames, "pick the can", success_step=None)
+    assert [red(f) for f in bad] == [False] * 4 + [True] and not any(green(f) for f in bad)
+    assert not np.array_equal(ok[0][256:], captioned(frames, "open the drawer", 3)[0][256:])  # the text is drawn
+
+    factory = FakeEnvFactory(success_step="seeded")
+    evaluate(ConstantPolicy(), ["a"], episodes=3, max_steps=48, env_factory=factory, out_dir=tmp_path,
+             videos_per_task=-1, progress=False)
+    recs = [json.loads(line) for line in (tmp_path / "episodes.jsonl").read_text().splitlines()]
+    assert len(recs) == 3 and all(r["video"] for r in recs)
+    with av.open(recs[0]["video"]) as c:
+        s = c.streams.video[0]
+        assert (s.codec_context.width, s.codec_context.height) == (256, 256 + 44)  # its instruction: two lines

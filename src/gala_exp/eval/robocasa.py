@@ -132,7 +132,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--action-steps", type=int, default=ACTION_STEPS)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=0, help="parallel env processes (0: this process)")
-    p.add_argument("--videos-per-task", type=int, default=1)
+    p.add_argument("--videos-per-task", type=int, default=1, help="-1: every episode (captioned)")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--envelope", choices=("n1.6", "main", "n1.5"), default="n1.6",
                    help="the GR00T generation the server speaks: n1.6 / main (msgpack-numpy, (B, T) arrays, "

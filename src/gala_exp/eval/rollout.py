@@ -47,7 +47,7 @@ from gala_exp.contracts.rollout import (ACTION_STEPS, MAX_STEPS, EpisodeResult, 
 
 log = logging.getLogger(__name__)
 
-__all__ = ["EvaluationAborted", "describe_policy", "evaluate", "load_records", "short_name", "summarize", "wilson_interval", "write_outputs"]
+__all__ = ["EvaluationAborted", "captioned", "describe_policy", "evaluate", "load_records", "short_name", "summarize", "wilson_interval", "write_outputs"]
 
 EPISODES_FILE = "episodes.jsonl"
 CONFIG_FILE = "eval_config.json"
@@ -90,6 +90,49 @@ def _is_factory(policy: Any) -> bool:
     return callable(policy) and not hasattr(policy, "get_action")
 
 
+CAPTION_MIN_WIDTH = 256  # frames narrower than this are enlarged (nearest) so the caption's text fits
+
+
+def captioned(frames: Sequence[np.ndarray], instruction: str, success_step: int | None) -> list[np.ndarray]:
+    """Each frame with a caption bar under it: the instruction, then ``step t`` and the outcome so far — "success
+    at step k" (green) from that step on, else "no success yet" / at the end "failure" (red). Frame ``t`` is the
+    observation after ``t`` env steps (0: the reset). Without Pillow (RoboCasa's env) the frames pass unchanged."""
+    try:
+        from PIL import Image, ImageDraw, ImageFont
+    except ImportError:
+        return list(frames)
+    if not len(frames):
+        return []
+    h, w = np.asarray(frames[0]).shape[:2]
+    scale = max(1, -(-CAPTION_MIN_WIDTH // w))
+    W = w * scale
+    import textwrap
+
+    font = ImageFont.load_default()
+    head, sep, rest = instruction.partition(": ")
+    if sep and " " not in head:  # GR00T's "unlocked_waist: <instruction>": the prefix is not the instruction
+        instruction = rest
+    lines = textwrap.wrap(instruction, max(8, W // 6))[:2] or [""]
+    bar = 14 * len(lines) + 16
+    last = len(frames) - 1
+    out = []
+    for t, f in enumerate(frames):
+        img = Image.new("RGB", (W, h * scale + bar), (255, 255, 255))
+        img.paste(Image.fromarray(np.asarray(f, np.uint8)).resize((W, h * scale), Image.NEAREST), (0, 0))
+        d = ImageDraw.Draw(img)
+        for i, line in enumerate(lines):
+            d.text((3, h * scale + 2 + 14 * i), line, fill=(0, 0, 0), font=font)
+        if success_step is not None and t >= success_step:
+            status, colour = f"success at step {success_step}", (0, 140, 0)
+        elif t == last:
+            status, colour = "failure", (200, 0, 0)
+        else:
+            status, colour = "no success yet", (90, 90, 90)
+        d.text((3, h * scale + 2 + 14 * len(lines)), f"step {t}  {status}", fill=colour, font=font)
+        out.append(np.asarray(img))
+    return out
+
+
 def _write_video(path: Path, frames: list[np.ndarray], fps: float) -> str | None:
     try:
         from gala_exp.lerobot.video import encode_video
@@ -115,7 +158,7 @@ def _episode_job(task: str, episode: int) -> dict:
     """Run one episode in this process's worker state. An exception of the env or the episode (a physics blow-up)
     is a recorded failed episode; one of the policy server aborts (:class:`EvaluationAborted`)."""
     w, st = _WORKER, _WORKER["settings"]
-    want_video = episode < st["videos_per_task"] and st["video_key"] is not None
+    want_video = (st["videos_per_task"] < 0 or episode < st["videos_per_task"]) and st["video_key"] is not None
     start = time.time()
     try:
         env = w["envs"].get(task)
@@ -141,6 +184,7 @@ def _episode_job(task: str, episode: int) -> dict:
     if frames:
         name = f"ep{episode:03d}_{'success' if rec.success else 'failure'}_{_slug(rec.instruction)}.mp4"
         try:
+            frames = captioned(frames, rec.instruction, rec.success_step)
             rec.video = _write_video(Path(st["out_dir"]) / "videos" / short_name(task) / name, frames, st["fps"])
         except Exception as exc:  # noqa: BLE001 - a video is a picture of the result, not the result
             log.warning("video of %s episode %d not written: %s", task, episode, exc)
@@ -239,7 +283,9 @@ def evaluate(policy: Any, tasks: Sequence[str], episodes: int = 50, max_steps: i
         env_factory: ``task -> gymnasium env``, picklable (a module-level class or function); each worker keeps
             one env per task and rebuilds it after it raised.
         workers: 0 = in this process; N = N worker processes (``mp_context``: spawn, safe with EGL and ZMQ).
-        videos_per_task: the first this many episodes of each task are recorded from ``video_key`` (at ``fps``).
+        videos_per_task: the first this many episodes of each task are recorded from ``video_key`` (at ``fps``);
+            -1 records every episode (as GR00T's evaluations do), each with the instruction and the outcome
+            drawn under the frames (:func:`captioned`).
         reference: optional published success rate per task, shown beside ours in the table.
         identity: what is evaluated (e.g. ``{"checkpoint": path, "sha256": ...}``), recorded in ``eval_config.json``
             beside the protocol, the package versions and the git commit; default: :func:`describe_policy`.
