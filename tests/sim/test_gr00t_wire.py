@@ -376,3 +376,48 @@ def test_a_server_error_aborts_the_evaluation_loudly_and_a_rerun_resumes(tmp_pat
         srv.stop()
         th.join(5)
     assert metrics["episodes"] == 6 and metrics["success_rate_mean"] == 1.0 and metrics["errors"] == 0
+
+
+class FakeRoboCasaVectorEnv:
+    """B fake GR-1 envs behind one (B, T) interface, as GR00T N1.6's rollout client sees RoboCasa's vector env:
+    observations batched (B, T=1, ...) under RoboCasa's raw camera key with B instructions; ``step`` takes one
+    action per env, ``(B, d)`` per key."""
+
+    def __init__(self, n, success_steps):
+        from fake_envs import FakeGR1Env
+
+        self.envs = [FakeGR1Env(f"env{i}", success_step=k, robocasa_keys=True) for i, k in enumerate(success_steps)]
+        self.n = n
+
+    def _batch(self, obs):
+        out = {}
+        for k in obs[0]:
+            v = [o[k] for o in obs]
+            out[k] = list(v) if isinstance(v[0], str) else np.stack(v)[:, None].astype(
+                np.float32 if np.asarray(v[0]).dtype.kind == "f" else np.asarray(v[0]).dtype)
+        return out
+
+    def reset(self, seed=0):
+        return self._batch([e.reset(seed=seed + i)[0] for i, e in enumerate(self.envs)])
+
+    def step(self, action):
+        res = [e.step({k: v[i] for k, v in action.items()}) for i, e in enumerate(self.envs)]
+        return self._batch([r[0] for r in res]), np.array([r[4]["success"] for r in res])
+
+
+def test_a_gr00t_style_rollout_over_a_vector_env_is_served_in_batches(server):
+    """GR00T N1.6's rollout loop against our server: B = 2 envs per request, the reply's (B, 16, d) chunk stepped
+    into the vector env; successes come where the envs put them. (This policy is not a BasePolicy, so the server
+    asks it env by env; a BasePolicy answers a batch in one call: test_policy_interface.)"""
+    venv = FakeRoboCasaVectorEnv(2, success_steps=[5, 21])
+    obs, success = venv.reset(), np.zeros(2, bool)
+    calls_before = len(server.policy.batches)
+    for _chunk in range(2):
+        req = {"endpoint": "get_action", "data": {"observation": obs, "options": None}}
+        action, _ = main_unpackb(request(server.port, main_packb(req)))
+        assert all(v.shape[:2] == (2, 16) for v in action.values())
+        for t in range(16):
+            obs, ok = venv.step({k: v[:, t] for k, v in action.items()})
+            success |= ok
+    assert success.tolist() == [True, True]
+    assert server.stats["errors"] == 0 and len(server.policy.batches) - calls_before == 2 * 2
