@@ -159,8 +159,9 @@ def test_the_code_cache_computes_each_pairs_codes_once_per_tokenizer(gr1, tmp_pa
 
 
 def test_prefilling_the_code_cache_covers_every_training_pair_with_the_tokenizers_codes(gr1, tmp_path, one_thread):
-    """One pass before training computes each training pair's codes once (the tokenizer's own codes for the pair),
-    after which every training batch skips the stage-1 view; a second pass computes nothing."""
+    """One pass before training computes each training pair's codes once — exactly the tokenizer's codes of the
+    stage-1 view the pass built (checked by encoding each recorded view directly) — after which every training
+    batch skips the stage-1 view; a second pass computes nothing."""
     from gala_exp.models.vla.bridge import code_targets
 
     cfg = compose_config(["model=vla"], tmp_path=tmp_path)
@@ -169,15 +170,21 @@ def test_prefilling_the_code_cache_covers_every_training_pair_with_the_tokenizer
     dm.setup()
     bt = module.bridge_targets
     pairs = sum(len(ix) for ix in dm.indices["train"])
+    seen = []
+    geometry = dm.make_geometry
+    dm.make_geometry = lambda raw, **kw: seen.append(geometry(raw, **kw)["stage1"]) or {"stage1": seen[-1]}
     assert module.prefill_code_cache(dm, progress=False) == pairs == len(module.code_cache)
-    assert module.code_cache.path.is_file()
+    dm.make_geometry = geometry
+    assert sum(len(v["episode"]) for v in seen) == pairs and module.code_cache.path.is_file()
+    for view in seen:  # every stream exactly: the cache holds what the tokenizer says of the view it was given
+        direct = code_targets(view, bt.stage1_model, bt.visual_model, bt.spec)
+        assert torch.equal(module.code_cache.lookup(view), direct.long())
     assert module.prefill_code_cache(dm, progress=False) == 0
     dm.code_lookup = module.code_cache.lookup
     views = []
     build = dm._stage1_view
     dm._stage1_view = lambda batch: views.append(1) or build(batch)
     it = iter(dm.train_dataloader())
-    agree = []
     for _ in range(3):
         raw = next(it)
         b = dm.make_geometry(raw, train=True)
@@ -185,17 +192,14 @@ def test_prefilling_the_code_cache_covers_every_training_pair_with_the_tokenizer
         dm.code_lookup = None
         fresh = dm.make_geometry(raw, train=True)
         dm.code_lookup = module.code_cache.lookup
-        # the cached codes are the tokenizer's on the pair: the image streams' exactly; the geometric streams'
-        # depend on the robot clouds' resampling draw (another draw here), so they agree far above chance
+        # on a fresh view of the same pairs the image streams' codes are the cached ones exactly (the geometric
+        # streams' depend on the robot clouds' resampling draw, another one here)
         direct = code_targets(fresh["stage1"], bt.stage1_model, bt.visual_model, bt.spec)
         assert b["code_targets"].shape == direct.shape
         for name, sl in bt.spec.slices().items():
-            same = (b["code_targets"][:, sl] == direct[:, sl]).float().mean()
             if name.startswith("visual"):
-                assert same == 1, name
-            else:
-                agree.append(float(same))
-    assert np.mean(agree) > 0.5 and len(views) == 3  # only the three direct encodings built a stage-1 view
+                assert torch.equal(b["code_targets"][:, sl], direct[:, sl].long()), name
+    assert len(views) == 3  # only the three direct encodings built a stage-1 view
     dm._stage1_view = build
 
 
