@@ -6,6 +6,7 @@
 #   python run.py experiment=eval evaluator=sim_mini ckpt_path=<run>/checkpoints/last.ckpt evaluator.episodes=50
 #   (68/200 = 0.34 at App. C's 50 episodes per task, seed 42; 47.5 min with 2 workers — docs/results.md §5.1)
 #   python -m gala_exp.eval.learning_curve <run>             # success and denoised error per checkpoint
+# On the disturbed demonstrations (experiment=make_sim_demos_dart) it is experiment=stage2_dart: 103/200 = 0.515.
 defaults:
   - stage2
 task_name: stage2_screen

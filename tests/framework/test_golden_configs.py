@@ -37,6 +37,8 @@ NEW_KEYS: dict[str, str] = {
     # the optional decoded-frame cache (gala_exp.data.frame_cache); on in data=mini, off elsewhere
     "data.frame_cache": "decode + resize every frame once into a uint8 memmap (the decode path's values)",
     "data.frame_cache_dir": "where the frame caches live",
+    # the demonstrations stage 2 reads (data=sim_demos), undisturbed by default; stage2_dart points it elsewhere
+    "paths.sim_demos": "where the embedded suite's demonstrations are read from",
 }
 # `_target_` strings (and any other string value) that moved: old -> new.
 TARGETS_MOVED: dict[str, str] = {

@@ -1,6 +1,7 @@
 """The embedded stage-2 recipes instantiate as their files say: the screened recipe trains the vision tower under
 a cosine schedule over its steps with 112-px frames and relative chunks; the privileged control adds the
-environment state to a 35-d state; both keep every checkpoint for the learning curve."""
+environment state to a 35-d state; the DART recipe reads the disturbed demonstrations; all keep every checkpoint
+for the learning curve."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ pytest.importorskip("transformers")
 from gala_testing import compose_config  # noqa: E402
 
 
-@pytest.mark.parametrize("name", ["stage2_screen", "stage2_privileged"])
+@pytest.mark.parametrize("name", ["stage2_screen", "stage2_privileged", "stage2_dart"])
 def test_the_embedded_stage2_recipes_instantiate(name, tmp_path):
     cfg = compose_config([f"experiment={name}"], tmp_path=tmp_path)
     assert cfg.data.stage2.video.size == 112 and cfg.data.stage2.relative_actions is True
@@ -23,6 +24,8 @@ def test_the_embedded_stage2_recipes_instantiate(name, tmp_path):
     assert head.hidden_size == head.input_embedding_dim == head.num_heads * head.head_dim == 128
     if name == "stage2_privileged":
         assert cfg.data.privileged_key == "observation.environment_state" and cfg.data.state_dim == 35
+    want = "sim_demos_dart" if name == "stage2_dart" else "sim_demos"
+    assert {src.root.rsplit("/", 2)[-2] for src in cfg.data.sources.values()} == {want}  # the demonstrations read
     dm = hydra.utils.instantiate(cfg.data)
     assert dm.stage2_config["relative_actions"] is True
     module = hydra.utils.instantiate(cfg.model)
