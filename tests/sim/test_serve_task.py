@@ -37,6 +37,7 @@ def test_serve_policy_experiment_with_the_evaluator_as_client(tmp_path):
     client.kill_server()
     client.close()
     thread.join(30)
-    assert not thread.is_alive() and result["errors"] == 0 and result["requests"] == 4 * (1 + 3) + 1  # per episode: reset + 3 chunks; then kill
+    # per episode: reset + 3 chunks; the ping that records what is served; then kill
+    assert not thread.is_alive() and result["errors"] == 0 and result["requests"] == 4 * (1 + 3) + 1 + 1
     rec = json.loads((tmp_path / "out" / "metrics.json").read_text())
     assert rec["status"] == "ok" and rec["metrics"]["requests"] == result["requests"]
