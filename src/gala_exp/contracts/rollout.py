@@ -29,7 +29,8 @@ import numpy as np
 
 from gala_exp.contracts.gr00t import LANGUAGE_KEY
 
-__all__ = ["ACTION_STEPS", "MAX_STEPS", "EpisodeResult", "die_with_parent", "episode_seed", "run_episode"]
+__all__ = ["ACTION_STEPS", "MAX_STEPS", "EpisodeResult", "describe_policy", "die_with_parent", "episode_seed",
+           "run_episode"]
 
 MAX_STEPS = 720  # App. C: "Each episode is limited to 720 simulation steps"
 #: *reading*: App. C gives no chunk length. 16 = GR00T N1.5's simulation service (n_action_steps, the whole chunk);
@@ -132,3 +133,17 @@ def die_with_parent() -> None:
             ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signal.SIGTERM))  # 1 = PR_SET_PDEATHSIG
         except OSError:  # no libc by that name: keep the default
             pass
+
+
+def describe_policy(policy: Any) -> dict[str, Any]:
+    """What a policy (or a factory of one) is, for the records: its ``describe()`` when it has one (a served
+    policy: the address, the envelope and what the server says it serves), else its class or factory."""
+    describe = getattr(policy, "describe", None)
+    if callable(describe):
+        return dict(describe())
+    func = getattr(policy, "func", None)  # functools.partial: a factory
+    if func is not None:
+        return {"factory": f"{func.__module__}.{func.__qualname__}",
+                **{k: (v if isinstance(v, (int, float, str, bool, type(None))) else repr(v))
+                   for k, v in getattr(policy, "keywords", {}).items()}}
+    return {"class": f"{type(policy).__module__}.{type(policy).__qualname__}"}

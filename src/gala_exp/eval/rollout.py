@@ -42,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from gala_exp.contracts.rollout import describe_policy  # noqa: F401 - re-exported: the records' policy identity
 from gala_exp.contracts.rollout import (ACTION_STEPS, MAX_STEPS, EpisodeResult, die_with_parent, episode_seed,
                                        run_episode)
 
@@ -252,20 +253,6 @@ class _Progress:
 
 
 # ---------------------------------------------------------------------------------------------------- evaluate
-def describe_policy(policy: Any) -> dict[str, Any]:
-    """What a policy (or a factory of one) is, for the records: its ``describe()`` when it has one (a served
-    policy: the address, the envelope and what the server says it serves), else its class or factory."""
-    describe = getattr(policy, "describe", None)
-    if callable(describe):
-        return dict(describe())
-    func = getattr(policy, "func", None)  # functools.partial: a factory
-    if func is not None:
-        return {"factory": f"{func.__module__}.{func.__qualname__}",
-                **{k: (v if isinstance(v, (int, float, str, bool, type(None))) else repr(v))
-                   for k, v in getattr(policy, "keywords", {}).items()}}
-    return {"class": f"{type(policy).__module__}.{type(policy).__qualname__}"}
-
-
 def evaluate(policy: Any, tasks: Sequence[str], episodes: int = 50, max_steps: int = MAX_STEPS,
              action_steps: int = ACTION_STEPS, seed: int = 0, *, env_factory: Callable[[str], Any],
              out_dir: str | Path, workers: int = 0, videos_per_task: int = 1, video_key: str | None = "video.ego_view",

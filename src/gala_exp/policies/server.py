@@ -214,7 +214,7 @@ class PolicyServer:
     # -- endpoints
     def _ping(self, data: Any) -> dict:
         """GR00T's reply, plus what is served (GR00T's clients read only ``status``)."""
-        from gala_exp.eval.rollout import describe_policy
+        from gala_exp.contracts.rollout import describe_policy
 
         return {"status": "ok", "message": "Server is running", "policy": describe_policy(self.policy)}
 
