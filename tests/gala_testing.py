@@ -8,6 +8,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import torch
+
 
 REPO = Path(__file__).resolve().parents[1]
 CONF = REPO / "conf"
@@ -52,3 +54,13 @@ def record_margin(record_property, name: str, value: float, bound: float, *, bel
     if record_property is not None:
         record_property(f"margin:{name}", json.dumps({"value": float(value), "bound": float(bound),
                                                       "below": bool(below)}))
+
+
+class StandInHead(torch.nn.Module):
+    """The action head's sizes (a 16-step chunk of the 128-wide padded action) and one parameter for its device and
+    dtype: what VLAPolicy reads from a model's head, for stand-in modules that answer queries themselves."""
+
+    def __init__(self, action_horizon: int = 16, action_dim: int = 128) -> None:
+        super().__init__()
+        self.action_horizon, self.action_dim = action_horizon, action_dim
+        self.anchor = torch.nn.Parameter(torch.zeros(()))

@@ -21,6 +21,7 @@ from gala_exp.contracts.rollout import ACTION_STEPS, episode_seed, run_episode  
 from gala_exp.envs.gr1_tabletop import SimEnvFactory  # noqa: E402
 from gala_exp.policies.vla import VLAPolicy  # noqa: E402
 from gala_exp.synth.sim_demos import Rollout  # noqa: E402
+from gala_testing import StandInHead  # noqa: E402
 
 TASK = "gala_sim/PnPCanFromPlateToBin"
 ORDER = ["right_arm", "right_hand", "left_arm", "left_hand", "waist"]
@@ -33,7 +34,7 @@ class TeacherModule:
         self.dm, self.episode, self.queries = dm, episode, 0
         src = dm.sources[0]
         self.length = src.reader.episode(episode).length
-        self.model = type("M", (), {"metadata": dm.stage2_metadata()})()
+        self.model = type("M", (), {"metadata": dm.stage2_metadata(), "action_head": StandInHead()})()
         self.state_errors, self.image_errors = [], []
 
     def eval(self):

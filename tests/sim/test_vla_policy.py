@@ -13,7 +13,7 @@ pytest.importorskip("transformers", reason="stage 2 needs transformers")
 from gala_exp.processors.stage2 import ActionNormalizer  # noqa: E402
 from gala_exp.contracts.gr00t import ObservationError  # noqa: E402
 from gala_exp.policies.vla import VLAPolicy  # noqa: E402
-from gala_testing import compose_config  # noqa: E402
+from gala_testing import StandInHead, compose_config  # noqa: E402
 
 KEYS = [("right_arm", 7), ("right_hand", 6), ("left_arm", 7), ("left_hand", 6), ("waist", 3)]
 
@@ -83,6 +83,10 @@ def test_bad_observations_and_metadata_are_clear_errors(module):
         policy.get_action(bad)
     with pytest.raises(ValueError, match="no statistics for 'xhand'"):
         VLAPolicy(module, embodiment="xhand")
+    headless = type("H", (), {"eval": lambda self: self,
+                              "model": type("M", (), {"metadata": module.model.metadata})()})()
+    with pytest.raises(ValueError, match="no action_head"):
+        VLAPolicy(headless)
 
 
 def test_served_over_the_policy_server(module):
@@ -116,7 +120,7 @@ def test_a_privileged_policy_reads_the_environment_state(module):
     seen = {}
 
     class Spy:
-        model = type("M", (), {})()
+        model = type("M", (), {"action_head": StandInHead()})()
 
         def eval(self):
             return self
@@ -150,7 +154,7 @@ def test_the_policy_crops_and_resizes_as_the_training_data_did(module):
     seen = {}
 
     class Spy:
-        model = type("M", (), {})()
+        model = type("M", (), {"action_head": StandInHead()})()
 
         def eval(self):
             return self
@@ -181,8 +185,9 @@ def test_a_relative_model_adds_the_current_joints(module):
 
     meta = copy.deepcopy(module.model.metadata)
     meta["gr1_fourier"]["relative_actions"] = True
+    model = type("M", (), {"metadata": meta, "action_head": StandInHead()})()
     zero = type("Z", (), {"predict_action": lambda self, b, **kw: torch.zeros(len(b["language"]), 16, 128),
-                          "eval": lambda self: self, "model": type("M", (), {"metadata": meta})()})()
+                          "eval": lambda self: self, "model": model})()
     policy = VLAPolicy(zero)
     o = obs(4)
     a = policy.get_action(o)

@@ -84,7 +84,9 @@ def is_modality_config(obj: Any) -> bool:
         isinstance(v, Mapping) and "modality_keys" in v and "delta_indices" in v for v in obj.values()))
 
 
+@functools.lru_cache(maxsize=None)
 def _encoder(wire: str):
+    """The msgpack ``default`` hook of ``wire``, built once per wire (packb runs on every reply)."""
     if wire not in WIRES:
         raise ValueError(f"wire is one of {WIRES}, got {wire!r}")
     if wire == "main":

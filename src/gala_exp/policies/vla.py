@@ -90,6 +90,12 @@ def describe_source(source: str | os.PathLike | None) -> dict[str, Any]:
     return out
 
 
+def vla_identity(source: str | os.PathLike | None, *, seed: int, **extra: Any) -> dict[str, Any]:
+    """What an evaluation of a VLAPolicy records as the policy evaluated (``eval_config.json``): the class, the
+    source and its digest (:func:`describe_source`), the noise seed, and ``extra`` (the Euler steps, the slot)."""
+    return {"class": f"{__name__}.VLAPolicy", **describe_source(source), "seed": int(seed), **extra}
+
+
 class VLAPolicy(BasePolicy):
     """Serve a stage-2 VLAModule (module docstring).
 
@@ -121,10 +127,11 @@ class VLAPolicy(BasePolicy):
                              f"the metadata's state keys are {self.state_keys}")
         self.video = GR1VideoTransform(**m.get("video", {}))  # training's crop and size (older checkpoints: 224)
         self.num_steps, self.seed = num_steps, int(seed)
-        head = getattr(getattr(module, "model", None), "action_head", None)
-        ref = next(head.parameters()) if head is not None else torch.zeros(())
-        # (a stand-in module without a head, in tests: the head's default sizes)
-        self._noise_shape = (int(getattr(head, "action_horizon", 16)), int(getattr(head, "action_dim", 128)))
+        head = getattr(module.model, "action_head", None)
+        if head is None:
+            raise ValueError(f"{type(module).__name__}.model has no action_head: VLAPolicy serves a stage-2 VLA")
+        ref = next(head.parameters())
+        self._noise_shape = (int(head.action_horizon), int(head.action_dim))
         self._noise_to = (ref.device, ref.dtype)
         self._modality = gr1_modality_config({k: d for k, d in self.normalizer.keys},
                                              state_parts=dict(self.state_keys))
@@ -135,8 +142,7 @@ class VLAPolicy(BasePolicy):
     def describe(self) -> dict[str, Any]:
         """For the records: the model's source and its digest (a zoo entry's weights, a checkpoint file's bytes),
         the noise seed, the Euler steps and the embodiment acted as."""
-        return {"class": "gala_exp.policies.vla.VLAPolicy", **describe_source(self.source), "seed": self.seed,
-                "num_steps": self.num_steps, "embodiment_id": self.slot}
+        return vla_identity(self.source, seed=self.seed, num_steps=self.num_steps, embodiment_id=self.slot)
 
     def noise(self) -> torch.Tensor:
         """(B, 16, A) initial noise of the current call, each env's from its query's own seed (keyed randomness,

@@ -135,13 +135,11 @@ def evaluate_policy(cfg: DictConfig) -> tuple[dict[str, float], str]:
                 raise ValueError(f"evaluate: both a stage-2 model ({vla_source}) and policy= are given; pass one")
             import functools
 
-            from gala_exp.policies.vla import VLAPolicy
-
-            from gala_exp.policies.vla import describe_source
+            from gala_exp.policies.vla import VLAPolicy, vla_identity
 
             policy = functools.partial(VLAPolicy, module=vla_source, config=cfg.get("ckpt_config"), seed=int(cfg.seed))
             label = f"VLA {vla_source}"
-            identity = {"class": "gala_exp.policies.vla.VLAPolicy", **describe_source(vla_source), "seed": int(cfg.seed)}
+            identity = vla_identity(vla_source, seed=int(cfg.seed))
         elif cfg.get("policy") is None:
             raise ValueError(f"evaluate: evaluator {getattr(evaluator, 'name', '?')!r} needs a policy: pass "
                              "policy=scripted (the embedded suite's expert), policy=random, policy=constant, "

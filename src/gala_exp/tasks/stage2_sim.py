@@ -45,10 +45,10 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], str]:
         results = offline(model=model, cfg=cfg, source=ModelSource(ckpt_path=str(ckpt)))
         metrics.update({f"offline/{k}": float(v) for k, v in results.items()})
         del model
-    from gala_exp.policies.vla import VLAPolicy, describe_source
+    from gala_exp.policies.vla import VLAPolicy, vla_identity
 
     evaluator = hydra.utils.instantiate(cfg.evaluator, _convert_="all")
     policy = functools.partial(VLAPolicy, module=str(ckpt), seed=int(cfg.seed))  # its run's config rebuilds it
-    identity = {"class": "gala_exp.policies.vla.VLAPolicy", **describe_source(ckpt), "seed": int(cfg.seed)}
+    identity = vla_identity(ckpt, seed=int(cfg.seed))
     metrics.update(evaluator(policy=policy, out_dir=cfg.paths.output_dir, identity=identity))
     return metrics, str(ckpt)
