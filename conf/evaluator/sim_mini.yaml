@@ -3,7 +3,7 @@
 # Outputs in <run dir>/sim: episodes.jsonl, per_task.{md,csv}, success.png, videos/<task>/ep000_*.mp4, metrics.json.
 _target_: gala_exp.eval.simulation.SimEvaluator
 name: sim_mini
-tasks:                   # the embedded suite (gala_exp.envs.tasks.TASKS); null = every task the env factory lists
+tasks:                   # the four tasks stage 2 trains on (evaluator=sim_suite: all of gala_exp.envs.tasks.TASKS)
   - gala_sim/PnPCanFromPlateToBin
   - gala_sim/PnPCanFromCuttingboardToPan
   - gala_sim/PnPCanFromPlacematToBasket

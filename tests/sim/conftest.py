@@ -30,6 +30,14 @@ def lid_env():
 
 
 @pytest.fixture(scope="session")
+def drawer_env():
+    """PnPCanToDrawerClose, render=False."""
+    env = _make("gala_sim/PnPCanToDrawerClose", render=False, max_steps=720)
+    yield env
+    env.close()
+
+
+@pytest.fixture(scope="session")
 def ego_env():
     """PnPCanFromPlateToBin with the ego camera at 64 x 64."""
     env = _make("gala_sim/PnPCanFromPlateToBin", render=True, image_size=64, max_steps=720)

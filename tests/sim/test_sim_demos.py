@@ -265,3 +265,33 @@ def test_disturbed_demos_write_the_labels_and_are_keyed_by_the_noise(tmp_path):
     with pytest.raises(ValueError, match="other settings"):  # a clean root is not continued with noise
         run(tmp_path / "c", noise=noise)
     assert digest(tmp_path / "c") != digest(tmp_path / "d")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task", ["gala_sim/PnPCanToDrawerClose", "gala_sim/PnPNovelBottleFromPlateToBin"])
+def test_the_real_suites_newer_tasks_make_demonstrations(task, tmp_path):
+    """make_sim_demos covers the drawer and the novel-object tasks in the real simulator: one kept demonstration
+    each, the task's own instruction, and the last recorded state re-simulated gives a success by the env's check."""
+    pytest.importorskip("robosuite")
+    from gala_exp.envs.experts import ScriptedExpert
+    from gala_exp.envs.gr1_tabletop import SimEnvFactory
+    from gala_exp.envs.tasks import get_task
+
+    out = make_demos([task], tmp_path, env_factory=SimEnvFactory(render=False),
+                     render_factory=SimEnvFactory(image_size=64), expert=ScriptedExpert(), episodes_per_task=1,
+                     seed=0, workers=0, image_size=64, progress=False)
+    root = tmp_path / get_task(task).short
+    assert out["tasks"][task]["episodes"] == 1
+    tasks = [json.loads(line)["task"] for line in (root / "meta/tasks.jsonl").read_text().splitlines()]
+    assert get_task(task).instruction in tasks
+    attempt = sorted((tmp_path / ".progress" / get_task(task).short).glob("attempt_*.npz"))[0]
+    rec = Rollout.load(attempt)
+    assert rec.success and rec.steps < 720
+    env = SimEnvFactory(render=False)(task)
+    try:
+        env.reset(seed=rec.seed)
+        env.set_sim_state(rec.sim_states[-1])  # the last step's start, then its recorded targets
+        env.step(from_44(rec.executed[-1] if rec.executed is not None else rec.actions[-1]))
+        assert all(env.success_terms().values()), env.success_terms()
+    finally:
+        env.close()

@@ -18,7 +18,7 @@ from fake_envs import FakeGR1Env
 
 from gala_exp.envs.gr1_tabletop import EGO_CAMERA, SimEnvFactory, letterbox_rows
 from gala_exp.envs.experts import GRASP_OFFSET
-from gala_exp.envs.scene import LID_OPEN_RAD
+from gala_exp.envs.scene import DRAWER_CLOSED_M, DRAWER_OPEN_M, LID_OPEN_RAD
 from gala_exp.envs.tasks import TASKS, get_task
 
 
@@ -27,9 +27,13 @@ def obj_free_qpos(env):
     return sc.sim.model.get_joint_qpos_addr(sc.obj.joints[0])
 
 
-def teleport_into_receptacle(env, lid: float | None = None):
-    """Put the can upright on the receptacle's floor (centre), optionally set the lid angle."""
+def teleport_into_receptacle(env, lid: float | None = None, drawer: float | None = None):
+    """Put the can upright on the receptacle's floor (centre), optionally set the lid angle or the drawer's
+    opening first (the can goes into the drawer where it then is)."""
     sc = env.scene
+    if drawer is not None:
+        sc.sim.data._data.qpos[sc.drawer_qpos_addr] = drawer
+        sc.sim.forward()
     c, rot = sc.receptacle_frame()
     low, _ = sc.receptacle_interior()
     pos = c + rot @ np.array([0.0, 0.0, low[2] + sc.obj_half_height + 0.002])
@@ -109,17 +113,34 @@ def test_source_and_receptacle_never_overlap(task):
     the samplers' ranges and rotations, rectangles (the plate: its bounding square), 5 mm apart at least."""
     from gala_exp.envs.scene import RECEPTACLE_ROTATION, RECEPTACLE_SIZES, SOURCE_ROTATION, SOURCE_SIZES
 
+    from gala_exp.envs.scene import DrawerCabinet
+
     spec = get_task(task)
     src_half = SOURCE_SIZES[spec.source][0][:2]
-    rec_half = np.asarray(RECEPTACLE_SIZES[spec.receptacle][0][:2]) / 2
+    size = RECEPTACLE_SIZES[spec.receptacle][0]
+    rec_half, rec_shift = np.asarray(size[:2]) / 2, np.zeros(2)
+    if spec.receptacle == "drawer":  # the cabinet, and its drawer pulled out towards -x (the panel included)
+        cab = DrawerCabinet("probe", size=size)
+        reach = DRAWER_OPEN_M + 0.001 + 2 * cab.panel[0]
+        rec_half = np.array([cab.housing_size[0] / 2 + reach / 2, cab.housing_size[1] / 2])
+        rec_shift = np.array([-reach / 2, 0.0])
     rng = np.random.default_rng(0)
     (sx, sy), (rx, ry) = spec.source_region, spec.receptacle_region
     for _ in range(300):
         ys, yr = rng.uniform(*sy), rng.uniform(*ry)
         a, b = rng.uniform(*SOURCE_ROTATION), rng.uniform(*RECEPTACLE_ROTATION)
         s = footprint((rng.uniform(*sx), ys), (np.cos(a / 2), 0, 0, np.sin(a / 2)), src_half)
-        r = footprint((rng.uniform(*rx), yr), (np.cos(b / 2), 0, 0, np.sin(b / 2)), rec_half)
+        c, sn = np.cos(b), np.sin(b)
+        centre = np.array([rng.uniform(*rx), yr]) + np.array([[c, -sn], [sn, c]]) @ rec_shift
+        r = footprint(centre, (np.cos(b / 2), 0, 0, np.sin(b / 2)), rec_half)
         assert s[:, 1].max() < r[:, 1].min() - 0.005
+        if spec.distractor is not None:  # the distractor (a circle) keeps clear of both
+            (dx, dy) = spec.distractor_region
+            p = np.array([rng.uniform(*dx), rng.uniform(*dy)])
+            radius = 0.035
+            for box in (s, r):
+                lo, hi = box.min(0), box.max(0)
+                assert np.linalg.norm(p - np.clip(p, lo, hi)) > radius + 0.01, (task, p, lo, hi)
 
 
 def test_success_when_the_can_is_in_the_bin_and_not_otherwise(plate_env):
@@ -182,6 +203,65 @@ def test_lid_task_needs_the_lid_closed(lid_env):
         d.qpos[lid_env.scene.lid_qpos_addr] = 0.0  # closed, but the can is still on the tray
         lid_env.scene.sim.forward()
         assert not any(s[4]["success"] for s in run_home(lid_env, 5))
+
+
+def test_drawer_task_needs_the_drawer_closed(drawer_env):
+    """The drawer starts pulled out and stays there; the can in the open drawer is no success, in the pushed-in
+    drawer it is; a pushed-in drawer with the can still on the board is not. The opening is read from MuJoCo's own
+    joint by name."""
+    sc = drawer_env.scene
+    joint = sc.sim.model.joint_id2name(sc.sim.model._model.jnt_qposadr.tolist().index(sc.drawer_qpos_addr))
+    for seed in (0, 1):
+        drawer_env.reset(seed=seed)
+        d = sc.sim.data._data
+        assert float(d.joint(joint).qpos[0]) == sc.drawer_opening() == pytest.approx(DRAWER_OPEN_M, abs=0.005)
+        run_home(drawer_env, 10)
+        assert sc.drawer_opening() == pytest.approx(DRAWER_OPEN_M, abs=0.005)  # nothing pushes it
+        teleport_into_receptacle(drawer_env)
+        steps = run_home(drawer_env, 5)
+        assert not steps[-1][4]["success"] and len(steps) == 5
+        assert drawer_env.success_terms() == {"in_receptacle": True, "released": True, "drawer_closed": False}
+        drawer_env.reset(seed=seed)
+        teleport_into_receptacle(drawer_env, drawer=0.0)
+        steps = run_home(drawer_env, 5)
+        assert steps[-1][4]["success"] and steps[-1][2] and len(steps) <= 3
+        assert float(d.joint(joint).qpos[0]) < DRAWER_CLOSED_M
+        drawer_env.reset(seed=seed)
+        d.qpos[sc.drawer_qpos_addr] = 0.0  # pushed in, but the can is still on the cutting board
+        sc.sim.forward()
+        assert not any(s[4]["success"] for s in run_home(drawer_env, 5))
+
+
+def test_the_distractor_stands_on_the_table_and_is_not_graded():
+    """The novel-object task moves the bottle; the can stands in its own region, upright on the table, and
+    putting the can in the bin is no success. The other tasks' layouts do not draw a distractor."""
+    from gala_exp.envs.gr1_tabletop import GR1TabletopEnv
+    from gala_exp.envs.scene import TABLE_TOP_Z
+
+    env = GR1TabletopEnv("gala_sim/PnPNovelBottleFromPlateToBin", render=False, max_steps=720)
+    try:
+        sc = env.scene
+        spec = get_task(env.task)
+        assert spec.obj == "bottle" and spec.distractor == "can"
+        for seed in (0, 1, 2):
+            env.reset(seed=seed)
+            run_home(env, 5)
+            d = sc.sim.data._data
+            pos, zaxis = d.xpos[sc.distractor_body_id], d.xmat[sc.distractor_body_id].reshape(3, 3)[:, 2]
+            (dx, dy) = spec.distractor_region
+            assert dx[0] <= pos[0] <= dx[1] and dy[0] <= pos[1] <= dy[1] and zaxis[2] > 0.99
+            assert 0.0 < pos[2] - TABLE_TOP_Z < 0.1  # resting on the table, not sunk in it or dropped onto it
+            assert d.xmat[sc.obj_body_id].reshape(3, 3)[2, 2] > 0.99  # the bottle stands on the plate
+            # the distractor in the bin: no success (only the bottle is graded)
+            c, rot = sc.receptacle_frame()
+            low, _ = sc.receptacle_interior()
+            a, _ = sc.sim.model.get_joint_qpos_addr(sc.distractor.joints[0])
+            d.qpos[a:a + 7] = np.concatenate([c + rot @ np.array([0.0, 0.0, low[2] + 0.045]), [1.0, 0, 0, 0]])
+            sc.sim.forward()
+            assert not any(s[4]["success"] for s in run_home(env, 5))
+    finally:
+        env.close()
+    assert all(get_task(t).distractor is None for t in TASKS if t != "gala_sim/PnPNovelBottleFromPlateToBin")
 
 
 def test_truncation_at_max_steps(plate_env):

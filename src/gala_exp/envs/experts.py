@@ -14,7 +14,8 @@ Script (right hand picks; the left hand closes a lid)::
     carry     over the receptacle's centre, can bottom 4 cm above the rim
     release   lower to 1-2 cm above the rim, open the hand and turn the thumb back  (the can drops in)
     retreat   sideways away from the can, up, then towards the home pose
-    lid       (closing task) left hand outside the open lid, sweeps it back over the vertical; it falls shut
+    lid       (lid task) left hand outside the open lid, sweeps it back over the vertical; it falls shut
+    drawer    (drawer task) the left hand's straight fingers in front of the drawer's panel push it in to its stop
     hold      the last pose until the episode ends
 
 Each phase lasts a whole number of 16-step chunks and is planned from the simulator state when the previous one
@@ -31,10 +32,13 @@ episodes 0..9 of protocol seed 0, 2026-12-17)::
     gala_sim/PnPCanFromCuttingboardToPan   10/10   242-252 steps
     gala_sim/PnPCanFromPlacematToBasket    10/10   243-251 steps
     gala_sim/PnPCanToBoxClose              10/10   413-417 steps (the lid shuts ~150 steps after the can is in)
+    gala_sim/PnPCanToDrawerClose           10/10   340-516 steps (2026-12-24; one push retried, ep. 5)
+    gala_sim/PnPNovelBottleFromPlateToBin  10/10   237-238 steps (2026-12-24)
 
-No task or object failed in these 40 episodes; before the thumb was turned back at release, 1 lid episode in 10
+No task or object failed in these 60 episodes; before the thumb was turned back at release, 1 lid episode in 10
 failed (the thumb hooked the can's rim and dragged it onto the wall, where the lid jammed on it). Only the can is
-used: measured a side grasp at can 10/10, box 2/5, bread 1/5.
+used for the first five tasks (a side grasp: can 10/10, box 2/5, bread 1/5); the sixth moves robosuite's bottle
+with the same grasp (10/10).
 """
 
 from __future__ import annotations
@@ -56,6 +60,8 @@ SUCCESS_RATES: dict[str, tuple[int, int]] = {
     "gala_sim/PnPCanFromCuttingboardToPan": (10, 10),
     "gala_sim/PnPCanFromPlacematToBasket": (10, 10),
     "gala_sim/PnPCanToBoxClose": (10, 10),
+    "gala_sim/PnPCanToDrawerClose": (10, 10),
+    "gala_sim/PnPNovelBottleFromPlateToBin": (10, 10),
 }
 
 #: where the can's centre sits in the grip-site frame when grasped (fingers along -y, palm normal +z; metres)
@@ -65,6 +71,8 @@ HAND_CLOSED = np.array([1.57, 1.57, 1.57, 1.57, 0.65, 1.3])
 HAND_HOME = np.zeros(6)  # also the release: the thumb turned back too, or it hooks the can's rim on the way out
 
 
+#: how far the straight fingers reach ahead of the grip site, along the hand's forward (world +x at home); metres
+FINGERTIP_REACH = 0.11
 CARRY_YAW = 0.8  # rad about world z: fingers turned towards the midline for the cross-body carry
 
 
@@ -328,10 +336,21 @@ class ScriptedExpert:
             self._move("right", p + away, self.carry_rot, 1, hand=HAND_HOME)
             self._move("right", p + away + np.array([0.0, 0.0, 0.06]), self.carry_rot, 1, hand=HAND_HOME)
             self._move("right", self._grip(self.home, "right")[0], rot, 2, hand=HAND_HOME)
-            self.phase = "lid" if self.env.task_spec.close_lid else "hold"
+            spec = self.env.task_spec
+            self.phase = "lid" if spec.close_lid else "drawer" if spec.close_drawer else "hold"
         elif self.phase in ("lid", "lid_retry"):
             self._close_lid()
             self.phase = "lid_check"
+        elif self.phase in ("drawer", "drawer_retry"):
+            self._close_drawer()
+            self.phase = "drawer_check"
+        elif self.phase == "drawer_check":
+            if not sc.success_terms()["drawer_closed"] and self.retries < self.max_retries + 1:
+                self.retries += 1
+                self.phase = "drawer_retry"
+            else:
+                self.phase = "hold"
+            self._hold(1)
         elif self.phase == "lid_check":
             if sc.lid_angle() > 0.6 and self.retries < self.max_retries + 1:
                 self.retries += 1
@@ -348,6 +367,10 @@ class ScriptedExpert:
         c, rrot = sc.receptacle_frame()
         rim = c[2] + rrot[2, 2] * (sc.receptacle_interior()[1][2] - sc.obj_half_height)
         goal_obj = np.array([c[0], c[1], rim + sc.obj_half_height + 0.04])
+        if sc.spec.close_drawer:  # over the part of the drawer that is out of its cabinet
+            dx, wall = sc.receptacle.size[0], sc.receptacle.wall
+            out = sc.drawer_opening()
+            goal_obj[:2] = (c + rrot @ np.array([-dx / 2 + (wall + out) / 2, 0.0, 0.0]))[:2]
         if sc.spec.close_lid:  # keep clear of the lid leaning out on the +y side
             goal_obj[1] -= 0.01
         self.carry_rot = _rz(CARRY_YAW) @ rot
@@ -366,6 +389,23 @@ class ScriptedExpert:
         self._move("left", np.array([x, hinge[1] + 0.11, hinge[2] + 0.09]), rot, 1, hand=HAND_HOME)
         self._move("left", np.array([x, hinge[1] - 0.05, hinge[2] + 0.08]), rot, 2, hand=HAND_HOME)
         self._move("left", np.array([x - 0.06, hinge[1] - 0.02, hinge[2] + 0.18]), rot, 2, hand=HAND_HOME)
+
+
+    def _close_drawer(self) -> None:
+        """The left hand's straight fingers in front of the drawer's panel, then pushing it in to its stop."""
+        sc = self._scene
+        rot = self.rot["left"]
+        c, rrot = sc.receptacle_frame()
+        cab = sc.receptacle
+        out = rrot[:, 0] * -1.0  # the drawer's opening direction (towards the robot), world
+        panel = c + rrot @ np.array([-cab.size[0] / 2 - 0.001 - 2 * cab.panel[0], 0.0, 0.004])  # its front face
+        tip = FINGERTIP_REACH
+        start = panel + out * (tip + 0.05)
+        self._move("left", start + np.array([0.0, 0.0, 0.08]), rot, 3, hand=HAND_HOME)
+        self._move("left", start, rot, 1, hand=HAND_HOME)
+        pushed = panel - out * (sc.drawer_opening() + 0.015) + out * tip
+        self._move("left", pushed, rot, 3, hand=HAND_HOME)
+        self._move("left", pushed + out * 0.08 + np.array([0.0, 0.0, 0.06]), rot, 1, hand=HAND_HOME)
 
 
 def measure_success(task: str, seeds, *, env=None, max_steps: int = 720, verbose: bool = False) -> dict:

@@ -33,7 +33,7 @@ import numpy as np
 from robosuite.controllers import load_composite_controller_config
 from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
 from robosuite.models.arenas import TableArena
-from robosuite.models.objects import Bin, BoxObject, CanObject, CompositeBodyObject, CylinderObject
+from robosuite.models.objects import Bin, BottleObject, BoxObject, CanObject, CompositeBodyObject, CompositeObject, CylinderObject
 from robosuite.models.tasks import ManipulationTask
 from robosuite.utils.mjcf_utils import CustomMaterial, array_to_string
 from robosuite.utils.placement_samplers import SequentialCompositeSampler, UniformRandomSampler
@@ -54,7 +54,7 @@ class _KnownRobosuiteNotes(logging.Filter):
 
 logging.getLogger("robosuite_logs").addFilter(_KnownRobosuiteNotes())
 
-__all__ = ["LID_CLOSED_RAD", "LID_OPEN_RAD", "ROBOT", "TABLE_TOP_Z", "VISUAL_MAX_FACES", "LiddedBox", "TabletopScene",
+__all__ = ["DRAWER_CLOSED_M", "DRAWER_OPEN_M", "LID_CLOSED_RAD", "LID_OPEN_RAD", "ROBOT", "DrawerCabinet", "TABLE_TOP_Z", "VISUAL_MAX_FACES", "LiddedBox", "TabletopScene",
            "controller_config", "decimated_mesh", "mesh_cache_dir"]
 
 ROBOT = "GR1FixedLowerBody"
@@ -62,17 +62,23 @@ TABLE_TOP_Z = 0.85
 TABLE_SIZE = (0.8, 1.2, 0.05)
 LID_OPEN_RAD = 1.9  # the lid rests on its joint limit, ~19 degrees past vertical, leaning outwards
 LID_CLOSED_RAD = 0.15  # ~9 degrees: "closed" (the lid lies on the walls at 0)
+DRAWER_OPEN_M = 0.12  # *reading*: the drawer starts pulled out this far (metres along its slide)
+DRAWER_CLOSED_M = 0.02  # *reading*: "closed" = pushed in to within 2 cm of its stop (RoboCasa grades a drawer's
+                        # joint the same way: its position against the joint's range)
 #: source kind -> (half sizes x, y, z in metres — the plate: radius, radius, half height — , robosuite texture)
 SOURCE_SIZES = {"plate": ((0.085, 0.085, 0.006), "Ceramic"), "cutting_board": ((0.11, 0.08, 0.009), "WoodLight"),
                 "placemat": ((0.12, 0.09, 0.002), "FeltGray"), "tray": ((0.10, 0.085, 0.006), "SteelBrushed")}
 SOURCE_ROTATION = (-0.15, 0.15)  # rad about z, uniform
 RECEPTACLE_ROTATION = (-0.12, 0.12)
+#: object kind -> robosuite class (the object to move, and a task's distractor)
+OBJECTS = {"can": CanObject, "bottle": BottleObject}
 #: receptacle kind -> (outer size x, y, z in metres, wall thickness, rgba)
 RECEPTACLE_SIZES = {
     "bin": ((0.17, 0.17, 0.07), 0.008, (0.35, 0.22, 0.12, 1.0)),
     "pan": ((0.19, 0.19, 0.035), 0.006, (0.18, 0.18, 0.2, 1.0)),
     "basket": ((0.16, 0.19, 0.09), 0.008, (0.72, 0.55, 0.32, 1.0)),
     "lidded_box": ((0.15, 0.15, 0.10), 0.008, (0.2, 0.35, 0.6, 1.0)),
+    "drawer": ((0.17, 0.16, 0.065), 0.008, (0.55, 0.42, 0.3, 1.0)),  # the drawer itself; its cabinet: DrawerCabinet
 }
 
 
@@ -193,6 +199,66 @@ class LiddedBox(CompositeBodyObject):
         self.lid_joint = self.naming_prefix + "lid_hinge"
 
 
+class DrawerCabinet(CompositeBodyObject):
+    """A cabinet on the table with one drawer (a robosuite ``Bin``) on a slide joint, opening towards -x (the robot).
+
+    The housing is one body of four plates (top, back, both sides; open at the front and below — the drawer hangs on
+    its joint); the drawer carries a front panel wider than the opening. The slide coordinate is how far the drawer
+    is pulled out (metres, 0 = pushed in against the stop, range [0, ``open_limit``]), so closing it means pushing the
+    front panel away from the robot. ``size`` is the drawer's outer (depth, width, height); the housing leaves
+    ``clearance`` around it and ``headroom`` above the drawer's rim for what stands in it (the can: 8.1 cm).
+    """
+
+    def __init__(self, name: str, size=(0.17, 0.16, 0.065), wall: float = 0.008, rgba=(0.55, 0.42, 0.3, 1.0),
+                 plate: float = 0.012, clearance: float = 0.004, headroom: float = 0.045, open_limit: float = 0.15,
+                 density: float = 2500.0):
+        self.size, self.wall = np.asarray(size, float), float(wall)
+        dx, dy, dz = self.size
+        inner = np.array([dx + clearance, dy + 2 * clearance, dz + clearance + headroom])  # the opening's box
+        self.housing_size = inner + np.array([plate, 2 * plate, plate])  # outer (no plate in front or below)
+        hx, hy, hz = self.housing_size / 2
+        boxes = [  # (half size, centre) in the housing's frame (its bounding box's centre)
+            ((hx, hy, plate / 2), (0.0, 0.0, hz - plate / 2)),                               # top
+            ((plate / 2, hy, hz - plate / 2), (hx - plate / 2, 0.0, -plate / 2)),            # back
+            ((hx - plate / 2, plate / 2, hz - plate / 2), (-plate / 2, hy - plate / 2, -plate / 2)),   # left
+            ((hx - plate / 2, plate / 2, hz - plate / 2), (-plate / 2, -hy + plate / 2, -plate / 2)),  # right
+        ]
+        housing = CompositeObject("housing", total_size=self.housing_size / 2, geom_types=["box"] * 4,
+                                  geom_sizes=[np.array(b[0]) for b in boxes],
+                                  geom_locations=[np.array(b[1]) for b in boxes],
+                                  geom_names=["top", "back", "left", "right"],
+                                  geom_rgbas=[(0.82, 0.8, 0.76, 1.0)] * 4, density=density,
+                                  locations_relative_to_center=True, joints=None)
+        drawer = Bin(name="drawer", bin_size=self.size, wall_thickness=wall, transparent_walls=False,
+                     use_texture=False, rgba=rgba, density=600.0)
+        self.panel = np.array([0.006, dy / 2 + clearance + plate / 2, dz / 2 + 0.012])  # half sizes
+        front = BoxObject(name="front", size=self.panel, rgba=(0.35, 0.25, 0.18, 1.0), density=600.0)
+        # the closed drawer: its front wall flush with the housing's front edge, its floor `clearance` above the
+        # table (the housing's bottom edge); the panel just in front of the edge (the stop is the joint's limit)
+        self.drawer_closed = np.array([-hx + dx / 2, 0.0, -hz + clearance + dz / 2])
+        slide = {"name": "drawer_slide", "type": "slide", "axis": "-1 0 0", "pos": "0 0 0", "limited": "true",
+                 "range": f"0 {open_limit}", "damping": "5", "armature": "0.01", "frictionloss": "0.05"}
+        super().__init__(name=name, objects=[housing, drawer, front],
+                         object_locations=[np.zeros(3), self.drawer_closed,
+                                           np.array([-dx / 2 - 0.001 - self.panel[0], 0.0, 0.004])],
+                         object_quats=[None, None, None], object_parents=[None, None, drawer.root_body],
+                         body_joints={drawer.root_body: [slide]})
+        self.drawer_joint = self.naming_prefix + "drawer_slide"
+        self.drawer_body = self.naming_prefix + drawer.root_body
+
+    @property
+    def bottom_offset(self):
+        return np.array([0.0, 0.0, -self.housing_size[2] / 2])
+
+    @property
+    def top_offset(self):
+        return np.array([0.0, 0.0, self.housing_size[2] / 2])
+
+    @property
+    def horizontal_radius(self):
+        return float(np.linalg.norm(self.housing_size[:2] / 2))
+
+
 class TabletopScene(ManipulationEnv):
     """A GR-1 tabletop pick-and-place (and close) task from a TaskSpec; see the module docstring.
 
@@ -225,6 +291,8 @@ class TabletopScene(ManipulationEnv):
         size, wall, rgba = RECEPTACLE_SIZES[kind]
         if kind == "lidded_box":
             return LiddedBox("receptacle", size=size, wall=wall, rgba=rgba)
+        if kind == "drawer":
+            return DrawerCabinet("receptacle", size=size, wall=wall, rgba=rgba)
         return Bin("receptacle", bin_size=size, wall_thickness=wall, transparent_walls=False, use_texture=False,
                    rgba=rgba, density=800.0)
 
@@ -238,11 +306,13 @@ class TabletopScene(ManipulationEnv):
         arena.set_origin([0, 0, 0])
         self.source = self._make_source()
         self.receptacle = self._make_receptacle()
-        if self.spec.obj != "can":
-            raise ValueError(f"{self.spec.id}: only the can is supported as the object (got {self.spec.obj!r})")
-        self.obj = CanObject("object")
-        self.model = ManipulationTask(mujoco_arena=arena, mujoco_robots=[robot],
-                                      mujoco_objects=[self.source, self.receptacle, self.obj])
+        for kind in (self.spec.obj, self.spec.distractor):
+            if kind is not None and kind not in OBJECTS:
+                raise ValueError(f"{self.spec.id}: unknown object {kind!r}; the suite has {sorted(OBJECTS)}")
+        self.obj = OBJECTS[self.spec.obj]("object")
+        self.distractor = None if self.spec.distractor is None else OBJECTS[self.spec.distractor]("distractor")
+        objects = [self.source, self.receptacle, self.obj] + ([self.distractor] if self.distractor else [])
+        self.model = ManipulationTask(mujoco_arena=arena, mujoco_robots=[robot], mujoco_objects=objects)
         (sx, sy), (rx, ry) = self.spec.source_region, self.spec.receptacle_region
         z = self.table_offset
         sampler = SequentialCompositeSampler("layout")
@@ -259,6 +329,12 @@ class TabletopScene(ManipulationEnv):
             "object_sampler", mujoco_objects=self.obj, x_range=(-o, o), y_range=(-o, o), rotation=None,
             ensure_object_boundary_in_range=False, ensure_valid_placement=False, z_offset=0.002, rng=self.rng),
             sample_args={"reference": self.source.name, "on_top": True})
+        if self.distractor is not None:  # drawn after the rest: the other tasks' layouts do not change
+            (dx, dy) = self.spec.distractor_region
+            sampler.append_sampler(UniformRandomSampler(
+                "distractor_sampler", mujoco_objects=self.distractor, x_range=dx, y_range=dy, rotation=None,
+                ensure_object_boundary_in_range=False, ensure_valid_placement=False, reference_pos=z,
+                z_offset=0.002, rng=self.rng))
         self.placement_initializer = sampler
 
     def _setup_references(self):
@@ -269,6 +345,10 @@ class TabletopScene(ManipulationEnv):
         self.source_body_id = m.body_name2id(self.source.root_body)
         self.lid_qpos_addr = (m.get_joint_qpos_addr(self.receptacle.lid_joint)
                               if isinstance(self.receptacle, LiddedBox) else None)
+        drawer = isinstance(self.receptacle, DrawerCabinet)
+        self.drawer_qpos_addr = m.get_joint_qpos_addr(self.receptacle.drawer_joint) if drawer else None
+        # what holds the object: the drawer (it moves on its slide), else the receptacle's own body
+        self.container_body_id = m.body_name2id(self.receptacle.drawer_body) if drawer else self.receptacle_body_id
         grippers = self.robots[0].gripper
         ids = lambda names: np.array(sorted(m.geom_name2id(g) for g in names), dtype=np.int64)
         self.hand_geom_ids = ids([g for arm in ("right", "left") for g in grippers[arm].contact_geoms])
@@ -278,6 +358,11 @@ class TabletopScene(ManipulationEnv):
         self.obj_half_height = float(max(m.geom_size[i][2] for i in self.obj_geom_ids))
         self.placement_initializer.samplers["object_sampler"].z_offset = (
             0.002 + self.obj_half_height + float(self.obj.bottom_offset[2]))
+        if self.distractor is not None:
+            half = float(max(m.geom_size[i][2] for i in ids(self.distractor.contact_geoms)))
+            self.distractor_body_id = m.body_name2id(self.distractor.root_body)
+            self.placement_initializer.samplers["distractor_sampler"].z_offset = (
+                0.002 + half + float(self.distractor.bottom_offset[2]))
 
     def touching(self, geoms_a: np.ndarray, geoms_b: np.ndarray) -> bool:
         """Whether any active contact joins a geom id of ``geoms_a`` to one of ``geoms_b`` (either order)."""
@@ -296,6 +381,8 @@ class TabletopScene(ManipulationEnv):
             self.sim.data.set_joint_qpos(obj.joints[0], np.concatenate([np.array(pos), np.array(quat)]))
         if self.lid_qpos_addr is not None:
             self.sim.data.qpos[self.lid_qpos_addr] = LID_OPEN_RAD
+        if self.drawer_qpos_addr is not None:
+            self.sim.data.qpos[self.drawer_qpos_addr] = DRAWER_OPEN_M
         self.sim.forward()
 
     def reward(self, action=None) -> float:
@@ -303,14 +390,20 @@ class TabletopScene(ManipulationEnv):
 
     # ---------------------------------------------------------------------------------------------- success
     def receptacle_frame(self) -> tuple[np.ndarray, np.ndarray]:
-        """(centre (3,), rotation (3, 3)) of the receptacle body in the world."""
+        """(centre (3,), rotation (3, 3)) in the world of what holds the object: the receptacle's body, or for a
+        cabinet its drawer (which slides)."""
+        d, b = self.sim.data, self.container_body_id
+        return np.array(d.body_xpos[b]), np.array(d.body_xmat[b]).reshape(3, 3)
+
+    def cabinet_frame(self) -> tuple[np.ndarray, np.ndarray]:
+        """(centre (3,), rotation (3, 3)) of the receptacle's own (root) body: a cabinet's housing."""
         d = self.sim.data
         return np.array(d.body_xpos[self.receptacle_body_id]), np.array(d.body_xmat[self.receptacle_body_id]).reshape(3, 3)
 
     def receptacle_interior(self) -> tuple[np.ndarray, np.ndarray]:
         """The inner box in the receptacle's frame: (low (3,), high (3,)) — walls, floor top, rim + half the can."""
-        size, wall = (self.receptacle.size, self.receptacle.wall) if isinstance(self.receptacle, LiddedBox) else (
-            self.receptacle.bin_size, self.receptacle.wall_thickness)
+        size, wall = (self.receptacle.size, self.receptacle.wall) if isinstance(
+            self.receptacle, (LiddedBox, DrawerCabinet)) else (self.receptacle.bin_size, self.receptacle.wall_thickness)
         half_obj = self.obj_half_height
         inner = np.asarray(size) / 2 - wall
         low = np.array([-inner[0], -inner[1], -size[2] / 2 + wall])
@@ -323,6 +416,10 @@ class TabletopScene(ManipulationEnv):
     def lid_angle(self) -> float | None:
         return None if self.lid_qpos_addr is None else float(self.sim.data.qpos[self.lid_qpos_addr])
 
+    def drawer_opening(self) -> float | None:
+        """How far the drawer is pulled out (metres along its slide; None without a drawer)."""
+        return None if self.drawer_qpos_addr is None else float(self.sim.data.qpos[self.drawer_qpos_addr])
+
     def success_terms(self) -> dict[str, bool]:
         """The parts of the success check (module docstring), each a bool."""
         c, rot = self.receptacle_frame()
@@ -333,6 +430,8 @@ class TabletopScene(ManipulationEnv):
                  "released": not self.touching(self.obj_geom_ids, self.hand_geom_ids)}
         if self.spec.close_lid:
             terms["lid_closed"] = bool(self.lid_angle() < LID_CLOSED_RAD)
+        if self.spec.close_drawer:
+            terms["drawer_closed"] = bool(self.drawer_opening() < DRAWER_CLOSED_M)
         return terms
 
     def _check_success(self) -> bool:
