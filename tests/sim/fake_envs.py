@@ -34,7 +34,7 @@ class FakeGR1Env(gym.Env):
 
     def _obs(self):
         img = np.full((self.frame, self.frame, 3), (self.t * 3) % 256, np.uint8)
-        obs = {f"state.{p}": np.full(d, 0.01 * self.t, np.float64) for p, d in PARTS.items()}
+        obs = {f"state.{p}": np.full(d, 0.01 * self.t, np.float32) for p, d in PARTS.items()}  # RoboCasa's float32
         obs["annotation.human.coarse_action"] = INSTRUCTION
         if self.robocasa_keys:
             obs["video.ego_view_bg_crop_pad_res256_freq20"] = img

@@ -96,8 +96,10 @@ def test_commanded_targets_reach_mujoco_qpos(plate_env):
     head = [qpos_by_name(m, d, n) for n in ("robot0_head_yaw", "robot0_head_roll", "robot0_head_pitch")]
     np.testing.assert_allclose(head, env.adapter.head_target, atol=2e-3)  # held still at its fixed target
     obs = env._obs()
-    for part in GR1_BODY_PARTS:
-        assert obs[f"state.{part}"].dtype == np.float64
+    raw = env.adapter.read_state(d)
+    for part in GR1_BODY_PARTS:  # float32 as RoboCasa sends them; the values are the simulator's, rounded
+        assert obs[f"state.{part}"].dtype == np.float32 and raw[f"state.{part}"].dtype == np.float64
+        np.testing.assert_array_equal(obs[f"state.{part}"], raw[f"state.{part}"].astype(np.float32))
 
 
 @pytest.mark.parametrize("bad, match", [

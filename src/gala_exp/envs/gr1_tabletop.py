@@ -5,7 +5,7 @@
     env = GR1TabletopEnv("gala_sim/PnPCanFromPlateToBin", image_size=128, render=True, max_steps=720)
     obs, info = env.reset(seed=3)                 # same seed -> same layout (robosuite's placement rng is seeded)
     obs["video.ego_view"]      (128, 128, 3) uint8  head camera, upright, letterboxed as RoboCasa stores it
-    obs["state.left_arm"]      (7,) float64 rad     also right_arm (7), left_hand / right_hand (6), waist (3)
+    obs["state.left_arm"]      (7,) float32 rad     also right_arm (7), left_hand / right_hand (6), waist (3)
     obs["annotation.human.coarse_action"]  str      the task's instruction
     obs, reward, terminated, truncated, info = env.step({"action.left_arm": (7,), ..., "action.waist": (3,)})
         terminated: success (info["success"]); truncated: max_steps env steps without it; reward = float(success)
@@ -137,7 +137,8 @@ class GR1TabletopEnv(gym.Env):
             spaces[VIDEO_KEY] = gym.spaces.Box(0, 255, (self.image_size, self.image_size, 3), np.uint8)
         for part, d in GR1_BODY_PARTS.items():
             lo, hi = self.adapter.limits[part]
-            spaces[f"state.{part}"] = gym.spaces.Box(lo - STATE_MARGIN, hi + STATE_MARGIN, (d,), np.float64)
+            spaces[f"state.{part}"] = gym.spaces.Box((lo - STATE_MARGIN).astype(np.float32),
+                                                     (hi + STATE_MARGIN).astype(np.float32), (d,), np.float32)
         if self.privileged:
             spaces[PRIVILEGED_KEY] = gym.spaces.Box(-np.inf, np.inf, (6,), np.float64)
         spaces[LANGUAGE_KEY] = gym.spaces.Text(max_length=256, min_length=1, charset=CHARSET)
@@ -194,7 +195,8 @@ class GR1TabletopEnv(gym.Env):
         skip, self._skip_frame = getattr(self, "_skip_frame", False), False
         if self.render_images and not skip:
             obs[VIDEO_KEY] = self.render_ego()
-        obs.update(self.adapter.read_state(self.scene.sim.data._data))
+        # float32, as RoboCasa's GR-1 envs and its datasets give the joints (the simulator's own are float64)
+        obs.update({k: v.astype(np.float32) for k, v in self.adapter.read_state(self.scene.sim.data._data).items()})
         if self.privileged:
             obs[PRIVILEGED_KEY] = self.environment_state()
         obs[LANGUAGE_KEY] = self.instruction
