@@ -31,6 +31,7 @@ import torch
 from hydra.utils import instantiate
 from torch.utils.data import DataLoader, Dataset, Sampler
 
+from gala_exp.data.datamodule import GalaDataModule
 from gala_testing import compose_config
 
 pytestmark = [pytest.mark.filterwarnings("ignore::UserWarning"), pytest.mark.filterwarnings("ignore::DeprecationWarning")]
@@ -238,3 +239,64 @@ def test_validation_metrics_are_reduced_with_their_counts(tmp_path):
         local.append(json.loads((out / "val_rank0_of1.json").read_text()))
     for k in ("val/chamfer_pred", "val/chamfer_copy"):
         assert (local[0][k] + local[1][k]) / 2 != pytest.approx(ref[k], rel=1e-3), k
+
+
+class _AsRank(GalaDataModule):
+    """The real datamodule, told in a single process that it is rank ``rank`` of ``world``: its samplers then deal
+    this process exactly the batch that rank gets under DDP."""
+
+    def __init__(self, *args, as_rank: tuple[int, int] | None = None, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.as_rank = as_rank
+
+    def _world(self) -> tuple[int, int]:
+        return self.as_rank if self.as_rank is not None else super()._world()
+
+
+def _datamodule(roots: dict, batch_size: int, as_rank: tuple[int, int] | None = None) -> GalaDataModule:
+    sources = {name: {"embodiment": "human_hand", "root": str(root), "cameras": {"observation.images.ego": 0}}
+               for name, root in roots.items()}
+    return _AsRank(sources, num_views=2, image_size=(S, S), num_points=N, batch_size=batch_size, num_workers=0,
+                   goal_offset_s=0.5, min_val_episodes=1, samples_per_epoch=4 * B, seed=3, as_rank=as_rank)
+
+
+def test_two_processes_through_the_datamodule_average_the_ranks_gradients(tmp_path):
+    """The default-suite DDP case through GalaDataModule (its samplers, collate, frame decoding and on-device
+    geometry; Lightning's distributed sampler left on, as in training): the DDP gradient of 2 ranks equals the mean
+    of the gradients one process computes on each rank's batch — the datamodule told which rank it is, so it deals
+    the same pairs, decodes the same frames and draws the same clouds (the training draws come from a generator
+    seeded per rank). Each rank's loss is that single process's loss. Unequal valid counts are fine here: DDP
+    averages the ranks' own masked means, and so does the reference."""
+    from gala_exp.synth.sample_datasets import make_human_v30
+
+    roots = {"human_a": make_human_v30(tmp_path / "a", episodes=3, length=30).root,
+             "human_b": make_human_v30(tmp_path / "b", episodes=4, length=26, seed=1).root}
+
+    def fit(devices: int, name: str, as_rank=None) -> list[dict]:
+        out = tmp_path / name
+        out.mkdir()
+        kw = {"strategy": "ddp_spawn"} if devices > 1 else {}
+        trainer = pl.Trainer(accelerator="cpu", devices=devices, max_steps=1, logger=False,
+                             enable_checkpointing=False, enable_progress_bar=False, enable_model_summary=False,
+                             num_sanity_val_steps=0, limit_val_batches=0, callbacks=[_Record(str(out))],
+                             default_root_dir=str(out), **kw)
+        trainer.fit(_model(False, tmp_path), datamodule=_datamodule(roots, B, as_rank))
+        return [torch.load(out / f"fit_rank{r}_of{devices}.pt") for r in range(devices)]
+
+    ranks = fit(2, "ddp")
+    alone = [fit(1, f"as_rank{r}", (2, r))[0] for r in range(2)]
+    for r in range(2):
+        assert ranks[r]["loss"] == pytest.approx(alone[r]["loss"], rel=1e-5), r
+    assert alone[0]["loss"] != pytest.approx(alone[1]["loss"], rel=1e-3)  # the ranks held different pairs
+    ref = {k: (alone[0]["grads"][k] + alone[1]["grads"][k]) / 2 for k in alone[0]["grads"]}
+    assert ref.keys() == ranks[0]["grads"].keys() and len(ref) > 20
+    overall = max(float(g.abs().max()) for g in ref.values())
+    worst = {}
+    for name, g in ref.items():
+        torch.testing.assert_close(ranks[0]["grads"][name], ranks[1]["grads"][name], rtol=0, atol=0)
+        worst[name] = float((ranks[0]["grads"][name] - g).abs().max()) / max(float(g.abs().max()), FLOOR * overall)
+    assert max(worst.values()) < PER_TENSOR_RTOL, sorted(worst.items(), key=lambda kv: -kv[1])[:3]
+    # the bound separates rounding from another objective: one rank's gradient alone is far from the mean
+    off = {k: float((alone[0]["grads"][k] - g).abs().max()) / max(float(g.abs().max()), FLOOR * overall)
+           for k, g in ref.items()}
+    assert sum(v > 100 * PER_TENSOR_RTOL for v in off.values()) > 0.25 * len(off)
