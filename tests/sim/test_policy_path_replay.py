@@ -75,8 +75,11 @@ def test_a_demonstration_replayed_through_the_policy_path_succeeds(plate_demos, 
     assert result.seed == rec.seed
     assert result.success, f"replayed demonstration failed after {result.steps} steps (it succeeded in {rec.steps})"
     assert abs(result.success_step - rec.steps) <= 2
-    # the policy was handed, at every query, the state training encodes at that frame: exactly at the reset, and
-    # within the drift that float32 chunks (the demonstration recorded float64) leave in contact-rich physics
-    assert teacher.state_errors[0] < 1e-6 and max(teacher.state_errors) < 1e-2, teacher.state_errors
+    # the policy was handed, at every query, the state training encodes at that frame: to float32 rounding until the
+    # hand reaches the can (the first 6 queries: pregrasp and approach), then within the drift that float32 joints
+    # and chunks (the demonstration ran on float64) leave in contact-rich physics (measured: up to 0.02 rad, a
+    # finger, with relative chunks)
+    errors = teacher.state_errors
+    assert max(errors[:6]) < 1e-5 and max(errors) < 5e-2, errors
     # ... and the frame training decodes there (the live render vs the mp4's frame: codec error only)
     assert max(teacher.image_errors) < 6.0, teacher.image_errors
