@@ -5,8 +5,9 @@
 # what they did for 200 demonstrations (docs/results.md §5.1):
 #   python run.py experiment=make_sim_demos_dart                                   # -> data/sim_demos_dart
 #   python run.py experiment=make_sim_demos_dart task.seed=1 'task.root=${paths.data_dir}/sim_demos_dart_seed1'
-#   python run.py experiment=stage2_dart400
+#   python run.py experiment=stage2_dart400                 # 56.6 min on 2 idle cores (codes first: 10.3 min)
 #   python run.py experiment=eval evaluator=sim_mini ckpt_path=<run>/checkpoints/step0006000.ckpt evaluator.episodes=50
+#   (117/200 = 0.585 at App. C's 50 episodes per task, training and evaluation seed 42; every task >= 0.54)
 defaults:
   - stage2_dart
 task_name: stage2_dart400
