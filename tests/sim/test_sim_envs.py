@@ -121,7 +121,7 @@ def test_source_and_receptacle_never_overlap(task):
     rec_half, rec_shift = np.asarray(size[:2]) / 2, np.zeros(2)
     if spec.receptacle == "drawer":  # the cabinet, and its drawer pulled out towards -x (the panel included)
         cab = DrawerCabinet("probe", size=size)
-        reach = DRAWER_OPEN_M + 0.001 + 2 * cab.panel[0]
+        reach = DRAWER_OPEN_M - (cab.panel_front[0] + cab.size[0] / 2)  # the panel's front face, pulled out
         rec_half = np.array([cab.housing_size[0] / 2 + reach / 2, cab.housing_size[1] / 2])
         rec_shift = np.array([-reach / 2, 0.0])
     rng = np.random.default_rng(0)
@@ -186,23 +186,31 @@ def test_a_held_can_is_not_released(plate_env):
     assert sc.success_terms()["released"] is False
 
 
+def assert_closing_is_graded(env, seed, qpos_addr, term, opened: dict, closed: dict):
+    """A closing task's check: the can in the open container (``teleport_into_receptacle(**opened)``) is no success
+    and only ``term`` fails; in the closed one (``**closed``) it is, within 3 steps; the container closed (its joint,
+    ``qpos_addr``, set to the closed value) with the can still on the source is none."""
+    env.reset(seed=seed)
+    teleport_into_receptacle(env, **opened)
+    steps = run_home(env, 5)
+    assert not steps[-1][4]["success"] and len(steps) == 5
+    assert env.success_terms() == {"in_receptacle": True, "released": True, term: False}
+    env.reset(seed=seed)
+    teleport_into_receptacle(env, **closed)
+    steps = run_home(env, 5)
+    assert steps[-1][4]["success"] and steps[-1][2] and len(steps) <= 3
+    env.reset(seed=seed)
+    env.scene.sim.data._data.qpos[qpos_addr] = next(iter(closed.values()))  # closed, the can still on its source
+    env.scene.sim.forward()
+    assert not any(s[4]["success"] for s in run_home(env, 5))
+
+
 def test_lid_task_needs_the_lid_closed(lid_env):
     for seed in (0, 1):
         lid_env.reset(seed=seed)
         assert lid_env.scene.lid_angle() == pytest.approx(LID_OPEN_RAD, abs=0.06)
-        teleport_into_receptacle(lid_env, lid=LID_OPEN_RAD)
-        steps = run_home(lid_env, 5)
-        assert not steps[-1][4]["success"] and len(steps) == 5
-        assert lid_env.success_terms() == {"in_receptacle": True, "released": True, "lid_closed": False}
-        lid_env.reset(seed=seed)
-        teleport_into_receptacle(lid_env, lid=0.0)
-        steps = run_home(lid_env, 5)
-        assert steps[-1][4]["success"] and steps[-1][2] and len(steps) <= 3
-        lid_env.reset(seed=seed)
-        d = lid_env.scene.sim.data._data
-        d.qpos[lid_env.scene.lid_qpos_addr] = 0.0  # closed, but the can is still on the tray
-        lid_env.scene.sim.forward()
-        assert not any(s[4]["success"] for s in run_home(lid_env, 5))
+        assert_closing_is_graded(lid_env, seed, lid_env.scene.lid_qpos_addr, "lid_closed",
+                                 opened={"lid": LID_OPEN_RAD}, closed={"lid": 0.0})
 
 
 def test_drawer_task_needs_the_drawer_closed(drawer_env):
@@ -211,25 +219,18 @@ def test_drawer_task_needs_the_drawer_closed(drawer_env):
     joint by name."""
     sc = drawer_env.scene
     joint = sc.sim.model.joint_id2name(sc.sim.model._model.jnt_qposadr.tolist().index(sc.drawer_qpos_addr))
+    d = sc.sim.data._data
     for seed in (0, 1):
         drawer_env.reset(seed=seed)
-        d = sc.sim.data._data
         assert float(d.joint(joint).qpos[0]) == sc.drawer_opening() == pytest.approx(DRAWER_OPEN_M, abs=0.005)
         run_home(drawer_env, 10)
         assert sc.drawer_opening() == pytest.approx(DRAWER_OPEN_M, abs=0.005)  # nothing pushes it
-        teleport_into_receptacle(drawer_env)
-        steps = run_home(drawer_env, 5)
-        assert not steps[-1][4]["success"] and len(steps) == 5
-        assert drawer_env.success_terms() == {"in_receptacle": True, "released": True, "drawer_closed": False}
+        assert_closing_is_graded(drawer_env, seed, sc.drawer_qpos_addr, "drawer_closed",
+                                 opened={}, closed={"drawer": 0.0})
         drawer_env.reset(seed=seed)
         teleport_into_receptacle(drawer_env, drawer=0.0)
-        steps = run_home(drawer_env, 5)
-        assert steps[-1][4]["success"] and steps[-1][2] and len(steps) <= 3
-        assert float(d.joint(joint).qpos[0]) < DRAWER_CLOSED_M
-        drawer_env.reset(seed=seed)
-        d.qpos[sc.drawer_qpos_addr] = 0.0  # pushed in, but the can is still on the cutting board
-        sc.sim.forward()
-        assert not any(s[4]["success"] for s in run_home(drawer_env, 5))
+        run_home(drawer_env, 3)
+        assert float(d.joint(joint).qpos[0]) < DRAWER_CLOSED_M  # the pushed-in drawer stays in, by MuJoCo's joint
 
 
 def test_the_distractor_stands_on_the_table_and_is_not_graded():

@@ -390,15 +390,13 @@ class ScriptedExpert:
         self._move("left", np.array([x, hinge[1] - 0.05, hinge[2] + 0.08]), rot, 2, hand=HAND_HOME)
         self._move("left", np.array([x - 0.06, hinge[1] - 0.02, hinge[2] + 0.18]), rot, 2, hand=HAND_HOME)
 
-
     def _close_drawer(self) -> None:
         """The left hand's straight fingers in front of the drawer's panel, then pushing it in to its stop."""
         sc = self._scene
         rot = self.rot["left"]
         c, rrot = sc.receptacle_frame()
-        cab = sc.receptacle
         out = rrot[:, 0] * -1.0  # the drawer's opening direction (towards the robot), world
-        panel = c + rrot @ np.array([-cab.size[0] / 2 - 0.001 - 2 * cab.panel[0], 0.0, 0.004])  # its front face
+        panel = c + rrot @ sc.receptacle.panel_front
         tip = FINGERTIP_REACH
         start = panel + out * (tip + 0.05)
         self._move("left", start + np.array([0.0, 0.0, 0.08]), rot, 3, hand=HAND_HOME)

@@ -33,7 +33,8 @@ import numpy as np
 from robosuite.controllers import load_composite_controller_config
 from robosuite.environments.manipulation.manipulation_env import ManipulationEnv
 from robosuite.models.arenas import TableArena
-from robosuite.models.objects import Bin, BottleObject, BoxObject, CanObject, CompositeBodyObject, CompositeObject, CylinderObject
+from robosuite.models.objects import (Bin, BottleObject, BoxObject, CanObject, CompositeBodyObject, CompositeObject,
+                                      CylinderObject)
 from robosuite.models.tasks import ManipulationTask
 from robosuite.utils.mjcf_utils import CustomMaterial, array_to_string
 from robosuite.utils.placement_samplers import SequentialCompositeSampler, UniformRandomSampler
@@ -54,8 +55,9 @@ class _KnownRobosuiteNotes(logging.Filter):
 
 logging.getLogger("robosuite_logs").addFilter(_KnownRobosuiteNotes())
 
-__all__ = ["DRAWER_CLOSED_M", "DRAWER_OPEN_M", "LID_CLOSED_RAD", "LID_OPEN_RAD", "ROBOT", "DrawerCabinet", "TABLE_TOP_Z", "VISUAL_MAX_FACES", "LiddedBox", "TabletopScene",
-           "controller_config", "decimated_mesh", "mesh_cache_dir"]
+__all__ = ["DRAWER_CLOSED_M", "DRAWER_OPEN_M", "LID_CLOSED_RAD", "LID_OPEN_RAD", "ROBOT", "TABLE_TOP_Z",
+           "VISUAL_MAX_FACES", "DrawerCabinet", "LiddedBox", "TabletopScene", "controller_config", "decimated_mesh",
+           "mesh_cache_dir"]
 
 ROBOT = "GR1FixedLowerBody"
 TABLE_TOP_Z = 0.85
@@ -236,11 +238,13 @@ class DrawerCabinet(CompositeBodyObject):
         # the closed drawer: its front wall flush with the housing's front edge, its floor `clearance` above the
         # table (the housing's bottom edge); the panel just in front of the edge (the stop is the joint's limit)
         self.drawer_closed = np.array([-hx + dx / 2, 0.0, -hz + clearance + dz / 2])
+        #: in the drawer's frame: the panel's centre, and the centre of its front face (what a hand pushes)
+        self.panel_centre = np.array([-dx / 2 - 0.001 - self.panel[0], 0.0, 0.004])
+        self.panel_front = self.panel_centre - np.array([self.panel[0], 0.0, 0.0])
         slide = {"name": "drawer_slide", "type": "slide", "axis": "-1 0 0", "pos": "0 0 0", "limited": "true",
                  "range": f"0 {open_limit}", "damping": "5", "armature": "0.01", "frictionloss": "0.05"}
         super().__init__(name=name, objects=[housing, drawer, front],
-                         object_locations=[np.zeros(3), self.drawer_closed,
-                                           np.array([-dx / 2 - 0.001 - self.panel[0], 0.0, 0.004])],
+                         object_locations=[np.zeros(3), self.drawer_closed, self.panel_centre],
                          object_quats=[None, None, None], object_parents=[None, None, drawer.root_body],
                          body_joints={drawer.root_body: [slide]})
         self.drawer_joint = self.naming_prefix + "drawer_slide"
@@ -355,14 +359,16 @@ class TabletopScene(ManipulationEnv):
         self.obj_geom_ids = ids(self.obj.contact_geoms)
         self.receptacle_geom_ids = ids(self.receptacle.contact_geoms)
         # the can's model says its bottom is 6 cm below its centre, its collision mesh 4.07 cm: place it by the mesh
-        self.obj_half_height = float(max(m.geom_size[i][2] for i in self.obj_geom_ids))
-        self.placement_initializer.samplers["object_sampler"].z_offset = (
-            0.002 + self.obj_half_height + float(self.obj.bottom_offset[2]))
+        def rest_on_surface(obj, geom_ids: np.ndarray, sampler: str) -> float:
+            """Place ``obj`` 2 mm above its surface by its collision mesh; -> the mesh's half height."""
+            half = float(max(m.geom_size[i][2] for i in geom_ids))
+            self.placement_initializer.samplers[sampler].z_offset = 0.002 + half + float(obj.bottom_offset[2])
+            return half
+
+        self.obj_half_height = rest_on_surface(self.obj, self.obj_geom_ids, "object_sampler")
         if self.distractor is not None:
-            half = float(max(m.geom_size[i][2] for i in ids(self.distractor.contact_geoms)))
             self.distractor_body_id = m.body_name2id(self.distractor.root_body)
-            self.placement_initializer.samplers["distractor_sampler"].z_offset = (
-                0.002 + half + float(self.distractor.bottom_offset[2]))
+            rest_on_surface(self.distractor, ids(self.distractor.contact_geoms), "distractor_sampler")
 
     def touching(self, geoms_a: np.ndarray, geoms_b: np.ndarray) -> bool:
         """Whether any active contact joins a geom id of ``geoms_a`` to one of ``geoms_b`` (either order)."""
@@ -394,11 +400,6 @@ class TabletopScene(ManipulationEnv):
         cabinet its drawer (which slides)."""
         d, b = self.sim.data, self.container_body_id
         return np.array(d.body_xpos[b]), np.array(d.body_xmat[b]).reshape(3, 3)
-
-    def cabinet_frame(self) -> tuple[np.ndarray, np.ndarray]:
-        """(centre (3,), rotation (3, 3)) of the receptacle's own (root) body: a cabinet's housing."""
-        d = self.sim.data
-        return np.array(d.body_xpos[self.receptacle_body_id]), np.array(d.body_xmat[self.receptacle_body_id]).reshape(3, 3)
 
     def receptacle_interior(self) -> tuple[np.ndarray, np.ndarray]:
         """The inner box in the receptacle's frame: (low (3,), high (3,)) — walls, floor top, rim + half the can."""
