@@ -42,9 +42,8 @@ from typing import Any
 
 import numpy as np
 
-from gala_exp.contracts.rollout import describe_policy  # noqa: F401 - re-exported: the records' policy identity
-from gala_exp.contracts.rollout import (ACTION_STEPS, MAX_STEPS, EpisodeResult, die_with_parent, episode_seed,
-                                       run_episode)
+from gala_exp.contracts.rollout import (ACTION_STEPS, MAX_STEPS, EpisodeResult, describe_policy, die_with_parent,
+                                       episode_seed, run_episode)
 
 log = logging.getLogger(__name__)
 
