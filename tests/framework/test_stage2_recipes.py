@@ -14,7 +14,8 @@ pytest.importorskip("transformers")
 from gala_testing import compose_config  # noqa: E402
 
 
-@pytest.mark.parametrize("name", ["stage2_screen", "stage2_privileged", "stage2_dart", "stage2_dart400"])
+@pytest.mark.parametrize("name", ["stage2_screen", "stage2_privileged", "stage2_dart", "stage2_dart400",
+                                  "stage2_dart400_sim"])
 def test_the_embedded_stage2_recipes_instantiate(name, tmp_path):
     cfg = compose_config([f"experiment={name}"], tmp_path=tmp_path)
     assert cfg.data.stage2.video.size == 112 and cfg.data.stage2.relative_actions is True
@@ -25,13 +26,15 @@ def test_the_embedded_stage2_recipes_instantiate(name, tmp_path):
     if name == "stage2_privileged":
         assert cfg.data.privileged_key == "observation.environment_state" and cfg.data.state_dim == 35
     roots = [src.root.rsplit("/", 2) for src in cfg.data.sources.values()]
-    if name == "stage2_dart400":  # two disturbed sets, each task once in each, every second start frame
+    if name.startswith("stage2_dart400"):  # two disturbed sets, each task once in each, every second start frame
         assert sorted(r[-2] for r in roots) == ["sim_demos_dart"] * 4 + ["sim_demos_dart_seed1"] * 4
         assert sorted(r[-1] for r in roots) == sorted(2 * [r[-1] for r in roots[:4]]) and cfg.data.stride == 2
         assert cfg.data.weighting == "uniform"  # eight sources, two per task: uniform over the tasks
     else:
         want = "sim_demos_dart" if name == "stage2_dart" else "sim_demos"
         assert {r[-2] for r in roots} == {want}  # the demonstrations read
+    # the bridge's tokenizer: gala.sim (trained with the simulator's frames) for the _sim recipe, else gala.mini
+    assert cfg.model.stage1.name == ("gala.sim" if name.endswith("_sim") else "gala.mini")
     dm = hydra.utils.instantiate(cfg.data)
     assert dm.stage2_config["relative_actions"] is True
     module = hydra.utils.instantiate(cfg.model)

@@ -18,7 +18,7 @@ from gala_exp.models import methods
 REPO_ZOO = REPO / "zoo"
 #: The entries the repository ships (zoo/README.md: one rebuild command each).
 EXPECTED_CARDS: tuple[str, ...] = ("gala.mini", "gala_wo_pc.mini", "metis.mini", "native_kinematics.mini",
-                                   "opfa.mini", "gala_vla.mini")
+                                   "opfa.mini", "gala.sim", "gala_vla.mini")
 CARDS = zoo.list(zoo_dir=REPO_ZOO)
 NO_CARDS = "no cards published yet (zoo/ is empty; publish with `python run.py experiment=zoo_publish model=<arch>`)"
 #: (rel_tol, abs_tol) per evaluator for re-measured card metrics. recon is a deterministic pass (fixed batch order,
@@ -74,9 +74,9 @@ def test_card_metrics_reproduce(name, tmp_path, monkeypatch):
     """Re-run every evaluator a card's metrics came from, on the data the card names, with its seed."""
     monkeypatch.delenv("GALA_ZOO", raising=False)
     card = zoo.card(name, zoo_dir=REPO_ZOO)
-    if card.data["dataset"] == "sim_demos" and not (REPO / "data" / "sim_demos").is_dir():
+    if card.data["dataset"] in ("sim_demos", "mini_sim") and not (REPO / "data" / "sim_demos").is_dir():
         # a failure, not a skip: a skipped re-measurement would leave the card's numbers unchecked in every run
-        pytest.fail(f"{name} was trained on the embedded demonstrations and {REPO / 'data' / 'sim_demos'} does not "
+        pytest.fail(f"{name} was trained on (or with) the embedded demonstrations and {REPO / 'data' / 'sim_demos'} does not "
                     "exist: build them first with `python run.py experiment=make_sim_demos` (~11 min), then rerun")
     problems = []
     for evaluator in sorted({m.evaluator for m in card.metrics}):
