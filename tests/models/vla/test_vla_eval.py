@@ -187,7 +187,7 @@ def test_app_c_job_trains_measures_offline_and_in_closed_loop(gr1, tmp_path, one
     from gala_exp import tasks
     from gala_exp.eval.tables import aggregate, collect, write_table
 
-    monkeypatch.syspath_prepend(str(Path(__file__).parents[2] / "eval" / "sim"))  # fake_envs
+    monkeypatch.syspath_prepend(str(Path(__file__).parents[2] / "sim"))  # fake_envs
     fake = ["~evaluator.env", "+evaluator.env={_target_: fake_envs.FakeEnvFactory, success_step: 20}",
             "evaluator.tasks=[pnp_a,pnp_b]", "evaluator.episodes=1", "evaluator.max_steps=32",
             "evaluator.workers=0", "evaluator.videos_per_task=0", "evaluator.progress=false"]

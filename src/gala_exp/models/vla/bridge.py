@@ -372,10 +372,14 @@ class BridgeHeads(nn.Module):
     def forward(self, hidden: Tensor, targets: Tensor) -> dict[str, Tensor]:
         """hidden (B, N, D), targets (B, N) int64 (-1 absent) -> ``loss`` (mean cross-entropy over present codes;
         0 when none is present), ``accuracy`` and per-stream ``accuracy/<stream>`` (NaN-free: 0 without codes),
-        ``count`` (present codes)."""
+        ``count`` (present codes). A bridge without streams (the VLA without latent actions) has no heads: its loss
+        is an exact 0 and its count 0."""
         B, N = hidden.shape[0], self.spec.num_tokens
         if targets.shape != (B, N) or targets.dtype != torch.long:
             raise ValueError(f"code_targets must be ({B}, {N}) int64, got {targets.dtype} {tuple(targets.shape)}")
+        if not self.spec.streams:
+            zero = hidden.new_zeros((), dtype=torch.float32)
+            return {"loss": zero, "accuracy": zero, "count": targets.new_zeros(())}
         logits = self.logits(hidden)
         losses, correct, counts, out = [], [], [], {}
         for s in self.spec.streams:

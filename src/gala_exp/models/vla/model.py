@@ -88,7 +88,12 @@ class GalaVLA(nn.Module):
         self.tune_all_llm_embedding = tune_all_llm_embedding
         self.metadata = plain(dict(metadata or {}))
         self.bridge_rows = None
-        if bridge_rows is not None:
+        if bridge.num_tokens == 0:  # no latent actions: no bridge tokens, so no embedding row trains either
+            if bridge_rows is not None and int(bridge_rows[1]) != int(bridge_rows[0]):
+                raise ValueError(f"a bridge without tokens cannot have bridge_rows {tuple(bridge_rows)}")
+            if not tune_all_llm_embedding:
+                self.embedding_weight.requires_grad_(False)
+        elif bridge_rows is not None:
             start, end = (int(x) for x in bridge_rows)
             if end - start != bridge.num_tokens:
                 raise ValueError(f"bridge_rows [{start}, {end}) hold {end - start} ids but the bridge has "
@@ -126,6 +131,13 @@ class GalaVLA(nn.Module):
         ids, N = inputs["input_ids"], self.num_bridge_tokens
         if ids.ndim != 2 or ids.shape[1] <= N:
             raise ValueError(f"input_ids must be (B, L) with L > {N} bridge tokens, got {tuple(ids.shape)}")
+        if N == 0:  # no latent actions: the whole sequence is context (x[:, -0:] would be all of it)
+            out = self.backbone(ids, inputs["attention_mask"], inputs["pixel_values"], inputs["image_grid_thw"])
+            image = out.image_embeds + self.image_type_embedding.weight[IMAGE_TYPE].to(out.image_embeds.dtype)
+            L = out.hidden.shape[1]
+            return {"context": torch.cat([out.hidden, image.to(out.hidden.dtype)], dim=1),
+                    "context_mask": torch.cat([out.attention_mask, out.image_mask], dim=1),
+                    "bridge_hidden": out.hidden[:, L:]}
         if self.bridge_rows is not None:
             want = torch.arange(*self.bridge_rows, device=ids.device)
             if not bool((ids[:, -N:] == want).all()):
@@ -165,8 +177,10 @@ class GalaVLA(nn.Module):
         head = self.action_head(enc["context"], self._state(state, state_mask), action, mask, embodiment_id,
                                 context_mask=enc["context_mask"], noise=noise, t=t)
         bridge = self.bridge_ce_predictors(enc["bridge_hidden"], code_targets)
-        out = {"action": head["loss"], "bridge": bridge["loss"], "bridge_accuracy": bridge["accuracy"],
-               "action_entries": mask.sum(), "bridge_codes": bridge["count"]}
+        out = {"action": head["loss"], "bridge": bridge["loss"], "action_entries": mask.sum()}
+        if self.num_bridge_tokens == 0:  # no latent actions: no bridge accuracy to report (not a 0)
+            return out
+        out.update({"bridge_accuracy": bridge["accuracy"], "bridge_codes": bridge["count"]})
         out.update({f"bridge_{k}": v for k, v in bridge.items() if k.startswith("accuracy/")})
         return out
 

@@ -91,6 +91,10 @@ class VLAModule(pl.LightningModule):
             (:mod:`~.code_cache`); None computes them for every batch.
         prefill_cache: with a code cache, compute every training pair's codes before the first step
             (:meth:`prefill_code_cache`); False fills the cache as batches come.
+        latent_actions: False builds the VLA without latent actions (``model/tokenizer=none``, App. C's baseline
+            every latent-action method must beat): the same model, data and recipe with no bridge tokens, no
+            bridge heads and no bridge loss; no stage-1 tokenizer may be given, and the datamodule builds no
+            stage-1 view.
     """
 
     def __init__(self, backbone: QwenVLBackbone | Callable[..., QwenVLBackbone],
@@ -103,7 +107,7 @@ class VLAModule(pl.LightningModule):
                  scheduler: Callable[[torch.optim.Optimizer], Any] | None = None,
                  metadata: Mapping[str, Any] | None = None, denoised_validation: bool = True,
                  denoised_validation_every: int | None = None, code_cache: str | None = None,
-                 prefill_cache: bool = True) -> None:
+                 prefill_cache: bool = True, latent_actions: bool = True) -> None:
         super().__init__()
         self.denoised_validation = bool(denoised_validation)
         if denoised_validation_every is not None and int(denoised_validation_every) < 1:
@@ -111,9 +115,20 @@ class VLAModule(pl.LightningModule):
         self.denoised_validation_every = None if denoised_validation_every is None else int(denoised_validation_every)
         self._val_code_hist: CodeHistogram | None = None
         self.tokenizer = tokenizer if tokenizer is not None else tiny_tokenizer()
+        self.latent_actions = bool(latent_actions)
+        if not self.latent_actions:
+            given = [k for k, v in (("model.stage1", stage1 is not None),
+                                    ("model.visual_stage1", visual_stage1 is not None),
+                                    ("model.bridge_streams", bool(bridge_streams))) if v]
+            if given:
+                raise ValueError(f"latent_actions=false (the VLA without latent actions) takes no bridge, but "
+                                 f"{', '.join(given)} is set; use model/tokenizer=none")
+            stage1 = visual_stage1 = None
         self.bridge_targets = BridgeTargets(stage1, visual_stage1) if stage1 is not None else None
         expected = BridgeSpec.from_list(bridge_streams) if bridge_streams else None
-        if self.bridge_targets is not None:
+        if not self.latent_actions:
+            spec = BridgeSpec(())
+        elif self.bridge_targets is not None:
             spec = self.bridge_targets.spec
             if expected is not None:
                 spec.check_matches(expected, what="model.bridge_streams")
@@ -121,14 +136,14 @@ class VLAModule(pl.LightningModule):
             spec = expected
         else:
             raise ValueError("the bridge needs a stage-1 tokenizer (model.stage1) or its streams "
-                             "(model.bridge_streams)")
+                             "(model.bridge_streams); the VLA without latent actions is model/tokenizer=none")
         self.code_cache = None
         self.prefill_cache = bool(prefill_cache)
         if code_cache is not None and self.bridge_targets is not None:
             from gala_exp.models.vla.code_cache import CodeCache, tokenizer_digest
 
             self.code_cache = CodeCache(tokenizer_digest(self.bridge_targets.models), spec.num_tokens, code_cache)
-        rows = add_bridge_tokens(self.tokenizer, spec.num_tokens)
+        rows = add_bridge_tokens(self.tokenizer, spec.num_tokens) if spec.num_tokens else None
         self.bridge_suffix = "".join(bridge_token_names(spec.num_tokens))
         if not isinstance(backbone, nn.Module):
             backbone = backbone(token_ids=special_token_ids(self.tokenizer))
@@ -141,11 +156,14 @@ class VLAModule(pl.LightningModule):
         unknown = set(weights) - set(DEFAULT_LOSS_WEIGHTS)
         if unknown:
             raise ValueError(f"unknown stage-2 loss weight(s) {sorted(unknown)}; known: {sorted(DEFAULT_LOSS_WEIGHTS)}")
+        if not self.latent_actions:  # no bridge term at all; recorded as weight 0 in the hyperparameters
+            weights["bridge"] = 0.0
         self.loss_weights, self.halve_loss = weights, halve_loss
         self._optimizer_factory, self._scheduler_factory = optimizer, scheduler
         self.save_hyperparameters({"bridge_streams": spec.to_list(), "bridge_head": bridge_head,
                                    "loss_weights": weights, "halve_loss": halve_loss,
-                                   "tune_all_llm_embedding": tune_all_llm_embedding})
+                                   "tune_all_llm_embedding": tune_all_llm_embedding,
+                                   "latent_actions": self.latent_actions})
 
     @property
     def spec(self) -> BridgeSpec:
@@ -178,8 +196,18 @@ class VLAModule(pl.LightningModule):
         return {"input_ids": ids.to(d), "attention_mask": mask.to(d), "pixel_values": pixel_values.to(d),
                 "image_grid_thw": grid.to(d)}
 
+    def no_codes(self, batch: Mapping[str, Any]) -> Tensor:
+        """(B, 0) int64: the codes of a VLA without latent actions, for any batch with ``dataset`` (the datamodule's
+        ``code_lookup``: it then builds no stage-1 view)."""
+        ids = batch["dataset"]
+        return torch.zeros(ids.shape[0], 0, dtype=torch.long, device=ids.device)
+
     def code_targets(self, batch: Mapping[str, Any]) -> Tensor:
-        """(B, N) int64: the batch's ``code_targets``, or the frozen stage-1 tokenizer's on ``batch['stage1']``."""
+        """(B, N) int64: the batch's ``code_targets``, or the frozen stage-1 tokenizer's on ``batch['stage1']``
+        ((B, 0) without latent actions)."""
+        if self.spec.num_tokens == 0:
+            B = batch["state"].shape[0]
+            return torch.zeros(B, 0, dtype=torch.long, device=self.device)
         if "code_targets" in batch:
             return batch["code_targets"].to(self.device)
         if self.bridge_targets is None or "stage1" not in batch:
@@ -283,7 +311,7 @@ class VLAModule(pl.LightningModule):
             self.log("val/baseline_mean_action_mse", mse(torch.zeros_like(target)), **kw)
             if "copy_action" in batch:
                 self.log("val/baseline_copy_state_mse", mse(batch["copy_action"].to(target.dtype)), **kw)
-        if not bridge_baselines:
+        if not bridge_baselines or self.spec.num_tokens == 0:
             return
         if self._val_code_hist is None:
             self._val_code_hist = CodeHistogram(self.spec)
@@ -354,7 +382,9 @@ class VLAModule(pl.LightningModule):
         meta = getattr(dm, "stage2_metadata", None)
         if callable(meta):
             self.model.metadata = {**dict(self.model.metadata or {}), **meta()}
-        if self.code_cache is not None and dm is not None and hasattr(dm, "code_lookup"):
+        if self.spec.num_tokens == 0 and dm is not None and hasattr(dm, "code_lookup"):
+            dm.code_lookup = self.no_codes  # no latent actions: no batch needs a stage-1 view
+        elif self.code_cache is not None and dm is not None and hasattr(dm, "code_lookup"):
             dm.code_lookup = self.code_cache.lookup  # cached pairs: the datamodule skips their stage-1 view
             if self.prefill_cache and hasattr(dm, "pair_dataloader"):
                 self.prefill_code_cache(dm)
@@ -423,7 +453,8 @@ class VLAModule(pl.LightningModule):
         model = GalaVLA.load_pretrained(directory)
         tokenizer = load_tokenizer(directory, pretrained=True)
         module = cls(model.backbone, model.action_head, tokenizer=tokenizer, bridge_streams=model.bridge.to_list(),
-                     bridge_head=model.bridge_head, single_codebook_size=model.single_codebook_size,
+                     latent_actions=model.bridge.num_tokens > 0, bridge_head=model.bridge_head,
+                     single_codebook_size=model.single_codebook_size,
                      tune_all_llm_embedding=model.tune_all_llm_embedding, metadata=model.metadata)
         module.model.load_state_strict(model.state_dict(), source=f"checkpoint {directory}")
         return module.to(device).eval()
