@@ -4,6 +4,8 @@
 #   python run.py experiment=zoo_publish_sim                 # zoo/gala.sim (needs experiment=make_sim_demos)
 #   python run.py experiment=stage2_dart400_sim              # needs both disturbed sets (stage2_dart400's header)
 #   python run.py experiment=eval evaluator=sim_mini ckpt_path=<run>/checkpoints/step0006000.ckpt evaluator.episodes=50
+#   (118/200 = 0.59 at App. C's 50 episodes per task, training and evaluation seed 42, every task >= 0.38; 56.8 min of
+#   training on 2 cores; with gala.mini's codes 117/200: not distinguished)
 defaults:
   - stage2_dart400
   - override /model/tokenizer: gala_sim
