@@ -386,3 +386,54 @@ def test_the_privileged_observation_is_the_simulators_object_positions():
         plain.close()
     finally:
         env.close()
+
+
+def _quat_matrix(w, x, y, z) -> np.ndarray:
+    """Rotation matrix of a (w, x, y, z) quaternion, normalised first (as MuJoCo's compiler does)."""
+    w, x, y, z = np.array([w, x, y, z]) / np.linalg.norm([w, x, y, z])
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+@pytest.mark.parametrize("size", [128, 256])
+def test_the_robocasa_camera_renders_robocasas_dataset_crop(size):
+    """camera="robocasa": the ego band is RoboCasa's own pipeline — its 1280 x 800 `egoview` frame (on the head-pitch
+    body, 77 degrees), cropped to rows 310..770 and columns 110..1130 and resized (cv2, INTER_AREA) into the band —
+    rendered directly at the band's size; the camera sits where RoboCasa mounts it (the body's pose composed with
+    RoboCasa's pos and quat by hand); the view is not robosuite's head camera's."""
+    import cv2
+
+    from gala_exp.contracts.gr00t import VIDEO_KEY
+    from gala_exp.envs.gr1_tabletop import GR1TabletopEnv
+    from gala_exp.envs.scene import ROBOCASA_CAMERA, ROBOCASA_CROP_CAMERA, ROBOCASA_EGO, ROBOCASA_EGO_CROP
+
+    env = GR1TabletopEnv("gala_sim/PnPCanFromPlateToBin", image_size=size, camera="robocasa")
+    plain = GR1TabletopEnv("gala_sim/PnPCanFromPlateToBin", image_size=size)
+    try:
+        got = env.reset(seed=0)[0][VIDEO_KEY]
+        other = plain.reset(seed=0)[0][VIDEO_KEY]
+        top, end = env.rows
+        sim = env.scene.sim
+        sim._render_context_offscreen.gl_ctx.make_current()
+        full = sim.render(camera_name=ROBOCASA_CAMERA, width=1280, height=800)[::-1]
+        r0, r1, c0, c1 = ROBOCASA_EGO_CROP
+        want = cv2.resize(full[r0:r1, c0:c1], (size, end - top), interpolation=cv2.INTER_AREA)
+        diff = np.abs(got[top:end].astype(int) - want.astype(int)).mean()
+        assert diff < 4.0, diff  # anti-aliasing apart (INTER_AREA averages, the direct render samples)
+        assert not got[:top].any() and not got[end:].any()
+        assert np.abs(got.astype(int) - other.astype(int)).mean() > 10  # another camera, another view
+        m, d = sim.model._model, sim.data._data
+        body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, ROBOCASA_EGO["body"])
+        R = d.xmat[body].reshape(3, 3)
+        for name in (ROBOCASA_CAMERA, ROBOCASA_CROP_CAMERA):
+            cam = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, name)
+            np.testing.assert_allclose(d.cam_xpos[cam], d.xpos[body] + R @ np.array(ROBOCASA_EGO["pos"]), atol=1e-9)
+            np.testing.assert_allclose(d.cam_xmat[cam].reshape(3, 3), R @ _quat_matrix(*ROBOCASA_EGO["quat"]),
+                                       atol=1e-6)
+        assert m.cam_fovy[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, ROBOCASA_CAMERA)] == pytest.approx(77.0)
+    finally:
+        env.close()
+        plain.close()
+    with pytest.raises(ValueError, match="camera must be one of"):
+        GR1TabletopEnv("gala_sim/PnPCanFromPlateToBin", camera="wrist")

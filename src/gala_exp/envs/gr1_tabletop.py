@@ -24,6 +24,12 @@ letterboxed by the same fractions (128: rows 22..105, 84 content rows); the came
 directly at its size (no resampling). With ``render=False`` nothing is rendered, the key is absent, and no
 OpenGL context is made (the fast path for scripted rollouts).
 
+``camera="robocasa"`` renders the content band from RoboCasa's own GR-1 ego camera instead (its mount, pose and
+77-degree field of view, read from RoboCasa's source; ``scene.ROBOCASA_EGO``), as the crop its datasets store
+(``scene.ROBOCASA_EGO_CROP``, resized into the band) — rendered directly at the band's size, so it costs what the
+default does; within 2.3/255 (128 px) and 1.5/255 (256 px) mean per pixel of rendering RoboCasa's 1280 x 800 frame
+and cropping and resizing it as RoboCasa does (tested: the difference is anti-aliasing). The default stays ``robotview``: the demonstrations and policies here were made with it.
+
 Replay: ``get_sim_state()`` (MuJoCo's flattened ``[time, qpos, qvel]``) / ``set_sim_state(state)`` +
 ``render_ego()``: after ``reset(seed=s)`` (which compiles nothing: the model is built once, ``hard_reset=False``),
 setting a state saved during an episode of seed s and rendering gives the frame that episode showed.
@@ -52,10 +58,12 @@ from gala_exp.contracts.gr00t import LANGUAGE_KEY, PRIVILEGED_KEY, VIDEO_KEY
 from gala_exp.contracts.gr1 import BODY_PARTS as GR1_BODY_PARTS
 from gala_exp.envs.tasks import TASKS, get_task
 
-__all__ = ["EGO_CAMERA", "EGO_CONTENT_ROWS", "PRIVILEGED_KEY", "GR1TabletopEnv", "PhysicsUnstableError",
+__all__ = ["CAMERAS", "EGO_CAMERA", "EGO_CONTENT_ROWS", "PRIVILEGED_KEY", "GR1TabletopEnv", "PhysicsUnstableError",
            "SimEnvFactory", "contact_sheet", "letterbox_rows", "main"]
 
 EGO_CAMERA = "robot0_robotview"
+#: ego cameras: robosuite's GR-1 head camera (the default) or RoboCasa's (module docstring)
+CAMERAS = ("robotview", "robocasa")
 # PRIVILEGED_KEY (re-exported from contracts.gr00t): with ``privileged=True``, the
 # :meth:`GR1TabletopEnv.environment_state` in every observation (the demonstrations' ``observation.environment_state``)
 #: MuJoCo resets the simulation after NaN / Inf / huge positions, velocities or accelerations (these warnings)
@@ -97,13 +105,16 @@ class GR1TabletopEnv(gym.Env):
         visual_max_faces: the robot's visual-mesh face budget (scene.VISUAL_MAX_FACES; None: the shipped meshes).
         privileged: observations also carry ``state.environment`` (:meth:`environment_state`): the privileged
             control only, never a policy that should act from the image.
+        camera: ``robotview`` (robosuite's GR-1 head camera) | ``robocasa`` (RoboCasa's ego camera and dataset
+            crop; module docstring).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
 
     def __init__(self, task: str, image_size: int = 128, render: bool = True, max_steps: int = 720, *,
                  control_freq: int = 20, settle_steps: int = 5, head_target=HEAD_TARGET,
-                 visual_max_faces: int | None | str = "default", privileged: bool = False) -> None:
+                 visual_max_faces: int | None | str = "default", privileged: bool = False,
+                 camera: str = "robotview") -> None:
         from gala_exp.envs.adapter import GR1Adapter
         from gala_exp.envs.scene import VISUAL_MAX_FACES, TabletopScene
 
@@ -115,11 +126,16 @@ class GR1TabletopEnv(gym.Env):
         self.image_size, self.render_images = int(image_size), bool(render)
         self.privileged = bool(privileged)
         self.rows = letterbox_rows(self.image_size)
+        if camera not in CAMERAS:
+            raise ValueError(f"camera must be one of {CAMERAS}, got {camera!r}")
+        self.camera = camera
         self.max_steps, self.settle_steps = int(max_steps), int(settle_steps)
         self.render_mode = "rgb_array" if render else None
         self.metadata = {**self.metadata, "render_fps": control_freq}
         faces = VISUAL_MAX_FACES if visual_max_faces == "default" else visual_max_faces
-        self.scene = TabletopScene(self.task_spec, render=render, control_freq=control_freq, visual_max_faces=faces)
+        crop = (self.image_size, self.rows[1] - self.rows[0]) if render and camera == "robocasa" else None
+        self.scene = TabletopScene(self.task_spec, render=render, control_freq=control_freq, visual_max_faces=faces,
+                                   robocasa_crop=crop)
         for name in list(self.scene._observables):  # we read MuJoCo directly; robosuite's sensors only cost time
             self.scene.modify_observable(name, "enabled", False)
         if render:
@@ -169,7 +185,10 @@ class GR1TabletopEnv(gym.Env):
         top, end = self.rows
         # robosuite renders into whichever GL context is current: another env's or renderer's may be
         self.scene.sim._render_context_offscreen.gl_ctx.make_current()
-        content = self.scene.sim.render(camera_name=EGO_CAMERA, width=self.image_size, height=end - top)
+        from gala_exp.envs.scene import ROBOCASA_CROP_CAMERA
+
+        name = ROBOCASA_CROP_CAMERA if self.camera == "robocasa" else EGO_CAMERA
+        content = self.scene.sim.render(camera_name=name, width=self.image_size, height=end - top)
         frame = np.zeros((self.image_size, self.image_size, 3), np.uint8)
         frame[top:end] = content[::-1]  # MuJoCo's offscreen buffer is bottom-up
         return frame
@@ -293,9 +312,9 @@ class SimEnvFactory:
 
 # ---------------------------------------------------------------------------------------------------- contact sheet
 def contact_sheet(out: str | Path, tasks: Sequence[str] | None = None, seeds: Sequence[int] = (0, 1, 2, 3),
-                  image_size: int = 256) -> Path:
-    """Render the reset ego view of every task for every seed into one PNG grid (rows: tasks, columns: seeds),
-    each tile labelled with the task's short name and the seed. Returns the path."""
+                  image_size: int = 256, camera: str = "robotview") -> Path:
+    """Render the reset ego view (``camera``: :data:`CAMERAS`) of every task for every seed into one PNG grid (rows:
+    tasks, columns: seeds), each tile labelled with the task's short name and the seed. Returns the path."""
     from PIL import Image, ImageDraw
 
     tasks = list(tasks or TASKS)
@@ -304,7 +323,7 @@ def contact_sheet(out: str | Path, tasks: Sequence[str] | None = None, seeds: Se
     sheet = Image.new("RGB", (pad + len(seeds) * (tw + pad), pad + len(tasks) * (th + pad)), (255, 255, 255))
     draw = ImageDraw.Draw(sheet)
     for r, task in enumerate(tasks):
-        env = GR1TabletopEnv(task, image_size=image_size, render=True)
+        env = GR1TabletopEnv(task, image_size=image_size, render=True, camera=camera)
         try:
             for c, seed in enumerate(seeds):
                 obs, _ = env.reset(seed=int(seed))
@@ -327,13 +346,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     cs.add_argument("--tasks", nargs="*", default=None, help=f"task ids (default: all {len(TASKS)})")
     cs.add_argument("--seeds", nargs="*", type=int, default=[0, 1, 2, 3])
     cs.add_argument("--size", type=int, default=256, help="ego frame side in pixels")
+    cs.add_argument("--camera", choices=CAMERAS, default="robotview", help="the ego camera (module docstring)")
     sub.add_parser("tasks", help="list the task ids and instructions")
     args = p.parse_args(argv)
     if args.cmd == "tasks":
         for t, spec in TASKS.items():
             print(f"{t}\t{spec.instruction}")
         return 0
-    path = contact_sheet(args.out, args.tasks, args.seeds, args.size)
+    path = contact_sheet(args.out, args.tasks, args.seeds, args.size, args.camera)
     print(path)
     return 0
 

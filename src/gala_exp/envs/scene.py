@@ -91,6 +91,31 @@ RECEPTACLE_SIZES = {
 #: masses, inertias and collision geoms are the model's own (tested). None keeps the shipped meshes.
 VISUAL_MAX_FACES = 1000
 
+#: RoboCasa GR-1 tabletop's ego camera, as its source sets it (robocasa-gr1-tabletop-tasks,
+#: ``environments/tabletop/tabletop.py`` ``set_cameras``: camera ``egoview`` on the head-pitch body, 77 degrees of
+#: vertical field of view) and renders it (``models/robots`` key converters: 1280 x 800). The datasets' ego view
+#: (``video.ego_view_bg_crop_pad_res256_freq20``, ``utils/gym_utils/gymnasium_groot.py`` ``process_img_cotrain``)
+#: is its crop ``ROBOCASA_EGO_CROP`` (rows, then columns) resized to 720 x 480, padded to 720 x 720 and resized to 256.
+ROBOCASA_EGO = {"body": "robot0_head_pitch", "pos": (0.22982822, 0.0, 0.0905), "quat": (0.676, 0.205, -0.205, -0.676),
+                "fovy": 77.0, "size": (1280, 800)}
+ROBOCASA_EGO_CROP = (310, 770, 110, 1130)
+ROBOCASA_CAMERA, ROBOCASA_CROP_CAMERA = "egoview", "egoview_crop"
+
+
+def robocasa_crop_intrinsics(width: int, height: int) -> dict[str, str]:
+    """MuJoCo camera attributes that render RoboCasa's ego-view crop directly at ``width`` x ``height`` pixels: the
+    1280 x 800 camera's pinhole (focal length 400 / tan(38.5 deg) px, principal point at the image centre) mapped by
+    the crop and its (anisotropic) resize, so no 1280 x 800 frame is rendered. MuJoCo's principal-point attribute
+    is the image centre minus the principal point, in pixels."""
+    (W0, H0), (r0, r1, c0, c1) = ROBOCASA_EGO["size"], ROBOCASA_EGO_CROP
+    if width < 1 or height < 1:
+        raise ValueError(f"the crop camera needs a positive size, got {width} x {height}")
+    f = (H0 / 2) / np.tan(np.radians(ROBOCASA_EGO["fovy"] / 2))
+    sx, sy = width / (c1 - c0), height / (r1 - r0)
+    u0, v0 = (W0 / 2 - c0) * sx, (H0 / 2 - r0) * sy  # the principal point in the output's pixels, from top-left
+    return {"resolution": f"{width} {height}", "sensorsize": f"{width} {height}",
+            "focalpixel": f"{f * sx!r} {f * sy!r}", "principalpixel": f"{width / 2 - u0!r} {height / 2 - v0!r}"}
+
 
 #: bumped whenever the decimation changes, so no cached mesh of an earlier version is served
 DECIMATION_VERSION = "v2"
@@ -272,9 +297,14 @@ class TabletopScene(ManipulationEnv):
     """
 
     def __init__(self, spec: TaskSpec, *, render: bool = False, control_freq: int = 20, seed: int | None = None,
-                 kp: float = 1000.0, visual_max_faces: int | None = VISUAL_MAX_FACES):
+                 kp: float = 1000.0, visual_max_faces: int | None = VISUAL_MAX_FACES,
+                 robocasa_crop: tuple[int, int] | None = None):
+        """``robocasa_crop``: (width, height) of the ego content band to render as RoboCasa's cameras do — adds
+        RoboCasa's ``egoview`` camera (:data:`ROBOCASA_EGO`) and ``egoview_crop`` (its dataset crop rendered
+        directly at that size, :func:`robocasa_crop_intrinsics`) to the head-pitch body."""
         self.spec = spec
         self.visual_max_faces = visual_max_faces
+        self.robocasa_crop = None if robocasa_crop is None else (int(robocasa_crop[0]), int(robocasa_crop[1]))
         self.table_offset = np.array((0.0, 0.0, TABLE_TOP_Z))
         super().__init__(robots=ROBOT, controller_configs=controller_config(kp), initialization_noise=None,
                          use_camera_obs=False, has_renderer=False, has_offscreen_renderer=render,
@@ -306,6 +336,17 @@ class TabletopScene(ManipulationEnv):
         robot.set_base_xpos(robot.base_xpos_offset["table"](TABLE_SIZE[0]))
         if self.visual_max_faces is not None:
             _decimate_visual_meshes([robot, *robot.grippers.values()], int(self.visual_max_faces))
+        if self.robocasa_crop is not None:
+            import xml.etree.ElementTree as ET
+
+            body = robot.worldbody.find(f".//body[@name='{ROBOCASA_EGO['body']}']")
+            if body is None:
+                raise ValueError(f"the robot model has no body {ROBOCASA_EGO['body']!r} to mount RoboCasa's camera on")
+            pose = {"mode": "fixed", "pos": array_to_string(ROBOCASA_EGO["pos"]),
+                    "quat": array_to_string(ROBOCASA_EGO["quat"])}
+            ET.SubElement(body, "camera", {"name": ROBOCASA_CAMERA, **pose, "fovy": repr(ROBOCASA_EGO["fovy"])})
+            ET.SubElement(body, "camera", {"name": ROBOCASA_CROP_CAMERA, **pose,
+                                           **robocasa_crop_intrinsics(*self.robocasa_crop)})
         arena = TableArena(table_full_size=TABLE_SIZE, table_offset=self.table_offset)
         arena.set_origin([0, 0, 0])
         self.source = self._make_source()
