@@ -388,24 +388,19 @@ def test_the_privileged_observation_is_the_simulators_object_positions():
         env.close()
 
 
-def _quat_matrix(w, x, y, z) -> np.ndarray:
-    """Rotation matrix of a (w, x, y, z) quaternion, normalised first (as MuJoCo's compiler does)."""
-    w, x, y, z = np.array([w, x, y, z]) / np.linalg.norm([w, x, y, z])
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
-
 @pytest.mark.parametrize("size", [128, 256])
 def test_the_robocasa_camera_renders_robocasas_dataset_crop(size):
     """camera="robocasa": the ego band is RoboCasa's own pipeline — its 1280 x 800 `egoview` frame (on the head-pitch
     body, 77 degrees), cropped to rows 310..770 and columns 110..1130 and resized (cv2, INTER_AREA) into the band —
     rendered directly at the band's size; the camera sits where RoboCasa mounts it (the body's pose composed with
-    RoboCasa's pos and quat by hand); the view is not robosuite's head camera's."""
+    RoboCasa's pos and quat); the view is not robosuite's head camera's."""
     import cv2
+
+    import torch
 
     from gala_exp.contracts.gr00t import VIDEO_KEY
     from gala_exp.envs.gr1_tabletop import GR1TabletopEnv
+    from gala_exp.geometry.rotations import quaternion_to_matrix  # normalises, as MuJoCo's compiler does
     from gala_exp.envs.scene import ROBOCASA_CAMERA, ROBOCASA_CROP_CAMERA, ROBOCASA_EGO, ROBOCASA_EGO_CROP
 
     env = GR1TabletopEnv("gala_sim/PnPCanFromPlateToBin", image_size=size, camera="robocasa")
@@ -429,7 +424,7 @@ def test_the_robocasa_camera_renders_robocasas_dataset_crop(size):
         for name in (ROBOCASA_CAMERA, ROBOCASA_CROP_CAMERA):
             cam = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, name)
             np.testing.assert_allclose(d.cam_xpos[cam], d.xpos[body] + R @ np.array(ROBOCASA_EGO["pos"]), atol=1e-9)
-            np.testing.assert_allclose(d.cam_xmat[cam].reshape(3, 3), R @ _quat_matrix(*ROBOCASA_EGO["quat"]),
+            np.testing.assert_allclose(d.cam_xmat[cam].reshape(3, 3), R @ quaternion_to_matrix(torch.tensor(ROBOCASA_EGO["quat"], dtype=torch.float64)).numpy(),
                                        atol=1e-6)
         assert m.cam_fovy[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, ROBOCASA_CAMERA)] == pytest.approx(77.0)
     finally:

@@ -28,7 +28,8 @@ OpenGL context is made (the fast path for scripted rollouts).
 77-degree field of view, read from RoboCasa's source; ``scene.ROBOCASA_EGO``), as the crop its datasets store
 (``scene.ROBOCASA_EGO_CROP``, resized into the band) — rendered directly at the band's size, so it costs what the
 default does; within 2.3/255 (128 px) and 1.5/255 (256 px) mean per pixel of rendering RoboCasa's 1280 x 800 frame
-and cropping and resizing it as RoboCasa does (tested: the difference is anti-aliasing). The default stays ``robotview``: the demonstrations and policies here were made with it.
+and cropping and resizing it as RoboCasa does (tested: the difference is anti-aliasing). The default stays
+``robotview``: the demonstrations and policies here were made with it.
 
 Replay: ``get_sim_state()`` (MuJoCo's flattened ``[time, qpos, qvel]``) / ``set_sim_state(state)`` +
 ``render_ego()``: after ``reset(seed=s)`` (which compiles nothing: the model is built once, ``hard_reset=False``),
@@ -116,7 +117,7 @@ class GR1TabletopEnv(gym.Env):
                  visual_max_faces: int | None | str = "default", privileged: bool = False,
                  camera: str = "robotview") -> None:
         from gala_exp.envs.adapter import GR1Adapter
-        from gala_exp.envs.scene import VISUAL_MAX_FACES, TabletopScene
+        from gala_exp.envs.scene import ROBOCASA_CROP_CAMERA, VISUAL_MAX_FACES, TabletopScene
 
         if max_steps < 1:
             raise ValueError(f"max_steps must be >= 1, got {max_steps}")
@@ -129,6 +130,7 @@ class GR1TabletopEnv(gym.Env):
         if camera not in CAMERAS:
             raise ValueError(f"camera must be one of {CAMERAS}, got {camera!r}")
         self.camera = camera
+        self._ego_camera = ROBOCASA_CROP_CAMERA if camera == "robocasa" else EGO_CAMERA  # the MuJoCo camera rendered
         self.max_steps, self.settle_steps = int(max_steps), int(settle_steps)
         self.render_mode = "rgb_array" if render else None
         self.metadata = {**self.metadata, "render_fps": control_freq}
@@ -185,10 +187,7 @@ class GR1TabletopEnv(gym.Env):
         top, end = self.rows
         # robosuite renders into whichever GL context is current: another env's or renderer's may be
         self.scene.sim._render_context_offscreen.gl_ctx.make_current()
-        from gala_exp.envs.scene import ROBOCASA_CROP_CAMERA
-
-        name = ROBOCASA_CROP_CAMERA if self.camera == "robocasa" else EGO_CAMERA
-        content = self.scene.sim.render(camera_name=name, width=self.image_size, height=end - top)
+        content = self.scene.sim.render(camera_name=self._ego_camera, width=self.image_size, height=end - top)
         frame = np.zeros((self.image_size, self.image_size, 3), np.uint8)
         frame[top:end] = content[::-1]  # MuJoCo's offscreen buffer is bottom-up
         return frame

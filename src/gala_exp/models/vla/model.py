@@ -131,25 +131,19 @@ class GalaVLA(nn.Module):
         ids, N = inputs["input_ids"], self.num_bridge_tokens
         if ids.ndim != 2 or ids.shape[1] <= N:
             raise ValueError(f"input_ids must be (B, L) with L > {N} bridge tokens, got {tuple(ids.shape)}")
-        if N == 0:  # no latent actions: the whole sequence is context (x[:, -0:] would be all of it)
-            out = self.backbone(ids, inputs["attention_mask"], inputs["pixel_values"], inputs["image_grid_thw"])
-            image = out.image_embeds + self.image_type_embedding.weight[IMAGE_TYPE].to(out.image_embeds.dtype)
-            L = out.hidden.shape[1]
-            return {"context": torch.cat([out.hidden, image.to(out.hidden.dtype)], dim=1),
-                    "context_mask": torch.cat([out.attention_mask, out.image_mask], dim=1),
-                    "bridge_hidden": out.hidden[:, L:]}
+        cut = ids.shape[1] - N  # the bridge positions are [cut, L); none without latent actions (x[:, -0:] is all)
         if self.bridge_rows is not None:
             want = torch.arange(*self.bridge_rows, device=ids.device)
-            if not bool((ids[:, -N:] == want).all()):
+            if not bool((ids[:, cut:] == want).all()):
                 raise ValueError(f"every row must end in the {N} bridge tokens (ids {list(range(*self.bridge_rows))})"
                                  " after left padding")
         out = self.backbone(ids, inputs["attention_mask"], inputs["pixel_values"], inputs["image_grid_thw"])
-        if not bool(out.attention_mask[:, -N:].all()):
+        if not bool(out.attention_mask[:, cut:].all()):
             raise ValueError("the bridge positions must be real tokens (attention_mask 1): pad on the left")
         image = out.image_embeds + self.image_type_embedding.weight[IMAGE_TYPE].to(out.image_embeds.dtype)
-        context = torch.cat([out.hidden[:, :-N], image.to(out.hidden.dtype)], dim=1)
-        context_mask = torch.cat([out.attention_mask[:, :-N], out.image_mask], dim=1)
-        return {"context": context, "context_mask": context_mask, "bridge_hidden": out.hidden[:, -N:]}
+        context = torch.cat([out.hidden[:, :cut], image.to(out.hidden.dtype)], dim=1)
+        context_mask = torch.cat([out.attention_mask[:, :cut], out.image_mask], dim=1)
+        return {"context": context, "context_mask": context_mask, "bridge_hidden": out.hidden[:, cut:]}
 
     @staticmethod
     def _state(state: Tensor, state_mask: Tensor | None) -> Tensor:
