@@ -11,6 +11,8 @@ defaults:
   - override /task: eval
 task_name: eval
 ckpt_config: null          # ckpt_path only: the run's composed config; null = <run>/.hydra/config.yaml above it
+ckpt_weights: state_dict   # a stage-2 ckpt_path only: state_dict (the averaged weights of a run with callbacks.ema) or
+                           # current_model_state (the weights it trained)
 probe:
   model:
     state_dim: null        # as experiment=probe: the data's width (the mini corpus pads state to 44-d; App. B: 21)

@@ -9,3 +9,4 @@ config: null               # the run config, when the checkpoint is not inside i
 embodiment: gr1_fourier    # whose statistics and head slot (the checkpoint's metadata)
 num_steps: null            # Euler steps (null: the head's, 4 as the released code)
 seed: ${seed}              # noise seed; the evaluator re-seeds it per episode
+weights: state_dict        # state_dict (averaged, with callbacks.ema) | current_model_state (the raw weights)

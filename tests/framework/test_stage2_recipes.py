@@ -15,7 +15,8 @@ from gala_testing import compose_config  # noqa: E402
 
 
 @pytest.mark.parametrize("name", ["stage2_screen", "stage2_privileged", "stage2_dart", "stage2_dart400",
-                                  "stage2_dart400_sim", "stage2_dart400_sim_bank1"])
+                                  "stage2_dart400_sim", "stage2_dart400_sim_bank1",
+                                  "stage2_dart400_sim_bank1_ema"])
 def test_the_embedded_stage2_recipes_instantiate(name, tmp_path):
     cfg = compose_config([f"experiment={name}"], tmp_path=tmp_path)
     assert cfg.data.stage2.video.size == 112 and cfg.data.stage2.relative_actions is True
@@ -35,7 +36,9 @@ def test_the_embedded_stage2_recipes_instantiate(name, tmp_path):
         assert {r[-2] for r in roots} == {want}  # the demonstrations read
     # the bridge's tokenizer: gala.sim (trained with the simulator's frames) for the _sim recipe, else gala.mini
     assert cfg.model.stage1.name == ("gala.sim" if "_sim" in name else "gala.mini")
-    assert cfg.data.bank_oversample == (1 if name.endswith("_bank1") else 4)  # a fixed per-link sample, or resampled
+    assert cfg.data.bank_oversample == (1 if "_bank1" in name else 4)  # a fixed per-link sample, or resampled
+    ema = cfg.callbacks.get("ema")  # the averaged weights: only the _ema recipe
+    assert (ema.decay == 0.999 and ema._target_.endswith("EMAWeightAveraging")) if name.endswith("_ema") else ema is None
     dm = hydra.utils.instantiate(cfg.data)
     assert dm.stage2_config["relative_actions"] is True
     module = hydra.utils.instantiate(cfg.model)

@@ -99,19 +99,32 @@ def load_state_dict_strict(model: torch.nn.Module, state: Mapping[str, torch.Ten
     model.load_state_dict(state, strict=True)
 
 
-def load_checkpoint(ckpt: str | os.PathLike, node: Any) -> torch.nn.Module:
+WEIGHTS = ("state_dict", "current_model_state")
+
+
+def load_checkpoint(ckpt: str | os.PathLike, node: Any, *, weights: str = "state_dict") -> torch.nn.Module:
     """The model ``node`` builds (:func:`instantiate_model`) with the weights of the Lightning checkpoint ``ckpt``
     (its ``state_dict``, or the file itself when it is a bare state dict) loaded strictly; in eval mode.
+
+    ``weights="current_model_state"`` loads the raw weights of a run trained with weight averaging (Lightning's
+    ``EMAWeightAveraging`` saves the average as ``state_dict`` and the weights it trained as
+    ``current_model_state``); a checkpoint without that key is refused by name.
 
     The checkpoint is one this framework wrote (a run's own ``.ckpt``), so it is read with ``weights_only=False``."""
     import torch
 
+    if weights not in WEIGHTS:
+        raise ValueError(f"weights={weights!r}: expected one of {WEIGHTS}")
     ckpt = Path(ckpt)
     if not ckpt.exists():
         raise FileNotFoundError(f"checkpoint {ckpt} does not exist")
     model = instantiate_model(node, what=f"the config of checkpoint {ckpt}")
     state = torch.load(ckpt, map_location="cpu", weights_only=False)
-    load_state_dict_strict(model, state.get("state_dict", state), source=f"checkpoint {ckpt}")
+    if weights != "state_dict" and weights not in state:
+        raise KeyError(f"checkpoint {ckpt} has no {weights!r} (it was not trained with weight averaging, "
+                       f"callbacks.ema); its keys: {sorted(state)}")
+    chosen = state.get(weights, state) if weights == "state_dict" else state[weights]
+    load_state_dict_strict(model, chosen, source=f"checkpoint {ckpt} ({weights})")
     if "state_dict" in state and callable(getattr(model, "on_load_checkpoint", None)):
         model.on_load_checkpoint(state)  # what rides beside the weights (a VLA's statistics, codebook generators)
     return model.eval()

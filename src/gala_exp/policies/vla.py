@@ -33,11 +33,14 @@ from gala_exp.policies.base import BasePolicy
 __all__ = ["VLAPolicy", "load_vla_module"]
 
 
-def load_vla_module(ckpt_path: str | os.PathLike, config: str | os.PathLike | None = None):
+def load_vla_module(ckpt_path: str | os.PathLike, config: str | os.PathLike | None = None, *,
+                    weights: str = "state_dict"):
     """A VLAModule, in eval mode, from ``zoo:<name>`` (a zoo entry, hash-checked), a directory in the released
     layout (``config.json`` + safetensors + ``experiment_cfg/metadata.json``: :meth:`VLAModule.from_pretrained`),
     or a Lightning checkpoint of ``experiment=stage2``, rebuilt from its run's composed config
-    (``<run>/.hydra/config.yaml`` above the checkpoint, or ``config``) and loaded strictly."""
+    (``<run>/.hydra/config.yaml`` above the checkpoint, or ``config``) and loaded strictly: its ``weights``
+    (``state_dict``, the averaged weights of a run with ``callbacks.ema``, or ``current_model_state``, the raw ones:
+    :func:`~gala_exp.models.factory.load_checkpoint`)."""
     from omegaconf import OmegaConf
 
     from gala_exp.sources import ZOO_PREFIX, run_config_of
@@ -70,7 +73,7 @@ def load_vla_module(ckpt_path: str | os.PathLike, config: str | os.PathLike | No
     model_cfg = OmegaConf.load(config).model
     if "code_cache" in model_cfg:  # a training-time cache (its path may name the run's Hydra output dir, which
         model_cfg.code_cache = None  # resolves only inside that run): a policy needs no bridge targets
-    return load_checkpoint(ckpt, model_cfg)  # strict; + the statistics (on_load_checkpoint)
+    return load_checkpoint(ckpt, model_cfg, weights=weights)  # strict; + the statistics (on_load_checkpoint)
 
 
 def describe_source(source: str | os.PathLike | None) -> dict[str, Any]:
@@ -105,13 +108,16 @@ class VLAPolicy(BasePolicy):
         embodiment: which entry of the model's metadata (its statistics and head slot) to act as.
         num_steps: Euler steps (None: the head's own, 4).
         seed: the noise seed; each query's noise is keyed by (it, the episode's seed, the query's index).
+        weights: which weights of a Lightning checkpoint: ``state_dict`` (the averaged ones, when trained with
+            ``callbacks.ema``) or ``current_model_state`` (the raw ones).
     """
 
     def __init__(self, module: Any, *, embodiment: str = "gr1_fourier", num_steps: int | None = None,
-                 seed: int = 0, config: str | None = None) -> None:
+                 seed: int = 0, config: str | None = None, weights: str = "state_dict") -> None:
         self.source = str(module) if isinstance(module, (str, os.PathLike)) else None
+        self.weights = weights
         if isinstance(module, (str, os.PathLike)):
-            module = load_vla_module(module, config)
+            module = load_vla_module(module, config, weights=weights)
         self.module = module.eval()
         meta = dict(getattr(module.model, "metadata", None) or {})
         if embodiment not in meta:
@@ -142,7 +148,8 @@ class VLAPolicy(BasePolicy):
     def describe(self) -> dict[str, Any]:
         """For the records: the model's source and its digest (a zoo entry's weights, a checkpoint file's bytes),
         the noise seed, the Euler steps and the embodiment acted as."""
-        return vla_identity(self.source, seed=self.seed, num_steps=self.num_steps, embodiment_id=self.slot)
+        return vla_identity(self.source, seed=self.seed, num_steps=self.num_steps, embodiment_id=self.slot,
+                            weights=self.weights)
 
     def noise(self) -> torch.Tensor:
         """(B, 16, A) initial noise of the current call, each env's from its query's own seed (keyed randomness,

@@ -137,9 +137,11 @@ def evaluate_policy(cfg: DictConfig) -> tuple[dict[str, float], str]:
 
             from gala_exp.policies.vla import VLAPolicy, vla_identity
 
-            policy = functools.partial(VLAPolicy, module=vla_source, config=cfg.get("ckpt_config"), seed=int(cfg.seed))
-            label = f"VLA {vla_source}"
-            identity = vla_identity(vla_source, seed=int(cfg.seed))
+            weights = str(cfg.get("ckpt_weights") or "state_dict")
+            policy = functools.partial(VLAPolicy, module=vla_source, config=cfg.get("ckpt_config"), seed=int(cfg.seed),
+                                       weights=weights)
+            label = f"VLA {vla_source}" + ("" if weights == "state_dict" else f" ({weights})")
+            identity = vla_identity(vla_source, seed=int(cfg.seed), weights=weights)
         elif cfg.get("policy") is None:
             raise ValueError(f"evaluate: evaluator {getattr(evaluator, 'name', '?')!r} needs a policy: pass "
                              "policy=scripted (the embedded suite's expert), policy=random, policy=constant, "
