@@ -7,7 +7,9 @@
 2. reset: ``reset(seed)`` without and with the ego camera (robosuite's reset + 5 settle steps + the first frame).
 3. env step: the scripted expert's recorded actions of one episode replayed, steps/s without rendering and with a
    128 x 128 (and 256 x 256) ego frame per step; the bare physics (MuJoCo ``mj_step`` x the substeps of one control
-   step) as the floor, so the ratio shows robosuite's controller/Python overhead.
+   step) as the floor, so the ratio shows robosuite's controller/Python overhead; the same replay through
+   robosuite's own ``step`` (``fast_control=False``) beside the suite's fast control step (the same states, bit for
+   bit: tests/sim/test_fast_control.py).
 4. one 720-step episode (App. C's cap): measured, or in --quick extrapolated from the steps measured.
 5. the expert: one whole episode with its IK planning vs the same actions replayed (the expert's own cost).
 6. the ego render with the robot's shipped visual meshes against the decimated ones (scene.VISUAL_MAX_FACES), in
@@ -139,6 +141,9 @@ def main() -> None:
 
     actions, res["expert_episode_s"], res["expert_steps"], res["expert_success"] = record_expert(env, args.seed)
     res["step_s"] = replay(env, actions, n, args.seed)
+    env_slow = GR1TabletopEnv(TASK, render=False, fast_control=False)
+    res["step_robosuite_s"] = replay(env_slow, actions, n, args.seed)
+    env_slow.close()
     res["step_render128_s"] = replay(env_r, actions, min(n, 160), args.seed)
     res["render128_s"] = float(np.median([timed(env_r.render_ego)[1] for _ in range(20)]))
     env_r.close()
@@ -172,6 +177,9 @@ def main() -> None:
         ("env step, no rendering", f"{1 / res['step_s']:.1f} steps/s",
          f"{res['step_s'] * 1e3:.1f} ms; {res['step_s'] / res['physics_floor_s']:.1f}x the bare physics "
          f"({res['physics_floor_s'] * 1e3:.1f} ms)"),
+        ("env step, robosuite's own step", f"{1 / res['step_robosuite_s']:.1f} steps/s",
+         f"{res['step_robosuite_s'] * 1e3:.1f} ms: the fast control step is {res['step_robosuite_s'] / res['step_s']:.2f}x "
+         "faster (the same states, bit for bit)"),
         ("env step + 128x128 ego frame", f"{1 / res['step_render128_s']:.1f} steps/s",
          f"{res['step_render128_s'] / res['step_s']:.1f}x the no-render step"),
         ("one ego render, 128x128 / 256x256", f"{res['render128_s'] * 1e3:.0f} / {res['render256_s'] * 1e3:.0f} ms",

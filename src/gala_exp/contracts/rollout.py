@@ -54,6 +54,7 @@ class EpisodeResult:
     error: str | None = None
     seconds: float = 0.0
     video: str | None = None
+    milestones: dict | None = None  # an env's ``episode_milestones()`` (how far it got), where it has one
 
 
 def episode_seed(seed: int, task: str, episode: int) -> int:
@@ -118,6 +119,9 @@ def run_episode(env, policy, *, task: str, episode: int, seed: int, max_steps: i
             if terminated or truncated:
                 done = True
                 break
+    milestones = getattr(getattr(env, "unwrapped", env), "episode_milestones", None)
+    if callable(milestones):
+        rec.milestones = dict(milestones())
     rec.seconds = time.time() - start
     return rec, frames
 

@@ -108,6 +108,8 @@ class GR1TabletopEnv(gym.Env):
             control only, never a policy that should act from the image.
         camera: ``robotview`` (robosuite's GR-1 head camera) | ``robocasa`` (RoboCasa's ego camera and dataset
             crop; module docstring).
+        fast_control: :meth:`TabletopScene.step`'s control step (robosuite's arithmetic, bit for bit, at a fraction
+            of its Python cost); False: robosuite's own ``step``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
@@ -115,7 +117,7 @@ class GR1TabletopEnv(gym.Env):
     def __init__(self, task: str, image_size: int = 128, render: bool = True, max_steps: int = 720, *,
                  control_freq: int = 20, settle_steps: int = 5, head_target=HEAD_TARGET,
                  visual_max_faces: int | None | str = "default", privileged: bool = False,
-                 camera: str = "robotview") -> None:
+                 camera: str = "robotview", fast_control: bool = True) -> None:
         from gala_exp.envs.adapter import GR1Adapter
         from gala_exp.envs.scene import ROBOCASA_CROP_CAMERA, VISUAL_MAX_FACES, TabletopScene
 
@@ -137,7 +139,7 @@ class GR1TabletopEnv(gym.Env):
         faces = VISUAL_MAX_FACES if visual_max_faces == "default" else visual_max_faces
         crop = (self.image_size, self.rows[1] - self.rows[0]) if render and camera == "robocasa" else None
         self.scene = TabletopScene(self.task_spec, render=render, control_freq=control_freq, visual_max_faces=faces,
-                                   robocasa_crop=crop)
+                                   robocasa_crop=crop, fast_control=fast_control)
         for name in list(self.scene._observables):  # we read MuJoCo directly; robosuite's sensors only cost time
             self.scene.modify_observable(name, "enabled", False)
         if render:
@@ -197,6 +199,16 @@ class GR1TabletopEnv(gym.Env):
         demonstrations record as ``observation.environment_state`` for the state-based control."""
         return np.concatenate([self.scene.object_pos(), self.scene.receptacle_frame()[0]]).astype(np.float64)
 
+    def episode_milestones(self) -> dict[str, Any]:
+        """How far this episode got, for telling failures apart: the first step (1-based) at which each of
+        :meth:`TabletopScene.progress_terms` held (None: never) — ``touched``, ``lifted``, ``tipped``,
+        ``in_receptacle`` (and ``lid_closed``) — and ``tipped_now``, ``in_receptacle_now``: the state at the last
+        step. Reads the simulator only; the episode is unchanged."""
+        if not self._reset_done:
+            raise RuntimeError("call reset() before episode_milestones()")
+        now = self.scene.progress_terms(self._rest_z)
+        return {**self._milestones, "tipped_now": now["tipped"], "in_receptacle_now": now["in_receptacle"]}
+
     def skip_next_frame(self) -> None:
         """The next ``step``'s observation comes without ``video.ego_view`` (not rendered: a 128x128 frame costs
         ~7x the step). App. C's protocol calls it for every step of a chunk but its last, after which the policy
@@ -237,6 +249,8 @@ class GR1TabletopEnv(gym.Env):
         self.scene.sim.forward()
         self.scene.timestep = 0
         self.t, self._ended, self._reset_done = 0, False, True
+        self._rest_z = float(self.scene.object_pos()[2])
+        self._milestones: dict[str, int | None] = {k: None for k in self.scene.progress_terms(self._rest_z)}
         return self._obs(), {"success": False, "layout_seed": self.layout_seed}
 
     def step(self, action: Mapping[str, np.ndarray]):
@@ -258,6 +272,9 @@ class GR1TabletopEnv(gym.Env):
         # substep; recompute them so the frame, the state and the success check all describe get_sim_state()
         self.scene.sim.forward()
         self.t += 1
+        for name, now in self.scene.progress_terms(self._rest_z).items():
+            if now and self._milestones.get(name) is None:
+                self._milestones[name] = self.t
         success = bool(self.scene._check_success())
         truncated = (not success) and self.t >= self.max_steps
         self._ended = success or truncated

@@ -28,6 +28,7 @@ import logging
 import os
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
 from robosuite.controllers import load_composite_controller_config
@@ -55,7 +56,7 @@ class _KnownRobosuiteNotes(logging.Filter):
 
 logging.getLogger("robosuite_logs").addFilter(_KnownRobosuiteNotes())
 
-__all__ = ["DRAWER_CLOSED_M", "DRAWER_OPEN_M", "LID_CLOSED_RAD", "LID_OPEN_RAD", "ROBOT", "TABLE_TOP_Z",
+__all__ = ["DRAWER_CLOSED_M", "DRAWER_OPEN_M", "LID_CLOSED_RAD", "LID_OPEN_RAD", "LIFT_M", "TIPPED_RAD", "ROBOT", "TABLE_TOP_Z",
            "VISUAL_MAX_FACES", "DrawerCabinet", "LiddedBox", "TabletopScene", "controller_config", "decimated_mesh",
            "mesh_cache_dir"]
 
@@ -64,6 +65,8 @@ TABLE_TOP_Z = 0.85
 TABLE_SIZE = (0.8, 1.2, 0.05)
 LID_OPEN_RAD = 1.9  # the lid rests on its joint limit, ~19 degrees past vertical, leaning outwards
 LID_CLOSED_RAD = 0.15  # ~9 degrees: "closed" (the lid lies on the walls at 0)
+LIFT_M = 0.03  # "lifted": the object's centre 3 cm above where it came to rest (a failure-mode reading, not success)
+TIPPED_RAD = float(np.pi / 4)  # "tipped": the can's axis > 45 degrees from upright, not within the receptacle's walls
 DRAWER_OPEN_M = 0.12  # *reading*: the drawer starts pulled out this far (metres along its slide)
 DRAWER_CLOSED_M = 0.02  # *reading*: "closed" = pushed in to within 2 cm of its stop (RoboCasa grades a drawer's
                         # joint the same way: its position against the joint's range)
@@ -298,11 +301,14 @@ class TabletopScene(ManipulationEnv):
 
     def __init__(self, spec: TaskSpec, *, render: bool = False, control_freq: int = 20, seed: int | None = None,
                  kp: float = 1000.0, visual_max_faces: int | None = VISUAL_MAX_FACES,
-                 robocasa_crop: tuple[int, int] | None = None):
+                 robocasa_crop: tuple[int, int] | None = None, fast_control: bool = True):
         """``robocasa_crop``: (width, height) of the ego content band to render as RoboCasa's cameras do — adds
         RoboCasa's ``egoview`` camera (:data:`ROBOCASA_EGO`) and ``egoview_crop`` (its dataset crop rendered
-        directly at that size, :func:`robocasa_crop_intrinsics`) to the head-pitch body."""
+        directly at that size, :func:`robocasa_crop_intrinsics`) to the head-pitch body. ``fast_control``: the
+        control step of :meth:`step` (the same torques, bit for bit, at a fraction of robosuite's Python cost);
+        False runs robosuite's own ``step``."""
         self.spec = spec
+        self.fast_control = bool(fast_control)
         self.visual_max_faces = visual_max_faces
         self.robocasa_crop = None if robocasa_crop is None else (int(robocasa_crop[0]), int(robocasa_crop[1]))
         self.table_offset = np.array((0.0, 0.0, TABLE_TOP_Z))
@@ -310,6 +316,76 @@ class TabletopScene(ManipulationEnv):
                          use_camera_obs=False, has_renderer=False, has_offscreen_renderer=render,
                          render_camera=None, control_freq=control_freq, horizon=10**9, ignore_done=True,
                          hard_reset=False, renderer="mujoco", seed=seed)
+
+    # ---------------------------------------------------------------------------------------------- control
+    def step(self, action):
+        """One control step. With ``fast_control``, robosuite's own substep loop (lite physics: ``step1``,
+        the controllers, ``step2``, 25 times at 20 Hz) with the same arithmetic at a fraction of its Python cost:
+        the first substep runs robosuite's controllers as they are (the goals, the hands' commands, the torques);
+        each later one recomputes only the joint-position parts' torques, ``M[q, q] @ (kp * (goal - q) - kd * qd)
+        + qfrc_bias[q]`` over the actuators' gears, clipped to their range (as ``LeggedRobot.control``), from the controllers' own goals and gains with one mass
+        matrix for all parts (robosuite builds one per part, besides each arm's Jacobians, which a joint-position
+        controller does not read); the controllers are looked up again after every reset, which rebuilds them. The hands' commands do not depend on the state within a step, so their
+        actuators keep the first substep's. Disabled observables (the env reads MuJoCo directly) are not
+        iterated and no observation dict is built (returns None for it). Tested against robosuite's ``step``: the
+        same states, bit for bit, over whole episodes (tests/sim/test_fast_control.py)."""
+        if not self.fast_control:
+            return super().step(action)
+        if self.done:
+            raise ValueError("executing action in terminated episode")
+        if not self.lite_physics:
+            raise RuntimeError("fast_control implements robosuite's lite-physics step only")
+        self.timestep += 1
+        parts = self._joint_position_parts()
+        observing = any(o.is_enabled() for o in self._observables.values())
+        data, model = self.sim.data, self.sim.model
+        full = np.ndarray(shape=(model.nv, model.nv), dtype=np.float64, order="C")
+        for i in range(int(self.control_timestep / self.model_timestep)):
+            self.sim.step1()
+            if i == 0:
+                self._pre_action(action, True)  # robosuite's controllers, as they are
+            else:
+                mujoco.mj_fullM(model._model, full, data.qM)
+                bias, qpos, qvel, ctrl = data.qfrc_bias, data.qpos, data.qvel, data.ctrl
+                for c, act, gear, low, high in parts:
+                    position_error = c.goal_qpos - np.array(qpos[c.qpos_index])
+                    vel_pos_error = -np.array(qvel[c.qvel_index])
+                    desired = np.multiply(np.array(position_error), np.array(c.kp)) + np.multiply(vel_pos_error, c.kd)
+                    torques = np.dot(full[c.qvel_index, :][:, c.qvel_index], desired) + bias[c.qvel_index]
+                    ctrl[act] = np.clip(torques / gear, low, high)
+            self.sim.step2()
+            if observing:
+                self._update_observables()
+        self.cur_time += self.control_timestep
+        reward, done, info = self._post_action(action)
+        return None, reward, done, info
+
+    def _joint_position_parts(self) -> list:
+        """(controller, actuator ids, gears, ctrl low, ctrl high) of each joint-position part (arms, torso, head):
+        what ``LeggedRobot.control`` divides by and clips to; checked once: absolute input, no interpolator, torque compensation on."""
+        parts = getattr(self, "_jp_parts", None)
+        if parts is not None:
+            return parts
+        from robosuite.controllers.parts.generic.joint_pos import JointPositionController
+
+        from robosuite.robots.legged_robot import LeggedRobot
+
+        robot = self.robots[0]
+        if not isinstance(robot, LeggedRobot):
+            raise RuntimeError(f"fast_control follows LeggedRobot.control; the robot is a {type(robot).__name__}")
+        parts = []
+        for name, c in robot.composite_controller.part_controllers.items():
+            if not isinstance(c, JointPositionController):
+                continue
+            if c.input_type != "absolute" or c.interpolator is not None or not c.use_torque_compensation \
+                    or c.impedance_mode != "fixed":
+                raise RuntimeError(f"fast_control: the {name} controller is not an absolute, fixed-impedance, "
+                                   "uninterpolated joint-position controller with torque compensation")
+            act = robot._ref_actuators_indexes_dict[name]
+            rng = self.sim.model.actuator_ctrlrange
+            parts.append((c, act, self.sim.model.actuator_gear[act, 0], rng[act, 0], rng[act, 1]))
+        self._jp_parts = parts
+        return parts
 
     # ---------------------------------------------------------------------------------------------- model
     def _make_source(self):
@@ -424,6 +500,7 @@ class TabletopScene(ManipulationEnv):
 
     def _reset_internal(self):
         super()._reset_internal()
+        self._jp_parts = None  # robosuite's reset builds new controllers: the fast step reads those
         for pos, quat, obj in self.placement_initializer.sample().values():
             self.sim.data.set_joint_qpos(obj.joints[0], np.concatenate([np.array(pos), np.array(quat)]))
         if self.lid_qpos_addr is not None:
@@ -478,3 +555,28 @@ class TabletopScene(ManipulationEnv):
 
     def _check_success(self) -> bool:
         return all(self.success_terms().values())
+
+    # --------------------------------------------------------------------------------------- how far it got
+    def can_tilt(self) -> float:
+        """The angle (rad) between the object's own up axis and the world's: 0 standing, pi/2 on its side."""
+        up = np.array(self.sim.data.body_xmat[self.obj_body_id]).reshape(3, 3)[:, 2]
+        return float(np.arccos(np.clip(up[2], -1.0, 1.0)))
+
+    def progress_terms(self, rest_z: float) -> dict[str, bool]:
+        """What the current state shows of the task's stages (for telling failures apart; success is
+        :meth:`success_terms`): ``touched`` (a hand geom touches the object), ``lifted`` (its centre >= LIFT_M above
+        ``rest_z``, its height at rest), ``tipped`` (tilted past TIPPED_RAD away from the receptacle: knocked over — a
+        can dropped into a bin may fall and land on its side, and that is a success), ``in_receptacle`` (the success
+        check's term), and for a closing task ``lid_closed``."""
+        terms = self.success_terms()
+        c, rot = self.receptacle_frame()
+        local = rot.T @ (self.object_pos() - c)
+        low, high = self.receptacle_interior()
+        over = bool(np.all(local[:2] >= low[:2]) and np.all(local[:2] <= high[:2]))  # within its walls, any height
+        out = {"touched": self.touching(self.obj_geom_ids, self.hand_geom_ids),
+               "lifted": bool(self.object_pos()[2] - rest_z >= LIFT_M),
+               "tipped": self.can_tilt() > TIPPED_RAD and not over,
+               "in_receptacle": terms["in_receptacle"]}
+        if "lid_closed" in terms:
+            out["lid_closed"] = terms["lid_closed"]
+        return out

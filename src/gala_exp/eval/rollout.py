@@ -5,7 +5,8 @@
     for task in tasks, episode in range(episodes):            (in worker processes when workers > 0)
         gala_exp.contracts.rollout.run_episode(env, policy, ...)   the rollout step: reset with the episode's seed,
                                                                    chunks of 16 executed whole, success OR-ed
-    -> episodes.jsonl (one line per episode, appended as it ends) -> per_task.{md,csv}, success.png, metrics.json
+    -> episodes.jsonl (one line per episode, appended as it ends) -> per_task.{md,csv}, success.png, metrics.json,
+       failures.{md,csv} (how far the failed episodes got, from an env's episode_milestones(), where it has one)
 
 The step's *readings* are in :mod:`gala_exp.contracts.rollout`. An episode whose env (or policy) raises is recorded as a
 failure with its error and counts in n; a policy server that stops answering aborts the evaluation instead
@@ -47,7 +48,9 @@ from gala_exp.contracts.rollout import (ACTION_STEPS, MAX_STEPS, EpisodeResult, 
 
 log = logging.getLogger(__name__)
 
-__all__ = ["EvaluationAborted", "captioned", "describe_policy", "evaluate", "load_records", "short_name", "summarize", "wilson_interval", "write_outputs"]
+__all__ = ["EvaluationAborted", "FAILURE_STAGES", "captioned", "describe_policy", "evaluate", "failure_modes",
+           "failure_stage", "load_records", "short_name", "summarize", "wilson_interval", "write_failure_modes",
+           "write_outputs"]
 
 EPISODES_FILE = "episodes.jsonl"
 CONFIG_FILE = "eval_config.json"
@@ -291,7 +294,8 @@ def evaluate(policy: Any, tasks: Sequence[str], episodes: int = 50, max_steps: i
         earlier = json.loads(cfg_path.read_text())
         before = earlier.get("protocol", {})
         was = earlier.get("policy") or {}
-        if "sha256" in was and "sha256" in identity and was["sha256"] != identity["sha256"]:
+        if ("sha256" in was and "sha256" in identity and was["sha256"] != identity["sha256"]) or (
+                was.get("weights", "state_dict") != identity.get("weights", "state_dict")):
             raise ValueError(f"{out} holds episodes of another policy ({was}, now {identity}): use another out_dir, "
                              f"or delete {EPISODES_FILE} to start over")
         if before != protocol:
@@ -347,6 +351,7 @@ def evaluate(policy: Any, tasks: Sequence[str], episodes: int = 50, max_steps: i
     records = [r for r in load_records(jsonl) if r["task"] in set(tasks) and int(r["episode"]) < episodes]
     summary = summarize(records, tasks)
     metrics = write_outputs(summary, out, protocol={**protocol, "episodes": int(episodes)}, reference=reference)
+    write_failure_modes(failure_modes(records, tasks), out)
     return metrics
 
 
@@ -419,6 +424,70 @@ def write_outputs(summary: Sequence[TaskSummary], out_dir: str | Path, *, protoc
     tmp.write_text(text)
     os.replace(tmp, out / "metrics.json")
     return metrics
+
+
+FAILURE_STAGES = ("no contact", "touched, not lifted", "lifted, not in receptacle", "in receptacle, not done")
+
+
+def failure_stage(milestones: Mapping[str, Any]) -> str:
+    """The furthest stage a failed episode reached (:data:`FAILURE_STAGES`), from its env's milestones (first
+    steps, None = never): the hand never touched the object; touched it but never lifted it; lifted it but never
+    had it in the receptacle; had it in the receptacle but did not finish (still held, left again, the lid open)."""
+    if milestones.get("touched") is None:
+        return FAILURE_STAGES[0]
+    if milestones.get("lifted") is None and milestones.get("in_receptacle") is None:
+        return FAILURE_STAGES[1]
+    if milestones.get("in_receptacle") is None:
+        return FAILURE_STAGES[2]
+    return FAILURE_STAGES[3]
+
+
+def failure_modes(records: Sequence[Mapping[str, Any]], tasks: Sequence[str]) -> list[dict[str, Any]]:
+    """Per task: the failed episodes by :func:`failure_stage`, how many tipped the object over at some step, the
+    episodes that raised (``errors``) and failures without milestones (``unknown``: an env that records none).
+    First record per (task, episode) wins, as in :func:`summarize`."""
+    seen: dict[tuple[str, int], Mapping[str, Any]] = {}
+    for r in records:
+        seen.setdefault((r["task"], int(r["episode"])), r)
+    out = []
+    for t in tasks:
+        rs = [r for (tt, _), r in sorted(seen.items()) if tt == t]
+        row: dict[str, Any] = {"task": t, "n": len(rs), "failures": sum(not r["success"] for r in rs),
+                               **{stage: 0 for stage in FAILURE_STAGES}, "tipped": 0, "errors": 0, "unknown": 0}
+        for r in rs:
+            if r["success"]:
+                continue
+            ms = r.get("milestones")
+            if r.get("error") is not None:
+                row["errors"] += 1
+            elif not ms:
+                row["unknown"] += 1
+            else:
+                row[failure_stage(ms)] += 1
+                row["tipped"] += ms.get("tipped") is not None
+        out.append(row)
+    return out
+
+
+def write_failure_modes(rows: Sequence[Mapping[str, Any]], out_dir: str | Path) -> None:
+    """``failures.md`` and ``failures.csv``: :func:`failure_modes` per task, and the sum."""
+    out = Path(out_dir)
+    cols = ["n", "failures", *FAILURE_STAGES, "tipped", "errors", "unknown"]
+    with (out / "failures.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["task", *cols])
+        for r in rows:
+            w.writerow([r["task"], *(r[c] for c in cols)])
+    total = {c: sum(int(r[c]) for r in rows) for c in cols}
+    lines = ["# How far the failed episodes got", "",
+             "The furthest stage each failed episode reached (the env's milestones: the hand touched the object, "
+             "lifted it >= 3 cm, had it in the receptacle); `tipped`: failures in which the object was knocked "
+             "over (> 45 degrees, outside the receptacle) at some step.", "",
+             "| task | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]
+    for r in [*rows, {"task": "**all**", **total}]:
+        name = r["task"] if r["task"].startswith("**") else short_name(r["task"])
+        lines.append(f"| {name} | " + " | ".join(str(r[c]) for c in cols) + " |")
+    (out / "failures.md").write_text("\n".join(lines) + "\n")
 
 
 def _plot(summary: Sequence[TaskSummary], path: Path, mean: float) -> None:

@@ -91,8 +91,7 @@ class VLAOfflineEvaluator:
                             "model? use evaluator=recon or motion_probe)")
         model.eval()
         dm = self._datamodule(model, cfg)
-        if model.spec.num_tokens == 0 and hasattr(dm, "code_lookup"):
-            dm.code_lookup = model.no_codes  # no latent actions: no batch needs the stage-1 view
+        model.attach_code_lookup(dm, cache=False)  # no latent actions: no batch needs the stage-1 view
         loader = dm.val_dataloader() if self.split == "val" else dm.test_dataloader()
         dm.stage2_metadata()  # builds the batcher with the model's statistics (load_stage2_metadata above)
         norm = dm.stage2_batcher.normalizer

@@ -256,6 +256,9 @@ class _Recorded(torch.nn.Module):
     def predict_action(self, *a, **kw):  # the evaluator only checks it exists
         raise AssertionError("the evaluator runs one infer() per batch")
 
+    def attach_code_lookup(self, dm, *, cache=True):  # latent actions, no code cache: codes from each batch
+        return None
+
     def backbone_inputs(self, b):
         return b
 

@@ -202,6 +202,20 @@ class VLAModule(pl.LightningModule):
         ids = batch["dataset"]
         return torch.zeros(ids.shape[0], 0, dtype=torch.long, device=ids.device)
 
+    def attach_code_lookup(self, dm: Any, *, cache: bool = True) -> str | None:
+        """Hand ``dm`` (a stage-2 datamodule: ``code_lookup``) what lets it skip the stage-1 view: :meth:`no_codes`
+        for a VLA without latent actions, else (``cache``) the code cache's lookup. -> ``"none"``, ``"cache"``, or
+        None when nothing was attached (no such datamodule, or codes computed per batch)."""
+        if dm is None or not hasattr(dm, "code_lookup"):
+            return None
+        if self.spec.num_tokens == 0:
+            dm.code_lookup = self.no_codes  # no latent actions: no batch needs a stage-1 view
+            return "none"
+        if cache and self.code_cache is not None:
+            dm.code_lookup = self.code_cache.lookup  # cached pairs: the datamodule skips their stage-1 view
+            return "cache"
+        return None
+
     def code_targets(self, batch: Mapping[str, Any]) -> Tensor:
         """(B, N) int64: the batch's ``code_targets``, or the frozen stage-1 tokenizer's on ``batch['stage1']``
         ((B, 0) without latent actions)."""
@@ -382,12 +396,8 @@ class VLAModule(pl.LightningModule):
         meta = getattr(dm, "stage2_metadata", None)
         if callable(meta):
             self.model.metadata = {**dict(self.model.metadata or {}), **meta()}
-        if self.spec.num_tokens == 0 and dm is not None and hasattr(dm, "code_lookup"):
-            dm.code_lookup = self.no_codes  # no latent actions: no batch needs a stage-1 view
-        elif self.code_cache is not None and dm is not None and hasattr(dm, "code_lookup"):
-            dm.code_lookup = self.code_cache.lookup  # cached pairs: the datamodule skips their stage-1 view
-            if self.prefill_cache and hasattr(dm, "pair_dataloader"):
-                self.prefill_code_cache(dm)
+        if self.attach_code_lookup(dm) == "cache" and self.prefill_cache and hasattr(dm, "pair_dataloader"):
+            self.prefill_code_cache(dm)
 
     @torch.no_grad()
     def prefill_code_cache(self, dm, split: str = "train", progress: bool = True) -> int:
