@@ -38,7 +38,8 @@ def test_the_embedded_stage2_recipes_instantiate(name, tmp_path):
     assert cfg.model.stage1.name == ("gala.sim" if "_sim" in name else "gala.mini")
     assert cfg.data.bank_oversample == (1 if "_bank1" in name else 4)  # a fixed per-link sample, or resampled
     ema = cfg.callbacks.get("ema")  # the averaged weights: only the _ema recipe
-    assert (ema.decay == 0.999 and ema._target_.endswith("EMAWeightAveraging")) if name.endswith("_ema") else ema is None
+    assert (ema.multi_avg_fn.decay == 0.999 and ema._target_.endswith("WeightAveraging")) if name.endswith("_ema") \
+        else ema is None
     dm = hydra.utils.instantiate(cfg.data)
     assert dm.stage2_config["relative_actions"] is True
     module = hydra.utils.instantiate(cfg.model)

@@ -1,4 +1,5 @@
-"""Weight averaging of a stage-2 run (`callbacks.ema`, Lightning's EMAWeightAveraging): the checkpoint's state_dict
+"""Weight averaging of a stage-2 run (`callbacks.ema` of experiment=stage2_dart400_sim_bank1_ema, Lightning's
+WeightAveraging with torch's foreach EMA, built from that config with its decay swapped): the checkpoint's state_dict
 is the exponential moving average of the weights the optimiser produced — checked against the closed form
 e_1 = w_1, e_k = d e_(k-1) + (1 - d) w_k over the recorded trajectory — its current_model_state is the last raw
 weights, validation in between swaps the average in and back out without disturbing the training, and the
@@ -22,6 +23,15 @@ def _trainable(module) -> dict[str, torch.Tensor]:
     return {n: p.detach().double().clone() for n, p in module.named_parameters() if p.requires_grad}
 
 
+def _recipe_ema(tmp_path):
+    """The averaging callback of the recipe's config, with DECAY for its 0.999."""
+    cfg = compose_config(["experiment=stage2_dart400_sim_bank1_ema"], tmp_path=tmp_path / "recipe")
+    node = cfg.callbacks.ema
+    assert node.multi_avg_fn.decay == 0.999
+    node.multi_avg_fn.decay = DECAY
+    return hydra.utils.instantiate(node)
+
+
 @pytest.fixture(scope="module")
 def none_cfg(tmp_path_factory):
     return compose_config(["model=vla", "model/tokenizer=none"], tmp_path=tmp_path_factory.mktemp("vla_ema"))
@@ -29,7 +39,7 @@ def none_cfg(tmp_path_factory):
 
 def test_the_checkpoint_holds_the_closed_form_average_and_the_raw_weights(none_cfg, tmp_path, one_thread):
     import pytorch_lightning as pl
-    from pytorch_lightning.callbacks import Callback, EMAWeightAveraging, ModelCheckpoint
+    from pytorch_lightning.callbacks import Callback, ModelCheckpoint
     from test_vla_data import make_dm
 
     from gala_exp.models.factory import load_checkpoint
@@ -57,7 +67,7 @@ def test_the_checkpoint_holds_the_closed_form_average_and_the_raw_weights(none_c
     trainer = pl.Trainer(max_steps=6, accelerator="cpu", logger=False, enable_progress_bar=False,
                          enable_model_summary=False, default_root_dir=tmp_path, limit_val_batches=1,
                          val_check_interval=3, num_sanity_val_steps=0,
-                         callbacks=[Record(), EMAWeightAveraging(decay=DECAY),
+                         callbacks=[Record(), _recipe_ema(tmp_path),
                                     ModelCheckpoint(dirpath=ckpt_dir, filename="last", every_n_train_steps=6)])
     trainer.fit(module, datamodule=dm)
     assert len(steps) == 6
