@@ -127,3 +127,7 @@ def test_eval_config_records_what_was_evaluated_with_which_versions(tmp_path):
     evaluate(ConstantPolicy(), **kw, identity={"checkpoint": "a.ckpt", "sha256": "a" * 64})
     with pytest.raises(ValueError, match="another policy"):
         evaluate(ConstantPolicy(), **kw, identity={"checkpoint": "b.ckpt", "sha256": "b" * 64})
+    # the same checkpoint file's other weights (an averaged run's current_model_state) are another policy too
+    with pytest.raises(ValueError, match="another policy"):
+        evaluate(ConstantPolicy(), **kw, identity={"checkpoint": "a.ckpt", "sha256": "a" * 64,
+                                                   "weights": "current_model_state"})
