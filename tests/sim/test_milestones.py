@@ -15,17 +15,8 @@ pytest.importorskip("robosuite")
 from gala_exp.contracts.rollout import run_episode
 from gala_exp.envs.experts import ScriptedExpert
 from gala_exp.envs.scene import LIFT_M
+from gala_exp.policies.base import ConstantPolicy
 from gala_exp.eval.rollout import FAILURE_STAGES, failure_modes, failure_stage, write_failure_modes
-
-
-class _Hold:
-    """Sends the env's home pose for every step (the robot stays where reset left it)."""
-
-    def __init__(self, env) -> None:
-        self.home = env.home
-
-    def get_action(self, obs):
-        return {k: np.repeat(np.asarray(v)[None], 16, axis=0) for k, v in self.home.items()}
 
 
 def _in_order(ms: dict, names: list[str], last: int) -> None:
@@ -54,7 +45,8 @@ def test_the_lid_task_closes_the_lid_after_the_can_is_in(lid_env):
 
 
 def test_holding_still_reaches_no_stage(plate_env):
-    rec, _ = run_episode(plate_env, _Hold(plate_env), task=plate_env.task, episode=1, seed=0, max_steps=48)
+    hold = ConstantPolicy({k.removeprefix("action."): v for k, v in plate_env.home.items()})  # the home pose
+    rec, _ = run_episode(plate_env, hold, task=plate_env.task, episode=1, seed=0, max_steps=48)
     ms = rec.milestones
     assert not rec.success and rec.steps == 48
     assert all(ms[k] is None for k in ("touched", "lifted", "tipped", "in_receptacle")), ms

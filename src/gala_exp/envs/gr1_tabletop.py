@@ -272,10 +272,11 @@ class GR1TabletopEnv(gym.Env):
         # substep; recompute them so the frame, the state and the success check all describe get_sim_state()
         self.scene.sim.forward()
         self.t += 1
-        for name, now in self.scene.progress_terms(self._rest_z).items():
+        terms = self.scene.success_terms()  # the scene's _check_success: all of them
+        for name, now in self.scene.progress_terms(self._rest_z, terms).items():
             if now and self._milestones.get(name) is None:
                 self._milestones[name] = self.t
-        success = bool(self.scene._check_success())
+        success = all(terms.values())
         truncated = (not success) and self.t >= self.max_steps
         self._ended = success or truncated
         return self._obs(), float(success), success, truncated, {"success": success}

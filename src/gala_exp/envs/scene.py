@@ -539,11 +539,14 @@ class TabletopScene(ManipulationEnv):
         """How far the drawer is pulled out (metres along its slide; None without a drawer)."""
         return None if self.drawer_qpos_addr is None else float(self.sim.data.qpos[self.drawer_qpos_addr])
 
+    def _object_in_receptacle(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The object's centre in the receptacle's frame, and the inner box's (low, high) there."""
+        c, rot = self.receptacle_frame()
+        return (rot.T @ (self.object_pos() - c), *self.receptacle_interior())
+
     def success_terms(self) -> dict[str, bool]:
         """The parts of the success check (module docstring), each a bool."""
-        c, rot = self.receptacle_frame()
-        local = rot.T @ (self.object_pos() - c)
-        low, high = self.receptacle_interior()
+        local, low, high = self._object_in_receptacle()
         terms = {"in_receptacle": bool(np.all(local >= low) and np.all(local <= high)
                                        and self.touching(self.obj_geom_ids, self.receptacle_geom_ids)),
                  "released": not self.touching(self.obj_geom_ids, self.hand_geom_ids)}
@@ -562,16 +565,15 @@ class TabletopScene(ManipulationEnv):
         up = np.array(self.sim.data.body_xmat[self.obj_body_id]).reshape(3, 3)[:, 2]
         return float(np.arccos(np.clip(up[2], -1.0, 1.0)))
 
-    def progress_terms(self, rest_z: float) -> dict[str, bool]:
+    def progress_terms(self, rest_z: float, terms: dict[str, bool] | None = None) -> dict[str, bool]:
         """What the current state shows of the task's stages (for telling failures apart; success is
         :meth:`success_terms`): ``touched`` (a hand geom touches the object), ``lifted`` (its centre >= LIFT_M above
         ``rest_z``, its height at rest), ``tipped`` (tilted past TIPPED_RAD away from the receptacle: knocked over — a
         can dropped into a bin may fall and land on its side, and that is a success), ``in_receptacle`` (the success
-        check's term), and for a closing task ``lid_closed``."""
-        terms = self.success_terms()
-        c, rot = self.receptacle_frame()
-        local = rot.T @ (self.object_pos() - c)
-        low, high = self.receptacle_interior()
+        check's term), and for a closing task ``lid_closed``. ``terms``: this state's :meth:`success_terms`, when the
+        caller has them."""
+        terms = self.success_terms() if terms is None else terms
+        local, low, high = self._object_in_receptacle()
         over = bool(np.all(local[:2] >= low[:2]) and np.all(local[:2] <= high[:2]))  # within its walls, any height
         out = {"touched": self.touching(self.obj_geom_ids, self.hand_geom_ids),
                "lifted": bool(self.object_pos()[2] - rest_z >= LIFT_M),

@@ -368,14 +368,19 @@ class TaskSummary:
     instructions: list[str] = field(default_factory=list)
 
 
-def summarize(records: Sequence[Mapping[str, Any]], tasks: Sequence[str]) -> list[TaskSummary]:
-    """Per-task n, successes, errors, rate and Wilson 95% interval (first record per (task, episode) wins)."""
+def _records_by_task(records: Sequence[Mapping[str, Any]], tasks: Sequence[str]) -> dict[str, list]:
+    """``task -> its records in episode order`` for each of ``tasks``, the first record per (task, episode) only
+    (a resumed run may have appended an episode twice)."""
     seen: dict[tuple[str, int], Mapping[str, Any]] = {}
     for r in records:
         seen.setdefault((r["task"], int(r["episode"])), r)
+    return {t: [r for (tt, _), r in sorted(seen.items()) if tt == t] for t in tasks}
+
+
+def summarize(records: Sequence[Mapping[str, Any]], tasks: Sequence[str]) -> list[TaskSummary]:
+    """Per-task n, successes, errors, rate and Wilson 95% interval (first record per (task, episode) wins)."""
     out = []
-    for t in tasks:
-        rs = [r for (tt, _), r in sorted(seen.items()) if tt == t]
+    for t, rs in _records_by_task(records, tasks).items():
         k = sum(bool(r["success"]) for r in rs)
         lo, hi = wilson_interval(k, len(rs))
         out.append(TaskSummary(t, len(rs), k, sum(r.get("error") is not None for r in rs),
@@ -446,12 +451,8 @@ def failure_modes(records: Sequence[Mapping[str, Any]], tasks: Sequence[str]) ->
     """Per task: the failed episodes by :func:`failure_stage`, how many tipped the object over at some step, the
     episodes that raised (``errors``) and failures without milestones (``unknown``: an env that records none).
     First record per (task, episode) wins, as in :func:`summarize`."""
-    seen: dict[tuple[str, int], Mapping[str, Any]] = {}
-    for r in records:
-        seen.setdefault((r["task"], int(r["episode"])), r)
     out = []
-    for t in tasks:
-        rs = [r for (tt, _), r in sorted(seen.items()) if tt == t]
+    for t, rs in _records_by_task(records, tasks).items():
         row: dict[str, Any] = {"task": t, "n": len(rs), "failures": sum(not r["success"] for r in rs),
                                **{stage: 0 for stage in FAILURE_STAGES}, "tipped": 0, "errors": 0, "unknown": 0}
         for r in rs:

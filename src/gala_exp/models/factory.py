@@ -123,8 +123,7 @@ def load_checkpoint(ckpt: str | os.PathLike, node: Any, *, weights: str = "state
     if weights != "state_dict" and weights not in state:
         raise KeyError(f"checkpoint {ckpt} has no {weights!r} (it was not trained with weight averaging, "
                        f"callbacks.ema); its keys: {sorted(state)}")
-    chosen = state.get(weights, state) if weights == "state_dict" else state[weights]
-    load_state_dict_strict(model, chosen, source=f"checkpoint {ckpt} ({weights})")
+    load_state_dict_strict(model, state.get(weights, state), source=f"checkpoint {ckpt} ({weights})")
     if "state_dict" in state and callable(getattr(model, "on_load_checkpoint", None)):
         model.on_load_checkpoint(state)  # what rides beside the weights (a VLA's statistics, codebook generators)
     return model.eval()
