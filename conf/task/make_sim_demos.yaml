@@ -10,6 +10,7 @@ seed: 0                        # demonstration layouts: a seed stream of their o
 max_steps: 720                 # App. C's episode limit
 action_steps: 16               # the expert answers in chunks of 16, as every policy does
 noise: null                    # or ActionNoise settings (experiment=make_sim_demos_dart): disturbed execution
+knock: null                    # or Knock settings (experiment=make_sim_demos_recover): the can knocked over once
 image_size: 128                # ego view (RoboCasa records 256: image_size=256 for that)
 workers: 2                     # processes: expert attempts, then one task's rendering each
 progress: true

@@ -267,6 +267,21 @@ def test_disturbed_demos_write_the_labels_and_are_keyed_by_the_noise(tmp_path):
     assert digest(tmp_path / "c") != digest(tmp_path / "d")
 
 
+def test_knocked_demos_are_keyed_by_the_knock(tmp_path):
+    """The knock is part of the settings an attempt depends on: a root made without it is not continued with it,
+    and its settings are in each dataset's marker. (The fake env has no object to knock: the window lies after
+    its 64-step episodes, so no knock is recorded — knocked_at stays None.)"""
+    knock = {"fraction": 1.0, "steps": [500, 600], "spin": 14.0}
+    out = run(tmp_path / "k", knock=knock)
+    assert out["tasks"]["suite/TaskA"]["knocked"] == 0
+    att = Rollout.load(sorted((tmp_path / "k" / ".progress" / "TaskA").glob("*.npz"))[0], arrays=False)
+    assert att.success and att.knocked_at is None
+    assert json.loads((tmp_path / "k" / "TaskA" / "meta" / "sim_demos.json").read_text())["knock"] == knock
+    run(tmp_path / "c")
+    with pytest.raises(ValueError, match="other settings"):
+        run(tmp_path / "c", knock=knock)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("task", ["gala_sim/PnPCanToDrawerClose", "gala_sim/PnPNovelBottleFromPlateToBin"])
 def test_the_real_suites_newer_tasks_make_demonstrations(task, tmp_path):

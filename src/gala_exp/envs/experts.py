@@ -11,6 +11,10 @@ Script (right hand picks; the left hand closes a lid)::
     approach  slide sideways until the can sits against the palm
     grasp     close the four fingers and bend the thumb over the can's top        (hold)
     lift      12 cm up; if the can did not come along: open, back to pregrasp (at most 2 retries)
+    top grasp (the can lying on its side, tilted past 45 degrees, when a grasp is planned — at the start, at a
+              re-grasp, or found lying when the approach begins): the hand turned palm down about its fingers'
+              axis and about the vertical until the fingers lie across the can's axis; over the can, down onto it
+              (its centre 6 cm along the fingers, 3.5 cm under the palm), close, lift; carry without the turn
     carry     over the receptacle's centre, can bottom 4 cm above the rim
     release   lower to 1-2 cm above the rim, open the hand and turn the thumb back  (the can drops in)
     retreat   sideways away from the can, up, then towards the home pose
@@ -34,6 +38,11 @@ episodes 0..9 of protocol seed 0, 2026-12-17)::
     gala_sim/PnPCanToBoxClose              10/10   413-417 steps (the lid shuts ~150 steps after the can is in)
     gala_sim/PnPCanToDrawerClose           10/10   340-516 steps (2026-12-24; one push retried, ep. 5)
     gala_sim/PnPNovelBottleFromPlateToBin  10/10   237-238 steps (2026-12-24)
+
+A can laid on its side at drawn headings (the top grasp; 2026-12-24, 30 episodes): 6/6 PlateToBin, 6/8
+CuttingboardToPan, 6/8 PlacematToBasket, 5/8 BoxClose; the misses cluster at the two headings near 0.8 rad, where
+the fingers must turn ~45 degrees clockwise (the IK's position error is 3 mm at 30 degrees, 2 cm at 60). Knocked over on the way (``Knock``, with the
+disturbed execution of make_sim_demos_dart): 13/24 over the four tasks.
 
 No task or object failed in these 60 episodes; before the thumb was turned back at release, 1 lid episode in 10
 failed (the thumb hooked the can's rim and dragged it onto the wall, where the lid jammed on it). Only the can is
@@ -69,6 +78,10 @@ GRASP_OFFSET = np.array([0.0, -0.07, 0.045])
 HAND_OPEN = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 1.3])  # fingers straight, thumb rotated over the palm
 HAND_CLOSED = np.array([1.57, 1.57, 1.57, 1.57, 0.65, 1.3])
 HAND_HOME = np.zeros(6)  # also the release: the thumb turned back too, or it hooks the can's rim on the way out
+#: the top grasp of a can lying on its side: where its centre sits in the grip-site frame (palm down over it, the
+#: fingers across its axis; they close over its far side)
+TOP_GRASP_OFFSET = np.array([0.0, -0.06, 0.035])
+TOP_CLEARANCE = 0.08  # the top grasp comes down onto the can from this far above its grasp pose (metres)
 
 
 #: how far the straight fingers reach ahead of the grip site, along the hand's forward (world +x at home); metres
@@ -199,6 +212,7 @@ class ScriptedExpert:
     def reset(self, seed: int | None = None) -> None:
         self.queue: list[_Pose] = []
         self.phase, self.retries, self.last, self.log = "start", 0, None, []
+        self.grasps: list[str] = []  # "side" | "top", one per (re)grasp planned
 
     def get_modality_config(self) -> dict[str, Any]:
         return gr1_modality_config(horizon=self.horizon)
@@ -287,26 +301,63 @@ class ScriptedExpert:
             self.last = pose
 
     # ------------------------------------------------------------------------------------------ the script
+    def _lying(self) -> bool:
+        """Whether the can lies on its side (tilted past the failure modes' TIPPED_RAD): the side grasp cannot
+        take it; the top grasp does."""
+        from gala_exp.envs.scene import TIPPED_RAD
+
+        return self._scene.can_tilt() > TIPPED_RAD
+
+    def _top_rot(self) -> np.ndarray:
+        """The top grasp's grip-site rotation: the home orientation turned palm down (about the fingers' axis),
+        then about the world's vertical until the fingers lie across the lying can's axis (of the two such
+        headings, the one nearer straight ahead)."""
+        sc = self._scene
+        axis = np.array(sc.sim.data.body_xmat[sc.obj_body_id]).reshape(3, 3)[:, 2]
+        heading = float(np.arctan2(axis[1], axis[0])) + np.pi / 2
+        heading = (heading + np.pi / 2) % np.pi - np.pi / 2  # in [-pi/2, pi/2)
+        c, s = np.cos(-np.pi / 2), np.sin(-np.pi / 2)
+        palm_down = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]]) @ self.rot["right"]
+        return _rz(heading) @ palm_down
+
     def _plan_next(self) -> None:
         sc = self._scene
         if self.last is None:
             self.last = self._measured_pose()
             self.home = self.last.copy()
             self.rot = {side: self._grip(self.home, side)[1] for side in ("right", "left")}
+            self.top = False
         obj = sc.object_pos()
         rot = self.rot["right"]
         self.log.append(self.phase)
         if self.phase in ("start", "regrasp"):
-            target = obj - rot @ GRASP_OFFSET + np.array([0.0, -0.08, 0.01])
             if self.phase == "regrasp":
                 self._hold(1, right_hand=HAND_OPEN)
+            self.top = self._lying()
+            self.grasps.append("top" if self.top else "side")
             up = self._grip(self.last, "right")[0].copy()
-            up[2] = max(up[2], target[2] + 0.06)
-            self._move("right", np.array([target[0], target[1], up[2]]), rot, 2, hand=HAND_OPEN)
-            self._move("right", target, rot, 2, hand=HAND_OPEN)
+            if self.top:  # over the lying can, palm down, then down to just above it
+                self.grasp_rot = self._top_rot()
+                target = obj - self.grasp_rot @ TOP_GRASP_OFFSET
+                up[2] = max(up[2], target[2] + TOP_CLEARANCE)
+                self._move("right", np.array([target[0], target[1], up[2]]), self.grasp_rot, 2, hand=HAND_OPEN)
+                self._move("right", target + np.array([0.0, 0.0, 0.03]), self.grasp_rot, 2, hand=HAND_OPEN)
+            else:
+                self.grasp_rot = rot
+                target = obj - rot @ GRASP_OFFSET + np.array([0.0, -0.08, 0.01])
+                up[2] = max(up[2], target[2] + 0.06)
+                self._move("right", np.array([target[0], target[1], up[2]]), rot, 2, hand=HAND_OPEN)
+                self._move("right", target, rot, 2, hand=HAND_OPEN)
             self.phase = "approach"
         elif self.phase == "approach":
-            self._move("right", obj - rot @ GRASP_OFFSET + np.array([0.0, 0.0, 0.01]), rot, 2, hand=HAND_OPEN)
+            if self._lying() != self.top:  # the can fell (or was stood up) on the way: plan the other grasp
+                self.phase = "regrasp"
+                self._plan_next()
+                return
+            if self.top:
+                self._move("right", obj - self.grasp_rot @ TOP_GRASP_OFFSET, self.grasp_rot, 1, hand=HAND_OPEN)
+            else:
+                self._move("right", obj - rot @ GRASP_OFFSET + np.array([0.0, 0.0, 0.01]), rot, 2, hand=HAND_OPEN)
             self.phase = "grasp"
         elif self.phase == "grasp":
             self._hold(2, right_hand=HAND_CLOSED)
@@ -314,7 +365,7 @@ class ScriptedExpert:
         elif self.phase == "lift":
             self.obj_z0 = obj[2]
             p, _ = self._grip(self.last, "right")
-            self._move("right", p + np.array([0.0, 0.0, 0.12]), rot, 2, hand=HAND_CLOSED)
+            self._move("right", p + np.array([0.0, 0.0, 0.12]), self.grasp_rot, 2, hand=HAND_CLOSED)
             self.phase = "check"
         elif self.phase == "check":
             if obj[2] - self.obj_z0 < 0.06 and self.retries < self.max_retries:
@@ -331,8 +382,11 @@ class ScriptedExpert:
             self.phase = "retreat"
         elif self.phase == "retreat":
             p, r = self._grip(self.last, "right")
-            away = -r[:, 2] * np.array([1.0, 1.0, 0.0])  # against the palm normal, horizontally
-            away = 0.09 * away / max(np.linalg.norm(away), 1e-9)
+            if self.top:  # straight up, off the can's top
+                away = np.array([0.0, 0.0, 0.09])
+            else:
+                away = -r[:, 2] * np.array([1.0, 1.0, 0.0])  # against the palm normal, horizontally
+                away = 0.09 * away / max(np.linalg.norm(away), 1e-9)
             self._move("right", p + away, self.carry_rot, 1, hand=HAND_HOME)
             self._move("right", p + away + np.array([0.0, 0.0, 0.06]), self.carry_rot, 1, hand=HAND_HOME)
             self._move("right", self._grip(self.home, "right")[0], rot, 2, hand=HAND_HOME)
@@ -373,8 +427,9 @@ class ScriptedExpert:
             goal_obj[:2] = (c + rrot @ np.array([-dx / 2 + (wall + out) / 2, 0.0, 0.0]))[:2]
         if sc.spec.close_lid:  # keep clear of the lid leaning out on the +y side
             goal_obj[1] -= 0.01
-        self.carry_rot = _rz(CARRY_YAW) @ rot
-        held = self.carry_rot @ (rot.T @ held)  # the can turns with the hand
+        grasp = self.grasp_rot
+        self.carry_rot = grasp if self.top else _rz(CARRY_YAW) @ grasp
+        held = self.carry_rot @ (grasp.T @ held)  # the can turns with the hand
         self._move("right", goal_obj - held, self.carry_rot, 3, hand=HAND_CLOSED)
         self.lower = 0.025
 

@@ -483,6 +483,8 @@ class TabletopScene(ManipulationEnv):
             return half
 
         self.obj_half_height = rest_on_surface(self.obj, self.obj_geom_ids, "object_sampler")
+        self.obj_radius = float(max(max(m.geom_size[i][:2]) for i in self.obj_geom_ids))  # its mesh's half width
+        self.obj_qvel_addr = m.get_joint_qvel_addr(self.obj.joints[0])  # (start, end) of its free joint's 6 dofs
         if self.distractor is not None:
             self.distractor_body_id = m.body_name2id(self.distractor.root_body)
             rest_on_surface(self.distractor, ids(self.distractor.contact_geoms), "distractor_sampler")
@@ -558,6 +560,39 @@ class TabletopScene(ManipulationEnv):
 
     def _check_success(self) -> bool:
         return all(self.success_terms().values())
+
+    def lay_down(self, heading: float) -> None:
+        """Put the object on its side where it stands, its axis along ``heading`` (rad, world frame), at rest 2 mm
+        above the surface under it (a test fixture for the expert's top grasp; an episode reaches such a state by
+        :meth:`knock_over`). Call ``sim.forward()`` or step afterwards."""
+        if not np.isfinite(heading):
+            raise ValueError(f"lay_down needs a finite heading, got {heading}")
+        pos = self.object_pos()
+        pos[2] += self.obj_radius - self.obj_half_height
+        c, s = np.cos(heading / 2), np.sin(heading / 2)
+        yaw = np.array([c, 0.0, 0.0, s])  # wxyz: about the world's z
+        tip = np.array([np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0])  # the can's z onto the world's x
+        w1, v1, w2, v2 = yaw[0], yaw[1:], tip[0], tip[1:]
+        quat = np.concatenate([[w1 * w2 - v1 @ v2], w1 * v2 + w2 * v1 + np.cross(v1, v2)])
+        self.sim.data.set_joint_qpos(self.obj.joints[0], np.concatenate([pos, quat]))
+        lo, hi = self.obj_qvel_addr
+        self.sim.data.qvel[lo:hi] = 0.0
+
+    def knock_over(self, heading: float, spin: float) -> None:
+        """Start the object tipping over towards ``heading`` (rad, a world-frame direction in the table's plane):
+        its velocity becomes a rotation at ``spin`` rad/s about the edge of its base on that side, as a push at its
+        top would start one; the physics does the rest (a standing can falls for ``spin`` >= ~14, measured; less
+        rocks it back). The demonstrations' knock-over disturbance (:class:`gala_exp.synth.sim_demos.Knock`)."""
+        if not (np.isfinite(heading) and np.isfinite(spin)):
+            raise ValueError(f"knock_over needs a finite heading and spin, got {heading}, {spin}")
+        d = np.array([np.cos(heading), np.sin(heading), 0.0])
+        axis = np.cross([0.0, 0.0, 1.0], d)  # turning about it tips the top towards d
+        up = np.array(self.sim.data.body_xmat[self.obj_body_id]).reshape(3, 3)
+        edge_to_centre = self.obj_half_height * up[:, 2] - self.obj_radius * d
+        lo, hi = self.obj_qvel_addr
+        qvel = self.sim.data.qvel
+        qvel[lo:lo + 3] = spin * np.cross(axis, edge_to_centre)  # a free joint: linear velocity in the world frame,
+        qvel[lo + 3:hi] = up.T @ (spin * axis)  # angular velocity in the body's own frame
 
     # --------------------------------------------------------------------------------------- how far it got
     def can_tilt(self) -> float:

@@ -61,8 +61,8 @@ from gala_exp.envs.adapter import state_44
 
 log = logging.getLogger(__name__)
 
-__all__ = ["FPS", "MODALITY_GROUPS", "PARTS", "WAIST_PREFIX", "ActionNoise", "Rollout", "from_44", "make_demos",
-           "rollout"]
+__all__ = ["FPS", "MODALITY_GROUPS", "PARTS", "WAIST_PREFIX", "ActionNoise", "Knock", "Rollout", "from_44",
+           "make_demos", "rollout"]
 
 FPS = 20.0  # RoboCasa GR-1 data
 #: RoboCasa-GR1 / GR00T modality.json: slices of the 44-d state and action (reference/gr1_tabletop_v2.0_meta).
@@ -141,12 +141,46 @@ class ActionNoise:
         return out
 
 
+@dataclass(frozen=True)
+class Knock:
+    """A disturbance of the *scene*: in ``fraction`` of the attempts, at a step drawn uniformly in ``steps``
+    (inclusive), the object is knocked over towards a heading drawn uniformly (``TabletopScene.knock_over`` at
+    ``spin`` rad/s) — what a cloned policy does in most of its failures (docs/results.md §5.1). The expert sees the
+    can lying at its next chunk boundary and takes it with its top grasp (a failed side grasp first when the knock
+    came mid-approach), so the kept demonstrations show the way back from a knocked-over can. Recorded actions are
+    the expert's; the knock is in the saved simulator states. The draw depends only on the attempt's seed."""
+
+    fraction: float = 1.0
+    steps: tuple[int, int] = (24, 120)
+    spin: float = 14.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= float(self.fraction) <= 1.0:
+            raise ValueError(f"Knock.fraction must be in [0, 1], got {self.fraction}")
+        lo, hi = (int(x) for x in self.steps)
+        if not 0 <= lo <= hi:
+            raise ValueError(f"Knock.steps must be 0 <= first <= last, got {tuple(self.steps)}")
+        if not (np.isfinite(self.spin) and self.spin > 0):
+            raise ValueError(f"Knock.spin must be finite and > 0 (rad/s), got {self.spin}")
+        object.__setattr__(self, "steps", (lo, hi))
+
+    def settings(self) -> dict:
+        return {"fraction": float(self.fraction), "steps": list(self.steps), "spin": float(self.spin)}
+
+    def draw(self, seed: int) -> tuple[int, float] | None:
+        """(step, heading) of the attempt of ``seed``'s knock, or None when it is not knocked."""
+        rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x4B0C]))
+        if rng.random() >= float(self.fraction):
+            return None
+        return int(rng.integers(self.steps[0], self.steps[1] + 1)), float(rng.uniform(-np.pi, np.pi))
+
+
 @dataclass
 class Rollout:
     """One expert attempt: per executed step t, the observed ``states[t]`` (44-d), ``actions[t]`` (44-d) and the
     simulator state ``sim_states[t]`` the step started from. With :class:`ActionNoise`, ``executed[t]`` (44-d) is
     what was sent to the env (``actions[t]``, the label, plus the disturbance) and ``regrasps`` counts the expert's
-    re-grasps."""
+    re-grasps; with :class:`Knock`, ``knocked_at`` is the step (0-based) before which the object was knocked."""
 
     task: str
     attempt: int
@@ -162,11 +196,12 @@ class Rollout:
     executed: np.ndarray | None = None
     disturbed: bool = False
     regrasps: int = 0
+    knocked_at: int | None = None
 
     def save(self, path: Path) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
         meta = {k: getattr(self, k) for k in ("task", "attempt", "seed", "success", "steps", "instruction",
-                                              "seconds", "error", "disturbed", "regrasps")}
+                                              "seconds", "error", "disturbed", "regrasps", "knocked_at")}
         arrays = {k: getattr(self, k) for k in _ARRAYS if getattr(self, k) is not None}
         tmp = path.with_name(path.name + f".tmp-{os.getpid()}.npz")
         np.savez(tmp, meta=np.array(json.dumps(meta)), **arrays)
@@ -184,9 +219,10 @@ _ARRAYS = ("states", "actions", "sim_states", "executed")
 
 
 def rollout(env, expert, *, task: str, attempt: int, seed: int, max_steps: int = MAX_STEPS,
-            action_steps: int = ACTION_STEPS, noise: ActionNoise | None = None) -> Rollout:
+            action_steps: int = ACTION_STEPS, noise: ActionNoise | None = None, knock: Knock | None = None) -> Rollout:
     """Run the expert on ``env`` from the layout of ``seed`` (module docstring, phase 1); with ``noise``, the
-    executed targets are disturbed and the expert's own targets recorded as the actions."""
+    executed targets are disturbed and the expert's own targets recorded as the actions; with ``knock``, the object
+    is knocked over once (:class:`Knock`)."""
     start = time.time()
     obs, _ = env.reset(seed=seed)
     bind = getattr(expert, "bind_env", None)
@@ -197,6 +233,7 @@ def rollout(env, expert, *, task: str, attempt: int, seed: int, max_steps: int =
     expert.reset(seed=seed)
     instruction = str(obs.get(LANGUAGE_KEY, ""))
     offsets = noise.offsets(seed, max_steps) if noise is not None else None
+    hit = knock.draw(seed) if knock is not None else None
     states, actions, sims, executed = [], [], [], []
     success, done = False, False
     while len(actions) < max_steps and not (success or done):
@@ -206,6 +243,8 @@ def rollout(env, expert, *, task: str, attempt: int, seed: int, max_steps: int =
                 break
             act = {k: np.asarray(v[i]) for k, v in chunk.items()}
             t = len(actions)
+            if hit is not None and t == hit[0]:
+                getattr(env, "unwrapped", env).scene.knock_over(hit[1], knock.spin)  # velocities only: this step's saved state shows it falling
             states.append(state_44(obs, prefix="state."))
             actions.append(state_44(act, prefix="action."))
             sims.append(np.asarray(env.get_sim_state(), dtype=np.float64).copy())
@@ -220,7 +259,8 @@ def rollout(env, expert, *, task: str, attempt: int, seed: int, max_steps: int =
                 break
     regrasps = sum(1 for ph in getattr(expert, "log", ()) if ph == "regrasp")
     r = Rollout(task, attempt, seed, success, len(actions), instruction, seconds=time.time() - start,
-                disturbed=offsets is not None, regrasps=int(regrasps))
+                disturbed=offsets is not None, regrasps=int(regrasps),
+                knocked_at=hit[0] if hit is not None and hit[0] < len(actions) else None)
     if success:
         r.states, r.actions, r.sim_states = np.stack(states), np.stack(actions), np.stack(sims)
         if offsets is not None:
@@ -277,10 +317,10 @@ def _env(task: str, render: bool):
 
 
 def _attempt_job(task: str, attempt: int, seed: int, path: str, max_steps: int, action_steps: int,
-                 noise: ActionNoise | None = None) -> dict:
+                 noise: ActionNoise | None = None, knock: Knock | None = None) -> dict:
     try:
         r = rollout(_env(task, False), _W["expert"], task=task, attempt=attempt, seed=seed, max_steps=max_steps,
-                    action_steps=action_steps, noise=noise)
+                    action_steps=action_steps, noise=noise, knock=knock)
     except Exception as exc:  # noqa: BLE001 - an attempt that raises is a failed attempt, recorded with its error
         env = _W["envs"].pop((task, False), None)
         if env is not None:
@@ -360,7 +400,8 @@ def make_demos(tasks: Sequence[str], root: str | os.PathLike, *, env_factory: Ca
                render_factory: Callable[[str], Any], expert: Any, episodes_per_task: int = 8,
                max_attempts_per_task: int | None = None, seed: int = 0, max_steps: int = MAX_STEPS,
                action_steps: int = ACTION_STEPS, image_size: int = 128, workers: int = 0, progress: bool = True,
-               mp_context: str = "spawn", noise: ActionNoise | Mapping[str, Any] | None = None) -> dict:
+               mp_context: str = "spawn", noise: ActionNoise | Mapping[str, Any] | None = None,
+               knock: Knock | Mapping[str, Any] | None = None) -> dict:
     """Make (or resume) the demonstrations (module docstring). Returns per-task figures and totals.
 
     Args:
@@ -370,9 +411,12 @@ def make_demos(tasks: Sequence[str], root: str | os.PathLike, *, env_factory: Ca
         max_attempts_per_task: None = 4 x episodes_per_task; fewer successes than asked is logged as a warning.
         noise: :class:`ActionNoise` (or its keyword arguments) to disturb the executed targets; part of the
             settings the attempts and datasets are keyed by (a root made without it is not reused with it).
+        knock: :class:`Knock` (or its keyword arguments): knock the object over once per attempt; keyed as ``noise``.
     """
     if noise is not None and not isinstance(noise, ActionNoise):
         noise = ActionNoise(**dict(noise))
+    if knock is not None and not isinstance(knock, Knock):
+        knock = Knock(**{k: tuple(v) if k == "steps" else v for k, v in dict(knock).items()})
     if episodes_per_task < 1:
         raise ValueError(f"episodes_per_task must be >= 1, got {episodes_per_task}")
     tasks = list(tasks)
@@ -388,9 +432,11 @@ def make_demos(tasks: Sequence[str], root: str | os.PathLike, *, env_factory: Ca
                 "environment_state": list(ENV_STATE_NAMES), "render": _render_version()}
     if noise is not None:  # absent without noise: roots made before it existed stay valid
         settings["noise"] = noise.settings()
+    if knock is not None:
+        settings["knock"] = knock.settings()
     prog = root / PROGRESS
     settings_file = prog / "settings.json"
-    keyed = {k: settings[k] for k in ("seed", "max_steps", "action_steps", "noise") if k in settings}  # what an
+    keyed = {k: settings[k] for k in ("seed", "max_steps", "action_steps", "noise", "knock") if k in settings}  # what an
     # attempt's outcome depends on
     if settings_file.exists() and json.loads(settings_file.read_text()) != keyed:
         raise ValueError(f"{prog} holds attempts made with other settings ({settings_file.read_text()}, now "
@@ -459,7 +505,7 @@ def make_demos(tasks: Sequence[str], root: str | os.PathLike, *, env_factory: Ca
                 busy = {a for (tt, a) in running.values() if tt == t}
                 for a in next_attempts(t, busy):
                     job = (t, a, episode_seed(seed, "demos/" + t, a), str(attempt_path(t, a)), max_steps,
-                           action_steps, noise)
+                           action_steps, noise, knock)
                     if pool is None:
                         res = _attempt_job(*job)
                         outcome[t][a] = res["success"]
@@ -517,10 +563,11 @@ def make_demos(tasks: Sequence[str], root: str | os.PathLike, *, env_factory: Ca
         n_att = len(outcome[t])
         ok = sum(outcome[t].values())
         figures.setdefault(t, {"episodes": len(kept(t) or []), "reused": True})
-        if noise is not None:  # how many kept demonstrations show a recovery (a re-grasp)
-            ks = kept(t) or []
-            figures[t]["with_regrasp"] = sum(
-                Rollout.load(attempt_path(t, a), arrays=False).regrasps > 0 for a in ks)
+        if noise is not None or knock is not None:  # how many kept demonstrations show a recovery (a re-grasp)
+            ks = [Rollout.load(attempt_path(t, a), arrays=False) for a in kept(t) or []]
+            figures[t]["with_regrasp"] = sum(r.regrasps > 0 for r in ks)
+            if knock is not None:
+                figures[t]["knocked"] = sum(r.knocked_at is not None for r in ks)
         figures[t].update(attempts=n_att, successes=ok, success_rate=ok / n_att if n_att else float("nan"))
     total = {"tasks": len(tasks), "episodes": int(sum(f.get("episodes", 0) for f in figures.values())),
              "frames": int(sum(f.get("frames", 0) for f in figures.values())), "seconds": time.time() - start,

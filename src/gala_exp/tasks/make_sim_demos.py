@@ -17,13 +17,14 @@ __all__ = ["make_sim_demos_task"]
 def make_sim_demos_task(cfg: DictConfig, *, root: str, env: Any, tasks=None, episodes_per_task: int = 8,
                         max_attempts_per_task: int | None = None, seed: int = 0, max_steps: int = 720,
                         action_steps: int = 16, image_size: int = 128, workers: int = 2,
-                        progress: bool = True, noise=None) -> dict:
+                        progress: bool = True, noise=None, knock=None) -> dict:
     """Build (or resume) the demonstrations under ``root`` with the expert ``cfg.policy`` (``policy=scripted``).
 
     ``env`` is the env-factory node (``_partial_``: ``_target_`` + its settings); it is built twice, without a renderer
     for the expert's rollouts and with one at ``image_size`` for the replay. Returns per task ``<task>/{episodes,
     frames, attempts, success_rate}`` and ``total/{episodes, frames, wall_seconds}``. ``noise``: the keyword
-    arguments of :class:`~gala_exp.synth.sim_demos.ActionNoise` (disturbed execution, the expert's labels), or null.
+    arguments of :class:`~gala_exp.synth.sim_demos.ActionNoise` (disturbed execution, the expert's labels), or null;
+    ``knock``: those of :class:`~gala_exp.synth.sim_demos.Knock` (the object knocked over once), or null.
     """
     t0 = time.time()
     if cfg.get("policy") is None:
@@ -41,11 +42,12 @@ def make_sim_demos_task(cfg: DictConfig, *, root: str, env: Any, tasks=None, epi
     out = make_demos(list(tasks), root, env_factory=env_factory, render_factory=render_factory, expert=expert,
                      episodes_per_task=episodes_per_task, max_attempts_per_task=max_attempts_per_task, seed=seed,
                      max_steps=max_steps, action_steps=action_steps, image_size=image_size, workers=workers,
-                     progress=progress, noise=None if noise is None else dict(noise))
+                     progress=progress, noise=None if noise is None else dict(noise),
+                     knock=None if knock is None else dict(knock))
     metrics: dict[str, Any] = {}
     for task, f in out["tasks"].items():
         name = task.rsplit("/", 1)[-1]
-        for k in ("episodes", "frames", "attempts", "success_rate", "with_regrasp"):
+        for k in ("episodes", "frames", "attempts", "success_rate", "with_regrasp", "knocked"):
             if k in f:
                 metrics[f"{name}/{k}"] = f[k]
     metrics["total/episodes"] = out["total"]["episodes"]
