@@ -6,6 +6,8 @@
 # reaches in most of its failures (docs/results.md §5.1). Demonstration seed 2: layouts of their own.
 #   python run.py experiment=make_sim_demos_recover      -> data/sim_demos_recover/<task>/, sim_demos.json
 #   python run.py experiment=stage2_recover               # the best recipe with these beside its 400
+# (199 attempts for the 100, 28.5 min with 2 workers; 55 show the fall and a re-grasp, the other 45 were knocked
+# when the hand was already at the can and the side grasp took it)
 defaults:
   - make_sim_demos_dart
 task_name: make_sim_demos_recover
@@ -19,6 +21,6 @@ task:
     - gala_sim/PnPCanToBoxClose
   episodes_per_task: 25      # *reading*: a fifth of the training samples with the weights of stage2_recover
   knock:
-    fraction: 1.0            # every attempt knocked (only successes are kept: the expert recovers in ~55%)
+    fraction: 1.0            # every attempt knocked (only successes are kept: the expert recovers in 49-64% per task)
     steps: [24, 120]         # before and while the hand reaches the can (it arrives at ~64-96)
     spin: 14.0               # rad/s about the base's edge: a standing can falls (10 rocks it back; measured)

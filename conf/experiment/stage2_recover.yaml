@@ -5,6 +5,8 @@
 #   python run.py experiment=make_sim_demos_recover        # -> data/sim_demos_recover (needs stage2_dart400's sets too)
 #   python run.py experiment=stage2_recover
 #   python run.py experiment=eval evaluator=sim_mini ckpt_path=<run>/checkpoints/step0006000.ckpt evaluator.episodes=50
+#   (110/200 = 0.55 at App. C's 50 episodes per task, training and evaluation seed 42; 53.4 min of training on 2
+#   cores; not better than stage2_dart400_sim's 118/200, and 3 of 63 knocked-over cans recovered)
 defaults:
   - stage2_dart400_sim
 task_name: stage2_recover
