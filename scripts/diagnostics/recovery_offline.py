@@ -22,30 +22,16 @@ import numpy as np
 PARTS = ("action.right_arm", "action.waist", "action.right_hand")
 
 
-def _frames(mp4: Path) -> list[np.ndarray]:
-    import cv2
-
-    cap = cv2.VideoCapture(str(mp4))
-    out = []
-    while True:
-        ok, f = cap.read()
-        if not ok:
-            break
-        out.append(f[:, :, ::-1].copy())  # BGR -> RGB
-    if not out:
-        raise ValueError(f"no frames decoded from {mp4}")
-    return out
-
-
 def _errors(policy, root: Path, task: str, episode: int, starts, instruction: str) -> list[dict[str, float]]:
     import pyarrow.parquet as pq
 
     from gala_exp.contracts.gr00t import LANGUAGE_KEY
+    from gala_exp.lerobot.video import decode_all
     from gala_exp.synth.sim_demos import from_44
 
     table = pq.read_table(root / task / f"data/chunk-000/episode_{episode:06d}.parquet").to_pydict()
     states, actions = np.asarray(table["observation.state"]), np.asarray(table["action"])
-    frames = _frames(root / task / f"videos/chunk-000/observation.images.ego_view/episode_{episode:06d}.mp4")
+    frames, _ = decode_all(root / task / f"videos/chunk-000/observation.images.ego_view/episode_{episode:06d}.mp4")
     out = []
     for i in starts:
         if i + 16 > len(actions):

@@ -41,8 +41,9 @@ episodes 0..9 of protocol seed 0, 2026-12-17)::
 
 A can laid on its side at drawn headings (the top grasp; 2026-12-24, 30 episodes): 6/6 PlateToBin, 6/8
 CuttingboardToPan, 6/8 PlacematToBasket, 5/8 BoxClose; the misses cluster at the two headings near 0.8 rad, where
-the fingers must turn ~45 degrees clockwise (the IK's position error is 3 mm at 30 degrees, 2 cm at 60). Knocked over on the way (``Knock``, with the
-disturbed execution of make_sim_demos_dart): 13/24 over the four tasks.
+the fingers must turn ~45 degrees clockwise (the IK's position error is 3 mm at 30 degrees, 2 cm at 60).
+Knocked over on the way (``Knock``, with the disturbed execution of make_sim_demos_dart): 13/24 over the four
+tasks.
 
 No task or object failed in these 60 episodes; before the thumb was turned back at release, 1 lid episode in 10
 failed (the thumb hooked the can's rim and dragged it onto the wall, where the lid jammed on it). Only the can is
@@ -312,8 +313,7 @@ class ScriptedExpert:
         """The top grasp's grip-site rotation: the home orientation turned palm down (about the fingers' axis),
         then about the world's vertical until the fingers lie across the lying can's axis (of the two such
         headings, the one nearer straight ahead)."""
-        sc = self._scene
-        axis = np.array(sc.sim.data.body_xmat[sc.obj_body_id]).reshape(3, 3)[:, 2]
+        axis = self._scene.object_rot()[:, 2]
         heading = float(np.arctan2(axis[1], axis[0])) + np.pi / 2
         heading = (heading + np.pi / 2) % np.pi - np.pi / 2  # in [-pi/2, pi/2)
         c, s = np.cos(-np.pi / 2), np.sin(-np.pi / 2)

@@ -534,6 +534,10 @@ class TabletopScene(ManipulationEnv):
     def object_pos(self) -> np.ndarray:
         return np.array(self.sim.data.body_xpos[self.obj_body_id])
 
+    def object_rot(self) -> np.ndarray:
+        """The object's rotation (3, 3) in the world; its third column is the can's axis."""
+        return np.array(self.sim.data.body_xmat[self.obj_body_id]).reshape(3, 3)
+
     def lid_angle(self) -> float | None:
         return None if self.lid_qpos_addr is None else float(self.sim.data.qpos[self.lid_qpos_addr])
 
@@ -569,12 +573,11 @@ class TabletopScene(ManipulationEnv):
             raise ValueError(f"lay_down needs a finite heading, got {heading}")
         pos = self.object_pos()
         pos[2] += self.obj_radius - self.obj_half_height
-        c, s = np.cos(heading / 2), np.sin(heading / 2)
-        yaw = np.array([c, 0.0, 0.0, s])  # wxyz: about the world's z
-        tip = np.array([np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0])  # the can's z onto the world's x
-        w1, v1, w2, v2 = yaw[0], yaw[1:], tip[0], tip[1:]
-        quat = np.concatenate([[w1 * w2 - v1 @ v2], w1 * v2 + w2 * v1 + np.cross(v1, v2)])
-        self.sim.data.set_joint_qpos(self.obj.joints[0], np.concatenate([pos, quat]))
+        from scipy.spatial.transform import Rotation
+
+        # the can's axis onto the world's x, then about the world's z to the heading
+        x, y, z, w = (Rotation.from_rotvec([0.0, 0.0, heading]) * Rotation.from_rotvec([0.0, np.pi / 2, 0.0])).as_quat()
+        self.sim.data.set_joint_qpos(self.obj.joints[0], np.concatenate([pos, [w, x, y, z]]))
         lo, hi = self.obj_qvel_addr
         self.sim.data.qvel[lo:hi] = 0.0
 
@@ -587,7 +590,7 @@ class TabletopScene(ManipulationEnv):
             raise ValueError(f"knock_over needs a finite heading and spin, got {heading}, {spin}")
         d = np.array([np.cos(heading), np.sin(heading), 0.0])
         axis = np.cross([0.0, 0.0, 1.0], d)  # turning about it tips the top towards d
-        up = np.array(self.sim.data.body_xmat[self.obj_body_id]).reshape(3, 3)
+        up = self.object_rot()
         edge_to_centre = self.obj_half_height * up[:, 2] - self.obj_radius * d
         lo, hi = self.obj_qvel_addr
         qvel = self.sim.data.qvel
@@ -597,7 +600,7 @@ class TabletopScene(ManipulationEnv):
     # --------------------------------------------------------------------------------------- how far it got
     def can_tilt(self) -> float:
         """The angle (rad) between the object's own up axis and the world's: 0 standing, pi/2 on its side."""
-        up = np.array(self.sim.data.body_xmat[self.obj_body_id]).reshape(3, 3)[:, 2]
+        up = self.object_rot()[:, 2]
         return float(np.arccos(np.clip(up[2], -1.0, 1.0)))
 
     def progress_terms(self, rest_z: float, terms: dict[str, bool] | None = None) -> dict[str, bool]:
