@@ -226,6 +226,49 @@ def test_workers_die_with_their_parent(tmp_path):
     raise AssertionError("the worker outlived its killed parent")
 
 
+@pytest.mark.parametrize("initializer", ["gala_exp.eval.rollout:_init_worker", "gala_exp.synth.sim_demos:_init"])
+def test_episode_workers_run_torch_on_one_thread_though_their_initargs_import_it(initializer, tmp_path):
+    """The evaluator's and the demonstration maker's worker initialisers, in a spawned pool whose initargs (a
+    torch tensor here, a policy factory in use) import torch before the initialiser runs: the worker's torch has one
+    intra-op thread, where the parent has at least two (so without the initialiser's call it would have two)."""
+    import os
+    import subprocess
+    import sys
+    import textwrap
+
+    script = textwrap.dedent(f"""
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+        import importlib, torch
+        def job():
+            import os, torch
+            return torch.get_num_threads(), os.environ.get("OMP_NUM_THREADS")
+        def bare():
+            import torch
+            return torch.get_num_threads()
+        if __name__ == "__main__":
+            torch.set_num_threads(2)
+            mod, name = {initializer!r}.split(":")
+            init = getattr(importlib.import_module(mod), name)
+            ctx = mp.get_context("spawn")
+            args = (None, torch.zeros(1), None) if name == "_init" else (None, torch.zeros(1), {{}})
+            with ProcessPoolExecutor(1, mp_context=ctx, initializer=init, initargs=args) as pool:
+                print("WORKER", *pool.submit(job).result())
+            with ProcessPoolExecutor(1, mp_context=ctx, initializer=print, initargs=(torch.zeros(1),)) as pool:
+                print("BARE", pool.submit(bare).result())
+    """)
+    (tmp_path / "parent.py").write_text(script)
+    env = {k: v for k, v in os.environ.items() if k != "OMP_NUM_THREADS"}
+    out = subprocess.run([sys.executable, str(tmp_path / "parent.py")], env=env, capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    lines = dict(line.split(" ", 1) for line in out.stdout.splitlines() if line.startswith(("WORKER", "BARE")))
+    threads, omp = lines["WORKER"].split()
+    assert (int(threads), omp) == (1, "1")
+    if (os.cpu_count() or 1) >= 2:  # the control: a pool without the initialiser keeps torch's per-core pool
+        assert int(lines["BARE"]) >= 2
+
+
 def test_videos_of_every_episode_carry_the_instruction_and_the_outcome(tmp_path):
     """videos_per_task=-1 records every episode; each frame gets a caption bar (instruction; step and outcome: green
     from the success step on, red on a failed episode's last frame), small frames enlarged to fit the text."""

@@ -18,6 +18,7 @@ so serial and parallel runs of a deterministic policy give the same records.
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 import zlib
@@ -30,7 +31,7 @@ import numpy as np
 from gala_exp.contracts.gr00t import LANGUAGE_KEY
 
 __all__ = ["ACTION_STEPS", "MAX_STEPS", "EpisodeResult", "describe_policy", "die_with_parent", "episode_seed",
-           "run_episode"]
+           "one_thread_per_worker", "run_episode"]
 
 MAX_STEPS = 720  # App. C: "Each episode is limited to 720 simulation steps"
 #: *reading*: App. C gives no chunk length. 16 = GR00T N1.5's simulation service (n_action_steps, the whole chunk);
@@ -137,6 +138,18 @@ def die_with_parent() -> None:
             ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signal.SIGTERM))  # 1 = PR_SET_PDEATHSIG
         except OSError:  # no libc by that name: keep the default
             pass
+
+
+def one_thread_per_worker() -> None:
+    """An episode worker computes on one core: ``OMP_NUM_THREADS=1`` for what it imports later, and torch's
+    intra-op pool at one thread if torch is already imported. The environment variable alone comes too late in a
+    spawned worker: unpickling its initializer's arguments (a policy factory) imports torch, whose pool then has
+    one thread per core, and N workers run N x cores threads that spin against each other and against MuJoCo (a
+    720-step episode took 16-28 s with 2 workers on 2 cores, 7-10 s with this; bench/sim.py)."""
+    os.environ["OMP_NUM_THREADS"] = "1"
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(1)
 
 
 def describe_policy(policy: Any) -> dict[str, Any]:

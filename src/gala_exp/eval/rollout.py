@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from gala_exp.contracts.rollout import (ACTION_STEPS, MAX_STEPS, EpisodeResult, describe_policy, die_with_parent,
-                                       episode_seed, run_episode)
+                                       episode_seed, one_thread_per_worker, run_episode)
 
 log = logging.getLogger(__name__)
 
@@ -83,7 +83,7 @@ _WORKER: dict[str, Any] = {}
 
 def _init_worker(env_factory: Callable[[str], Any], policy: Any, settings: dict) -> None:
     die_with_parent()
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    one_thread_per_worker()
     _WORKER.clear()
     _WORKER.update(env_factory=env_factory, policy=policy() if _is_factory(policy) else policy, envs={},
                    settings=settings)

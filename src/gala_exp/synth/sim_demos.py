@@ -56,7 +56,7 @@ import numpy as np
 from gala_exp.synth.mini.sources.gr1 import ANNOTATIONS as REFERENCE_ANNOTATIONS
 from gala_exp.synth.mini.sources.gr1 import gr00t_features, gr00t_modality
 from gala_exp.contracts.gr1 import BODY_PARTS, ENV_STATE_KEY, STATE_44_GROUPS
-from gala_exp.contracts.rollout import ACTION_STEPS, MAX_STEPS, die_with_parent, episode_seed
+from gala_exp.contracts.rollout import ACTION_STEPS, MAX_STEPS, die_with_parent, episode_seed, one_thread_per_worker
 from gala_exp.envs.adapter import state_44
 
 log = logging.getLogger(__name__)
@@ -303,7 +303,7 @@ _W: dict[str, Any] = {}
 
 def _init(env_factory, expert, render_factory) -> None:
     die_with_parent()
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    one_thread_per_worker()
     _W.clear()
     _W.update(env_factory=env_factory, expert=expert, render_factory=render_factory, envs={})
 
