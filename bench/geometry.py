@@ -8,10 +8,11 @@
 2. chamfer: forward + backward at B=64, N=M=1024, chunked ``chamfer_distance`` vs dense ``torch.cdist``; time and
    peak memory (the analytic size of the largest intermediate, and the max-RSS growth of a fresh subprocess).
 3. robot end-effector clouds: batched ``EndEffector.point_cloud`` for 1,000 configurations vs (a) per frame FK +
-   trimesh sampling of every posed link (goal >= 50x), and vs the fair baselines that pose the same bank per frame:
-   (b) the same pytorch-kinematics FK one frame at a time, (c) MuJoCo's mj_kinematics one frame at a time; single-
-   core frames/s. Skipped with a message when
-   ``gala_exp.embodiments`` is not available.
+   trimesh sampling of every posed link (the naive path), (b) the same pytorch-kinematics FK one frame at a time,
+   (c) MuJoCo's mj_kinematics one frame at a time with the whole bank posed and N drawn, (d) the careful per-frame
+   path: MuJoCo's kinematics, the same stratified draw, only the N drawn points posed; and (e) the batched path as
+   it was (all M bank points posed, a top-k over M uniform keys) — single-core frames/s, the FK's share. Skipped
+   with a message when ``gala_exp.embodiments`` is not available.
 
 Prints a table and writes bench/results/geometry.json.
 """
@@ -297,7 +298,8 @@ def bench_robot(frames: int, repeats: int, embodiment: str = "gr1_fourier", side
 
     mj = _mujoco_bank_poser(ee, embodiment, side)
 
-    def per_frame_mujoco():
+    def per_frame_mujoco_bank():
+        """MuJoCo FK per frame, the whole 4N bank posed, then N of them drawn (the path before drawing first)."""
         rng = np.random.default_rng(0)
         out = []
         for i in range(frames):
@@ -307,6 +309,20 @@ def bench_robot(frames: int, repeats: int, embodiment: str = "gr1_fourier", side
             out.append(pts)
         return out
 
+    draw_pose = _mujoco_draw_poser(ee, embodiment, side)
+
+    def per_frame_mujoco():
+        """The careful per-frame path: MuJoCo FK, the same stratified draw of N bank indices, only those posed."""
+        rng = np.random.default_rng(0)
+        return [draw_pose(q[i].numpy().astype(np.float64), rng) for i in range(frames)]
+
+    def batched_before():
+        """The batched path before: pose all M bank points, then a uniform subset by top-k of M uniform keys."""
+        from gala_exp.geometry.mesh_sampling import resample
+
+        with torch.no_grad():
+            return resample(ee.posed_bank(q), N_POINTS, generator=torch.Generator().manual_seed(0))
+
     cloud = batched()
     assert tuple(cloud.shape) == (frames, N_POINTS, 3), cloud.shape
     # the MuJoCo poser puts the bank where ee does (same bank, same frames): an independent check of the baseline
@@ -315,14 +331,21 @@ def bench_robot(frames: int, repeats: int, embodiment: str = "gr1_fourier", side
     ref = torch.cat([(ee.bank_points[ee.bank_links == l].double() @ T[l, :3, :3].T + T[l, :3, 3])
                      for l in range(ee.num_links)]).numpy()
     assert np.allclose(mj(q[0].numpy().astype(np.float64)), ref, atol=1e-5), "MuJoCo and ee disagree on the bank"
+    # ... and the careful per-frame path draws points of that posed bank
+    one = draw_pose(q[0].numpy().astype(np.float64), np.random.default_rng(0))
+    assert one.shape == (N_POINTS, 3) and np.abs(one[:, None] - ref[None]).max(-1).min(1).max() < 1e-5
     t_naive = timeit(naive, 1, warmup=False)  # ~20 ms a frame: one pass is long enough to time
     t_torch1 = timeit(per_frame_torch, 1)
-    t_mj1 = timeit(per_frame_mujoco, 1)
+    t_mj_bank = timeit(per_frame_mujoco_bank, 1)
+    t_mj1 = timeit(per_frame_mujoco, max(1, repeats // 2))
     t_batched = timeit(batched, repeats)
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        t_one = timeit(batched, repeats)
+        t_one = min(timeit(batched, repeats) for _ in range(3))  # the least disturbed of three medians
+        t_before = min(timeit(batched_before, repeats) for _ in range(3))
+        with torch.no_grad():
+            t_fk = min(timeit(lambda: ee.link_transforms(q), repeats) for _ in range(3))
     finally:
         torch.set_num_threads(threads)
     return {
@@ -332,19 +355,24 @@ def bench_robot(frames: int, repeats: int, embodiment: str = "gr1_fourier", side
         "naive_frames_per_s": frames / t_naive,
         "per_frame_fk_torch_frames_per_s": frames / t_torch1,
         "per_frame_fk_mujoco_frames_per_s": frames / t_mj1,
+        "per_frame_fk_mujoco_whole_bank_frames_per_s": frames / t_mj_bank,
         "batched_frames_per_s": frames / t_batched,
+        "batched_before_1core_frames_per_s": frames / t_before,
+        "fk_1core_us_per_frame": t_fk / frames * 1e6,
         "batched_1core_frames_per_s": frames / t_one,
         "speedup": t_naive / t_batched,
         "speedup_1core": t_naive / t_one,
         "speedup_1core_vs_per_frame_fk_torch": t_torch1 / t_one,
         "speedup_1core_vs_per_frame_fk_mujoco": t_mj1 / t_one,
+        "speedup_1core_vs_batched_before": t_before / t_one,
         "goal": 50.0,
     }
 
 
-def _mujoco_bank_poser(ee, embodiment: str, side: str):
-    """q (J,) -> the bank posed by MuJoCo's mj_kinematics on robosuite's own model of the hand: (M, 3) in ee's root
-    frame. Joint and body names are the model's (ee.joint_names / link_names come from the same file)."""
+def _mujoco_link_poses(ee, embodiment: str, side: str):
+    """q (J,) -> (R (L, 3, 3), p (L, 3)): every link of ``ee`` in its root frame, by MuJoCo's mj_kinematics on
+    robosuite's own model of the hand. Joint and body names are the model's (ee.joint_names / link_names come from
+    the same file)."""
     import mujoco
 
     from gala_exp.embodiments import get
@@ -360,17 +388,41 @@ def _mujoco_bank_poser(ee, embodiment: str, side: str):
     qadr = np.array([model.jnt_qposadr[model.joint(n).id] for n in ee.joint_names])
     root = model.body(ee.root_link).id
     bodies = np.array([model.body(n).id for n in ee.link_names])
-    bank = ee.bank_points.double().numpy()
-    links = ee.bank_links.numpy()
 
-    def pose(q: np.ndarray) -> np.ndarray:
+    def poses(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         data.qpos[qadr] = q
         mujoco.mj_kinematics(model, data)
         R0, p0 = data.xmat[root].reshape(3, 3), data.xpos[root]
-        R = data.xmat[bodies].reshape(-1, 3, 3)
-        Rl = R0.T @ R  # (L, 3, 3) link -> root
-        pl = (data.xpos[bodies] - p0) @ R0  # (L, 3)
+        return R0.T @ data.xmat[bodies].reshape(-1, 3, 3), (data.xpos[bodies] - p0) @ R0
+
+    return poses
+
+
+def _mujoco_bank_poser(ee, embodiment: str, side: str):
+    """q (J,) -> the whole bank posed by MuJoCo's kinematics: (M, 3) in ee's root frame."""
+    poses = _mujoco_link_poses(ee, embodiment, side)
+    bank, links = ee.bank_points.double().numpy(), ee.bank_links.numpy()
+
+    def pose(q: np.ndarray) -> np.ndarray:
+        Rl, pl = poses(q)
         return np.einsum("mij,mj->mi", Rl[links], bank) + pl[links]
+
+    return pose
+
+
+def _mujoco_draw_poser(ee, embodiment: str, side: str):
+    """(q (J,), rng) -> (N, 3): MuJoCo's kinematics, then ee's stratified draw (one of the k bank points of each
+    stratum, from numpy's generator), and only the drawn points posed by their links' transforms."""
+    poses = _mujoco_link_poses(ee, embodiment, side)
+    bank, links = ee.bank_points.double().numpy(), ee.bank_links.numpy()
+    k = ee.bank_size // ee.n_points
+    base = np.arange(0, ee.bank_size, k)
+
+    def pose(q: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        Rl, pl = poses(q)
+        idx = base + rng.integers(0, k, len(base))
+        lk = links[idx]
+        return np.einsum("mij,mj->mi", Rl[lk], bank[idx]) + pl[lk]
 
     return pose
 
@@ -434,12 +486,18 @@ def main() -> None:
              f"{robot['naive_frames_per_s']:.0f} frames/s", ""),
             ("robot: per-frame FK (pytorch-kinematics) posing the same bank",
              f"{robot['per_frame_fk_torch_frames_per_s']:.0f} frames/s", "the fair baseline"),
-            ("robot: per-frame FK (MuJoCo mj_kinematics) posing the same bank",
-             f"{robot['per_frame_fk_mujoco_frames_per_s']:.0f} frames/s", "the fair baseline"),
+            ("robot: per frame, MuJoCo FK, the whole bank posed, N drawn",
+             f"{robot['per_frame_fk_mujoco_whole_bank_frames_per_s']:.0f} frames/s", ""),
+            ("robot: per frame, MuJoCo FK, the same draw, only N posed",
+             f"{robot['per_frame_fk_mujoco_frames_per_s']:.0f} frames/s", "the careful baseline"),
+            ("robot: batched, before (all M posed, top-k of M keys), 1 core",
+             f"{robot['batched_before_1core_frames_per_s']:.0f} frames/s", ""),
             ("robot: batched point_cloud, 1 core", f"{robot['batched_1core_frames_per_s']:.0f} frames/s",
              f"{robot['speedup_1core']:.1f}x vs naive (goal >= 50x); "
              f"{robot['speedup_1core_vs_per_frame_fk_torch']:.1f}x vs per-frame FK torch, "
-             f"{robot['speedup_1core_vs_per_frame_fk_mujoco']:.1f}x vs per-frame FK MuJoCo"),
+             f"{robot['speedup_1core_vs_per_frame_fk_mujoco']:.1f}x vs the careful per-frame path, "
+             f"{robot['speedup_1core_vs_batched_before']:.1f}x vs before; FK "
+             f"{robot['fk_1core_us_per_frame']:.1f} us of {1e6 / robot['batched_1core_frames_per_s']:.1f} us a frame"),
             (f"robot: batched point_cloud, {robot['torch_threads']} threads",
              f"{robot['batched_frames_per_s']:.0f} frames/s", f"{robot['speedup']:.1f}x"),
         ]

@@ -214,6 +214,32 @@ def test_link_transforms_match_mujoco(boxes, boxes_model):
     np.testing.assert_allclose(ours, ref, rtol=0, atol=1e-5)
 
 
+@pytest.mark.parametrize("which", ["boxes", "primitives", "gr1_right", "inspire/left", "robotiq_2f85/right"])
+def test_fast_fk_equals_pytorch_kinematics_and_its_gradient(which, boxes):
+    """link_transforms (the coordinate-plane FK) against pytorch-kinematics' Chain on the same tree, in float64 (the
+    chain's constants rounded through float32 once, so 1e-6): the transforms and the gradient of a function of them
+    with respect to q (a sign or axis slip in the Rodrigues terms or the composition order is O(1) off), for
+    revolute, prismatic and multi-joint bodies."""
+    from gala_exp import embodiments
+
+    if which == "boxes":
+        ee = boxes
+    elif which == "primitives":
+        ee = EndEffector.from_mjcf(PRIMITIVES_MJCF)
+    elif which == "gr1_right":
+        ee = embodiments.get("gr1_fourier").end_effector("right")
+    else:
+        ee = embodiments.get(which.split("/")[0]).end_effector(which.split("/")[1])
+    e64 = ee.to(dtype=torch.float64)
+    q = torch.tensor(random_q(ee, 7, seed=40), dtype=torch.float64, requires_grad=True)
+    fast, ref = e64.link_transforms(q), e64._link_transforms_pk(q)
+    torch.testing.assert_close(fast, ref, rtol=0, atol=1e-6)
+    w = torch.randn(fast.shape, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
+    (g_fast,) = torch.autograd.grad((fast * w).sum(), q)
+    (g_ref,) = torch.autograd.grad((e64._link_transforms_pk(q) * w).sum(), q)
+    torch.testing.assert_close(g_fast, g_ref, rtol=1e-5, atol=1e-6)
+
+
 def test_primitive_chain_fk_matches_mujoco():
     ee = EndEffector.from_mjcf(PRIMITIVES_MJCF)
     model = mujoco.MjModel.from_xml_string(PRIMITIVES_MJCF)
@@ -428,29 +454,82 @@ def test_same_joints_give_different_points_of_the_same_distribution(which, boxes
     assert to_dense.max() / to_dense.min() < 1.25, to_dense
 
 
+def _stratum_bounds(ee: EndEffector) -> tuple[np.ndarray, np.ndarray]:
+    """Per link, from the bank's counts alone: the strata inside it (a fixed point each) and the strata that
+    straddle one of its boundaries (at most one point each)."""
+    k = ee.bank_size // ee.n_points
+    ends = np.cumsum(ee.bank_counts.numpy())
+    starts = ends - ee.bank_counts.numpy()
+    inside = np.maximum(0, ends // k - (-(-starts // k)))  # strata [k s, k s + k) within [start, end)
+    straddle = (starts % k != 0).astype(int) + (ends % k != 0).astype(int)
+    return inside, straddle
+
+
 @pytest.mark.parametrize("which", ["boxes", "gr1_right"])
 def test_per_link_counts_follow_link_area(which, boxes):
-    """(b) Per-link counts of a resampled cloud are N A_l / A within a binomial tolerance (the hypergeometric draw
-    from an area-allocated bank is narrower than an independent area-weighted sample's binomial), and do change
-    from draw to draw: the cloud is resampled, not the fixed allocation."""
+    """(b) The stratified draw gives link l exactly its strata inside it, plus at most one point per stratum across
+    one of its boundaries; so its count is N A_l / A up to the rounding of eq. 17's allocation and those strata
+    (a uniform subset's counts scatter by sqrt(N p (1 - p)) around it). The mean count over many clouds is exactly
+    N N_l / M, the inclusion probability times the bank's count."""
     ee = boxes if which == "boxes" else _gr1_right()
-    N = ee.n_points
+    N, M = ee.n_points, ee.bank_size
     p = (ee.link_areas.double() / ee.link_areas.double().sum()).numpy()
+    inside, straddle = _stratum_bounds(ee)
     q = torch.tensor(random_q(ee, 1, seed=21), dtype=torch.float32)
-    seen = []
     for seed in range(5):
         cloud = ee.point_cloud(q, torch.Generator().manual_seed(seed))
         counts = np.bincount(_cloud_links(ee, q, cloud)[0].numpy(), minlength=ee.num_links)
         assert counts.sum() == N
-        sigma = np.sqrt(N * p * (1 - p))
-        # 5 sigma, plus the largest-remainder rounding (< 1 bank seat, N / M points) and the one-point minimum
-        slack = 5 * sigma + 1 + N / ee.bank_size
-        assert np.all(np.abs(counts - N * p) <= slack), (seed, counts, N * p)
-        seen.append(tuple(counts))
-    assert len(set(seen)) > 1, seen
+        assert np.all((counts >= inside) & (counts <= inside + straddle)), (seed, counts, inside, straddle)
+        # against the areas: the largest-remainder rounding (< 1 bank seat, N / M points) and the boundaries
+        assert np.all(np.abs(counts - N * p) <= 1 + N / M + straddle), (seed, counts, N * p)
     # return_links reports the same links
     got, links = ee.point_cloud(q, torch.Generator().manual_seed(4), return_links=True)
     assert torch.equal(got, cloud) and torch.equal(links, _cloud_links(ee, q, cloud))
+    # the mean per-link count over 4,000 clouds: N N_l / M (each straddling stratum's link is a draw)
+    many = ee.stratified_indices(4000, torch.Generator().manual_seed(9))
+    mean = np.stack([np.bincount(r, minlength=ee.num_links) for r in ee.bank_links[many].numpy()]).mean(0)
+    want = N * ee.bank_counts.double().numpy() / M
+    sd = np.sqrt(straddle * 0.25 / 4000)  # a straddling stratum's share is a Bernoulli of variance <= 1/4
+    assert np.all(np.abs(mean - want) <= 5 * sd + 1e-9), (mean, want)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_stratified_draw_takes_each_bank_point_with_probability_one_in_k(seed):
+    """The per-frame draw's distribution: one index per stratum, inside it; each bank point's inclusion frequency
+    over many clouds is 1/k (chi-square against the uniform, p > 1e-4 for five seeds), as for a uniform subset of
+    N of M; and a point's neighbour in its stratum is never drawn with it."""
+    from scipy import stats
+
+    for n_points, bank in ((64, 256), (60, 180), (32, 256)):  # k = 4 (2-bit fields), 3 (randint), 8 (3-bit)
+        ee = EndEffector.from_mjcf(BOXES_MJCF, n_points=n_points, bank_size=bank)
+        k, draws = bank // n_points, 3000
+        idx = ee.stratified_indices(draws, torch.Generator().manual_seed(seed))
+        assert idx.shape == (draws, n_points) and idx.dtype == torch.int64
+        assert torch.equal(idx // k, torch.arange(n_points).expand(draws, -1))  # column s inside stratum s
+        freq = np.bincount(idx.reshape(-1).numpy(), minlength=bank)
+        chi2 = ((freq - draws / k) ** 2 / (draws / k)).sum()
+        assert stats.chi2.sf(chi2, bank - n_points) > 1e-4, (n_points, bank, chi2)  # N strata: M - N dof
+        within = (idx % k).reshape(-1).numpy()  # the offset inside the stratum: uniform on 0..k-1
+        assert stats.chisquare(np.bincount(within, minlength=k)).pvalue > 1e-4
+
+
+@pytest.mark.parametrize("which", ["boxes", "gr1_right"])
+def test_posing_the_drawn_points_equals_posing_the_bank_and_gathering(which, boxes):
+    """pose_bank_points (one product per link, the straddling strata by their own links) gives what posing the
+    whole bank and gathering the drawn points gives, on models with strata across link boundaries; an M that is
+    not a multiple of N falls back to a uniform subset of the posed bank."""
+    ee = (boxes if which == "boxes" else _gr1_right()).to(dtype=torch.float64)
+    inside, straddle = _stratum_bounds(ee)
+    assert straddle.sum() > 0  # the case worth testing is present
+    q = torch.tensor(random_q(ee, 5, seed=30), dtype=torch.float64)
+    idx = ee.stratified_indices(5, torch.Generator().manual_seed(0))
+    want = torch.gather(ee.posed_bank(q), 1, idx[..., None].expand(-1, -1, 3))
+    torch.testing.assert_close(ee.pose_bank_points(ee.link_transforms(q), idx), want, rtol=0, atol=1e-12)
+    odd = ee.with_bank(ee.n_points, 3 * ee.n_points + 1)
+    cloud = odd.point_cloud(q, torch.Generator().manual_seed(0))
+    d = torch.cdist(cloud, odd.posed_bank(q)).min(dim=-1).values
+    assert cloud.shape == (5, ee.n_points, 3) and float(d.max()) < 1e-6
 
 
 @pytest.mark.parametrize("which", ["boxes", "gr1_fourier/right", "robotiq_2f85/right", "inspire/right",

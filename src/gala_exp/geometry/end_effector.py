@@ -17,20 +17,31 @@ Nothing here is specific to one robot: a model file (or text) goes in, a batched
 Banks and the per-frame resample (App. A-b: "resample the resulting set to N = 1024 points")
 ---------------------------------------------------------------------------------------------
 The bank oversamples the surface, ``bank_size = BANK_OVERSAMPLE * n_points`` by default, and every call draws a
-fresh uniform subset of N of the M posed bank points (without replacement, per cloud) from the caller's
-``torch.Generator``, on the device the end effector lives on. Human clouds are drawn from the mesh anew every frame
-(``mesh_sampling.sample_surface``); with a bank of exactly N points every robot frame would show the same surface
-points, so a robot start/goal pair that did not move would have a Chamfer distance of exactly 0 where a human pair
-has the sampling floor. With M = kN the floor is about (1 - 1/k) of an independent resample's (the two subsets
-share a fraction 1/k of their points): 0.75 at k = 4.
+fresh subset of N of the M bank points per cloud from the caller's ``torch.Generator``, on the device the end
+effector lives on. Human clouds are drawn from the mesh anew every frame (``mesh_sampling.sample_surface``); with a
+bank of exactly N points every robot frame would show the same surface points, so a robot start/goal pair that did
+not move would have a Chamfer distance of exactly 0 where a human pair has the sampling floor. With M = kN two
+draws share a fraction 1/k of their points, so the floor is about (1 - 1/k) of an independent resample's: 0.75 at
+k = 4.
 
 Why the subset is area-uniform: the bank gives link l N_l ∝ A_l points (largest remainder, eq. 17) and samples them
-area-uniformly within the link (faces by area, uniform inside a face), so every bank point stands for about the same
-area A / M; a uniform draw from the bank then lands on link l with probability N_l / M ≈ A_l / A and, given the
-link, on an area-uniform point of it. The per-link counts of a cloud are multivariate hypergeometric, mean
-N N_l / M and variance N p (1 - p) (M - N) / (M - 1), inside the binomial N p (1 - p) of an independent
-area-weighted sample (tests/geometry/test_end_effector.py checks both). ``bank_size == n_points`` stays available as
-the deterministic special case (the whole bank, in bank order, every time).
+area-uniformly within the link (faces by area, uniform inside a face), in the random order of independent draws,
+so every bank point stands for about the same area A / M.
+
+The per-frame draw (M = kN, the default): *stratified*. The bank, in its order (grouped by link), is cut into N
+strata of k consecutive points, and each cloud takes one point of each stratum, uniformly and independently
+(``stratified_indices``: two random bits per point at k = 4). Every bank point is in a cloud with probability
+exactly 1/k, as in a uniform subset; a stratum inside link l gives that link exactly one point, so a cloud's
+per-link count is N_l / k (eq. 17's area allocation at N) up to the few strata that straddle a link boundary
+(each adds one point to one of its two links, with probabilities in proportion to its points in each) — where a
+uniform subset's counts are multivariate hypergeometric (variance N p (1 - p) (M - N) / (M - 1)). Given its link,
+a drawn point is one of k independent area-uniform samples of that link chosen at random: area-uniform.
+tests/geometry/test_end_effector.py checks the inclusion frequencies (chi-square), the counts and the
+distribution against trimesh samples. Only the N drawn points are posed (``pose_bank_points``: one
+(B, n_l, 3) @ (B, 3, 3) product per link), not the M: drawing keys for all M and posing them was most of a
+cloud's cost (``bench/geometry.py``). An M that is not a multiple of N falls back to a uniform subset without
+replacement of the posed bank (``mesh_sampling.resample``); ``bank_size == n_points`` stays available as the
+deterministic special case (the whole bank, in bank order, every time).
 
 Conventions
 -----------
@@ -514,6 +525,102 @@ def _build_chain(bodies: list[_Body]):
     return chain, frame_idx, list(chain.get_joint_parameter_names())
 
 
+class _Kinematics:
+    """Batched FK over the frames of :func:`_build_chain`, for ``link_transforms``: each frame's local transform is
+    ``static @ joint motion`` (pytorch-kinematics' convention), its world transform its parent's times that, and
+    everything is kept as (..., B) coordinate planes so that each step is a few element-wise operations over the
+    batch (a (B, 4, 4) matmul per frame is dominated by the per-matrix cost of tiny products on a CPU).
+
+    A revolute joint's local rotation ``S_R Rot(a, θ) = S_R + sin θ (S_R K) + (1 - cos θ) (S_R K²)`` (Rodrigues,
+    K the axis' cross-product matrix) is one affine combination of three constant matrices for every frame at once;
+    a prismatic joint's translation ``S_t + d S_R a``. Frames are composed level by level of the tree. Differentiable
+    in q (plain autograd). Checked against pytorch-kinematics' ``Chain`` and MuJoCo's ``mj_kinematics``
+    (tests/geometry/test_end_effector.py)."""
+
+    def __init__(self, chain, joint_names: list[str], select: list[int]) -> None:
+        F = chain._num_frames if hasattr(chain, "_num_frames") else len(chain.idx_to_frame)
+        parents, depth = [-1] * F, [0] * F
+        for f in range(F):
+            path = chain.parents_indices[f]
+            parents[f] = int(path[-2]) if len(path) > 1 else -1
+            depth[f] = len(path) - 1
+        names = chain.get_joint_parameter_names()
+        A = torch.zeros(F, 3, 3, dtype=torch.float64)
+        Bk, Ck, D = torch.zeros_like(A), torch.zeros_like(A), torch.zeros(F, 3, dtype=torch.float64)
+        St = torch.zeros(F, 3, dtype=torch.float64)
+        col = torch.zeros(F, dtype=torch.long)
+        kind = torch.zeros(F, dtype=torch.long)  # 0 fixed, 1 revolute, 2 prismatic
+        for f in range(F):
+            frame = chain.find_frame(chain.idx_to_frame[f])
+            S = torch.eye(4, dtype=torch.float64)
+            if frame.link.offset is not None:
+                S = S @ frame.link.offset.get_matrix()[0].double()
+            if frame.joint.offset is not None:
+                S = S @ frame.joint.offset.get_matrix()[0].double()
+            A[f], St[f] = S[:3, :3], S[:3, 3]
+            jt = frame.joint.joint_type
+            if jt in ("revolute", "prismatic"):
+                a = frame.joint.axis.double().reshape(3)
+                a = a / torch.linalg.vector_norm(a)
+                col[f] = joint_names.index(frame.joint.name)
+                if jt == "revolute":
+                    K = torch.tensor([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]], dtype=torch.float64)
+                    kind[f], Bk[f], Ck[f] = 1, A[f] @ K, A[f] @ K @ K
+                else:
+                    kind[f], D[f] = 2, A[f] @ a
+        assert all(names.count(n) == 1 for n in names)
+        self.F, self.select = F, torch.tensor(select, dtype=torch.long)
+        levels: dict[int, list[int]] = {}
+        for f in range(F):
+            levels.setdefault(depth[f], []).append(f)
+        self.levels = [(torch.tensor(fs), torch.tensor([parents[f] for f in fs])) for d, fs in sorted(levels.items())]
+        self.roots = self.levels[0][0]
+        self.A, self.Bk, self.Ck, self.St, self.D = A, Bk, Ck, St, D
+        self._masters = {"A": A, "Bk": Bk, "Ck": Ck, "St": St, "D": D}  # float64: every dtype is converted from them
+        self.col, self.kind = col, kind
+
+    def to(self, device, dtype) -> _Kinematics:
+        new = copy.copy(self)
+        for k, v in self._masters.items():
+            setattr(new, k, v.to(device=device, dtype=dtype))
+        for k in ("col", "kind", "select", "roots"):
+            setattr(new, k, getattr(self, k).to(device))
+        new.levels = [(f.to(device), p.to(device)) for f, p in self.levels]
+        return new
+
+    def __call__(self, dq: torch.Tensor) -> torch.Tensor:
+        """(B, J) joint values minus their reference -> (B, len(select), 4, 4) transforms of the selected frames."""
+        B = dq.shape[0]
+        x = dq.T[self.col]  # (F, B): each frame's joint value (a fixed frame's is ignored)
+        rev, pris = (self.kind == 1)[:, None], (self.kind == 2)[:, None]
+        s = torch.where(rev, torch.sin(x), torch.zeros_like(x))
+        c1 = torch.where(rev, 1.0 - torch.cos(x), torch.zeros_like(x))
+        d = torch.where(pris, x, torch.zeros_like(x))
+        R_loc = self.A[..., None] + self.Bk[..., None] * s[:, None, None] + self.Ck[..., None] * c1[:, None, None]
+        t_loc = self.St[..., None] + self.D[..., None] * d[:, None]  # (F, 3, B)
+        R_w, t_w = [None] * self.F, [None] * self.F
+        Rw = {}
+        for fs, ps in self.levels:
+            if ps[0] < 0:
+                Rl, tl = R_loc[fs], t_loc[fs]
+            else:
+                Rp = torch.stack([Rw[int(p)][0] for p in ps])  # (n, 3, 3, B)
+                tp = torch.stack([Rw[int(p)][1] for p in ps])  # (n, 3, B)
+                Rf, tf = R_loc[fs], t_loc[fs]
+                Rl = (Rp[:, :, 0, None] * Rf[:, None, 0] + Rp[:, :, 1, None] * Rf[:, None, 1]
+                      + Rp[:, :, 2, None] * Rf[:, None, 2])
+                tl = tp + Rp[:, :, 0] * tf[:, None, 0] + Rp[:, :, 1] * tf[:, None, 1] + Rp[:, :, 2] * tf[:, None, 2]
+            for i, f in enumerate(fs.tolist()):
+                Rw[f] = (Rl[i], tl[i])
+        sel = self.select.tolist()
+        R = torch.stack([Rw[f][0] for f in sel])  # (L, 3, 3, B)
+        t = torch.stack([Rw[f][1] for f in sel])  # (L, 3, B)
+        top = torch.cat([R, t[:, :, None]], dim=2)  # (L, 3, 4, B)
+        bottom = torch.zeros(len(sel), 1, 4, B, dtype=top.dtype, device=top.device)
+        bottom[:, 0, 3] = 1.0
+        return torch.cat([top, bottom], dim=1).permute(3, 0, 1, 2)
+
+
 # ----------------------------------------------------------------------------------------------------------------
 # Banks (eq. 17).
 
@@ -591,6 +698,7 @@ class EndEffector:
         self._chain = chain
         self._perm = torch.tensor([self.joint_names.index(n) for n in pk_order], dtype=torch.long)
         self._link_frames = torch.tensor([frame_idx[i] for i in link_ids], dtype=torch.long)
+        self._kin = _Kinematics(chain, self.joint_names, [frame_idx[i] for i in link_ids])
         self._ref = torch.tensor([by_name[n].ref for n in self.joint_names], dtype=torch.float64)
         self.joint_limits = torch.tensor([by_name[n].limits for n in self.joint_names],
                                          dtype=torch.float64).reshape(-1, 2)
@@ -703,6 +811,7 @@ class EndEffector:
 
     def _to(self, device: torch.device, dtype: torch.dtype) -> None:
         self._chain = self._chain.to(dtype=dtype, device=device)
+        self._kin = self._kin.to(device, dtype)
         self._perm = self._perm.to(device)
         self._link_frames = self._link_frames.to(device)
         self._ref = self._ref.to(device=device, dtype=dtype)
@@ -803,8 +912,11 @@ class EndEffector:
             (B, L, 4, 4) homogeneous transforms, ``p_root = T[b, l] @ [p_link, 1]``, in ``self.dtype`` on
             ``self.device``; differentiable in ``q``.
         """
-        q = self._check_q(q)
-        th = (q - self._ref)[:, self._perm]  # pytorch-kinematics' own joint order
+        return self._kin(self._check_q(q) - self._ref)
+
+    def _link_transforms_pk(self, q: torch.Tensor) -> torch.Tensor:
+        """``link_transforms`` by pytorch-kinematics' ``Chain`` (the reference the tests hold the fast FK to)."""
+        th = (self._check_q(q) - self._ref)[:, self._perm]  # pytorch-kinematics' own joint order
         T = self._chain.forward_kinematics_tensor(th)  # (frames, B, 4, 4)
         return T[self._link_frames].transpose(0, 1)
 
@@ -829,9 +941,12 @@ class EndEffector:
                     return_links: bool = False, transforms: torch.Tensor | None = None) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
         """Eq. 18-19: move the banks by FK and resample the union to ``n_points`` (App. A-b).
 
-        Every cloud (row of ``q``) is its own uniform subset of ``n_points`` of the ``bank_size`` posed bank points,
-        without replacement, drawn on ``self.device`` — so two frames with the same joints show different points of
-        the same area-uniform distribution (module docstring), as human clouds resampled from their mesh do.
+        Every cloud (row of ``q``) is its own subset of ``n_points`` of the ``bank_size`` bank points, drawn on
+        ``self.device``, so two frames with the same joints show different points of the same area-uniform
+        distribution (module docstring), as human clouds resampled from their mesh do. When ``bank_size`` is a
+        multiple k of ``n_points`` (the default k = 4) the subset is *stratified*: one point drawn uniformly from
+        each of the N strata of k consecutive bank points, and only the N drawn points are posed (module
+        docstring: "The per-frame draw"); otherwise a uniform subset without replacement of the posed bank.
 
         Args:
             q: (B, J) float, joint positions in ``joint_names`` order.
@@ -843,19 +958,111 @@ class EndEffector:
 
         Returns:
             (B, n_points, 3) root-frame points in ``self.dtype``, differentiable in ``q``; with ``return_links`` also
-            (B, n_points) int64 link ids.
+            (B, n_points) int64 link ids. A stratified cloud is in stratum order (grouped by link).
         """
         from gala_exp.geometry.mesh_sampling import resample
 
-        pts = self.posed_bank(q, transforms)
         if self.bank_size == self.n_points:
+            pts = self.posed_bank(q, transforms)
             if return_links:
                 return pts, self.bank_links.expand(pts.shape[0], -1)
             return pts
-        out, idx = resample(pts, self.n_points, method="random", generator=generator, return_indices=True)
+        if self.bank_size % self.n_points:
+            pts = self.posed_bank(q, transforms)
+            out, idx = resample(pts, self.n_points, method="random", generator=generator, return_indices=True)
+        else:
+            T = self.link_transforms(q) if transforms is None else transforms
+            idx = self.stratified_indices(T.shape[0], generator)
+            out = self.pose_bank_points(T, idx)
         if return_links:
             return out, self.bank_links[idx]
         return out
+
+    def stratified_indices(self, batch: int, generator: torch.Generator | None = None) -> torch.Tensor:
+        """(batch, N) int64 bank indices: for each cloud and stratum s (bank points k s .. k s + k - 1, k =
+        bank_size / n_points), one drawn uniformly and independently. Every bank point is in a cloud with
+        probability exactly 1/k, as in a uniform subset; two points of one stratum never are together."""
+        if self.bank_size % self.n_points:
+            raise ValueError(f"bank_size {self.bank_size} is not a multiple of n_points {self.n_points}")
+        k, n = self.bank_size // self.n_points, self.n_points
+        base = torch.arange(0, self.bank_size, k, device=self.device)
+        if k & (k - 1) == 0 and k <= 2 ** 16:  # a power of two: b-bit fields of 32-bit draws, 32 / b per draw
+            bits = k.bit_length() - 1
+            per = 32 // bits if bits else 1
+            if bits == 0:
+                return base.expand(batch, n).clone()
+            words = torch.randint(0, 2 ** 32, (batch, -(-n // per)), generator=generator, device=self.device,
+                                  dtype=torch.int64)
+            shifts = torch.arange(0, per * bits, bits, device=self.device)
+            r = ((words[..., None] >> shifts) & (k - 1)).reshape(batch, -1)[:, :n]
+        else:
+            r = torch.randint(0, k, (batch, n), generator=generator, device=self.device)
+        return base + r
+
+    def pose_bank_points(self, transforms: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        """Eq. 18 for chosen bank points only: (B, n, 3) root-frame positions of bank points ``idx`` (B, n) under
+        ``transforms`` (B, L, 4, 4). The columns of ``idx`` must keep to the stratum layout of
+        :meth:`stratified_indices` (column s within stratum s): the columns of the strata inside link l are posed
+        with link l's transform, coordinate by coordinate over (B, n_l) planes (x_j = sum_c R_jc p_c + t_j: a
+        (B, n_l, 3) @ (B, 3, 3) bmm is ~2x slower on a CPU, its matrices are too small); the few strata across a
+        link boundary with their own points' links, gathered."""
+        plan = self._stratum_plan()
+        B, n = idx.shape
+        R, t = transforms[..., :3, :3], transforms[..., :3, 3]
+        bank_t = self._bank_points_t()  # (3, M)
+        P = torch.index_select(bank_t, 1, idx.reshape(-1)).view(3, B, n)  # coordinate planes of the drawn points
+        grad = torch.is_grad_enabled() and transforms.requires_grad
+        out = None if grad else torch.empty(3, B, n, dtype=P.dtype, device=P.device)
+        planes = []
+        for kind, a, b, link in plan:
+            if kind == "link":
+                Rl, tl, p = R[:, link], t[:, link], P[:, :, a:b]
+                if grad:  # out of place, for autograd
+                    planes.append(torch.stack([p[0] * Rl[:, j, 0:1] + p[1] * Rl[:, j, 1:2] + p[2] * Rl[:, j, 2:3]
+                                               + tl[:, j:j + 1] for j in range(3)]))
+                    continue
+                for j in range(3):  # in place into the output planes: no temporaries of (B, n_l)
+                    o = out[j, :, a:b]
+                    torch.mul(p[0], Rl[:, j, 0:1], out=o)
+                    o.addcmul_(p[1], Rl[:, j, 1:2]).addcmul_(p[2], Rl[:, j, 2:3]).add_(tl[:, j:j + 1])
+            else:  # strata across a link boundary: each point's own link
+                lk = self.bank_links[idx[:, a:b]]  # (B, m)
+                rows = torch.arange(B, device=idx.device)[:, None]
+                x = (R[rows, lk] @ P[:, :, a:b].permute(1, 2, 0)[..., None]).squeeze(-1) + t[rows, lk]
+                if grad:
+                    planes.append(x.permute(2, 0, 1))
+                else:
+                    out[:, :, a:b] = x.permute(2, 0, 1)
+        if grad:
+            out = torch.cat(planes, dim=2) if len(planes) > 1 else planes[0]
+        return out.permute(1, 2, 0).contiguous()
+
+    def _bank_points_t(self) -> torch.Tensor:
+        """(3, M) the bank's coordinates as rows (cached per bank tensor: ``to`` and ``with_bank`` make new ones)."""
+        cached = getattr(self, "_bank_t_cache", None)
+        if cached is None or cached[0] is not self.bank_points:
+            cached = (self.bank_points, self.bank_points.t().contiguous())
+            self._bank_t_cache = cached
+        return cached[1]
+
+    def _stratum_plan(self) -> list[tuple[str, int, int, int]]:
+        """Runs of strata (columns a..b of a stratified draw): ("link", a, b, l) for strata inside link l,
+        ("mixed", a, b, -1) for strata across a link boundary. Cached per (n_points, bank_size)."""
+        key = (self.n_points, self.bank_size)
+        cached = getattr(self, "_plan_cache", None)
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        k = self.bank_size // self.n_points
+        links = self.bank_links.cpu().numpy()
+        first, last = links[0::k], links[k - 1::k]
+        label = np.where(first == last, first, -1)
+        plan, a = [], 0
+        for s in range(1, len(label) + 1):
+            if s == len(label) or label[s] != label[a]:
+                plan.append(("link" if label[a] >= 0 else "mixed", a, s, int(label[a])))
+                a = s
+        self._plan_cache = (key, plan)
+        return plan
 
 
 def _sample_link(mesh, count: int, rng: np.random.Generator) -> np.ndarray:
