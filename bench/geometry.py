@@ -6,7 +6,8 @@
 1. human hand clouds: canonicalize + area-weighted sampling of 1,000 frames of a 778-vertex / 1538-face mesh with
    21 keypoints, batched, vs per frame numpy canonicalisation + ``trimesh.sample.sample_surface`` (goal >= 5x).
 2. chamfer: forward + backward at B=64, N=M=1024, chunked ``chamfer_distance`` vs dense ``torch.cdist``; time and
-   peak memory (the analytic size of the largest intermediate, and the max-RSS growth of a fresh subprocess).
+   peak memory (the analytic size of the largest intermediate, and the max-RSS growth of a fresh subprocess); and
+   against one ``bmm`` of (B, N, 3) x (B, 3, M), the FLOPs of its pairwise terms.
 3. robot end-effector clouds: batched ``EndEffector.point_cloud`` for 1,000 configurations vs (a) per frame FK +
    trimesh sampling of every posed link (the naive path), (b) the same pytorch-kinematics FK one frame at a time,
    (c) MuJoCo's mj_kinematics one frame at a time with the whole bank posed and N drawn, (d) the careful per-frame
@@ -188,6 +189,9 @@ def chamfer_worker(method: str, B: int, N: int, repeats: int, threads: int) -> N
     torch.randn(8, 8) @ torch.randn(8, 8)  # load kernels before the baseline
 
     def step():
+        if method == "bmm":  # the arithmetic floor: one (B, N, 3) @ (B, 3, M) product, the pairwise terms' FLOPs
+            with torch.no_grad():
+                return float(torch.bmm(a, b.transpose(1, 2)).view(-1)[0])
         if method == "chunked":
             loss = chamfer_distance(a, b)
         else:
@@ -233,6 +237,12 @@ def bench_chamfer(B: int, N: int, repeats: int, chunk: int = 256) -> dict:
             out[f"{method}_{threads}t"] = r = json.loads(proc.stdout.strip().splitlines()[-1])
         assert abs(r["value"] - out[f"chunked_{threads}t"]["value"]) < 1e-4 * abs(r["value"])
         out[f"speedup_{threads}t"] = out[f"cdist_{threads}t"]["seconds"] / out[f"chunked_{threads}t"]["seconds"]
+        proc = subprocess.run(
+            [sys.executable, __file__, "--_chamfer-worker", "bmm", str(B), str(N), str(repeats), str(threads)],
+            capture_output=True, text=True, check=True,
+        )
+        out[f"bmm_{threads}t"] = json.loads(proc.stdout.strip().splitlines()[-1])
+        out[f"vs_bmm_{threads}t"] = out[f"chunked_{threads}t"]["seconds"] / out[f"bmm_{threads}t"]["seconds"]
     out["threads"] = thread_counts
     # Memory does not depend on the thread count; report the single-thread processes.
     out["rss_ratio"] = out["cdist_1t"]["rss_delta_bytes"] / max(out["chunked_1t"]["rss_delta_bytes"], 1)
@@ -476,6 +486,9 @@ def main() -> None:
             (f"chamfer, {threads} thread(s): chunked (chunk {ch['chunk_size']})", f"{c['seconds'] * 1e3:.0f} ms",
              f"largest block <= {ch['analytic_peak_block_bytes']['chunked'] / 2**20:.0f} MiB, "
              f"peak RSS +{c['rss_delta_bytes'] / 2**20:.0f} MiB; {ch[f'speedup_{threads}t']:.1f}x faster"),
+            (f"chamfer, {threads} thread(s): one bmm of its pairwise FLOPs (forward)",
+             f"{ch[f'bmm_{threads}t']['seconds'] * 1e3:.0f} ms",
+             f"the chunked forward + backward is {ch[f'vs_bmm_{threads}t']:.1f}x it (goal <= 3x)"),
         ]
     rows.append(("chamfer: peak RSS growth, cdist / chunked", f"{ch['rss_ratio']:.1f}x", ""))
     if "skipped" in robot:

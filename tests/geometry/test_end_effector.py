@@ -214,6 +214,22 @@ def test_link_transforms_match_mujoco(boxes, boxes_model):
     np.testing.assert_allclose(ours, ref, rtol=0, atol=1e-5)
 
 
+RIGID_MJCF = """<mujoco><worldbody><body name="base"><geom type="box" size="0.02 0.03 0.04"/>
+<body name="tip" pos="0 0 0.1" euler="0.3 0 0"><geom type="sphere" size="0.02"/></body></body></worldbody></mujoco>"""
+
+
+def test_fast_fk_of_a_tree_without_joints():
+    """A rigid end effector (no joint below the root): q is (B, 0); its links stay where the model puts them."""
+    ee = EndEffector.from_mjcf(RIGID_MJCF)
+    q = torch.zeros(3, 0)
+    T = ee.link_transforms(q)
+    torch.testing.assert_close(T, ee._link_transforms_pk(q), rtol=0, atol=1e-6)
+    model = mujoco.MjModel.from_xml_string(RIGID_MJCF)
+    ref = mujoco_relative_poses(model, np.zeros((3, 0)), [], "base", ee.link_names)
+    np.testing.assert_allclose(T.double().numpy(), ref, rtol=0, atol=1e-6)
+    assert ee.point_cloud(q).shape == (3, 1024, 3)
+
+
 @pytest.mark.parametrize("which", ["boxes", "primitives", "gr1_right", "inspire/left", "robotiq_2f85/right"])
 def test_fast_fk_equals_pytorch_kinematics_and_its_gradient(which, boxes):
     """link_transforms (the coordinate-plane FK) against pytorch-kinematics' Chain on the same tree, in float64 (the

@@ -6,13 +6,14 @@ Nothing here is specific to one robot: a model file (or text) goes in, a batched
 
 ::
 
-    model (MJCF | URDF) ──parse──> kinematic tree ──> pytorch_kinematics.Chain      (FK, analytic backward)
+    model (MJCF | URDF) ──parse──> kinematic tree ──> pytorch_kinematics.Chain ──> _Kinematics (batched FK)
                           └──────> link geometry (meshes + primitives, one merged trimesh per link)
                                       └─ sample once (eq. 17): bank_points (M, 3) in link frames,
                                          bank_links (M,), N_l ∝ link area, Σ N_l = bank_size (default 4N)
 
-    q (B, J) ──FK──> link_transforms (B, L, 4, 4) ──per link──> T·s̄ (eq. 18)
-             ──union over links (eq. 19)──> posed_bank (B, M, 3) ──resample N per frame──> (B, N, 3), root frame
+    q (B, J) ──FK──> link_transforms (B, L, 4, 4) ─┐
+    stratified_indices (B, N): one bank point of each stratum ──> pose_bank_points: T·s̄ of the drawn points only
+             (eq. 18; their union over links, eq. 19, resampled to N) ──> (B, N, 3), root frame
 
 Banks and the per-frame resample (App. A-b: "resample the resulting set to N = 1024 points")
 ---------------------------------------------------------------------------------------------
@@ -69,8 +70,9 @@ Conventions
 Why the kinematic tree is built here rather than by ``pytorch_kinematics.build_chain_from_mjcf/urdf``: the MJCF
 builder of pytorch-kinematics 0.10 rotates a hinge about the body origin, ignoring the joint's ``pos`` (MuJoCo
 rotates about ``pos``), and refuses bodies with several joints; building both formats' trees from one neutral
-description keeps one code path. pytorch-kinematics' ``Chain`` still does the batched FK and its analytic backward.
-The tests check the result against MuJoCo's own ``mj_kinematics``.
+description keeps one code path. The FK runs over the ``Chain``'s frames in :class:`_Kinematics` (coordinate
+planes, 4-5x faster than ``Chain.forward_kinematics_tensor`` on a CPU, ``bench/geometry.py``); the tests hold it to
+the ``Chain`` (values and gradients) and to MuJoCo's own ``mj_kinematics``.
 """
 
 from __future__ import annotations
@@ -569,12 +571,12 @@ class _Kinematics:
                 else:
                     kind[f], D[f] = 2, A[f] @ a
         assert all(names.count(n) == 1 for n in names)
-        self.F, self.select = F, torch.tensor(select, dtype=torch.long)
+        self.F, self.select, self._select_list = F, torch.tensor(select, dtype=torch.long), list(select)
         levels: dict[int, list[int]] = {}
         for f in range(F):
             levels.setdefault(depth[f], []).append(f)
-        self.levels = [(torch.tensor(fs), torch.tensor([parents[f] for f in fs])) for d, fs in sorted(levels.items())]
-        self.roots = self.levels[0][0]
+        # per depth: the frames (as an index tensor, for the local transforms) and their parents (python ints)
+        self.levels = [(torch.tensor(fs), fs, [parents[f] for f in fs]) for d, fs in sorted(levels.items())]
         self.A, self.Bk, self.Ck, self.St, self.D = A, Bk, Ck, St, D
         self._masters = {"A": A, "Bk": Bk, "Ck": Ck, "St": St, "D": D}  # float64: every dtype is converted from them
         self.col, self.kind = col, kind
@@ -583,36 +585,36 @@ class _Kinematics:
         new = copy.copy(self)
         for k, v in self._masters.items():
             setattr(new, k, v.to(device=device, dtype=dtype))
-        for k in ("col", "kind", "select", "roots"):
+        for k in ("col", "kind", "select"):
             setattr(new, k, getattr(self, k).to(device))
-        new.levels = [(f.to(device), p.to(device)) for f, p in self.levels]
+        new.levels = [(f.to(device), fs, ps) for f, fs, ps in self.levels]
         return new
 
     def __call__(self, dq: torch.Tensor) -> torch.Tensor:
         """(B, J) joint values minus their reference -> (B, len(select), 4, 4) transforms of the selected frames."""
         B = dq.shape[0]
-        x = dq.T[self.col]  # (F, B): each frame's joint value (a fixed frame's is ignored)
+        # (F, B): each frame's joint value (a fixed frame's is ignored; a tree without joints has none)
+        x = dq.T[self.col] if dq.shape[1] else dq.new_zeros(self.F, B)
         rev, pris = (self.kind == 1)[:, None], (self.kind == 2)[:, None]
         s = torch.where(rev, torch.sin(x), torch.zeros_like(x))
         c1 = torch.where(rev, 1.0 - torch.cos(x), torch.zeros_like(x))
         d = torch.where(pris, x, torch.zeros_like(x))
         R_loc = self.A[..., None] + self.Bk[..., None] * s[:, None, None] + self.Ck[..., None] * c1[:, None, None]
         t_loc = self.St[..., None] + self.D[..., None] * d[:, None]  # (F, 3, B)
-        R_w, t_w = [None] * self.F, [None] * self.F
-        Rw = {}
-        for fs, ps in self.levels:
-            if ps[0] < 0:
-                Rl, tl = R_loc[fs], t_loc[fs]
+        Rw: dict[int, tuple[torch.Tensor, torch.Tensor]] = {}  # frame -> world (3, 3, B), (3, B)
+        for index, fs, ps in self.levels:
+            Rf, tf = R_loc[index], t_loc[index]
+            if ps[0] < 0:  # the root level: world = local
+                Rl, tl = Rf, tf
             else:
-                Rp = torch.stack([Rw[int(p)][0] for p in ps])  # (n, 3, 3, B)
-                tp = torch.stack([Rw[int(p)][1] for p in ps])  # (n, 3, B)
-                Rf, tf = R_loc[fs], t_loc[fs]
+                Rp = torch.stack([Rw[p][0] for p in ps])  # (n, 3, 3, B)
+                tp = torch.stack([Rw[p][1] for p in ps])  # (n, 3, B)
                 Rl = (Rp[:, :, 0, None] * Rf[:, None, 0] + Rp[:, :, 1, None] * Rf[:, None, 1]
                       + Rp[:, :, 2, None] * Rf[:, None, 2])
                 tl = tp + Rp[:, :, 0] * tf[:, None, 0] + Rp[:, :, 1] * tf[:, None, 1] + Rp[:, :, 2] * tf[:, None, 2]
-            for i, f in enumerate(fs.tolist()):
+            for i, f in enumerate(fs):
                 Rw[f] = (Rl[i], tl[i])
-        sel = self.select.tolist()
+        sel = self._select_list
         R = torch.stack([Rw[f][0] for f in sel])  # (L, 3, 3, B)
         t = torch.stack([Rw[f][1] for f in sel])  # (L, 3, B)
         top = torch.cat([R, t[:, :, None]], dim=2)  # (L, 3, 4, B)
