@@ -11,8 +11,9 @@
 3. robot end-effector clouds: batched ``EndEffector.point_cloud`` for 1,000 configurations vs (a) per frame FK +
    trimesh sampling of every posed link (the naive path), (b) the same pytorch-kinematics FK one frame at a time,
    (c) MuJoCo's mj_kinematics one frame at a time with the whole bank posed and N drawn, (d) the careful per-frame
-   path: MuJoCo's kinematics, the same stratified draw, only the N drawn points posed; and (e) the batched path as
-   it was (all M bank points posed, a top-k over M uniform keys) — single-core frames/s, the FK's share. Skipped
+   path: MuJoCo's kinematics, the same stratified draw, only the N drawn points posed; the batched path with
+   ``draw="stratified"`` and (e) with the default ``draw="uniform"`` (all M bank points posed, a top-k over M
+   uniform keys) — single-core frames/s, the FK's share. Skipped
    with a message when ``gala_exp.embodiments`` is not available.
 
 Prints a table and writes bench/results/geometry.json.
@@ -296,7 +297,7 @@ def bench_robot(frames: int, repeats: int, embodiment: str = "gr1_fourier", side
 
     def batched():
         with torch.no_grad():
-            return ee.point_cloud(q, generator=torch.Generator().manual_seed(0))
+            return ee.point_cloud(q, generator=torch.Generator().manual_seed(0), draw="stratified")
 
     # The fair baselines a user would write: per-frame forward kinematics posing the *same* bank (no mesh
     # sampling per frame), (a) the same pytorch-kinematics code one frame at a time, (b) MuJoCo's own
@@ -327,11 +328,10 @@ def bench_robot(frames: int, repeats: int, embodiment: str = "gr1_fourier", side
         return [draw_pose(q[i].numpy().astype(np.float64), rng) for i in range(frames)]
 
     def batched_before():
-        """The batched path before: pose all M bank points, then a uniform subset by top-k of M uniform keys."""
-        from gala_exp.geometry.mesh_sampling import resample
-
+        """The default draw (the zoo entries' stream): pose all M bank points, then a uniform subset (top-k of M
+        uniform keys)."""
         with torch.no_grad():
-            return resample(ee.posed_bank(q), N_POINTS, generator=torch.Generator().manual_seed(0))
+            return ee.point_cloud(q, generator=torch.Generator().manual_seed(0), draw="uniform")
 
     cloud = batched()
     assert tuple(cloud.shape) == (frames, N_POINTS, 3), cloud.shape
@@ -503,15 +503,15 @@ def main() -> None:
              f"{robot['per_frame_fk_mujoco_whole_bank_frames_per_s']:.0f} frames/s", ""),
             ("robot: per frame, MuJoCo FK, the same draw, only N posed",
              f"{robot['per_frame_fk_mujoco_frames_per_s']:.0f} frames/s", "the careful baseline"),
-            ("robot: batched, before (all M posed, top-k of M keys), 1 core",
+            ("robot: batched, draw='uniform' (the default: all M posed, top-k of M keys), 1 core",
              f"{robot['batched_before_1core_frames_per_s']:.0f} frames/s", ""),
-            ("robot: batched point_cloud, 1 core", f"{robot['batched_1core_frames_per_s']:.0f} frames/s",
+            ("robot: batched, draw='stratified', 1 core", f"{robot['batched_1core_frames_per_s']:.0f} frames/s",
              f"{robot['speedup_1core']:.1f}x vs naive (goal >= 50x); "
              f"{robot['speedup_1core_vs_per_frame_fk_torch']:.1f}x vs per-frame FK torch, "
              f"{robot['speedup_1core_vs_per_frame_fk_mujoco']:.1f}x vs the careful per-frame path, "
-             f"{robot['speedup_1core_vs_batched_before']:.1f}x vs before; FK "
+             f"{robot['speedup_1core_vs_batched_before']:.1f}x vs uniform; FK "
              f"{robot['fk_1core_us_per_frame']:.1f} us of {1e6 / robot['batched_1core_frames_per_s']:.1f} us a frame"),
-            (f"robot: batched point_cloud, {robot['torch_threads']} threads",
+            (f"robot: batched, draw='stratified', {robot['torch_threads']} threads",
              f"{robot['batched_frames_per_s']:.0f} frames/s", f"{robot['speedup']:.1f}x"),
         ]
     w = max(len(r[0]) for r in rows)

@@ -38,6 +38,8 @@ num_points: 256            # points per hand cloud, as the embedded stage-1 toke
 bank_oversample: 4         # robot banks: 4 x num_points points, N_l ∝ link area (eq. 17); each frame resamples
                            # num_points of them (App. A-b "resample the resulting set"), as human clouds are
                            # resampled from the mesh each frame; 1 = the deterministic bank == N special case
+robot_draw: uniform        # how a frame draws its num_points of the bank: uniform (the zoo entries' stream) |
+                           # stratified (one of each bank_oversample consecutive points; 7x faster, bench/geometry.py)
 native_dim: 12             # padded native joint vector per hand (gr1: 6 actuated values)
 num_keypoints: 11          # hand keypoints per hand (wrist, 5 MCP-level joints, 5 fingertips): METIS input
 state_dim: 29              # left_arm 7 + left_hand 6 + right_arm 7 + right_hand 6 + waist 3

@@ -258,9 +258,11 @@ def test_reads_the_dataset_lerobot_wrote(reference):
 
 
 # ------------------------------------------------------------------------------------------------------ robots
-@pytest.mark.parametrize(("n_points", "oversample"), [(256, 4), (1024, 4), (1024, 1)])
-def test_robot_clouds_equal_end_effector_point_cloud(corpus, n_points, oversample):
-    d = make_dm(corpus, names=("gr1", "droid", "inspire"), num_points=n_points, bank_oversample=oversample)
+@pytest.mark.parametrize(("n_points", "oversample", "draw"), [(256, 4, "uniform"), (1024, 4, "uniform"),
+                                                              (1024, 1, "uniform"), (256, 4, "stratified")])
+def test_robot_clouds_equal_end_effector_point_cloud(corpus, n_points, oversample, draw):
+    d = make_dm(corpus, names=("gr1", "droid", "inspire"), num_points=n_points, bank_oversample=oversample,
+                robot_draw=draw)
     raw = raw_batches(d, n=1)[0]
     b = d.make_geometry(clone(raw), train=False)
     names = d.source_names
@@ -283,6 +285,8 @@ def test_robot_clouds_equal_end_effector_point_cloud(corpus, n_points, oversampl
                     dist = cdist(got, ref)
                     assert dist.min(dim=1).values.max() < 1e-5
                     assert torch.unique(dist.argmin(dim=1)).numel() == n_points  # without replacement
+                    if draw == "stratified":  # one point of each stratum of `oversample` bank points
+                        assert torch.equal(dist.argmin(dim=1).sort().values // oversample, torch.arange(n_points))
                 # the wrist slot is the root origin
                 assert torch.allclose(b["keypoints"][i, f, h, 0], torch.zeros(3), atol=1e-6)
             for side in {"left", "right"} - set(emb.state_to_joints(state)):
@@ -687,6 +691,8 @@ def test_construction_errors():
         GalaDataModule({"a": {"embodiment": "human_hand", "root": "/x"}}, num_embodiments=3)
     with pytest.raises(ValueError, match="bank_oversample"):
         GalaDataModule({"a": {"embodiment": "human_hand", "root": "/x"}}, bank_oversample=0)
+    with pytest.raises(ValueError, match="robot_draw"):
+        GalaDataModule({"a": {"embodiment": "human_hand", "root": "/x"}}, robot_draw="fps")
 
 
 # ------------------------------------------------------------------------------------------------------ configs

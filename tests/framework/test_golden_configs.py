@@ -39,6 +39,8 @@ NEW_KEYS: dict[str, str] = {
     "data.frame_cache_dir": "where the frame caches live",
     # the demonstrations stage 2 reads (data=sim_demos), undisturbed by default; stage2_dart points it elsewhere
     "paths.sim_demos": "where the embedded suite's demonstrations are read from",
+    # how a robot frame draws its N of the bank: uniform (the stream before, the default) or stratified
+    "data.robot_draw": "the robot clouds' per-frame draw, uniform as before by default",
 }
 # `_target_` strings (and any other string value) that moved: old -> new.
 TARGETS_MOVED: dict[str, str] = {

@@ -397,13 +397,14 @@ def test_to_returns_a_converted_copy(boxes):
                                boxes.point_cloud(q.float(), torch.Generator().manual_seed(0)), rtol=0, atol=1e-6)
 
 
-def test_point_cloud_is_differentiable_in_q(boxes):
+@pytest.mark.parametrize("draw", ["uniform", "stratified"])
+def test_point_cloud_is_differentiable_in_q(draw, boxes):
     e64 = boxes.to(dtype=torch.float64)
     q = torch.tensor(random_q(boxes, 2, seed=9), dtype=torch.float64, requires_grad=True)
     sub = torch.arange(0, 1024, 37)  # a few points keep the numerical Jacobian cheap
     # one fixed subset for every evaluation gradcheck makes (a fresh generator, same seed, each call)
-    assert torch.autograd.gradcheck(lambda x: e64.point_cloud(x, torch.Generator().manual_seed(0))[:, sub], (q,),
-                                    eps=1e-6, atol=1e-6)
+    assert torch.autograd.gradcheck(
+        lambda x: e64.point_cloud(x, torch.Generator().manual_seed(0), draw=draw)[:, sub], (q,), eps=1e-6, atol=1e-6)
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -443,14 +444,16 @@ def _gr1_right():
     return embodiments.get("gr1_fourier").end_effector("right")
 
 
+@pytest.mark.parametrize("draw", ["uniform", "stratified"])
 @pytest.mark.parametrize("which", ["boxes", "gr1_right"])
-def test_same_joints_give_different_points_of_the_same_distribution(which, boxes):
+def test_same_joints_give_different_points_of_the_same_distribution(which, draw, boxes):
     """(a) Two frames with the same joints show different points, drawn like an area-uniform sample of the posed
     surface: their Chamfer distance to a dense sampling of it matches that of independent trimesh samples of N."""
     ee = boxes if which == "boxes" else _gr1_right()
     N = ee.n_points
     q = random_q(ee, 1, seed=20)
-    frames = ee.point_cloud(torch.tensor(q, dtype=torch.float32).expand(6, -1), torch.Generator().manual_seed(0))
+    frames = ee.point_cloud(torch.tensor(q, dtype=torch.float32).expand(6, -1), torch.Generator().manual_seed(0),
+                            draw=draw)
     assert frames.shape == (6, N, 3)
     for i in range(1, 6):
         assert not torch.equal(frames[0], frames[i])
@@ -483,7 +486,32 @@ def _stratum_bounds(ee: EndEffector) -> tuple[np.ndarray, np.ndarray]:
 
 @pytest.mark.parametrize("which", ["boxes", "gr1_right"])
 def test_per_link_counts_follow_link_area(which, boxes):
-    """(b) The stratified draw gives link l exactly its strata inside it, plus at most one point per stratum across
+    """(b) Per-link counts of a resampled cloud are N A_l / A within a binomial tolerance (the hypergeometric draw
+    from an area-allocated bank is narrower than an independent area-weighted sample's binomial), and do change
+    from draw to draw: the cloud is resampled, not the fixed allocation."""
+    ee = boxes if which == "boxes" else _gr1_right()
+    N = ee.n_points
+    p = (ee.link_areas.double() / ee.link_areas.double().sum()).numpy()
+    q = torch.tensor(random_q(ee, 1, seed=21), dtype=torch.float32)
+    seen = []
+    for seed in range(5):
+        cloud = ee.point_cloud(q, torch.Generator().manual_seed(seed))
+        counts = np.bincount(_cloud_links(ee, q, cloud)[0].numpy(), minlength=ee.num_links)
+        assert counts.sum() == N
+        sigma = np.sqrt(N * p * (1 - p))
+        # 5 sigma, plus the largest-remainder rounding (< 1 bank seat, N / M points) and the one-point minimum
+        slack = 5 * sigma + 1 + N / ee.bank_size
+        assert np.all(np.abs(counts - N * p) <= slack), (seed, counts, N * p)
+        seen.append(tuple(counts))
+    assert len(set(seen)) > 1, seen
+    # return_links reports the same links
+    got, links = ee.point_cloud(q, torch.Generator().manual_seed(4), return_links=True)
+    assert torch.equal(got, cloud) and torch.equal(links, _cloud_links(ee, q, cloud))
+
+
+@pytest.mark.parametrize("which", ["boxes", "gr1_right"])
+def test_stratified_per_link_counts_follow_link_area(which, boxes):
+    """(b') The stratified draw gives link l exactly its strata inside it, plus at most one point per stratum across
     one of its boundaries; so its count is N A_l / A up to the rounding of eq. 17's allocation and those strata
     (a uniform subset's counts scatter by sqrt(N p (1 - p)) around it). The mean count over many clouds is exactly
     N N_l / M, the inclusion probability times the bank's count."""
@@ -493,14 +521,14 @@ def test_per_link_counts_follow_link_area(which, boxes):
     inside, straddle = _stratum_bounds(ee)
     q = torch.tensor(random_q(ee, 1, seed=21), dtype=torch.float32)
     for seed in range(5):
-        cloud = ee.point_cloud(q, torch.Generator().manual_seed(seed))
+        cloud = ee.point_cloud(q, torch.Generator().manual_seed(seed), draw="stratified")
         counts = np.bincount(_cloud_links(ee, q, cloud)[0].numpy(), minlength=ee.num_links)
         assert counts.sum() == N
         assert np.all((counts >= inside) & (counts <= inside + straddle)), (seed, counts, inside, straddle)
         # against the areas: the largest-remainder rounding (< 1 bank seat, N / M points) and the boundaries
         assert np.all(np.abs(counts - N * p) <= 1 + N / M + straddle), (seed, counts, N * p)
     # return_links reports the same links
-    got, links = ee.point_cloud(q, torch.Generator().manual_seed(4), return_links=True)
+    got, links = ee.point_cloud(q, torch.Generator().manual_seed(4), return_links=True, draw="stratified")
     assert torch.equal(got, cloud) and torch.equal(links, _cloud_links(ee, q, cloud))
     # the mean per-link count over 4,000 clouds: N N_l / M (each straddling stratum's link is a draw)
     many = ee.stratified_indices(4000, torch.Generator().manual_seed(9))
@@ -532,9 +560,9 @@ def test_stratified_draw_takes_each_bank_point_with_probability_one_in_k(seed):
 
 @pytest.mark.parametrize("which", ["boxes", "gr1_right"])
 def test_posing_the_drawn_points_equals_posing_the_bank_and_gathering(which, boxes):
-    """pose_bank_points (one product per link, the straddling strata by their own links) gives what posing the
-    whole bank and gathering the drawn points gives, on models with strata across link boundaries; an M that is
-    not a multiple of N falls back to a uniform subset of the posed bank."""
+    """pose_bank_points (link by link, the straddling strata by their own links) gives what posing the whole bank
+    and gathering the drawn points gives, on models with strata across link boundaries; point_cloud(draw=
+    "stratified") is exactly that; an M that is not a multiple of N, or an unknown draw, is refused."""
     ee = (boxes if which == "boxes" else _gr1_right()).to(dtype=torch.float64)
     inside, straddle = _stratum_bounds(ee)
     assert straddle.sum() > 0  # the case worth testing is present
@@ -542,15 +570,19 @@ def test_posing_the_drawn_points_equals_posing_the_bank_and_gathering(which, box
     idx = ee.stratified_indices(5, torch.Generator().manual_seed(0))
     want = torch.gather(ee.posed_bank(q), 1, idx[..., None].expand(-1, -1, 3))
     torch.testing.assert_close(ee.pose_bank_points(ee.link_transforms(q), idx), want, rtol=0, atol=1e-12)
-    odd = ee.with_bank(ee.n_points, 3 * ee.n_points + 1)
-    cloud = odd.point_cloud(q, torch.Generator().manual_seed(0))
-    d = torch.cdist(cloud, odd.posed_bank(q)).min(dim=-1).values
-    assert cloud.shape == (5, ee.n_points, 3) and float(d.max()) < 1e-6
+    cloud = ee.point_cloud(q, torch.Generator().manual_seed(0), draw="stratified")
+    torch.testing.assert_close(cloud, ee.pose_bank_points(ee.link_transforms(q), ee.stratified_indices(
+        5, torch.Generator().manual_seed(0))), rtol=0, atol=0)
+    with pytest.raises(ValueError, match="multiple"):
+        ee.with_bank(ee.n_points, 3 * ee.n_points + 1).point_cloud(q, draw="stratified")
+    with pytest.raises(ValueError, match="draw must be one of"):
+        ee.point_cloud(q, draw="fps")
 
 
+@pytest.mark.parametrize("draw", ["uniform", "stratified"])
 @pytest.mark.parametrize("which", ["boxes", "gr1_fourier/right", "robotiq_2f85/right", "inspire/right",
                                    "panda_gripper/right"])
-def test_copy_the_start_floor_is_an_independent_resamples(which, boxes):
+def test_copy_the_start_floor_is_an_independent_resamples(which, draw, boxes):
     """(c) A robot pair that did not move has a copy-the-start Chamfer > 0, close to what two independent
     area-uniform samples of the same surface give (as a human pair resampled from its mesh has): (1 - 1/4) of it
     with a 4N bank (measured 0.74-0.79), where a bank of N gave exactly 0."""
@@ -559,7 +591,8 @@ def test_copy_the_start_floor_is_an_independent_resamples(which, boxes):
     ee = boxes if which == "boxes" else embodiments.get(which.split("/")[0]).end_effector(which.split("/")[1])
     N = ee.n_points
     q = random_q(ee, 1, seed=22)
-    pair = ee.point_cloud(torch.tensor(q, dtype=torch.float32).expand(8, -1), torch.Generator().manual_seed(3))
+    pair = ee.point_cloud(torch.tensor(q, dtype=torch.float32).expand(8, -1), torch.Generator().manual_seed(3),
+                          draw=draw)
     floors = np.array([_chamfer(pair[2 * i], pair[2 * i + 1]) for i in range(4)])
     assert np.all(floors > 0)
     union = _posed_union(ee, q[0])

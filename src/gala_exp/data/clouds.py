@@ -56,7 +56,7 @@ from gala_exp.batch import SIDES
 from gala_exp.data.keypoints import RobotKeypoints
 from gala_exp.embodiments.keypoints import HUMAN_KEYPOINT_INDICES, NUM_KEYPOINT_SLOTS
 from gala_exp.geometry.augment import PairAugment
-from gala_exp.geometry.end_effector import BANK_OVERSAMPLE
+from gala_exp.geometry.end_effector import BANK_OVERSAMPLE, DRAWS
 from gala_exp.geometry.hand import AXIS_CONVENTION, canonicalize
 
 __all__ = ["CONTRACT_KEYS", "INTERMEDIATE_KEYS", "PAIR_FRAMES", "CloudBuilder"]
@@ -86,6 +86,9 @@ class CloudBuilder:
         bank_oversample: k; robot banks hold k x N points (eq. 17) and every frame draws N of them (App. A-b:
             "resample the resulting set"), as human clouds are drawn from their mesh every frame; 1 makes a robot
             cloud the whole bank every frame (deterministic, no draws). See ``geometry.end_effector``'s docstring.
+        robot_draw: how a robot frame draws its N of the bank (``EndEffector.point_cloud``'s ``draw``):
+            ``"uniform"`` (the default: the published zoo entries' random stream) or ``"stratified"`` (7x faster;
+            the same inclusion probability per bank point).
         point_scale: clouds and keypoints are metres x this (docs/design.md §3: 10).
         pair_frame: "own" | "start".
         augment: a PairAugment for training batches, or None.
@@ -98,7 +101,8 @@ class CloudBuilder:
     """
 
     def __init__(self, embodiments: Sequence, faces: Mapping[int, torch.Tensor], *, num_points: int,
-                 bank_oversample: int = BANK_OVERSAMPLE, point_scale: float = 10.0, pair_frame: str = "own",
+                 bank_oversample: int = BANK_OVERSAMPLE, robot_draw: str = "uniform", point_scale: float = 10.0,
+                 pair_frame: str = "own",
                  augment: PairAugment | None = None, convention: torch.Tensor | None = None, seed: int = 0,
                  keypoints_in_start: bool = True) -> None:
         if pair_frame not in PAIR_FRAMES:
@@ -112,6 +116,9 @@ class CloudBuilder:
         if isinstance(bank_oversample, bool) or int(bank_oversample) != bank_oversample or bank_oversample < 1:
             raise ValueError(f"bank_oversample must be a positive int, got {bank_oversample!r}")
         self.bank_oversample = int(bank_oversample)
+        if robot_draw not in DRAWS:
+            raise ValueError(f"robot_draw must be one of {DRAWS}, got {robot_draw!r}")
+        self.robot_draw = robot_draw
         self.point_scale = float(point_scale)
         self.pair_frame = pair_frame
         self.augment = augment
@@ -301,7 +308,7 @@ class CloudBuilder:
             kpf = self._robot_keypoints(emb, side, device)
             q = joints[:, :, h, : ee.num_joints].reshape(n * 2, ee.num_joints).to(ee.dtype)
             T = ee.link_transforms(q)  # one FK for the cloud and the keypoints
-            pts = ee.point_cloud(q, gen, transforms=T)  # (2n, N, 3) root frame: each frame its own subset of the bank
+            pts = ee.point_cloud(q, gen, transforms=T, draw=self.robot_draw)  # (2n, N, 3): each frame its own subset
             kp = kpf(q, T)  # (2n, K, 3) root frame
             pts, kp = pts.reshape(n, 2, -1, 3), kp.reshape(n, 2, NUM_KEYPOINT_SLOTS, 3)
             valid = jmask[:, :, h]

@@ -71,7 +71,7 @@ from gala_exp.data.sources import BatchLayout, PairSource, SourceConfig
 from gala_exp.data.splits import PROBE_SPLIT_SAMPLES, probe_split, split_episodes
 from gala_exp.embodiments.keypoints import NUM_KEYPOINT_SLOTS
 from gala_exp.geometry.augment import PairAugment
-from gala_exp.geometry.end_effector import BANK_OVERSAMPLE
+from gala_exp.geometry.end_effector import BANK_OVERSAMPLE, DRAWS
 
 log = logging.getLogger(__name__)
 
@@ -179,6 +179,7 @@ class GalaDataModule(pl.LightningDataModule):
         num_points: N points per hand cloud (1024 in App. A).
         bank_oversample: robot banks hold bank_oversample x N points and each frame resamples N of them (App. A-b,
             eq. 17-19: "resample the resulting set"; `clouds.CloudBuilder`); 1 = deterministic robot clouds.
+        robot_draw: "uniform" | "stratified", how each robot frame draws its N (`clouds.CloudBuilder`).
         native_dim, state_dim, action_dim: padded widths of `native`, `state`, `action`.
         action_horizon: steps of the `action` chunk (16, docs/design.md §10).
         batch_size: per device.
@@ -235,6 +236,7 @@ class GalaDataModule(pl.LightningDataModule):
         num_views: int = 1,
         num_points: int = 1024,
         bank_oversample: int = BANK_OVERSAMPLE,
+        robot_draw: str = "uniform",
         native_dim: int = 12,
         num_keypoints: int = NUM_KEYPOINT_SLOTS,
         state_dim: int = 44,
@@ -321,6 +323,9 @@ class GalaDataModule(pl.LightningDataModule):
         self.num_views = _int(num_views, "num_views")
         self.num_points = _int(num_points, "num_points")
         self.bank_oversample = _int(bank_oversample, "bank_oversample")
+        if robot_draw not in DRAWS:
+            raise ValueError(f"robot_draw must be one of {DRAWS}, got {robot_draw!r}")
+        self.robot_draw = str(robot_draw)
         self.native_dim = _int(native_dim, "native_dim")
         self.state_dim = _int(state_dim, "state_dim")
         self.action_dim = _int(action_dim, "action_dim")
@@ -497,7 +502,8 @@ class GalaDataModule(pl.LightningDataModule):
             log.info("stage 2: the frozen tokenizer's clouds are not augmented (App. E-b); data.augment is ignored")
             augment = None
         self.cloud_builder = CloudBuilder(embs, faces, num_points=self.num_points,
-                                          bank_oversample=self.bank_oversample, point_scale=self.point_scale,
+                                          bank_oversample=self.bank_oversample, robot_draw=self.robot_draw,
+                                          point_scale=self.point_scale,
                                           pair_frame=self.pair_frame, augment=augment,
                                           keypoints_in_start=self.keypoint_frame == "start",
                                           convention=self.axis_convention,

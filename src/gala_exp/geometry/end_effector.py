@@ -11,9 +11,9 @@ Nothing here is specific to one robot: a model file (or text) goes in, a batched
                                       └─ sample once (eq. 17): bank_points (M, 3) in link frames,
                                          bank_links (M,), N_l ∝ link area, Σ N_l = bank_size (default 4N)
 
-    q (B, J) ──FK──> link_transforms (B, L, 4, 4) ─┐
-    stratified_indices (B, N): one bank point of each stratum ──> pose_bank_points: T·s̄ of the drawn points only
-             (eq. 18; their union over links, eq. 19, resampled to N) ──> (B, N, 3), root frame
+    q (B, J) ──FK──> link_transforms (B, L, 4, 4) ──per link──> T·s̄ (eq. 18)
+             ──union over links (eq. 19)──> posed_bank (B, M, 3) ──resample N per frame──> (B, N, 3), root frame
+             (draw="stratified": N bank indices drawn first, one per stratum, and only those posed)
 
 Banks and the per-frame resample (App. A-b: "resample the resulting set to N = 1024 points")
 ---------------------------------------------------------------------------------------------
@@ -29,20 +29,22 @@ Why the subset is area-uniform: the bank gives link l N_l ∝ A_l points (larges
 area-uniformly within the link (faces by area, uniform inside a face), in the random order of independent draws,
 so every bank point stands for about the same area A / M.
 
-The per-frame draw (M = kN, the default): *stratified*. The bank, in its order (grouped by link), is cut into N
-strata of k consecutive points, and each cloud takes one point of each stratum, uniformly and independently
-(``stratified_indices``: two random bits per point at k = 4). Every bank point is in a cloud with probability
-exactly 1/k, as in a uniform subset; a stratum inside link l gives that link exactly one point, so a cloud's
-per-link count is N_l / k (eq. 17's area allocation at N) up to the few strata that straddle a link boundary
-(each adds one point to one of its two links, with probabilities in proportion to its points in each) — where a
-uniform subset's counts are multivariate hypergeometric (variance N p (1 - p) (M - N) / (M - 1)). Given its link,
-a drawn point is one of k independent area-uniform samples of that link chosen at random: area-uniform.
-tests/geometry/test_end_effector.py checks the inclusion frequencies (chi-square), the counts and the
-distribution against trimesh samples. Only the N drawn points are posed (``pose_bank_points``: one
-(B, n_l, 3) @ (B, 3, 3) product per link), not the M: drawing keys for all M and posing them was most of a
-cloud's cost (``bench/geometry.py``). An M that is not a multiple of N falls back to a uniform subset without
-replacement of the posed bank (``mesh_sampling.resample``); ``bank_size == n_points`` stays available as the
-deterministic special case (the whole bank, in bank order, every time).
+The per-frame draw (``point_cloud(..., draw=)``). ``"uniform"``, the default: a uniform subset of N of the M posed
+bank points (the N smallest of M uniform keys, by ``topk``); its per-link counts are multivariate hypergeometric,
+mean N N_l / M and variance N p (1 - p) (M - N) / (M - 1), inside the binomial of an independent area-weighted
+sample. It is the random stream the published zoo entries were trained and measured with (their cards'
+metrics move by ~5% under another draw), so it stays the default until they are republished. ``"stratified"``
+(M = kN): the bank, in its order (grouped by link), is cut into N strata of k consecutive points, and each cloud
+takes one point of each stratum, uniformly and independently (``stratified_indices``: two random bits per point at
+k = 4). Every bank point is in a cloud with probability exactly 1/k, as in a uniform subset; a stratum inside link
+l gives that link exactly one point, so a cloud's per-link count is N_l / k (eq. 17's area allocation at N) up to
+the few strata that straddle a link boundary (each adds one point to one of its two links, with probabilities in
+proportion to its points in each). Given its link, a drawn point is one of k independent area-uniform samples of
+that link chosen at random: area-uniform. Only the N drawn points are posed (``pose_bank_points``: coordinate
+planes, link by link), not the M: drawing keys for all M and posing them is most of a uniform cloud's cost, and
+the stratified draw is 7x faster (``bench/geometry.py``). tests/geometry/test_end_effector.py checks both draws'
+counts and distributions, and the stratified inclusion frequencies (chi-square). ``bank_size == n_points`` stays
+the deterministic special case of either (the whole bank, in bank order, every time).
 
 Conventions
 -----------
@@ -91,7 +93,7 @@ import torch
 
 from gala_exp.geometry.rotations import euler_xyz_to_matrix, quaternion_to_matrix
 
-__all__ = ["BANK_OVERSAMPLE", "MESH_GROUPS", "EndEffector", "clear_cache"]
+__all__ = ["BANK_OVERSAMPLE", "DRAWS", "MESH_GROUPS", "EndEffector", "clear_cache"]
 
 #: Accepted values of ``mesh_group``.
 MESH_GROUPS: tuple[str, ...] = ("collision", "visual")
@@ -100,6 +102,8 @@ MESH_GROUPS: tuple[str, ...] = ("collision", "visual")
 #: resulting set" to N every frame): ``bank_size=None`` means ``BANK_OVERSAMPLE * n_points``. The data configs carry
 #: their own value (``data.bank_oversample``, read by ``data.clouds.CloudBuilder``).
 BANK_OVERSAMPLE = 4
+#: the per-frame draws of ``EndEffector.point_cloud`` (module docstring, "The per-frame draw")
+DRAWS = ("uniform", "stratified")
 
 _SPHERE_SUBDIVISIONS = 3
 _CYLINDER_SECTIONS = 64
@@ -940,15 +944,13 @@ class EndEffector:
         return torch.cat([parts[l] @ Rt[:, l] + t[:, l, None] for l in range(self.num_links)], dim=1)
 
     def point_cloud(self, q: torch.Tensor, generator: torch.Generator | None = None, *,
-                    return_links: bool = False, transforms: torch.Tensor | None = None) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
+                    return_links: bool = False, transforms: torch.Tensor | None = None,
+                    draw: str = "uniform") -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
         """Eq. 18-19: move the banks by FK and resample the union to ``n_points`` (App. A-b).
 
         Every cloud (row of ``q``) is its own subset of ``n_points`` of the ``bank_size`` bank points, drawn on
         ``self.device``, so two frames with the same joints show different points of the same area-uniform
-        distribution (module docstring), as human clouds resampled from their mesh do. When ``bank_size`` is a
-        multiple k of ``n_points`` (the default k = 4) the subset is *stratified*: one point drawn uniformly from
-        each of the N strata of k consecutive bank points, and only the N drawn points are posed (module
-        docstring: "The per-frame draw"); otherwise a uniform subset without replacement of the posed bank.
+        distribution (module docstring), as human clouds resampled from their mesh do.
 
         Args:
             q: (B, J) float, joint positions in ``joint_names`` order.
@@ -957,6 +959,11 @@ class EndEffector:
                 posed bank, deterministic and bank-ordered.
             return_links: also return the link (index into ``link_names``) of every point.
             transforms: ``link_transforms(q)`` when the caller has it already (as :meth:`posed_bank`).
+            draw: ``"uniform"`` (a uniform subset without replacement of the posed bank, in the order of a top-k
+                of M uniform keys: the stream the published zoo entries were trained and measured with) or
+                ``"stratified"`` (one point of each stratum of ``bank_size / n_points`` consecutive bank points,
+                only the N drawn posed: the same inclusion probability per bank point, 7x faster; needs
+                ``bank_size`` a multiple of ``n_points``) — module docstring, "The per-frame draw".
 
         Returns:
             (B, n_points, 3) root-frame points in ``self.dtype``, differentiable in ``q``; with ``return_links`` also
@@ -964,12 +971,14 @@ class EndEffector:
         """
         from gala_exp.geometry.mesh_sampling import resample
 
+        if draw not in DRAWS:
+            raise ValueError(f"draw must be one of {DRAWS}, got {draw!r}")
         if self.bank_size == self.n_points:
             pts = self.posed_bank(q, transforms)
             if return_links:
                 return pts, self.bank_links.expand(pts.shape[0], -1)
             return pts
-        if self.bank_size % self.n_points:
+        if draw == "uniform":
             pts = self.posed_bank(q, transforms)
             out, idx = resample(pts, self.n_points, method="random", generator=generator, return_indices=True)
         else:
