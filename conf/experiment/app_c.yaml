@@ -11,6 +11,7 @@ defaults:
   - override /task: stage2_sim
   - _self_
 task_name: app_c
+rerun: false               # true: train and evaluate a job even when its run dir holds a result of the same inputs
 offline:
   max_batches: 16          # 128 validation samples, as the training run's denoised validation
   figure_samples: 4

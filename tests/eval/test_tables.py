@@ -118,6 +118,29 @@ def test_cli_and_multirun_callback(sweep, tmp_path, capsys):
     assert "rotation error (deg)" in (tmp_path / "cb" / "table.md").read_text()
 
 
+def test_the_callback_writes_a_partial_table_after_each_job(tmp_path):
+    """After each job, the table of the jobs finished so far: a killed sweep leaves the rows it finished, and a job
+    still without its metrics.json is listed as missing with its cells n/a; a sweep dir with nothing readable is
+    logged, not raised."""
+    sweep = tmp_path / "sweep"
+    _job(sweep, "gala_seed42", "gala", 42, metrics={"rot_err_deg": 5.0})
+    _job(sweep, "metis_seed42", "metis", 42, write_metrics=False)  # running (or killed): no result yet
+    cb = TableCallback(metrics=["rot_err_deg"])
+    job_cfg = OmegaConf.create({"hydra": {"sweep": {"dir": str(sweep)}, "mode": "MULTIRUN"},
+                                "task_name": "probe_table"})
+    cb.on_job_end(OmegaConf.merge(job_cfg, {"hydra": {"mode": "RUN"}}), None)  # a single run: no table
+    assert not (sweep / "table.md").exists()
+    cb.on_job_end(job_cfg, None)
+    table = (sweep / "table.md").read_text()
+    assert "| GALA | 1 | 0 | 5 ± n/a (1) |" in table and "| METIS | 0 | 1 | n/a ± n/a (0) |" in table
+    assert "metis_seed42` — no metrics.json (killed, or still running)" in table
+    _job(sweep, "metis_seed43", "metis", 43, metrics={"rot_err_deg": 9.0})
+    cb.on_job_end(job_cfg, None)
+    assert "| METIS | 1 | 1 | 9 ± n/a (1) |" in (sweep / "table.md").read_text()
+    cb.on_job_end(OmegaConf.create({"hydra": {"sweep": {"dir": str(tmp_path / "nope")}, "mode": "MULTIRUN"}}),
+                  None)  # logged only
+
+
 def test_plain_sweep_without_method_or_multirun_yaml(tmp_path):
     s = tmp_path / "s"
     for i, (lr, seed, loss) in enumerate([(1, 1, 0.5), (1, 2, 0.7), (2, 1, 0.2)]):

@@ -38,6 +38,7 @@ import hydra
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from gala_exp.eval.resume import completed_metrics, resumable
 from gala_exp.models import methods
 from gala_exp.sources import ZOO_PREFIX, load_stage1
 from gala_exp.trainer import build_trainer, instantiate_nodes
@@ -49,40 +50,6 @@ __all__ = ["INPUTS_FILE", "ZOO_PREFIX", "build_datamodule", "completed_metrics",
 
 #: Beside a probe job's metrics.json: the digests of what it was computed from (see :func:`resumable`).
 INPUTS_FILE = "probe_inputs.json"
-
-
-# ---------------------------------------------------------------------------------------------------- resume
-def completed_metrics(output_dir: str | Path) -> dict | None:
-    """The record of ``<output_dir>/metrics.json`` if it exists with status ok, else None (unreadable -> None)."""
-    path = Path(output_dir) / "metrics.json"
-    if not path.exists():
-        return None
-    try:
-        record = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        log.warning("%s is unreadable (%s): running the job again", path, exc)
-        return None
-    return record if record.get("status") == "ok" and isinstance(record.get("metrics"), dict) else None
-
-
-def resumable(output_dir: str | Path, inputs: Mapping[str, Any]) -> dict | None:
-    """The finished record of ``output_dir`` if it was computed from exactly ``inputs``, else None (with a log line
-    saying why it is computed again: no result, or a result of other inputs, e.g. a republished zoo entry)."""
-    done = completed_metrics(output_dir)
-    if done is None:
-        return None
-    path = Path(output_dir) / INPUTS_FILE
-    try:
-        stored = json.loads(path.read_text()) if path.exists() else None
-    except (OSError, json.JSONDecodeError):
-        stored = None
-    if stored != json.loads(json.dumps(dict(inputs))):
-        log.info("probe: %s holds a metrics.json of other or unrecorded inputs (stage-1 weights, data or probe "
-                 "config, method or seed changed since): computing it again", output_dir)
-        return None
-    log.info("probe: %s already holds an ok metrics.json of the same inputs: returning it (probe.rerun=true "
-             "recomputes)", output_dir)
-    return done
 
 
 # ---------------------------------------------------------------------------------------------------- stage 1

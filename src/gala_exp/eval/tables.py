@@ -388,7 +388,9 @@ except ImportError:  # pragma: no cover - hydra is a dependency
 
 
 class TableCallback(_HydraCallback):
-    """Hydra callback: when a multirun ends, write the table of its sweep directory there.
+    """Hydra callback: after every job of a multirun, the table of the jobs finished so far (a partial table of a
+    sweep that is killed, stopped or still running); when the multirun ends, the whole table. Both in the sweep
+    directory (or ``out_dir``).
 
     ``hydra.callbacks.<name>: {_target_: gala_exp.eval.tables.TableCallback, metrics: [...], ignore: [seed]}``.
     """
@@ -400,11 +402,21 @@ class TableCallback(_HydraCallback):
         self.ignore = list(ignore)
         self.out_dir = out_dir
 
-    def on_multirun_end(self, config, **kwargs: Any) -> None:
+    def _write(self, config) -> Path:
         sweep_dir = Path(str(config.hydra.sweep.dir))
         rows = aggregate(collect(sweep_dir), self.group_by, ignore=self.ignore, metrics=self.metrics)
-        paths = write_table(rows, self.out_dir or sweep_dir, title=str(config.get("task_name") or "sweep"))
-        log.info("sweep table: %s", paths["md"])
+        return write_table(rows, self.out_dir or sweep_dir, title=str(config.get("task_name") or "sweep"))["md"]
+
+    def on_job_end(self, config, job_return: Any = None, **kwargs: Any) -> None:
+        if not str(config.hydra.get("mode", "")).endswith("MULTIRUN"):
+            return  # a single run has no sweep to tabulate
+        try:
+            log.info("sweep table so far: %s", self._write(config))
+        except Exception as exc:  # noqa: BLE001 - a partial table must never fail the job that just finished
+            log.warning("sweep table so far not written: %s: %s", type(exc).__name__, exc)
+
+    def on_multirun_end(self, config, **kwargs: Any) -> None:
+        log.info("sweep table: %s", self._write(config))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -9,13 +9,17 @@ VLA offline, then in closed loop in the simulator — one row of ``experiment=ap
             episode worker): success per task with Wilson intervals, videos
         ──► metrics.json: offline/<metric> + the simulator's success_rate, success_rate/<task>, ...
 
-Re-running the sweep skips nothing by itself; each job is a full train + evaluation (minutes on 2 cores).
+A re-run job whose run directory already holds an ok ``metrics.json`` computed from the same inputs
+(``stage2_sim_inputs.json`` beside it: :func:`job_inputs`) returns it without training (:mod:`gala_exp.eval.resume`):
+a killed or stopped ``experiment=app_c`` multirun, re-run with the same command, computes only the missing, failed
+or stale jobs; ``rerun=true`` forces the work.
 """
 
 from __future__ import annotations
 
 import functools
 import logging
+from collections.abc import Mapping
 from typing import Any
 
 import hydra
@@ -27,7 +31,50 @@ from gala_exp.tasks import fit as fit_task
 
 log = logging.getLogger(__name__)
 
-__all__ = ["run"]
+__all__ = ["INPUTS_FILE", "job_inputs", "run"]
+
+#: Beside an App. C job's metrics.json: what it was computed from (:func:`job_inputs`).
+INPUTS_FILE = "stage2_sim_inputs.json"
+#: Config keys that change how fast a job runs or what it writes beside its figures, never the figures.
+_NOT_INPUTS = {"evaluator": ("workers", "progress", "videos_per_task", "out_subdir"),
+               "data": ("num_workers", "pin_memory", "persistent_workers", "prefetch_factor")}
+
+
+def _zoo_names(node: Any) -> list[str]:
+    """Every ``gala_exp.zoo.load`` entry a (resolved, plain) config node names, depth first."""
+    out = []
+    if isinstance(node, Mapping):
+        if node.get("_target_") == "gala_exp.zoo.load" and node.get("name"):
+            out.append(str(node["name"]))
+        for v in node.values():
+            out += _zoo_names(v)
+    elif isinstance(node, (list, tuple)):
+        for v in node:
+            out += _zoo_names(v)
+    return out
+
+
+def job_inputs(cfg: DictConfig) -> dict[str, Any]:
+    """What one App. C job's figures depend on: the digests of its resolved model, data, stage, trainer, offline
+    and evaluator configs (without the keys that only change speed or side outputs), the seed, and the weights
+    digest of every zoo entry the model loads (a stage-1 tokenizer republished under the same name is another
+    input)."""
+    from omegaconf import OmegaConf
+
+    from gala_exp import zoo
+    from gala_exp.eval.probe_cache import config_digest
+
+    out: dict[str, Any] = {"seed": int(cfg.seed)}
+    for key in ("model", "data", "stage", "trainer", "offline", "evaluator"):
+        node = cfg.get(key)
+        if node is None:
+            out[key] = None
+            continue
+        plain = OmegaConf.to_container(node, resolve=True) if OmegaConf.is_config(node) else dict(node)
+        out[key] = config_digest(plain, drop=_NOT_INPUTS.get(key, ()))
+    model = OmegaConf.to_container(cfg.model, resolve=True) if OmegaConf.is_config(cfg.model) else cfg.model
+    out["zoo"] = {name: zoo.card(name).weights.sha256 for name in sorted(set(_zoo_names(model)))}
+    return out
 
 
 def run(cfg: DictConfig) -> tuple[dict[str, Any], str]:
@@ -35,6 +82,13 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], str]:
     if cfg.get("evaluator") is None or not getattr(hydra.utils.get_class(str(cfg.evaluator._target_)),
                                                    "needs_policy", False):
         raise ValueError("stage2_sim needs a simulation evaluator (evaluator=sim_mini)")
+    from gala_exp.eval.resume import record_inputs, resumable
+
+    inputs = job_inputs(cfg)
+    done = None if cfg.get("rerun") else resumable(cfg.paths.output_dir, inputs, inputs_file=INPUTS_FILE,
+                                                   what="stage2_sim", rerun_flag="rerun=true")
+    if done is not None:
+        return dict(done["metrics"]), str(done.get("checkpoint") or "")
     fit_metrics, ckpt = fit_task.fit(cfg)
     if not ckpt:
         raise ValueError("stage2_sim: fit saved no checkpoint; keep callbacks.model_checkpoint on")
@@ -51,4 +105,5 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], str]:
     policy = functools.partial(VLAPolicy, module=str(ckpt), seed=int(cfg.seed))  # its run's config rebuilds it
     identity = vla_identity(ckpt, seed=int(cfg.seed))
     metrics.update(evaluator(policy=policy, out_dir=cfg.paths.output_dir, identity=identity))
+    record_inputs(cfg.paths.output_dir, inputs, INPUTS_FILE)
     return metrics, str(ckpt)

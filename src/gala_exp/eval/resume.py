@@ -1,0 +1,60 @@
+"""A sweep job's resume rule, shared by the probe table's jobs and App. C's (``stage2_sim``): a re-run job returns
+its earlier result only when that result finished (``metrics.json`` with status ok) and was computed from exactly
+the same inputs — the digests it recorded beside it (``<kind>_inputs.json``) — so a killed or stopped multirun,
+re-run with the same command, computes only the missing, failed or stale jobs (a zoo entry republished since, a
+changed config)."""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+log = logging.getLogger(__name__)
+
+__all__ = ["completed_metrics", "record_inputs", "resumable"]
+
+
+def completed_metrics(output_dir: str | Path) -> dict | None:
+    """The record of ``<output_dir>/metrics.json`` if it exists with status ok, else None (unreadable -> None)."""
+    path = Path(output_dir) / "metrics.json"
+    if not path.exists():
+        return None
+    try:
+        record = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        log.warning("%s is unreadable (%s): running the job again", path, exc)
+        return None
+    return record if record.get("status") == "ok" and isinstance(record.get("metrics"), dict) else None
+
+
+def resumable(output_dir: str | Path, inputs: Mapping[str, Any], *, inputs_file: str = "probe_inputs.json",
+              what: str = "probe", rerun_flag: str = "probe.rerun=true") -> dict | None:
+    """The finished record of ``output_dir`` if it was computed from exactly ``inputs`` (as recorded in
+    ``inputs_file`` beside it), else None, with a log line saying why it is computed again."""
+    done = completed_metrics(output_dir)
+    if done is None:
+        return None
+    path = Path(output_dir) / inputs_file
+    try:
+        stored = json.loads(path.read_text()) if path.exists() else None
+    except (OSError, json.JSONDecodeError):
+        stored = None
+    if stored != json.loads(json.dumps(dict(inputs))):
+        log.info("%s: %s holds a metrics.json of other or unrecorded inputs (weights, data or config, method or "
+                 "seed changed since): computing it again", what, output_dir)
+        return None
+    log.info("%s: %s already holds an ok metrics.json of the same inputs: returning it (%s recomputes)", what,
+             output_dir, rerun_flag)
+    return done
+
+
+def record_inputs(output_dir: str | Path, inputs: Mapping[str, Any], inputs_file: str) -> Path:
+    """Write the inputs a job is computed from beside its metrics.json (before the task returns, so that a job
+    killed later has inputs but no ok result, and is computed again)."""
+    path = Path(output_dir) / inputs_file
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(dict(inputs), indent=1, sort_keys=True))
+    return path
