@@ -28,7 +28,7 @@ Returns ``(metrics, best checkpoint path)``; ``gala_exp.tasks.main`` writes them
 
 from __future__ import annotations
 
-import json
+import functools
 import logging
 from collections.abc import Mapping
 from pathlib import Path
@@ -38,7 +38,8 @@ import hydra
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from gala_exp.eval.resume import completed_metrics, resumable
+from gala_exp.eval import resume
+from gala_exp.eval.resume import completed_metrics
 from gala_exp.models import methods
 from gala_exp.sources import ZOO_PREFIX, load_stage1
 from gala_exp.trainer import build_trainer, instantiate_nodes
@@ -50,6 +51,8 @@ __all__ = ["INPUTS_FILE", "ZOO_PREFIX", "build_datamodule", "completed_metrics",
 
 #: Beside a probe job's metrics.json: the digests of what it was computed from (see :func:`resumable`).
 INPUTS_FILE = "probe_inputs.json"
+#: ``resume.resumable`` for probe jobs: ``resumable(output_dir, inputs)``
+resumable = functools.partial(resume.resumable, inputs_file=INPUTS_FILE, what="probe", rerun_flag="probe.rerun=true")
 
 
 # ---------------------------------------------------------------------------------------------------- stage 1
@@ -170,8 +173,7 @@ def run_probe(cfg: DictConfig) -> tuple[dict[str, Any], str | None]:
     done = None if pc.get("rerun", False) else resumable(output_dir, inputs)
     if done is not None:
         return done["metrics"], done.get("checkpoint")
-    output_dir.mkdir(parents=True, exist_ok=True)
-    (output_dir / INPUTS_FILE).write_text(json.dumps(inputs, indent=1))
+    resume.record_inputs(output_dir, inputs, INPUTS_FILE)
 
     datamodule = build_datamodule(cfg, encoder)  # opened only if some split is not cached yet
     device = _device(pc.get("device", "auto"))

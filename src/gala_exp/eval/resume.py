@@ -30,10 +30,11 @@ def completed_metrics(output_dir: str | Path) -> dict | None:
     return record if record.get("status") == "ok" and isinstance(record.get("metrics"), dict) else None
 
 
-def resumable(output_dir: str | Path, inputs: Mapping[str, Any], *, inputs_file: str = "probe_inputs.json",
-              what: str = "probe", rerun_flag: str = "probe.rerun=true") -> dict | None:
+def resumable(output_dir: str | Path, inputs: Mapping[str, Any], *, inputs_file: str, what: str,
+              rerun_flag: str) -> dict | None:
     """The finished record of ``output_dir`` if it was computed from exactly ``inputs`` (as recorded in
-    ``inputs_file`` beside it), else None, with a log line saying why it is computed again."""
+    ``inputs_file`` beside it), else None, with a log line saying why it is computed again (``what``: the job's
+    kind, ``rerun_flag``: the override that forces the work)."""
     done = completed_metrics(output_dir)
     if done is None:
         return None
@@ -52,8 +53,8 @@ def resumable(output_dir: str | Path, inputs: Mapping[str, Any], *, inputs_file:
 
 
 def record_inputs(output_dir: str | Path, inputs: Mapping[str, Any], inputs_file: str) -> Path:
-    """Write the inputs a job is computed from beside its metrics.json (before the task returns, so that a job
-    killed later has inputs but no ok result, and is computed again)."""
+    """Write the inputs a job is computed from beside its metrics.json (before its result: a job killed later has
+    inputs but no ok result, and is computed again)."""
     path = Path(output_dir) / inputs_file
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(dict(inputs), indent=1, sort_keys=True))

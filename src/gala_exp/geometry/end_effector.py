@@ -544,13 +544,12 @@ class _Kinematics:
     (tests/geometry/test_end_effector.py)."""
 
     def __init__(self, chain, joint_names: list[str], select: list[int]) -> None:
-        F = chain._num_frames if hasattr(chain, "_num_frames") else len(chain.idx_to_frame)
+        F = len(chain.idx_to_frame)
         parents, depth = [-1] * F, [0] * F
         for f in range(F):
             path = chain.parents_indices[f]
             parents[f] = int(path[-2]) if len(path) > 1 else -1
             depth[f] = len(path) - 1
-        names = chain.get_joint_parameter_names()
         A = torch.zeros(F, 3, 3, dtype=torch.float64)
         Bk, Ck, D = torch.zeros_like(A), torch.zeros_like(A), torch.zeros(F, 3, dtype=torch.float64)
         St = torch.zeros(F, 3, dtype=torch.float64)
@@ -574,7 +573,6 @@ class _Kinematics:
                     kind[f], Bk[f], Ck[f] = 1, A[f] @ K, A[f] @ K @ K
                 else:
                     kind[f], D[f] = 2, A[f] @ a
-        assert all(names.count(n) == 1 for n in names)
         self.F, self.select, self._select_list = F, torch.tensor(select, dtype=torch.long), list(select)
         levels: dict[int, list[int]] = {}
         for f in range(F):
@@ -997,11 +995,11 @@ class EndEffector:
             raise ValueError(f"bank_size {self.bank_size} is not a multiple of n_points {self.n_points}")
         k, n = self.bank_size // self.n_points, self.n_points
         base = torch.arange(0, self.bank_size, k, device=self.device)
+        if k == 1:  # the whole bank
+            return base.expand(batch, n).clone()
         if k & (k - 1) == 0 and k <= 2 ** 16:  # a power of two: b-bit fields of 32-bit draws, 32 / b per draw
             bits = k.bit_length() - 1
-            per = 32 // bits if bits else 1
-            if bits == 0:
-                return base.expand(batch, n).clone()
+            per = 32 // bits
             words = torch.randint(0, 2 ** 32, (batch, -(-n // per)), generator=generator, device=self.device,
                                   dtype=torch.int64)
             shifts = torch.arange(0, per * bits, bits, device=self.device)

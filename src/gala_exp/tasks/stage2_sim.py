@@ -65,15 +65,12 @@ def job_inputs(cfg: DictConfig) -> dict[str, Any]:
     from gala_exp.eval.probe_cache import config_digest
 
     out: dict[str, Any] = {"seed": int(cfg.seed)}
+    plain: dict[str, Any] = {}
     for key in ("model", "data", "stage", "trainer", "offline", "evaluator"):
         node = cfg.get(key)
-        if node is None:
-            out[key] = None
-            continue
-        plain = OmegaConf.to_container(node, resolve=True) if OmegaConf.is_config(node) else dict(node)
-        out[key] = config_digest(plain, drop=_NOT_INPUTS.get(key, ()))
-    model = OmegaConf.to_container(cfg.model, resolve=True) if OmegaConf.is_config(cfg.model) else cfg.model
-    out["zoo"] = {name: zoo.card(name).weights.sha256 for name in sorted(set(_zoo_names(model)))}
+        plain[key] = OmegaConf.to_container(node, resolve=True) if OmegaConf.is_config(node) else node
+        out[key] = None if node is None else config_digest(plain[key], drop=_NOT_INPUTS.get(key, ()))
+    out["zoo"] = {name: zoo.card(name).weights.sha256 for name in sorted(set(_zoo_names(plain["model"])))}
     return out
 
 
