@@ -16,7 +16,7 @@ from gala_testing import compose_config  # noqa: E402
 
 @pytest.mark.parametrize("name", ["stage2_screen", "stage2_privileged", "stage2_dart", "stage2_dart400",
                                   "stage2_dart400_sim", "stage2_dart400_sim_bank1",
-                                  "stage2_dart400_sim_bank1_ema"])
+                                  "stage2_dart400_sim_bank1_ema", "stage2_dart600_sim"])
 def test_the_embedded_stage2_recipes_instantiate(name, tmp_path):
     cfg = compose_config([f"experiment={name}"], tmp_path=tmp_path)
     assert cfg.data.stage2.video.size == 112 and cfg.data.stage2.relative_actions is True
@@ -31,6 +31,11 @@ def test_the_embedded_stage2_recipes_instantiate(name, tmp_path):
         assert sorted(r[-2] for r in roots) == ["sim_demos_dart"] * 4 + ["sim_demos_dart_seed1"] * 4
         assert sorted(r[-1] for r in roots) == sorted(2 * [r[-1] for r in roots[:4]]) and cfg.data.stride == 2
         assert cfg.data.weighting == "uniform"  # eight sources, two per task: uniform over the tasks
+    elif name == "stage2_dart600_sim":  # three disturbed sets, each task once in each, every third start frame
+        assert sorted(r[-2] for r in roots) == (["sim_demos_dart"] * 4 + ["sim_demos_dart_seed1"] * 4
+                                                + ["sim_demos_dart_seed2"] * 4)
+        assert sorted(r[-1] for r in roots) == sorted(3 * [r[-1] for r in roots[:4]]) and cfg.data.stride == 3
+        assert cfg.data.weighting == "uniform"
     else:
         want = "sim_demos_dart" if name == "stage2_dart" else "sim_demos"
         assert {r[-2] for r in roots} == {want}  # the demonstrations read

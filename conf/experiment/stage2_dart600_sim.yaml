@@ -1,0 +1,42 @@
+# @package _global_
+# experiment=stage2_dart400_sim (400 disturbed demonstrations, the bridge reading gala.sim) on three disturbed sets:
+# 200 more on other layouts (the same expert and disturbance, demonstration seed 2), every third start frame a
+# training pair so that the codes and the 6,000 steps cost what they did for 200 and 400 (docs/results.md §5.1):
+#   python run.py experiment=make_sim_demos_dart                                   # -> data/sim_demos_dart
+#   python run.py experiment=make_sim_demos_dart task.seed=1 'task.root=${paths.data_dir}/sim_demos_dart_seed1'
+#   python run.py experiment=make_sim_demos_dart task.seed=2 'task.root=${paths.data_dir}/sim_demos_dart_seed2'
+#   (each with task.tasks=[the four tasks of evaluator=sim_mini]; ~25 min each with 2 workers)
+#   python run.py experiment=stage2_dart600_sim
+#   python run.py experiment=eval evaluator=sim_mini ckpt_path=<run>/checkpoints/step0006000.ckpt evaluator.episodes=50
+defaults:
+  - stage2_dart400_sim
+task_name: stage2_dart600_sim
+paths:
+  sim_demos_third: ${paths.data_dir}/sim_demos_dart_seed2
+data:
+  stride: 3                  # *reading*: 600 demonstrations at stride 3 give the 200's and the 400's pair count (~60k)
+  sources:
+    PnPCanFromPlateToBin_seed2:
+      embodiment: gr1_fourier
+      root: ${paths.sim_demos_third}/PnPCanFromPlateToBin
+      cameras: {observation.images.ego_view: 0}
+      state_groups: ${gala:gr1_released_order}
+      action_groups: ${gala:gr1_released_order}
+    PnPCanFromCuttingboardToPan_seed2:
+      embodiment: gr1_fourier
+      root: ${paths.sim_demos_third}/PnPCanFromCuttingboardToPan
+      cameras: {observation.images.ego_view: 0}
+      state_groups: ${gala:gr1_released_order}
+      action_groups: ${gala:gr1_released_order}
+    PnPCanFromPlacematToBasket_seed2:
+      embodiment: gr1_fourier
+      root: ${paths.sim_demos_third}/PnPCanFromPlacematToBasket
+      cameras: {observation.images.ego_view: 0}
+      state_groups: ${gala:gr1_released_order}
+      action_groups: ${gala:gr1_released_order}
+    PnPCanToBoxClose_seed2:
+      embodiment: gr1_fourier
+      root: ${paths.sim_demos_third}/PnPCanToBoxClose
+      cameras: {observation.images.ego_view: 0}
+      state_groups: ${gala:gr1_released_order}
+      action_groups: ${gala:gr1_released_order}
