@@ -25,8 +25,10 @@ episode in v2.x, rolling shared files in v3.0) and which metadata files a finish
 from __future__ import annotations
 
 import abc
+import dataclasses
 import json
 import os
+import shutil
 from collections.abc import Mapping
 from fractions import Fraction
 from pathlib import Path
@@ -226,7 +228,7 @@ class _V2Sink(EpisodeSink):
         atomic_write_parquet(w.root / self.layout.data_path.format(episode_chunk=chunk, episode_index=ep), table)
         for k in w.video_keys:
             out = w.root / self.layout.video_path.format(episode_chunk=chunk, video_key=k, episode_index=ep)
-            enc = encode_video(out, videos[k], w.fps, codec=w.video_codec, crf=w.crf, gop=w.gop)
+            enc = _episode_video(videos[k], out, w)
             w.video_info.setdefault(k, enc.info())
         return {}
 
@@ -413,7 +415,7 @@ class _V3Sink(EpisodeSink):
     def _write_video(self, key: str, frames: np.ndarray, ep: int) -> dict:
         v, w = self._vid[key], self.w
         tmp = w.scratch / f"{key}-{ep:06d}.mp4"
-        enc = encode_video(tmp, frames, w.fps, codec=w.video_codec, crf=w.crf, gop=w.gop)
+        enc = _episode_video(frames, tmp, w)
         w.video_info.setdefault(key, enc.info())
         if v["pending"] and v["bytes"] + enc.size_bytes >= w.video_limit:
             self._flush_video(key)
@@ -421,7 +423,7 @@ class _V3Sink(EpisodeSink):
         start = v["cursor"]
         v["pending"].append((tmp, start))
         v["bytes"] += enc.size_bytes
-        v["cursor"] = start + Fraction(len(frames)) / _fraction(w.fps)
+        v["cursor"] = start + Fraction(enc.num_frames) / _fraction(w.fps)
         return {f"videos/{key}/chunk_index": v["chunk"], f"videos/{key}/file_index": v["file"],
                 f"videos/{key}/from_timestamp": float(start), f"videos/{key}/to_timestamp": float(v["cursor"])}
 
@@ -434,6 +436,18 @@ class _V3Sink(EpisodeSink):
         for p, _ in v["pending"]:
             p.unlink()
         v["pending"], v["bytes"], v["cursor"] = [], 0.0, Fraction(0)
+
+
+def _episode_video(frames, out: Path, w: WriterState):
+    """Encode an episode's frames to `out`, or copy a pre-encoded episode there (writer.EncodedEpisodeVideo: it has
+    a ``video`` and was checked against the writer by add_episode)."""
+    if not hasattr(frames, "video"):
+        return encode_video(out, frames, w.fps, codec=w.video_codec, crf=w.crf, gop=w.gop)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = tmp_path(out)
+    shutil.copyfile(frames.video.path, tmp)
+    os.replace(tmp, out)
+    return dataclasses.replace(frames.video, path=out)
 
 
 def _fraction(x: float) -> Fraction:

@@ -10,6 +10,7 @@ import json
 import os
 import shutil
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -25,8 +26,27 @@ from gala_exp.lerobot.format import (
 )
 from gala_exp.lerobot.layouts import layout_for
 from gala_exp.lerobot.stats import aggregate_stats, compute_episode_stats
+from gala_exp.lerobot.video import EncodedVideo, encode_video
 
-__all__ = ["LeRobotWriter"]
+__all__ = ["EncodedEpisodeVideo", "LeRobotWriter", "encode_episode_video"]
+
+
+@dataclass(frozen=True)
+class EncodedEpisodeVideo:
+    """One episode's camera encoded ahead of the writer (by a conversion worker, in parallel): the mp4 and the
+    statistics of its frames. `LeRobotWriter.add_episode` takes it in place of the frames and copies the file in
+    (v3.0 remuxes it into the shared video file), so the writer re-encodes nothing."""
+
+    video: EncodedVideo
+    stats: dict
+
+
+def encode_episode_video(path: str | os.PathLike, frames: np.ndarray, fps: float, *, codec: str = "h264",
+                         crf: int | None = None, gop: int = 2) -> EncodedEpisodeVideo:
+    """Encode one episode's frames (uint8 (T, H, W, 3)) as the writer would, with their statistics."""
+    frames = np.asarray(frames)
+    enc = encode_video(path, frames, fps, codec=codec, crf=crf, gop=gop)
+    return EncodedEpisodeVideo(enc, compute_episode_stats({"v": frames}, {"v": {"dtype": "video"}})["v"])
 
 _ARROW_TYPES = {
     "float32": pa.float32(), "float64": pa.float64(), "float16": pa.float16(),
@@ -196,7 +216,8 @@ class LeRobotWriter:
         videos = dict(videos or {})
         annotations = dict(annotations or {})
         ep = len(self.episode_rows)
-        lengths = {len(np.asarray(v)) for v in list(frames.values()) + list(videos.values())}
+        lengths = {v.video.num_frames if isinstance(v, EncodedEpisodeVideo) else len(np.asarray(v))
+                   for v in list(frames.values()) + list(videos.values())}
         if len(lengths) != 1:
             raise ValueError(f"episode {ep}: arrays of different lengths {sorted(lengths)} in frames/videos")
         n = lengths.pop()
@@ -229,11 +250,16 @@ class LeRobotWriter:
         extra = set(frames) - set(self.data_keys)
         if extra:
             raise ValueError(f"episode {ep}: frames has undeclared keys {sorted(extra)}; declare them in features")
+        encoded = {}
         for k in self.video_keys:
             if k not in videos:
                 raise ValueError(f"episode {ep}: video {k!r} missing (declared cameras: {self.video_keys})")
-            v = np.asarray(videos[k])
             h, w, _ = self.features[k]["shape"]
+            if isinstance(videos[k], EncodedEpisodeVideo):
+                encoded[k] = videos[k].stats
+                self._check_encoded(ep, k, videos[k].video, n, h, w)
+                continue
+            v = np.asarray(videos[k])
             if v.dtype != np.uint8 or v.shape != (n, h, w, 3):
                 raise ValueError(f"episode {ep}: video {k!r} must be uint8 ({n}, {h}, {w}, 3), got "
                                  f"{v.dtype} {v.shape}")
@@ -241,8 +267,10 @@ class LeRobotWriter:
         if extra:
             raise ValueError(f"episode {ep}: undeclared cameras {sorted(extra)}")
 
-        stats = compute_episode_stats({**{k: videos[k] for k in self.video_keys},
+        stats = compute_episode_stats({**{k: videos[k] for k in self.video_keys if k not in encoded},
                                        **{k: cols[k] for k in self.data_keys}}, self.features)
+        stats.update(encoded)
+        stats = {k: stats[k] for k in [*self.video_keys, *self.data_keys]}  # the features' order
         row = {"episode_index": ep, "tasks": ep_tasks, "length": n}
         table = self._arrow_table(cols)
         row.update(self._sink.write_episode(ep, table, videos))
@@ -251,6 +279,25 @@ class LeRobotWriter:
         self.num_frames += n
         self._progress.update(1)
         return ep
+
+    def _check_encoded(self, ep: int, k: str, enc: EncodedVideo, n: int, h: int, w: int) -> None:
+        """A pre-encoded episode video must be what this writer would have encoded: frames, size, codec, fps."""
+        from gala_exp.lerobot.video import probe_video
+
+        if not Path(enc.path).is_file():
+            raise FileNotFoundError(f"episode {ep}: pre-encoded video {k!r} is missing: {enc.path}")
+        got = probe_video(enc.path)
+        problems = []
+        if enc.num_frames != n:
+            problems.append(f"{enc.num_frames} frames for an episode of {n}")
+        if (got["height"], got["width"]) != (h, w):
+            problems.append(f"{got['width']}x{got['height']} pixels, declared {w}x{h}")
+        if got["codec"] != self.video_codec:
+            problems.append(f"codec {got['codec']!r}, the writer's is {self.video_codec!r}")
+        if got["fps"] is not None and abs(got["fps"] - self.fps) > 1e-3 * self.fps:
+            problems.append(f"{got['fps']:g} fps, the dataset's is {self.fps:g}")
+        if problems:
+            raise ValueError(f"episode {ep}: pre-encoded video {k!r} ({enc.path}) does not fit: " + "; ".join(problems))
 
     def _checked(self, k: str, value, n: int, feat: dict) -> np.ndarray:
         a = np.asarray(value)

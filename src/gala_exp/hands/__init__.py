@@ -1,0 +1,1 @@
+"""Hand models and reconstruction for human video (App. A-a): the MANO layer (`hands.mano`)."""

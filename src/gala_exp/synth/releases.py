@@ -1,0 +1,181 @@
+"""Fixtures in the raw releases' own layouts, written from their documented schemas (nothing here is downloaded).
+
+The converters of `gala_exp.prepare` read the releases of Table VIII as they are distributed; these writers make
+small releases in the same layouts so that every converter runs end to end here:
+
+* `write_mano_model`: a MANO-format model file (MANO's field names and shapes: 778 vertices, 1,538 faces, 16
+  joints, 10 shape and 135 pose blend shapes, 45 PCA components; a hand-like random template, not MANO's).
+* `write_hoi4d_release`: HOI4D's layout — ``HOI4D_release/<subject>/<H>/<C>/<N>/<S>/<s>/<T>/align_rgb/image.mp4``,
+  ``Hand_pose/handpose_{right,left}_hand/<same path>/<frame>.pickle`` (``poseCoeff`` 48 = 3 global + 45 axis-angle,
+  ``beta`` 10, ``trans`` 3, ``kps2D`` 21 x 2) and ``camera_params/<subject>/intrin.npy`` (3 x 3), with hands posed by
+  the MANO file given, so that a converter's output can be compared with the truth field by field.
+"""
+
+from __future__ import annotations
+
+import pickle
+from pathlib import Path
+
+import numpy as np
+
+from gala_exp.lerobot.video import encode_video
+
+__all__ = ["HOI4D_FPS", "hoi4d_sequence_path", "write_hoi4d_release", "write_mano_model"]
+
+HOI4D_FPS = 15.0
+_TIP_IDS = (745, 317, 444, 556, 673)  # thumb, index, middle, ring, pinky (as gala_exp.geometry.hand)
+_PARENTS = (-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 0, 10, 11, 0, 13, 14)
+
+
+def _skeleton() -> tuple[np.ndarray, np.ndarray]:
+    """A right hand's 16 rest joints (MANO order) and its five tip points, metres, fingers along +x, palm -y."""
+    bases = {"index": (0.090, 0.0, 0.025), "middle": (0.095, 0.0, 0.0), "pinky": (0.078, 0.0, -0.038),
+             "ring": (0.088, 0.0, -0.020), "thumb": (0.025, -0.01, 0.030)}
+    dirs = {"thumb": np.array([0.7, -0.1, 0.7]) / np.linalg.norm([0.7, -0.1, 0.7])}
+    bone = {"thumb": (0.035, 0.030, 0.028), "index": (0.040, 0.025, 0.022), "middle": (0.045, 0.028, 0.024),
+            "ring": (0.042, 0.026, 0.022), "pinky": (0.033, 0.020, 0.018)}
+    joints, tips = [np.zeros(3)], {}
+    for finger in ("index", "middle", "pinky", "ring", "thumb"):
+        d = dirs.get(finger, np.array([1.0, 0.0, 0.0]))
+        p = np.array(bases[finger], dtype=np.float64)
+        for k in range(3):
+            joints.append(p.copy())
+            p = p + bone[finger][k] * d
+        tips[finger] = p
+    return np.stack(joints), np.stack([tips[f] for f in ("thumb", "index", "middle", "ring", "pinky")])
+
+
+def write_mano_model(path: str | Path, *, side: str = "right", seed: int = 0) -> Path:
+    """Write a MANO-format model file (plain numpy arrays, J_regressor as scipy sparse, MANO's field names and
+    shapes). The template is a hand-like cloud around a random-free skeleton, the blend shapes random: a stand-in
+    for the licensed file, for tests and dry runs only."""
+    import scipy.sparse
+
+    rng = np.random.default_rng(seed)
+    joints, tips = _skeleton()
+    n = 778
+    # vertices along the 15 bones (each joint to its child, the last to the tip) and over the palm
+    segments = []
+    chains = [(1, 2, 3), (4, 5, 6), (7, 8, 9), (10, 11, 12), (13, 14, 15)]
+    tip_of = {0: 1, 1: 2, 2: 0, 3: 3, 4: 4}  # chain (index, middle, pinky, ring, thumb) -> tips' row
+    for c, chain in enumerate(chains):
+        for k, j in enumerate(chain):
+            end = joints[chain[k + 1]] if k < 2 else tips[tip_of[c]]
+            segments.append((j, joints[j], end))
+    for c, chain in enumerate(chains):
+        segments.append((0, joints[0], joints[chain[0]]))
+    per = n // len(segments) + 1
+    verts, owner = [], []
+    for j, a, b in segments:
+        s = rng.uniform(0, 1, per)[:, None]
+        axis = b - a
+        u = np.cross(axis, [0.0, 1.0, 0.0])
+        u = u / (np.linalg.norm(u) + 1e-12)
+        w = np.cross(axis / (np.linalg.norm(axis) + 1e-12), u)
+        ang = rng.uniform(0, 2 * np.pi, per)[:, None]
+        r = 0.008 + 0.002 * rng.standard_normal((per, 1))
+        verts.append(a + s * axis + r * (np.cos(ang) * u + np.sin(ang) * w))
+        owner.append(np.full(per, j))
+    v = np.concatenate(verts)[:n]
+    owner = np.concatenate(owner)[:n]
+    perm = rng.permutation(n)
+    v, owner = v[perm], owner[perm]
+    v[list(_TIP_IDS)] = tips
+    owner[list(_TIP_IDS)] = [15, 3, 6, 12, 9]
+    if side == "left":
+        v = v * np.array([1.0, 1.0, -1.0])
+        joints = joints * np.array([1.0, 1.0, -1.0])
+    weights = np.full((n, 16), 0.02 / 15)
+    weights[np.arange(n), owner] = 0.98
+    # J_regressor: each joint the mean of its 12 nearest template vertices (sparse, rows sum to 1)
+    jr = np.zeros((16, n))
+    for k in range(16):
+        near = np.argsort(np.linalg.norm(v - joints[k], axis=1))[:12]
+        jr[k, near] = 1.0 / 12
+    # faces: each vertex with two of its near neighbours, 1,538 of them
+    d = np.linalg.norm(v[:, None] - v[None], axis=-1)
+    nn = np.argsort(d, axis=1)[:, 1:6]
+    centres = rng.choice(n, 1538, replace=True)
+    pick = np.stack([rng.choice(5, 2, replace=False) for _ in range(1538)])
+    faces = np.stack([centres, nn[centres, pick[:, 0]], nn[centres, pick[:, 1]]], axis=1)
+    comps = np.linalg.qr(rng.standard_normal((45, 45)))[0].T
+    model = {
+        "v_template": v,
+        "shapedirs": 0.002 * rng.standard_normal((n, 3, 10)),
+        "posedirs": 0.0005 * rng.standard_normal((n, 3, 135)),
+        "J_regressor": scipy.sparse.csc_matrix(jr),
+        "weights": weights,
+        "kintree_table": np.array([[4294967295] + list(_PARENTS[1:]), list(range(16))], dtype=np.int64),
+        "f": faces.astype(np.uint32),
+        "hands_components": comps,
+        "hands_mean": 0.1 * rng.standard_normal(45),
+        "hands_coeffs": rng.standard_normal((100, 45)),
+        "bs_style": "lbs",
+        "bs_type": "lrotmin",
+    }
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "wb") as fh:
+        pickle.dump(model, fh, protocol=2)
+    return path
+
+
+def hoi4d_sequence_path(subject: str, index: int) -> str:
+    """A HOI4D sequence's relative path ``<subject>/H<h>/C<c>/N<n>/S<s>/s<k>/T<t>`` (HOI4D's naming)."""
+    return f"{subject}/H1/C{1 + index % 3}/N{10 + index:02d}/S{100 + index}/s0{1 + index % 4}/T{1 + index % 2}"
+
+
+def write_hoi4d_release(root: str | Path, mano_right, mano_left=None, *, sequences: int = 2, frames: int = 12,
+                        image_size: tuple[int, int] = (96, 128), seed: int = 0, drop_left_frames: int = 3,
+                        subject: str = "ZY20210800001") -> dict:
+    """A small HOI4D release under `root` (the layout of the module docstring). Hands are posed with the given
+    MANO layers (`gala_exp.hands.mano.ManoModel`), in the camera frame 0.4-0.6 m in front of it; the left hand is
+    missing (no pickle) in the last `drop_left_frames` frames of each sequence, as HOI4D's one-hand sequences are.
+    Returns the truth: {relative path: {"vertices": (T, 2, 778, 3), "keypoints": (T, 2, 21, 3), "valid": (T, 2),
+    "intrinsics": (3, 3)}}."""
+    import torch
+
+    root = Path(root)
+    rng = np.random.default_rng(seed)
+    h, w = image_size
+    k = np.array([[1.1 * w, 0.0, w / 2], [0.0, 1.1 * w, h / 2], [0.0, 0.0, 1.0]])
+    cam_dir = root / "camera_params" / subject
+    cam_dir.mkdir(parents=True, exist_ok=True)
+    np.save(cam_dir / "intrin.npy", k)
+    truth = {}
+    for s in range(sequences):
+        rel = hoi4d_sequence_path(subject, s)
+        t = np.arange(frames)[:, None]
+        out = {"vertices": np.zeros((frames, 2, 778, 3)), "keypoints": np.zeros((frames, 2, 21, 3)),
+               "valid": np.zeros((frames, 2), dtype=bool), "intrinsics": k}
+        for side, mano in ((1, mano_right), (0, mano_left)):
+            if mano is None:
+                continue
+            go = rng.normal(0, 0.4, 3) + 0.02 * t * rng.normal(0, 1, 3)
+            pose = rng.normal(0, 0.25, 45) + 0.01 * t * rng.normal(0, 1, 45)
+            beta = rng.normal(0, 1, 10)
+            trans = np.array([0.08 if side else -0.08, 0.02, 0.5]) + 0.003 * t * rng.normal(0, 1, 3)
+            res = mano(torch.as_tensor(go), torch.as_tensor(pose), torch.as_tensor(np.repeat(beta[None], frames, 0)),
+                       torch.as_tensor(trans))
+            kp = res["keypoints"].numpy()
+            uv = kp @ k.T
+            uv = uv[..., :2] / uv[..., 2:]
+            hand_dir = root / "Hand_pose" / f"handpose_{'right' if side else 'left'}_hand" / rel
+            hand_dir.mkdir(parents=True, exist_ok=True)
+            keep = frames if side else frames - drop_left_frames
+            for f in range(keep):
+                with open(hand_dir / f"{f}.pickle", "wb") as fh:
+                    pickle.dump({"poseCoeff": np.concatenate([go[f], pose[f]]).astype(np.float32),
+                                 "beta": beta.astype(np.float32), "trans": trans[f].astype(np.float32),
+                                 "kps2D": uv[f].astype(np.float32)}, fh)
+            out["vertices"][:keep, side] = res["vertices"].numpy()[:keep]
+            out["keypoints"][:keep, side] = kp[:keep]
+            out["valid"][:keep, side] = True
+        video = np.zeros((frames, h, w, 3), dtype=np.uint8)
+        video[:] = rng.integers(40, 200, 3, dtype=np.uint8)
+        video[:, :, : w // 2, 0] += (np.arange(frames) * 5).astype(np.uint8)[:, None, None]
+        vdir = root / "HOI4D_release" / rel / "align_rgb"
+        vdir.mkdir(parents=True, exist_ok=True)
+        encode_video(vdir / "image.mp4", video, HOI4D_FPS)
+        truth[rel] = out
+    return truth
