@@ -162,7 +162,7 @@ def _p(*names: str) -> tuple[str, ...]:
 
 
 #: The layering of docs/design.md §2 (bottom to top): batch, contracts, geometry, resolvers <- embodiments, lerobot,
-#: processors <- data, synth, envs <- models <- sources, zoo, policies <- eval <- tasks.
+#: hands, processors <- prepare, data, synth, envs <- models <- sources, zoo, policies <- eval <- tasks.
 RULES = (
     Rule(*_p("batch"), _p(""), "the batch contract sits below every package: it imports nothing of gala_exp"),
     Rule(*_p("contracts"), _p(""), "the GR-1 / GR00T contracts sit below every package: they import only each other",
@@ -175,6 +175,9 @@ RULES = (
          "config resolver's table", allowed=_p("embodiments", "geometry", "batch", "contracts", "resolvers")),
     Rule(*_p("lerobot"), _p(""), "the LeRobot format library imports only geometry and the batch contract",
          allowed=_p("lerobot", "geometry", "batch")),
+    Rule(*_p("hands"), _p(""), "hand models (MANO) import only geometry", allowed=_p("hands", "geometry")),
+    Rule(*_p("prepare"), _p("data", "models", "eval", "tasks", "zoo", "policies", "envs", "synth"), "the release "
+         "converters make what data reads from the releases: the LeRobot format, hand models and the contracts only"),
     Rule(*_p("processors"), _p(""), "the stage-2 processors sit below data, models and policies",
          allowed=_p("processors", "contracts", "batch")),
     Rule(*_p("envs"), _p(""), "envs import only embodiments, geometry and the contracts (and the simulator libraries)",

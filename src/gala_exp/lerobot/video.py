@@ -40,6 +40,7 @@ __all__ = [
     "decode_frames",
     "encode_video",
     "encoder_name",
+    "iter_frames",
     "probe_video",
 ]
 
@@ -437,3 +438,20 @@ def decode_all(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     except av.error.FFmpegError as e:
         raise VideoDecodeError(f"corrupt video file {path}: {e}") from e
     return np.stack(frames), np.asarray(times)
+
+
+def iter_frames(path: str | Path, size: tuple[int, int] | None = None):
+    """Decode a file's frames in order, one at a time -> (uint8 (H, W, 3) RGB, time in s); resized to `size`
+    (height, width) by the decoder's scaler (bicubic, as the reformat), so a 1080p release is never held at full
+    size. Raises VideoDecodeError on a corrupt file."""
+    path = Path(path)
+    reformatter = VideoReformatter()
+    kwargs = {} if size is None else {"height": int(size[0]), "width": int(size[1]), "interpolation": "BICUBIC"}
+    try:
+        with av.open(str(path)) as container:
+            stream = container.streams.video[0]
+            for frame in container.decode(stream):
+                rgb = reformatter.reformat(frame, format="rgb24", threads=1, **kwargs).to_ndarray()
+                yield rgb, (frame.time if frame.time is not None else float(frame.pts * stream.time_base))
+    except av.error.FFmpegError as e:
+        raise VideoDecodeError(f"corrupt video file {path}: {e}") from e

@@ -108,7 +108,7 @@ def write_mano_model(path: str | Path, *, side: str = "right", seed: int = 0) ->
         "kintree_table": np.array([[4294967295] + list(_PARENTS[1:]), list(range(16))], dtype=np.int64),
         "f": faces.astype(np.uint32),
         "hands_components": comps,
-        "hands_mean": 0.1 * rng.standard_normal(45),
+        "hands_mean": 0.3 * rng.standard_normal(45),  # MANO's mean pose is a curled hand, tenths of a radian
         "hands_coeffs": rng.standard_normal((100, 45)),
         "bs_style": "lbs",
         "bs_type": "lrotmin",
@@ -138,7 +138,9 @@ def write_hoi4d_release(root: str | Path, mano_right, mano_left=None, *, sequenc
     root = Path(root)
     rng = np.random.default_rng(seed)
     h, w = image_size
-    k = np.array([[1.1 * w, 0.0, w / 2], [0.0, 1.1 * w, h / 2], [0.0, 0.0, 1.0]])
+    # the intrinsics of HOI4D's 1920 x 1080 colour camera (focal ~1,000 px); the video itself is written at
+    # `image_size`, a thumbnail, to keep fixtures small (the converter reads kps2D against the intrinsics only)
+    k = np.array([[1000.0, 0.0, 960.0], [0.0, 1000.0, 540.0], [0.0, 0.0, 1.0]])
     cam_dir = root / "camera_params" / subject
     cam_dir.mkdir(parents=True, exist_ok=True)
     np.save(cam_dir / "intrin.npy", k)

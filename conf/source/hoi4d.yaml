@@ -1,0 +1,20 @@
+# @package source
+# HOI4D (Table VIII: 891,600 frames, human hands): its colour videos and its MANO hand annotations, posed with your
+# licensed MANO files, into ${output} — the root data=gala_mixture reads for `hoi4d` (gala_exp.prepare.hoi4d).
+#   GALA_HOI4D_RELEASE=/data/HOI4D GALA_MANO_DIR=~/mano python run.py experiment=prepare source=hoi4d
+name: hoi4d
+env_var: GALA_HOI4D_RELEASE
+release: ${oc.env:GALA_HOI4D_RELEASE,${paths.data_dir}/releases/hoi4d}   # holds HOI4D_release/, Hand_pose/, camera_params/
+output: ${oc.env:GALA_HOI4D_ROOT,${paths.data_dir}/hoi4d}
+work: ${paths.data_dir}/prepare/hoi4d      # per-episode work folders (resume) and manifest.json
+converter:
+  _target_: gala_exp.prepare.hoi4d.HOI4D
+  mano_dir: ${oc.env:GALA_MANO_DIR,null}   # MANO_RIGHT.pkl + MANO_LEFT.pkl (licensed: mano.is.tue.mpg.de)
+  fps: 15.0                # HOI4D's videos; a sequence at another rate fails, named
+  image_size: [240, 426]   # *reading*: stored at 240 px high (16:9 kept); the DataModule resizes to 224 x 224
+  flat_hand_mean: true     # *reading*: HOI4D's poses are full axis-angle without MANO's mean pose (checked by
+                           # reprojection onto kps2D on every episode)
+  max_reprojection_px: 20.0
+  video_codec: h264
+  crf: null
+  gop: 2
