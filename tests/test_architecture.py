@@ -175,7 +175,8 @@ RULES = (
          "config resolver's table", allowed=_p("embodiments", "geometry", "batch", "contracts", "resolvers")),
     Rule(*_p("lerobot"), _p(""), "the LeRobot format library imports only geometry and the batch contract",
          allowed=_p("lerobot", "geometry", "batch")),
-    Rule(*_p("hands"), _p(""), "hand models (MANO) import only geometry", allowed=_p("hands", "geometry")),
+    Rule(*_p("hands"), _p(""), "hand models (MANO, the keypoint fit) import only geometry and the embodiments' hand "
+         "model", allowed=_p("hands", "geometry", "embodiments", "batch", "contracts", "resolvers")),
     Rule(*_p("prepare"), _p("data", "models", "eval", "tasks", "zoo", "policies", "envs", "synth"), "the release "
          "converters make what data reads from the releases: the LeRobot format, hand models and the contracts only"),
     Rule(*_p("processors"), _p(""), "the stage-2 processors sit below data, models and policies",

@@ -46,7 +46,7 @@ class UnitWorker:
         t0 = time.perf_counter()
         try:
             out = self.converter.convert(unit, folder)
-            result = UnitResult(unit.id, digest, "ok", task=unit.task, frames=int(out["frames"]),
+            result = UnitResult(unit.id, digest, "ok", task=out.get("task") or unit.task, frames=int(out["frames"]),
                                 checks=dict(out["checks"]),
                                 files=dict(out.get("files", {})))
             result.checks["bad_files"] = list(out.get("bad_files", []))

@@ -5,6 +5,10 @@ small releases in the same layouts so that every converter runs end to end here:
 
 * `write_mano_model`: a MANO-format model file (MANO's field names and shapes: 778 vertices, 1,538 faces, 16
   joints, 10 shape and 135 pose blend shapes, 45 PCA components; a hand-like random template, not MANO's).
+* `write_egodex_release`: EgoDex's layout — ``<part>/<task>/<i>.hdf5`` beside ``<i>.mp4`` (30 Hz); in the HDF5,
+  ``camera/intrinsic`` (3 x 3), ``transforms/<joint>`` (N x 4 x 4, ARKit world frame: the camera, the body, 25
+  joints per hand), ``confidences/<joint>`` (N), and the ``llm_description`` attribute; hands from the project's
+  procedural hand at known joint angles.
 * `write_hoi4d_release`: HOI4D's layout — ``HOI4D_release/<subject>/<H>/<C>/<N>/<S>/<s>/<T>/align_rgb/image.mp4``,
   ``Hand_pose/handpose_{right,left}_hand/<same path>/<frame>.pickle`` (``poseCoeff`` 48 = 3 global + 45 axis-angle,
   ``beta`` 10, ``trans`` 3, ``kps2D`` 21 x 2) and ``camera_params/<subject>/intrin.npy`` (3 x 3), with hands posed by
@@ -20,9 +24,19 @@ import numpy as np
 
 from gala_exp.lerobot.video import encode_video
 
-__all__ = ["HOI4D_FPS", "hoi4d_sequence_path", "write_hoi4d_release", "write_mano_model"]
+__all__ = ["ARKIT_HAND_JOINTS", "EGODEX_FPS", "HOI4D_FPS", "hoi4d_sequence_path", "write_egodex_release",
+           "write_hoi4d_release", "write_mano_model"]
 
 HOI4D_FPS = 15.0
+EGODEX_FPS = 30.0
+#: ARKit's hand skeleton (Apple Vision Pro, EgoDex), without the side prefix ("left" / "right"): the wrist, the
+#: thumb's four joints, and five per finger (metacarpal, knuckle, intermediate base, intermediate tip, tip)
+ARKIT_HAND_JOINTS: tuple[str, ...] = (
+    ("Hand", "ThumbKnuckle", "ThumbIntermediateBase", "ThumbIntermediateTip", "ThumbTip")
+    + tuple(f"{f}Finger{j}" for f in ("Index", "Middle", "Ring", "Little")
+            for j in ("Metacarpal", "Knuckle", "IntermediateBase", "IntermediateTip", "Tip"))
+)
+_ARKIT_CV = np.diag([1.0, -1.0, -1.0])  # ARKit's camera (x right, y up, z back) <-> OpenCV's (x right, y down, z fwd)
 _TIP_IDS = (745, 317, 444, 556, 673)  # thumb, index, middle, ring, pinky (as gala_exp.geometry.hand)
 _PARENTS = (-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 0, 10, 11, 0, 13, 14)
 
@@ -179,5 +193,95 @@ def write_hoi4d_release(root: str | Path, mano_right, mano_left=None, *, sequenc
         vdir = root / "HOI4D_release" / rel / "align_rgb"
         vdir.mkdir(parents=True, exist_ok=True)
         encode_video(vdir / "image.mp4", video, HOI4D_FPS)
+        truth[rel] = out
+    return truth
+
+
+def _openpose_from_arkit_positions(kp: np.ndarray) -> dict[str, np.ndarray]:
+    """OpenPose-ordered (..., 21, 3) keypoints -> ARKit joint name (no side) -> position; the metacarpal joints
+    (which OpenPose lacks) a third of the way from the wrist to the knuckle."""
+    out = {"Hand": kp[..., 0, :], "ThumbKnuckle": kp[..., 1, :], "ThumbIntermediateBase": kp[..., 2, :],
+           "ThumbIntermediateTip": kp[..., 3, :], "ThumbTip": kp[..., 4, :]}
+    for i, f in enumerate(("Index", "Middle", "Ring", "Little")):
+        b = 5 + 4 * i
+        out[f"{f}FingerMetacarpal"] = kp[..., 0, :] + (kp[..., b, :] - kp[..., 0, :]) / 3
+        for j, name in enumerate(("Knuckle", "IntermediateBase", "IntermediateTip", "Tip")):
+            out[f"{f}Finger{name}"] = kp[..., b + j, :]
+    return out
+
+
+def write_egodex_release(root: str | Path, *, episodes: int = 2, frames: int = 12,
+                         image_size: tuple[int, int] = (54, 96), seed: int = 0, part: str = "part1",
+                         low_confidence_frames: int = 3) -> dict:
+    """A small EgoDex release under `root` (the layout of the module docstring). Both hands are the project's
+    procedural hand (`embodiments.procedural_hand`, scale 1.05) at drawn joint angles, 0.35-0.6 m in front of a
+    moving head camera; the left hand's joints have confidence 0.05 in the last `low_confidence_frames` frames of
+    each episode (ARKit's "not tracked"). Returns the truth per episode (relative path without suffix): keypoints
+    (T, 2, 21, 3) and vertices (T, 2, 801, 3) in the OpenCV camera frame, valid (T, 2), q (T, 2, 20), the task."""
+    import h5py
+
+    from gala_exp.embodiments.procedural_hand import ProceduralHand
+
+    root = Path(root)
+    rng = np.random.default_rng(seed)
+    h, w = image_size
+    k = np.array([[736.6, 0.0, 960.0], [0.0, 736.6, 540.0], [0.0, 0.0, 1.0]])  # a 1920 x 1080 camera
+    hands = {0: ProceduralHand("left"), 1: ProceduralHand("right")}
+    tasks = ["add_remove_lid", "fold_towel", "stack_cups"]
+    truth = {}
+    for e in range(episodes):
+        task = tasks[e % len(tasks)]
+        rel = f"{part}/{task}/{e}"
+        t = np.arange(frames)[:, None]
+        out = {"keypoints": np.zeros((frames, 2, 21, 3)), "vertices": np.zeros((frames, 2, 801, 3)),
+               "valid": np.ones((frames, 2), dtype=bool), "q": np.zeros((frames, 2, 20)),
+               "task": f"{task.replace('_', ' ')}: episode {e}"}
+        # the head camera in ARKit's world: a slow turn and drift
+        from scipy.spatial.transform import Rotation
+
+        cam = np.tile(np.eye(4), (frames, 1, 1))
+        cam[:, :3, :3] = Rotation.from_rotvec(rng.normal(0, 0.2, 3) + 0.01 * t * rng.normal(0, 1, 3)).as_matrix()
+        cam[:, :3, 3] = np.array([0.0, 1.5, 0.0]) + 0.005 * t * rng.normal(0, 1, 3)
+        joints_world = {}
+        for side, hand in hands.items():
+            lo, hi = hand.joint_limits[:, 0], hand.joint_limits[:, 1]
+            q = np.clip(lo + (hi - lo) * (rng.uniform(0.25, 0.6, 20) + 0.01 * t * rng.normal(0, 1, 20)), lo, hi)
+            rot = Rotation.from_rotvec(rng.normal(0, 0.5, 3) + [np.pi / 2, 0, 0]
+                                       + 0.02 * t * rng.normal(0, 1, 3)).as_matrix()
+            pos = np.array([0.1 if side else -0.1, 0.05, 0.45]) + 0.004 * t * rng.normal(0, 1, 3)
+            kp = pos[:, None] + 1.05 * hand.keypoints(q, (np.zeros((frames, 3)), rot))  # OpenCV camera frame
+            verts, _ = hand.mesh(q, (np.zeros((frames, 3)), rot))
+            out["keypoints"][:, side], out["vertices"][:, side] = kp, pos[:, None] + 1.05 * verts
+            out["q"][:, side] = q
+            arkit_cam = kp @ _ARKIT_CV  # the same points in ARKit's camera axes (diag: its own inverse)
+            world = np.einsum("tij,tkj->tki", cam[:, :3, :3], arkit_cam) + cam[:, None, :3, 3]
+            prefix = "left" if side == 0 else "right"
+            for name, p in _openpose_from_arkit_positions(world).items():
+                joints_world[prefix + name] = p
+        out["valid"][frames - low_confidence_frames:, 0] = False
+        ep_dir = root / part / task
+        ep_dir.mkdir(parents=True, exist_ok=True)
+        with h5py.File(ep_dir / f"{e}.hdf5", "w") as f:
+            f.attrs["llm_description"] = out["task"]
+            f.attrs["llm_type"] = "reversible"
+            f.create_dataset("camera/intrinsic", data=k.astype(np.float32))
+            f.create_dataset("transforms/camera", data=cam.astype(np.float32))
+            for body in ("hip", "spine7", "neck1", "leftForearm", "rightForearm"):
+                tf = np.tile(np.eye(4, dtype=np.float32), (frames, 1, 1))
+                tf[:, :3, 3] = cam[:, :3, 3] + rng.normal(0, 0.3, 3)
+                f.create_dataset(f"transforms/{body}", data=tf)
+                f.create_dataset(f"confidences/{body}", data=np.ones(frames, dtype=np.float32))
+            for name, p in joints_world.items():
+                tf = np.tile(np.eye(4, dtype=np.float32), (frames, 1, 1))
+                tf[:, :3, 3] = p
+                f.create_dataset(f"transforms/{name}", data=tf)
+                conf = np.full(frames, 0.95, dtype=np.float32)
+                if name.startswith("left"):
+                    conf[frames - low_confidence_frames:] = 0.05
+                f.create_dataset(f"confidences/{name}", data=conf)
+        video = np.zeros((frames, h, w, 3), dtype=np.uint8)
+        video[:] = rng.integers(40, 200, 3, dtype=np.uint8)
+        video[:, : h // 2, :, 1] += (np.arange(frames) * 4).astype(np.uint8)[:, None, None]
+        encode_video(ep_dir / f"{e}.mp4", video, EGODEX_FPS)
         truth[rel] = out
     return truth
