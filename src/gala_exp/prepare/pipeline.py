@@ -124,8 +124,10 @@ def _assemble(converter, ok: list[UnitResult], work_root: Path, dataset_root: Pa
     if tmp.exists():
         shutil.rmtree(tmp)
     hands = None
+    modality = getattr(converter, "modality", lambda: None)()
+    codec = getattr(converter, "writer_codec", None) or converter.video_codec
     with LeRobotWriter.create(tmp, fps=converter.fps, features=converter.features(), robot_type=None,
-                              video_codec=converter.video_codec, crf=converter.crf, gop=converter.gop,
+                              video_codec=codec, crf=converter.crf, gop=converter.gop, modality=modality,
                               total_episodes=len(ok), show_progress=False) as w:
         for r in ok:
             folder = work_dir(work_root, r.digest)
