@@ -84,3 +84,19 @@ def test_a_made_up_method_is_swept_probed_and_tabled(tmp_path):
     finally:
         methods.unregister("gala_twin")
     assert "gala_twin" not in methods.names()
+
+
+@pytest.mark.parametrize("method", PAPER)
+def test_every_method_has_a_simulator_tokenizer_and_its_publish_command(method, tmp_path):
+    """`model/tokenizer=<method>_sim` reads zoo entry <method>.sim, which `experiment=zoo_publish_sim model=<method>`
+    writes: the publish job names the entry by its model choice, not by a fixed architecture."""
+    cfg = compose_config(["model=vla", f"model/tokenizer={method}_sim"], tmp_path=tmp_path)
+    assert cfg.model.stage1.name == f"{method}.sim"
+    base = OmegaConf.load(CONF / "model" / "tokenizer" / f"{method}.yaml").visual_stage1  # the .mini pairing
+    assert (cfg.model.visual_stage1 is None) == (base is None)
+    if base is not None:
+        assert cfg.model.visual_stage1.name == base.name.replace(".mini", ".sim")
+    pub = compose_config(["experiment=zoo_publish_sim", f"model={method}"], tmp_path=tmp_path / "pub",
+                         return_hydra_config=True)
+    assert pub.publish.arch is None and pub.publish.tag == "sim"
+    assert pub.hydra.runtime.choices.model == method and "{arch}" in pub.publish.description
