@@ -14,7 +14,7 @@ converter:
   image_size: [240, 426]   # *reading*: stored at 240 px high (16:9 kept); the DataModule resizes to 224 x 224
   min_confidence: 0.5      # *reading*: a hand is valid where its 21 joints' mean ARKit confidence reaches this
   min_in_front: 0.9        # an episode whose valid keypoints are not in front of the camera fails (convention)
-  fit_iterations: 200      # L-BFGS iterations per stage of the keypoint -> mesh fit (gala_exp.hands.fit)
+  fit_iterations: 15       # Levenberg-Marquardt iterations of the keypoint -> mesh fit (gala_exp.hands.fit)
   video_codec: h264
   crf: null
   gop: 2

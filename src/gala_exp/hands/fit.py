@@ -4,13 +4,14 @@ Routes that give keypoints but no mesh — EgoDex's ARKit hand joints, a keypoin
 landmarks) — need a surface for the hand sidecar, whose clouds are sampled from a mesh (App. A-a). Per frame and
 hand, this solves
 
-    min_{q, R, p, s}  Σ_i w_i |p + s R k_i(q) - x_i|² / Σ_i w_i  +  λ mean(q²)   (k_i: the hand's keypoints at the
-                                                                            origin; the first term in mm², λ 1e-3)
+    min_{q, R, p}  Σ_i w_i |p + s R k_i(q) - x_i|²        (k_i: the hand's 21 keypoints at the origin)
 
-over the 20 joint angles q (kept inside the joint limits by a steep penalty, then clipped), the wrist rotation R, position p and one
-scale s per call (a person's hand size), with L-BFGS from the orientation of the palm frames (eq. 16) of the target
-and of the rest hand; then the posed mesh and keypoints are the fitted hand's (so the sidecar's keypoints and mesh
-agree, as a reconstructor's do). The residual per frame is returned: a frame the hand model cannot explain shows.
+over the 20 joint angles q (inside the joint limits by projection), the wrist rotation R and position p, with one
+hand size s per call read off the palm (the median over frames of the wrist-to-MCP distances against the model's:
+the MCPs sit on the palm whatever the pose). Every frame is its own Levenberg-Marquardt problem, solved batched
+over frames (Jacobians by central differences), from the rotation that takes the rest hand's palm frame (eq. 16)
+onto the target's. The posed mesh and keypoints are then the fitted hand's (so the sidecar's keypoints and mesh
+agree, as a reconstructor's do); the RMS residual per frame is returned: a frame the model cannot explain shows.
 
 *Reading*: the procedural hand stands in for MANO (whose files are licensed). Fitting it to keypoints that the same
 model produced (the mini corpus) flatters the fit; real keypoints leave a residual of a few millimetres.
@@ -51,7 +52,7 @@ def _model_keypoints(hand: ProceduralHand, q, rot):
 
 
 def fit_hand(target, side: str, *, weights=None, hand: ProceduralHand | None = None, fit_scale: bool = True,
-             prior: float = 1e-3, max_iter: int = 200) -> HandFit:
+             max_iter: int = 15) -> HandFit:
     """Fit the hand to `target` keypoints (T, 21, 3) OpenPose order, metres (frames with a non-finite keypoint or
     a degenerate palm are skipped); `weights` (T, 21) per keypoint confidences (default 1)."""
     hand = hand or ProceduralHand(side)
@@ -78,52 +79,63 @@ def fit_hand(target, side: str, *, weights=None, hand: ProceduralHand | None = N
     s_init = float((size(x) / size(rest)).median()) if fit_scale else 1.0
 
     lo, hi = (torch.as_tensor(hand.joint_limits[:, i]) for i in (0, 1))
-    u = torch.clamp(torch.zeros(n, hand.num_joints, dtype=torch.float64), lo, hi).requires_grad_(True)
-    dr = torch.zeros(n, 3, dtype=torch.float64, requires_grad=True)
-    dp = torch.zeros(n, 3, dtype=torch.float64, requires_grad=True)
-    log_s = torch.tensor(np.log(s_init), dtype=torch.float64, requires_grad=fit_scale)
+    # one size per call, from the palm (the MCPs sit on it whatever the pose): observed, not iterated
+    s_fit = torch.tensor(s_init, dtype=torch.float64)
+    q = torch.clamp(torch.zeros(n, hand.num_joints, dtype=torch.float64), lo, hi)
+    rot = r_init.clone()
+    pos = origin - s_fit * (rot @ rest[0])  # the model's wrist keypoint need not be its frame's origin
+    sw = torch.sqrt(w)[..., None]  # (n, 21, 1)
 
-    p_init = origin - s_init * (r_init @ rest[0])  # the model's wrist keypoint is not its frame's origin
+    def model(qq, rr, pp):
+        k = _model_keypoints(hand, qq.reshape(-1, hand.num_joints), rr.reshape(-1, 3, 3))
+        return pp.reshape(-1, 1, 3) + s_fit * k
 
-    def pose():
-        q = u
-        rot = rodrigues(dr) @ r_init
-        pos = p_init + dp
-        return q, rot, pos, torch.exp(log_s)
+    def residual(qq, rr, pp):  # (n, 63) weighted residuals, metres
+        return ((model(qq, rr, pp).reshape(qq.shape[0], 21, 3) - x) * sw).reshape(qq.shape[0], 63)
 
-    def residuals():
-        q, rot, pos, s = pose()
-        k = pos[:, None] + s * _model_keypoints(hand, q, rot)
-        return k, q
-
-    wsum = w.sum()
-    unit = 1000.0  # the data term in mm² (conditioning; `prior` is per rad² against it)
-    # two stages: the joint angles and the wrist's rotation with its position and the scale held at their
-    # estimates (the wrist keypoint and the palm's size are observed), then everything; fitting all at once lets
-    # the translation and scale absorb the fingers' curl and stop in a poor minimum
-    for params in ([u, dr], [u, dr, dp] + ([log_s] if fit_scale else [])):
-        opt = torch.optim.LBFGS(params, lr=1.0, max_iter=max_iter, line_search_fn="strong_wolfe",
-                                tolerance_grad=1e-10, tolerance_change=1e-12, history_size=20)
-
-        def closure():
-            opt.zero_grad()
-            k, q = residuals()
-            outside = torch.relu(lo - q) + torch.relu(q - hi)  # the joint limits, as a steep penalty
-            loss = (w * (((k - x) * unit) ** 2).sum(-1)).sum() / wsum + prior * (q**2).mean() \
-                + 1e4 * (outside**2).sum() / n
-            loss.backward()
-            return loss
-
-        opt.step(closure)
+    # Levenberg-Marquardt, every frame its own problem (batched): 26 parameters (20 joints, a rotation increment
+    # on the left of the current rotation, the position), the Jacobian by central differences (float64), the
+    # joint limits by projection after each step, the damping per frame
+    p_dim, h = hand.num_joints + 6, 1e-6
+    lam = torch.full((n,), 1e-3, dtype=torch.float64)
+    r = residual(q, rot, pos)
+    cost = (r * r).sum(1)
+    eye = torch.eye(p_dim, dtype=torch.float64)
+    for _ in range(max_iter):
+        d = torch.cat([eye, -eye]) * h  # (2P, P) perturbations
+        qq = q[:, None] + d[None, :, : hand.num_joints]
+        rr = rodrigues(d[None, :, hand.num_joints: hand.num_joints + 3].expand(n, -1, -1)) @ rot[:, None]
+        pp = pos[:, None] + d[None, :, hand.num_joints + 3:]
+        f = ((model(qq, rr, pp).reshape(n, 2 * p_dim, 21, 3) - x[:, None]) * sw[:, None]).reshape(n, 2 * p_dim, 63)
+        jac = (f[:, :p_dim] - f[:, p_dim:]).transpose(1, 2) / (2 * h)  # (n, 63, P)
+        jtj = jac.transpose(1, 2) @ jac
+        g = (jac.transpose(1, 2) @ r[..., None])[..., 0]
+        step = -torch.linalg.solve(jtj + lam[:, None, None] * (eye + torch.diag_embed(jtj.diagonal(dim1=1, dim2=2))),
+                                   g)
+        q_new = torch.clamp(q + step[:, : hand.num_joints], lo, hi)
+        rot_new = rodrigues(step[:, hand.num_joints: hand.num_joints + 3]) @ rot
+        pos_new = pos + step[:, hand.num_joints + 3:]
+        r_new = residual(q_new, rot_new, pos_new)
+        cost_new = (r_new * r_new).sum(1)
+        better = cost_new < cost
+        q = torch.where(better[:, None], q_new, q)
+        rot = torch.where(better[:, None, None], rot_new, rot)
+        pos = torch.where(better[:, None], pos_new, pos)
+        r = torch.where(better[:, None], r_new, r)
+        gain = (cost - cost_new) / cost.clamp_min(1e-30)
+        cost = torch.where(better, cost_new, cost)
+        lam = torch.where(better, lam * 0.3, lam * 10).clamp(1e-9, 1e9)
+        done = (better & (gain < 1e-6)) | (~better & (lam >= 1e6)) | (cost < 1e-14)  # 1e-14 m²: ~0.02 µm RMS
+        if bool(done.all()):
+            break
+    s = s_fit
     with torch.no_grad():
-        u.copy_(hand.clip(u))  # exactly inside the limits
-        q, rot, pos, s = pose()
-        k = pos[:, None] + s * _model_keypoints(hand, q, rot)
+        k = model(q, rot, pos).reshape(n, 21, 3)
         verts, _ = hand.mesh(q, (torch.zeros(n, 3, dtype=torch.float64), rot))
         verts = pos[:, None].float() + float(s) * verts
         resid = (((k - x) ** 2).sum(-1) * w).sum(1).div(w.sum(1)).sqrt()
     ii = idx.numpy()
-    out.q[ii], out.rotation[ii], out.position[ii] = q.detach().numpy(), rot.numpy(), pos.numpy()
+    out.q[ii], out.rotation[ii], out.position[ii] = q.numpy(), rot.numpy(), pos.numpy()
     out.scale = float(s)
     out.keypoints[ii] = k.numpy()
     out.vertices[ii] = verts.numpy()

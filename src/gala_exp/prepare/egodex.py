@@ -50,7 +50,7 @@ class EgoDex:
     cameras = (CAMERA,)
 
     def __init__(self, *, fps: float = 30.0, image_size=(240, 426), min_confidence: float = 0.5,
-                 min_in_front: float = 0.9, fit_iterations: int = 200, video_codec: str = "h264",
+                 min_in_front: float = 0.9, fit_iterations: int = 15, video_codec: str = "h264",
                  crf: int | None = None, gop: int = 2):
         self.fps = float(fps)
         self.image_size = (int(image_size[0]), int(image_size[1]))
