@@ -8,6 +8,8 @@
 #   (each with task.tasks=[the four tasks of evaluator=sim_mini]; ~25 min each with 2 workers)
 #   python run.py experiment=stage2_dart600_sim
 #   python run.py experiment=eval evaluator=sim_mini ckpt_path=<run>/checkpoints/step0006000.ckpt evaluator.episodes=50
+#   (104/200 = 0.52 at App. C's 50 episodes per task, training and evaluation seed 42, every task >= 0.48; 47.3 min
+#   of training on 2 cores; not better than stage2_dart400_sim's 118/200 — docs/results.md §5.1)
 defaults:
   - stage2_dart400_sim
 task_name: stage2_dart600_sim
