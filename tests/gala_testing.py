@@ -64,3 +64,14 @@ class StandInHead(torch.nn.Module):
         super().__init__()
         self.action_horizon, self.action_dim = action_horizon, action_dim
         self.anchor = torch.nn.Parameter(torch.zeros(()))
+
+
+def small_datamodule(sources: dict, *, batch_size: int = 4, num_points: int = 128, goal_offset_s: float = 0.2):
+    """A set-up stage-1 DataModule over `sources` ({name: {embodiment, root, cameras}}) at test sizes: two views of
+    24 x 32, one validation episode per source, no augmentation, in-process loading."""
+    from gala_exp.data.datamodule import GalaDataModule
+
+    dm = GalaDataModule(sources, num_views=2, image_size=(24, 32), num_points=num_points, batch_size=batch_size,
+                        num_workers=0, goal_offset_s=goal_offset_s, min_val_episodes=1, augment=None, seed=0)
+    dm.setup()
+    return dm

@@ -11,7 +11,6 @@ import h5py
 import numpy as np
 import pytest
 
-from gala_exp.data.datamodule import GalaDataModule
 from gala_exp.hands.mano import ManoModel
 from gala_exp.lerobot import open_dataset
 from gala_exp.lerobot.hands import HandSidecar
@@ -19,6 +18,7 @@ from gala_exp.prepare.egodex import CAMERA, EgoDex
 from gala_exp.prepare.hoi4d import HOI4D
 from gala_exp.prepare.pipeline import prepare
 from gala_exp.synth.releases import write_egodex_release, write_hoi4d_release, write_mano_model
+from gala_testing import small_datamodule
 
 SIZE = (54, 96)
 FRAMES = 8
@@ -89,13 +89,10 @@ def test_two_human_releases_with_two_hand_topologies_make_one_batch(tmp_path, co
                         ManoModel.load(mano / "MANO_LEFT.pkl"), sequences=2, frames=10, image_size=(48, 64))
     prepare(HOI4D(mano, image_size=(48, 64)), tmp_path / "hoi4d_release", tmp_path / "hoi4d", tmp_path / "w",
             engine="local", progress=False)
-    dm = GalaDataModule({"egodex": {"embodiment": "human_hand", "root": str(converted[0] / "egodex"),
-                                    "cameras": {CAMERA: 0}},
-                         "hoi4d": {"embodiment": "human_hand", "root": str(tmp_path / "hoi4d"),
-                                   "cameras": {CAMERA: 0}}},
-                        num_views=2, image_size=(24, 32), num_points=128, batch_size=4, num_workers=0,
-                        goal_offset_s=0.1, min_val_episodes=1, augment=None, seed=0)
-    dm.setup()
+    dm = small_datamodule({"egodex": {"embodiment": "human_hand", "root": str(converted[0] / "egodex"),
+                                      "cameras": {CAMERA: 0}},
+                           "hoi4d": {"embodiment": "human_hand", "root": str(tmp_path / "hoi4d"),
+                                     "cameras": {CAMERA: 0}}}, goal_offset_s=0.1)
     seen = set()
     truth = release[1]
     rels = sorted(truth)

@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 import torch
 
-from gala_exp.data.datamodule import GalaDataModule
 from gala_exp.hands.mano import ManoModel
 from gala_exp.lerobot import open_dataset
 from gala_exp.lerobot.hands import HandSidecar
@@ -21,6 +20,7 @@ from gala_exp.lerobot.video import iter_frames
 from gala_exp.prepare.hoi4d import CAMERA, HOI4D
 from gala_exp.prepare.pipeline import prepare
 from gala_exp.synth.releases import write_hoi4d_release, write_mano_model
+from gala_testing import small_datamodule
 
 SIZE = (48, 64)
 FRAMES = 12
@@ -161,11 +161,8 @@ def test_ray_data_makes_the_same_dataset(tmp_path, release, mano_dir, converted)
 
 def test_the_converted_release_feeds_a_stage1_batch(converted, release):
     (out, _), (_, truth) = converted, release
-    dm = GalaDataModule({"hoi4d": {"embodiment": "human_hand", "root": str(out / "hoi4d"),
-                                   "cameras": {CAMERA: 0}}},
-                        num_views=2, image_size=(24, 32), num_points=256, batch_size=6, num_workers=0,
-                        goal_offset_s=0.2, min_val_episodes=1, augment=None, seed=0)
-    dm.setup()
+    dm = small_datamodule({"hoi4d": {"embodiment": "human_hand", "root": str(out / "hoi4d"), "cameras": {CAMERA: 0}}},
+                          batch_size=6, num_points=256)
     batch = next(iter(dm.train_dataloader()))
     assert batch["image_mask"][:, 0].all() and not batch["image_mask"][:, 1].any()
     rels = sorted(truth)

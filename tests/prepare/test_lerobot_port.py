@@ -8,11 +8,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gala_exp.data.datamodule import GalaDataModule
 from gala_exp.lerobot import open_dataset
 from gala_exp.prepare.lerobot_port import LeRobotPort
 from gala_exp.prepare.pipeline import prepare
 from gala_exp.synth.sample_datasets import make_gr1_v20, reference_dir
+from gala_testing import small_datamodule
 
 EGO = "observation.images.ego_view"
 DROID_CAMS = ["observation.images.exterior_1_left", "observation.images.wrist_left"]
@@ -52,11 +52,8 @@ def test_robocasa_gr1_tasks_merge_into_one_dataset_bit_for_bit(tmp_path, gr1_rel
             assert out.episode(merged).tasks == ep.tasks[:1]
             merged += 1
     assert all(e["checks"]["copied"] == [EGO] for e in m["episodes"])  # never re-encoded
-    dm = GalaDataModule({"robocasa_gr1": {"embodiment": "gr1_fourier", "root": str(tmp_path / "gr1"),
-                                          "cameras": {EGO: 0}}},
-                        num_views=2, image_size=(24, 32), num_points=128, batch_size=4, num_workers=0,
-                        goal_offset_s=0.2, min_val_episodes=1, augment=None, seed=0)
-    dm.setup()
+    dm = small_datamodule({"robocasa_gr1": {"embodiment": "gr1_fourier", "root": str(tmp_path / "gr1"),
+                                            "cameras": {EGO: 0}}})
     batch = next(iter(dm.train_dataloader()))
     assert batch["joints_mask"].any() and batch["image_mask"][:, 0].all()
 

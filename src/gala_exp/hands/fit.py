@@ -46,6 +46,11 @@ class HandFit:
     valid: np.ndarray  # (T,) bool
 
 
+def _palm_size(k):
+    """Mean wrist-to-MCP distance of (..., 21, 3) keypoints: the palm's size, whatever the fingers do."""
+    return (k[..., [5, 9, 13, 17], :] - k[..., :1, :]).norm(dim=-1).mean(-1)
+
+
 def _model_keypoints(hand: ProceduralHand, q, rot):
     """Keypoints of the hand at the origin with wrist rotation `rot`, unit scale: (T, 21, 3)."""
     return hand.keypoints(q, (torch.zeros(q.shape[0], 3, dtype=q.dtype), rot))
@@ -75,8 +80,7 @@ def fit_hand(target, side: str, *, weights=None, hand: ProceduralHand | None = N
     rest = torch.as_tensor(hand.keypoints(hand.rest_pose()))
     r_0, _, _ = palm_frame(rest)
     r_init = r_t @ r_0.T  # the rest hand's palm frame onto the target's
-    size = lambda k: (k[..., [5, 9, 13, 17], :] - k[..., :1, :]).norm(dim=-1).mean(-1)  # noqa: E731
-    s_init = float((size(x) / size(rest)).median()) if fit_scale else 1.0
+    s_init = float((_palm_size(x) / _palm_size(rest)).median()) if fit_scale else 1.0
 
     lo, hi = (torch.as_tensor(hand.joint_limits[:, i]) for i in (0, 1))
     # one size per call, from the palm (the MCPs sit on it whatever the pose): observed, not iterated

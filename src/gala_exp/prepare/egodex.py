@@ -29,7 +29,7 @@ import numpy as np
 from gala_exp.lerobot.video import iter_frames, probe_video
 from gala_exp.prepare.units import ConversionError, Unit
 
-__all__ = ["CAMERA", "EgoDex", "OPENPOSE_FROM_ARKIT"]
+__all__ = ["CAMERA", "OPENPOSE_FROM_ARKIT", "EgoDex"]
 
 CAMERA = "observation.images.ego_view"
 #: the ARKit joint (without its side prefix) of each of the 21 OpenPose keypoints

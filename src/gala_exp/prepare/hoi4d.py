@@ -102,7 +102,7 @@ class HOI4D:
             intrin = root / "camera_params" / parts[0] / "intrin.npy"
             if intrin.is_file():
                 files.append(str(intrin.relative_to(root)))
-            subject, h, c, n, s, k, t = parts
+            c, n, t = parts[2], parts[3], parts[6]  # <subject>/<H>/<C>/<N>/<S>/<s>/<T>
             units.append(Unit(id=str(rel), root=str(root), files=tuple(files),
                               task=f"HOI4D category {c}, object {n}, task {t}",
                               meta={"intrinsics": str(intrin.relative_to(root)), "video": files[0]}))
