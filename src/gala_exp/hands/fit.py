@@ -80,11 +80,10 @@ def fit_hand(target, side: str, *, weights=None, hand: ProceduralHand | None = N
     rest = torch.as_tensor(hand.keypoints(hand.rest_pose()))
     r_0, _, _ = palm_frame(rest)
     r_init = r_t @ r_0.T  # the rest hand's palm frame onto the target's
-    s_init = float((_palm_size(x) / _palm_size(rest)).median()) if fit_scale else 1.0
+    # one size per call, from the palm (the MCPs sit on it whatever the pose): observed, not iterated
+    s_fit = (_palm_size(x) / _palm_size(rest)).median() if fit_scale else torch.tensor(1.0, dtype=torch.float64)
 
     lo, hi = (torch.as_tensor(hand.joint_limits[:, i]) for i in (0, 1))
-    # one size per call, from the palm (the MCPs sit on it whatever the pose): observed, not iterated
-    s_fit = torch.tensor(s_init, dtype=torch.float64)
     q = torch.clamp(torch.zeros(n, hand.num_joints, dtype=torch.float64), lo, hi)
     rot = r_init.clone()
     pos = origin - s_fit * (rot @ rest[0])  # the model's wrist keypoint need not be its frame's origin
@@ -132,16 +131,11 @@ def fit_hand(target, side: str, *, weights=None, hand: ProceduralHand | None = N
         done = (better & (gain < 1e-6)) | (~better & (lam >= 1e6)) | (cost < 1e-14)  # 1e-14 m²: ~0.02 µm RMS
         if bool(done.all()):
             break
-    s = s_fit
-    with torch.no_grad():
-        k = model(q, rot, pos).reshape(n, 21, 3)
-        verts, _ = hand.mesh(q, (torch.zeros(n, 3, dtype=torch.float64), rot))
-        verts = pos[:, None].float() + float(s) * verts
-        resid = (((k - x) ** 2).sum(-1) * w).sum(1).div(w.sum(1)).sqrt()
+    verts, _ = hand.mesh(q, (torch.zeros(n, 3, dtype=torch.float64), rot))
     ii = idx.numpy()
     out.q[ii], out.rotation[ii], out.position[ii] = q.numpy(), rot.numpy(), pos.numpy()
-    out.scale = float(s)
-    out.keypoints[ii] = k.numpy()
-    out.vertices[ii] = verts.numpy()
-    out.residual[ii] = resid.numpy()
+    out.scale = float(s_fit)
+    out.keypoints[ii] = model(q, rot, pos).reshape(n, 21, 3).numpy()
+    out.vertices[ii] = (pos[:, None].float() + float(s_fit) * verts).numpy()
+    out.residual[ii] = (cost / w.sum(1)).sqrt().numpy()  # the weighted RMS of the accepted state's residuals
     return out

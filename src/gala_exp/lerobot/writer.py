@@ -26,7 +26,7 @@ from gala_exp.lerobot.format import (
 )
 from gala_exp.lerobot.layouts import layout_for
 from gala_exp.lerobot.stats import aggregate_stats, compute_episode_stats
-from gala_exp.lerobot.video import EncodedVideo, encode_video
+from gala_exp.lerobot.video import EncodedVideo, encode_video, probe_video
 
 __all__ = ["EncodedEpisodeVideo", "LeRobotWriter", "encode_episode_video"]
 
@@ -282,8 +282,6 @@ class LeRobotWriter:
 
     def _check_encoded(self, ep: int, k: str, enc: EncodedVideo, n: int, h: int, w: int) -> None:
         """A pre-encoded episode video must be what this writer would have encoded: frames, size, codec, fps."""
-        from gala_exp.lerobot.video import probe_video
-
         if not Path(enc.path).is_file():
             raise FileNotFoundError(f"episode {ep}: pre-encoded video {k!r} is missing: {enc.path}")
         got = probe_video(enc.path)

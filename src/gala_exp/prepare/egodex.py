@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from gala_exp.lerobot.video import iter_frames, probe_video
-from gala_exp.prepare.units import ConversionError, Unit
+from gala_exp.prepare.units import ConversionError, Unit, video_features
 
 __all__ = ["CAMERA", "OPENPOSE_FROM_ARKIT", "EgoDex"]
 
@@ -66,8 +66,7 @@ class EgoDex:
                 "video_codec": self.video_codec, "crf": self.crf, "gop": self.gop, "hand_model": "procedural_hand"}
 
     def features(self) -> dict:
-        h, w = self.image_size
-        return {CAMERA: {"dtype": "video", "shape": [h, w, 3], "names": ["height", "width", "channel"]}}
+        return video_features(CAMERA, self.image_size)
 
     def sidecar(self) -> dict:
         return {"topology": "procedural_hand", "frame": "camera",

@@ -31,7 +31,7 @@ import numpy as np
 
 from gala_exp.geometry.hand import MANO_TO_OPENPOSE
 from gala_exp.lerobot.video import iter_frames, probe_video
-from gala_exp.prepare.units import ConversionError, Unit
+from gala_exp.prepare.units import ConversionError, Unit, video_features
 
 __all__ = ["CAMERA", "HOI4D"]
 
@@ -71,8 +71,7 @@ class HOI4D:
                 "gop": self.gop, "mano": files}
 
     def features(self) -> dict:
-        h, w = self.image_size
-        return {CAMERA: {"dtype": "video", "shape": [h, w, 3], "names": ["height", "width", "channel"]}}
+        return video_features(CAMERA, self.image_size)
 
     def sidecar(self) -> dict:
         return {"topology": "mano", "frame": "camera",

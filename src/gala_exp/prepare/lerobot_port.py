@@ -46,6 +46,7 @@ class LeRobotPort:
         self.expect = dict(expect or {})
         self.video_codec, self.crf, self.gop = video_codec, crf, int(gop)
         self._info: dict | None = None
+        self._sources: dict = {}  # dataset root -> its opened LeRobotSource (per process)
         self._modality = None
         self.fps = None
 
@@ -82,8 +83,6 @@ class LeRobotPort:
         return out
 
     def discover(self, root: str | Path) -> list[Unit]:
-        from gala_exp.lerobot import open_dataset
-
         root = Path(root)
         roots = sorted({p.parent.parent for p in root.glob(f"**/{INFO_PATH}")})
         if not roots:
@@ -98,7 +97,7 @@ class LeRobotPort:
                 units.append(Unit(id=str(rel), root=str(root), files=(info_rel,), task="",
                                   meta={"dataset": str(rel), "schema": problems}))
                 continue
-            src = open_dataset(ds_root, video_keys=list(self.cameras))
+            src = self._open(ds_root)
             for ep in src.episodes:
                 files = {info_rel, str(ep.data_path.relative_to(root))}
                 files |= {str(v.path.relative_to(root)) for k, v in ep.videos.items() if k in self.cameras}
@@ -138,8 +137,16 @@ class LeRobotPort:
         return codecs.pop() if len(codecs) == 1 else "h264"
 
     # -------------------------------------------------------------------------------------------- conversion
-    def convert(self, unit: Unit, folder: Path) -> dict:
+    def _open(self, ds_root: Path):
+        """The source dataset, opened once per worker: its episode table is read once, not once per episode."""
         from gala_exp.lerobot import open_dataset
+
+        key = str(ds_root)
+        if key not in self._sources:
+            self._sources[key] = open_dataset(ds_root, video_keys=list(self.cameras))
+        return self._sources[key]
+
+    def convert(self, unit: Unit, folder: Path) -> dict:
         from gala_exp.lerobot.stats import compute_episode_stats
         from gala_exp.lerobot.video import EncodedVideo, probe_video
         from gala_exp.lerobot.writer import EncodedEpisodeVideo, encode_episode_video
@@ -148,7 +155,7 @@ class LeRobotPort:
             raise ConversionError(f"{unit.id}: the dataset does not have the schema {self.name} needs: "
                                   + "; ".join(unit.meta["schema"]), bad_file=unit.files[0])
         root = Path(unit.root)
-        src = open_dataset(root / unit.meta["dataset"], video_keys=list(self.cameras))
+        src = self._open(root / unit.meta["dataset"])
         ep = src.episode(unit.meta["episode"])
         idx = np.arange(ep.length)
         keys = [self.state_key, self.action_key, *self.keep]
@@ -161,9 +168,9 @@ class LeRobotPort:
             frames = src.get_video_frames(ep.episode_index, idx, cam)
             out = folder / f"video-{cam.rsplit('.', 1)[-1]}.mp4"
             whole = src.version.startswith("v2") and span.from_timestamp == 0
-            if whole and probe_video(span.path)["codec"] == codec:  # the episode's own file: copied as it is
+            p = probe_video(span.path) if whole else None
+            if p is not None and p["codec"] == codec:  # the episode's own file: copied as it is
                 shutil.copyfile(span.path, out)
-                p = probe_video(out)
                 if p["num_frames"] not in (0, ep.length):
                     raise ConversionError(f"{span.path}: {p['num_frames']} frames for an episode of {ep.length}",
                                           bad_file=str(Path(span.path).relative_to(root)))

@@ -28,7 +28,7 @@ from gala_exp.lerobot.format import INFO_PATH
 from gala_exp.lerobot.hands import HandSidecarWriter
 from gala_exp.lerobot.writer import LeRobotWriter
 from gala_exp.prepare.engine import run_units
-from gala_exp.prepare.units import UnitResult, load_result, load_videos, unit_digest, work_dir
+from gala_exp.prepare.units import UnitResult, load_result, load_videos, unit_digest, work_dir, write_json
 
 __all__ = ["MANIFEST", "prepare"]
 
@@ -67,15 +67,18 @@ def prepare(converter, release_root, dataset_root, work_root, *, engine: str = "
     bar = tqdm(total=len(units), initial=reused, desc=f"converting {converter.name}", unit="episode",
                disable=not progress)
     t_convert = time.perf_counter()
+    errors = sum(r.status != "ok" for r in results)
     for r in run_units(jobs, functools.partial(_same, converter), engine=engine, workers=workers, address=address,
                        num_gpus_per_worker=num_gpus_per_worker):
         results.append(UnitResult(**r))
+        errors += results[-1].status != "ok"
         bar.update(1)
-        bar.set_postfix(errors=sum(x.status != "ok" for x in results))
+        bar.set_postfix(errors=errors)
     bar.close()
     convert_s = time.perf_counter() - t_convert
     by_id = {r.unit: r for r in results}
-    ok = [by_id[i] for i in sorted(by_id) if by_id[i].status == "ok"]
+    ordered = [by_id[i] for i in sorted(by_id)]
+    ok = [r for r in ordered if r.status == "ok"]
     manifest = {
         "source": converter.name, "release": str(release_root), "dataset": str(dataset_root),
         "settings": settings, "engine": engine, "workers": workers, "address": address,
@@ -86,7 +89,7 @@ def prepare(converter, release_root, dataset_root, work_root, *, engine: str = "
         "convert_wall_s": convert_s,
         "convert_frames_per_s": (sum(by_id[j["unit"]["id"]].frames for j in jobs) / convert_s
                                  if jobs and convert_s > 0 else None),
-        "episodes": [r.to_dict() for r in (by_id[i] for i in sorted(by_id))],
+        "episodes": [r.to_dict() for r in ordered],
     }
     digests = [r.digest for r in ok]
     old = _read_manifest(dataset_root)
@@ -94,11 +97,9 @@ def prepare(converter, release_root, dataset_root, work_root, *, engine: str = "
         _assemble(converter, ok, work_root, dataset_root)
     manifest["assembled_digests"] = digests
     manifest["wall_s"] = time.perf_counter() - t0
-    text = json.dumps(manifest, indent=1, default=str) + "\n"
-    work_root.mkdir(parents=True, exist_ok=True)
-    _atomic_text(work_root / MANIFEST, text)
+    write_json(work_root / MANIFEST, manifest)
     if ok:
-        _atomic_text(dataset_root / "meta" / "prepare_manifest.json", text)
+        write_json(dataset_root / "meta" / "prepare_manifest.json", manifest)
     return manifest
 
 
@@ -107,13 +108,6 @@ def _read_manifest(dataset_root: Path) -> dict | None:
         return json.loads((dataset_root / "meta" / "prepare_manifest.json").read_text())
     except (FileNotFoundError, json.JSONDecodeError):
         return None
-
-
-def _atomic_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
 
 
 def _assemble(converter, ok: list[UnitResult], work_root: Path, dataset_root: Path) -> None:

@@ -25,8 +25,10 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from gala_exp.lerobot.fileio import atomic_write_bytes
+
 __all__ = ["RESULT", "ConversionError", "Unit", "UnitResult", "load_result", "load_videos", "save_videos", "unit_digest",
-           "work_dir", "write_result"]
+           "video_features", "work_dir", "write_json", "write_result"]
 
 RESULT = "result.json"
 WORK = ".work"
@@ -97,11 +99,19 @@ def work_dir(out: str | os.PathLike, digest: str) -> Path:
     return Path(out) / WORK / digest[:20]
 
 
+def write_json(path: Path, obj) -> None:
+    """`obj` as JSON at `path`, atomically (paths and numbers of other types as strings)."""
+    atomic_write_bytes(Path(path), (json.dumps(obj, indent=1, default=str) + "\n").encode())
+
+
 def write_result(folder: Path, result: UnitResult) -> None:
-    folder.mkdir(parents=True, exist_ok=True)
-    tmp = folder / f".{RESULT}.tmp-{os.getpid()}"
-    tmp.write_text(json.dumps(result.to_dict(), indent=1, default=str) + "\n")
-    os.replace(tmp, folder / RESULT)
+    write_json(folder / RESULT, result.to_dict())
+
+
+def video_features(camera: str, image_size) -> dict:
+    """The LeRobot feature of one camera stored at `image_size` (height, width)."""
+    h, w = image_size
+    return {camera: {"dtype": "video", "shape": [h, w, 3], "names": ["height", "width", "channel"]}}
 
 
 def load_result(folder: Path, digest: str) -> UnitResult | None:
@@ -135,7 +145,7 @@ def save_videos(folder: Path, videos: dict) -> dict:
         meta[cam] = {"path": Path(v.path).name, "num_frames": v.num_frames, "height": v.height, "width": v.width,
                      "fps": v.fps, "codec": v.codec, "pix_fmt": v.pix_fmt, "size_bytes": v.size_bytes}
         stats.update({f"{cam}|{k}": np.asarray(a) for k, a in ev.stats.items()})
-    (folder / "videos.json").write_text(json.dumps(meta, indent=1))
+    write_json(folder / "videos.json", meta)
     np.savez(folder / "video_stats.npz", **stats)
     return {"videos": "videos.json", "video_stats": "video_stats.npz",
             **{f"video:{cam}": m["path"] for cam, m in meta.items()}}

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from gala_exp.geometry.hand import MANO_TIP_VERTEX_IDS
+from gala_exp.hands.mano import MANO_PARENTS
 from gala_exp.lerobot.video import encode_video
 
 __all__ = ["ARKIT_HAND_JOINTS", "EGODEX_FPS", "HOI4D_FPS", "hoi4d_sequence_path", "write_egodex_release",
@@ -37,8 +39,6 @@ ARKIT_HAND_JOINTS: tuple[str, ...] = (
             for j in ("Metacarpal", "Knuckle", "IntermediateBase", "IntermediateTip", "Tip"))
 )
 _ARKIT_CV = np.diag([1.0, -1.0, -1.0])  # ARKit's camera (x right, y up, z back) <-> OpenCV's (x right, y down, z fwd)
-_TIP_IDS = (745, 317, 444, 556, 673)  # thumb, index, middle, ring, pinky (as gala_exp.geometry.hand)
-_PARENTS = (-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 0, 10, 11, 0, 13, 14)
 
 
 def _skeleton() -> tuple[np.ndarray, np.ndarray]:
@@ -94,8 +94,8 @@ def write_mano_model(path: str | Path, *, side: str = "right", seed: int = 0) ->
     owner = np.concatenate(owner)[:n]
     perm = rng.permutation(n)
     v, owner = v[perm], owner[perm]
-    v[list(_TIP_IDS)] = tips
-    owner[list(_TIP_IDS)] = [15, 3, 6, 12, 9]
+    v[list(MANO_TIP_VERTEX_IDS)] = tips
+    owner[list(MANO_TIP_VERTEX_IDS)] = [15, 3, 6, 12, 9]
     if side == "left":
         v = v * np.array([1.0, 1.0, -1.0])
         joints = joints * np.array([1.0, 1.0, -1.0])
@@ -119,7 +119,7 @@ def write_mano_model(path: str | Path, *, side: str = "right", seed: int = 0) ->
         "posedirs": 0.0005 * rng.standard_normal((n, 3, 135)),
         "J_regressor": scipy.sparse.csc_matrix(jr),
         "weights": weights,
-        "kintree_table": np.array([[4294967295] + list(_PARENTS[1:]), list(range(16))], dtype=np.int64),
+        "kintree_table": np.array([[4294967295] + list(MANO_PARENTS[1:]), list(range(16))], dtype=np.int64),
         "f": faces.astype(np.uint32),
         "hands_components": comps,
         "hands_mean": 0.3 * rng.standard_normal(45),  # MANO's mean pose is a curled hand, tenths of a radian
