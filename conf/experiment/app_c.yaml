@@ -5,7 +5,7 @@
 # python run.py experiment=app_c trainer.max_steps=20 evaluator.episodes=1   # a quick look at the plumbing
 # Table alone: python -m gala_exp.eval.tables logs/app_c/sweep
 defaults:
-  - stage2                 # conf/experiment/stage2.yaml: the embedded demonstrations, the tiny VLA, 2,000 steps
+  - stage2_base            # conf/experiment/stage2_base.yaml: the embedded demonstrations, the tiny VLA, 2,000 steps
   - /evaluator@offline: vla_offline
   - /evaluator: sim_mini
   - override /task: stage2_sim

@@ -13,6 +13,10 @@ task_name: eval
 ckpt_config: null          # ckpt_path only: the run's composed config; null = <run>/.hydra/config.yaml above it
 ckpt_weights: state_dict   # a stage-2 ckpt_path only: state_dict (the averaged weights of a run with callbacks.ema) or
                            # current_model_state (the weights it trained)
+ckpt_inference:            # a stage-2 ckpt_path only: VLAPolicy's sampling (conf/policy/vla.yaml says what each is)
+  num_steps: null          # Euler steps (null: the head's, 4)
+  noise_scale: null        # null: the model's action_head.inference_noise_scale; 1 as the released code; 0
+                           # integrates from x_0 = 0 (a *reading*)
 probe:
   model:
     state_dim: null        # as experiment=probe: the data's width (the mini corpus pads state to 44-d; App. B: 21)

@@ -1,45 +1,21 @@
 # @package _global_
-# Stage 2 on the embedded data, on CPU, in minutes: the tiny Qwen2.5-VL-class VLA co-trained on the scripted
-# demonstrations' actions (flow matching) and on a frozen stage-1 tokenizer's codes (the bridge).
-#   python run.py experiment=make_sim_demos        # first: the demonstrations (data/sim_demos)
-#   python run.py experiment=stage2                 # GALA's tokenizer (zoo gala.mini)
-#   python run.py experiment=stage2 model/tokenizer=gala_wo_pc   # any of conf/model/tokenizer/ (App. C: all five)
-# Writes checkpoints/last.ckpt (resume: hydra.run.dir=<run dir> ckpt_path=last), metrics.json with
-# val/denoised_action_mse beside val/baseline_mean_action_mse and val/baseline_copy_state_mse, and val/bridge_accuracy
-# beside val/bridge_majority_accuracy and val/bridge_chance_accuracy.
+# Stage 2 on the embedded suite: the recipe that succeeds in closed loop (docs/results.md §5.1). The tiny
+# Qwen2.5-VL-class VLA with GALA's bridge on gala.sim, trained on 600 disturbed scripted demonstrations (DART) of
+# the four tasks of evaluator=sim_mini; its chunks integrated from x_0 = 0. Every choice the appendix does not make
+# is labelled *reading* where it is set: stage2_screen (frames, relative chunks, trained vision, head width,
+# schedule, batch), stage2_dart (the disturbance), stage2_dart400/600_sim (the data, stride, gala.sim), and the
+# sampling in stage2_dart600_sim. The same recipe under its screening name: experiment=stage2_dart600_sim.
+#   python run.py experiment=make_sim_demos                    # undisturbed 4 x 50 (gala.sim's stage-1 corpus)
+#   python run.py experiment=zoo_publish_sim                   # zoo/gala.sim (shipped: only to republish it)
+#   for s in 0 1 2; do python run.py experiment=make_sim_demos_dart task.seed=$s \
+#       'task.root=${paths.data_dir}/sim_demos_dart'$([ $s = 0 ] || echo _seed$s) \
+#       'task.tasks=[gala_sim/PnPCanFromPlateToBin,gala_sim/PnPCanFromCuttingboardToPan,gala_sim/PnPCanFromPlacematToBasket,gala_sim/PnPCanToBoxClose]'; done
+#                                                              # ~25 min each with 2 workers
+#   python run.py experiment=stage2                            # 47.3 min on 2 idle cores (seed 42)
+#   python run.py experiment=eval evaluator=sim_mini ckpt_path=<run>/checkpoints/step0006000.ckpt evaluator.episodes=50
+#   (132/200 = 0.66 at App. C's 50 episodes per task, training and evaluation seed 42, every task >= 0.56; the
+#   scripted expert 199/200 and random joint targets 2/200 on the same layouts — docs/results.md §5.1)
+#   python -m gala_exp.eval.learning_curve <run>             # success and denoised error per checkpoint
 defaults:
-  - override /data: sim_demos
-  - override /model: vla
-  - override /stage: stage2
-  - override /trainer: cpu
-  - override /callbacks: none
+  - stage2_dart600_sim
 task_name: stage2
-torch_threads: 2
-data:
-  batch_size: 8
-  num_workers: 1
-trainer:
-  max_steps: 2000          # ~7 min on 2 cores; the denoised error passes the copy-the-state baseline near 1,500
-  max_epochs: -1
-  val_check_interval: 500
-  check_val_every_n_epoch: null
-  limit_val_batches: 16    # 128 validation samples (the seeded order mixes the 4 validation episodes)
-  log_every_n_steps: 10
-  precision: 32
-model:
-  optimizer:
-    lr: 1.0e-3             # the embedded run is 10x shorter than 20,000 steps and the model ~1/1000 the size
-                           # (Table VII: 5e-5)
-  action_head:
-    dropout: 0.0           # *reading*: no dropout for the 2,000-step CPU run (GR00T's 0.2 halves its progress
-    vl_dropout: 0.0        # at 600 steps: denoised error 0.83 with it vs 0.69 without, on 480 demonstration frames)
-callbacks:
-  model_checkpoint:
-    _target_: pytorch_lightning.callbacks.ModelCheckpoint
-    dirpath: ${paths.output_dir}/checkpoints
-    filename: "step{step:07d}"
-    auto_insert_metric_name: false
-    save_last: true
-    save_top_k: 1
-    monitor: null
-    every_n_train_steps: 500

@@ -8,11 +8,16 @@
 #   (each with task.tasks=[the four tasks of evaluator=sim_mini]; ~25 min each with 2 workers)
 #   python run.py experiment=stage2_dart600_sim
 #   python run.py experiment=eval evaluator=sim_mini ckpt_path=<run>/checkpoints/step0006000.ckpt evaluator.episodes=50
-#   (104/200 = 0.52 at App. C's 50 episodes per task, training and evaluation seed 42, every task >= 0.48; 47.3 min
-#   of training on 2 cores; not better than stage2_dart400_sim's 118/200 — docs/results.md §5.1)
+#   (132/200 = 0.66 at App. C's 50 episodes per task, training and evaluation seed 42, every task >= 0.56, sampling
+#   from x_0 = 0 as below; 104/200 = 0.52 from the released code's x_0 = noise; 47.3 min of training on 2 cores —
+#   docs/results.md §5.1)
 defaults:
   - stage2_dart400_sim
 task_name: stage2_dart600_sim
+model:
+  action_head:
+    inference_noise_scale: 0.0   # *reading*: chunks integrated from x_0 = 0, not from a noise draw — 132/200 against
+                                 # 104/200 for the same weights (docs/results.md §5.1); training is unchanged
 paths:
   sim_demos_third: ${paths.data_dir}/sim_demos_dart_seed2
 data:

@@ -1,14 +1,14 @@
 # @package _global_
 # Stage 2 on the embedded suite, the screening recipe measured in docs/results.md §5 (each change a *reading* of
-# the CPU scale, measured there against closed-loop success; experiment=stage2 stays the earlier recipe that
-# gala_vla.mini was trained with until a recipe meets the closed-loop goal):
+# the CPU scale, measured there against closed-loop success; on the base, experiment=stage2_base; the recipe that
+# meets the closed-loop goal, built on this one, is experiment=stage2):
 #   python run.py experiment=stage2_screen                    # 52.2 min on 2 idle cores (codes cached first: 10 min)
 #   python run.py experiment=eval evaluator=sim_mini ckpt_path=<run>/checkpoints/last.ckpt evaluator.episodes=50
 #   (68/200 = 0.34 at App. C's 50 episodes per task, seed 42; 47.5 min with 2 workers — docs/results.md §5.1)
 #   python -m gala_exp.eval.learning_curve <run>             # success and denoised error per checkpoint
 # On the disturbed demonstrations (experiment=make_sim_demos_dart) it is experiment=stage2_dart: 103/200 = 0.515.
 defaults:
-  - stage2
+  - stage2_base
 task_name: stage2_screen
 data:
   batch_size: 32             # *reading*: 4x stage2's 8 (192k samples over 6,000 steps, 3.6 passes); the VLA

@@ -1,10 +1,13 @@
 # @package _global_
-# Publish the stage-2 VLA zoo entry: train experiment=stage2 (the tiny VLA on the embedded demonstrations with the
-# frozen zoo tokenizer), evaluate it offline (evaluator=vla_offline) and write zoo/gala_vla.mini.{safetensors,yaml,
-# fingerprint.safetensors}. The card records the tokenizer's digest and steps, the embodiment slot, and (in
-# config.resolved.metadata) the normalisation statistics.
+# Publish the stage-2 VLA zoo entry: train experiment=stage2 (the recipe that succeeds in closed loop: the tiny VLA
+# on the disturbed embedded demonstrations with the frozen zoo tokenizer gala.sim), evaluate it offline
+# (evaluator=vla_offline) and write zoo/gala_vla.mini.{safetensors,yaml,fingerprint.safetensors}. The card records
+# the tokenizer's digest and steps, the embodiment slot, and (in config.resolved.metadata) the normalisation
+# statistics; with publish.closed_loop, the closed-loop success per task of that very checkpoint.
 # python run.py experiment=zoo_publish_vla
-# python run.py experiment=zoo_publish_vla model/tokenizer=gala_wo_pc publish.arch=gala_wo_pc_vla
+# python run.py experiment=zoo_publish_vla publish.ckpt_path=<a finished experiment=stage2 run>/checkpoints/step0006000.ckpt \
+#     publish.closed_loop=<its experiment=eval evaluator=sim_mini ... evaluator.episodes=50 run dir>
+# python run.py experiment=zoo_publish_vla model/tokenizer=gala_wo_pc_sim publish.arch=gala_wo_pc_vla
 defaults:
   - stage2                 # the recipe of the entry (conf/experiment/stage2.yaml)
   - /evaluator: vla_offline
@@ -15,7 +18,7 @@ publish:
   arch: gala_vla           # <tokenizer>_vla: the stage-1 method whose codes the bridge predicts
   tag: mini                # the embedded demonstrations + the CPU recipe
   dataset: null            # null = the data group choice (sim_demos)
-  description: "Stage-2 VLA (tiny Qwen2.5-VL + flow-matching DiT head) co-trained with the frozen gala.mini tokenizer on the embedded GR-1 tabletop demonstrations (CPU recipe)"
+  description: "Stage-2 VLA (tiny Qwen2.5-VL + flow-matching DiT head) co-trained with the frozen gala.sim tokenizer on 600 disturbed scripted GR-1 tabletop demonstrations of the embedded suite (CPU recipe, experiment=stage2; chunks integrated from x_0 = 0)"
   license: Apache-2.0
   paper: "GALA: geometry-aware latent actions for cross-embodiment VLA pretraining (appendix: App. E-b, Table VII)"
   notes: null

@@ -8,5 +8,7 @@ module: ???                # a Lightning checkpoint of experiment=stage2 (its ru
 config: null               # the run config, when the checkpoint is not inside its run directory
 embodiment: gr1_fourier    # whose statistics and head slot (the checkpoint's metadata)
 num_steps: null            # Euler steps (null: the head's, 4 as the released code)
+noise_scale: null          # the initial noise's scale (null: the model's action_head.inference_noise_scale; 1 as the
+                           # released code; 0 integrates from x_0 = 0, a *reading*)
 seed: ${seed}              # noise seed; the evaluator re-seeds it per episode
 weights: state_dict        # state_dict (averaged, with callbacks.ema) | current_model_state (the raw weights)

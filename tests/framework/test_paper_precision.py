@@ -85,7 +85,7 @@ def test_the_paper_backbone_loads_what_the_config_says(tmp_path):
     from gala_exp.models.vla.backbone import QwenVLBackbone
 
     paper = compose_config(["experiment=stage2_paper"], tmp_path=tmp_path / "p")
-    tiny = compose_config(["experiment=stage2"], tmp_path=tmp_path / "t").model.backbone
+    tiny = compose_config(["experiment=stage2_base"], tmp_path=tmp_path / "t").model.backbone
     bb = QwenVLBackbone(tiny.text, tiny.vision)
     directory = tmp_path / "qwen"
     bb.eagle_model.save_pretrained(directory)

@@ -131,3 +131,59 @@ def test_eval_config_records_what_was_evaluated_with_which_versions(tmp_path):
     with pytest.raises(ValueError, match="another policy"):
         evaluate(ConstantPolicy(), **kw, identity={"checkpoint": "a.ckpt", "sha256": "a" * 64,
                                                    "weights": "current_model_state"})
+    # and so is the same weights' sampling from another initial-noise scale
+    with pytest.raises(ValueError, match="another policy"):
+        evaluate(ConstantPolicy(), **kw, identity={"checkpoint": "a.ckpt", "sha256": "a" * 64, "noise_scale": 0.0})
+
+
+def test_a_checkpoints_sampling_options_reach_the_policy_and_bad_keys_are_refused(tmp_path, monkeypatch):
+    """experiment=eval ckpt_path=<stage-2> passes ckpt_inference (num_steps, noise_scale) to every worker's
+    VLAPolicy and records it; an unknown key is a clear error before any episode runs."""
+    from gala_exp.tasks import eval as eval_task
+    from gala_testing import compose_config
+
+    released = tmp_path / "released"
+    released.mkdir()  # a released-layout directory is a VLA by construction (no loading before the policy)
+    seen = {}
+
+    def fake_evaluator(policy=None, out_dir=None, identity=None):
+        seen.update(policy=policy, identity=identity)
+        return {"success_rate": 0.0}
+
+    cfg = compose_config(["experiment=eval", "evaluator=sim_mini", f"ckpt_path={released}",
+                          "ckpt_inference.noise_scale=0", "ckpt_inference.num_steps=8"], tmp_path=tmp_path)
+    monkeypatch.setattr(eval_task.hydra.utils, "instantiate",
+                        lambda *a, **k: type("E", (), {"policy_from_server": lambda self: None,
+                                                       "__call__": lambda self, **kw: fake_evaluator(**kw),
+                                                       "name": "sim"})())
+    eval_task.evaluate_policy(cfg)
+    assert seen["policy"].keywords["noise_scale"] == 0.0 and seen["policy"].keywords["num_steps"] == 8
+    assert seen["identity"]["noise_scale"] == 0.0 and seen["identity"]["num_steps"] == 8
+    assert "noise_scale=0.0" in seen["identity"]["label"]
+    cfg = compose_config(["experiment=eval", "evaluator=sim_mini", f"ckpt_path={released}",
+                          "+ckpt_inference.temperature=0.5"], tmp_path=tmp_path)
+    with pytest.raises(ValueError, match="unknown keys \\['temperature'\\]"):
+        eval_task.evaluate_policy(cfg)
+
+
+def test_an_evaluation_records_the_models_own_sampling_when_none_is_given(tmp_path, monkeypatch):
+    """Without ckpt_inference, the recorded noise scale is what the model's config says (its action head's
+    inference_noise_scale), so a model whose recipe samples from x_0 = 0 is recorded as such."""
+    import json
+
+    from gala_exp.tasks import eval as eval_task
+    from gala_testing import compose_config
+
+    released = tmp_path / "released"
+    released.mkdir()
+    (released / "config.json").write_text(json.dumps({"action_head_cfg": {"inference_noise_scale": 0.0,
+                                                                           "num_inference_timesteps": 6}}))
+    seen = {}
+    monkeypatch.setattr(eval_task.hydra.utils, "instantiate",
+                        lambda *a, **k: type("E", (), {"policy_from_server": lambda self: None,
+                                                       "__call__": lambda self, **kw: seen.update(kw) or {},
+                                                       "name": "sim"})())
+    eval_task.evaluate_policy(compose_config(["experiment=eval", "evaluator=sim_mini", f"ckpt_path={released}"],
+                                             tmp_path=tmp_path))
+    assert seen["identity"]["noise_scale"] == 0.0 and seen["identity"]["num_steps"] is None  # None: the head's 6
+    assert seen["policy"].keywords["noise_scale"] is None  # the worker's policy reads it from the model itself

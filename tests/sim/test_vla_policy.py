@@ -89,6 +89,67 @@ def test_bad_observations_and_metadata_are_clear_errors(module):
         VLAPolicy(headless)
 
 
+def test_noise_scale_scales_the_keyed_draws_and_zero_is_deterministic(module):
+    class Spy:  # records the initial noise each query integrates from; answers zeros
+        def __init__(self, inner):
+            self.model, self.seen = inner.model, []
+
+        def eval(self):
+            return self
+
+        def predict_action(self, batch, noise=None, num_steps=None):
+            self.seen.append((noise.clone(), num_steps))
+            return torch.zeros(len(batch["language"]), 16, 128)
+
+    draws = {}
+    for scale in (1.0, 0.5, 0.0):
+        policy = VLAPolicy(Spy(module), noise_scale=scale, num_steps=7)
+        policy.reset(seed=5)
+        policy.get_action(obs(0))
+        policy.get_action(obs(0))
+        draws[scale] = [n for n, _ in policy.module.seen]
+        assert all(k == 7 for _, k in policy.module.seen)
+    assert not torch.equal(draws[1.0][0], draws[1.0][1])  # each query its own keyed draw
+    for a, b in zip(draws[1.0], draws[0.5]):
+        assert torch.allclose(b, 0.5 * a)  # the same directions, half the radius
+    assert all(not n.any() for n in draws[0.0])
+    # the real model: from x_0 = 0 the chunk is one function of the observation, whatever the episode seed
+    zero = VLAPolicy(module, noise_scale=0.0)
+    zero.reset(seed=1)
+    a = zero.get_action(obs(0))
+    zero.reset(seed=2)
+    b = zero.get_action(obs(0))
+    assert all(np.array_equal(v, b[k]) for k, v in a.items())
+    one = VLAPolicy(module)
+    one.reset(seed=1)
+    assert not np.allclose(one.get_action(obs(0))["action.right_arm"], a["action.right_arm"])
+    for bad in (-0.1, float("nan")):
+        with pytest.raises(ValueError, match="noise_scale"):
+            VLAPolicy(module, noise_scale=bad)
+    with pytest.raises(ValueError, match="num_steps"):
+        VLAPolicy(module, num_steps=0)
+    assert VLAPolicy(module, noise_scale=0.25).describe()["noise_scale"] == 0.25
+    # None: the scale the model's config carries (action_head.inference_noise_scale), here and in the head's own draw
+    head = module.model.action_head
+    assert VLAPolicy(module).noise_scale == 1.0
+    head.inference_noise_scale = 0.0
+    try:
+        own = VLAPolicy(module)
+        own.reset(seed=9)
+        assert own.noise_scale == 0.0 and all(np.array_equal(v, own.get_action(obs(0))[k]) for k, v in a.items())
+        ctx, state = torch.randn(2, 5, 128), torch.randn(2, 128)
+        slot = torch.full((2,), 24, dtype=torch.long)
+        drawn = head.get_action(ctx, state, slot, generator=torch.Generator().manual_seed(0))
+        torch.testing.assert_close(drawn, head.get_action(ctx, state, slot, noise=torch.zeros(2, 16, 128)))
+    finally:
+        head.inference_noise_scale = 1.0
+    import gala_exp.models.vla.action_head as ah
+
+    with pytest.raises(ValueError, match="inference_noise_scale"):
+        ah.FlowMatchingActionHead(backbone_embedding_dim=128, hidden_size=64, input_embedding_dim=64, num_layers=1,
+                                  num_heads=4, head_dim=16, vl_layers=0, inference_noise_scale=-1.0)
+
+
 def test_served_over_the_policy_server(module):
     import threading
 

@@ -66,3 +66,25 @@ def test_the_closed_loop_record_refuses_another_checkpoint_or_an_unfinished_eval
         closed_loop_metrics(out, str(other), seeds=[42])
     with pytest.raises(FileNotFoundError):
         closed_loop_metrics(tmp_path / "nowhere", str(ckpt), seeds=[42])
+
+
+def test_the_closed_loop_record_refuses_an_evaluation_that_sampled_otherwise(tmp_path):
+    """The card's success must be the published model's: an evaluation from x_0 = noise is not a record of a model
+    whose head samples from x_0 = 0 (its eval_config.json says how it sampled; an older one without the key
+    sampled from noise)."""
+    ckpt = tmp_path / "last.ckpt"
+    ckpt.write_bytes(b"weights")
+    out = _evaluation(tmp_path, ckpt, {TASKS[0]: 4, TASKS[1]: 1})
+    config = out / "sim" / "eval_config.json"
+    zero = {"noise_scale": 0.0, "num_steps": 4}
+    config.write_text(json.dumps({"policy": {"noise_scale": 0.0, "num_steps": None}}))
+    ms = {m["name"]: m for m in closed_loop_metrics(out, str(ckpt), seeds=[42], sampling=zero)}
+    assert "x_0 = 0 x noise, 4 Euler steps" in ms["closed_loop/success"]["protocol"]
+    with pytest.raises(ValueError, match="sampled with"):
+        closed_loop_metrics(out, str(ckpt), seeds=[42], sampling={"noise_scale": 1.0, "num_steps": 4})
+    config.write_text(json.dumps({"policy": {}}))  # recorded before the scale existed: from noise
+    with pytest.raises(ValueError, match="sampled with"):
+        closed_loop_metrics(out, str(ckpt), seeds=[42], sampling=zero)
+    config.write_text(json.dumps({"policy": {"noise_scale": 0.0, "num_steps": 8}}))
+    with pytest.raises(ValueError, match="sampled with"):
+        closed_loop_metrics(out, str(ckpt), seeds=[42], sampling=zero)

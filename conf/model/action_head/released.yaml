@@ -24,6 +24,8 @@ noise_beta_beta: 1.0
 noise_s: 0.999
 num_timestep_buckets: 1000             # bucket = floor(1000 t)
 num_inference_timesteps: 4             # 4 Euler steps at t = 0, .25, .5, .75
+inference_noise_scale: 1.0             # x_0 = scale * noise at inference (1: the released code's draw; 0, a
+                                       # *reading*: from x_0 = 0, one chunk per observation)
 mask_context: true                     # *reading*: context padding is masked out (GR00T's code attends to it)
 category_init_std: 0.02                # per-embodiment layers' initial weight std (GR00T's constant; ~1/sqrt(fan-in)
                                        # at these widths)

@@ -24,6 +24,8 @@ noise_beta_beta: 1.0
 noise_s: 0.999
 num_timestep_buckets: 1000             # bucket = floor(1000 t)
 num_inference_timesteps: 4             # Euler steps at inference (docs/design.md §10)
+inference_noise_scale: 1.0             # x_0 = scale * noise at inference (1: the released code's draw; 0, a
+                                       # *reading*: from x_0 = 0, one chunk per observation)
 mask_context: true                     # *reading*: context padding is masked out (GR00T's code attends to it)
 category_init_std: null                # *reading*: per-embodiment layers at fan-in std 1/sqrt(in); GR00T's constant
                                        # 0.02 is fan-in at the released widths but 4-8x too small here: the head

@@ -294,8 +294,9 @@ def evaluate(policy: Any, tasks: Sequence[str], episodes: int = 50, max_steps: i
         earlier = json.loads(cfg_path.read_text())
         before = earlier.get("protocol", {})
         was = earlier.get("policy") or {}
-        if ("sha256" in was and "sha256" in identity and was["sha256"] != identity["sha256"]) or (
-                was.get("weights", "state_dict") != identity.get("weights", "state_dict")):
+        sampling = {"weights": "state_dict", "noise_scale": 1.0, "num_steps": None}  # a model's other settings
+        if ("sha256" in was and "sha256" in identity and was["sha256"] != identity["sha256"]) or any(
+                was.get(k, d) != identity.get(k, d) for k, d in sampling.items()):
             raise ValueError(f"{out} holds episodes of another policy ({was}, now {identity}): use another out_dir, "
                              f"or delete {EPISODES_FILE} to start over")
         if before != protocol:

@@ -17,6 +17,7 @@ datamodule fitted and the checkpoint carries), never from the evaluation data.
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -107,13 +108,23 @@ class VLAPolicy(BasePolicy):
             directory or a Lightning checkpoint.
         embodiment: which entry of the model's metadata (its statistics and head slot) to act as.
         num_steps: Euler steps (None: the head's own, 4).
+        noise_scale: the initial noise's scale (None: the head's ``inference_noise_scale``, which the model's
+            config carries; 1 samples the learned chunk distribution as the released code does; below 1 samples
+            nearer its centre, a *reading*; 0 integrates from x_0 = 0, one chunk per observation). The keyed draws
+            are scaled, so every scale sees the same noise directions.
         seed: the noise seed; each query's noise is keyed by (it, the episode's seed, the query's index).
         weights: which weights of a Lightning checkpoint: ``state_dict`` (the averaged ones, when trained with
             ``callbacks.ema``) or ``current_model_state`` (the raw ones).
     """
 
     def __init__(self, module: Any, *, embodiment: str = "gr1_fourier", num_steps: int | None = None,
-                 seed: int = 0, config: str | None = None, weights: str = "state_dict") -> None:
+                 seed: int = 0, config: str | None = None, weights: str = "state_dict",
+                 noise_scale: float | None = None) -> None:
+        if noise_scale is not None and not (math.isfinite(float(noise_scale)) and float(noise_scale) >= 0):
+            raise ValueError(f"noise_scale must be a finite number >= 0 (or None for the head's own), got "
+                             f"{noise_scale}")
+        if num_steps is not None and int(num_steps) < 1:
+            raise ValueError(f"num_steps must be >= 1 (or None for the head's own), got {num_steps}")
         self.source = str(module) if isinstance(module, (str, os.PathLike)) else None
         self.weights = weights
         if isinstance(module, (str, os.PathLike)):
@@ -137,6 +148,7 @@ class VLAPolicy(BasePolicy):
         if head is None:
             raise ValueError(f"{type(module).__name__}.model has no action_head: VLAPolicy serves a stage-2 VLA")
         ref = next(head.parameters())
+        self.noise_scale = float(getattr(head, "inference_noise_scale", 1.0) if noise_scale is None else noise_scale)
         self._noise_shape = (int(head.action_horizon), int(head.action_dim))
         self._noise_to = (ref.device, ref.dtype)
         self._modality = gr1_modality_config({k: d for k, d in self.normalizer.keys},
@@ -149,13 +161,14 @@ class VLAPolicy(BasePolicy):
         """For the records: the model's source and its digest (a zoo entry's weights, a checkpoint file's bytes),
         the noise seed, the Euler steps and the embodiment acted as."""
         return vla_identity(self.source, seed=self.seed, num_steps=self.num_steps, embodiment_id=self.slot,
-                            weights=self.weights)
+                            weights=self.weights, noise_scale=self.noise_scale)
 
     def noise(self) -> torch.Tensor:
         """(B, 16, A) initial noise of the current call, each env's from its query's own seed (keyed randomness,
         :mod:`gala_exp.policies.base`): the same in process and served, whatever interleaves."""
-        return torch.stack([torch.randn(self._noise_shape, generator=torch.Generator().manual_seed(s))
-                            for s in self.query_seeds()])
+        noise = torch.stack([torch.randn(self._noise_shape, generator=torch.Generator().manual_seed(s))
+                             for s in self.query_seeds()])
+        return noise if self.noise_scale == 1.0 else noise * self.noise_scale
 
     def _get_action(self, batch: Mapping[str, Any], size: int) -> dict[str, np.ndarray]:
         frames = np.asarray(batch[VIDEO_KEY])

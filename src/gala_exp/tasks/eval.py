@@ -85,9 +85,9 @@ def _is_policy_evaluator(node: DictConfig) -> bool:
     return bool(getattr(cls, "needs_policy", False))
 
 
-def _vla_source(cfg: DictConfig) -> str | None:
-    """``zoo:<name>`` / the checkpoint path when ``zoo=`` / ``ckpt_path=`` names a stage-2 VLA (a policy); None when
-    neither is given; a stage-1 model there is an error (it is not a policy)."""
+def _vla_source(cfg: DictConfig) -> tuple[str, dict] | None:
+    """(``zoo:<name>`` / the checkpoint path, the model's action-head settings) when ``zoo=`` / ``ckpt_path=`` names a
+    stage-2 VLA (a policy); None when neither is given; a stage-1 model there is an error (it is not a policy)."""
     if not cfg.get("zoo") and not cfg.get("ckpt_path"):
         return None
     source = model_source(cfg)  # exactly one of them
@@ -95,8 +95,9 @@ def _vla_source(cfg: DictConfig) -> str | None:
     if zoo_name:
         from gala_exp import zoo
 
-        target = str(zoo.card(zoo_name).config.resolved.get("_target_", ""))
+        model = dict(zoo.card(zoo_name).config.resolved)
     else:
+        import json
         from pathlib import Path
 
         from omegaconf import OmegaConf
@@ -105,21 +106,26 @@ def _vla_source(cfg: DictConfig) -> str | None:
 
         path = Path(str(ckpt))
         if path.is_dir():  # a released-layout directory is a VLA by construction
-            return str(path)
+            config = path / "config.json"
+            head = json.loads(config.read_text()).get("action_head_cfg", {}) if config.is_file() else {}
+            return str(path), dict(head)
         config = cfg.get("ckpt_config") or run_config_of(path)
-        target = str(OmegaConf.load(config).model.get("_target_", ""))
+        model = OmegaConf.to_container(OmegaConf.load(config).model, resolve=False)
+    target = str(model.get("_target_", ""))
     if not target.endswith("VLAModule"):
         raise ValueError(f"evaluate: a simulation evaluator measures a policy; {zoo_name or ckpt} is a stage-1 model "
                          f"({target}), not one. Pass a stage-2 VLA (zoo=gala_vla.mini, ckpt_path=<stage-2 run>/"
                          "checkpoints/last.ckpt), policy=scripted|random|constant|replay, or "
                          "evaluator.server.port=<port> for a policy served by `python run.py experiment=serve_policy`")
-    return source.label
+    head = model.get("action_head") or model.get("model", {}).get("action_head") or {}
+    return source.label, dict(head)
 
 
 def evaluate_policy(cfg: DictConfig) -> tuple[dict[str, float], str]:
     """A simulation evaluator (``needs_policy``, e.g. ``evaluator=sim_mini``): measure ``cfg.policy`` — or the policy
     served at ``evaluator.server`` — in closed loop. Returns (metrics, policy label) for metrics.json."""
-    vla_source = _vla_source(cfg)
+    vla = _vla_source(cfg)
+    vla_source, head = vla if vla is not None else (None, {})
     evaluator = hydra.utils.instantiate(cfg.evaluator, _convert_="all")
     policy = evaluator.policy_from_server()
     identity: dict | None = None
@@ -138,10 +144,21 @@ def evaluate_policy(cfg: DictConfig) -> tuple[dict[str, float], str]:
             from gala_exp.policies.vla import VLAPolicy, vla_identity
 
             weights = str(cfg.get("ckpt_weights") or "state_dict")
+            inference = dict(cfg.get("ckpt_inference") or {})
+            unknown = sorted(set(inference) - {"num_steps", "noise_scale"})
+            if unknown:
+                raise ValueError(f"ckpt_inference: unknown keys {unknown} (it takes num_steps, noise_scale)")
+            inference = {"num_steps": inference.get("num_steps"), "noise_scale": inference.get("noise_scale")}
+            # recorded: the steps as given (None: the head's own) and the noise scale in effect (the model's own
+            # inference_noise_scale unless given), so two evaluations of one model at two scales never mix
+            effective = {"num_steps": inference["num_steps"],
+                         "noise_scale": float(head.get("inference_noise_scale", 1.0)
+                                              if inference["noise_scale"] is None else inference["noise_scale"])}
             policy = functools.partial(VLAPolicy, module=vla_source, config=cfg.get("ckpt_config"), seed=int(cfg.seed),
-                                       weights=weights)
-            label = f"VLA {vla_source}" + ("" if weights == "state_dict" else f" ({weights})")
-            identity = vla_identity(vla_source, seed=int(cfg.seed), weights=weights)
+                                       weights=weights, **inference)
+            label = (f"VLA {vla_source}" + ("" if weights == "state_dict" else f" ({weights})")
+                     + "".join(f", {k}={effective[k]}" for k, v in inference.items() if v is not None))
+            identity = vla_identity(vla_source, seed=int(cfg.seed), weights=weights, **effective)
         elif cfg.get("policy") is None:
             raise ValueError(f"evaluate: evaluator {getattr(evaluator, 'name', '?')!r} needs a policy: pass "
                              "policy=scripted (the embedded suite's expert), policy=random, policy=constant, "

@@ -185,6 +185,15 @@ def stage2_record(model_cfg: DictConfig, model: Any) -> dict[str, Any]:
 #: Top-level config nodes a finished run must share with the publishing command (what made the weights).
 _RECIPE_NODES = ("model", "data", "trainer", "stage", "seed")
 _DISPLAY_KEYS = ("enable_progress_bar", "enable_model_summary", "log_every_n_steps")
+# how a trained head samples, not what it learned: a recipe's inference setting may differ from its run's
+_INFERENCE_KEYS = ("inference_noise_scale", "num_inference_timesteps")
+
+
+def head_sampling(model_cfg: Any) -> dict[str, Any]:
+    """A stage-2 model config's sampling: {noise_scale, num_steps} of its action head (defaults 1.0 and 4)."""
+    head = (model_cfg or {}).get("action_head") or {}
+    return {"noise_scale": float(head.get("inference_noise_scale", 1.0)),
+            "num_steps": int(head.get("num_inference_timesteps", 4))}
 
 
 def finished_run(ckpt_path: str, cfg: DictConfig) -> tuple[dict[str, Any], str, str | None]:
@@ -203,9 +212,11 @@ def finished_run(ckpt_path: str, cfg: DictConfig) -> tuple[dict[str, Any], str, 
     run_cfg = OmegaConf.load(config_path)
     mine = OmegaConf.to_container(cfg, resolve=True)
     theirs = OmegaConf.to_container(run_cfg, resolve=True)
-    for c in (mine, theirs):  # display settings do not change the weights
+    for c in (mine, theirs):  # display and sampling settings do not change the weights
         for k in _DISPLAY_KEYS:
             (c.get("trainer") or {}).pop(k, None)
+        for k in _INFERENCE_KEYS:
+            ((c.get("model") or {}).get("action_head") or {}).pop(k, None)
     differ = [k for k in _RECIPE_NODES if mine.get(k) != theirs.get(k)]
     if differ:
         raise ValueError(f"publish.ckpt_path: the run of {ckpt} differs from this command's recipe in {differ}; "
@@ -219,14 +230,17 @@ def finished_run(ckpt_path: str, cfg: DictConfig) -> tuple[dict[str, Any], str, 
     return dict(record.get("metrics", {})), str(ckpt), str(sha)
 
 
-def closed_loop_metrics(eval_dir: str | os.PathLike, ckpt: str, *, seeds: list[int]) -> list[dict[str, Any]]:
+def closed_loop_metrics(eval_dir: str | os.PathLike, ckpt: str, *, seeds: list[int],
+                        sampling: Mapping[str, Any] | None = None) -> list[dict[str, Any]]:
     """Card metric entries for a finished closed-loop evaluation of ``ckpt`` (``python run.py experiment=eval
     evaluator=sim_mini ckpt_path=<ckpt>`` wrote ``eval_dir``): ``closed_loop/success`` (the unweighted mean over
     tasks, App. C) and ``closed_loop/success/<task>`` per task, each protocol naming the episodes, the steps, the
     actions per query, the evaluation seed, and per task its successes out of n with the Wilson 95% interval.
 
-    Refuses an evaluation that did not finish and one of another checkpoint (its ``ckpt_path``, compared by file
-    content). Errored episodes count as failures; each protocol says how many there were."""
+    Refuses an evaluation that did not finish, one of another checkpoint (its ``ckpt_path``, compared by file
+    content) and one that sampled otherwise than the published model will (``sampling``, :func:`head_sampling`:
+    its recorded noise scale and Euler steps). Errored episodes count as failures; each protocol says how many there
+    were."""
     import json
 
     root = Path(eval_dir)
@@ -247,9 +261,18 @@ def closed_loop_metrics(eval_dir: str | os.PathLike, ckpt: str, *, seeds: list[i
     if file_sha256(str(evaluated)) != file_sha256(ckpt):
         raise ValueError(f"publish.closed_loop: the evaluation in {root} is of {evaluated}, not of the published "
                          f"checkpoint {ckpt}")
+    if sampling is not None:
+        policy = json.loads((root / "sim" / "eval_config.json").read_text()).get("policy") or {}
+        used = {"noise_scale": float(policy.get("noise_scale", 1.0)),
+                "num_steps": int(policy.get("num_steps") or sampling["num_steps"])}
+        if used != dict(sampling):
+            raise ValueError(f"publish.closed_loop: the evaluation in {root} sampled with {used}, the published "
+                             f"model samples with {dict(sampling)}: evaluate it with those settings (ckpt_inference.*)")
     proto = record["protocol"]
     where = (f"App. C closed loop: {proto['episodes']} episodes per task, {proto['max_steps']} steps, "
              f"{proto['action_steps']} actions per query, evaluation seed {proto['seed']}")
+    if sampling is not None:
+        where += f", x_0 = {sampling['noise_scale']:g} x noise, {sampling['num_steps']} Euler steps"
     total = sum(int(t["n"]) for t in record["per_task"])
     wins = sum(int(t["successes"]) for t in record["per_task"])
     errors = sum(int(t["errors"]) for t in record["per_task"])
@@ -323,7 +346,8 @@ def publish(cfg: DictConfig) -> tuple[dict[str, Any], str]:
         data["stage2"] = stage2_record(cfg.model, model)
     metrics = card_metrics(results, evaluator, seeds=[int(cfg.seed)])
     if pc.get("closed_loop"):  # a closed-loop evaluation of this very checkpoint (experiment=eval evaluator=sim_mini)
-        metrics += closed_loop_metrics(str(pc.closed_loop), str(ckpt), seeds=[int(cfg.seed)])
+        metrics += closed_loop_metrics(str(pc.closed_loop), str(ckpt), seeds=[int(cfg.seed)],
+                                       sampling=head_sampling(OmegaConf.to_container(cfg.model, resolve=True)))
     c = zoo.publish(
         model, name=name, description=str(pc.description).format(arch=arch, tag=pc.tag), overrides=job_overrides,
         resolved_config=resolved, data=data,

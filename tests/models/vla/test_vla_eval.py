@@ -44,7 +44,7 @@ def trained(gr1, tmp_path_factory):
     import pytorch_lightning as pl
 
     tmp = tmp_path_factory.mktemp("vla_eval_fit")
-    cfg = compose_config(["experiment=stage2", *data_overrides(gr1)], tmp_path=tmp)
+    cfg = compose_config(["experiment=stage2_base", *data_overrides(gr1)], tmp_path=tmp)
     torch.manual_seed(0)
     module = hydra.utils.instantiate(cfg.model)
     dm = hydra.utils.instantiate(cfg.data)
@@ -230,6 +230,14 @@ def test_publishing_a_finished_run_checks_its_recipe(tmp_path):
     OmegaConf.save(theirs, run / ".hydra" / "config.yaml")
     metrics, path, sha = finished_run(str(ckpt), cfg)
     assert metrics["global_step"] == 2000 and path == str(ckpt) and sha == "a" * 40
+    # how the head samples is not what it learned: a run without the recipe's inference setting is the same recipe
+    sampled = OmegaConf.merge(theirs, {"model": {"action_head": {"inference_noise_scale": 0.0}}})
+    OmegaConf.save(sampled, run / ".hydra" / "config.yaml")
+    assert finished_run(str(ckpt), cfg)[1] == str(ckpt)
+    OmegaConf.save(OmegaConf.merge(theirs, {"model": {"action_head": {"hidden_size": 8}}}),
+                   run / ".hydra" / "config.yaml")
+    with pytest.raises(ValueError, match=r"recipe in \['model'\]"):  # a trained setting of the head is not
+        finished_run(str(ckpt), cfg)
     OmegaConf.save(OmegaConf.merge(theirs, {"model": {"optimizer": {"lr": 1.0}}, "seed": 7}),
                    run / ".hydra" / "config.yaml")
     with pytest.raises(ValueError, match=r"recipe in \['model', 'data', 'seed'\]"):  # data.seed follows the seed

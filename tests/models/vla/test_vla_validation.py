@@ -1,6 +1,6 @@
 """App. E-b's validation (docs/design.md §10): the 1% split every 200 steps, a separate 0.1% denoised split (seed
 42) evaluated every 10,000 steps, and each evaluation a fixed number of samples in total whatever the number of
-ranks (10 batches of 32). The cadence is a config value: experiment=stage2 (CPU) keeps the denoised error at every
+ranks (10 batches of 32). The cadence is a config value: experiment=stage2_base (CPU) keeps the denoised error at every
 validation on its one split."""
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ def test_the_paper_configs_read_app_eb_and_the_cpu_run_keeps_its_own(tmp_path):
         assert cfg.data.val_fraction == 0.01 and cfg.data.denoised_fraction == 0.001 and cfg.data.split_seed == 42
         assert cfg.trainer.val_check_interval == 200 and cfg.model.denoised_validation_every == 10000
         assert cfg.data.eval_samples == 10 * 32 and cfg.trainer.limit_val_batches == 1.0  # in total, not per rank
-    cpu = compose_config(["experiment=stage2"], tmp_path=tmp_path / "cpu")
+    cpu = compose_config(["experiment=stage2_base"], tmp_path=tmp_path / "cpu")
     assert cpu.model.denoised_validation_every is None and not cpu.data.get("denoised_fraction")
 
 

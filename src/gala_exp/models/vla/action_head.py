@@ -342,6 +342,8 @@ class FlowMatchingActionHead(nn.Module):
         dropout, vl_dropout, final_dropout: *reading* (GR00T N1.5's config: 0.2, 0.2, True).
         noise_beta_alpha, noise_beta_beta, noise_s: t = (s - Beta(α, β)) / s [1.5, 1.0, 0.999].
         num_timestep_buckets: bucket = ⌊buckets · t⌋ [1000]; num_inference_timesteps: Euler steps [4].
+        inference_noise_scale: x_0 = scale · ε at inference [1: the released code's draw]; a *reading* below 1
+            (0 integrates from x_0 = 0: one chunk per observation, near the centre of the learned distribution).
         mask_context: *reading*: exclude context padding from attention (GR00T attends to it).
         category_init_std: the per-embodiment layers' initial weight std [GR00T's 0.02]; None: 1/sqrt(fan-in).
             0.02 suits the released widths (1/sqrt(1024..3072) = 0.018..0.031); at the tiny head's 64..128 it is
@@ -356,8 +358,10 @@ class FlowMatchingActionHead(nn.Module):
                  vl_dropout: float = 0.2, final_dropout: bool = True, noise_beta_alpha: float = 1.5,
                  noise_beta_beta: float = 1.0, noise_s: float = 0.999, num_timestep_buckets: int = 1000,
                  num_inference_timesteps: int = 4, mask_context: bool = True,
-                 category_init_std: float | None = 0.02) -> None:
+                 category_init_std: float | None = 0.02, inference_noise_scale: float = 1.0) -> None:
         super().__init__()
+        if not (math.isfinite(float(inference_noise_scale)) and float(inference_noise_scale) >= 0):
+            raise ValueError(f"inference_noise_scale must be a finite number >= 0, got {inference_noise_scale}")
         if num_heads * head_dim != input_embedding_dim:
             raise ValueError(f"the DiT width num_heads * head_dim = {num_heads} * {head_dim} must equal "
                              f"input_embedding_dim = {input_embedding_dim}")
@@ -372,6 +376,7 @@ class FlowMatchingActionHead(nn.Module):
         self.noise_beta_alpha, self.noise_beta_beta, self.noise_s = noise_beta_alpha, noise_beta_beta, noise_s
         self.num_timestep_buckets = num_timestep_buckets
         self.num_inference_timesteps = num_inference_timesteps
+        self.inference_noise_scale = float(inference_noise_scale)
         self.mask_context = mask_context
 
         self.model = DiT(num_layers=num_layers, heads=num_heads, head_dim=head_dim,
@@ -465,13 +470,16 @@ class FlowMatchingActionHead(nn.Module):
     def get_action(self, context: Tensor, state: Tensor, embodiment_id: Tensor, context_mask: Tensor | None = None,
                    noise: Tensor | None = None, generator: torch.Generator | None = None,
                    num_steps: int | None = None) -> Tensor:
-        """Actions (B, H, A): Euler integration of the predicted velocity from ``noise`` (default: drawn from
-        ``generator``) over ``num_steps`` (default ``num_inference_timesteps``) steps."""
+        """Actions (B, H, A): Euler integration of the predicted velocity from ``noise`` (used as given; default:
+        ``inference_noise_scale`` times a draw from ``generator``) over ``num_steps`` (default
+        ``num_inference_timesteps``) steps."""
         self._check_inputs(context, state, embodiment_id, context_mask)
         B = context.shape[0]
         shape = (B, self.action_horizon, self.action_dim)
         if noise is None:
             noise = torch.randn(shape, generator=generator, device=context.device, dtype=context.dtype)
+            if self.inference_noise_scale != 1.0:
+                noise = noise * self.inference_noise_scale
         elif noise.shape != shape:
             raise ValueError(f"noise must be {shape}, got {tuple(noise.shape)}")
         ctx, cmask = self.encode_context(context, context_mask)
