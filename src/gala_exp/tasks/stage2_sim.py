@@ -100,7 +100,9 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], str]:
 
     evaluator = hydra.utils.instantiate(cfg.evaluator, _convert_="all")
     policy = functools.partial(VLAPolicy, module=str(ckpt), seed=int(cfg.seed))  # its run's config rebuilds it
-    identity = vla_identity(ckpt, seed=int(cfg.seed))
+    head = cfg.model.get("action_head") or {}
+    identity = vla_identity(ckpt, seed=int(cfg.seed), num_steps=None,  # None: the head's own; the scale in effect
+                            noise_scale=float(head.get("inference_noise_scale", 1.0)))
     metrics.update(evaluator(policy=policy, out_dir=cfg.paths.output_dir, identity=identity))
     record_inputs(cfg.paths.output_dir, inputs, INPUTS_FILE)
     return metrics, str(ckpt)

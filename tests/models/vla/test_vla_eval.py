@@ -208,6 +208,8 @@ def test_app_c_job_trains_measures_offline_and_in_closed_loop(gr1, tmp_path, one
         for k in ("offline/denoised_action_mse", "offline/baseline_mean_action_mse", "offline/bridge_accuracy"):
             assert math.isfinite(metrics[k]), k
         assert (job / "action_chunks.png").is_file() and (job / "sim" / "per_task.md").is_file()
+        recorded = json.loads((job / "sim" / "eval_config.json").read_text())["policy"]
+        assert recorded["noise_scale"] == 1.0 and recorded["num_steps"] is None  # stage2_base samples from noise
     rows = aggregate(collect(sweep), ignore=["seed"], metrics=["success_rate_mean", "offline/denoised_action_mse"])
     assert [r.label for r in rows] == ["GALA", "GALA w/o PC"] and all(r.n_ok == 1 for r in rows)
     paths = write_table(rows, tmp_path / "table", title="app_c")
