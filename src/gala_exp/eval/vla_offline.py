@@ -63,8 +63,8 @@ class VLAOfflineEvaluator:
     @property
     def protocol(self) -> str:
         steps = self.num_steps or "the head's"
-        return (f"gala_exp.eval.vla_offline: {steps} Euler steps from noise seeded "
-                f"{self.seed}+batch over the {self.split} split"
+        return (f"gala_exp.eval.vla_offline: {steps} Euler steps from the head's x_0 (its inference_noise_scale "
+                f"x noise seeded {self.seed}+batch) over the {self.split} split"
                 + (f" (first {self.max_batches} batches)" if self.max_batches else "")
                 + "; MSE in normalised action units over the valid entries; the model's own statistics")
 

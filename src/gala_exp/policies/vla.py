@@ -7,7 +7,7 @@ joint-target chunks out, so the in-process evaluator and the policy server run i
          annotation.human.coarse_action str | [str] * B     -> the B-first batch (BasePolicy.get_action)
       -> ego view through the GR-1 transform (evaluation: centred crop), state per key as [sin, cos] (the keys and
          their order from the checkpoint's metadata), the instruction after its "prefix:"
-      -> VLAModule.predict_action (num_steps Euler steps from noise seeded per episode and query)
+      -> VLAModule.predict_action (num_steps Euler steps from noise_scale x noise seeded per episode and query)
       -> de-normalised with the checkpoint's statistics (+ the current joints where the model was trained on
          relative chunks) -> {"action.<part>": (16, d)} (or (B, 16, d))
 
