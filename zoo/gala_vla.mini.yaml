@@ -1,13 +1,14 @@
 # Zoo card, written by gala_exp.zoo.publish (zoo/README.md); edit nothing by hand: rebuild with
-#   python run.py experiment=zoo_publish_vla trainer.enable_progress_bar=false
+#   python run.py experiment=zoo_publish_vla publish.closed_loop=/work/runs/s37/eval600_ns0
 card_version: 2
 name: gala_vla.mini
-description: Stage-2 VLA (tiny Qwen2.5-VL + flow-matching DiT head) co-trained with the frozen gala.mini tokenizer on the
-  embedded GR-1 tabletop demonstrations (CPU recipe)
+description: Stage-2 VLA (tiny Qwen2.5-VL + flow-matching DiT head) co-trained with the frozen gala.sim tokenizer on 600 disturbed
+  scripted GR-1 tabletop demonstrations of the embedded suite (CPU recipe, experiment=stage2; chunks integrated from x_0 =
+  0)
 arch: gala_vla
 tag: mini
 config:
-  overrides: [experiment=zoo_publish_vla, trainer.enable_progress_bar=false]
+  overrides: [experiment=zoo_publish_vla, publish.closed_loop=/work/runs/s37/eval600_ns0]
   resolved:
     backbone:
       _target_: gala_exp.models.vla.backbone.QwenVLBackbone
@@ -42,7 +43,7 @@ config:
       attn_implementation: sdpa
       tune_llm: true
       tune_projector: true
-      tune_visual: false
+      tune_visual: true
       min_pixels: 3136
       max_pixels: 1003520
       dtype: float32
@@ -52,10 +53,10 @@ config:
       action_dim: 128
       action_horizon: 16
       max_state_dim: 128
-      hidden_size: 64
-      input_embedding_dim: 64
+      hidden_size: 128
+      input_embedding_dim: 128
       num_layers: 2
-      num_heads: 4
+      num_heads: 8
       head_dim: 16
       vl_layers: 1
       vl_heads: 4
@@ -71,11 +72,12 @@ config:
       noise_s: 0.999
       num_timestep_buckets: 1000
       num_inference_timesteps: 4
+      inference_noise_scale: 0.0
       mask_context: true
       category_init_std: null
     stage1:
       _target_: gala_exp.zoo.load
-      name: gala.mini
+      name: gala.sim
     visual_stage1: null
     _target_: gala_exp.models.vla.module.VLAModule
     tokenizer:
@@ -95,7 +97,10 @@ config:
       _partial_: true
       lr: 0.001
       weight_decay: 1.0e-05
-    scheduler: null
+    scheduler:
+      _target_: torch.optim.lr_scheduler.CosineAnnealingLR
+      _partial_: true
+      T_max: 6000
     metadata:
       gr1_fourier:
         embodiment_id: 24
@@ -109,23 +114,25 @@ config:
           pad: 128
           min_std: 1.0e-06
           mean:
-            right_arm: [-0.3201969206061738, -0.15416156504643508, -0.04017796562202671, -1.0824102391561148, -0.013490257485563005,
-              0.11213662567966201, -0.4245159825649462]
-            right_hand: [0.6989045047253618, 0.6989045047253618, 0.6989045047253618, 0.6989045047253618, 0.289355350002404,
-              1.0466525523826515]
-            left_arm: [0.03601882383079058, 0.07381202421356992, -0.02371748985359505, -1.813868033665335, 0.017950742745705732,
-              0.00235395610164893, -0.028637811439331154]
-            left_hand: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-            waist: [0.03271364645526847, 0.25021818137727103, 0.0032750138301465403]
+            right_arm: [-0.014340823081691724, 0.005639261004738791, 0.005255061759620193, 0.024108986161226222, 0.004444633029385917,
+              0.0014081014824192406, -0.012604235996540852]
+            right_hand: [0.17166197347941123, 0.16126434974423634, 0.1797407660466274, 0.16351162449806092, 0.15073185787212062,
+              -0.14316452597894683]
+            left_arm: [-0.00949530246245371, -0.004477950268409164, -0.004662604757666484, 0.008355681075306943, -0.0006759981756502585,
+              0.0016619488417180099, 0.0001870622349177167]
+            left_hand: [-0.001955640830124772, -0.0027706761632089677, -0.003033689237075203, -0.0029756742220183835, -0.0030351849594080936,
+              -0.004203457791245091]
+            waist: [0.005813305181992681, 0.0036084509107583308, 0.0015988307701821818]
           std:
-            right_arm: [0.16234845615297455, 0.13231680235077406, 0.2534141539730241, 0.33168181871823466, 0.10087267574030037,
-              0.08755941310459303, 0.3299698183213575]
-            right_hand: [0.757326232851892, 0.757326232851892, 0.757326232851892, 0.757326232851892, 0.31354268722245887,
-              0.503066429158065]
-            left_arm: [0.2514124739641258, 0.035809997728572414, 0.179288677893539, 0.1301832116346393, 0.12199459591444706,
-              0.06019046450791511, 0.10174934158262136]
-            left_hand: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-            waist: [0.2986617782015796, 0.01768641105840973, 0.0148970835019216]
+            right_arm: [0.05826045138210882, 0.06016593794922531, 0.07455644971613777, 0.1289058683715452, 0.07171699678513528,
+              0.06714540828389583, 0.12919852135107418]
+            right_hand: [0.4544692682743409, 0.42332269168702014, 0.42930262891042603, 0.4301102442738379, 0.2610844584835753,
+              0.2728931065778517]
+            left_arm: [0.11235631567913601, 0.044149723079165905, 0.07467616262700945, 0.07768313038200805, 0.05865764025075711,
+              0.04558906085894949, 0.05709813589016489]
+            left_hand: [0.010800537406296272, 0.00215932315046133, 0.0017592098749621332, 0.0014597317815104392, 0.0041071273580386,
+              0.0024212587442217193]
+            waist: [0.10276840248989104, 0.03219129976899502, 0.026567103325290983]
         state_keys:
         - [right_arm, 7]
         - [right_hand, 6]
@@ -134,31 +141,45 @@ config:
         - [waist, 3]
         state_encoding: sin_cos
         action_horizon: 16
+        video:
+          content_top: 0.16796875
+          content_height: 0.65625
+          crop_scale: 0.95
+          size: 112
+          brightness: 0.3
+          contrast: 0.4
+          saturation: 0.5
+          hue: 0.08
+        relative_actions: true
     denoised_validation: true
+    denoised_validation_every: null
+    code_cache: /work/runs/s37/publish2/code_cache
 weights:
   file: gala_vla.mini.safetensors
-  sha256: 1806c29fc47e51e81855ca9fa17410b62067cc510e2fe06f6014997f9cdd35e2
-  size: 10422248
+  sha256: 5d2d62ece60b2814a7974a954bc3122bd39bcde4c686448c537621712e8a4318
+  size: 23356440
   format: safetensors
 fingerprint:
   file: gala_vla.mini.fingerprint.safetensors
-  sha256: dfc89e61c1a09fc938b3e49992c0e0b2aa9418f235b26bb7fd9fd97a1dbef633
-  size: 521664
+  sha256: a3b2c29d9329662add52b30b4b18ed2a6e6266c53d57206173990916fdc8de79
+  size: 199006
   rtol: 0.0001
   atol: 1.0e-06
   samples: 2
-  code_version: 3680c3675d5a1832ca6fc690048ee7a7098f89c1
+  code_version: 04ab88e60ed842b8009ce61612835e1eee86cbd5
 data:
   dataset: sim_demos
   seed: 42
-  steps: 2000
+  steps: 6000
   overrides: []
   contract:
     corpus: sim_demos
     corpus_version: null
     corpus_seed: null
     corpus_scale: null
-    sources: [PnPCanFromPlateToBin, PnPCanFromCuttingboardToPan, PnPCanFromPlacematToBasket, PnPCanToBoxClose]
+    sources: [PnPCanFromPlateToBin, PnPCanFromCuttingboardToPan, PnPCanFromPlacematToBasket, PnPCanToBoxClose, PnPCanFromPlateToBin_seed1,
+      PnPCanFromCuttingboardToPan_seed1, PnPCanFromPlacematToBasket_seed1, PnPCanToBoxClose_seed1, PnPCanFromPlateToBin_seed2,
+      PnPCanFromCuttingboardToPan_seed2, PnPCanFromPlacematToBasket_seed2, PnPCanToBoxClose_seed2]
     embodiments: [human_hand, robotiq_2f85, gr1_fourier, inspire, panda_gripper, xhand]
     image_size: [128, 128]
     num_views: 1
@@ -172,11 +193,14 @@ data:
     frames: [start, goal]
   stage2:
     tokenizer:
-      source: zoo:gala.mini
-      sha256: bd8646656469ae0dd7358b31e836bec564c32a868dc5b43a0c91eac3f042977d
+      source: zoo:gala.sim
+      sha256: 3de75c53fe92ee42775495acec83aeaa6ecb4260bdab668742591cd706ea31c2
       steps: 1000
-      code_version: df1ce4d187ea16b8b095bfcf7d166de09f1ebfe8
+      code_version: 5df3bedf16d3609cb2137837d21d10330c2252db
     visual_tokenizer: null
+    text_tokenizer:
+      source: gala_exp/models/vla/tiny_bpe_768.json
+      sha256: 6f641a4fd2fe8de5659a43dbbb38412551b7539fc6ba3f07f156bdbc219e5842
     bridge_streams:
     - name: visual
       num_tokens: 4
@@ -188,91 +212,126 @@ data:
       codebook: geometric
     embodiment_ids:
       gr1_fourier: 24
-code_version: a3c74b1c2f57e35badf5bca3a0c63422965f2cd0
+code_version: 04ab88e60ed842b8009ce61612835e1eee86cbd5
 metrics:
 - name: denoised_action_mse
-  value: 0.22741949345767132
+  value: 0.17483180028718734
   evaluator: vla_offline
-  protocol: 'gala_exp.eval.vla_offline: the head''s Euler steps from noise seeded 10000+batch over the val split; MSE in normalised
-    action units over the valid entries; the model''s own statistics'
+  protocol: 'gala_exp.eval.vla_offline: the head''s Euler steps from the head''s x_0 (its inference_noise_scale x noise seeded
+    10000+batch) over the val split; MSE in normalised action units over the valid entries; the model''s own statistics'
   seeds: [42]
   split: val
 - name: baseline_mean_action_mse
-  value: 0.8204682222558831
+  value: 0.8936724636776554
   evaluator: vla_offline
-  protocol: 'gala_exp.eval.vla_offline: the head''s Euler steps from noise seeded 10000+batch over the val split; MSE in normalised
-    action units over the valid entries; the model''s own statistics'
+  protocol: 'gala_exp.eval.vla_offline: the head''s Euler steps from the head''s x_0 (its inference_noise_scale x noise seeded
+    10000+batch) over the val split; MSE in normalised action units over the valid entries; the model''s own statistics'
   seeds: [42]
   split: val
 - name: action_entries
-  value: 507152.0
+  value: 1525632.0
   evaluator: vla_offline
-  protocol: 'gala_exp.eval.vla_offline: the head''s Euler steps from noise seeded 10000+batch over the val split; MSE in normalised
-    action units over the valid entries; the model''s own statistics'
+  protocol: 'gala_exp.eval.vla_offline: the head''s Euler steps from the head''s x_0 (its inference_noise_scale x noise seeded
+    10000+batch) over the val split; MSE in normalised action units over the valid entries; the model''s own statistics'
   seeds: [42]
   split: val
 - name: baseline_copy_state_mse
-  value: 0.24292426147374285
+  value: 1.3430791074412112
   evaluator: vla_offline
-  protocol: 'gala_exp.eval.vla_offline: the head''s Euler steps from noise seeded 10000+batch over the val split; MSE in normalised
-    action units over the valid entries; the model''s own statistics'
+  protocol: 'gala_exp.eval.vla_offline: the head''s Euler steps from the head''s x_0 (its inference_noise_scale x noise seeded
+    10000+batch) over the val split; MSE in normalised action units over the valid entries; the model''s own statistics'
   seeds: [42]
   split: val
 - name: action_rmse_rad/right_arm
-  value: 0.1056631091016884
+  value: 0.03720945158616039
   evaluator: vla_offline
-  protocol: 'gala_exp.eval.vla_offline: the head''s Euler steps from noise seeded 10000+batch over the val split; MSE in normalised
-    action units over the valid entries; the model''s own statistics'
+  protocol: 'gala_exp.eval.vla_offline: the head''s Euler steps from the head''s x_0 (its inference_noise_scale x noise seeded
+    10000+batch) over the val split; MSE in normalised action units over the valid entries; the model''s own statistics'
   seeds: [42]
   split: val
 - name: action_rmse_rad/right_hand
-  value: 0.3408205336806406
+  value: 0.1624469123297431
   evaluator: vla_offline
-  protocol: 'gala_exp.eval.vla_offline: the head''s Euler steps from noise seeded 10000+batch over the val split; MSE in normalised
-    action units over the valid entries; the model''s own statistics'
+  protocol: 'gala_exp.eval.vla_offline: the head''s Euler steps from the head''s x_0 (its inference_noise_scale x noise seeded
+    10000+batch) over the val split; MSE in normalised action units over the valid entries; the model''s own statistics'
   seeds: [42]
   split: val
 - name: action_rmse_rad/left_arm
-  value: 0.06762374502891581
+  value: 0.02535453679840804
   evaluator: vla_offline
-  protocol: 'gala_exp.eval.vla_offline: the head''s Euler steps from noise seeded 10000+batch over the val split; MSE in normalised
-    action units over the valid entries; the model''s own statistics'
+  protocol: 'gala_exp.eval.vla_offline: the head''s Euler steps from the head''s x_0 (its inference_noise_scale x noise seeded
+    10000+batch) over the val split; MSE in normalised action units over the valid entries; the model''s own statistics'
   seeds: [42]
   split: val
 - name: action_rmse_rad/left_hand
-  value: 0.13955456189025472
+  value: 0.0032820130292009544
   evaluator: vla_offline
-  protocol: 'gala_exp.eval.vla_offline: the head''s Euler steps from noise seeded 10000+batch over the val split; MSE in normalised
-    action units over the valid entries; the model''s own statistics'
+  protocol: 'gala_exp.eval.vla_offline: the head''s Euler steps from the head''s x_0 (its inference_noise_scale x noise seeded
+    10000+batch) over the val split; MSE in normalised action units over the valid entries; the model''s own statistics'
   seeds: [42]
   split: val
 - name: action_rmse_rad/waist
-  value: 0.06153076924840167
+  value: 0.023132214824114494
   evaluator: vla_offline
-  protocol: 'gala_exp.eval.vla_offline: the head''s Euler steps from noise seeded 10000+batch over the val split; MSE in normalised
-    action units over the valid entries; the model''s own statistics'
+  protocol: 'gala_exp.eval.vla_offline: the head''s Euler steps from the head''s x_0 (its inference_noise_scale x noise seeded
+    10000+batch) over the val split; MSE in normalised action units over the valid entries; the model''s own statistics'
   seeds: [42]
   split: val
 - name: bridge_accuracy
-  value: 0.479414455653982
+  value: 0.3769768857172806
   evaluator: vla_offline
-  protocol: 'gala_exp.eval.vla_offline: the head''s Euler steps from noise seeded 10000+batch over the val split; MSE in normalised
-    action units over the valid entries; the model''s own statistics'
+  protocol: 'gala_exp.eval.vla_offline: the head''s Euler steps from the head''s x_0 (its inference_noise_scale x noise seeded
+    10000+batch) over the val split; MSE in normalised action units over the valid entries; the model''s own statistics'
   seeds: [42]
   split: val
 - name: bridge_majority_accuracy
-  value: 0.4794144556267155
+  value: 0.30459245742092456
   evaluator: vla_offline
-  protocol: 'gala_exp.eval.vla_offline: the head''s Euler steps from noise seeded 10000+batch over the val split; MSE in normalised
-    action units over the valid entries; the model''s own statistics'
+  protocol: 'gala_exp.eval.vla_offline: the head''s Euler steps from the head''s x_0 (its inference_noise_scale x noise seeded
+    10000+batch) over the val split; MSE in normalised action units over the valid entries; the model''s own statistics'
   seeds: [42]
   split: val
 - name: bridge_chance_accuracy
   value: 0.09375
   evaluator: vla_offline
-  protocol: 'gala_exp.eval.vla_offline: the head''s Euler steps from noise seeded 10000+batch over the val split; MSE in normalised
-    action units over the valid entries; the model''s own statistics'
+  protocol: 'gala_exp.eval.vla_offline: the head''s Euler steps from the head''s x_0 (its inference_noise_scale x noise seeded
+    10000+batch) over the val split; MSE in normalised action units over the valid entries; the model''s own statistics'
   seeds: [42]
   split: val
+- name: closed_loop/success
+  value: 0.66
+  evaluator: sim_mini
+  protocol: 'App. C closed loop: 50 episodes per task, 720 steps, 16 actions per query, evaluation seed 42, x_0 = 0 x noise,
+    4 Euler steps; 132/200 episodes succeeded, 0 errored (counted as failures); mean over tasks'
+  seeds: [42]
+  split: closed_loop
+- name: closed_loop/success/PnPCanFromPlateToBin
+  value: 0.8
+  evaluator: sim_mini
+  protocol: 'App. C closed loop: 50 episodes per task, 720 steps, 16 actions per query, evaluation seed 42, x_0 = 0 x noise,
+    4 Euler steps; 40/50, Wilson 95% [0.670, 0.888], 0 errored'
+  seeds: [42]
+  split: closed_loop
+- name: closed_loop/success/PnPCanFromCuttingboardToPan
+  value: 0.56
+  evaluator: sim_mini
+  protocol: 'App. C closed loop: 50 episodes per task, 720 steps, 16 actions per query, evaluation seed 42, x_0 = 0 x noise,
+    4 Euler steps; 28/50, Wilson 95% [0.423, 0.688], 0 errored'
+  seeds: [42]
+  split: closed_loop
+- name: closed_loop/success/PnPCanFromPlacematToBasket
+  value: 0.64
+  evaluator: sim_mini
+  protocol: 'App. C closed loop: 50 episodes per task, 720 steps, 16 actions per query, evaluation seed 42, x_0 = 0 x noise,
+    4 Euler steps; 32/50, Wilson 95% [0.501, 0.759], 0 errored'
+  seeds: [42]
+  split: closed_loop
+- name: closed_loop/success/PnPCanToBoxClose
+  value: 0.64
+  evaluator: sim_mini
+  protocol: 'App. C closed loop: 50 episodes per task, 720 steps, 16 actions per query, evaluation seed 42, x_0 = 0 x noise,
+    4 Euler steps; 32/50, Wilson 95% [0.501, 0.759], 0 errored'
+  seeds: [42]
+  split: closed_loop
 license: Apache-2.0
 paper: 'GALA: geometry-aware latent actions for cross-embodiment VLA pretraining (appendix: App. E-b, Table VII)'
