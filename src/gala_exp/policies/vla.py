@@ -17,7 +17,6 @@ datamodule fitted and the checkpoint carries), never from the evaluation data.
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -29,6 +28,7 @@ import torch
 from gala_exp.processors.stage2 import (ActionNormalizer, GR1VideoTransform, actions_follow_state, encode_state,
                                         instruction_text)
 from gala_exp.contracts.gr00t import LANGUAGE_KEY, VIDEO_KEY, ObservationError, gr1_modality_config
+from gala_exp.models.vla.action_head import check_noise_scale
 from gala_exp.policies.base import BasePolicy
 
 __all__ = ["VLAPolicy", "load_vla_module"]
@@ -120,9 +120,8 @@ class VLAPolicy(BasePolicy):
     def __init__(self, module: Any, *, embodiment: str = "gr1_fourier", num_steps: int | None = None,
                  seed: int = 0, config: str | None = None, weights: str = "state_dict",
                  noise_scale: float | None = None) -> None:
-        if noise_scale is not None and not (math.isfinite(float(noise_scale)) and float(noise_scale) >= 0):
-            raise ValueError(f"noise_scale must be a finite number >= 0 (or None for the head's own), got "
-                             f"{noise_scale}")
+        if noise_scale is not None:
+            noise_scale = check_noise_scale(noise_scale, "noise_scale")
         if num_steps is not None and int(num_steps) < 1:
             raise ValueError(f"num_steps must be >= 1 (or None for the head's own), got {num_steps}")
         self.source = str(module) if isinstance(module, (str, os.PathLike)) else None
@@ -148,7 +147,7 @@ class VLAPolicy(BasePolicy):
         if head is None:
             raise ValueError(f"{type(module).__name__}.model has no action_head: VLAPolicy serves a stage-2 VLA")
         ref = next(head.parameters())
-        self.noise_scale = float(getattr(head, "inference_noise_scale", 1.0) if noise_scale is None else noise_scale)
+        self.noise_scale = float(getattr(head, "inference_noise_scale", 1.0)) if noise_scale is None else noise_scale
         self._noise_shape = (int(head.action_horizon), int(head.action_dim))
         self._noise_to = (ref.device, ref.dtype)
         self._modality = gr1_modality_config({k: d for k, d in self.normalizer.keys},
@@ -166,9 +165,9 @@ class VLAPolicy(BasePolicy):
     def noise(self) -> torch.Tensor:
         """(B, 16, A) initial noise of the current call, each env's from its query's own seed (keyed randomness,
         :mod:`gala_exp.policies.base`): the same in process and served, whatever interleaves."""
-        noise = torch.stack([torch.randn(self._noise_shape, generator=torch.Generator().manual_seed(s))
-                             for s in self.query_seeds()])
-        return noise if self.noise_scale == 1.0 else noise * self.noise_scale
+        return self.noise_scale * torch.stack([torch.randn(self._noise_shape,
+                                                           generator=torch.Generator().manual_seed(s))
+                                               for s in self.query_seeds()])  # x 1.0 is exact
 
     def _get_action(self, batch: Mapping[str, Any], size: int) -> dict[str, np.ndarray]:
         frames = np.asarray(batch[VIDEO_KEY])

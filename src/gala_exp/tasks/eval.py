@@ -117,8 +117,7 @@ def _vla_source(cfg: DictConfig) -> tuple[str, dict] | None:
                          f"({target}), not one. Pass a stage-2 VLA (zoo=gala_vla.mini, ckpt_path=<stage-2 run>/"
                          "checkpoints/last.ckpt), policy=scripted|random|constant|replay, or "
                          "evaluator.server.port=<port> for a policy served by `python run.py experiment=serve_policy`")
-    head = model.get("action_head") or model.get("model", {}).get("action_head") or {}
-    return source.label, dict(head)
+    return source.label, dict(model.get("action_head") or {})
 
 
 def evaluate_policy(cfg: DictConfig) -> tuple[dict[str, float], str]:
@@ -141,6 +140,7 @@ def evaluate_policy(cfg: DictConfig) -> tuple[dict[str, float], str]:
                 raise ValueError(f"evaluate: both a stage-2 model ({vla_source}) and policy= are given; pass one")
             import functools
 
+            from gala_exp.models.vla.action_head import head_sampling
             from gala_exp.policies.vla import VLAPolicy, vla_identity
 
             weights = str(cfg.get("ckpt_weights") or "state_dict")
@@ -148,17 +148,16 @@ def evaluate_policy(cfg: DictConfig) -> tuple[dict[str, float], str]:
             unknown = sorted(set(inference) - {"num_steps", "noise_scale"})
             if unknown:
                 raise ValueError(f"ckpt_inference: unknown keys {unknown} (it takes num_steps, noise_scale)")
-            inference = {"num_steps": inference.get("num_steps"), "noise_scale": inference.get("noise_scale")}
+            steps, scale = inference.get("num_steps"), inference.get("noise_scale")
             # recorded: the steps as given (None: the head's own) and the noise scale in effect (the model's own
             # inference_noise_scale unless given), so two evaluations of one model at two scales never mix
-            effective = {"num_steps": inference["num_steps"],
-                         "noise_scale": float(head.get("inference_noise_scale", 1.0)
-                                              if inference["noise_scale"] is None else inference["noise_scale"])}
+            used = head_sampling(head)["noise_scale"] if scale is None else float(scale)
             policy = functools.partial(VLAPolicy, module=vla_source, config=cfg.get("ckpt_config"), seed=int(cfg.seed),
-                                       weights=weights, **inference)
+                                       weights=weights, num_steps=steps, noise_scale=scale)
             label = (f"VLA {vla_source}" + ("" if weights == "state_dict" else f" ({weights})")
-                     + "".join(f", {k}={effective[k]}" for k, v in inference.items() if v is not None))
-            identity = vla_identity(vla_source, seed=int(cfg.seed), weights=weights, **effective)
+                     + ("" if steps is None else f", num_steps={steps}")
+                     + ("" if scale is None else f", noise_scale={used}"))
+            identity = vla_identity(vla_source, seed=int(cfg.seed), weights=weights, num_steps=steps, noise_scale=used)
         elif cfg.get("policy") is None:
             raise ValueError(f"evaluate: evaluator {getattr(evaluator, 'name', '?')!r} needs a policy: pass "
                              "policy=scripted (the embedded suite's expert), policy=random, policy=constant, "

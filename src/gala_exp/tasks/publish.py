@@ -30,6 +30,7 @@ from omegaconf import DictConfig, OmegaConf
 from gala_exp import zoo
 from gala_exp.eval.evaluate import ModelSource, card_metrics, run_evaluator
 from gala_exp.models.factory import load_checkpoint
+from gala_exp.models.vla.action_head import head_sampling
 from gala_exp.tasks import fit as fit_task
 from gala_exp.tasks.runs import hydra_choices, overrides
 from gala_exp.zoo.card import CONTRACT_KEYS, freeze, thaw
@@ -189,13 +190,6 @@ _DISPLAY_KEYS = ("enable_progress_bar", "enable_model_summary", "log_every_n_ste
 _INFERENCE_KEYS = ("inference_noise_scale", "num_inference_timesteps")
 
 
-def head_sampling(model_cfg: Any) -> dict[str, Any]:
-    """A stage-2 model config's sampling: {noise_scale, num_steps} of its action head (defaults 1.0 and 4)."""
-    head = (model_cfg or {}).get("action_head") or {}
-    return {"noise_scale": float(head.get("inference_noise_scale", 1.0)),
-            "num_steps": int(head.get("num_inference_timesteps", 4))}
-
-
 def finished_run(ckpt_path: str, cfg: DictConfig) -> tuple[dict[str, Any], str, str | None]:
     """(metrics, checkpoint, code version) of a finished run whose checkpoint ``publish.ckpt_path`` names, after
     checking that its composed config (``<run>/.hydra/config.yaml``) has this command's recipe: the same resolved
@@ -238,7 +232,8 @@ def closed_loop_metrics(eval_dir: str | os.PathLike, ckpt: str, *, seeds: list[i
     actions per query, the evaluation seed, and per task its successes out of n with the Wilson 95% interval.
 
     Refuses an evaluation that did not finish, one of another checkpoint (its ``ckpt_path``, compared by file
-    content) and one that sampled otherwise than the published model will (``sampling``, :func:`head_sampling`:
+    content) and one that sampled otherwise than the published model will (``sampling``,
+    :func:`gala_exp.models.vla.action_head.head_sampling`:
     its recorded noise scale and Euler steps). Errored episodes count as failures; each protocol says how many there
     were."""
     import json
@@ -347,7 +342,7 @@ def publish(cfg: DictConfig) -> tuple[dict[str, Any], str]:
     metrics = card_metrics(results, evaluator, seeds=[int(cfg.seed)])
     if pc.get("closed_loop"):  # a closed-loop evaluation of this very checkpoint (experiment=eval evaluator=sim_mini)
         metrics += closed_loop_metrics(str(pc.closed_loop), str(ckpt), seeds=[int(cfg.seed)],
-                                       sampling=head_sampling(OmegaConf.to_container(cfg.model, resolve=True)))
+                                       sampling=head_sampling(cfg.model.get("action_head")))
     c = zoo.publish(
         model, name=name, description=str(pc.description).format(arch=arch, tag=pc.tag), overrides=job_overrides,
         resolved_config=resolved, data=data,

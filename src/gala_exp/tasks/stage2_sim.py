@@ -96,13 +96,13 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], str]:
         results = offline(model=model, cfg=cfg, source=ModelSource(ckpt_path=str(ckpt)))
         metrics.update({f"offline/{k}": float(v) for k, v in results.items()})
         del model
+    from gala_exp.models.vla.action_head import head_sampling
     from gala_exp.policies.vla import VLAPolicy, vla_identity
 
     evaluator = hydra.utils.instantiate(cfg.evaluator, _convert_="all")
     policy = functools.partial(VLAPolicy, module=str(ckpt), seed=int(cfg.seed))  # its run's config rebuilds it
-    head = cfg.model.get("action_head") or {}
     identity = vla_identity(ckpt, seed=int(cfg.seed), num_steps=None,  # None: the head's own; the scale in effect
-                            noise_scale=float(head.get("inference_noise_scale", 1.0)))
+                            noise_scale=head_sampling(cfg.model.get("action_head"))["noise_scale"])
     metrics.update(evaluator(policy=policy, out_dir=cfg.paths.output_dir, identity=identity))
     record_inputs(cfg.paths.output_dir, inputs, INPUTS_FILE)
     return metrics, str(ckpt)

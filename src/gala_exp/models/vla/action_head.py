@@ -327,6 +327,21 @@ def euler_integrate(velocity: Callable[[Tensor, float], Tensor], x0: Tensor, num
     return x
 
 
+def check_noise_scale(scale: float, name: str = "inference_noise_scale") -> float:
+    """``scale`` as a float, or a ValueError unless it is finite and >= 0 (x_0 = scale · ε at inference)."""
+    if not (math.isfinite(float(scale)) and float(scale) >= 0):
+        raise ValueError(f"{name} must be a finite number >= 0, got {scale}")
+    return float(scale)
+
+
+def head_sampling(head_cfg: Any) -> dict[str, Any]:
+    """How a head of config ``head_cfg`` (a mapping of :class:`FlowMatchingActionHead`'s arguments; missing keys
+    take the constructor's defaults) samples: {noise_scale, num_steps}."""
+    head = head_cfg or {}
+    return {"noise_scale": float(head.get("inference_noise_scale", 1.0)),
+            "num_steps": int(head.get("num_inference_timesteps", 4))}
+
+
 class FlowMatchingActionHead(nn.Module):
     """GR00T-N1.5-style flow-matching action head (module docstring). Sizes of the released model in brackets.
 
@@ -360,8 +375,7 @@ class FlowMatchingActionHead(nn.Module):
                  num_inference_timesteps: int = 4, mask_context: bool = True,
                  category_init_std: float | None = 0.02, inference_noise_scale: float = 1.0) -> None:
         super().__init__()
-        if not (math.isfinite(float(inference_noise_scale)) and float(inference_noise_scale) >= 0):
-            raise ValueError(f"inference_noise_scale must be a finite number >= 0, got {inference_noise_scale}")
+        inference_noise_scale = check_noise_scale(inference_noise_scale)
         if num_heads * head_dim != input_embedding_dim:
             raise ValueError(f"the DiT width num_heads * head_dim = {num_heads} * {head_dim} must equal "
                              f"input_embedding_dim = {input_embedding_dim}")
@@ -376,7 +390,7 @@ class FlowMatchingActionHead(nn.Module):
         self.noise_beta_alpha, self.noise_beta_beta, self.noise_s = noise_beta_alpha, noise_beta_beta, noise_s
         self.num_timestep_buckets = num_timestep_buckets
         self.num_inference_timesteps = num_inference_timesteps
-        self.inference_noise_scale = float(inference_noise_scale)
+        self.inference_noise_scale = inference_noise_scale
         self.mask_context = mask_context
 
         self.model = DiT(num_layers=num_layers, heads=num_heads, head_dim=head_dim,
@@ -477,9 +491,8 @@ class FlowMatchingActionHead(nn.Module):
         B = context.shape[0]
         shape = (B, self.action_horizon, self.action_dim)
         if noise is None:
-            noise = torch.randn(shape, generator=generator, device=context.device, dtype=context.dtype)
-            if self.inference_noise_scale != 1.0:
-                noise = noise * self.inference_noise_scale
+            noise = self.inference_noise_scale * torch.randn(shape, generator=generator, device=context.device,
+                                                             dtype=context.dtype)  # x 1.0 is exact
         elif noise.shape != shape:
             raise ValueError(f"noise must be {shape}, got {tuple(noise.shape)}")
         ctx, cmask = self.encode_context(context, context_mask)
