@@ -3,6 +3,7 @@
     ${gala:embodiments}        the embodiment id vocabulary (gala_exp.embodiments)
     ${gala:num_embodiments}    its length
     ${gala:methods}            the registered methods as one sweep value, ``gala,gala_wo_pc,...``
+    ${gala:methods,sim}        their tokenizer choices of one zoo tag, ``gala_sim,gala_wo_pc_sim,...``
     (gala_exp.models.methods) ${gala:zoo_checkpoints}    {method: "zoo:<method>.<tag>"}, the published entry of every
     method ${gala:gr1_released_order} the GR-1 body parts in the released key order (gala_exp.contracts.gr1)
 
@@ -31,10 +32,11 @@ def keys() -> list[str]:
     return sorted(_VALUES)
 
 
-def value(key: str) -> Any:
+def value(key: str, *args: Any) -> Any:
+    """``${gala:<key>}`` or ``${gala:<key>,<arg>,...}`` -> the registered function of ``key`` called with the args."""
     if key not in _VALUES:
         raise KeyError(f"${{gala:{key}}}: unknown key; known: {', '.join(keys())}")
-    out = _VALUES[key]()
+    out = _VALUES[key](*args)
     if isinstance(out, (list, tuple)):
         from omegaconf import ListConfig
 

@@ -188,3 +188,66 @@ def test_finger_columns_say_their_unit_and_a_gripper_column_only_when_present(sw
         table = list(csv.DictReader(fh))
     assert float(table[0]["gripper_err_opening_mean"]) == pytest.approx(0.07)
     assert table[0]["gripper_err_opening_n"] == "1"
+
+
+def test_app_c_rows_name_tokenizer_choices_by_their_method_and_put_the_no_latent_baseline_last():
+    """``model/tokenizer=<method>_<tag>`` (an entry trained on other data, ``gala_wo_pc_sim``) is its method's row;
+    ``model/tokenizer=none`` is the VLA without latent actions, after the five methods."""
+    choices = ["none", *(f"{m}_sim" for m in reversed(methods.names()))]
+    keys = [(f"model/tokenizer={c}",) for c in choices]
+    labels = tables._labels(keys)
+    ordered = sorted(keys, key=lambda k: tables._order(k, labels[k]))
+    assert [labels[k] for k in ordered] == [*(methods.get(m).display for m in methods.names()),
+                                            tables.NO_LATENT_LABEL]
+    # a value that only looks like a choice is its own label
+    assert tables._display("gala_") == "gala_" and tables._display("nonsense_sim") == "nonsense_sim"
+    assert tables._method_of("gala_wo_pc") == "gala_wo_pc" and tables._method_of("gala_wo_pc_sim") == "gala_wo_pc"
+
+
+def _wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson's score interval from its definition: the p with |k/n - p| = z sqrt(p(1-p)/n), the roots of a
+    quadratic (an independent form of the one in gala_exp.eval.rollout)."""
+    a, b, c = 1 + z * z / n, -(2 * k / n + z * z / n), (k / n) ** 2
+    d = math.sqrt(b * b - 4 * a * c)
+    return (-b - d) / (2 * a), (-b + d) / (2 * a)
+
+
+def test_closed_loop_rows_pool_their_episodes_into_one_wilson_interval(tmp_path):
+    """App. C: per row, the episodes of every seed together, with their Wilson interval (md and csv); a row with a
+    job that does not record its counts gets none, rather than an interval over some of its seeds."""
+    s = tmp_path / "sweep"
+    counts = {"gala_sim": {42: 132, 43: 84, 44: 101}, "none": {42: 40, 43: 57}}
+    for choice, per_seed in counts.items():
+        for seed, k in per_seed.items():
+            d = s / f"{choice}_seed{seed}"
+            (d / ".hydra").mkdir(parents=True)
+            overrides = [f"model/tokenizer={choice}", f"seed={seed}"]
+            OmegaConf.save(OmegaConf.create(overrides), d / ".hydra" / "overrides.yaml")
+            metrics = {"success_rate_mean": k / 200, "episodes": 200, "successes": k}
+            (d / "metrics.json").write_text(json.dumps({"status": "ok", "metrics": metrics, "overrides": overrides}))
+    d = s / "metis_sim_seed42"  # an older job: its rate without the counts
+    (d / ".hydra").mkdir(parents=True)
+    OmegaConf.save(OmegaConf.create(["model/tokenizer=metis_sim", "seed=42"]), d / ".hydra" / "overrides.yaml")
+    (d / "metrics.json").write_text(json.dumps({"status": "ok", "metrics": {"success_rate_mean": 0.3}}))
+    rows = aggregate(collect(s), metrics=["success_rate_mean"])
+    assert [r.label for r in rows] == ["GALA", "METIS", tables.NO_LATENT_LABEL]  # the paper's order, baseline last
+    by = {r.label: r for r in rows}
+    assert by["GALA"].pooled == (317, 600) and by[tables.NO_LATENT_LABEL].pooled == (97, 400)
+    assert by["METIS"].pooled is None
+    paths = write_table(rows, tmp_path / "out", title="app_c")
+    md = paths["md"].read_text()
+    lo, hi = _wilson(317, 600)
+    assert f"317/600 = {317 / 600:.3f} [{lo:.3f}, {hi:.3f}]" in md and "pooled success [Wilson 95%]" in md
+    with paths["csv"].open() as fh:
+        got = {row["label"]: row for row in csv.DictReader(fh)}
+    assert got["METIS"]["pooled_successes"] == ""
+    for label, (k, n) in (("GALA", (317, 600)), (tables.NO_LATENT_LABEL, (97, 400))):
+        row = got[label]
+        assert (int(row["pooled_successes"]), int(row["pooled_episodes"])) == (k, n)
+        assert float(row["pooled_wilson95_low"]) == pytest.approx(_wilson(k, n)[0], abs=1e-12)
+        assert float(row["pooled_wilson95_high"]) == pytest.approx(_wilson(k, n)[1], abs=1e-12)
+
+
+def test_a_probe_table_has_no_pooled_column(sweep, tmp_path):
+    md = write_table(aggregate(collect(sweep)), tmp_path / "out")["md"].read_text()
+    assert "pooled" not in md.lower()

@@ -58,6 +58,10 @@ def test_sweeps_read_the_registry(tmp_path):
     assert _sweep(probe, "probe.method") == list(PAPER)
     app_c = compose_config(["experiment=app_c"], tmp_path=tmp_path, return_hydra_config=True)
     assert _sweep(app_c, "model/tokenizer") == list(PAPER)
+    app_c_sim = compose_config(["experiment=app_c_sim"], tmp_path=tmp_path / "sim", return_hydra_config=True)
+    assert _sweep(app_c_sim, "model/tokenizer") == [f"{m}_sim" for m in PAPER] + ["none"]
+    with pytest.raises(ValueError, match="zoo tag"):
+        methods.sweep_value("sim,none")
     zoo = compose_config(["experiment=probe_table_zoo"], tmp_path=tmp_path)
     assert OmegaConf.to_container(zoo.probe.checkpoints, resolve=True) == {m: f"zoo:{m}.mini" for m in PAPER}
 

@@ -80,6 +80,7 @@ def test_evaluate_outputs_and_a_raising_env(tmp_path):
                  out_dir=tmp_path, progress=False)
     assert m["success_rate/ok"] == 1.0 and m["success_rate/boom"] == 0.0 and m["success_rate/late"] == 0.0
     assert m["success_rate_mean"] == pytest.approx(1 / 3) and m["episodes"] == 9 and m["errors"] == 3
+    assert m["successes"] == 3  # the "ok" task's three: what a sweep's pooled interval counts
     recs = read(tmp_path)
     boom = [r for r in recs if r["task"] == "boom"]
     assert all("physics blew up at step 20" in r["error"] and not r["success"] for r in boom)

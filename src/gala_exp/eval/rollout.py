@@ -421,6 +421,7 @@ def write_outputs(summary: Sequence[TaskSummary], out_dir: str | Path, *, protoc
     (out / "per_task.md").write_text("\n".join(lines) + "\n")
     _plot(summary, out / "success.png", mean)
     metrics = {"success_rate_mean": mean, "episodes": int(sum(s.n for s in summary)),
+               "successes": int(sum(s.successes for s in summary)),  # a sweep's pooled Wilson interval reads it
                "errors": int(sum(s.errors for s in summary)),
                **{f"success_rate/{short_name(s.task)}": s.rate for s in summary}}
     record = {"status": "ok", "metrics": metrics, "protocol": dict(protocol or {}),

@@ -90,6 +90,8 @@ class Row:
     stats: dict[str, tuple[float, float, int]]
     n_ok: int
     failed: list[JobRecord]
+    #: closed loop: (successes, episodes) summed over the ok jobs, when every one of them records both
+    pooled: tuple[int, int] | None = None
 
 
 # ---------------------------------------------------------------------------------------------------- collect
@@ -198,9 +200,28 @@ def _group_key(overrides: Sequence[str], group_by: Sequence[str] | None, ignore:
     return tuple(sorted(o for o in overrides if _key(o) not in drop))
 
 
+#: ``model/tokenizer=none``: the same VLA with the bridge switched off, App. C's baseline row (its label, last)
+NO_LATENT_CHOICE = "none"
+NO_LATENT_LABEL = "VLA without latent actions"
+
+
+def _method_of(choice: str) -> str | None:
+    """The registered method a method-key value names: the method itself (``gala``, ``probe.method=opfa``) or a
+    tokenizer choice ``<method>_<tag>`` of its entry ``<method>.<tag>`` (``gala_wo_pc_sim``: GALA w/o PC trained
+    with the simulator's frames); None for anything else."""
+    if choice in methods.names():
+        return choice
+    head, _, tag = choice.rpartition("_")
+    return head if head in methods.names() and tag else None
+
+
 def _display(method: str) -> str:
-    """The paper's name of a registered method (:mod:`gala_exp.models.methods`), else the name itself."""
-    return methods.get(method).display if method in methods.names() else method
+    """The paper's name of a registered method or of a tokenizer choice of one (:func:`_method_of`), the
+    no-latent baseline's label, else the name itself."""
+    if method == NO_LATENT_CHOICE:
+        return NO_LATENT_LABEL
+    name = _method_of(method)
+    return methods.get(name).display if name is not None else method
 
 
 def _labels(keys: Sequence[tuple[str, ...]]) -> dict[tuple[str, ...], str]:
@@ -218,9 +239,22 @@ def _labels(keys: Sequence[tuple[str, ...]]) -> dict[tuple[str, ...], str]:
 
 def _order(key: tuple[str, ...], label: str) -> tuple[int, str]:
     method = next((o.split("=", 1)[1] for o in key if _key(o) in METHOD_KEYS), None)
-    order = methods.names()  # the registry's order is the paper's table order
-    rank = order.index(method) if method in order else len(order)
+    order = methods.names()  # the registry's order is the paper's table order; the no-latent baseline after them
+    name = None if method is None else _method_of(method)
+    rank = order.index(name) if name is not None else len(order) + (method == NO_LATENT_CHOICE)
     return rank, label
+
+
+def _pooled(ok: Sequence[JobRecord]) -> tuple[int, int] | None:
+    """(successes, episodes) over closed-loop jobs (``gala_exp.eval.rollout``'s metrics), None unless every job
+    records both: a pooled count over some of a row's seeds would be another row's interval."""
+    pairs = [(_number(r.metrics.get("successes")), _number(r.metrics.get("episodes"))) for r in ok]
+    if not pairs or any(s is None or n is None or not (math.isfinite(s) and math.isfinite(n)) for s, n in pairs):
+        return None
+    successes, episodes = int(sum(s for s, _ in pairs)), int(sum(n for _, n in pairs))
+    if not 0 <= successes <= episodes:
+        raise ValueError(f"pooled closed-loop counts out of range: {successes} successes in {episodes} episodes")
+    return successes, episodes
 
 
 def aggregate(records: Sequence[JobRecord], group_by: Sequence[str] | None = None, *,
@@ -257,7 +291,7 @@ def aggregate(records: Sequence[JobRecord], group_by: Sequence[str] | None = Non
             mean = statistics.fmean(values) if values and finite else math.nan
             std = statistics.stdev(values) if len(values) >= 2 and finite else math.nan
             stats[m] = (mean, std, len(values))
-        rows.append(Row(key, labels[key], stats, len(ok), [r for r in members if r.status != "ok"]))
+        rows.append(Row(key, labels[key], stats, len(ok), [r for r in members if r.status != "ok"], _pooled(ok)))
     return sorted(rows, key=lambda row: _order(row.key, row.label))
 
 
@@ -277,11 +311,23 @@ def write_table(rows: Sequence[Row], out_dir: str | Path, *, title: str = "Sweep
                if m not in OPTIONAL_METRICS or any(r.stats[m][2] > 0 for r in rows if m in r.stats)]
     paths = {"md": out / "table.md", "csv": out / "table.csv", "png": out / "table.png"}
 
-    header = ["Method", "jobs ok", "jobs failed", *(METRIC_LABELS.get(m, m) for m in metrics)]
-    lines = [f"# {title}", "", "Mean ± sample std (ddof = 1) over seeds; (n) = jobs with that metric.", "",
+    from gala_exp.eval.rollout import wilson_interval
+
+    pooled = any(r.pooled is not None for r in rows)  # closed-loop rows: the pooled count and its interval
+    header = ["Method", "jobs ok", "jobs failed", *(METRIC_LABELS.get(m, m) for m in metrics),
+              *(["pooled success [Wilson 95%]"] if pooled else [])]
+    note = " Pooled: every episode of a row's ok jobs (seeds) together." if pooled else ""
+    lines = [f"# {title}", "", f"Mean ± sample std (ddof = 1) over seeds; (n) = jobs with that metric.{note}", "",
              "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    intervals = {id(r): wilson_interval(*r.pooled) for r in rows if r.pooled is not None}
     for r in rows:
         cells = [f"{_fmt(mean)} ± {_fmt(std)} ({n})" for mean, std, n in (r.stats[m] for m in metrics)]
+        if pooled:
+            if r.pooled is None:
+                cells.append("n/a")
+            else:
+                (k, n), (lo, hi) = r.pooled, intervals[id(r)]
+                cells.append(f"{k}/{n} = {k / n:.3f} [{lo:.3f}, {hi:.3f}]" if n else "n/a")
         lines.append("| " + " | ".join([r.label, str(r.n_ok), str(len(r.failed)), *cells]) + " |")
     failed = [(r.label, f) for r in rows for f in r.failed]
     if failed:
@@ -292,11 +338,14 @@ def write_table(rows: Sequence[Row], out_dir: str | Path, *, title: str = "Sweep
 
     with paths["csv"].open("w", newline="") as fh:
         w = csv.writer(fh)
+        pooled_cols = ["pooled_successes", "pooled_episodes", "pooled_wilson95_low", "pooled_wilson95_high"]
         w.writerow(["label", "group", "jobs_ok", "jobs_failed",
-                    *[f"{m}_{s}" for m in metrics for s in ("mean", "std", "n")]])
+                    *[f"{m}_{s}" for m in metrics for s in ("mean", "std", "n")], *(pooled_cols if pooled else [])])
         for r in rows:
+            extra = ([] if not pooled else ["", "", "", ""] if r.pooled is None
+                     else [*r.pooled, *intervals[id(r)]])
             w.writerow([r.label, " ".join(r.key), r.n_ok, len(r.failed),
-                        *[v for m in metrics for v in r.stats[m]]])
+                        *[v for m in metrics for v in r.stats[m]], *extra])
 
     import matplotlib
 

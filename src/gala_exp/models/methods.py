@@ -103,9 +103,15 @@ def by_geometry(geometry: str) -> Method:
                    f"{ {m.name: m.geometry for m in _REGISTRY.values()} }")
 
 
-def sweep_value() -> str:
-    """``${gala:methods}``: the registered names as one Hydra sweep value (``a,b,c``)."""
-    return ",".join(names())
+def sweep_value(tag: str | None = None) -> str:
+    """``${gala:methods}``: the registered names as one Hydra sweep value (``a,b,c``); ``${gala:methods,<tag>}``:
+    their ``model/tokenizer`` choices of the entries ``<name>.<tag>`` (``conf/model/tokenizer/<name>_<tag>.yaml``:
+    ``gala_sim,gala_wo_pc_sim,...``)."""
+    if tag is None:
+        return ",".join(names())
+    if not isinstance(tag, str) or not tag.isidentifier():
+        raise ValueError(f"${{gala:methods,<tag>}}: the tag must be a zoo tag such as 'sim', got {tag!r}")
+    return ",".join(f"{n}_{tag}" for n in names())
 
 
 def zoo_checkpoints() -> dict[str, str]:

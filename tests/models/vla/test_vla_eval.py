@@ -181,6 +181,35 @@ def test_app_c_composes_the_five_tokenizers(tmp_path):
             assert c.model.visual_stage1.name == "gala_wo_pc.mini"
 
 
+def test_app_c_sim_is_the_recipe_with_each_sim_tokenizer_and_the_no_latent_baseline(tmp_path):
+    """experiment=app_c_sim: six rows — the five methods' tokenizers trained with the simulator's frames (entries
+    <method>.sim) and no latent actions — each on experiment=stage2's model, data, optimisation and sampling
+    exactly, evaluated with App. C's 50 episodes per task."""
+    from omegaconf import OmegaConf as OC
+
+    from gala_exp.models import methods
+
+    cfg = compose_config(["experiment=app_c_sim"], tmp_path=tmp_path / "sweep", return_hydra_config=True)
+    choices = cfg.hydra.sweeper.params["model/tokenizer"].split(",")
+    assert choices == [f"{m}_sim" for m in methods.names()] + ["none"]
+    assert cfg.task._target_.endswith("stage2_sim.run") and cfg.evaluator.episodes == 50
+    assert cfg.hydra.sweep.dir.endswith("app_c_sim/sweep") and "app_c_table" in cfg.hydra.callbacks
+    recipe = compose_config(["experiment=stage2"], tmp_path=tmp_path / "recipe")
+    for choice in choices:
+        c = compose_config(["experiment=app_c_sim", f"model/tokenizer={choice}"], tmp_path=tmp_path / choice)
+        for key in ("data", "stage", "trainer", "callbacks"):
+            assert OC.to_container(c[key]) == OC.to_container(recipe[key]), (choice, key)
+        model, want = OC.to_container(c.model), OC.to_container(recipe.model)
+        for key in ("stage1", "visual_stage1", "latent_actions"):  # the tokenizer is all that differs
+            model.pop(key, None), want.pop(key, None)
+        assert model == want, choice
+        if choice == "none":
+            assert c.model.stage1 is None and c.model.latent_actions is False
+        else:
+            assert c.model.stage1.name == choice.removesuffix("_sim") + ".sim"
+            assert (c.model.visual_stage1 is not None) == (choice == "opfa_sim")
+
+
 def test_app_c_job_trains_measures_offline_and_in_closed_loop(gr1, tmp_path, one_thread, monkeypatch):
     """One App. C job at a tiny scale: 2 training steps on the fixture, the offline evaluator, 2 fake tasks x 1
     episode in closed loop through the trained checkpoint as a policy; then the sweep table over two such jobs."""
