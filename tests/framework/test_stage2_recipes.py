@@ -64,3 +64,35 @@ def test_the_embedded_stage2_recipes_instantiate(name, tmp_path):
     assert isinstance(sched, torch.optim.lr_scheduler.CosineAnnealingLR) and sched.T_max == 6000
     assert opt["lr_scheduler"]["interval"] == "step"
     assert str(module.code_cache.path).startswith(str(tmp_path))
+
+
+def test_the_multi_embodiment_recipe_is_stage2_with_the_mini_corpus_through_the_bridge(tmp_path):
+    """experiment=stage2_multi: experiment=stage2's sources plus the mini corpus's four, each without actions
+    (the bridge alone), full-frame cameras uncropped, Table VII's rule for several embodiments (batch and steps
+    doubled, the cosine decay over the doubled steps); everything else is the recipe's. experiment=app_c_sim_multi
+    runs App. C's job on it for GALA and GALA w/o PC."""
+    from omegaconf import OmegaConf as OC
+
+    multi = compose_config(["experiment=stage2_multi"], tmp_path=tmp_path / "multi")
+    recipe = compose_config(["experiment=stage2"], tmp_path=tmp_path / "recipe")
+    assert multi.data.batch_size == 2 * recipe.data.batch_size == 64
+    assert multi.trainer.max_steps == 2 * recipe.trainer.max_steps == 12000 == multi.model.scheduler.T_max
+    assert multi.stage.multi_embodiment is True
+    extra = {k: v for k, v in multi.data.sources.items() if k not in recipe.data.sources}
+    assert sorted(extra) == ["mini_gr1", "mini_human", "mini_inspire", "mini_robotiq"]
+    assert all(v.actions is False for v in extra.values())
+    assert {v.embodiment for v in extra.values()} == {"human_hand", "robotiq_2f85", "gr1_fourier", "inspire"}
+    for name, src in recipe.data.sources.items():  # the demonstrations as the recipe reads them
+        assert OC.to_container(multi.data.sources[name]) == OC.to_container(src)
+    video = multi.data.stage2.video_by_embodiment
+    assert set(video) == {"human_hand", "robotiq_2f85", "inspire"}  # GR-1's frames (sim and mini) are letterboxed
+    assert OC.to_container(multi.model) == OC.to_container(recipe.model)  # the same model (T_max follows the steps)
+    dm = hydra.utils.instantiate(multi.data)
+    assert [c.actions for c in dm.source_configs].count(False) == 4
+    sweep = compose_config(["experiment=app_c_sim_multi"], tmp_path=tmp_path / "sweep", return_hydra_config=True)
+    assert sweep.hydra.sweeper.params["model/tokenizer"].split(",") == ["gala_sim", "gala_wo_pc_sim"]
+    assert sweep.hydra.sweep.dir.endswith("app_c_sim_multi/sweep") and sweep.evaluator.episodes == 50
+    job = compose_config(["experiment=app_c_sim_multi", "model/tokenizer=gala_wo_pc_sim"], tmp_path=tmp_path / "job")
+    for key in ("data", "trainer", "stage"):
+        assert OC.to_container(job[key]) == OC.to_container(multi[key]), key
+    assert job.task._target_.endswith("stage2_sim.run") and job.model.stage1.name == "gala_wo_pc.sim"

@@ -14,7 +14,8 @@
               shape)
 
 `stage` picks the splits and what is required: "stage1" (train/val), "probe" (train/val/test in App. B's
-proportions), "stage2" (train/val; every source must have actions). The same batch contract comes out of all three.
+proportions), "stage2" (train/val; every source has actions, or says ``actions: false`` and trains the bridge alone).
+The same batch contract comes out of all three.
 
 Nothing is read at construction, so data configs compose and instantiate anywhere; `setup()` opens the sources and
 raises the clear errors (missing roots, Hub ids, unknown embodiments, absent cameras/features).
@@ -214,7 +215,9 @@ class GalaDataModule(pl.LightningDataModule):
             camera) under `frame_cache_dir`, and read pairs from it (`data.frame_cache`: the same values as
             decoding; a small-corpus option — every frame at the training size — on in `data=mini`).
         frame_cache_dir: where the caches live (required when `frame_cache` is on).
-        stage2: `stage="stage2"` only: ``video`` (GR1VideoTransform's keyword arguments) and ``stage1_input``
+        stage2: `stage="stage2"` only: ``video`` (GR1VideoTransform's keyword arguments), ``video_by_embodiment``
+            ({embodiment name: keyword arguments over ``video``'s} for embodiments framed otherwise — a full-frame
+            camera has no letterbox to crop) and ``stage1_input``
             (``image_size`` [H, W] and ``num_views`` of the frozen stage-1 tokenizer's data contract: the pair's
             images are resized and their view slots padded to it). Batches are then the VLA's inputs
             (`data.stage2.Stage2Batcher`) with the stage-1 contract of the same samples under ``"stage1"``, from
@@ -291,10 +294,10 @@ class GalaDataModule(pl.LightningDataModule):
             raise TypeError(f"GalaDataModule: augment must be a PairAugment or None, got {type(augment).__name__}")
         self.data_stage = stage
         self.stage2_config = dict(stage2 or {})
-        unknown = set(self.stage2_config) - {"video", "stage1_input", "relative_actions", "min_std"}
+        known = {"video", "video_by_embodiment", "stage1_input", "relative_actions", "min_std"}
+        unknown = set(self.stage2_config) - known
         if unknown:
-            raise ValueError(f"GalaDataModule: unknown stage2 keys {sorted(unknown)} (video, stage1_input, "
-                             "relative_actions, min_std)")
+            raise ValueError(f"GalaDataModule: unknown stage2 keys {sorted(unknown)} ({', '.join(sorted(known))})")
         self.stage2_batcher = None
         self._stage2_metadata: dict[str, Any] | None = None
         #: stage 2: ``batch -> (B, N) codes | None`` (the model's code cache, set by VLAModule at fit start): a batch
@@ -726,8 +729,18 @@ class GalaDataModule(pl.LightningDataModule):
             norm = ActionNormalizer.fit(actions, mask, action_keys,
                                         min_std=float(self.stage2_config.get("min_std", 1e-6)))
         slots = embodiment_slots(self.embodiment_names)
-        video = GR1VideoTransform(**self.stage2_config.get("video", {}))
-        self.stage2_batcher = Stage2Batcher(state_keys, norm, slots, video=video, relative=relative)
+        base = dict(self.stage2_config.get("video") or {})
+        video = GR1VideoTransform(**base)
+        videos = {}
+        for name, over in dict(self.stage2_config.get("video_by_embodiment") or {}).items():
+            if name not in self.embodiment_names:
+                raise ValueError(f"stage2.video_by_embodiment: unknown embodiment {name!r}; the vocabulary is "
+                                 f"{list(self.embodiment_names)}")
+            if name == embs[0]:
+                raise ValueError(f"stage2.video_by_embodiment: {name!r} is the embodiment with actions, whose frames "
+                                 "stage2.video frames (the policy crops as the checkpoint's video says)")
+            videos[self.embodiment_names.index(name)] = GR1VideoTransform(**{**base, **dict(over or {})})
+        self.stage2_batcher = Stage2Batcher(state_keys, norm, slots, video=video, relative=relative, videos=videos)
         self._stage2_metadata = {embs[0]: {"embodiment_id": slots[self.embodiment_names.index(embs[0])],
                                            "action": norm.to_dict(),
                                            "state_keys": [[k, d] for k, d in state_keys],

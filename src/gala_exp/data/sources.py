@@ -11,6 +11,10 @@ action_key, fps) plus the keys only the DataModule needs::
                                            a numeric feature appended to the batch's `state` after the groups,
                                            as one more state key, ``environment`` (the privileged control: the
                                            simulator's object poses; never set for the image-based recipe)
+    actions:        true | false           false: the dataset's actions are not read (its action chunk is empty:
+                                           in stage 2 the source trains the bridge alone, ``has_action`` false —
+                                           another embodiment co-trained without its own action head); default
+                                           true
 
 Opening (`PairSource(...)`, in the main process at `setup()`) checks everything a worker would otherwise trip over
 mid-epoch and raises one clear error naming the source: a missing root (with where to put it), a Hub id, an unknown
@@ -42,7 +46,7 @@ __all__ = ["BatchLayout", "PairSource", "SourceConfig", "resize_frames"]
 DEFAULT_STATE_KEY = "observation.state"
 DEFAULT_ACTION_KEY = "action"
 _HUB_ID = re.compile(r"^[A-Za-z0-9][\w.-]*/[\w.-]+$")
-_EXTRA_KEYS = ("hands", "state_groups", "action_groups", "privileged_key")
+_EXTRA_KEYS = ("hands", "state_groups", "action_groups", "privileged_key", "actions")
 #: the state key a source's ``privileged_key`` feature takes (stage 2's per-key state encoding)
 PRIVILEGED_STATE = "environment"
 
@@ -56,6 +60,7 @@ class SourceConfig:
     state_groups: tuple[str, ...] | None = None
     action_groups: tuple[str, ...] | None = None
     privileged_key: str | None = None
+    actions: bool = True
 
     @property
     def name(self) -> str:
@@ -96,7 +101,15 @@ class SourceConfig:
         privileged = extra.get("privileged_key")
         if privileged is not None and (not isinstance(privileged, str) or not privileged):
             raise ValueError(f"source {spec.name!r}: privileged_key must be a feature name or null, got {privileged!r}")
-        return cls(spec, hands=hands, privileged_key=privileged, **groups)
+        actions = extra.get("actions", True)
+        if actions is None:
+            actions = True
+        if not isinstance(actions, bool):
+            raise ValueError(f"source {spec.name!r}: actions must be true or false, got {actions!r}")
+        if not actions and groups["action_groups"] is not None:
+            raise ValueError(f"source {spec.name!r}: action_groups {list(groups['action_groups'])} name actions the "
+                             "source does not read (actions: false)")
+        return cls(spec, hands=hands, privileged_key=privileged, actions=actions, **groups)
 
 
 @dataclass(frozen=True)
@@ -193,8 +206,8 @@ class PairSource:
         numeric = [k for k, f in reader.features.items() if f.get("dtype") not in ("video", "image", "string")]
         self.state_key = self._feature_key(spec.state_key, DEFAULT_STATE_KEY, numeric, "state_key",
                                            required=self.kind != "human")
-        self.action_key = self._feature_key(spec.action_key, DEFAULT_ACTION_KEY, numeric, "action_key",
-                                            required=False)
+        self.action_key = None if not cfg.actions else self._feature_key(
+            spec.action_key, DEFAULT_ACTION_KEY, numeric, "action_key", required=False)
         self.raw_state_dim = self._width(self.state_key)
         self.raw_action_dim = self._width(self.action_key)
         self.state_groups, self.action_groups = cfg.state_groups, cfg.action_groups
@@ -323,9 +336,10 @@ class PairSource:
         if len(self.action_index) > layout.action_dim:
             raise ValueError(f"source {self.name!r}: action has {len(self.action_index)} dims > action_dim "
                              f"{layout.action_dim}; raise data.action_dim or pick action_groups")
-        if need_action and self.action_key is None:
+        if need_action and self.action_key is None and self.cfg.actions:
             raise KeyError(f"source {self.name!r}: stage 2 needs actions but {self.reader.root} has no "
-                           f"{DEFAULT_ACTION_KEY!r} feature; set data.sources.{self.name}.action_key")
+                           f"{DEFAULT_ACTION_KEY!r} feature; set data.sources.{self.name}.action_key, or "
+                           f"data.sources.{self.name}.actions=false to train the bridge alone on it")
         for side, n in self.native_dims.items():
             if n > layout.native_dim:
                 raise ValueError(f"source {self.name!r}: {side} native joint vector has {n} dims > native_dim "

@@ -306,6 +306,11 @@ class Stage2Batcher:
     keys). ``slots``: :func:`embodiment_slots` of the vocabulary. ``relative``: the chunk is taken relative to the
     current joints (``action - state`` per key; the normaliser is then fitted on such offsets) — a *reading* for
     the CPU scale (the released model predicts absolute targets), needing the state to start with the action keys.
+    ``videos``: {embodiment id (the batch's vocabulary index): transform} for embodiments whose frames are not
+    framed as ``video``'s (multi-embodiment co-training: a full-frame camera has no letterbox to crop), as GR00T
+    keeps one transform per embodiment. A sample without actions (``has_action`` false) has no state either: its
+    ``state_mask`` is cleared (another embodiment's state is not in ``state_keys``' layout, and the action head
+    that would read it adds no loss for the sample).
     """
 
     state_keys: list[tuple[str, int]]
@@ -314,11 +319,41 @@ class Stage2Batcher:
     video: GR1VideoTransform = field(default_factory=GR1VideoTransform)
     view: int = 0
     relative: bool = False
+    videos: dict[int, GR1VideoTransform] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.relative and not self.actions_follow_state():
             raise ValueError(f"Stage2Batcher: relative actions need the state to start with the action keys "
                              f"{self.normalizer.keys}, got state keys {self.state_keys}")
+        self.videos = {int(k): v for k, v in dict(self.videos).items()}
+        bad = [k for k in self.videos if not 0 <= k < len(self.slots)]
+        if bad:
+            raise ValueError(f"Stage2Batcher: videos for embodiment ids {bad} outside the vocabulary "
+                             f"(0..{len(self.slots) - 1})")
+        sizes = {v.size for v in self.videos.values()} - {self.video.size}
+        if sizes:
+            raise ValueError(f"Stage2Batcher: every embodiment's frames must come out at {self.video.size} px "
+                             f"(one image size per batch), got {sorted(sizes)}")
+
+    def frames(self, images: Tensor, ids: Tensor, *, train: bool,
+               generator: torch.Generator | None = None) -> Tensor:
+        """(B, 3, H, W) uint8 start frames of embodiments ``ids`` -> (B, 3, S, S) in [0, 1], each through its
+        embodiment's transform (``videos``, else ``video``); one call per transform in the batch, in the order
+        of the transforms' first samples (a batch of one embodiment draws exactly what ``video`` alone draws)."""
+        if not self.videos:
+            return self.video(images, train=train, generator=generator)
+        groups: dict[int, list[int]] = {}
+        for b, e in enumerate(ids.tolist()):
+            groups.setdefault(id(self.videos.get(int(e), self.video)), []).append(b)
+        by_id = {id(t): t for t in (self.video, *self.videos.values())}
+        out = None
+        for key, members in groups.items():
+            idx = torch.as_tensor(members, device=images.device)
+            y = by_id[key](images[idx], train=train, generator=generator)
+            if out is None:
+                out = y.new_empty(images.shape[0], *y.shape[1:])
+            out[idx] = y
+        return out
 
     def actions_follow_state(self) -> bool:
         return actions_follow_state(self.state_keys, self.normalizer.keys)
@@ -332,8 +367,11 @@ class Stage2Batcher:
             raise ValueError(f"Stage2Batcher: image must be (B, 2, V, 3, H, W), got {tuple(image.shape)}")
         if not bool(batch["image_mask"][:, self.view].all()):
             raise ValueError(f"Stage2Batcher: some samples have no view {self.view} (the ego view)")
-        state, state_mask = encode_state(batch["state"], batch["state_mask"], self.state_keys)
         chunk, chunk_mask = batch["action"], batch["action_mask"]
+        has_action = chunk_mask.flatten(1).any(1)
+        # a sample without actions has no state for the action head (class docstring)
+        state, state_mask = encode_state(batch["state"], batch["state_mask"].bool() & has_action[:, None],
+                                         self.state_keys)
         d = self.normalizer.dim
         if self.relative:  # the chunk minus the current joints, per key (valid where both are)
             now = batch["state"][:, None, :d].to(chunk.dtype)
@@ -346,7 +384,7 @@ class Stage2Batcher:
         slots = torch.as_tensor(self.slots, device=ids.device)
         if ids.numel() and (int(ids.min()) < 0 or int(ids.max()) >= len(self.slots)):
             raise ValueError(f"Stage2Batcher: embodiment ids {sorted(set(ids.tolist()))} outside the vocabulary")
-        frames = self.video(image[:, 0, self.view], train=train, generator=generator)  # (B, 3, S, S) in [0, 1]
+        frames = self.frames(image[:, 0, self.view], ids, train=train, generator=generator)  # (B, 3, S, S), [0, 1]
         out = {"image": (frames * 255).round_().clamp_(0, 255).to(torch.uint8).permute(0, 2, 3, 1).contiguous(),
                "language": [instruction_text(t) for t in batch["language"]],
                "state": state, "state_mask": state_mask, "action": action, "action_mask": action_mask,
