@@ -251,3 +251,31 @@ def test_closed_loop_rows_pool_their_episodes_into_one_wilson_interval(tmp_path)
 def test_a_probe_table_has_no_pooled_column(sweep, tmp_path):
     md = write_table(aggregate(collect(sweep)), tmp_path / "out")["md"].read_text()
     assert "pooled" not in md.lower()
+
+
+def _closed_loop_job(sweep: Path, overrides: list[str], k: int, n: int = 200) -> None:
+    d = sweep / "_".join(o.split("=", 1)[1] for o in overrides)
+    (d / ".hydra").mkdir(parents=True)
+    OmegaConf.save(OmegaConf.create(overrides), d / ".hydra" / "overrides.yaml")
+    metrics = {"success_rate_mean": k / n, "episodes": n, "successes": k}
+    (d / "metrics.json").write_text(json.dumps({"status": "ok", "metrics": metrics, "overrides": overrides}))
+
+
+def test_the_cli_puts_several_sweeps_in_one_table_rows_kept_apart_by_their_experiment(tmp_path, capsys):
+    """App. C's multi-embodiment rows beside the GR-1-only ones: two sweeps, one table; the same tokenizer in the
+    two experiments is two rows, each pooling its own episodes."""
+    single, multi = tmp_path / "app_c_sim" / "sweep", tmp_path / "app_c_sim_multi" / "sweep"
+    for seed, k in ((42, 132), (43, 84)):
+        _closed_loop_job(single, ["experiment=app_c_sim", "model/tokenizer=gala_sim", f"seed={seed}"], k)
+    _closed_loop_job(single, ["experiment=app_c_sim", "model/tokenizer=none", "seed=42"], 50)
+    _closed_loop_job(multi, ["experiment=app_c_sim_multi", "model/tokenizer=gala_sim", "seed=42"], 150)
+    out = tmp_path / "table"
+    assert tables.main([str(single), str(multi), "--out", str(out), "--metrics", "success_rate_mean"]) == 0
+    with (out / "table.csv").open() as fh:
+        got = {row["label"]: row for row in csv.DictReader(fh)}
+    assert set(got) == {"GALA (experiment=app_c_sim)", "GALA (experiment=app_c_sim_multi)",
+                        f"{tables.NO_LATENT_LABEL} (experiment=app_c_sim)"}
+    assert (got["GALA (experiment=app_c_sim)"]["pooled_successes"], got["GALA (experiment=app_c_sim)"]["jobs_ok"]) \
+        == ("216", "2")
+    assert got["GALA (experiment=app_c_sim_multi)"]["pooled_successes"] == "150"
+    assert "app_c_sim + app_c_sim_multi" in (out / "table.md").read_text()

@@ -17,7 +17,8 @@ joints)"), the csv keeps the metric keys (``finger_err_rad_mean``) for programs.
 :data:`OPTIONAL_METRICS` (the wrist errors, the gripper opening error, the prismatic finger error) gets a column
 only when some job has it: a probe split without grippers has no gripper column, rather than one of "n/a".
 
-CLI: ``python -m gala_exp.eval.tables <sweep_dir> [--out DIR] [--metrics a b ...] [--ignore seed ...]``.
+CLI: ``python -m gala_exp.eval.tables <sweep_dir> [<sweep_dir> ...] [--out DIR] [--metrics a b ...] [--ignore seed
+...]`` (several sweeps: one table, their rows kept apart by their jobs' overrides, ``experiment=...``).
 Simulation (App. C): ``python -m gala_exp.eval.tables --robocasa <run_dir> [<run_dir> ...]`` puts the per-task
 success of closed-loop runs (:mod:`gala_exp.eval.rollout`'s ``per_task.csv``) beside GR00T N1.6's published
 column (:func:`robocasa_table`).
@@ -470,8 +471,8 @@ class TableCallback(_HydraCallback):
 
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m gala_exp.eval.tables", description=__doc__.split("\n")[0])
-    p.add_argument("sweep_dir", nargs="+", help="a Hydra sweep directory (one subdirectory per job); with "
-                                                "--robocasa, closed-loop run directories")
+    p.add_argument("sweep_dir", nargs="+", help="Hydra sweep directories (one subdirectory per job; several: one "
+                                                "table); with --robocasa, closed-loop run directories")
     p.add_argument("--robocasa", action="store_true", help="App. C's per-task table of closed-loop runs beside "
                                                            "GR00T N1.6's published success rates")
     p.add_argument("--out", default=None, help="where table.md/csv/png go (default: the sweep directory)")
@@ -485,12 +486,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(paths["md"].read_text())
         print(f"wrote {', '.join(str(p) for p in paths.values())}")
         return 0
-    if len(args.sweep_dir) != 1:
-        p.error("one sweep directory (several only with --robocasa)")
-    args.sweep_dir = args.sweep_dir[0]
-    records = collect(args.sweep_dir)
+    # several sweeps make one table (App. C's multi-embodiment rows beside the GR-1-only ones): their jobs' overrides
+    # (experiment=...) keep the rows apart
+    records = [r for d in args.sweep_dir for r in collect(d)]
     rows = aggregate(records, args.group_by, ignore=args.ignore, metrics=args.metrics)
-    paths = write_table(rows, args.out or args.sweep_dir, title=Path(args.sweep_dir).name)
+    first = Path(args.sweep_dir[0])
+    title = first.name if len(args.sweep_dir) == 1 else " + ".join(Path(d).parent.name or d for d in args.sweep_dir)
+    paths = write_table(rows, args.out or first, title=title)
     print(paths["md"].read_text())
     bad = sum(r.status != "ok" for r in records)
     print(f"{len(records)} jobs, {bad} failed or missing; wrote {', '.join(str(p) for p in paths.values())}")
