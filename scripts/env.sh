@@ -5,6 +5,8 @@
 #   into the venv, which is then kept.
 # - Re-installs only when pyproject.toml changed (a stamp file in the venv).
 # - Installs the system libraries MuJoCo's offscreen rendering needs (EGL, OSMesa) when they are missing.
+# - Creates .venv-hands (or $GALA_HANDS_VENV): mediapipe's hand landmarker, which cannot share .venv
+#   (requirements-hands.txt; gala_exp.hands.landmarks calls it); GALA_HANDS=0 skips it.
 set -euo pipefail
 GALA_ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 export GALA_ROOT
@@ -39,8 +41,25 @@ _gala_venv() {
   echo "$want" > "$stamp"
 }
 
+_gala_hands_venv() {
+  # the hand-landmark environment (requirements-hands.txt: mediapipe cannot share .venv); GALA_HANDS=0 skips it
+  [ "${GALA_HANDS:-1}" = "0" ] && return 0
+  local hv="${GALA_HANDS_VENV:-$GALA_ROOT/.venv-hands}" stamp want
+  stamp="$hv/.gala-stamp"
+  want="$(sha256sum "$GALA_ROOT/requirements-hands.txt" | cut -d' ' -f1)"
+  if [ -x "$hv/bin/python" ] && [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then
+    return 0
+  fi
+  echo "[gala-exp] setting up $hv (mediapipe's hand landmarker, once)"
+  [ -x "$hv/bin/python" ] || "$PY" -m venv "$hv"
+  "$hv/bin/pip" install -q --no-deps -r "$GALA_ROOT/requirements-hands.txt"
+  "$hv/bin/python" -c "import mediapipe.python.solutions.hands" >/dev/null
+  echo "$want" > "$stamp"
+}
+
 _gala_syslibs
 _gala_venv
+_gala_hands_venv
 export PATH="$VENV/bin:$PATH"
 export MUJOCO_GL="${MUJOCO_GL:-egl}"
 export PYOPENGL_PLATFORM="${PYOPENGL_PLATFORM:-$MUJOCO_GL}"

@@ -19,6 +19,7 @@ model produced (the mini corpus) flatters the fit; real keypoints leave a residu
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,14 +58,33 @@ def _model_keypoints(hand: ProceduralHand, q, rot):
 
 
 def fit_hand(target, side: str, *, weights=None, hand: ProceduralHand | None = None, fit_scale: bool = True,
-             max_iter: int = 15) -> HandFit:
+             max_iter: int = 15, camera=None, image_uv=None, scale: float | None = None,
+             shape_prior: float = 0.0) -> HandFit:
     """Fit the hand to `target` keypoints (T, 21, 3) OpenPose order, metres (frames with a non-finite keypoint or
-    a degenerate palm are skipped); `weights` (T, 21) per keypoint confidences (default 1)."""
+    a degenerate palm are skipped); `weights` (T, 21) per keypoint confidences (default 1).
+
+    With ``camera`` (3, 3) intrinsics and ``image_uv`` (T, 21, 2) pixels, the fit minimises the *reprojection*
+    error of the hand's keypoints instead (a monocular fit: a detector's 2D landmarks are far better than its
+    depth); `target` (camera frame) then only starts it (palm rotation, position). From 2D alone size and depth
+    trade off, so the hand's size is held: ``scale`` (relative to the model's; default: read off `target`'s palm,
+    as without a camera). A projection leaves each finger's bend towards or away from the camera nearly free:
+    ``shape_prior`` > 0 adds `target`'s shape about its centroid as a weak term (that weight per metre against the
+    reprojection residual in units of the focal length), so the detector's relative depth picks the branch while
+    its absolute depth is left to the projection. ``residual`` is then the RMS reprojection error in pixels."""
     hand = hand or ProceduralHand(side)
     x = torch.as_tensor(np.asarray(target, dtype=np.float64))
     if x.ndim != 3 or x.shape[1:] != (21, 3):
         raise ValueError(f"target keypoints must be (T, 21, 3), got {tuple(x.shape)}")
     t = x.shape[0]
+    if (camera is None) != (image_uv is None):
+        raise ValueError("fit_hand: a reprojection fit needs both camera (3, 3) and image_uv (T, 21, 2)")
+    if camera is not None:
+        cam = torch.as_tensor(np.asarray(camera, dtype=np.float64))
+        uv_all = torch.as_tensor(np.asarray(image_uv, dtype=np.float64))
+        if cam.shape != (3, 3) or uv_all.shape != (t, 21, 2):
+            raise ValueError(f"fit_hand: camera must be (3, 3) and image_uv ({t}, 21, 2), got {tuple(cam.shape)}, "
+                             f"{tuple(uv_all.shape)}")
+        x = torch.where(torch.isfinite(uv_all).all(-1, keepdim=True), x, torch.nan)  # no 2D: no target
     w = torch.ones(t, 21, dtype=torch.float64) if weights is None \
         else torch.as_tensor(np.asarray(weights, dtype=np.float64)).reshape(t, 21)
     r_t, origin, ok = palm_frame(x)
@@ -77,24 +97,56 @@ def fit_hand(target, side: str, *, weights=None, hand: ProceduralHand | None = N
     idx = torch.nonzero(ok)[:, 0]
     x, w, r_t, origin = x[idx], w[idx], r_t[idx], origin[idx]
     n = len(idx)
+    uv = None if camera is None else uv_all[idx]
     rest = torch.as_tensor(hand.keypoints(hand.rest_pose()))
     r_0, _, _ = palm_frame(rest)
     r_init = r_t @ r_0.T  # the rest hand's palm frame onto the target's
     # one size per call, from the palm (the MCPs sit on it whatever the pose): observed, not iterated
-    s_fit = (_palm_size(x) / _palm_size(rest)).median() if fit_scale else torch.tensor(1.0, dtype=torch.float64)
+    if scale is not None:
+        if not (math.isfinite(scale) and scale > 0):
+            raise ValueError(f"fit_hand: scale must be a positive number, got {scale}")
+        s_fit = torch.tensor(float(scale), dtype=torch.float64)
+    else:
+        s_fit = (_palm_size(x) / _palm_size(rest)).median() if fit_scale else torch.tensor(1.0, dtype=torch.float64)
 
     lo, hi = (torch.as_tensor(hand.joint_limits[:, i]) for i in (0, 1))
     q = torch.clamp(torch.zeros(n, hand.num_joints, dtype=torch.float64), lo, hi)
     rot = r_init.clone()
     pos = origin - s_fit * (rot @ rest[0])  # the model's wrist keypoint need not be its frame's origin
+    if camera is not None:  # start the projection fit from the 3D fit to `target` at the same size
+        start = fit_hand(x.numpy(), side, weights=w.numpy(), hand=hand, max_iter=max_iter, scale=float(s_fit))
+        q = torch.as_tensor(start.q)
+        rot = torch.as_tensor(start.rotation)
+        pos = torch.as_tensor(start.position)
     sw = torch.sqrt(w)[..., None]  # (n, 21, 1)
 
     def model(qq, rr, pp):
         k = _model_keypoints(hand, qq.reshape(-1, hand.num_joints), rr.reshape(-1, 3, 3))
         return pp.reshape(-1, 1, 3) + s_fit * k
 
-    def residual(qq, rr, pp):  # (n, 63) weighted residuals, metres
-        return ((model(qq, rr, pp).reshape(qq.shape[0], 21, 3) - x) * sw).reshape(qq.shape[0], 63)
+    if camera is None:
+        R_DIM = 63
+
+        def errors(k):  # (n, M, 21, 3) model keypoints -> (n, M, R) weighted residuals, metres
+            return ((k - x[:, None]) * sw[:, None]).reshape(n, k.shape[1], R_DIM)
+    else:
+        if not (math.isfinite(shape_prior) and shape_prior >= 0):
+            raise ValueError(f"fit_hand: shape_prior must be >= 0, got {shape_prior}")
+        R_DIM = 42 + (63 if shape_prior > 0 else 0)
+        f_px = cam[0, 0]
+        shape = x - x.mean(1, keepdim=True)
+
+        def errors(k):  # the reprojection residual in units of the focal length (pixels / f) [+ the shape prior]
+            z = k[..., 2:3].clamp_min(1e-4)  # behind the camera: a large residual, never a division by zero
+            proj = (k[..., :2] / z) @ cam[:2, :2].T + cam[:2, 2]
+            out = ((proj - uv[:, None]) / f_px * sw[:, None]).reshape(n, k.shape[1], 42)
+            if shape_prior > 0:
+                prior = shape_prior * (k - k.mean(2, keepdim=True) - shape[:, None]) * sw[:, None]
+                out = torch.cat([out, prior.reshape(n, k.shape[1], 63)], -1)
+            return out
+
+    def residual(qq, rr, pp):  # (n, R) weighted residuals
+        return errors(model(qq, rr, pp).reshape(n, 1, 21, 3))[:, 0]
 
     # Levenberg-Marquardt, every frame its own problem (batched): 26 parameters (20 joints, a rotation increment
     # on the left of the current rotation, the position), the Jacobian by central differences (float64), the
@@ -109,8 +161,8 @@ def fit_hand(target, side: str, *, weights=None, hand: ProceduralHand | None = N
         qq = q[:, None] + d[None, :, : hand.num_joints]
         rr = rodrigues(d[None, :, hand.num_joints: hand.num_joints + 3].expand(n, -1, -1)) @ rot[:, None]
         pp = pos[:, None] + d[None, :, hand.num_joints + 3:]
-        f = ((model(qq, rr, pp).reshape(n, 2 * p_dim, 21, 3) - x[:, None]) * sw[:, None]).reshape(n, 2 * p_dim, 63)
-        jac = (f[:, :p_dim] - f[:, p_dim:]).transpose(1, 2) / (2 * h)  # (n, 63, P)
+        f = errors(model(qq, rr, pp).reshape(n, 2 * p_dim, 21, 3))
+        jac = (f[:, :p_dim] - f[:, p_dim:]).transpose(1, 2) / (2 * h)  # (n, R, P)
         jtj = jac.transpose(1, 2) @ jac
         g = (jac.transpose(1, 2) @ r[..., None])[..., 0]
         step = -torch.linalg.solve(jtj + lam[:, None, None] * (eye + torch.diag_embed(jtj.diagonal(dim1=1, dim2=2))),
@@ -137,5 +189,9 @@ def fit_hand(target, side: str, *, weights=None, hand: ProceduralHand | None = N
     out.scale = float(s_fit)
     out.keypoints[ii] = model(q, rot, pos).reshape(n, 21, 3).numpy()
     out.vertices[ii] = (pos[:, None].float() + float(s_fit) * verts).numpy()
-    out.residual[ii] = (cost / w.sum(1)).sqrt().numpy()  # the weighted RMS of the accepted state's residuals
+    rms = (cost / w.sum(1)).sqrt()  # the weighted RMS of the accepted state's residuals (per keypoint)
+    if camera is not None:  # the reprojection error alone, in pixels
+        rep = errors(model(q, rot, pos).reshape(n, 1, 21, 3))[:, 0, :42]
+        rms = ((rep * rep).sum(1) / w.sum(1)).sqrt() * f_px
+    out.residual[ii] = rms.numpy()  # metres, or pixels
     return out

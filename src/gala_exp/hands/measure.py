@@ -1,0 +1,283 @@
+"""Hand reconstruction from video against ground truth: a human-video dataset whose hand sidecar holds the true
+hands (the mini corpus's human source renders the procedural hand from known poses), reconstructed from its frames
+alone (`gala_exp.hands.landmarks`), scored per hand and frame.
+
+    python -m gala_exp.hands.measure data/mini/human --out docs/results/hands [--stride 3] [--episodes 36]
+
+Routes (each a labelled *reading* of App. A-a's WiLoR step, which needs weights this machine cannot have):
+  ``lift``        MediaPipe's metric landmarks translated onto its image landmarks (its own hand size), then the
+                  hand model fitted to those 3D points (`hands.fit.fit_hand`);
+  ``reproject``   the hand model fitted to MediaPipe's *image* landmarks (reprojection error), started from the
+                  ``lift`` fit, at the hand model's own size — which is the renderer's here: that flatters it (the
+                  size fixes the depth), say so beside its numbers.
+
+Per route: detection rate (hands found among the frames' true hands, and the hand slot right: the nearer true
+wrist in the image), keypoint error (mm, camera frame, per joint group), the same after aligning the wrists (the
+hand's shape, what eq. 16's palm frame sees), the Chamfer distance (App. E-a's convention: the sum of the two mean
+squared nearest-neighbour distances, mm²) between 1,024 points sampled from the reconstructed and the true mesh,
+each in its own palm frame (eq. 16: what stage 1 reads) — and the landmarker's and the fit's time per frame.
+Writes ``hands_vs_truth.{json,md}`` and ``contact_sheet.png`` (true keypoints green, reconstructed red, on the frames).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from gala_exp.batch import SIDES
+
+__all__ = ["GROUPS", "main", "measure", "score"]
+
+#: joint groups of the OpenPose hand (wrist 0; per finger base to tip)
+GROUPS = {"wrist": [0], "knuckles (CMC/MCP)": [1, 5, 9, 13, 17], "middle joints": [2, 3, 6, 7, 10, 11, 14, 15, 18, 19],
+          "fingertips": [4, 8, 12, 16, 20]}
+
+
+def _palm(keypoints: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Points of each hand in its own palm frame (eq. 16, from its keypoints)."""
+    from gala_exp.geometry.hand import palm_frame
+
+    R, origin, _ = palm_frame(torch.as_tensor(keypoints, dtype=torch.float64))
+    p = torch.as_tensor(points, dtype=torch.float64)
+    return ((p - origin[:, None]) @ R).numpy()  # R's columns are the palm axes
+
+
+def score(pred_kp, true_kp, found, true_valid, *, pred_mesh=None, true_mesh=None, faces_pred=None, faces_true=None,
+          n_points: int = 1024, seed: int = 0) -> dict:
+    """Scores of reconstructed hands against true ones: (T, 2, 21, 3) keypoints, (T, 2) found / valid masks,
+    optional (T, 2, V, 3) meshes and their faces (module docstring)."""
+    pred_kp, true_kp = np.asarray(pred_kp, np.float64), np.asarray(true_kp, np.float64)
+    found, true_valid = np.asarray(found, bool), np.asarray(true_valid, bool)
+    both = found & true_valid
+    out: dict = {"true_hands": int(true_valid.sum()), "found": int(both.sum()),
+                 "detection_rate": float(both.sum() / max(1, true_valid.sum())),
+                 "false_hands": int((found & ~true_valid).sum())}
+    if not both.any():
+        return out
+    err = np.linalg.norm(pred_kp - true_kp, axis=-1)[both] * 1000  # (n, 21) mm
+    rel = np.linalg.norm((pred_kp - pred_kp[..., :1, :]) - (true_kp - true_kp[..., :1, :]), axis=-1)[both] * 1000
+    out["keypoint_mm"] = {g: {"median": float(np.median(err[:, i])), "mean": float(err[:, i].mean())}
+                          for g, i in GROUPS.items()}
+    out["keypoint_mm"]["all"] = {"median": float(np.median(err)), "mean": float(err.mean())}
+    out["wrist_aligned_mm"] = {g: {"median": float(np.median(rel[:, i])), "mean": float(rel[:, i].mean())}
+                               for g, i in GROUPS.items() if g != "wrist"}
+    out["wrist_aligned_mm"]["all"] = {"median": float(np.median(rel[:, 1:])), "mean": float(rel[:, 1:].mean())}
+    out["depth_error_mm"] = {"median": float(np.median(np.abs(pred_kp[..., 0, 2] - true_kp[..., 0, 2])[both] * 1000))}
+    if pred_mesh is not None and true_mesh is not None:
+        from gala_exp.geometry.chamfer import chamfer_distance
+        from gala_exp.geometry.mesh_sampling import sample_surface
+
+        g = torch.Generator().manual_seed(seed)
+        pm = torch.as_tensor(np.asarray(pred_mesh)[both], dtype=torch.float32)
+        tm = torch.as_tensor(np.asarray(true_mesh)[both], dtype=torch.float32)
+        a = sample_surface(pm, torch.as_tensor(np.asarray(faces_pred), dtype=torch.long), n_points, generator=g)
+        b = sample_surface(tm, torch.as_tensor(np.asarray(faces_true), dtype=torch.long), n_points, generator=g)
+        a = torch.as_tensor(_palm(pred_kp[both], a.numpy()))
+        b = torch.as_tensor(_palm(true_kp[both], b.numpy()))
+        cd = chamfer_distance(a * 1000, b * 1000, reduction="none").numpy()  # mm²
+        out["chamfer_palm_mm2"] = {"median": float(np.median(cd)), "mean": float(cd.mean())}
+    return out
+
+
+def _slot_right(image_uv: np.ndarray, found: np.ndarray, true_kp: np.ndarray, true_valid: np.ndarray,
+                K: np.ndarray) -> dict:
+    """Among frames with both true hands and a found hand in a slot: how often the found wrist is nearer its own
+    slot's true wrist in the image than the other hand's."""
+    uvw = true_kp[..., 0, :] @ K.T
+    uv = uvw[..., :2] / uvw[..., 2:3]  # (T, 2, 2)
+    out = {}
+    for h, side in enumerate(SIDES):
+        m = found[:, h] & true_valid.all(1)
+        if not m.any():
+            continue
+        same = np.linalg.norm(image_uv[m, h, 0, :2] - uv[m, h], axis=-1)
+        other = np.linalg.norm(image_uv[m, h, 0, :2] - uv[m, 1 - h], axis=-1)
+        out[side] = float((same < other).mean())
+    return out
+
+
+def _image_error(image_uv, found, true_kp, true_valid, K) -> dict:
+    """The landmarker's image landmarks against the true keypoints' projections: median pixels per joint group."""
+    m = found & true_valid
+    if not m.any():
+        return {}
+    uvw = true_kp @ K.T
+    err = np.linalg.norm(image_uv[..., :2] - uvw[..., :2] / uvw[..., 2:3], axis=-1)[m]
+    out = {g: float(np.median(err[:, i])) for g, i in GROUPS.items()}
+    out["thumb"] = float(np.median(err[:, 1:5]))
+    out["all"] = float(np.median(err))
+    return out
+
+
+def measure(root: str | Path, *, K: np.ndarray, stride: int = 3, episodes: int | None = None,
+            estimator=None) -> tuple[dict, dict]:
+    """Run the routes over a dataset with a true hand sidecar (module docstring). Returns (results, arrays)."""
+    from tqdm import tqdm
+
+    from gala_exp.embodiments.procedural_hand import ProceduralHand
+    from gala_exp.hands.fit import fit_hand
+    from gala_exp.hands.landmarks import MediaPipeHands, lift_to_camera
+    from gala_exp.lerobot import open_dataset
+    from gala_exp.lerobot.hands import HandSidecar
+
+    reader = open_dataset(str(root))
+    key = reader.video_keys[0]
+    truth = HandSidecar(str(root))
+    estimator = estimator or MediaPipeHands()
+    n_ep = reader.num_episodes if episodes is None else min(int(episodes), reader.num_episodes)
+    frames, tk, tv, tm, where = [], [], [], [], []
+    for e in range(n_ep):
+        n = reader.episode(e).length
+        idx = np.arange(0, n, stride)
+        frames.append(reader.get_video_frames(e, idx, key))
+        f = truth.frames(e, idx)
+        tk.append(f["keypoints"]), tv.append(f["valid"]), tm.append(f["vertices"])
+        where += [(e, int(i)) for i in idx]
+    frames = np.concatenate(frames)
+    true_kp, true_valid, true_mesh = np.concatenate(tk), np.concatenate(tv), np.concatenate(tm)
+    T = len(frames)
+
+    t0 = time.perf_counter()
+    lm = estimator(frames)
+    landmark_s = time.perf_counter() - t0
+    lifted, ok = lift_to_camera(lm.world, lm.image[..., :2], K)
+    found = lm.detected & ok
+    results: dict = {"dataset": str(root), "frames": T, "stride": stride, "episodes": n_ep,
+                     "landmarker": type(estimator).__name__, "landmarker_ms_per_frame": 1000 * landmark_s / T,
+                     "slot_right": _slot_right(lm.image, lm.detected, true_kp, true_valid, K),
+                     "image_px": _image_error(lm.image, lm.detected, true_kp, true_valid, K), "routes": {}}
+    arrays = {"frames": frames, "where": np.array(where), "true_kp": true_kp, "true_valid": true_valid,
+              "image": lm.image, "found": found}
+    rest = {s: np.asarray(ProceduralHand(s).keypoints(ProceduralHand(s).rest_pose())) for s in SIDES}
+    size = {s: float(np.linalg.norm(k[[5, 9, 13, 17]] - k[0], axis=-1).mean()) for s, k in rest.items()}
+    for route in ("lift", "reproject"):
+        kp = np.zeros_like(true_kp)
+        mesh, faces, fit_s, good = None, None, 0.0, found.copy()
+        for h, side in enumerate(tqdm(SIDES, desc=f"fit ({route})", leave=False)):
+            target = np.where(found[:, h, None, None], lifted[:, h], np.nan)
+            t0 = time.perf_counter()
+            if route == "lift":
+                res = fit_hand(target, side)
+            else:
+                res = fit_hand(target, side, camera=K, image_uv=np.where(found[:, h, None, None],
+                                                                         lm.image[:, h, :, :2], np.nan), scale=1.0)
+            fit_s += time.perf_counter() - t0
+            good[:, h] &= res.valid
+            kp[:, h] = res.keypoints
+            faces = res.faces
+            if mesh is None:  # the fitted hand's topology (the truth's may be another)
+                mesh = np.zeros((T, 2, res.vertices.shape[1], 3), np.float32)
+            mesh[:, h] = res.vertices
+        r = score(kp, true_kp, good, true_valid, pred_mesh=mesh, true_mesh=true_mesh, faces_pred=faces,
+                  faces_true=truth.faces)
+        r["fit_ms_per_hand"] = 1000 * fit_s / max(1, good.sum())
+        results["routes"][route] = r
+        arrays[f"{route}_kp"] = kp
+        arrays[f"{route}_found"] = good
+    results["model_palm_size_m"] = size
+    return results, arrays
+
+
+def _markdown(res: dict) -> str:
+    lines = [f"# Hands from video against the truth: {res['dataset']}", "",
+             f"{res['frames']} frames (every {res['stride']}th of {res['episodes']} episodes); landmarker "
+             f"{res['landmarker']}: {res['landmarker_ms_per_frame']:.1f} ms per frame; the found hand in its right "
+             f"slot (nearer its own true wrist): {', '.join(f'{k} {v:.2f}' for k, v in res['slot_right'].items())}; "
+             "its image landmarks against the true keypoints' projections, median px: "
+             f"{', '.join(f'{k} {v:.1f}' for k, v in res['image_px'].items())}.",
+             "", "| route | detection | keypoints, median mm (wrist / knuckles / middle / tips / all) | wrist-aligned, "
+             "median mm (all) | wrist depth, median mm | Chamfer in the palm frame, median mm² | fit ms per hand |",
+             "|---|---|---|---|---|---|---|"]
+    for name, r in res["routes"].items():
+        if "keypoint_mm" not in r:
+            lines.append(f"| {name} | {r['found']}/{r['true_hands']} | | | | | |")
+            continue
+        k = r["keypoint_mm"]
+        groups = " / ".join(f"{k[g]['median']:.1f}" for g in (*GROUPS, "all"))
+        lines.append(f"| {name} | {r['found']}/{r['true_hands']} = {r['detection_rate']:.2f} | {groups} | "
+                     f"{r['wrist_aligned_mm']['all']['median']:.1f} | {r['depth_error_mm']['median']:.1f} | "
+                     f"{r.get('chamfer_palm_mm2', {}).get('median', float('nan')):.1f} | {r['fit_ms_per_hand']:.1f} |")
+    return "\n".join(lines) + "\n"
+
+
+def contact_sheet(arrays: dict, path: Path, *, route: str = "reproject", K: np.ndarray, n: int = 12,
+                  seed: int = 0) -> Path:
+    """Frames with the true keypoints (green) and the route's reconstructed ones (red) projected on them."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    from matplotlib.figure import Figure
+
+    frames, tv = arrays["frames"], arrays["true_valid"]
+    rng = np.random.default_rng(seed)
+    pick = np.sort(rng.choice(len(frames), size=min(n, len(frames)), replace=False))
+    cols = 4
+    rows = int(np.ceil(len(pick) / cols))
+    fig = Figure(figsize=(3 * cols, 3.2 * rows), layout="constrained")
+    axes = fig.subplots(rows, cols, squeeze=False).ravel()
+    bones = [(0, 1), (1, 2), (2, 3), (3, 4)] + [(0, b) for b in (5, 9, 13, 17)] + \
+        [(b + i, b + i + 1) for b in (5, 9, 13, 17) for i in range(3)]
+
+    def draw(ax, kp, color):
+        uvw = kp @ K.T
+        uv = uvw[:, :2] / uvw[:, 2:3]
+        for a, b in bones:
+            ax.plot(uv[[a, b], 0], uv[[a, b], 1], color=color, lw=1)
+
+    for ax, t in zip(axes, pick):
+        ax.imshow(frames[t])
+        for h in range(2):
+            if tv[t, h]:
+                draw(ax, arrays["true_kp"][t, h], "lime")
+            if arrays[f"{route}_found"][t, h]:
+                draw(ax, arrays[f"{route}_kp"][t, h], "red")
+        e, i = arrays["where"][t]
+        ax.set_title(f"episode {e} frame {i}", fontsize=8)
+        ax.set_axis_off()
+    for ax in axes[len(pick):]:
+        ax.set_axis_off()
+    fig.suptitle(f"true hands (green) vs reconstructed from the video (red, route {route})", fontsize=10)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m gala_exp.hands.measure", description=__doc__.split("\n")[0])
+    p.add_argument("root", help="a human-video LeRobot dataset with its true hand sidecar (data/mini/human)")
+    p.add_argument("--out", required=True)
+    p.add_argument("--stride", type=int, default=3, help="every n-th frame")
+    p.add_argument("--episodes", type=int, default=None)
+    p.add_argument("--fovy", type=float, default=None, help="the camera's vertical field of view, degrees "
+                                                            "(default: the mini corpus's human camera)")
+    args = p.parse_args(argv)
+    from gala_exp.lerobot import open_dataset
+
+    reader = open_dataset(args.root)
+    H, W = reader.features[reader.video_keys[0]]["shape"][:2]
+    if args.fovy is None:
+        from gala_exp.synth.mini.scenes import human_scene
+
+        with human_scene((H, W)) as s:
+            K = s.intrinsics(next(iter(s.cameras)))
+    else:
+        f = 0.5 * H / np.tan(np.radians(args.fovy) / 2)
+        K = np.array([[f, 0, W / 2], [0, f, H / 2], [0, 0, 1.0]])
+    res, arrays = measure(args.root, K=K, stride=args.stride, episodes=args.episodes)
+    res["K"] = K.tolist()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "hands_vs_truth.json").write_text(json.dumps(res, indent=2))
+    (out / "hands_vs_truth.md").write_text(_markdown(res))
+    contact_sheet(arrays, out / "contact_sheet.png", K=K)
+    print(_markdown(res))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
