@@ -111,7 +111,8 @@ class MediaPipeHands:
             proc = subprocess.run(cmd, capture_output=True, text=True, timeout=self.timeout_s, env=env)
             if proc.returncode != 0 or not out.is_file():
                 tail = "\n".join(proc.stderr.strip().splitlines()[-8:])
-                raise RuntimeError(f"the hand landmarker failed (exit {proc.returncode}) on {len(frames)} frames:\n{tail}")
+                raise RuntimeError(f"the hand landmarker failed (exit {proc.returncode}) on {len(frames)} "
+                                   f"frames:\n{tail}")
             with np.load(out) as z:
                 return Landmarks(z["image"], z["world"], z["score"], z["detected"].astype(bool))
 

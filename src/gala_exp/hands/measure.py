@@ -8,8 +8,9 @@ Routes (each a labelled *reading* of App. A-a's WiLoR step, which needs weights 
   ``lift``        MediaPipe's metric landmarks translated onto its image landmarks (its own hand size), then the
                   hand model fitted to those 3D points (`hands.fit.fit_hand`);
   ``reproject``   the hand model fitted to MediaPipe's *image* landmarks (reprojection error), started from the
-                  ``lift`` fit, at the hand model's own size — which is the renderer's here: that flatters it (the
-                  size fixes the depth), say so beside its numbers.
+                  ``lift`` fit, at the hand model's own size — which is the renderer's here: that flatters it, say
+                  so beside its numbers (a known size would fix the depth of a rigid palm; from one 128-px view the
+                  fit trades depth for palm tilt and finger flexion instead — measured, docs/results.md §6).
 
 Per route: detection rate (hands found among the frames' true hands, and the hand slot right: the nearer true
 wrist in the image), keypoint error (mm, camera frame, per joint group), the same after aligning the wrists (the
@@ -67,7 +68,8 @@ def score(pred_kp, true_kp, found, true_valid, *, pred_mesh=None, true_mesh=None
     out["wrist_aligned_mm"] = {g: {"median": float(np.median(rel[:, i])), "mean": float(rel[:, i].mean())}
                                for g, i in GROUPS.items() if g != "wrist"}
     out["wrist_aligned_mm"]["all"] = {"median": float(np.median(rel[:, 1:])), "mean": float(rel[:, 1:].mean())}
-    out["depth_error_mm"] = {"median": float(np.median(np.abs(pred_kp[..., 0, 2] - true_kp[..., 0, 2])[both] * 1000))}
+    dz = (pred_kp[..., 0, 2] - true_kp[..., 0, 2])[both] * 1000
+    out["depth_error_mm"] = {"median": float(np.median(np.abs(dz))), "median_signed": float(np.median(dz))}
     if pred_mesh is not None and true_mesh is not None:
         from gala_exp.geometry.chamfer import chamfer_distance
         from gala_exp.geometry.mesh_sampling import sample_surface
@@ -191,7 +193,8 @@ def _markdown(res: dict) -> str:
              "its image landmarks against the true keypoints' projections, median px: "
              f"{', '.join(f'{k} {v:.1f}' for k, v in res['image_px'].items())}.",
              "", "| route | detection | keypoints, median mm (wrist / knuckles / middle / tips / all) | wrist-aligned, "
-             "median mm (all) | wrist depth, median mm | Chamfer in the palm frame, median mm² | fit ms per hand |",
+             "median mm (all) | wrist depth, median mm (signed) | Chamfer in the palm frame, median mm² | fit ms "
+             "per hand |",
              "|---|---|---|---|---|---|---|"]
     for name, r in res["routes"].items():
         if "keypoint_mm" not in r:
@@ -200,7 +203,8 @@ def _markdown(res: dict) -> str:
         k = r["keypoint_mm"]
         groups = " / ".join(f"{k[g]['median']:.1f}" for g in (*GROUPS, "all"))
         lines.append(f"| {name} | {r['found']}/{r['true_hands']} = {r['detection_rate']:.2f} | {groups} | "
-                     f"{r['wrist_aligned_mm']['all']['median']:.1f} | {r['depth_error_mm']['median']:.1f} | "
+                     f"{r['wrist_aligned_mm']['all']['median']:.1f} | {r['depth_error_mm']['median']:.1f} "
+                     f"({r['depth_error_mm']['median_signed']:+.1f}) | "
                      f"{r.get('chamfer_palm_mm2', {}).get('median', float('nan')):.1f} | {r['fit_ms_per_hand']:.1f} |")
     return "\n".join(lines) + "\n"
 
@@ -229,6 +233,7 @@ def contact_sheet(arrays: dict, path: Path, *, route: str = "reproject", K: np.n
         for a, b in bones:
             ax.plot(uv[[a, b], 0], uv[[a, b], 1], color=color, lw=1)
 
+    H, W = frames.shape[1:3]
     for ax, t in zip(axes, pick):
         ax.imshow(frames[t])
         for h in range(2):
@@ -236,6 +241,8 @@ def contact_sheet(arrays: dict, path: Path, *, route: str = "reproject", K: np.n
                 draw(ax, arrays["true_kp"][t, h], "lime")
             if arrays[f"{route}_found"][t, h]:
                 draw(ax, arrays[f"{route}_kp"][t, h], "red")
+        ax.set_xlim(-0.5, W - 0.5)  # keypoints outside the frame are cut, every panel the frame's size
+        ax.set_ylim(H - 0.5, -0.5)
         e, i = arrays["where"][t]
         ax.set_title(f"episode {e} frame {i}", fontsize=8)
         ax.set_axis_off()
