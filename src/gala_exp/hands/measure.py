@@ -83,6 +83,20 @@ def score(pred_kp, true_kp, found, true_valid, *, pred_mesh=None, true_mesh=None
         b = torch.as_tensor(_palm(true_kp[both], b.numpy()))
         cd = chamfer_distance(a * 1000, b * 1000, reduction="none").numpy()  # mm²
         out["chamfer_palm_mm2"] = {"median": float(np.median(cd)), "mean": float(cd.mean())}
+        # the scale of it: the true hand against itself sampled again (the floor), and against another frame's
+        # true hand of the same side (a reconstruction that knew nothing of this frame)
+        b2 = torch.as_tensor(_palm(true_kp[both], sample_surface(tm, torch.as_tensor(np.asarray(faces_true),
+                                                                                  dtype=torch.long), n_points,
+                                                                  generator=g).numpy()))
+        floor = chamfer_distance(b2 * 1000, b * 1000, reduction="none").numpy()
+        side = np.nonzero(both)[1]
+        other = np.arange(len(side))
+        for h in (0, 1):  # each hand against the next found hand of its side (a cyclic shift within the side)
+            idx = np.nonzero(side == h)[0]
+            other[idx] = np.roll(idx, 1)
+        shuffled = chamfer_distance(b[other] * 1000, b * 1000, reduction="none").numpy()
+        out["chamfer_palm_mm2"].update(floor_resampled=float(np.median(floor)),
+                                       another_frame=float(np.median(shuffled)))
     return out
 
 
@@ -206,6 +220,10 @@ def _markdown(res: dict) -> str:
                      f"{r['wrist_aligned_mm']['all']['median']:.1f} | {r['depth_error_mm']['median']:.1f} "
                      f"({r['depth_error_mm']['median_signed']:+.1f}) | "
                      f"{r.get('chamfer_palm_mm2', {}).get('median', float('nan')):.1f} | {r['fit_ms_per_hand']:.1f} |")
+    c = next((r["chamfer_palm_mm2"] for r in res["routes"].values() if "chamfer_palm_mm2" in r), None)
+    if c is not None:
+        lines += ["", f"Chamfer's scale: the true hand against itself sampled again {c['floor_resampled']:.1f} mm², "
+                      f"against another frame's true hand of the same side {c['another_frame']:.1f} mm² (medians)."]
     return "\n".join(lines) + "\n"
 
 
