@@ -2,7 +2,7 @@
 hands (the mini corpus's human source renders the procedural hand from known poses), reconstructed from its frames
 alone (`gala_exp.hands.landmarks`), scored per hand and frame.
 
-    python -m gala_exp.hands.measure data/mini/human --out docs/results/hands [--stride 3] [--episodes 36]
+    python -m gala_exp.eval.hands_video data/mini/human --out DIR [--stride 3] [--episodes 36]
 
 Routes (each a labelled *reading* of App. A-a's WiLoR step, which needs weights this machine cannot have):
   ``lift``        MediaPipe's metric landmarks translated onto its image landmarks (its own hand size), then the
@@ -105,7 +105,8 @@ def _slot_right(image_uv: np.ndarray, found: np.ndarray, true_kp: np.ndarray, tr
     """Among frames with both true hands and a found hand in a slot: how often the found wrist is nearer its own
     slot's true wrist in the image than the other hand's."""
     uvw = true_kp[..., 0, :] @ K.T
-    uv = uvw[..., :2] / uvw[..., 2:3]  # (T, 2, 2)
+    with np.errstate(divide="ignore", invalid="ignore"):  # absent true hands are zeros: never read
+        uv = uvw[..., :2] / uvw[..., 2:3]  # (T, 2, 2)
     out = {}
     for h, side in enumerate(SIDES):
         m = found[:, h] & true_valid.all(1)
@@ -123,7 +124,8 @@ def _image_error(image_uv, found, true_kp, true_valid, K) -> dict:
     if not m.any():
         return {}
     uvw = true_kp @ K.T
-    err = np.linalg.norm(image_uv[..., :2] - uvw[..., :2] / uvw[..., 2:3], axis=-1)[m]
+    with np.errstate(divide="ignore", invalid="ignore"):  # absent true hands are zeros: masked out below
+        err = np.linalg.norm(image_uv[..., :2] - uvw[..., :2] / uvw[..., 2:3], axis=-1)[m]
     out = {g: float(np.median(err[:, i])) for g, i in GROUPS.items()}
     out["thumb"] = float(np.median(err[:, 1:5]))
     out["all"] = float(np.median(err))
@@ -273,7 +275,7 @@ def contact_sheet(arrays: dict, path: Path, *, route: str = "reproject", K: np.n
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m gala_exp.hands.measure", description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(prog="python -m gala_exp.eval.hands_video", description=__doc__.split("\n")[0])
     p.add_argument("root", help="a human-video LeRobot dataset with its true hand sidecar (data/mini/human)")
     p.add_argument("--out", required=True)
     p.add_argument("--stride", type=int, default=3, help="every n-th frame")
