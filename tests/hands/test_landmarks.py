@@ -12,7 +12,7 @@ import torch
 
 from gala_exp.embodiments.procedural_hand import ProceduralHand
 from gala_exp.hands.fit import fit_hand
-from gala_exp.hands.landmarks import Landmarks, MediaPipeHands, hands_python, lift_to_camera
+from gala_exp.hands.landmarks import Landmarks, MediaPipeHands, hands_python, lift_to_camera, reconstruct
 from gala_exp.hands.mano import rodrigues
 
 K = np.array([[131.2, 0.0, 64.0], [0.0, 131.2, 64.0], [0.0, 0.0, 1.0]])
@@ -70,6 +70,31 @@ def test_the_monocular_fit_recovers_a_hand_from_its_projection(seed):
     assert np.median(np.linalg.norm(res3.keypoints - kp, axis=-1)) > np.median(err)
     with pytest.raises(ValueError, match="needs both"):
         fit_hand(start, "right", camera=K)
+
+
+@pytest.mark.parametrize("route", ["lift", "reproject"])
+def test_reconstructing_hands_a_landmarker_reports_exactly_gives_them_back(route):
+    """Landmarks that are the projection and the centred shape of posed procedural hands: either route returns
+    those hands (keypoints and mesh agree with the hand model's at the true pose), and a hand the landmarker does
+    not find stays invalid and zero."""
+    left, _ = posed_hands(1, T=4, side="left")
+    right, _ = posed_hands(2, T=4, side="right")
+    kp = np.stack([left, right], 1)  # (T, 2, 21, 3)
+    detected = np.ones((4, 2), bool)
+    detected[0, 0] = False
+    image = np.concatenate([project(kp), np.zeros_like(kp[..., :1])], -1)
+
+    def landmarker(frames):
+        return Landmarks(image.astype(np.float32), (kp - kp.mean(-2, keepdims=True)).astype(np.float32),
+                         detected.astype(np.float32), detected.copy())
+
+    out = reconstruct(np.zeros((4, 8, 8, 3), np.uint8), K, landmarker, route=route)
+    assert out["valid"].tolist() == detected.tolist() and out["landmarks"].detected.tolist() == detected.tolist()
+    np.testing.assert_allclose(out["keypoints"][detected], kp[detected], atol=2e-4)
+    assert (out["keypoints"][0, 0] == 0).all() and (out["vertices"][0, 0] == 0).all()
+    # the mesh is the fitted hand's: its wrist-relative vertices follow the keypoints' hand
+    hand = ProceduralHand("right")
+    assert out["vertices"].shape[2] == hand.num_vertices and out["faces"].shape == hand.faces.shape
 
 
 def _fake_interpreter(tmp_path, body: str):

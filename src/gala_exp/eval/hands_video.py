@@ -100,13 +100,18 @@ def score(pred_kp, true_kp, found, true_valid, *, pred_mesh=None, true_mesh=None
     return out
 
 
+def _project(points: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """(..., 3) camera-frame points -> (..., 2) pixels; absent hands (zeros) give non-finite values, never read."""
+    uvw = points @ K.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return uvw[..., :2] / uvw[..., 2:3]
+
+
 def _slot_right(image_uv: np.ndarray, found: np.ndarray, true_kp: np.ndarray, true_valid: np.ndarray,
                 K: np.ndarray) -> dict:
     """Among frames with both true hands and a found hand in a slot: how often the found wrist is nearer its own
     slot's true wrist in the image than the other hand's."""
-    uvw = true_kp[..., 0, :] @ K.T
-    with np.errstate(divide="ignore", invalid="ignore"):  # absent true hands are zeros: never read
-        uv = uvw[..., :2] / uvw[..., 2:3]  # (T, 2, 2)
+    uv = _project(true_kp[..., 0, :], K)  # (T, 2, 2) true wrists
     out = {}
     for h, side in enumerate(SIDES):
         m = found[:, h] & true_valid.all(1)
@@ -123,9 +128,7 @@ def _image_error(image_uv, found, true_kp, true_valid, K) -> dict:
     m = found & true_valid
     if not m.any():
         return {}
-    uvw = true_kp @ K.T
-    with np.errstate(divide="ignore", invalid="ignore"):  # absent true hands are zeros: masked out below
-        err = np.linalg.norm(image_uv[..., :2] - uvw[..., :2] / uvw[..., 2:3], axis=-1)[m]
+    err = np.linalg.norm(image_uv[..., :2] - _project(true_kp, K), axis=-1)[m]
     out = {g: float(np.median(err[:, i])) for g, i in GROUPS.items()}
     out["thumb"] = float(np.median(err[:, 1:5]))
     out["all"] = float(np.median(err))
@@ -138,8 +141,8 @@ def measure(root: str | Path, *, K: np.ndarray, stride: int = 3, episodes: int |
     from tqdm import tqdm
 
     from gala_exp.embodiments.procedural_hand import ProceduralHand
-    from gala_exp.hands.fit import fit_hand
-    from gala_exp.hands.landmarks import MediaPipeHands, lift_to_camera
+    from gala_exp.hands.fit import palm_size
+    from gala_exp.hands.landmarks import ROUTES, MediaPipeHands, fit_landmarks
     from gala_exp.lerobot import open_dataset
     from gala_exp.lerobot.hands import HandSidecar
 
@@ -163,41 +166,24 @@ def measure(root: str | Path, *, K: np.ndarray, stride: int = 3, episodes: int |
     t0 = time.perf_counter()
     lm = estimator(frames)
     landmark_s = time.perf_counter() - t0
-    lifted, ok = lift_to_camera(lm.world, lm.image[..., :2], K)
-    found = lm.detected & ok
     results: dict = {"dataset": str(root), "frames": T, "stride": stride, "episodes": n_ep,
                      "landmarker": type(estimator).__name__, "landmarker_ms_per_frame": 1000 * landmark_s / T,
                      "slot_right": _slot_right(lm.image, lm.detected, true_kp, true_valid, K),
                      "image_px": _image_error(lm.image, lm.detected, true_kp, true_valid, K), "routes": {}}
-    arrays = {"frames": frames, "where": np.array(where), "true_kp": true_kp, "true_valid": true_valid,
-              "image": lm.image, "found": found}
-    rest = {s: np.asarray(ProceduralHand(s).keypoints(ProceduralHand(s).rest_pose())) for s in SIDES}
-    size = {s: float(np.linalg.norm(k[[5, 9, 13, 17]] - k[0], axis=-1).mean()) for s, k in rest.items()}
-    for route in ("lift", "reproject"):
-        kp = np.zeros_like(true_kp)
-        mesh, faces, fit_s, good = None, None, 0.0, found.copy()
-        for h, side in enumerate(tqdm(SIDES, desc=f"fit ({route})", leave=False)):
-            target = np.where(found[:, h, None, None], lifted[:, h], np.nan)
-            t0 = time.perf_counter()
-            if route == "lift":
-                res = fit_hand(target, side)
-            else:
-                res = fit_hand(target, side, camera=K, image_uv=np.where(found[:, h, None, None],
-                                                                         lm.image[:, h, :, :2], np.nan), scale=1.0)
-            fit_s += time.perf_counter() - t0
-            good[:, h] &= res.valid
-            kp[:, h] = res.keypoints
-            faces = res.faces
-            if mesh is None:  # the fitted hand's topology (the truth's may be another)
-                mesh = np.zeros((T, 2, res.vertices.shape[1], 3), np.float32)
-            mesh[:, h] = res.vertices
-        r = score(kp, true_kp, good, true_valid, pred_mesh=mesh, true_mesh=true_mesh, faces_pred=faces,
-                  faces_true=truth.faces)
+    arrays = {"frames": frames, "where": np.array(where), "true_kp": true_kp, "true_valid": true_valid}
+    for route in tqdm(ROUTES, desc="fit", leave=False):
+        t0 = time.perf_counter()
+        fit = fit_landmarks(lm, K, route=route, scale=1.0)  # reproject: at the model's (here the renderer's) size
+        fit_s = time.perf_counter() - t0
+        good = fit["valid"]
+        r = score(fit["keypoints"], true_kp, good, true_valid, pred_mesh=fit["vertices"], true_mesh=true_mesh,
+                  faces_pred=fit["faces"], faces_true=truth.faces)
         r["fit_ms_per_hand"] = 1000 * fit_s / max(1, good.sum())
         results["routes"][route] = r
-        arrays[f"{route}_kp"] = kp
+        arrays[f"{route}_kp"] = fit["keypoints"]
         arrays[f"{route}_found"] = good
-    results["model_palm_size_m"] = size
+    results["model_palm_size_m"] = {s: float(palm_size(torch.as_tensor(ProceduralHand(s).keypoints(
+        ProceduralHand(s).rest_pose())))) for s in SIDES}
     return results, arrays
 
 
@@ -248,8 +234,7 @@ def contact_sheet(arrays: dict, path: Path, *, route: str = "reproject", K: np.n
         [(b + i, b + i + 1) for b in (5, 9, 13, 17) for i in range(3)]
 
     def draw(ax, kp, color):
-        uvw = kp @ K.T
-        uv = uvw[:, :2] / uvw[:, 2:3]
+        uv = _project(kp, K)
         for a, b in bones:
             ax.plot(uv[[a, b], 0], uv[[a, b], 1], color=color, lw=1)
 

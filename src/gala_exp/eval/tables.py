@@ -320,14 +320,14 @@ def write_table(rows: Sequence[Row], out_dir: str | Path, *, title: str = "Sweep
     note = " Pooled: every episode of a row's ok jobs (seeds) together." if pooled else ""
     lines = [f"# {title}", "", f"Mean ± sample std (ddof = 1) over seeds; (n) = jobs with that metric.{note}", "",
              "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    intervals = {id(r): wilson_interval(*r.pooled) for r in rows if r.pooled is not None}
-    for r in rows:
+    intervals = [None if r.pooled is None else wilson_interval(*r.pooled) for r in rows]
+    for r, ci in zip(rows, intervals):
         cells = [f"{_fmt(mean)} ± {_fmt(std)} ({n})" for mean, std, n in (r.stats[m] for m in metrics)]
         if pooled:
             if r.pooled is None:
                 cells.append("n/a")
             else:
-                (k, n), (lo, hi) = r.pooled, intervals[id(r)]
+                (k, n), (lo, hi) = r.pooled, ci
                 cells.append(f"{k}/{n} = {k / n:.3f} [{lo:.3f}, {hi:.3f}]" if n else "n/a")
         lines.append("| " + " | ".join([r.label, str(r.n_ok), str(len(r.failed)), *cells]) + " |")
     failed = [(r.label, f) for r in rows for f in r.failed]
@@ -342,9 +342,8 @@ def write_table(rows: Sequence[Row], out_dir: str | Path, *, title: str = "Sweep
         pooled_cols = ["pooled_successes", "pooled_episodes", "pooled_wilson95_low", "pooled_wilson95_high"]
         w.writerow(["label", "group", "jobs_ok", "jobs_failed",
                     *[f"{m}_{s}" for m in metrics for s in ("mean", "std", "n")], *(pooled_cols if pooled else [])])
-        for r in rows:
-            extra = ([] if not pooled else ["", "", "", ""] if r.pooled is None
-                     else [*r.pooled, *intervals[id(r)]])
+        for r, ci in zip(rows, intervals):
+            extra = ([] if not pooled else ["", "", "", ""] if r.pooled is None else [*r.pooled, *ci])
             w.writerow([r.label, " ".join(r.key), r.n_ok, len(r.failed),
                         *[v for m in metrics for v in r.stats[m]], *extra])
 

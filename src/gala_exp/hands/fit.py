@@ -29,7 +29,7 @@ from gala_exp.embodiments.procedural_hand import ProceduralHand
 from gala_exp.geometry.hand import palm_frame
 from gala_exp.hands.mano import rodrigues
 
-__all__ = ["HandFit", "fit_hand"]
+__all__ = ["HandFit", "fit_hand", "palm_size"]
 
 
 @dataclass
@@ -47,7 +47,7 @@ class HandFit:
     valid: np.ndarray  # (T,) bool
 
 
-def _palm_size(k):
+def palm_size(k):
     """Mean wrist-to-MCP distance of (..., 21, 3) keypoints: the palm's size, whatever the fingers do."""
     return (k[..., [5, 9, 13, 17], :] - k[..., :1, :]).norm(dim=-1).mean(-1)
 
@@ -58,8 +58,7 @@ def _model_keypoints(hand: ProceduralHand, q, rot):
 
 
 def fit_hand(target, side: str, *, weights=None, hand: ProceduralHand | None = None, fit_scale: bool = True,
-             max_iter: int = 15, camera=None, image_uv=None, scale: float | None = None,
-             shape_prior: float = 0.0) -> HandFit:
+             max_iter: int = 15, camera=None, image_uv=None, scale: float | None = None) -> HandFit:
     """Fit the hand to `target` keypoints (T, 21, 3) OpenPose order, metres (frames with a non-finite keypoint or
     a degenerate palm are skipped); `weights` (T, 21) per keypoint confidences (default 1).
 
@@ -67,10 +66,7 @@ def fit_hand(target, side: str, *, weights=None, hand: ProceduralHand | None = N
     error of the hand's keypoints instead (a monocular fit: a detector's 2D landmarks are far better than its
     depth); `target` (camera frame) then only starts it (palm rotation, position). From 2D alone size and depth
     trade off, so the hand's size is held: ``scale`` (relative to the model's; default: read off `target`'s palm,
-    as without a camera). A projection leaves each finger's bend towards or away from the camera nearly free:
-    ``shape_prior`` > 0 adds `target`'s shape about its centroid as a weak term (that weight per metre against the
-    reprojection residual in units of the focal length), so the detector's relative depth picks the branch while
-    its absolute depth is left to the projection. ``residual`` is then the RMS reprojection error in pixels."""
+    as without a camera). ``residual`` is then the RMS reprojection error in pixels."""
     hand = hand or ProceduralHand(side)
     x = torch.as_tensor(np.asarray(target, dtype=np.float64))
     if x.ndim != 3 or x.shape[1:] != (21, 3):
@@ -107,7 +103,7 @@ def fit_hand(target, side: str, *, weights=None, hand: ProceduralHand | None = N
             raise ValueError(f"fit_hand: scale must be a positive number, got {scale}")
         s_fit = torch.tensor(float(scale), dtype=torch.float64)
     else:
-        s_fit = (_palm_size(x) / _palm_size(rest)).median() if fit_scale else torch.tensor(1.0, dtype=torch.float64)
+        s_fit = (palm_size(x) / palm_size(rest)).median() if fit_scale else torch.tensor(1.0, dtype=torch.float64)
 
     lo, hi = (torch.as_tensor(hand.joint_limits[:, i]) for i in (0, 1))
     q = torch.clamp(torch.zeros(n, hand.num_joints, dtype=torch.float64), lo, hi)
@@ -130,20 +126,13 @@ def fit_hand(target, side: str, *, weights=None, hand: ProceduralHand | None = N
         def errors(k):  # (n, M, 21, 3) model keypoints -> (n, M, R) weighted residuals, metres
             return ((k - x[:, None]) * sw[:, None]).reshape(n, k.shape[1], R_DIM)
     else:
-        if not (math.isfinite(shape_prior) and shape_prior >= 0):
-            raise ValueError(f"fit_hand: shape_prior must be >= 0, got {shape_prior}")
-        R_DIM = 42 + (63 if shape_prior > 0 else 0)
+        R_DIM = 42
         f_px = cam[0, 0]
-        shape = x - x.mean(1, keepdim=True)
 
-        def errors(k):  # the reprojection residual in units of the focal length (pixels / f) [+ the shape prior]
+        def errors(k):  # the reprojection residual in units of the focal length (pixels / f)
             z = k[..., 2:3].clamp_min(1e-4)  # behind the camera: a large residual, never a division by zero
             proj = (k[..., :2] / z) @ cam[:2, :2].T + cam[:2, 2]
-            out = ((proj - uv[:, None]) / f_px * sw[:, None]).reshape(n, k.shape[1], 42)
-            if shape_prior > 0:
-                prior = shape_prior * (k - k.mean(2, keepdim=True) - shape[:, None]) * sw[:, None]
-                out = torch.cat([out, prior.reshape(n, k.shape[1], 63)], -1)
-            return out
+            return ((proj - uv[:, None]) / f_px * sw[:, None]).reshape(n, k.shape[1], R_DIM)
 
     def residual(qq, rr, pp):  # (n, R) weighted residuals
         return errors(model(qq, rr, pp).reshape(n, 1, 21, 3))[:, 0]
@@ -190,8 +179,5 @@ def fit_hand(target, side: str, *, weights=None, hand: ProceduralHand | None = N
     out.keypoints[ii] = model(q, rot, pos).reshape(n, 21, 3).numpy()
     out.vertices[ii] = (pos[:, None].float() + float(s_fit) * verts).numpy()
     rms = (cost / w.sum(1)).sqrt()  # the weighted RMS of the accepted state's residuals (per keypoint)
-    if camera is not None:  # the reprojection error alone, in pixels
-        rep = errors(model(q, rot, pos).reshape(n, 1, 21, 3))[:, 0, :42]
-        rms = ((rep * rep).sum(1) / w.sum(1)).sqrt() * f_px
-    out.residual[ii] = rms.numpy()  # metres, or pixels
+    out.residual[ii] = (rms if camera is None else rms * f_px).numpy()  # metres, or pixels
     return out

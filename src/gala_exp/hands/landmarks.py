@@ -27,8 +27,8 @@ from typing import Protocol
 
 import numpy as np
 
-__all__ = ["HANDS_PYTHON_ENV", "HandEstimator", "Landmarks", "MediaPipeHands", "hands_python", "lift_to_camera",
-           "reconstruct"]
+__all__ = ["HANDS_PYTHON_ENV", "ROUTES", "HandEstimator", "Landmarks", "MediaPipeHands", "fit_landmarks",
+           "hands_python", "lift_to_camera", "reconstruct"]
 
 #: the environment variable naming the interpreter that has mediapipe (default: <repo>/.venv-hands/bin/python)
 HANDS_PYTHON_ENV = "GALA_HANDS_PYTHON"
@@ -150,30 +150,35 @@ def lift_to_camera(world: np.ndarray, image_uv: np.ndarray, K: np.ndarray, *, mi
     return out, valid
 
 
-def reconstruct(frames: np.ndarray, K: np.ndarray, estimator: HandEstimator, *, fit: bool = True) -> dict:
-    """Frames of one episode -> the hand sidecar's arrays: ``keypoints`` (T, 2, 21, 3) camera frame, metres, and
-    ``valid`` (T, 2); with ``fit`` also ``vertices`` (T, 2, V, 3), ``faces`` and the fit's ``residual`` (T, 2)
-    (the fitted hand's keypoints replace the lifted ones, so mesh and keypoints agree). Plus the raw ``landmarks``
-    and the ``lifted`` keypoints before the fit."""
-    from gala_exp.batch import SIDES
+#: how landmarks become a fitted hand (:func:`fit_landmarks`)
+ROUTES = ("lift", "reproject")
 
-    lm = estimator(frames)
-    lifted, ok = lift_to_camera(lm.world, lm.image[..., :2], K)
-    valid = lm.detected & ok
-    out = {"landmarks": lm, "lifted": np.where(valid[..., None, None], lifted, 0.0), "valid": valid}
-    if not fit:
-        out["keypoints"] = out["lifted"]
-        return out
+
+def fit_landmarks(lm: Landmarks, K: np.ndarray, *, route: str = "lift", scale: float = 1.0) -> dict:
+    """Landmarks of T frames -> the hand sidecar's arrays: ``keypoints`` (T, 2, 21, 3) camera frame, metres,
+    ``vertices`` (T, 2, V, 3), ``faces``, the fit's ``residual`` (T, 2) and ``valid`` (T, 2) — the fitted hand's
+    keypoints, so mesh and keypoints agree; zeros where not valid — plus the ``lifted`` keypoints before the fit.
+
+    ``route``: ``"lift"`` fits the hand model to the lifted 3D points (its size read off their palm);
+    ``"reproject"`` fits it to the image landmarks by reprojection at size ``scale`` (relative to the model's),
+    started from the 3D fit (``fit_hand(camera=...)``)."""
+    from gala_exp.batch import SIDES
     from gala_exp.hands.fit import fit_hand
 
-    T = len(frames)
+    if route not in ROUTES:
+        raise ValueError(f"fit_landmarks: route must be one of {ROUTES}, got {route!r}")
+    lifted, ok = lift_to_camera(lm.world, lm.image[..., :2], K)
+    valid = lm.detected & ok
+    T = len(valid)
     keypoints = np.zeros((T, 2, 21, 3))
     residual = np.full((T, 2), np.nan)
     vertices = faces = None
     for h, side in enumerate(SIDES):
-        target = np.where(valid[:, h, None, None], lifted[:, h], np.nan)
-        res = fit_hand(target, side)
-        if vertices is None:
+        found = valid[:, h, None, None]
+        target = np.where(found, lifted[:, h], np.nan)
+        res = fit_hand(target, side) if route == "lift" else \
+            fit_hand(target, side, camera=K, image_uv=np.where(found, lm.image[:, h, :, :2], np.nan), scale=scale)
+        if vertices is None:  # the fitted hand's topology
             vertices = np.zeros((T, 2, res.vertices.shape[1], 3), np.float32)
             faces = res.faces
         keep = res.valid & valid[:, h]
@@ -181,5 +186,11 @@ def reconstruct(frames: np.ndarray, K: np.ndarray, estimator: HandEstimator, *, 
         keypoints[keep, h] = res.keypoints[keep]
         residual[keep, h] = res.residual[keep]
         valid[:, h] = keep
-    out.update(keypoints=keypoints, vertices=vertices, faces=faces, residual=residual, valid=valid)
-    return out
+    return {"keypoints": keypoints, "vertices": vertices, "faces": faces, "residual": residual, "valid": valid,
+            "lifted": np.where((lm.detected & ok)[..., None, None], lifted, 0.0)}
+
+
+def reconstruct(frames: np.ndarray, K: np.ndarray, estimator: HandEstimator, *, route: str = "lift") -> dict:
+    """Frames of one episode -> :func:`fit_landmarks`'s arrays (the hand sidecar's) and the raw ``landmarks``."""
+    lm = estimator(frames)
+    return {"landmarks": lm, **fit_landmarks(lm, K, route=route)}

@@ -342,14 +342,14 @@ class Stage2Batcher:
         of the transforms' first samples (a batch of one embodiment draws exactly what ``video`` alone draws)."""
         if not self.videos:
             return self.video(images, train=train, generator=generator)
-        groups: dict[int, list[int]] = {}
+        groups: dict[int, tuple[GR1VideoTransform, list[int]]] = {}  # by transform object, first seen first
         for b, e in enumerate(ids.tolist()):
-            groups.setdefault(id(self.videos.get(int(e), self.video)), []).append(b)
-        by_id = {id(t): t for t in (self.video, *self.videos.values())}
+            transform = self.videos.get(int(e), self.video)
+            groups.setdefault(id(transform), (transform, []))[1].append(b)
         out = None
-        for key, members in groups.items():
+        for transform, members in groups.values():
             idx = torch.as_tensor(members, device=images.device)
-            y = by_id[key](images[idx], train=train, generator=generator)
+            y = transform(images[idx], train=train, generator=generator)
             if out is None:
                 out = y.new_empty(images.shape[0], *y.shape[1:])
             out[idx] = y
