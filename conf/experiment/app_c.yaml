@@ -12,6 +12,7 @@ defaults:
   - _self_
 task_name: app_c
 rerun: false               # true: train and evaluate a job even when its run dir holds a result of the same inputs
+fit_from: null             # a finished run's last checkpoint of exactly this job's recipe: measured, not trained again
 offline:
   max_batches: 16          # 128 validation samples, as the training run's denoised validation
   figure_samples: 4

@@ -185,42 +185,46 @@ def stage2_record(model_cfg: DictConfig, model: Any) -> dict[str, Any]:
 
 #: Top-level config nodes a finished run must share with the publishing command (what made the weights).
 _RECIPE_NODES = ("model", "data", "trainer", "stage", "seed")
-_DISPLAY_KEYS = ("enable_progress_bar", "enable_model_summary", "log_every_n_steps")
+# what a run shows and where it writes, not what it learns
+_DISPLAY_KEYS = ("enable_progress_bar", "enable_model_summary", "log_every_n_steps", "default_root_dir")
 # how a trained head samples, not what it learned: a recipe's inference setting may differ from its run's
 _INFERENCE_KEYS = ("inference_noise_scale", "num_inference_timesteps")
 
 
-def finished_run(ckpt_path: str, cfg: DictConfig) -> tuple[dict[str, Any], str, str | None]:
-    """(metrics, checkpoint, code version) of a finished run whose checkpoint ``publish.ckpt_path`` names, after
-    checking that its composed config (``<run>/.hydra/config.yaml``) has this command's recipe: the same resolved
-    ``model``, ``data``, ``trainer``, ``stage`` and ``seed`` (else a ValueError naming the nodes that differ). The
-    card then records the run's own git sha (its metrics.json), not the publishing checkout's."""
+def finished_run(ckpt_path: str, cfg: DictConfig, *, key: str = "publish.ckpt_path",
+                 require_clean: bool = True) -> tuple[dict[str, Any], str, str | None]:
+    """(metrics, checkpoint, code version) of a finished run whose checkpoint ``key`` (the config key that names it,
+    for the errors) names, after checking that its composed config (``<run>/.hydra/config.yaml``) has this
+    command's recipe: the same resolved ``model``, ``data``, ``trainer``, ``stage`` and ``seed`` (else a ValueError
+    naming the nodes that differ; the head's sampling keys and display settings aside). The card then records the
+    run's own git sha (its metrics.json), not the publishing checkout's; ``require_clean`` refuses a run made from
+    a modified tree (a reuse that records the sha may accept one)."""
     import json
 
     from gala_exp.sources import run_config_of
 
     ckpt = Path(ckpt_path)
     if not ckpt.is_file():
-        raise FileNotFoundError(f"publish.ckpt_path: no checkpoint at {ckpt}")
+        raise FileNotFoundError(f"{key}: no checkpoint at {ckpt}")
     config_path = run_config_of(ckpt)  # <run>/.hydra/config.yaml
     run_cfg = OmegaConf.load(config_path)
     mine = OmegaConf.to_container(cfg, resolve=True)
     theirs = OmegaConf.to_container(run_cfg, resolve=True)
-    for c in (mine, theirs):  # display and sampling settings do not change the weights
+    for c in (mine, theirs):  # display, output and sampling settings do not change the weights
         for k in _DISPLAY_KEYS:
             (c.get("trainer") or {}).pop(k, None)
         for k in _INFERENCE_KEYS:
             ((c.get("model") or {}).get("action_head") or {}).pop(k, None)
     differ = [k for k in _RECIPE_NODES if mine.get(k) != theirs.get(k)]
     if differ:
-        raise ValueError(f"publish.ckpt_path: the run of {ckpt} differs from this command's recipe in {differ}; "
-                         "publish only a run of exactly this recipe (or drop publish.ckpt_path to train it here)")
+        raise ValueError(f"{key}: the run of {ckpt} differs from this command's recipe in {differ}; "
+                         f"use only a run of exactly this recipe (or drop {key} to train it here)")
     record = json.loads((config_path.parents[1] / "metrics.json").read_text())
     if record.get("status") != "ok":
-        raise ValueError(f"publish.ckpt_path: the run of {ckpt} did not finish (status {record.get('status')!r})")
+        raise ValueError(f"{key}: the run of {ckpt} did not finish (status {record.get('status')!r})")
     sha = record.get("git_sha")
-    if sha is None or str(sha).endswith("-dirty"):
-        raise ValueError(f"publish.ckpt_path: the run of {ckpt} was made from {sha!r}, not a clean commit")
+    if require_clean and (sha is None or str(sha).endswith("-dirty")):
+        raise ValueError(f"{key}: the run of {ckpt} was made from {sha!r}, not a clean commit")
     return dict(record.get("metrics", {})), str(ckpt), str(sha)
 
 

@@ -13,6 +13,13 @@ A re-run job whose run directory already holds an ok ``metrics.json`` computed f
 (``stage2_sim_inputs.json`` beside it: :func:`job_inputs`) returns it without training (:mod:`gala_exp.eval.resume`):
 a killed or stopped ``experiment=app_c`` multirun, re-run with the same command, computes only the missing, failed
 or stale jobs; ``rerun=true`` forces the work.
+
+``fit_from=<checkpoint>`` skips the training of a job whose training was already run: the checkpoint of a
+finished run of exactly this job's recipe (its ``.hydra/config.yaml``: the same resolved model, data, stage,
+trainer and seed, the head's sampling keys aside — :func:`gala_exp.tasks.publish.finished_run`), saved at the
+recipe's last step; the job then measures it offline and in closed loop as if it had trained it, and records the
+run's code version beside its figures (``fit_code_version``). A run of any other recipe is refused, naming the
+nodes that differ.
 """
 
 from __future__ import annotations
@@ -74,6 +81,24 @@ def job_inputs(cfg: DictConfig) -> dict[str, Any]:
     return out
 
 
+def _trained_run(cfg: DictConfig) -> tuple[dict[str, Any], str]:
+    """({global_step, fit_from, fit_code_version}, checkpoint) of ``cfg.fit_from`` (module docstring), or a
+    ValueError: a run of another recipe, an unfinished run, a checkpoint saved before the recipe's last step."""
+    import torch
+
+    from gala_exp.tasks.publish import finished_run
+
+    _, ckpt, sha = finished_run(str(cfg.fit_from), cfg, key="fit_from", require_clean=False)
+    step = int(torch.load(ckpt, map_location="cpu", weights_only=False).get("global_step", -1))
+    if step != int(cfg.trainer.max_steps):
+        raise ValueError(f"fit_from: {ckpt} was saved at step {step}, the recipe trains {cfg.trainer.max_steps} "
+                         "steps: name the run's last checkpoint")
+    if sha is None or str(sha).endswith("-dirty"):
+        log.warning("fit_from: %s was trained from %r, not a clean commit: its code is not exactly known", ckpt, sha)
+    log.info("stage2_sim: reusing %s (step %d, code %s) instead of training", ckpt, step, sha)
+    return {"global_step": step, "fit_from": str(ckpt), "fit_code_version": str(sha)}, str(ckpt)
+
+
 def run(cfg: DictConfig) -> tuple[dict[str, Any], str]:
     """Train, evaluate offline, evaluate in closed loop (module docstring). Returns (metrics, checkpoint)."""
     if cfg.get("evaluator") is None or not getattr(hydra.utils.get_class(str(cfg.evaluator._target_)),
@@ -86,10 +111,13 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], str]:
                                                    what="stage2_sim", rerun_flag="rerun=true")
     if done is not None:
         return dict(done["metrics"]), str(done.get("checkpoint") or "")
-    fit_metrics, ckpt = fit_task.fit(cfg)
-    if not ckpt:
-        raise ValueError("stage2_sim: fit saved no checkpoint; keep callbacks.model_checkpoint on")
-    metrics: dict[str, Any] = {"global_step": int(fit_metrics.get("global_step", 0))}
+    if cfg.get("fit_from"):
+        metrics, ckpt = _trained_run(cfg)
+    else:
+        fit_metrics, ckpt = fit_task.fit(cfg)
+        if not ckpt:
+            raise ValueError("stage2_sim: fit saved no checkpoint; keep callbacks.model_checkpoint on")
+        metrics = {"global_step": int(fit_metrics.get("global_step", 0))}
     if cfg.get("offline") is not None:
         model = load_checkpoint(ckpt, cfg.model)
         offline = hydra.utils.instantiate(cfg.offline)
@@ -100,9 +128,10 @@ def run(cfg: DictConfig) -> tuple[dict[str, Any], str]:
     from gala_exp.policies.vla import VLAPolicy, vla_identity
 
     evaluator = hydra.utils.instantiate(cfg.evaluator, _convert_="all")
-    policy = functools.partial(VLAPolicy, module=str(ckpt), seed=int(cfg.seed))  # its run's config rebuilds it
-    identity = vla_identity(ckpt, seed=int(cfg.seed), num_steps=None,  # None: the head's own; the scale in effect
-                            noise_scale=head_sampling(cfg.model.get("action_head"))["noise_scale"])
+    # the job's sampling, whatever the checkpoint's run config says (a reused run may predate a sampling key)
+    sampling = head_sampling(cfg.model.get("action_head"))
+    policy = functools.partial(VLAPolicy, module=str(ckpt), seed=int(cfg.seed), **sampling)
+    identity = vla_identity(ckpt, seed=int(cfg.seed), **sampling)
     metrics.update(evaluator(policy=policy, out_dir=cfg.paths.output_dir, identity=identity))
     record_inputs(cfg.paths.output_dir, inputs, INPUTS_FILE)
     return metrics, str(ckpt)

@@ -238,7 +238,39 @@ def test_app_c_job_trains_measures_offline_and_in_closed_loop(gr1, tmp_path, one
             assert math.isfinite(metrics[k]), k
         assert (job / "action_chunks.png").is_file() and (job / "sim" / "per_task.md").is_file()
         recorded = json.loads((job / "sim" / "eval_config.json").read_text())["policy"]
-        assert recorded["noise_scale"] == 1.0 and recorded["num_steps"] is None  # stage2_base samples from noise
+        assert recorded["noise_scale"] == 1.0 and recorded["num_steps"] == 4  # stage2_base samples from noise
+        trained = metrics
+    # fit_from: the last job's checkpoint measured again without training -- the same offline figures, the same
+    # checkpoint in closed loop; a run of another seed's recipe is refused
+    ckpt = json.loads((job / "metrics.json").read_text())["checkpoint"]
+
+    def no_training(_cfg):
+        raise AssertionError("fit_from must not train")
+
+    from gala_exp.tasks import stage2_sim
+
+    monkeypatch.setattr(stage2_sim.fit_task, "fit", no_training)
+    reused = tmp_path / "reused"
+    cfg = compose_config(["experiment=app_c", "model/tokenizer=gala_wo_pc", f"fit_from={ckpt}",
+                          *data_overrides(gr1), *fake, *small], tmp_path=reused)
+    OmegaConf.update(cfg, "paths.output_dir", str(reused))
+    again = tasks.main(cfg)
+    assert again["fit_from"] == ckpt and again["global_step"] == 2
+    for k in ("offline/denoised_action_mse", "offline/baseline_mean_action_mse", "offline/bridge_accuracy"):
+        assert again[k] == trained[k], k
+    policy = json.loads((reused / "sim" / "eval_config.json").read_text())["policy"]
+    assert policy == recorded  # the same checkpoint (its digest), seed and sampling
+    for override, differ in (("seed=43", "seed"), ("trainer.max_steps=3", "trainer")):
+        other = compose_config(["experiment=app_c", "model/tokenizer=gala_wo_pc", f"fit_from={ckpt}",
+                                *data_overrides(gr1), *fake, *small, override], tmp_path=tmp_path / differ)
+        with pytest.raises(ValueError, match=rf"fit_from: .*recipe in \[.*'{differ}'"):
+            stage2_sim.run(other)
+    early = Path(ckpt).with_name("early.ckpt")  # the same run, a checkpoint before the recipe's last step
+    torch.save({**torch.load(ckpt, map_location="cpu", weights_only=False), "global_step": 1}, early)
+    OmegaConf.update(cfg, "fit_from", str(early))
+    OmegaConf.update(cfg, "rerun", True)  # (its job dir holds the result above: not returned, computed)
+    with pytest.raises(ValueError, match="saved at step 1, the recipe trains 2 steps"):
+        stage2_sim.run(cfg)
     rows = aggregate(collect(sweep), ignore=["seed"], metrics=["success_rate_mean", "offline/denoised_action_mse"])
     assert [r.label for r in rows] == ["GALA", "GALA w/o PC"] and all(r.n_ok == 1 for r in rows)
     paths = write_table(rows, tmp_path / "table", title="app_c")
