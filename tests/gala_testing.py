@@ -75,3 +75,42 @@ def small_datamodule(sources: dict, *, batch_size: int = 4, num_points: int = 12
                         num_workers=0, goal_offset_s=goal_offset_s, min_val_episodes=1, augment=None, seed=0)
     dm.setup()
     return dm
+
+
+class StandInReconstructor:
+    """A hand reconstructor (``gala_exp.hands.landmarks.HandReconstructor``) whose answer is a closed form of the
+    intrinsics it is given and the frames' size: hand h's 21 keypoints unprojected through K from pixels
+    ((0.3 + 0.4 h + 0.01 j) W, (0.4 + 0.01 j) H) at ``depth``; the right hand found in every frame, the left in
+    even ones; its first ``vertices`` keypoints are its mesh."""
+
+    topology = "stand_in"
+
+    def __init__(self, depth: float = 0.5, vertices: int = 5) -> None:
+        self.depth, self.vertices = float(depth), int(vertices)
+
+    def faces(self):
+        import numpy as np
+
+        return np.array([[i, i + 1, i + 2] for i in range(self.vertices - 2)], dtype=np.int64)
+
+    @staticmethod
+    def keypoints(K, width: int, height: int, frames: int, depth: float = 0.5):
+        import numpy as np
+
+        j = np.arange(21)
+        out = np.zeros((frames, 2, 21, 3))
+        for h in (0, 1):
+            pix = np.stack([(0.3 + 0.4 * h + 0.01 * j) * width, (0.4 + 0.01 * j) * height, np.ones(21)], -1)
+            out[:, h] = depth * (pix @ np.linalg.inv(K).T)
+        return out
+
+    def __call__(self, frames, K):
+        import numpy as np
+
+        T, H, W = frames.shape[:3]
+        kp = self.keypoints(K, W, H, T, self.depth)
+        valid = np.zeros((T, 2), bool)
+        valid[:, 1], valid[::2, 0] = True, True
+        kp = np.where(valid[..., None, None], kp, 0.0)
+        return {"keypoints": kp, "vertices": kp[:, :, :self.vertices].astype(np.float32), "valid": valid,
+                "faces": self.faces()}

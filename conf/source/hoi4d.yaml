@@ -9,6 +9,7 @@ output: ${oc.env:GALA_HOI4D_ROOT,${paths.data_dir}/hoi4d}
 work: ${paths.data_dir}/prepare/hoi4d      # per-episode work folders (resume) and manifest.json
 converter:
   _target_: gala_exp.prepare.hoi4d.HOI4D
+  _recursive_: false       # the reconstructor below is built by each worker from its config, not here
   mano_dir: ${oc.env:GALA_MANO_DIR,null}   # MANO_RIGHT.pkl + MANO_LEFT.pkl (licensed: mano.is.tue.mpg.de)
   fps: 15.0                # HOI4D's videos; a sequence at another rate fails, named
   image_size: [240, 426]   # *reading*: stored at 240 px high (16:9 kept); the DataModule resizes to 224 x 224
@@ -18,3 +19,10 @@ converter:
   video_codec: h264
   crf: null
   gop: 2
+  hands: annotations       # where the hands come from: the release's annotations, or `video`: the reconstructor below
+                           # run on the decoded frames (App. A-a's route), the annotations then the episode's check
+  reconstructor: null      # hands=video's (gala_exp.hands); null: MediaPipe's landmarks + the procedural hand (the
+                           # embedded default, in .venv-hands); WiLoR from your own files: source.converter.reconstructor=
+                           # '{_target_: gala_exp.hands.mesh_regressor.WiLoR, checkpoint: .., config: .., detector: ..,
+                           # mano: ../MANO_RIGHT.pkl, device: cuda}'
+  intrinsics_size: [1920, 1080]   # the frames HOI4D's intrinsics describe (its colour camera), scaled to image_size

@@ -27,8 +27,8 @@ from typing import Protocol
 
 import numpy as np
 
-__all__ = ["HANDS_PYTHON_ENV", "ROUTES", "HandEstimator", "Landmarks", "MediaPipeHands", "fit_landmarks",
-           "hands_python", "lift_to_camera", "reconstruct"]
+__all__ = ["HANDS_PYTHON_ENV", "ROUTES", "HandEstimator", "HandReconstructor", "LandmarkReconstructor", "Landmarks",
+           "MediaPipeHands", "fit_landmarks", "hands_python", "lift_to_camera", "reconstruct"]
 
 #: the environment variable naming the interpreter that has mediapipe (default: <repo>/.venv-hands/bin/python)
 HANDS_PYTHON_ENV = "GALA_HANDS_PYTHON"
@@ -56,6 +56,20 @@ class HandEstimator(Protocol):
     """What a reconstructor from video offers: (T, H, W, 3) uint8 RGB frames -> :class:`Landmarks`."""
 
     def __call__(self, frames: np.ndarray) -> Landmarks: ...
+
+
+class HandReconstructor(Protocol):
+    """What both routes from video offer (this module's landmarks + fit; :mod:`gala_exp.hands.mesh_regressor`'s
+    WiLoR / HaMeR-style meshes): (T, H, W, 3) uint8 RGB frames and their (3, 3) intrinsics -> the hand sidecar's
+    arrays: ``vertices`` (T, 2, V, 3) and ``keypoints`` (T, 2, 21, 3) in the camera frame (metres), ``valid``
+    (T, 2), ``faces`` (F, 3); slot 0 the left hand. ``topology`` names the mesh (the sidecar's), ``faces()`` gives
+    it without running anything."""
+
+    topology: str
+
+    def faces(self) -> np.ndarray: ...
+
+    def __call__(self, frames: np.ndarray, K: np.ndarray) -> dict: ...
 
 
 def hands_python() -> Path:
@@ -194,3 +208,25 @@ def reconstruct(frames: np.ndarray, K: np.ndarray, estimator: HandEstimator, *, 
     """Frames of one episode -> :func:`fit_landmarks`'s arrays (the hand sidecar's) and the raw ``landmarks``."""
     lm = estimator(frames)
     return {"landmarks": lm, **fit_landmarks(lm, K, route=route)}
+
+
+class LandmarkReconstructor:
+    """The landmark route as a :class:`HandReconstructor`: ``estimator`` (default :class:`MediaPipeHands`) then
+    :func:`fit_landmarks` with ``route`` — the project's procedural hand fitted to each detected hand."""
+
+    topology = "procedural_hand"
+
+    def __init__(self, estimator: HandEstimator | None = None, *, route: str = "lift") -> None:
+        if route not in ROUTES:
+            raise ValueError(f"LandmarkReconstructor: route must be one of {ROUTES}, got {route!r}")
+        self.estimator = estimator if estimator is not None else MediaPipeHands()
+        self.route = route
+
+    def faces(self) -> np.ndarray:
+        from gala_exp.embodiments.procedural_hand import ProceduralHand
+
+        return ProceduralHand("right").faces.copy()
+
+    def __call__(self, frames: np.ndarray, K: np.ndarray) -> dict:
+        out = reconstruct(frames, K, self.estimator, route=self.route)
+        return {k: out[k] for k in ("vertices", "keypoints", "valid", "faces")}

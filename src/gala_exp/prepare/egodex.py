@@ -28,6 +28,7 @@ import numpy as np
 
 from gala_exp.lerobot.video import iter_frames, probe_video
 from gala_exp.prepare.units import ConversionError, Unit, video_features
+from gala_exp.prepare.video_hands import VideoHands
 
 __all__ = ["CAMERA", "OPENPOSE_FROM_ARKIT", "EgoDex"]
 
@@ -51,24 +52,31 @@ class EgoDex:
 
     def __init__(self, *, fps: float = 30.0, image_size=(240, 426), min_confidence: float = 0.5,
                  min_in_front: float = 0.9, fit_iterations: int = 15, video_codec: str = "h264",
-                 crf: int | None = None, gop: int = 2):
+                 crf: int | None = None, gop: int = 2, hands: str = "annotations", reconstructor=None,
+                 intrinsics_size=(1920, 1080)):
         self.fps = float(fps)
         self.image_size = (int(image_size[0]), int(image_size[1]))
         self.min_confidence = float(min_confidence)
         self.min_in_front = float(min_in_front)
         self.fit_iterations = int(fit_iterations)
         self.video_codec, self.crf, self.gop = video_codec, crf, int(gop)
+        # the ARKit joints fitted, or a reconstructor on the video
+        self.route = VideoHands(hands, reconstructor, intrinsics_size)
         self._hands = None
 
     def settings(self) -> dict:
         return {"fps": self.fps, "image_size": list(self.image_size), "min_confidence": self.min_confidence,
                 "min_in_front": self.min_in_front, "fit_iterations": self.fit_iterations,
-                "video_codec": self.video_codec, "crf": self.crf, "gop": self.gop, "hand_model": "procedural_hand"}
+                "video_codec": self.video_codec, "crf": self.crf, "gop": self.gop, "hand_model": "procedural_hand",
+                **self.route.settings()}
 
     def features(self) -> dict:
         return video_features(CAMERA, self.image_size)
 
     def sidecar(self) -> dict:
+        if self.route.video:
+            return {"topology": self.route.reconstructor().topology, "frame": "camera",
+                    "source": f"reconstructed from EgoDex's video ({self.route.config['_target_']})"}
         return {"topology": "procedural_hand", "frame": "camera",
                 "source": "EgoDex's ARKit hand joints, the project's hand model fitted to them (gala_exp.hands.fit)"}
 
@@ -80,6 +88,8 @@ class EgoDex:
         return self._hands
 
     def faces(self) -> np.ndarray:
+        if self.route.video:
+            return self.route.reconstructor().faces()
         return self._models()["right"].faces.copy()
 
     def discover(self, root: str | Path) -> list[Unit]:
@@ -149,11 +159,17 @@ class EgoDex:
                                   bad_file=unit.meta["hdf5"])
         cam = d["camera"][:n]
         inv_r = np.transpose(cam[:, :3, :3], (0, 2, 1))
-        hand_model = self._models()
-        nv = hand_model["right"].num_vertices
-        verts = np.zeros((n, 2, nv, 3), dtype=np.float32)
-        kps = np.zeros((n, 2, 21, 3), dtype=np.float32)
-        valid = np.zeros((n, 2), dtype=bool)
+        video_route = self.route.video
+        if video_route:
+            rec = self.route(frames, d["intrinsic"])
+            verts, kps, valid = rec["vertices"], rec["keypoints"].astype(np.float32), rec["valid"]
+            ann_kps, ann_ok = np.zeros((n, 2, 21, 3)), np.zeros((n, 2), dtype=bool)
+        else:
+            hand_model = self._models()
+            nv = hand_model["right"].num_vertices
+            verts = np.zeros((n, 2, nv, 3), dtype=np.float32)
+            kps = np.zeros((n, 2, 21, 3), dtype=np.float32)
+            valid = np.zeros((n, 2), dtype=bool)
         checks = {"frames": n, "pose_frames": m}
         in_front, inside, resid = [], [], []
         for s, side in enumerate(_SIDES):
@@ -163,12 +179,16 @@ class EgoDex:
             ok = (conf.mean(1) >= self.min_confidence) & np.isfinite(kp).all((1, 2))
             if not ok.any():
                 continue
+            if video_route:  # the annotation is the check
+                ann_kps[ok, s], ann_ok[:, s] = kp[ok], ok
             in_front.append(kp[ok, :, 2].ravel() > 0.05)
             uv = kp[ok] @ d["intrinsic"].T
             z = np.where(uv[..., 2:] > 1e-6, uv[..., 2:], np.inf)
             uv = uv[..., :2] / z
             w_img, h_img = 2 * d["intrinsic"][0, 2], 2 * d["intrinsic"][1, 2]
             inside.append(((uv[..., 0] >= 0) & (uv[..., 0] < w_img) & (uv[..., 1] >= 0) & (uv[..., 1] < h_img)).ravel())
+            if video_route:
+                continue
             fit = fit_hand(np.where(ok[:, None, None], kp, np.nan), side, weights=conf, hand=hand_model[side],
                            max_iter=self.fit_iterations)
             good = fit.valid
@@ -183,8 +203,11 @@ class EgoDex:
                 raise ConversionError(f"{unit.id}: only {front:.0%} of the hands' keypoints lie in front of the "
                                       "camera: the camera transform or its axis convention does not match the release",
                                       bad_file=unit.meta["hdf5"])
-            r = np.concatenate(resid) * 1000
-            checks.update({"fit_residual_mm_median": float(np.median(r)), "fit_residual_mm_max": float(r.max())})
+            if resid:
+                r = np.concatenate(resid) * 1000
+                checks.update({"fit_residual_mm_median": float(np.median(r)), "fit_residual_mm_max": float(r.max())})
+        if video_route:
+            checks.update({**rec["checks"], **self.route.compare(rec, ann_kps, ann_ok)})
         enc = encode_episode_video(folder / "video-ego_view.mp4", frames, self.fps, codec=self.video_codec,
                                    crf=self.crf, gop=self.gop)
         np.savez(folder / "hands.npz", vertices=verts, keypoints=kps, valid=valid)

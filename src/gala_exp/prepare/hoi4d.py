@@ -32,6 +32,7 @@ import numpy as np
 from gala_exp.geometry.hand import MANO_TO_OPENPOSE
 from gala_exp.lerobot.video import iter_frames, probe_video
 from gala_exp.prepare.units import ConversionError, Unit, video_features
+from gala_exp.prepare.video_hands import VideoHands
 
 __all__ = ["CAMERA", "HOI4D"]
 
@@ -49,13 +50,16 @@ class HOI4D:
 
     def __init__(self, mano_dir: str | None = None, *, fps: float = 15.0, image_size=(240, 426),
                  flat_hand_mean: bool = True, max_reprojection_px: float = 20.0, video_codec: str = "h264",
-                 crf: int | None = None, gop: int = 2):
+                 crf: int | None = None, gop: int = 2, hands: str = "annotations", reconstructor=None,
+                 intrinsics_size=(1920, 1080)):
         self.mano_dir = None if mano_dir is None else str(Path(mano_dir).expanduser())
         self.fps = float(fps)
         self.image_size = (int(image_size[0]), int(image_size[1]))
         self.flat_hand_mean = bool(flat_hand_mean)
         self.max_reprojection_px = float(max_reprojection_px)
         self.video_codec, self.crf, self.gop = video_codec, crf, int(gop)
+        # the MANO annotations posed, or a reconstructor on the video
+        self.route = VideoHands(hands, reconstructor, intrinsics_size)
         self._mano = None
 
     # -------------------------------------------------------------------------------------------- description
@@ -68,16 +72,21 @@ class HOI4D:
                 files[side] = [p.stat().st_size, p.stat().st_mtime_ns] if p.is_file() else None
         return {"fps": self.fps, "image_size": list(self.image_size), "flat_hand_mean": self.flat_hand_mean,
                 "max_reprojection_px": self.max_reprojection_px, "video_codec": self.video_codec, "crf": self.crf,
-                "gop": self.gop, "mano": files}
+                "gop": self.gop, "mano": files, **self.route.settings()}
 
     def features(self) -> dict:
         return video_features(CAMERA, self.image_size)
 
     def sidecar(self) -> dict:
+        if self.route.video:
+            return {"topology": self.route.reconstructor().topology, "frame": "camera",
+                    "source": f"reconstructed from HOI4D's video ({self.route.config['_target_']})"}
         return {"topology": "mano", "frame": "camera",
                 "source": "HOI4D's MANO annotations (poseCoeff, beta, trans) posed with the user's MANO files"}
 
     def faces(self) -> np.ndarray:
+        if self.route.video:
+            return self.route.reconstructor().faces()
         return self._models()["right"].faces.numpy()
 
     # -------------------------------------------------------------------------------------------- discovery
@@ -152,13 +161,15 @@ class HOI4D:
             raise ConversionError(f"{intrin_path}: intrinsics must be a finite 3 x 3 matrix, got {k.shape}",
                                   bad_file=unit.meta["intrinsics"])
 
-        models = self._models()
-        nv = models["right"].num_vertices
+        # the annotation route's hands; on the video route the same, as its check, where the MANO files are given
+        annotated = not self.route.video or self.mano_dir is not None
+        models = self._models() if annotated else None
+        nv = models["right"].num_vertices if annotated else 0
         verts = np.zeros((n, 2, nv, 3), dtype=np.float32)
         kps = np.zeros((n, 2, 21, 3), dtype=np.float32)
         valid = np.zeros((n, 2), dtype=bool)
         bad, beyond, err_op, err_native = [], 0, [], []
-        for s, side in enumerate(_SIDES):
+        for s, side in enumerate(_SIDES if annotated else ()):
             prefix = f"Hand_pose/handpose_{side}_hand/{unit.id}/"
             rows, params = [], []
             for rel in unit.files:
@@ -203,6 +214,12 @@ class HOI4D:
                     f"{unit.id}: the posed hands do not project onto HOI4D's kps2D (median {err:.1f} px > "
                     f"{self.max_reprojection_px:g}): the MANO files, flat_hand_mean={self.flat_hand_mean}, the "
                     f"units or the frame do not match this release")
+        if self.route.video:
+            rec = self.route(frames, k)
+            checks.update(rec["checks"])
+            if annotated:
+                checks.update(self.route.compare(rec, kps, valid))
+            verts, kps, valid = rec["vertices"], rec["keypoints"].astype(np.float32), rec["valid"]
         enc = encode_episode_video(folder / "video-ego_view.mp4", frames, self.fps, codec=self.video_codec,
                                    crf=self.crf, gop=self.gop)
         np.savez(folder / "hands.npz", vertices=verts, keypoints=kps, valid=valid)

@@ -1,0 +1,163 @@
+"""Preparing releases on the engine: one Ray worker against two, for the converters and the hand reconstruction.
+
+    python bench/prepare.py                 # EgoDex + HOI4D fixtures, the landmark reconstructor; ~5 min on 2 cores
+    python bench/prepare.py --quick         # smaller fixtures (a smoke run)
+
+1. converters (``gala_exp.prepare.pipeline.prepare``, engine="ray"): an EgoDex fixture (decode, the ARKit joints
+   fitted with the hand model, encode) and a HOI4D fixture (decode, MANO posed from the pickles, encode), written by
+   ``gala_exp.synth.releases`` at the stored size, converted with ``workers=1`` and ``workers=2`` into fresh
+   folders; the manifest's conversion wall time (Ray's start-up excluded) and frames/s.
+2. the reconstruction: ``gala_exp.hands.landmarks.MediaPipeHands`` (the embedded default of the video route) as a
+   Ray Data actor pool of 1 and 2 actors over chunks of a video with hands in it — the mini corpus's human video
+   (``data/mini/human``, made by ``python run.py experiment=make_mini``) — frames/s and per core.
+
+Every worker is pinned to one thread (the engine's ``OMP_NUM_THREADS=1``; MediaPipe's own interpreter runs its
+graph in the worker's subprocess). Writes bench/results/prepare.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+RESULTS = Path(__file__).resolve().parent / "results" / "prepare.json"
+REPO = Path(__file__).resolve().parents[1]
+
+
+def converters(tmp: Path, episodes: int, frames: int, size: tuple[int, int]) -> dict:
+    from gala_exp.hands.mano import ManoModel
+    from gala_exp.prepare.egodex import EgoDex
+    from gala_exp.prepare.hoi4d import HOI4D
+    from gala_exp.prepare.pipeline import prepare
+    from gala_exp.synth.releases import write_egodex_release, write_hoi4d_release, write_mano_model
+
+    mano = tmp / "mano"
+    write_mano_model(mano / "MANO_RIGHT.pkl", side="right", seed=1)
+    write_mano_model(mano / "MANO_LEFT.pkl", side="left", seed=2)
+    write_egodex_release(tmp / "egodex", episodes=episodes, frames=frames, image_size=size, seed=0)
+    write_hoi4d_release(tmp / "hoi4d", *[ManoModel.load(mano / f"MANO_{s}.pkl") for s in ("RIGHT", "LEFT")],
+                        sequences=episodes, frames=frames, image_size=size, seed=0)
+    out = {}
+    for name, make in (("egodex", lambda: EgoDex(image_size=size)), ("hoi4d", lambda: HOI4D(mano, image_size=size))):
+        row = {}
+        for workers in (1, 2):
+            dest = tmp / f"{name}_w{workers}"
+            m = prepare(make(), tmp / name, dest / "ds", dest / "work", engine="ray", workers=workers,
+                        progress=False)
+            if m["ok"] != episodes:
+                raise RuntimeError(f"{name}: {m['ok']}/{episodes} episodes converted: {m['errors'][:2]}")
+            row[f"workers{workers}"] = {"convert_wall_s": m["convert_wall_s"], "frames": m["frames"],
+                                        "frames_per_s": m["convert_frames_per_s"]}
+        row["speedup"] = row["workers1"]["convert_wall_s"] / row["workers2"]["convert_wall_s"]
+        out[name] = row
+    return out
+
+
+class _Landmarker:
+    """A Ray Data actor: one MediaPipeHands, a chunk of frames per call (its frames from a shared .npy file)."""
+
+    def __init__(self, frames_path: str) -> None:
+        from gala_exp.contracts.rollout import one_thread_per_worker
+        from gala_exp.hands.landmarks import MediaPipeHands
+
+        one_thread_per_worker()
+        self.frames = np.load(frames_path, mmap_mode="r")
+        self.estimator = MediaPipeHands()
+
+    def __call__(self, row: dict) -> dict:
+        lm = self.estimator(np.ascontiguousarray(self.frames[row["start"]:row["stop"]]))
+        return {"start": row["start"], "detected": int(lm.detected.sum())}
+
+
+def reconstruction(tmp: Path, frames: np.ndarray, chunk: int) -> dict:
+    import ray
+
+    path = tmp / "frames.npy"
+    np.save(path, frames)
+    rows = [{"start": s, "stop": min(s + chunk, len(frames))} for s in range(0, len(frames), chunk)]
+    out = {"frames": int(len(frames)), "chunk": chunk, "frame_size": list(frames.shape[1:3])}
+    for workers in (1, 2):
+        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False, configure_logging=False,
+                 runtime_env={"env_vars": {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}})
+        try:
+            ctx = ray.data.DataContext.get_current()
+            ctx.enable_progress_bars = False
+            warm = ray.data.from_items(rows[:workers], override_num_blocks=workers)  # actors built, models loaded
+            list(warm.map(_Landmarker, fn_constructor_kwargs={"frames_path": str(path)},
+                          compute=ray.data.ActorPoolStrategy(size=workers), num_cpus=1).iter_rows())
+            ds = ray.data.from_items(rows, override_num_blocks=len(rows))
+            t0 = time.perf_counter()
+            got = list(ds.map(_Landmarker, fn_constructor_kwargs={"frames_path": str(path)},
+                              compute=ray.data.ActorPoolStrategy(size=workers), num_cpus=1).iter_rows())
+            wall = time.perf_counter() - t0
+        finally:
+            ray.shutdown()
+        out[f"workers{workers}"] = {"wall_s": wall, "frames_per_s": len(frames) / wall,
+                                    "frames_per_s_per_worker": len(frames) / wall / workers,
+                                    "hands_detected": sum(r["detected"] for r in got)}
+    out["speedup"] = out["workers1"]["wall_s"] / out["workers2"]["wall_s"]
+    return out
+
+
+def mini_human_frames(limit: int) -> np.ndarray | None:
+    from gala_exp.lerobot import open_dataset
+
+    root = REPO / "data" / "mini" / "human"
+    if not (root / "meta" / "info.json").is_file():
+        return None
+    ds = open_dataset(root)
+    key = ds.video_keys[0]
+    frames, ep = [], 0
+    while sum(len(f) for f in frames) < limit and ep < ds.num_episodes:
+        n = ds.episode(ep).length
+        frames.append(ds.get_video_frames(ep, np.arange(n), key))
+        ep += 1
+    return np.concatenate(frames)[:limit]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true")
+    args = parser.parse_args()
+    from gala_exp.hands.landmarks import MediaPipeHands
+
+    episodes, frames, size = (2, 20, (120, 214)) if args.quick else (8, 60, (240, 426))
+    res: dict = {"cpus": os.cpu_count(), "loadavg_before": os.getloadavg()[0], "quick": args.quick}
+    with tempfile.TemporaryDirectory(prefix="bench_prepare_") as tmp:
+        tmp = Path(tmp)
+        res["converters"] = converters(tmp, episodes, frames, size)
+        video = mini_human_frames(96 if args.quick else 384)
+        if video is None:
+            res["reconstruction"] = "skipped: no data/mini/human (python run.py experiment=make_mini)"
+        elif not MediaPipeHands().available():
+            res["reconstruction"] = "skipped: no .venv-hands (bash scripts/env.sh)"
+        else:
+            res["reconstruction"] = reconstruction(tmp, video, 16 if args.quick else 32)
+    res["loadavg_after"] = os.getloadavg()[0]
+    print(f"load {res['loadavg_before']:.2f} -> {res['loadavg_after']:.2f} on {res['cpus']} CPUs")
+    print("| what | 1 worker | 2 workers | speedup |\n|---|---|---|---|")
+    for name, row in res["converters"].items():
+        print(f"| {name} converter, {episodes} x {frames} frames at {size[1]}x{size[0]} | "
+              f"{row['workers1']['convert_wall_s']:.1f} s ({row['workers1']['frames_per_s']:.1f} frames/s) | "
+              f"{row['workers2']['convert_wall_s']:.1f} s ({row['workers2']['frames_per_s']:.1f} frames/s) | "
+              f"{row['speedup']:.2f}x |")
+    r = res["reconstruction"]
+    if isinstance(r, dict):
+        print(f"| MediaPipe landmarker, {r['frames']} frames {r['frame_size'][1]}x{r['frame_size'][0]} "
+              f"(mini human video), chunks of {r['chunk']} | {r['workers1']['wall_s']:.1f} s "
+              f"({r['workers1']['frames_per_s']:.1f} frames/s) | {r['workers2']['wall_s']:.1f} s "
+              f"({r['workers2']['frames_per_s']:.1f} frames/s) | {r['speedup']:.2f}x |")
+    else:
+        print(f"reconstruction {r}")
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    RESULTS.write_text(json.dumps(res, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,142 @@
+"""The human converters' video route (gala_exp.prepare.video_hands): HOI4D and EgoDex converted with a
+reconstructor run on their decoded frames instead of their annotations — a stand-in whose answer is a closed form
+of the intrinsics it receives, so the stored hands show that it ran on every episode's frames with the release's
+1080p intrinsics scaled to the stored size; the release's annotation becomes the episode's check (their keypoint
+distance, recomputed here from the fixture's truth)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gala_exp.hands.mano import ManoModel
+from gala_exp.lerobot.hands import HandSidecar
+from gala_exp.prepare.egodex import EgoDex
+from gala_exp.prepare.hoi4d import HOI4D
+from gala_exp.prepare.pipeline import prepare
+from gala_exp.prepare.units import unit_digest
+from gala_exp.prepare.video_hands import VideoHands, scaled_intrinsics
+from gala_exp.synth.releases import write_egodex_release, write_hoi4d_release, write_mano_model
+from gala_testing import StandInReconstructor
+
+STAND_IN = {"_target_": "gala_testing.StandInReconstructor", "depth": 0.5, "vertices": 5}
+FRAMES = 6
+
+
+def _by_hand(K, size):
+    """1920 x 1080 intrinsics for frames of `size` (height, width), written out."""
+    h, w = size
+    sx, sy = w / 1920, h / 1080
+    return np.array([[K[0, 0] * sx, 0, (K[0, 2] + 0.5) * sx - 0.5], [0, K[1, 1] * sy, (K[1, 2] + 0.5) * sy - 0.5],
+                     [0, 0, 1]])
+
+
+@pytest.fixture(scope="module")
+def mano_dir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("mano")
+    write_mano_model(d / "MANO_RIGHT.pkl", side="right", seed=1)
+    write_mano_model(d / "MANO_LEFT.pkl", side="left", seed=2)
+    return d
+
+
+@pytest.mark.parametrize("kind", ["hoi4d", "egodex"])
+def test_the_video_route_stores_the_reconstructors_hands_and_checks_them_against_the_annotation(kind, tmp_path,
+                                                                                                mano_dir):
+    root = tmp_path / "release"
+    if kind == "hoi4d":
+        size = (48, 64)
+        models = [ManoModel.load(mano_dir / f"MANO_{s}.pkl") for s in ("RIGHT", "LEFT")]
+        truth = write_hoi4d_release(root, *models, sequences=2, frames=FRAMES, seed=4)
+        conv = HOI4D(mano_dir, image_size=size, hands="video", reconstructor=STAND_IN)
+        K = {rel: t["intrinsics"] for rel, t in truth.items()}
+        ann_valid = {rel: t["valid"] for rel, t in truth.items()}
+    else:
+        size = (54, 96)
+        truth = write_egodex_release(root, episodes=2, frames=FRAMES, image_size=size, seed=3,
+                                     low_confidence_frames=2)
+        conv = EgoDex(image_size=size, hands="video", reconstructor=STAND_IN)
+        K = {rel: np.array([[736.6, 0.0, 960.0], [0.0, 736.6, 540.0], [0.0, 0.0, 1.0]]) for rel in truth}
+        ann_valid = {}
+        for rel, t in truth.items():  # the left hand untracked (confidence 0.05) in the last two frames
+            v = t["valid"].copy()
+            v[-2:, 0] = False
+            ann_valid[rel] = v
+    m = prepare(conv, root, tmp_path / "ds", tmp_path / "work", engine="local", progress=False)
+    assert (m["units"], m["ok"], m["errors"]) == (2, 2, [])
+    hands = HandSidecar(tmp_path / "ds")
+    assert (hands.topology, hands.num_vertices) == ("stand_in", 5)
+    for ep, rel in enumerate(sorted(truth)):
+        got = hands.episode(ep)
+        want = StandInReconstructor.keypoints(_by_hand(K[rel], size), size[1], size[0], FRAMES)
+        assert got["valid"][:, 1].all() and got["valid"][::2, 0].all() and not got["valid"][1::2, 0].any()
+        v = got["valid"]
+        np.testing.assert_allclose(got["keypoints"][v], want[v], atol=1e-5)
+        np.testing.assert_allclose(got["vertices"][v], want[v][:, :5], atol=2e-3)  # float16 offsets
+        checks = next(e["checks"] for e in m["episodes"] if e["unit"] == rel)
+        both = v & ann_valid[rel]
+        d = np.linalg.norm(want[both] - truth[rel]["keypoints"][both], axis=-1) * 1000
+        assert checks["both_hands"] == int(both.sum()) and checks["video_hands"] == int(v.sum())
+        assert checks["video_vs_annotation_mm_median"] == pytest.approx(np.median(d), rel=1e-4)
+
+
+def test_the_route_is_part_of_the_digest_and_checked(tmp_path):
+    from gala_exp.prepare.units import Unit
+
+    unit = Unit(id="a", root=str(tmp_path), files=(), task="t", meta={})
+    digests = {unit_digest(unit, "egodex", EgoDex(**kw).settings()) for kw in
+               ({}, {"hands": "video", "reconstructor": STAND_IN},
+                {"hands": "video", "reconstructor": {**STAND_IN, "depth": 0.6}},
+                {"hands": "video", "reconstructor": STAND_IN, "intrinsics_size": (1280, 720)})}
+    assert len(digests) == 4
+    # the annotation route ignores a reconstructor config it does not use
+    assert EgoDex(reconstructor=STAND_IN).settings() == EgoDex().settings()
+    assert VideoHands("video").config == {"_target_": "gala_exp.hands.landmarks.LandmarkReconstructor",
+                                          "route": "lift"}  # the embedded default
+    with pytest.raises(ValueError, match="needs a reconstructor config with a _target_"):
+        VideoHands("video", {"route": "lift"})
+    with pytest.raises(ValueError, match="hands must be one of"):
+        VideoHands("mediapipe")
+    with pytest.raises(ValueError, match="positive"):
+        VideoHands("annotations", intrinsics_size=(0, 10))
+
+
+def test_scaled_intrinsics_keep_every_pixels_ray():
+    """A release pixel's centre and the same point in the resized frame (its centre's coordinate scaled) see the
+    same ray."""
+    rng = np.random.default_rng(0)
+    K = np.array([[1000.0, 0, 955.3], [0, 1010.0, 541.2], [0, 0, 1]])
+    Ks = scaled_intrinsics(K, (1920, 1080), (426, 240))
+    u, v = rng.uniform(0, 1920, 50), rng.uniform(0, 1080, 50)
+    us, vs = (u + 0.5) * 426 / 1920 - 0.5, (v + 0.5) * 240 / 1080 - 0.5
+    ray = np.c_[u, v, np.ones(50)] @ np.linalg.inv(K).T
+    ray_s = np.c_[us, vs, np.ones(50)] @ np.linalg.inv(Ks).T
+    np.testing.assert_allclose(ray, ray_s, atol=1e-9)
+
+
+def test_experiment_prepare_runs_the_video_route_from_its_config(tmp_path):
+    """The real command's config: source=egodex with hands=video and a reconstructor given on the command line,
+    through the task (converter instantiated by Hydra, the reconstructor left as a config for the workers)."""
+    import pickle
+
+    from gala_exp.tasks import prepare as prepare_task
+    from gala_testing import compose_config
+
+    root = tmp_path / "release"
+    write_egodex_release(root, episodes=1, frames=FRAMES, image_size=(54, 96), seed=5)
+    cfg = compose_config(["experiment=prepare", "source=egodex", f"source.release={root}",
+                          f"source.output={tmp_path / 'ds'}", f"source.work={tmp_path / 'work'}",
+                          "source.converter.image_size=[54,96]", "source.converter.hands=video",
+                          "source.converter.reconstructor={_target_: gala_testing.StandInReconstructor, depth: 0.4}"],
+                         tmp_path=tmp_path)
+    assert cfg.source.converter.reconstructor._target_ == "gala_testing.StandInReconstructor"
+    import hydra
+
+    conv = hydra.utils.instantiate(cfg.source.converter)
+    assert conv.route.config == {"_target_": "gala_testing.StandInReconstructor", "depth": 0.4}
+    assert pickle.loads(pickle.dumps(conv)).route._built is None  # workers build their own
+    totals = prepare_task.prepare_task(cfg, engine="local", progress=False)
+    assert (totals["ok"], totals["errors"]) == (1, 0)
+    got = HandSidecar(tmp_path / "ds").episode(0)
+    want = StandInReconstructor.keypoints(_by_hand(np.array([[736.6, 0, 960], [0, 736.6, 540], [0, 0, 1]]),
+                                                   (54, 96)), 96, 54, FRAMES, depth=0.4)
+    np.testing.assert_allclose(got["keypoints"][got["valid"]], want[got["valid"]], atol=1e-5)
