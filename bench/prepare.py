@@ -4,9 +4,11 @@
     python bench/prepare.py --quick         # smaller fixtures (a smoke run)
 
 1. converters (``gala_exp.prepare.pipeline.prepare``, engine="ray"): an EgoDex fixture (decode, the ARKit joints
-   fitted with the hand model, encode) and a HOI4D fixture (decode, MANO posed from the pickles, encode), written by
-   ``gala_exp.synth.releases`` at the stored size, converted with ``workers=1`` and ``workers=2`` into fresh
-   folders; the manifest's conversion wall time (Ray's start-up excluded) and frames/s.
+   fitted with the hand model, encode), a HOI4D fixture (decode, MANO posed from the pickles, encode), both written
+   by ``gala_exp.synth.releases`` at the stored size (a real release decodes 1080p: more per frame), and a
+   RoboCasa-GR1 LeRobot v2.0 dataset (the port: parquet rewritten, mp4s copied), converted with ``workers=1`` and
+   ``workers=2`` into fresh folders; the manifest's conversion wall time (Ray's start-up excluded), frames/s, and
+   the stored bytes per frame (videos, hand sidecar, tables, meta).
 2. the reconstruction: ``gala_exp.hands.landmarks.MediaPipeHands`` (the embedded default of the video route) as a
    Ray Data actor pool of 1 and 2 actors over chunks of a video with hands in it — the mini corpus's human video
    (``data/mini/human``, made by ``python run.py experiment=make_mini``) — frames/s and per core.
@@ -43,8 +45,16 @@ def converters(tmp: Path, episodes: int, frames: int, size: tuple[int, int]) -> 
     write_egodex_release(tmp / "egodex", episodes=episodes, frames=frames, image_size=size, seed=0)
     write_hoi4d_release(tmp / "hoi4d", *[ManoModel.load(mano / f"MANO_{s}.pkl") for s in ("RIGHT", "LEFT")],
                         sequences=episodes, frames=frames, image_size=size, seed=0)
+    from gala_exp.prepare.lerobot_port import LeRobotPort
+    from gala_exp.synth.sample_datasets import make_gr1_v20
+
+    make_gr1_v20(tmp / "robocasa_gr1" / "gr1_unified.PnPCupToDrawerClose", episodes=episodes, length=frames,
+                 image_hw=(256, 256))
+    gr1 = {"versions": ["v2.0", "v2.1"], "fps": 20, "state_dim": 44, "action_dim": 44}
     out = {}
-    for name, make in (("egodex", lambda: EgoDex(image_size=size)), ("hoi4d", lambda: HOI4D(mano, image_size=size))):
+    for name, make in (("egodex", lambda: EgoDex(image_size=size)), ("hoi4d", lambda: HOI4D(mano, image_size=size)),
+                       ("robocasa_gr1", lambda: LeRobotPort("robocasa_gr1", cameras=["observation.images.ego_view"],
+                                                            expect=gr1))):
         row = {}
         for workers in (1, 2):
             dest = tmp / f"{name}_w{workers}"
@@ -54,6 +64,10 @@ def converters(tmp: Path, episodes: int, frames: int, size: tuple[int, int]) -> 
                 raise RuntimeError(f"{name}: {m['ok']}/{episodes} episodes converted: {m['errors'][:2]}")
             row[f"workers{workers}"] = {"convert_wall_s": m["convert_wall_s"], "frames": m["frames"],
                                         "frames_per_s": m["convert_frames_per_s"]}
+            if workers == 1:  # what the dataset stores per frame: its videos, its hand sidecar, the rest
+                sizes = {part: sum(f.stat().st_size for f in (dest / "ds" / part).rglob("*") if f.is_file())
+                         for part in ("videos", "hands", "data", "meta")}
+                row["bytes_per_frame"] = {k: v / m["frames"] for k, v in sizes.items()}
         row["speedup"] = row["workers1"]["convert_wall_s"] / row["workers2"]["convert_wall_s"]
         out[name] = row
     return out
@@ -143,10 +157,12 @@ def main() -> None:
     print(f"load {res['loadavg_before']:.2f} -> {res['loadavg_after']:.2f} on {res['cpus']} CPUs")
     print("| what | 1 worker | 2 workers | speedup |\n|---|---|---|---|")
     for name, row in res["converters"].items():
-        print(f"| {name} converter, {episodes} x {frames} frames at {size[1]}x{size[0]} | "
+        print(f"| {name} converter, {episodes} x {frames} frames | "
               f"{row['workers1']['convert_wall_s']:.1f} s ({row['workers1']['frames_per_s']:.1f} frames/s) | "
               f"{row['workers2']['convert_wall_s']:.1f} s ({row['workers2']['frames_per_s']:.1f} frames/s) | "
               f"{row['speedup']:.2f}x |")
+    for name, row in res["converters"].items():
+        print(f"{name}: bytes per frame " + ", ".join(f"{k} {v:,.0f}" for k, v in row["bytes_per_frame"].items()))
     r = res["reconstruction"]
     if isinstance(r, dict):
         print(f"| MediaPipe landmarker, {r['frames']} frames {r['frame_size'][1]}x{r['frame_size'][0]} "
