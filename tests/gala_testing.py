@@ -114,3 +114,48 @@ class StandInReconstructor:
         kp = np.where(valid[..., None, None], kp, 0.0)
         return {"keypoints": kp, "vertices": kp[:, :, :self.vertices].astype(np.float32), "valid": valid,
                 "faces": self.faces()}
+
+
+#: a frame of the mini corpus's human source (episode 21, frame 42): both hands' 20 joints and wrist poses
+#: (position, quaternion w x y z), world frame — what its renderer drew (MediaPipe finds both hands in it, also
+#: under +-3 of pixel noise)
+POSE_Q = [[-0.0927, -0.0802, 0.0802, 0.0888, 0.0458, 0.2898, 0.5898, 0.3922, 0.0458, -0.2084,
+           0.0916, 0.0089, 0.0458, -0.0802, 0.2198, 0.1076, 0.0458, -0.0472, 0.2528, 0.1329],
+          [-0.4726, -0.3, -0.2745, -0.3672, 0.0482, -0.35, -0.05, -0.1, 0.0482, -0.35,
+           -0.05, -0.1, 0.0482, -0.35, -0.05, -0.1, 0.0482, -0.2462, 0.0538, -0.0201]]
+POSE_WRIST = [[0.30838, 0.08056, 0.86341, -0.68441, -0.00183, -0.01418, 0.72896],
+              [0.32349, -0.09477, 0.90151, -0.63766, -0.00025, 0.12026, 0.76087]]
+
+
+def render_two_hands(shifts_m=(0.0,), size: int = 128):
+    """The mini corpus's renderer drawing both procedural hands at POSE_Q / POSE_WRIST, each frame with both wrists
+    moved by one of ``shifts_m`` (metres, along the world x axis). Returns frames (T, H, W, 3) uint8, the true
+    keypoints (T, 2, 21, 3) in the OpenCV camera frame, their pixels (T, 2, 21, 2), and K."""
+    import numpy as np
+
+    from gala_exp.batch import SIDES
+    from gala_exp.embodiments.procedural_hand import ProceduralHand
+    from gala_exp.synth.mini.scenes import HUMAN_CAMERAS, human_scene
+
+    frames, cam_kps, pix = [], [], []
+    with human_scene((size, size)) as scene:
+        key = HUMAN_CAMERAS[0]
+        for shift in shifts_m:
+            kps = []
+            for h, side in enumerate(SIDES):
+                hand = ProceduralHand(side)
+                q, pose = np.asarray(POSE_Q[h]), np.asarray(POSE_WRIST[h], float).copy()
+                pose[0] += shift
+                hand.set_qpos(scene.model, scene.data, q, pose[:3], pose[3:], name_prefix=f"{side}_")
+                w, x, y, z = pose[3:] / np.linalg.norm(pose[3:])
+                R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                              [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                              [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+                kps.append(hand.keypoints(q, (pose[:3], R)))
+            scene.forward()
+            frames.append(scene.render(key))
+            ext = scene.extrinsics(key)
+            cam_kps.append(np.stack([k @ ext[:3, :3].T + ext[:3, 3] for k in kps]))
+            pix.append(np.stack([scene.project(key, k)[0] for k in kps]))
+        K = scene.intrinsics(key)
+    return np.stack(frames), np.stack(cam_kps), np.stack(pix), K

@@ -14,6 +14,7 @@ from gala_exp.embodiments.procedural_hand import ProceduralHand
 from gala_exp.hands.fit import fit_hand
 from gala_exp.hands.landmarks import Landmarks, MediaPipeHands, hands_python, lift_to_camera, reconstruct
 from gala_exp.hands.mano import rodrigues
+from gala_testing import render_two_hands
 
 K = np.array([[131.2, 0.0, 64.0], [0.0, 131.2, 64.0], [0.0, 0.0, 1.0]])
 
@@ -129,42 +130,14 @@ np.savez(sys.argv[3], image=image, world=np.zeros((T, 2, 21, 3), np.float32), sc
         MediaPipeHands(exe)(frames.astype(np.float32))
 
 
-#: a frame of the mini corpus's human source (episode 21, frame 42): both hands' 20 joints and wrist poses
-#: (position, quaternion w x y z), world frame — what its renderer drew (MediaPipe finds both hands in it, also
-#: under +-3 of pixel noise)
-POSE_Q = [[-0.0927, -0.0802, 0.0802, 0.0888, 0.0458, 0.2898, 0.5898, 0.3922, 0.0458, -0.2084,
-           0.0916, 0.0089, 0.0458, -0.0802, 0.2198, 0.1076, 0.0458, -0.0472, 0.2528, 0.1329],
-          [-0.4726, -0.3, -0.2745, -0.3672, 0.0482, -0.35, -0.05, -0.1, 0.0482, -0.35,
-           -0.05, -0.1, 0.0482, -0.35, -0.05, -0.1, 0.0482, -0.2462, 0.0538, -0.0201]]
-POSE_WRIST = [[0.30838, 0.08056, 0.86341, -0.68441, -0.00183, -0.01418, 0.72896],
-              [0.32349, -0.09477, 0.90151, -0.63766, -0.00025, 0.12026, 0.76087]]
-
-
 @pytest.mark.skipif(not hands_python().is_file(), reason="no .venv-hands (scripts/env.sh makes it)")
 def test_mediapipe_finds_rendered_hands_where_they_are():
     """MediaPipe's landmarker on the mini corpus's renderer: both hands of a recorded frame found, each in its own
     slot, the finger landmarks within a few pixels of the hands' projected keypoints (the measured median is
     ~1 px; the thumb's convention differs and is left out)."""
-    from gala_exp.batch import SIDES
-    from gala_exp.synth.mini.scenes import HUMAN_CAMERAS, human_scene
-
-    with human_scene((128, 128)) as scene:
-        key = HUMAN_CAMERAS[0]
-        kps = []
-        for h, side in enumerate(SIDES):
-            hand = ProceduralHand(side)
-            q, pose = np.asarray(POSE_Q[h]), np.asarray(POSE_WRIST[h])
-            hand.set_qpos(scene.model, scene.data, q, pose[:3], pose[3:], name_prefix=f"{side}_")
-            w, x, y, z = pose[3:] / np.linalg.norm(pose[3:])
-            R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                          [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                          [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-            kps.append(hand.keypoints(q, (pose[:3], R)))
-        scene.forward()
-        frame = scene.render(key)
-        uv = [scene.project(key, k)[0] for k in kps]
-    lm = MediaPipeHands()(frame[None])
+    frames, _, uv, _ = render_two_hands()
+    lm = MediaPipeHands()(frames[:1])
     assert lm.detected[0].all()
     for h in range(2):
-        err = np.linalg.norm(lm.image[0, h, 5:, :2] - uv[h][5:], axis=-1)
+        err = np.linalg.norm(lm.image[0, h, 5:, :2] - uv[0, h, 5:], axis=-1)
         assert np.median(err) < 4.0, (h, err)

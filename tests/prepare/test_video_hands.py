@@ -140,3 +140,32 @@ def test_experiment_prepare_runs_the_video_route_from_its_config(tmp_path):
     want = StandInReconstructor.keypoints(_by_hand(np.array([[736.6, 0, 960], [0, 736.6, 540], [0, 0, 1]]),
                                                    (54, 96)), 96, 54, FRAMES, depth=0.4)
     np.testing.assert_allclose(got["keypoints"][got["valid"]], want[got["valid"]], atol=1e-5)
+
+
+@pytest.mark.skipif(not __import__("gala_exp.hands.landmarks", fromlist=["x"]).hands_python().is_file(),
+                    reason="no .venv-hands (scripts/env.sh makes it)")
+def test_the_embedded_default_reconstructs_rendered_hands_through_the_converter(tmp_path):
+    """The whole default route, nothing stood in: an EgoDex episode made of the mini corpus renderer's frames of both
+    hands (their true joints as the annotation), converted with hands=video — MediaPipe's landmarker in its own
+    environment, lifted and fitted with the procedural hand — finds both hands in every frame, and the manifest's
+    comparison with the annotation lands within what results §6 measured for this route on the mini corpus (a
+    65 mm median keypoint error, mostly depth): under 150 mm; the image projection of the stored keypoints within
+    a few pixels of the truth's (the lift puts them on MediaPipe's image landmarks)."""
+    from gala_exp.synth.releases import write_egodex_from_video
+    from gala_testing import render_two_hands
+
+    frames, kps, pix, K = render_two_hands(shifts_m=(0.0, 0.004, -0.004))
+    H, W = frames.shape[1:3]
+    write_egodex_from_video(tmp_path / "release", frames, kps, np.ones((3, 2), bool), K, fps=30.0)
+    conv = EgoDex(image_size=(H, W), hands="video", intrinsics_size=(W, H))
+    m = prepare(conv, tmp_path / "release", tmp_path / "ds", tmp_path / "work", engine="local", progress=False)
+    assert (m["ok"], m["errors"]) == (1, [])
+    checks = m["episodes"][0]["checks"]
+    assert checks["video_hands"] == 6 and checks["both_hands"] == 6
+    assert checks["video_vs_annotation_mm_median"] < 150.0
+    got = HandSidecar(tmp_path / "ds")
+    assert got.topology == "procedural_hand"
+    stored = got.episode(0)["keypoints"]
+    uvw = stored @ K.T
+    err = np.linalg.norm(uvw[..., :2] / uvw[..., 2:] - pix, axis=-1)[..., 5:]  # fingers (the thumb's convention
+    assert np.median(err) < 6.0, np.median(err)                              # differs, results §6)

@@ -26,7 +26,8 @@ from gala_exp.geometry.hand import MANO_TIP_VERTEX_IDS
 from gala_exp.hands.mano import MANO_PARENTS
 from gala_exp.lerobot.video import encode_video
 
-__all__ = ["ARKIT_HAND_JOINTS", "EGODEX_FPS", "HOI4D_FPS", "hoi4d_sequence_path", "write_egodex_release",
+__all__ = ["ARKIT_HAND_JOINTS", "EGODEX_FPS", "HOI4D_FPS", "hoi4d_sequence_path", "write_egodex_from_video",
+           "write_egodex_release",
            "write_hoi4d_release", "write_mano_model"]
 
 HOI4D_FPS = 15.0
@@ -210,6 +211,55 @@ def _openpose_from_arkit_positions(kp: np.ndarray) -> dict[str, np.ndarray]:
     return out
 
 
+def _write_egodex_episode(ep_dir: Path, e: int, *, cam, joints, conf, k, task: str, video, fps: float, rng) -> None:
+    """One EgoDex episode: <e>.hdf5 (camera intrinsic and transforms, the upper body's and the hands' joint
+    transforms with their confidences, the task as ``llm_description``) beside <e>.mp4."""
+    import h5py
+
+    ep_dir.mkdir(parents=True, exist_ok=True)
+    frames = len(cam)
+    with h5py.File(ep_dir / f"{e}.hdf5", "w") as f:
+        f.attrs["llm_description"] = task
+        f.attrs["llm_type"] = "reversible"
+        f.create_dataset("camera/intrinsic", data=np.asarray(k, np.float32))
+        f.create_dataset("transforms/camera", data=np.asarray(cam, np.float32))
+        for body in ("hip", "spine7", "neck1", "leftForearm", "rightForearm"):
+            tf = np.tile(np.eye(4, dtype=np.float32), (frames, 1, 1))
+            tf[:, :3, 3] = cam[:, :3, 3] + rng.normal(0, 0.3, 3)
+            f.create_dataset(f"transforms/{body}", data=tf)
+            f.create_dataset(f"confidences/{body}", data=np.ones(frames, dtype=np.float32))
+        for name, p in joints.items():
+            tf = np.tile(np.eye(4, dtype=np.float32), (frames, 1, 1))
+            tf[:, :3, 3] = p
+            f.create_dataset(f"transforms/{name}", data=tf)
+            f.create_dataset(f"confidences/{name}", data=np.asarray(conf[name], np.float32))
+    encode_video(ep_dir / f"{e}.mp4", video, fps)
+
+
+def write_egodex_from_video(root: str | Path, frames: np.ndarray, keypoints: np.ndarray, valid: np.ndarray,
+                            k: np.ndarray, *, fps: float, rel: str = "part1/rendered_hands/0",
+                            task: str = "rendered hands", seed: int = 0) -> Path:
+    """An EgoDex episode made from a video with hands in it and their true keypoints: ``frames`` (T, H, W, 3),
+    ``keypoints`` (T, 2, 21, 3) in the OpenCV camera frame (slot 0 left), ``valid`` (T, 2), intrinsics ``k`` of
+    these frames; the head camera fixed at ARKit's origin, a hand's joints at confidence 0.95 where valid and
+    0.05 (untracked) elsewhere. Feeds the video route's converter a video whose hands its annotation knows
+    (`gala_exp.prepare.video_hands`). Returns the episode's HDF5 path."""
+    frames, keypoints, valid = np.asarray(frames), np.asarray(keypoints, float), np.asarray(valid, bool)
+    T = len(frames)
+    if keypoints.shape != (T, 2, 21, 3) or valid.shape != (T, 2):
+        raise ValueError(f"keypoints must be ({T}, 2, 21, 3) and valid ({T}, 2), got {keypoints.shape}, {valid.shape}")
+    joints, conf = {}, {}
+    for h, prefix in enumerate(("left", "right")):
+        for name, p in _openpose_from_arkit_positions(keypoints[:, h] @ _ARKIT_CV).items():
+            joints[prefix + name] = p
+            conf[prefix + name] = np.where(valid[:, h], 0.95, 0.05)
+    root = Path(root)
+    ep_dir, e = root / Path(rel).parent, int(Path(rel).name)
+    _write_egodex_episode(ep_dir, e, cam=np.tile(np.eye(4), (T, 1, 1)), joints=joints, conf=conf, k=k, task=task,
+                          video=frames, fps=fps, rng=np.random.default_rng(seed))
+    return ep_dir / f"{e}.hdf5"
+
+
 def write_egodex_release(root: str | Path, *, episodes: int = 2, frames: int = 12,
                          image_size: tuple[int, int] = (54, 96), seed: int = 0, part: str = "part1",
                          low_confidence_frames: int = 3) -> dict:
@@ -218,8 +268,6 @@ def write_egodex_release(root: str | Path, *, episodes: int = 2, frames: int = 1
     moving head camera; the left hand's joints have confidence 0.05 in the last `low_confidence_frames` frames of
     each episode (ARKit's "not tracked"). Returns the truth per episode (relative path without suffix): keypoints
     (T, 2, 21, 3) and vertices (T, 2, 801, 3) in the OpenCV camera frame, valid (T, 2), q (T, 2, 20), the task."""
-    import h5py
-
     from gala_exp.embodiments.procedural_hand import ProceduralHand
 
     root = Path(root)
@@ -259,29 +307,14 @@ def write_egodex_release(root: str | Path, *, episodes: int = 2, frames: int = 1
             for name, p in _openpose_from_arkit_positions(world).items():
                 joints_world[prefix + name] = p
         out["valid"][frames - low_confidence_frames:, 0] = False
-        ep_dir = root / part / task
-        ep_dir.mkdir(parents=True, exist_ok=True)
-        with h5py.File(ep_dir / f"{e}.hdf5", "w") as f:
-            f.attrs["llm_description"] = out["task"]
-            f.attrs["llm_type"] = "reversible"
-            f.create_dataset("camera/intrinsic", data=k.astype(np.float32))
-            f.create_dataset("transforms/camera", data=cam.astype(np.float32))
-            for body in ("hip", "spine7", "neck1", "leftForearm", "rightForearm"):
-                tf = np.tile(np.eye(4, dtype=np.float32), (frames, 1, 1))
-                tf[:, :3, 3] = cam[:, :3, 3] + rng.normal(0, 0.3, 3)
-                f.create_dataset(f"transforms/{body}", data=tf)
-                f.create_dataset(f"confidences/{body}", data=np.ones(frames, dtype=np.float32))
-            for name, p in joints_world.items():
-                tf = np.tile(np.eye(4, dtype=np.float32), (frames, 1, 1))
-                tf[:, :3, 3] = p
-                f.create_dataset(f"transforms/{name}", data=tf)
-                conf = np.full(frames, 0.95, dtype=np.float32)
-                if name.startswith("left"):
-                    conf[frames - low_confidence_frames:] = 0.05
-                f.create_dataset(f"confidences/{name}", data=conf)
+        conf = {name: np.full(frames, 0.95, dtype=np.float32) for name in joints_world}
+        for name in conf:
+            if name.startswith("left"):
+                conf[name][frames - low_confidence_frames:] = 0.05
         video = np.zeros((frames, h, w, 3), dtype=np.uint8)
         video[:] = rng.integers(40, 200, 3, dtype=np.uint8)
         video[:, : h // 2, :, 1] += (np.arange(frames) * 4).astype(np.uint8)[:, None, None]
-        encode_video(ep_dir / f"{e}.mp4", video, EGODEX_FPS)
+        _write_egodex_episode(root / part / task, e, cam=cam, joints=joints_world, conf=conf, k=k, task=out["task"],
+                              video=video, fps=EGODEX_FPS, rng=rng)
         truth[rel] = out
     return truth
