@@ -9,7 +9,8 @@
    RoboCasa-GR1 LeRobot v2.0 dataset (the port: parquet rewritten, mp4s copied), converted with ``workers=1`` and
    ``workers=2`` into fresh folders; the manifest's conversion wall time (Ray's start-up excluded), frames/s, and
    the stored bytes per frame (videos, hand sidecar, tables, meta).
-2. the reconstruction: ``gala_exp.hands.landmarks.MediaPipeHands`` (the embedded default of the video route) as a
+2. a real release's decode: 1920 x 1080 h264 decoded and resized to the stored size, one thread.
+3. the reconstruction: ``gala_exp.hands.landmarks.MediaPipeHands`` (the embedded default of the video route) as a
    Ray Data actor pool of 1 and 2 actors over chunks of a video with hands in it — the mini corpus's human video
    (``data/mini/human``, made by ``python run.py experiment=make_mini``) — frames/s and per core.
 
@@ -135,6 +136,27 @@ def mini_human_frames(limit: int) -> np.ndarray | None:
     return np.concatenate(frames)[:limit]
 
 
+def decode_1080p(tmp: Path, frames: int, size: tuple[int, int]) -> dict:
+    """A real release's first cost: decoding its 1920 x 1080 h264 video and resizing to the stored size, one thread
+    (the fixtures above are written at the stored size). The clip: a moving pattern with a little noise."""
+    from gala_exp.contracts.rollout import one_thread_per_worker
+    from gala_exp.lerobot.video import encode_video, iter_frames
+
+    one_thread_per_worker()
+    rng = np.random.default_rng(0)
+    y, x = np.mgrid[0:1080, 0:1920]
+    clip = np.empty((frames, 1080, 1920, 3), np.uint8)
+    for t in range(frames):
+        base = ((x + 8 * t) // 40 + (y + 3 * t) // 40) % 2 * 120 + 60
+        clip[t] = np.clip(base[..., None] + rng.normal(0, 6, (1080, 1920, 1)), 0, 255).astype(np.uint8)
+    path = tmp / "clip1080.mp4"
+    encode_video(path, clip, 30.0)
+    t0 = time.perf_counter()
+    n = sum(1 for _ in iter_frames(path, size))
+    wall = time.perf_counter() - t0
+    return {"frames": n, "wall_s": wall, "frames_per_s": n / wall, "mp4_bytes_per_frame": path.stat().st_size / n}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true")
@@ -146,6 +168,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="bench_prepare_") as tmp:
         tmp = Path(tmp)
         res["converters"] = converters(tmp, episodes, frames, size)
+        res["decode_1080p"] = decode_1080p(tmp, 30 if args.quick else 90, size)
         video = mini_human_frames(96 if args.quick else 384)
         if video is None:
             res["reconstruction"] = "skipped: no data/mini/human (python run.py experiment=make_mini)"
@@ -163,6 +186,9 @@ def main() -> None:
               f"{row['speedup']:.2f}x |")
     for name, row in res["converters"].items():
         print(f"{name}: bytes per frame " + ", ".join(f"{k} {v:,.0f}" for k, v in row["bytes_per_frame"].items()))
+    d = res["decode_1080p"]
+    print(f"decode 1920x1080 h264 -> {size[1]}x{size[0]}, one thread: {d['frames_per_s']:.1f} frames/s "
+          f"({d['mp4_bytes_per_frame']:,.0f} bytes a 1080p frame)")
     r = res["reconstruction"]
     if isinstance(r, dict):
         print(f"| MediaPipe landmarker, {r['frames']} frames {r['frame_size'][1]}x{r['frame_size'][0]} "
