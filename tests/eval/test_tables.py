@@ -225,11 +225,22 @@ def test_closed_loop_rows_pool_their_episodes_into_one_wilson_interval(tmp_path)
             OmegaConf.save(OmegaConf.create(overrides), d / ".hydra" / "overrides.yaml")
             metrics = {"success_rate_mean": k / 200, "episodes": 200, "successes": k}
             (d / "metrics.json").write_text(json.dumps({"status": "ok", "metrics": metrics, "overrides": overrides}))
+    d = s / "gala_sim_seed44"  # seed 44 measured from a finished run (fit_from), forced (rerun): the same row
+    OmegaConf.save(OmegaConf.create(["model/tokenizer=gala_sim", "seed=44", "fit_from=/runs/s44/last.ckpt",
+                                     "rerun=true"]), d / ".hydra" / "overrides.yaml")
+    rec = json.loads((d / "metrics.json").read_text())
+    (d / "metrics.json").write_text(json.dumps({**rec, "overrides": ["model/tokenizer=gala_sim", "seed=44",
+                                                                     "fit_from=/runs/s44/last.ckpt", "rerun=true"]}))
+    OmegaConf.save(OmegaConf.create({"hydra": {"sweeper": {"params": {"model/tokenizer": "gala_sim"}},
+                                               "overrides": {"task": ["seed=44", "fit_from=/runs/s44/last.ckpt"]}}}),
+                   s / "multirun.yaml")  # the last command: that job, which is there
     d = s / "metis_sim_seed42"  # an older job: its rate without the counts
     (d / ".hydra").mkdir(parents=True)
     OmegaConf.save(OmegaConf.create(["model/tokenizer=metis_sim", "seed=42"]), d / ".hydra" / "overrides.yaml")
     (d / "metrics.json").write_text(json.dumps({"status": "ok", "metrics": {"success_rate_mean": 0.3}}))
-    rows = aggregate(collect(s), metrics=["success_rate_mean"])
+    records = collect(s)
+    assert not [r for r in records if r.status == "missing"]
+    rows = aggregate(records, metrics=["success_rate_mean"])
     assert [r.label for r in rows] == ["GALA", "METIS", tables.NO_LATENT_LABEL]  # the paper's order, baseline last
     by = {r.label: r for r in rows}
     assert by["GALA"].pooled == (317, 600) and by[tables.NO_LATENT_LABEL].pooled == (97, 400)

@@ -100,6 +100,15 @@ def _key(override: str) -> str:
     return override.split("=", 1)[0]
 
 
+#: overrides that say how a job was computed, not which: a row never splits on them, and a job given one is the
+#: job the sweep launched without it (App. C's ``fit_from``: a finished run of the same recipe reused; ``rerun``)
+JOB_ONLY = ("fit_from", "rerun")
+
+
+def _job_identity(overrides: Sequence[str]) -> frozenset[str]:
+    return frozenset(o for o in overrides if _key(o) not in JOB_ONLY)
+
+
 def _read_overrides(job_dir: Path) -> list[str] | None:
     path = job_dir / ".hydra" / "overrides.yaml"
     if not path.exists():
@@ -172,9 +181,9 @@ def collect(sweep_dir: str | Path) -> list[JobRecord]:
                                  rec.get("error") if status == "failed" else None))
     expected = expected_jobs(root)
     if expected is not None:
-        seen = {frozenset(r.overrides) for r in records}
+        seen = {_job_identity(r.overrides) for r in records}
         for job in expected:
-            if frozenset(job) not in seen:
+            if _job_identity(job) not in seen:
                 records.append(JobRecord("", "missing", list(job), error="launched by the sweep, no job directory"))
     if not records:
         raise FileNotFoundError(f"no job directories (with metrics.json or .hydra/) under {root}")
@@ -197,7 +206,7 @@ def _group_key(overrides: Sequence[str], group_by: Sequence[str] | None, ignore:
     if group_by is not None:
         wanted = set(group_by)
         return tuple(sorted(o for o in overrides if _key(o) in wanted))
-    drop = set(ignore)
+    drop = set(ignore) | set(JOB_ONLY)
     return tuple(sorted(o for o in overrides if _key(o) not in drop))
 
 
