@@ -157,6 +157,59 @@ def decode_1080p(tmp: Path, frames: int, size: tuple[int, int]) -> dict:
     return {"frames": n, "wall_s": wall, "frames_per_s": n / wall, "mp4_bytes_per_frame": path.stat().st_size / n}
 
 
+#: Table VIII (frames over all retained camera streams) and how each source is prepared here
+TABLE_VIII = (("DROID", 27_044_326, "port", False), ("EgoDex", 15_649_158, "egodex", True),
+              ("HOI4D", 891_600, "hoi4d", True), ("RoboCasa-GR1", 5_820_277, "port", False),
+              ("V2R-Robot", 987_915, "port", False), ("V2R-Human", 231_727, "egodex", True))
+#: WiLoR's throughput on one A100-class GPU (frames/s), as its authors report it; not measured here
+WILOR_FPS = (15.0, 20.0)
+
+
+def cost_model(res: dict) -> str:
+    """Table VIII's preparation from the rates measured in ``res`` (this script's results): per source the CPU
+    core-hours (a 1080p decode for the video releases + the converter's own per-frame work, one core each), the
+    hand reconstruction on GPUs (WiLoR, its authors' rate) or on CPU cores (the landmark route, measured), and the
+    stored bytes; then the cluster that does it in a day."""
+    conv = res["converters"]
+    per_frame = {"port": 1 / conv["robocasa_gr1"]["workers1"]["frames_per_s"],
+                 "egodex": 1 / conv["egodex"]["workers1"]["frames_per_s"],
+                 "hoi4d": 1 / conv["hoi4d"]["workers1"]["frames_per_s"]}
+    decode = 1 / res["decode_1080p"]["frames_per_s"]
+    rec = res.get("reconstruction")
+    landmark = 1 / rec["workers1"]["frames_per_s"] if isinstance(rec, dict) else None
+    video_b = {k: conv[k]["bytes_per_frame"]["videos"] for k in ("egodex", "hoi4d")}
+    port_b = conv["robocasa_gr1"]["bytes_per_frame"]["videos"]
+    hand_b = conv["hoi4d"]["bytes_per_frame"]["hands"]  # MANO's 778 vertices, float16 offsets, 2 hands
+    lines = ["| source | frames | route | CPU core-hours | reconstruction: WiLoR GPU-hours / landmark core-hours "
+             "| stored (videos + hands) |", "|---|---|---|---|---|---|"]
+    tot = {"cpu": 0.0, "gpu": [0.0, 0.0], "lm": 0.0, "bytes": 0.0, "human": 0}
+    for name, frames, route, human in TABLE_VIII:
+        cpu = frames * (per_frame[route] + (decode if human else 0.0)) / 3600
+        stored = frames * ((video_b["hoi4d" if route == "hoi4d" else "egodex"] + hand_b) if human else port_b)
+        tot["cpu"] += cpu
+        tot["bytes"] += stored
+        recon = "-"
+        if human:
+            gpu = [frames / f / 3600 for f in WILOR_FPS[::-1]]
+            tot["gpu"] = [a + b for a, b in zip(tot["gpu"], gpu)]
+            tot["human"] += frames
+            lm = frames * landmark / 3600 if landmark else None
+            if lm:
+                tot["lm"] += lm
+            recon = f"{gpu[0]:,.0f}-{gpu[1]:,.0f} / " + (f"{lm:,.0f}" if lm else "not measured")
+        lines.append(f"| {name} | {frames:,} | {route} | {cpu:,.0f} | {recon} | {stored / 1e9:,.0f} GB |")
+    lines.append(f"| **total** | {sum(f for _, f, _, _ in TABLE_VIII):,} | | **{tot['cpu']:,.0f}** | "
+                 f"**{tot['gpu'][0]:,.0f}-{tot['gpu'][1]:,.0f}** / {tot['lm']:,.0f} | "
+                 f"**{tot['bytes'] / 1e12:,.2f} TB** |")
+    day = 24.0
+    lines.append("")
+    lines.append(f"In a day: {tot['cpu'] / day:,.0f} cores for the conversion, and for the {tot['human']:,} human "
+                 f"frames' hands {tot['gpu'][0] / day:,.1f}-{tot['gpu'][1] / day:,.1f} GPUs (WiLoR at "
+                 f"{WILOR_FPS[0]:g}-{WILOR_FPS[1]:g} frames/s each) or {tot['lm'] / day:,.0f} more cores (the "
+                 "landmark route).")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true")
@@ -197,6 +250,7 @@ def main() -> None:
               f"({r['workers2']['frames_per_s']:.1f} frames/s) | {r['speedup']:.2f}x |")
     else:
         print(f"reconstruction {r}")
+    print("\nTable VIII's preparation from these rates (docs/design.md §4c):\n" + cost_model(res))
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text(json.dumps(res, indent=2) + "\n")
 
