@@ -120,6 +120,19 @@ def reconstruction(tmp: Path, frames: np.ndarray, chunk: int) -> dict:
     return out
 
 
+def rendered_bytes_per_pixel() -> float | None:
+    """Stored h264 bytes per pixel of the mini corpus's rendered human video (textured scenes, the project's own
+    encoder settings): the fixtures' flat colours compress far better than footage; a render still better than a
+    camera's (a lower bound for Table VIII's videos)."""
+    root = REPO / "data" / "mini" / "human"
+    if not (root / "meta" / "info.json").is_file():
+        return None
+    info = json.loads((root / "meta" / "info.json").read_text())
+    pixels = sum(int(np.prod(f["shape"][:2])) for f in info["features"].values() if f.get("dtype") == "video")
+    size = sum(p.stat().st_size for p in (root / "videos").rglob("*.mp4"))
+    return size / (int(info["total_frames"]) * pixels)
+
+
 def mini_human_frames(limit: int) -> np.ndarray | None:
     from gala_exp.lerobot import open_dataset
 
@@ -161,6 +174,10 @@ def decode_1080p(tmp: Path, frames: int, size: tuple[int, int]) -> dict:
 TABLE_VIII = (("DROID", 27_044_326, "port", False), ("EgoDex", 15_649_158, "egodex", True),
               ("HOI4D", 891_600, "hoi4d", True), ("RoboCasa-GR1", 5_820_277, "port", False),
               ("V2R-Robot", 987_915, "port", False), ("V2R-Human", 231_727, "egodex", True))
+#: pixels of a stored frame: the human videos at image_size 240 x 426; DROID's ports keep 320 x 180 (copied);
+#: RoboCasa-GR1's ego_view is 256 x 256 (its meta); V2R's robot video is not public (costed at 240 x 426)
+PIXELS = {"DROID": 320 * 180, "EgoDex": 240 * 426, "HOI4D": 240 * 426, "RoboCasa-GR1": 256 * 256,
+          "V2R-Robot": 240 * 426, "V2R-Human": 240 * 426}
 #: WiLoR's throughput on one A100-class GPU (frames/s), as its authors report it; not measured here
 WILOR_FPS = (15.0, 20.0)
 
@@ -169,7 +186,8 @@ def cost_model(res: dict) -> str:
     """Table VIII's preparation from the rates measured in ``res`` (this script's results): per source the CPU
     core-hours (a 1080p decode for the video releases + the converter's own per-frame work, one core each), the
     hand reconstruction on GPUs (WiLoR, its authors' rate) or on CPU cores (the landmark route, measured), and the
-    stored bytes; then the cluster that does it in a day."""
+    stored bytes (videos at the rendered footage's bytes per pixel, a lower bound; the hand sidecar as measured);
+    then the cluster that does it in a day."""
     conv = res["converters"]
     per_frame = {"port": 1 / conv["robocasa_gr1"]["workers1"]["frames_per_s"],
                  "egodex": 1 / conv["egodex"]["workers1"]["frames_per_s"],
@@ -177,15 +195,16 @@ def cost_model(res: dict) -> str:
     decode = 1 / res["decode_1080p"]["frames_per_s"]
     rec = res.get("reconstruction")
     landmark = 1 / rec["workers1"]["frames_per_s"] if isinstance(rec, dict) else None
-    video_b = {k: conv[k]["bytes_per_frame"]["videos"] for k in ("egodex", "hoi4d")}
-    port_b = conv["robocasa_gr1"]["bytes_per_frame"]["videos"]
+    bpp = res.get("rendered_video_bytes_per_pixel")
+    if bpp is None:
+        raise ValueError("the cost model needs the rendered video's bytes per pixel (data/mini/human)")
     hand_b = conv["hoi4d"]["bytes_per_frame"]["hands"]  # MANO's 778 vertices, float16 offsets, 2 hands
     lines = ["| source | frames | route | CPU core-hours | reconstruction: WiLoR GPU-hours / landmark core-hours "
              "| stored (videos + hands) |", "|---|---|---|---|---|---|"]
     tot = {"cpu": 0.0, "gpu": [0.0, 0.0], "lm": 0.0, "bytes": 0.0, "human": 0}
     for name, frames, route, human in TABLE_VIII:
         cpu = frames * (per_frame[route] + (decode if human else 0.0)) / 3600
-        stored = frames * ((video_b["hoi4d" if route == "hoi4d" else "egodex"] + hand_b) if human else port_b)
+        stored = frames * (bpp * PIXELS[name] + (hand_b if human else 0.0))
         tot["cpu"] += cpu
         tot["bytes"] += stored
         recon = "-"
@@ -213,15 +232,18 @@ def cost_model(res: dict) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--episodes", type=int, default=16, help="per converter fixture")
+    parser.add_argument("--frames", type=int, default=120, help="per episode")
     args = parser.parse_args()
     from gala_exp.hands.landmarks import MediaPipeHands
 
-    episodes, frames, size = (2, 20, (120, 214)) if args.quick else (8, 60, (240, 426))
+    episodes, frames, size = (2, 20, (120, 214)) if args.quick else (args.episodes, args.frames, (240, 426))
     res: dict = {"cpus": os.cpu_count(), "loadavg_before": os.getloadavg()[0], "quick": args.quick}
     with tempfile.TemporaryDirectory(prefix="bench_prepare_") as tmp:
         tmp = Path(tmp)
         res["converters"] = converters(tmp, episodes, frames, size)
         res["decode_1080p"] = decode_1080p(tmp, 30 if args.quick else 90, size)
+        res["rendered_video_bytes_per_pixel"] = rendered_bytes_per_pixel()
         video = mini_human_frames(96 if args.quick else 384)
         if video is None:
             res["reconstruction"] = "skipped: no data/mini/human (python run.py experiment=make_mini)"
