@@ -232,8 +232,9 @@ def cost_model(res: dict) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true")
-    parser.add_argument("--episodes", type=int, default=16, help="per converter fixture")
-    parser.add_argument("--frames", type=int, default=120, help="per episode")
+    parser.add_argument("--episodes", type=int, default=24, help="per converter fixture")
+    parser.add_argument("--frames", type=int, default=60, help="per episode (the EgoDex fixture's hands drift "
+                        "out of view past ~100)")
     args = parser.parse_args()
     from gala_exp.hands.landmarks import MediaPipeHands
 
