@@ -19,19 +19,11 @@ from gala_exp.lerobot.hands import HandSidecar
 from gala_exp.lerobot.video import iter_frames
 from gala_exp.prepare.hoi4d import CAMERA, HOI4D
 from gala_exp.prepare.pipeline import prepare
-from gala_exp.synth.releases import write_hoi4d_release, write_mano_model
+from gala_exp.synth.releases import write_hoi4d_release
 from gala_testing import small_datamodule
 
 SIZE = (48, 64)
 FRAMES = 12
-
-
-@pytest.fixture(scope="module")
-def mano_dir(tmp_path_factory):
-    d = tmp_path_factory.mktemp("mano")
-    write_mano_model(d / "MANO_RIGHT.pkl", side="right", seed=1)
-    write_mano_model(d / "MANO_LEFT.pkl", side="left", seed=2)
-    return d
 
 
 @pytest.fixture(scope="module")

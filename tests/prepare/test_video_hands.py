@@ -16,7 +16,7 @@ from gala_exp.prepare.hoi4d import HOI4D
 from gala_exp.prepare.pipeline import prepare
 from gala_exp.prepare.units import unit_digest
 from gala_exp.prepare.video_hands import VideoHands, scaled_intrinsics
-from gala_exp.synth.releases import write_egodex_release, write_hoi4d_release, write_mano_model
+from gala_exp.synth.releases import write_egodex_release, write_hoi4d_release
 from gala_testing import StandInReconstructor
 
 STAND_IN = {"_target_": "gala_testing.StandInReconstructor", "depth": 0.5, "vertices": 5}
@@ -29,14 +29,6 @@ def _by_hand(K, size):
     sx, sy = w / 1920, h / 1080
     return np.array([[K[0, 0] * sx, 0, (K[0, 2] + 0.5) * sx - 0.5], [0, K[1, 1] * sy, (K[1, 2] + 0.5) * sy - 0.5],
                      [0, 0, 1]])
-
-
-@pytest.fixture(scope="module")
-def mano_dir(tmp_path_factory):
-    d = tmp_path_factory.mktemp("mano")
-    write_mano_model(d / "MANO_RIGHT.pkl", side="right", seed=1)
-    write_mano_model(d / "MANO_LEFT.pkl", side="left", seed=2)
-    return d
 
 
 @pytest.mark.parametrize("kind", ["hoi4d", "egodex"])
