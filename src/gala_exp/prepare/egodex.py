@@ -75,8 +75,7 @@ class EgoDex:
 
     def sidecar(self) -> dict:
         if self.route.video:
-            return {"topology": self.route.reconstructor().topology, "frame": "camera",
-                    "source": f"reconstructed from EgoDex's video ({self.route.config['_target_']})"}
+            return self.route.sidecar("EgoDex")
         return {"topology": "procedural_hand", "frame": "camera",
                 "source": "EgoDex's ARKit hand joints, the project's hand model fitted to them (gala_exp.hands.fit)"}
 

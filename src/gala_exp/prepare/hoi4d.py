@@ -79,8 +79,7 @@ class HOI4D:
 
     def sidecar(self) -> dict:
         if self.route.video:
-            return {"topology": self.route.reconstructor().topology, "frame": "camera",
-                    "source": f"reconstructed from HOI4D's video ({self.route.config['_target_']})"}
+            return self.route.sidecar("HOI4D")
         return {"topology": "mano", "frame": "camera",
                 "source": "HOI4D's MANO annotations (poseCoeff, beta, trans) posed with the user's MANO files"}
 

@@ -4,8 +4,8 @@ camera-based variants), beside their annotation routes (HOI4D's MANO pickles, Eg
 A converter built with ``hands="video"`` and a ``reconstructor`` config (a :class:`HandReconstructor`'s
 ``_target_`` and arguments: ``gala_exp.hands.landmarks.LandmarkReconstructor`` — MediaPipe + the procedural hand,
 the embedded default when none is given — or ``gala_exp.hands.mesh_regressor.WiLoR`` with the user's files) runs
-it on the frames it decoded, at the stored size, with the release's intrinsics scaled to that size from the one they refer to
-(``intrinsics_size``: EgoDex's and HOI4D's 1920 x 1080 colour cameras); the release's own annotation is
+it on the frames it decoded, at the stored size, with the release's intrinsics scaled to that size from the one
+they refer to (``intrinsics_size``: EgoDex's and HOI4D's 1920 x 1080 colour cameras); the release's own annotation is
 then a check, not the output: where both have a hand, the episode's manifest records their keypoint distance
 (``video_vs_annotation_mm_median``) and each route's hand count. The reconstructor is built once per worker (a
 Ray actor holds it; a GPU one where the engine gives it a GPU) and never pickled: the converter carries its
@@ -18,6 +18,7 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+from omegaconf import OmegaConf
 
 __all__ = ["DEFAULT_RECONSTRUCTOR", "HAND_ROUTES", "VideoHands", "scaled_intrinsics"]
 
@@ -49,7 +50,8 @@ class VideoHands:
             raise ValueError(f"hands must be one of {HAND_ROUTES}, got {route!r}")
         if reconstructor is not None and not isinstance(reconstructor, Mapping):
             raise ValueError(f"reconstructor: a config mapping with a _target_, got {type(reconstructor).__name__}")
-        config = None if reconstructor is None else _plain(reconstructor)
+        config = None if reconstructor is None else OmegaConf.to_container(OmegaConf.create(reconstructor),
+                                                                           resolve=True)
         if route == "video" and config is None:
             config = dict(DEFAULT_RECONSTRUCTOR)
         if route == "video" and not config.get("_target_"):
@@ -68,6 +70,11 @@ class VideoHands:
         """What changes the output (a unit's digest)."""
         return {"hands": self.route, "reconstructor": self.config if self.video else None,
                 "intrinsics_size": list(self.intrinsics_size) if self.video else None}
+
+    def sidecar(self, release: str) -> dict:
+        """The hand sidecar's description on the video route (the reconstructor's topology)."""
+        return {"topology": self.reconstructor().topology, "frame": "camera",
+                "source": f"reconstructed from {release}'s video ({self.config['_target_']})"}
 
     def reconstructor(self):
         """The reconstructor, built on first use in this process."""
@@ -106,11 +113,3 @@ class VideoHands:
                            "video_vs_annotation_mm_p90": float(np.percentile(d, 90))})
         return checks
 
-
-def _plain(node: Any) -> Any:
-    """A config node as plain containers (a DictConfig / ListConfig from Hydra, or already plain)."""
-    from omegaconf import OmegaConf
-
-    return OmegaConf.to_container(node, resolve=True) if OmegaConf.is_config(node) else \
-        {k: _plain(v) for k, v in node.items()} if isinstance(node, Mapping) else \
-        [_plain(v) for v in node] if isinstance(node, (list, tuple)) else node

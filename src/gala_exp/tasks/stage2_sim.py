@@ -89,7 +89,8 @@ def _trained_run(cfg: DictConfig) -> tuple[dict[str, Any], str]:
     from gala_exp.tasks.publish import finished_run
 
     _, ckpt, sha = finished_run(str(cfg.fit_from), cfg, key="fit_from", require_clean=False)
-    step = int(torch.load(ckpt, map_location="cpu", weights_only=False).get("global_step", -1))
+    # mapped, not read: only its step is wanted here (the weights are loaded where they are used)
+    step = int(torch.load(ckpt, map_location="cpu", weights_only=False, mmap=True).get("global_step", -1))
     if step != int(cfg.trainer.max_steps):
         raise ValueError(f"fit_from: {ckpt} was saved at step {step}, the recipe trains {cfg.trainer.max_steps} "
                          "steps: name the run's last checkpoint")
