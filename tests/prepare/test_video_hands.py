@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from gala_exp.hands.landmarks import hands_python
 from gala_exp.hands.mano import ManoModel
 from gala_exp.lerobot.hands import HandSidecar
 from gala_exp.prepare.egodex import EgoDex
@@ -134,8 +135,7 @@ def test_experiment_prepare_runs_the_video_route_from_its_config(tmp_path):
     np.testing.assert_allclose(got["keypoints"][got["valid"]], want[got["valid"]], atol=1e-5)
 
 
-@pytest.mark.skipif(not __import__("gala_exp.hands.landmarks", fromlist=["x"]).hands_python().is_file(),
-                    reason="no .venv-hands (scripts/env.sh makes it)")
+@pytest.mark.skipif(not hands_python().is_file(), reason="no .venv-hands (scripts/env.sh makes it)")
 def test_the_embedded_default_reconstructs_rendered_hands_through_the_converter(tmp_path):
     """The whole default route, nothing stood in: an EgoDex episode made of the mini corpus renderer's frames of both
     hands (their true joints as the annotation), converted with hands=video — MediaPipe's landmarker in its own
