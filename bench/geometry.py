@@ -4,17 +4,19 @@
     python bench/geometry.py --quick    # smoke mode, a few seconds
 
 1. human hand clouds: canonicalize + area-weighted sampling of 1,000 frames of a 778-vertex / 1538-face mesh with
-   21 keypoints, batched, vs per frame numpy canonicalisation + ``trimesh.sample.sample_surface`` (goal >= 5x).
+   21 keypoints, batched (the compiled CPU sampler), vs per frame numpy canonicalisation +
+   ``trimesh.sample.sample_surface`` (goal >= 10x on one thread), and the torch path other devices run.
 2. chamfer: forward + backward at B=64, N=M=1024, chunked ``chamfer_distance`` vs dense ``torch.cdist``; time and
    peak memory (the analytic size of the largest intermediate, and the max-RSS growth of a fresh subprocess); and
    against one ``bmm`` of (B, N, 3) x (B, 3, M), the FLOPs of its pairwise terms.
 3. robot end-effector clouds: batched ``EndEffector.point_cloud`` for 1,000 configurations vs (a) per frame FK +
    trimesh sampling of every posed link (the naive path), (b) the same pytorch-kinematics FK one frame at a time,
    (c) MuJoCo's mj_kinematics one frame at a time with the whole bank posed and N drawn, (d) the careful per-frame
-   path: MuJoCo's kinematics, the same stratified draw, only the N drawn points posed; the batched path with
-   ``draw="stratified"`` and (e) with the default ``draw="uniform"`` (all M bank points posed, a top-k over M
-   uniform keys) — single-core frames/s, the FK's share. Skipped
-   with a message when ``gala_exp.embodiments`` is not available.
+   path: MuJoCo's kinematics, the same stratified draw, only the N drawn points posed; the batched path (compiled
+   FK and posing on the CPU) with ``draw="stratified"`` (goal: >= 10x the careful path and >= 50k frames/s on one
+   thread) and (e) with the default ``draw="uniform"`` (a top-k over M uniform keys, the zoo entries' stream, then
+   the N kept points posed); and both draws' torch paths (what other devices and a graph run) — single-core
+   frames/s, the FK's share. Skipped with a message when ``gala_exp.embodiments`` is not available.
 
 Prints a table and writes bench/results/geometry.json.
 """
@@ -150,6 +152,15 @@ def bench_human(frames: int, repeats: int) -> dict:
         gen = torch.Generator().manual_seed(0)
         return sample_surface(canonicalize(v_t, k_t), faces_t, N_POINTS, generator=gen)
 
+    def batched_torch():
+        from gala_exp.geometry import mesh_sampling
+
+        mesh_sampling._COMPILED = False
+        try:
+            return batched()
+        finally:
+            mesh_sampling._COMPILED = True
+
     # The two paths agree in distribution; check one frame's cloud against the naive one by mean and extent.
     a, b = naive()[0], batched()[0].numpy()
     assert np.allclose(a.mean(0), b.mean(0), atol=5e-3) and np.allclose(np.ptp(a, 0), np.ptp(b, 0), atol=1e-2)
@@ -162,7 +173,8 @@ def bench_human(frames: int, repeats: int) -> dict:
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
-        t_batched_1 = timeit(batched, repeats)
+        t_batched_1 = min(timeit(batched, repeats) for _ in range(3))  # the least disturbed of three medians
+        t_torch_1 = timeit(batched_torch, repeats)
     finally:
         torch.set_num_threads(threads)
     return {
@@ -171,10 +183,12 @@ def bench_human(frames: int, repeats: int) -> dict:
         "naive_process_true_frames_per_s": frames / t_naive_default,
         "batched_frames_per_s": frames / t_batched,
         "batched_1thread_frames_per_s": frames / t_batched_1,
+        "torch_path_1thread_frames_per_s": frames / t_torch_1,
         "speedup": t_naive / t_batched,
         "speedup_1thread": t_naive / t_batched_1,
         "speedup_1thread_vs_process_true": t_naive_default / t_batched_1,
-        "goal": 5.0,
+        "speedup_1thread_vs_torch_path": t_torch_1 / t_batched_1,
+        "goal": 10.0,
     }
 
 
@@ -328,10 +342,23 @@ def bench_robot(frames: int, repeats: int, embodiment: str = "gr1_fourier", side
         return [draw_pose(q[i].numpy().astype(np.float64), rng) for i in range(frames)]
 
     def batched_before():
-        """The default draw (the zoo entries' stream): pose all M bank points, then a uniform subset (top-k of M
-        uniform keys)."""
+        """The default draw (the zoo entries' stream): a uniform subset (top-k of M uniform keys), the N kept
+        points posed."""
         with torch.no_grad():
             return ee.point_cloud(q, generator=torch.Generator().manual_seed(0), draw="uniform")
+
+    from gala_exp.geometry.mesh_sampling import resample
+
+    def torch_stratified():
+        """The torch path of the stratified draw (other devices, a graph): FK, indices, posing by coordinate planes."""
+        with torch.no_grad():
+            gen = torch.Generator().manual_seed(0)
+            return ee.pose_bank_points(ee.link_transforms(q), ee.stratified_indices(frames, gen))
+
+    def torch_uniform():
+        """The torch path of the uniform draw: the whole bank posed, then the top-k subset gathered."""
+        with torch.no_grad():
+            return resample(ee.posed_bank(q), ee.n_points, generator=torch.Generator().manual_seed(0))
 
     cloud = batched()
     assert tuple(cloud.shape) == (frames, N_POINTS, 3), cloud.shape
@@ -354,8 +381,11 @@ def bench_robot(frames: int, repeats: int, embodiment: str = "gr1_fourier", side
     try:
         t_one = min(timeit(batched, repeats) for _ in range(3))  # the least disturbed of three medians
         t_before = min(timeit(batched_before, repeats) for _ in range(3))
+        t_torch_strat = min(timeit(torch_stratified, repeats) for _ in range(3))
+        t_torch_uniform = timeit(torch_uniform, repeats)
         with torch.no_grad():
-            t_fk = min(timeit(lambda: ee.link_transforms(q), repeats) for _ in range(3))
+            t_fk = min(timeit(lambda: ee._kin.compiled(q - ee._ref), repeats) for _ in range(3))
+            t_fk_torch = min(timeit(lambda: ee.link_transforms(q), repeats) for _ in range(3))
     finally:
         torch.set_num_threads(threads)
     return {
@@ -369,13 +399,19 @@ def bench_robot(frames: int, repeats: int, embodiment: str = "gr1_fourier", side
         "batched_frames_per_s": frames / t_batched,
         "batched_before_1core_frames_per_s": frames / t_before,
         "fk_1core_us_per_frame": t_fk / frames * 1e6,
+        "fk_torch_1core_us_per_frame": t_fk_torch / frames * 1e6,
+        "torch_stratified_1core_frames_per_s": frames / t_torch_strat,
+        "torch_uniform_1core_frames_per_s": frames / t_torch_uniform,
         "batched_1core_frames_per_s": frames / t_one,
         "speedup": t_naive / t_batched,
         "speedup_1core": t_naive / t_one,
         "speedup_1core_vs_per_frame_fk_torch": t_torch1 / t_one,
         "speedup_1core_vs_per_frame_fk_mujoco": t_mj1 / t_one,
         "speedup_1core_vs_batched_before": t_before / t_one,
-        "goal": 50.0,
+        "speedup_1core_vs_torch_stratified": t_torch_strat / t_one,
+        "uniform_speedup_1core_vs_torch_uniform": t_torch_uniform / t_before,
+        "goal_vs_careful": 10.0,
+        "goal_frames_per_s": 50000.0,
     }
 
 
@@ -472,8 +508,10 @@ def main() -> None:
          f"{human['naive_process_true_frames_per_s']:.0f} frames/s", ""),
         ("human hand: batched canonicalize + sample_surface, 1 thread",
          f"{human['batched_1thread_frames_per_s']:.0f} frames/s",
-         f"{human['speedup_1thread']:.1f}x (goal >= 5x); {human['speedup_1thread_vs_process_true']:.1f}x vs "
+         f"{human['speedup_1thread']:.1f}x (goal >= 10x); {human['speedup_1thread_vs_process_true']:.1f}x vs "
          "process=True"),
+        ("human hand: the torch path (other devices'), 1 thread", f"{human['torch_path_1thread_frames_per_s']:.0f} "
+         "frames/s", f"the compiled sampler is {human['speedup_1thread_vs_torch_path']:.1f}x it"),
         (f"human hand: batched, {human['torch_threads']} threads", f"{human['batched_frames_per_s']:.0f} frames/s",
          f"{human['speedup']:.1f}x"),
     ]
@@ -503,13 +541,20 @@ def main() -> None:
              f"{robot['per_frame_fk_mujoco_whole_bank_frames_per_s']:.0f} frames/s", ""),
             ("robot: per frame, MuJoCo FK, the same draw, only N posed",
              f"{robot['per_frame_fk_mujoco_frames_per_s']:.0f} frames/s", "the careful baseline"),
-            ("robot: batched, draw='uniform' (the default: all M posed, top-k of M keys), 1 core",
-             f"{robot['batched_before_1core_frames_per_s']:.0f} frames/s", ""),
-            ("robot: batched, draw='stratified', 1 core", f"{robot['batched_1core_frames_per_s']:.0f} frames/s",
-             f"{robot['speedup_1core']:.1f}x vs naive (goal >= 50x); "
-             f"{robot['speedup_1core_vs_per_frame_fk_torch']:.1f}x vs per-frame FK torch, "
-             f"{robot['speedup_1core_vs_per_frame_fk_mujoco']:.1f}x vs the careful per-frame path, "
-             f"{robot['speedup_1core_vs_batched_before']:.1f}x vs uniform; FK "
+            ("robot: batched, draw='uniform' (the default: top-k of M keys, N posed), 1 core",
+             f"{robot['batched_before_1core_frames_per_s']:.0f} frames/s",
+             f"{robot['uniform_speedup_1core_vs_torch_uniform']:.1f}x its torch path (all M posed, then gathered: "
+             f"{robot['torch_uniform_1core_frames_per_s']:.0f} frames/s)"),
+            ("robot: batched, draw='stratified', torch path (other devices, a graph), 1 core",
+             f"{robot['torch_stratified_1core_frames_per_s']:.0f} frames/s",
+             f"FK in torch {robot['fk_torch_1core_us_per_frame']:.1f} us a frame"),
+            ("robot: batched, draw='stratified', compiled, 1 core",
+             f"{robot['batched_1core_frames_per_s']:.0f} frames/s",
+             f"{robot['speedup_1core_vs_per_frame_fk_mujoco']:.1f}x the careful per-frame path (goal >= 10x; "
+             f"{robot['batched_1core_frames_per_s'] / 1e3:.0f}k frames/s, goal >= 50k), "
+             f"{robot['speedup_1core']:.0f}x naive, {robot['speedup_1core_vs_per_frame_fk_torch']:.0f}x per-frame FK "
+             f"torch, {robot['speedup_1core_vs_torch_stratified']:.1f}x its torch path, "
+             f"{robot['speedup_1core_vs_batched_before']:.1f}x uniform; FK "
              f"{robot['fk_1core_us_per_frame']:.1f} us of {1e6 / robot['batched_1core_frames_per_s']:.1f} us a frame"),
             (f"robot: batched, draw='stratified', {robot['torch_threads']} threads",
              f"{robot['batched_frames_per_s']:.0f} frames/s", f"{robot['speedup']:.1f}x"),

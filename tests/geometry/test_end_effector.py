@@ -562,7 +562,8 @@ def test_stratified_draw_takes_each_bank_point_with_probability_one_in_k(seed):
 def test_posing_the_drawn_points_equals_posing_the_bank_and_gathering(which, boxes):
     """pose_bank_points (link by link, the straddling strata by their own links) gives what posing the whole bank
     and gathering the drawn points gives, on models with strata across link boundaries; point_cloud(draw=
-    "stratified") is exactly that; an M that is not a multiple of N, or an unknown draw, is refused."""
+    "stratified") is that (its compiled posing, to float rounding); an M that is not a multiple of N, or an
+    unknown draw, is refused."""
     ee = (boxes if which == "boxes" else _gr1_right()).to(dtype=torch.float64)
     inside, straddle = _stratum_bounds(ee)
     assert straddle.sum() > 0  # the case worth testing is present
@@ -572,7 +573,7 @@ def test_posing_the_drawn_points_equals_posing_the_bank_and_gathering(which, box
     torch.testing.assert_close(ee.pose_bank_points(ee.link_transforms(q), idx), want, rtol=0, atol=1e-12)
     cloud = ee.point_cloud(q, torch.Generator().manual_seed(0), draw="stratified")
     torch.testing.assert_close(cloud, ee.pose_bank_points(ee.link_transforms(q), ee.stratified_indices(
-        5, torch.Generator().manual_seed(0))), rtol=0, atol=0)
+        5, torch.Generator().manual_seed(0))), rtol=0, atol=1e-12)  # compiled there: float rounding
     with pytest.raises(ValueError, match="multiple"):
         ee.with_bank(ee.n_points, 3 * ee.n_points + 1).point_cloud(q, draw="stratified")
     with pytest.raises(ValueError, match="draw must be one of"):
@@ -828,3 +829,42 @@ def test_robosuite_end_effectors_match_mujoco(embodiment, side):
     ref = mujoco_relative_poses(model, q, ee.joint_names, ee.root_link, ee.link_names)
     np.testing.assert_allclose(ours, ref, rtol=0, atol=1e-5)
     assert ee.point_cloud(torch.tensor(q[:2], dtype=torch.float32)).shape == (2, 1024, 3)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+@pytest.mark.parametrize("draw", ["uniform", "stratified"])
+@pytest.mark.parametrize("embodiment,side", [("gr1_fourier", "left"), ("inspire", "right"), ("robotiq_2f85", "right")])
+def test_compiled_clouds_are_the_torch_paths_and_mujocos(embodiment, side, draw, dtype):
+    """On the CPU without a graph, FK and the posing of the drawn points run compiled (gala_exp.geometry._kernels):
+    the transforms and clouds are the torch path's (q with a graph) to float rounding, with the same links and
+    the same draw (the generator's stream is the torch path's); and every point is its bank point posed by
+    MuJoCo's own kinematics of robosuite's model, to 1e-5."""
+    from gala_exp import embodiments
+
+    ee = embodiments.get(embodiment).end_effector(side).to(dtype=dtype)
+    B, tol = 64, (1e-6 if dtype == torch.float32 else 1e-12)
+    q_np = random_q(ee, B, seed=5)
+    q = torch.tensor(q_np, dtype=dtype)
+    torch.testing.assert_close(ee._kin.compiled(q - ee._ref),
+                               ee.link_transforms(q.clone().requires_grad_(True)).detach()[..., :3, :],
+                               rtol=0, atol=tol)
+    with torch.no_grad():
+        fast, links = ee.point_cloud(q, torch.Generator().manual_seed(0), draw=draw, return_links=True)
+    slow, slow_links = ee.point_cloud(q.clone().requires_grad_(True), torch.Generator().manual_seed(0), draw=draw,
+                                      return_links=True)
+    assert slow.requires_grad and not fast.requires_grad
+    assert torch.equal(links, slow_links)
+    torch.testing.assert_close(fast, slow.detach(), rtol=0, atol=tol)
+    # the drawn bank points, as the draw defines them, posed by MuJoCo
+    gen = torch.Generator().manual_seed(0)
+    if draw == "stratified":
+        idx = ee.stratified_indices(B, gen)
+    else:
+        idx = torch.rand(B, ee.bank_size, generator=gen).topk(ee.n_points, dim=-1, largest=False).indices
+    assert torch.equal(ee.bank_links[idx], links)
+    model = _robosuite_model(embodiment, side)
+    T = mujoco_relative_poses(model, q_np, ee.joint_names, ee.root_link, ee.link_names)  # (B, L, 4, 4)
+    T_pt = T[np.arange(B)[:, None], ee.bank_links[idx].numpy()]  # (B, N, 4, 4)
+    p = ee.bank_points.double().numpy()[idx.numpy()]
+    want = np.einsum("bnij,bnj->bni", T_pt[..., :3, :3], p) + T_pt[..., :3, 3]
+    np.testing.assert_allclose(fast.double().numpy(), want, rtol=0, atol=1e-5)

@@ -30,7 +30,11 @@ def test_triangle_areas_match_trimesh():
         np.testing.assert_allclose(areas[b].numpy(), ref, rtol=1e-12)
 
 
-def test_face_frequencies_proportional_to_area():
+@pytest.mark.parametrize("compiled", [True, False])
+def test_face_frequencies_proportional_to_area(compiled, monkeypatch):
+    import gala_exp.geometry.mesh_sampling as ms
+
+    monkeypatch.setattr(ms, "_COMPILED", compiled)
     v, f = unequal_triangles()
     # Two batch elements with different relative areas: the second stretches the first triangle 40x along x.
     v2 = v.clone()
@@ -95,13 +99,17 @@ def test_seed_determinism():
     assert a.dtype == torch.float32
 
 
-def test_result_does_not_depend_on_internal_batch_chunking(monkeypatch):
+@pytest.mark.parametrize("compiled", [True, False])
+def test_result_does_not_depend_on_internal_batch_chunking(compiled, monkeypatch):
+    """Both CPU paths work in chunks of meshes (the compiled one draws its uniforms chunk by chunk): the clouds
+    are the same for any chunk size."""
     import gala_exp.geometry.mesh_sampling as ms
 
     mesh = trimesh.creation.icosphere(subdivisions=1)
     gen = torch.Generator().manual_seed(4)
     v = torch.tensor(mesh.vertices, dtype=torch.float32) + 0.05 * torch.randn(70, len(mesh.vertices), 3, generator=gen)
     f = torch.tensor(mesh.faces)
+    monkeypatch.setattr(ms, "_COMPILED", compiled)
     ref, ref_faces = sample_surface(v, f, 50, generator=torch.Generator().manual_seed(0), return_faces=True)
     for chunk in (1, 7, 1000):
         monkeypatch.setattr(ms, "_CPU_BATCH_CHUNK", chunk)
@@ -109,7 +117,51 @@ def test_result_does_not_depend_on_internal_batch_chunking(monkeypatch):
         assert torch.equal(out, ref) and torch.equal(faces, ref_faces)
 
 
-def test_zero_area_and_nonfinite_batch_elements_give_zeros():
+@pytest.mark.parametrize("seed", range(5))
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_compiled_sampler_is_the_inverse_cdf_and_agrees_with_the_torch_path(seed, dtype, monkeypatch):
+    """The CPU kernel picks, for every point, the face a float64 binary search of the cumulative areas picks
+    (numpy's searchsorted, brute force per mesh), never a zero-area face, and puts the point at the barycentric
+    combination of that face's corners; the torch path (other devices') picks the same faces but where float32
+    sums round across a boundary; with a graph the points and faces are the no-graph ones."""
+    import gala_exp.geometry.mesh_sampling as ms
+
+    mesh = trimesh.creation.icosphere(subdivisions=2)
+    gen = torch.Generator().manual_seed(seed)
+    B, n = 40, 300
+    v = (torch.tensor(mesh.vertices) + 0.2 * torch.randn(B, len(mesh.vertices), 3, generator=gen)).to(dtype)
+    faces = np.asarray(mesh.faces).copy()
+    faces[::17, 2] = faces[::17, 1]  # zero-area faces among the others
+    f = torch.tensor(faces)
+    pts, fid = sample_surface(v, f, n, generator=torch.Generator().manual_seed(seed), return_faces=True)
+    u = torch.rand(B, n, 3, generator=torch.Generator().manual_seed(seed), dtype=dtype).double().numpy()
+    tri = v.double().numpy()[:, faces]  # (B, F, 3, 3)
+    areas = 0.5 * np.linalg.norm(np.cross(tri[:, :, 1] - tri[:, :, 0], tri[:, :, 2] - tri[:, :, 0]), axis=-1)
+    cdf = areas.cumsum(-1)
+    want = np.stack([np.searchsorted(cdf[b], u[b, :, 0] * cdf[b, -1], side="right") for b in range(B)])
+    np.testing.assert_array_equal(fid.numpy(), np.minimum(want, len(faces) - 1))
+    assert (areas[np.arange(B)[:, None], fid.numpy()] > 0).all()
+    su = np.sqrt(u[..., 1])
+    w = np.stack((1 - su, su * (1 - u[..., 2]), su * u[..., 2]), -1)
+    corners = tri[np.arange(B)[:, None], fid.numpy()]  # (B, n, 3 corners, 3)
+    tol = 1e-6 if dtype == torch.float32 else 1e-12
+    np.testing.assert_allclose(pts.double().numpy(), np.einsum("bnc,bncx->bnx", w, corners), rtol=0, atol=tol)
+    vg = v.clone().requires_grad_(True)
+    pg, fg = sample_surface(vg, f, n, generator=torch.Generator().manual_seed(seed), return_faces=True)
+    assert torch.equal(fg, fid)
+    torch.testing.assert_close(pg.detach(), pts, rtol=0, atol=tol)
+    monkeypatch.setattr(ms, "_COMPILED", False)
+    pt, ft = sample_surface(v, f, n, generator=torch.Generator().manual_seed(seed), return_faces=True)
+    same = ft == fid
+    assert same.float().mean() > 0.999
+    torch.testing.assert_close(pt[same], pts[same], rtol=0, atol=tol)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_zero_area_and_nonfinite_batch_elements_give_zeros(compiled, monkeypatch):
+    import gala_exp.geometry.mesh_sampling as ms
+
+    monkeypatch.setattr(ms, "_COMPILED", compiled)
     mesh = trimesh.creation.icosphere(subdivisions=1)
     v = torch.tensor(mesh.vertices, dtype=torch.float32)[None].repeat(3, 1, 1)
     v[1] = 0.0  # an invalid hand stored as zeros

@@ -579,6 +579,9 @@ class _Kinematics:
             levels.setdefault(depth[f], []).append(f)
         # per depth: the frames (as an index tensor, for the local transforms) and their parents (python ints)
         self.levels = [(torch.tensor(fs), fs, [parents[f] for f in fs]) for d, fs in sorted(levels.items())]
+        # the compiled CPU path's frame order (parents first) and parents
+        self.order = torch.tensor([f for _, fs, _ in self.levels for f in fs], dtype=torch.long)
+        self.parents = torch.tensor(parents, dtype=torch.long)
         self.A, self.Bk, self.Ck, self.St, self.D = A, Bk, Ck, St, D
         self._masters = {"A": A, "Bk": Bk, "Ck": Ck, "St": St, "D": D}  # float64: every dtype is converted from them
         self.col, self.kind = col, kind
@@ -587,10 +590,24 @@ class _Kinematics:
         new = copy.copy(self)
         for k, v in self._masters.items():
             setattr(new, k, v.to(device=device, dtype=dtype))
-        for k in ("col", "kind", "select"):
+        for k in ("col", "kind", "select", "order", "parents"):
             setattr(new, k, getattr(self, k).to(device))
         new.levels = [(f.to(device), fs, ps) for f, fs, ps in self.levels]
         return new
+
+    def compiled(self, dq: torch.Tensor) -> torch.Tensor:
+        """(B, J) joint values minus their reference -> (B, len(select), 3, 4) ``[R | t]`` of the selected frames,
+        by the compiled CPU kernel (no autograd): the same sums in the same order as :meth:`__call__`, the sines
+        and cosines by torch."""
+        from gala_exp.geometry._kernels import forward_kinematics
+
+        dq = dq.detach()
+        out = torch.empty(dq.shape[0], len(self._select_list), 3, 4, dtype=self.A.dtype)
+        forward_kinematics(dq.numpy(), torch.sin(dq).numpy(), (1.0 - torch.cos(dq)).numpy(), self.A.numpy(),
+                           self.Bk.numpy(), self.Ck.numpy(), self.St.numpy(), self.D.numpy(), self.col.numpy(),
+                           self.kind.numpy(), self.parents.numpy(), self.order.numpy(), self.select.numpy(),
+                           out.numpy())
+        return out
 
     def __call__(self, dq: torch.Tensor) -> torch.Tensor:
         """(B, J) joint values minus their reference -> (B, len(select), 4, 4) transforms of the selected frames."""
@@ -976,36 +993,80 @@ class EndEffector:
             if return_links:
                 return pts, self.bank_links.expand(pts.shape[0], -1)
             return pts
-        if draw == "uniform":
-            pts = self.posed_bank(q, transforms)
-            out, idx = resample(pts, self.n_points, method="random", generator=generator, return_indices=True)
+        grad = torch.is_grad_enabled() and (q.requires_grad if transforms is None else transforms.requires_grad)
+        compiled = self.device.type == "cpu" and not grad
+        if transforms is not None:
+            T = transforms
+        elif compiled:  # (B, L, 3, 4): the kernels read [R | t] only
+            T = self._kin.compiled(self._check_q(q) - self._ref)
         else:
-            T = self.link_transforms(q) if transforms is None else transforms
-            idx = self.stratified_indices(T.shape[0], generator)
-            out = self.pose_bank_points(T, idx)
+            T = self.link_transforms(q)
+        if draw == "uniform":
+            if compiled:  # the same keys and top-k (the zoo stream), then only the N kept points posed
+                keys = torch.rand(T.shape[0], self.bank_size, generator=generator, device=self.device)
+                idx = keys.topk(self.n_points, dim=-1, largest=False, sorted=True).indices
+                out = self._pose_compiled(T, idx)
+            else:
+                pts = self.posed_bank(q, T)
+                out, idx = resample(pts, self.n_points, method="random", generator=generator, return_indices=True)
+        else:
+            words, bits = self._stratified_words(T.shape[0], generator)
+            if compiled:  # one pass: fields -> bank index -> posed point, frame by frame in the caches
+                from gala_exp.geometry._kernels import pose_drawn
+
+                k = self.bank_size // self.n_points
+                out = torch.empty(T.shape[0], self.n_points, 3, dtype=self.dtype)
+                idx = torch.empty(T.shape[0] if return_links else 0, self.n_points if return_links else 0,
+                                  dtype=torch.long)
+                pose_drawn(words.numpy(), bits, k, self.bank_points.numpy(), self.bank_links.numpy(),
+                           T.detach().numpy(), out.numpy(), idx.numpy())
+            else:
+                idx = self._stratified_from_words(words, bits)
+                out = self.pose_bank_points(T, idx)
         if return_links:
             return out, self.bank_links[idx]
+        return out
+
+    def _pose_compiled(self, T: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+        """(B, n, 3) bank points ``idx`` (B, n) posed by their links' transforms, by the compiled CPU kernel."""
+        from gala_exp.geometry._kernels import pose_indices
+
+        out = torch.empty(*idx.shape, 3, dtype=self.dtype)
+        pose_indices(idx.numpy(), self.bank_points.numpy(), self.bank_links.numpy(), T.detach().numpy(), out.numpy())
         return out
 
     def stratified_indices(self, batch: int, generator: torch.Generator | None = None) -> torch.Tensor:
         """(batch, N) int64 bank indices: for each cloud and stratum s (bank points k s .. k s + k - 1, k =
         bank_size / n_points), one drawn uniformly and independently. Every bank point is in a cloud with
         probability exactly 1/k, as in a uniform subset; two points of one stratum never are together."""
+        return self._stratified_from_words(*self._stratified_words(batch, generator))
+
+    def _stratified_words(self, batch: int, generator: torch.Generator | None) -> tuple[torch.Tensor, int]:
+        """The stratified draw's random numbers: (words, bits). k = bank_size / n_points a power of two: (batch,
+        ceil(n / per)) 32-bit words in int64, each ``per = 32 // bits`` fields of ``bits = log2 k`` bits (two random
+        bits per point at k = 4); otherwise bits 0 and (batch, n) offsets in [0, k). k = 1 draws nothing."""
         if self.bank_size % self.n_points:
             raise ValueError(f"bank_size {self.bank_size} is not a multiple of n_points {self.n_points}")
         k, n = self.bank_size // self.n_points, self.n_points
-        base = torch.arange(0, self.bank_size, k, device=self.device)
         if k == 1:  # the whole bank
-            return base.expand(batch, n).clone()
+            return torch.zeros(batch, n, dtype=torch.long, device=self.device), 0
         if k & (k - 1) == 0 and k <= 2 ** 16:  # a power of two: b-bit fields of 32-bit draws, 32 / b per draw
             bits = k.bit_length() - 1
-            per = 32 // bits
-            words = torch.randint(0, 2 ** 32, (batch, -(-n // per)), generator=generator, device=self.device,
-                                  dtype=torch.int64)
-            shifts = torch.arange(0, per * bits, bits, device=self.device)
-            r = ((words[..., None] >> shifts) & (k - 1)).reshape(batch, -1)[:, :n]
-        else:
-            r = torch.randint(0, k, (batch, n), generator=generator, device=self.device)
+            words = torch.randint(0, 2 ** 32, (batch, -(-n // (32 // bits))), generator=generator,
+                                  device=self.device, dtype=torch.int64)
+            return words, bits
+        return torch.randint(0, k, (batch, n), generator=generator, device=self.device), 0
+
+    def _stratified_from_words(self, words: torch.Tensor, bits: int) -> torch.Tensor:
+        """(batch, n) bank indices of :meth:`_stratified_words`' draw: stratum s takes field s % per of word
+        s // per (low bits first), or offset s, at k s + offset."""
+        k, n = self.bank_size // self.n_points, self.n_points
+        base = torch.arange(0, self.bank_size, k, device=words.device)
+        if bits == 0:
+            return base + words
+        per = 32 // bits
+        shifts = torch.arange(0, per * bits, bits, device=words.device)
+        r = ((words[..., None] >> shifts) & (k - 1)).reshape(words.shape[0], -1)[:, :n]
         return base + r
 
     def pose_bank_points(self, transforms: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:

@@ -41,9 +41,13 @@ def triangle_areas(vertices: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
     return 0.5 * torch.linalg.vector_norm(torch.linalg.cross(v1 - v0, v2 - v0, dim=-1), dim=-1)
 
 
-#: Meshes per step of ``sample_surface`` on the CPU: keeps every temporary within the caches (a 32-mesh step of a
-#: MANO-sized mesh holds ~2 MB) instead of faulting in fresh pages for (B, F, 9) tensors; about 1.7x faster at
-#: B = 1000. The result does not depend on it (all random numbers are drawn up front).
+#: ``sample_surface`` on the CPU runs the compiled kernel (``gala_exp.geometry._kernels.surface_sample``) for
+#: float32 / float64 vertices; False runs the torch path there too (the path other devices run; for tests).
+_COMPILED = True
+
+#: Meshes per step of the torch path of ``sample_surface`` on the CPU: keeps every temporary within the caches (a
+#: 32-mesh step of a MANO-sized mesh holds ~2 MB) instead of faulting in fresh pages for (B, F, 9) tensors; about
+#: 1.7x faster at B = 1000. The result does not depend on it (all random numbers are drawn up front).
 _CPU_BATCH_CHUNK = 32
 
 
@@ -62,6 +66,13 @@ def sample_surface(
     that the result does not depend on how the batch is split internally), then a point uniformly inside the
     face: with u, v ~ U(0, 1), ``p = (1 - √u) a + √u (1 - v) b + √u v c`` (taking √u makes the density uniform
     over the triangle instead of crowding vertex ``a``).
+
+    On the CPU (float32 / float64 vertices) a compiled kernel does it mesh by mesh in the caches: the cumulative
+    areas summed in float64 and searched through a guide table (``_kernels.surface_sample``; the torch path on
+    other devices searches float32 sums, so a point whose uniform falls within float32 rounding of a face
+    boundary may take the neighbouring face there: about 4 in 10^5, and its √u may differ in the last bit). The
+    same uniforms, so the same generator state gives the same clouds up to those; with a graph to build the
+    points are recomputed in torch from the kernel's faces and weights (equal values, differentiable).
 
     Args:
         vertices: (B, V, 3) float.
@@ -87,6 +98,8 @@ def sample_surface(
     faces = faces.to(device=vertices.device, dtype=torch.long)
     # Probabilities in at least float32 (half-precision cumulative sums would lose small faces).
     prob_dtype = torch.promote_types(vertices.dtype, torch.float32)
+    if _COMPILED and vertices.device.type == "cpu" and vertices.dtype == prob_dtype:
+        return _sample_compiled(vertices, faces, n, generator, return_faces)
     u = torch.rand(B, n, 3, generator=generator, device=vertices.device, dtype=prob_dtype)
     step = _CPU_BATCH_CHUNK if vertices.device.type == "cpu" else max(B, 1)
     parts = [_sample_chunk(vertices[i : i + step], faces, u[i : i + step]) for i in range(0, B, step)]
@@ -101,13 +114,38 @@ def sample_surface(
     return points
 
 
+def _sample_compiled(vertices: torch.Tensor, faces: torch.Tensor, n: int, generator: torch.Generator | None,
+                     return_faces: bool) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
+    """``sample_surface`` by the compiled kernel, ``_CPU_BATCH_CHUNK`` meshes at a time: the uniforms are drawn
+    chunk by chunk (the generator's stream is the one ``torch.rand(B, n, 3)`` gives), so no (B, n, 3) temporary
+    besides the result; with a graph to build, the points again in torch from the kernel's faces and weights."""
+    from gala_exp.geometry._kernels import surface_sample
+
+    B = vertices.shape[0]
+    grad = torch.is_grad_enabled() and vertices.requires_grad
+    v = vertices.detach().contiguous()
+    f = faces.contiguous().numpy()
+    points = torch.empty(B, n, 3, dtype=vertices.dtype)
+    face_ids = torch.empty((B, n) if (return_faces or grad) else (0, 0), dtype=torch.long)
+    w = torch.empty((B, n, 3) if grad else (0, 0, 0), dtype=vertices.dtype)
+    valid = torch.empty(B, dtype=torch.bool)
+    step = _CPU_BATCH_CHUNK
+    for i in range(0, B, step):
+        j = min(i + step, B)
+        u = torch.rand(j - i, n, 3, generator=generator, dtype=vertices.dtype)
+        surface_sample(v[i:j].numpy(), f, u.numpy(), points[i:j].numpy(),
+                       face_ids[i:j].numpy() if face_ids.numel() else face_ids.numpy(),
+                       w[i:j].numpy() if w.numel() else w.numpy(), valid[i:j].numpy())
+    if grad:
+        points = _combine(vertices, faces, face_ids, w, valid[:, None])
+    return (points, face_ids) if return_faces else points
+
+
 def _sample_chunk(vertices: torch.Tensor, faces: torch.Tensor, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """``sample_surface`` on (b, V, 3) vertices with pre-drawn uniforms u (b, n, 3) -> ((b, n, 3), (b, n))."""
-    b, V, _ = vertices.shape
-    F, n = faces.shape[0], u.shape[1]
-    tri = torch.index_select(vertices, 1, faces.reshape(-1)).view(b, F, 3, 3)  # (b, F, corner, xyz)
+    b, F = vertices.shape[0], faces.shape[0]
     with torch.no_grad():
-        t = tri.detach().to(u.dtype)
+        t = torch.index_select(vertices.detach(), 1, faces.reshape(-1)).view(b, F, 3, 3).to(u.dtype)  # corners
         areas = 0.5 * torch.linalg.vector_norm(
             torch.linalg.cross(t[:, :, 1] - t[:, :, 0], t[:, :, 2] - t[:, :, 0], dim=-1), dim=-1
         )
@@ -119,12 +157,22 @@ def _sample_chunk(vertices: torch.Tensor, faces: torch.Tensor, u: torch.Tensor) 
         face_ids = torch.searchsorted(cdf, u[..., 0] * total, right=True).clamp_max_(F - 1)
         face_ids = torch.where(ok, face_ids, torch.zeros_like(face_ids))
         su = u[..., 1].sqrt()
-        bary = torch.stack((1.0 - su, su * (1.0 - u[..., 2]), su * u[..., 2]), dim=-1).to(vertices.dtype)
-    flat_ids = (face_ids + F * torch.arange(b, device=vertices.device)[:, None]).reshape(-1)
-    corners = torch.index_select(tri.reshape(b * F, 3, 3), 0, flat_ids)  # (b n, corner, xyz)
-    points = torch.bmm(bary.reshape(b * n, 1, 3), corners).view(b, n, 3)
-    points = torch.where(ok[..., None], points, 0.0)
-    return points, face_ids
+        w = torch.stack((1.0 - su, su * (1.0 - u[..., 2]), su * u[..., 2]), dim=-1).to(vertices.dtype)
+    return _combine(vertices, faces, face_ids, w, ok), face_ids
+
+
+def _combine(vertices: torch.Tensor, faces: torch.Tensor, face_ids: torch.Tensor, w: torch.Tensor,
+             ok: torch.Tensor) -> torch.Tensor:
+    """(b, n, 3) points ``w0 a + w1 b + w2 c`` of faces ``face_ids`` (b, n) with weights w (b, n, 3) (w0 = 1 - √u1,
+    w1 = √u1 (1 - u2), w2 = √u1 u2), summed left to right as the compiled kernel sums them; zero where ``ok``
+    (b, 1) is False. Differentiable in the vertices."""
+    b, n = face_ids.shape
+    with torch.no_grad():
+        corner_ids = faces[face_ids.reshape(-1)]  # (b n, 3) vertex ids
+        rows = torch.arange(b, device=vertices.device).repeat_interleave(n)
+    a, c, d = (vertices[rows, corner_ids[:, k]].view(b, n, 3) for k in range(3))
+    points = w[..., 0:1] * a + w[..., 1:2] * c + w[..., 2:3] * d
+    return torch.where(ok[..., None], points, 0.0)
 
 
 def _farthest_point_indices(points: torch.Tensor, n: int, start: torch.Tensor) -> torch.Tensor:
