@@ -41,8 +41,10 @@ l gives that link exactly one point, so a cloud's per-link count is N_l / k (eq.
 the few strata that straddle a link boundary (each adds one point to one of its two links, with probabilities in
 proportion to its points in each). Given its link, a drawn point is one of k independent area-uniform samples of
 that link chosen at random: area-uniform. Only the N drawn points are posed (``pose_bank_points``: coordinate
-planes, link by link), not the M: drawing keys for all M and posing them is most of a uniform cloud's cost, and
-the stratified draw is 7x faster (``bench/geometry.py``). tests/geometry/test_end_effector.py checks both draws'
+planes, link by link), not the M: drawing keys for all M is most of a uniform cloud's cost, and the stratified
+draw is 31x faster (``bench/geometry.py``). On the CPU without a graph, FK and the posing of the drawn points
+(either draw) run as compiled kernels (``gala_exp.geometry._kernels``) with the same random stream and the same
+sums in the same order as the torch path, which other devices and a graph run. tests/geometry/test_end_effector.py checks both draws'
 counts and distributions, and the stratified inclusion frequencies (chi-square). ``bank_size == n_points`` stays
 the deterministic special case of either (the whole bank, in bank order, every time).
 
