@@ -44,8 +44,9 @@ that link chosen at random: area-uniform. Only the N drawn points are posed (``p
 planes, link by link), not the M: drawing keys for all M is most of a uniform cloud's cost, and the stratified
 draw is 31x faster (``bench/geometry.py``). On the CPU without a graph, FK and the posing of the drawn points
 (either draw) run as compiled kernels (``gala_exp.geometry._kernels``) with the same random stream and the same
-sums in the same order as the torch path, which other devices and a graph run. tests/geometry/test_end_effector.py checks both draws'
-counts and distributions, and the stratified inclusion frequencies (chi-square). ``bank_size == n_points`` stays
+sums in the same order as the torch path, which other devices and a graph run.
+tests/geometry/test_end_effector.py checks both draws' counts and distributions, and the stratified inclusion
+frequencies (chi-square). ``bank_size == n_points`` stays
 the deterministic special case of either (the whole bank, in bank order, every time).
 
 Conventions
@@ -933,9 +934,16 @@ class EndEffector:
 
         Returns:
             (B, L, 4, 4) homogeneous transforms, ``p_root = T[b, l] @ [p_link, 1]``, in ``self.dtype`` on
-            ``self.device``; differentiable in ``q``.
+            ``self.device``; differentiable in ``q``. On the CPU, for a ``q`` without a graph, by the compiled
+            kernel (the torch path's sums in its order).
         """
-        return self._kin(self._check_q(q) - self._ref)
+        dq = self._check_q(q) - self._ref
+        if self.device.type != "cpu" or (torch.is_grad_enabled() and dq.requires_grad):
+            return self._kin(dq)
+        T = torch.empty(dq.shape[0], self.num_links, 4, 4, dtype=self.dtype)
+        T[:, :, :3] = self._kin.compiled(dq)
+        T[:, :, 3] = torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=self.dtype)
+        return T
 
     def _link_transforms_pk(self, q: torch.Tensor) -> torch.Tensor:
         """``link_transforms`` by pytorch-kinematics' ``Chain`` (the reference the tests hold the fast FK to)."""
@@ -979,7 +987,7 @@ class EndEffector:
             draw: ``"uniform"`` (a uniform subset without replacement of the posed bank, in the order of a top-k
                 of M uniform keys: the stream the published zoo entries were trained and measured with) or
                 ``"stratified"`` (one point of each stratum of ``bank_size / n_points`` consecutive bank points,
-                only the N drawn posed: the same inclusion probability per bank point, 7x faster; needs
+                only the N drawn posed: the same inclusion probability per bank point, ~30x faster; needs
                 ``bank_size`` a multiple of ``n_points``) — module docstring, "The per-frame draw".
 
         Returns:
@@ -1002,7 +1010,7 @@ class EndEffector:
         elif compiled:  # (B, L, 3, 4): the kernels read [R | t] only
             T = self._kin.compiled(self._check_q(q) - self._ref)
         else:
-            T = self.link_transforms(q)
+            T = self._kin(self._check_q(q) - self._ref)
         if draw == "uniform":
             if compiled:  # the same keys and top-k (the zoo stream), then only the N kept points posed
                 keys = torch.rand(T.shape[0], self.bank_size, generator=generator, device=self.device)
