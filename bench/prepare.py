@@ -7,8 +7,10 @@
    fitted with the hand model, encode), a HOI4D fixture (decode, MANO posed from the pickles, encode), both written
    by ``gala_exp.synth.releases`` at the stored size (a real release decodes 1080p: more per frame), and a
    RoboCasa-GR1 LeRobot v2.0 dataset (the port: parquet rewritten, mp4s copied), converted with ``workers=1`` and
-   ``workers=2`` into fresh folders; the manifest's conversion wall time (Ray's start-up excluded), frames/s, and
-   the stored bytes per frame (videos, hand sidecar, tables, meta).
+   ``workers=2`` into fresh folders; the manifest's conversion wall time (``ray.init`` excluded), frames/s, the
+   engine's start-up (workers made, the converter built in each: the time to the first finished episode) and the
+   steady rate after it (what a release of thousands of episodes sees), and the stored bytes per frame (videos,
+   hand sidecar, tables, meta).
 2. a real release's decode: 1920 x 1080 h264 decoded and resized to the stored size, one thread.
 3. the reconstruction: ``gala_exp.hands.landmarks.MediaPipeHands`` (the embedded default of the video route) as a
    Ray Data actor pool of 1 and 2 actors over chunks of a video with hands in it — the mini corpus's human video
@@ -64,12 +66,15 @@ def converters(tmp: Path, episodes: int, frames: int, size: tuple[int, int]) -> 
             if m["ok"] < episodes // 2:  # a fixture episode may be refused (its random hands leave the view)
                 raise RuntimeError(f"{name}: {m['ok']}/{episodes} episodes converted: {m['errors'][:2]}")
             row[f"workers{workers}"] = {"convert_wall_s": m["convert_wall_s"], "frames": m["frames"], "ok": m["ok"],
-                                        "frames_per_s": m["convert_frames_per_s"]}
+                                        "frames_per_s": m["convert_frames_per_s"],
+                                        "first_result_s": m["first_result_s"],
+                                        "steady_frames_per_s": m["steady_frames_per_s"]}
             if workers == 1:  # what the dataset stores per frame: its videos, its hand sidecar, the rest
                 sizes = {part: sum(f.stat().st_size for f in (dest / "ds" / part).rglob("*") if f.is_file())
                          for part in ("videos", "hands", "data", "meta")}
                 row["bytes_per_frame"] = {k: v / m["frames"] for k, v in sizes.items()}
         row["speedup"] = row["workers1"]["convert_wall_s"] / row["workers2"]["convert_wall_s"]
+        row["steady_speedup"] = row["workers2"]["steady_frames_per_s"] / row["workers1"]["steady_frames_per_s"]
         out[name] = row
     return out
 
@@ -189,9 +194,12 @@ def cost_model(res: dict) -> str:
     stored bytes (videos at the rendered footage's bytes per pixel, a lower bound; the hand sidecar as measured);
     then the cluster that does it in a day."""
     conv = res["converters"]
-    per_frame = {"port": 1 / conv["robocasa_gr1"]["workers1"]["frames_per_s"],
-                 "egodex": 1 / conv["egodex"]["workers1"]["frames_per_s"],
-                 "hoi4d": 1 / conv["hoi4d"]["workers1"]["frames_per_s"]}
+
+    def rate(name):  # one worker's steady rate (a release's thousands of episodes: the start-up is paid once)
+        w = conv[name]["workers1"]
+        return w["steady_frames_per_s"] or w["frames_per_s"]
+
+    per_frame = {"port": 1 / rate("robocasa_gr1"), "egodex": 1 / rate("egodex"), "hoi4d": 1 / rate("hoi4d")}
     decode = 1 / res["decode_1080p"]["frames_per_s"]
     rec = res.get("reconstruction")
     landmark = 1 / rec["workers1"]["frames_per_s"] if isinstance(rec, dict) else None
@@ -254,12 +262,14 @@ def main() -> None:
             res["reconstruction"] = reconstruction(tmp, video, 16 if args.quick else 32)
     res["loadavg_after"] = os.getloadavg()[0]
     print(f"load {res['loadavg_before']:.2f} -> {res['loadavg_after']:.2f} on {res['cpus']} CPUs")
-    print("| what | 1 worker | 2 workers | speedup |\n|---|---|---|---|")
+    print("| what | 1 worker | 2 workers | speedup (wall / steady) |\n|---|---|---|---|")
     for name, row in res["converters"].items():
-        print(f"| {name} converter, {episodes} x {frames} frames | "
-              f"{row['workers1']['convert_wall_s']:.1f} s ({row['workers1']['frames_per_s']:.1f} frames/s) | "
-              f"{row['workers2']['convert_wall_s']:.1f} s ({row['workers2']['frames_per_s']:.1f} frames/s) | "
-              f"{row['speedup']:.2f}x |")
+        w1, w2 = row["workers1"], row["workers2"]
+        print(f"| {name} converter, {episodes} x {frames} frames | {w1['convert_wall_s']:.1f} s "
+              f"({w1['frames_per_s']:.1f} frames/s; start-up {w1['first_result_s']:.1f} s, then "
+              f"{w1['steady_frames_per_s']:.1f}/s) | {w2['convert_wall_s']:.1f} s ({w2['frames_per_s']:.1f} frames/s; "
+              f"start-up {w2['first_result_s']:.1f} s, then {w2['steady_frames_per_s']:.1f}/s) | "
+              f"{row['speedup']:.2f}x / {row['steady_speedup']:.2f}x |")
     for name, row in res["converters"].items():
         print(f"{name}: bytes per frame " + ", ".join(f"{k} {v:,.0f}" for k, v in row["bytes_per_frame"].items()))
     d = res["decode_1080p"]

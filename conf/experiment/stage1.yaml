@@ -22,7 +22,7 @@ data:
   num_points: 256
   num_workers: 1
 trainer:
-  max_steps: 1000           # ~8.5 min for GALA on 2 cores (the visual latent needs it: see recipe/stage1_cpu)
+  max_steps: 1000           # ~9 min for GALA on 2 cores (the visual latent needs it: see recipe/stage1_cpu)
   max_epochs: -1
   val_check_interval: 200    # steps between validations
   check_val_every_n_epoch: null

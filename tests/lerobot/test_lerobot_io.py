@@ -570,3 +570,31 @@ def test_av1_writer_round_trip(tmp_path):
     err = np.abs(v - ds_w.episodes[1]["videos"][DROID_CAMERAS[1]])
     assert err.mean() < 2 * CODEC_MEAN_TOL
     shutil.rmtree(tmp_path / "ds")
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_image_stats_from_histograms_equal_numpys_float_reductions(seed):
+    """The episode statistics of uint8 video frames, from per-channel histograms: min, max and the quantiles equal
+    numpy's ``np.quantile`` (linear) of the same sampled pixels / 255, the mean and std the exact ones (integer
+    sums; numpy's float64 reductions over ~10^6 values are off by ~1e-11) — on frames with few levels (many
+    ties), full-range noise and a constant channel, and on an episode long enough to be sub-sampled."""
+    from gala_exp.lerobot.stats import QUANTILES, _image_sample_indices, compute_episode_stats
+
+    rng = np.random.default_rng(seed)
+    for T, H, W in ((7, 9, 11), (150, 40, 330)):
+        frames = rng.integers(0, 256, (T, H, W, 3), dtype=np.uint8)
+        frames[..., 1] = rng.integers(100, 104, (T, H, W))  # four levels: ties everywhere
+        frames[..., 2] = 77  # constant
+        got = compute_episode_stats({"cam": frames}, {"cam": {"dtype": "video"}})["cam"]
+        img = frames[_image_sample_indices(T)]
+        stride = max(1, max(H, W) // 150) if max(H, W) > 300 else 1
+        x = img[:, ::stride, ::stride].reshape(-1, 3).astype(np.int64)
+        v, n = x / 255.0, len(x)
+        s1, s2 = x.sum(0), (x * x).sum(0)  # exact
+        mean = s1 / n / 255.0
+        std = np.sqrt(np.maximum(s2 * n - s1 * s1, 0) / n ** 2) / 255.0  # exact integer variance, then sqrt
+        want = {"min": v.min(0), "max": v.max(0), "mean": mean, "std": std,
+                **{q: np.quantile(v, p, axis=0) for q, p in QUANTILES.items()}}
+        for k, w in want.items():
+            np.testing.assert_allclose(got[k].reshape(3), w, rtol=1e-12, atol=1e-15, err_msg=k)
+        assert got["count"].tolist() == [T]

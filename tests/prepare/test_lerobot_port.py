@@ -82,3 +82,28 @@ def test_a_dataset_with_another_schema_is_refused_with_what_differs(tmp_path, gr
     assert "camera 'observation.images.wrist_left' missing" in e["error"]
     with pytest.raises(FileNotFoundError, match="no LeRobot dataset"):
         _droid().discover(tmp_path)
+
+
+def test_the_manifest_separates_the_engines_start_up_from_its_steady_rate(tmp_path, gr1_release):
+    """first_result_s is the time to the first finished episode and steady_frames_per_s the rate after it: with
+    a converter whose first episode costs an extra 0.6 s (a start-up) and every episode at least 0.1 s, the
+    first result comes after >= 0.7 s, the steady rate is bounded by the 0.1 s floor, and it exceeds the
+    overall rate that the start-up drags down."""
+    import time
+
+    class Slow(LeRobotPort):
+        calls = 0
+
+        def convert(self, unit, folder):
+            time.sleep(0.7 if Slow.calls == 0 else 0.1)
+            Slow.calls += 1
+            return super().convert(unit, folder)
+
+    root, _ = gr1_release
+    conv = Slow("robocasa_gr1", cameras=[EGO], expect={"versions": ["v2.0", "v2.1"], "fps": 20, "state_dim": 44,
+                                                       "action_dim": 44})
+    m = prepare(conv, root, tmp_path / "gr1", tmp_path / "work", engine="local", progress=False)
+    frames = [e["frames"] for e in m["episodes"]]
+    assert m["ok"] == 5 and m["first_result_s"] >= 0.7
+    assert m["steady_frames_per_s"] <= max(frames) / 0.1
+    assert m["steady_frames_per_s"] > m["convert_frames_per_s"]

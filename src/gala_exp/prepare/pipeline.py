@@ -68,9 +68,11 @@ def prepare(converter, release_root, dataset_root, work_root, *, engine: str = "
                disable=not progress)
     t_convert = time.perf_counter()
     errors = sum(r.status != "ok" for r in results)
+    arrivals = []  # (seconds since the conversion started, frames) per converted unit, as results come back
     for r in run_units(jobs, functools.partial(_same, converter), engine=engine, workers=workers, address=address,
                        num_gpus_per_worker=num_gpus_per_worker):
         results.append(UnitResult(**r))
+        arrivals.append((time.perf_counter() - t_convert, results[-1].frames))
         errors += results[-1].status != "ok"
         bar.update(1)
         bar.set_postfix(errors=errors)
@@ -89,6 +91,11 @@ def prepare(converter, release_root, dataset_root, work_root, *, engine: str = "
         "convert_wall_s": convert_s,
         "convert_frames_per_s": (sum(by_id[j["unit"]["id"]].frames for j in jobs) / convert_s
                                  if jobs and convert_s > 0 else None),
+        # the engine's start-up (workers made, the converter built in each) before the first result, and the rate
+        # after it: the frames of every later result over the time from the first result to the last
+        "first_result_s": arrivals[0][0] if arrivals else None,
+        "steady_frames_per_s": (sum(f for _, f in arrivals[1:]) / (arrivals[-1][0] - arrivals[0][0])
+                                if len(arrivals) > 2 and arrivals[-1][0] > arrivals[0][0] else None),
         "episodes": [r.to_dict() for r in ordered],
     }
     digests = [r.digest for r in ok]
