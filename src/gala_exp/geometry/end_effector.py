@@ -46,8 +46,8 @@ draw is 31x faster (``bench/geometry.py``). On the CPU without a graph, FK and t
 (either draw) run as compiled kernels (``gala_exp.geometry._kernels``) with the same random stream and the same
 sums in the same order as the torch path, which other devices and a graph run.
 tests/geometry/test_end_effector.py checks both draws' counts and distributions, and the stratified inclusion
-frequencies (chi-square). ``bank_size == n_points`` stays
-the deterministic special case of either (the whole bank, in bank order, every time).
+frequencies (chi-square). ``bank_size == n_points`` stays the deterministic special case of either (the whole
+bank, in bank order, every time).
 
 Conventions
 -----------

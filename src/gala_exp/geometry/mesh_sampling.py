@@ -45,9 +45,10 @@ def triangle_areas(vertices: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
 #: float32 / float64 vertices; False runs the torch path there too (the path other devices run; for tests).
 _COMPILED = True
 
-#: Meshes per step of the torch path of ``sample_surface`` on the CPU: keeps every temporary within the caches (a
-#: 32-mesh step of a MANO-sized mesh holds ~2 MB) instead of faulting in fresh pages for (B, F, 9) tensors; about
-#: 1.7x faster at B = 1000. The result does not depend on it (all random numbers are drawn up front).
+#: Meshes per step of ``sample_surface`` on the CPU, either path: keeps every temporary within the caches (a
+#: 32-mesh step of a MANO-sized mesh holds ~2 MB) instead of faulting in fresh pages for (B, F, 9) or (B, n, 3)
+#: tensors (1.7x the torch path at B = 1000; the compiled one lost 20 us a frame to glibc's mapping and trimming
+#: of the whole batch's uniforms). The result does not depend on it.
 _CPU_BATCH_CHUNK = 32
 
 
