@@ -231,6 +231,12 @@ def test_closed_loop_rows_pool_their_episodes_into_one_wilson_interval(tmp_path)
     rec = json.loads((d / "metrics.json").read_text())
     (d / "metrics.json").write_text(json.dumps({**rec, "overrides": ["model/tokenizer=gala_sim", "seed=44",
                                                                      "fit_from=/runs/s44/last.ckpt", "rerun=true"]}))
+    for seed in (42, 43):  # the baseline's jobs resumed from their own last checkpoints: still its row
+        d = s / f"none_seed{seed}"
+        over = ["model/tokenizer=none", f"seed={seed}", "ckpt_path=last"]
+        OmegaConf.save(OmegaConf.create(over), d / ".hydra" / "overrides.yaml")
+        rec = json.loads((d / "metrics.json").read_text())
+        (d / "metrics.json").write_text(json.dumps({**rec, "overrides": over}))
     OmegaConf.save(OmegaConf.create({"hydra": {"sweeper": {"params": {"model/tokenizer": "gala_sim"}},
                                                "overrides": {"task": ["seed=44", "fit_from=/runs/s44/last.ckpt"]}}}),
                    s / "multirun.yaml")  # the last command: that job, which is there

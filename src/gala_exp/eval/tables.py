@@ -101,12 +101,19 @@ def _key(override: str) -> str:
 
 
 #: overrides that say how a job was computed, not which: a row never splits on them, and a job given one is the
-#: job the sweep launched without it (App. C's ``fit_from``: a finished run of the same recipe reused; ``rerun``)
+#: job the sweep launched without it (App. C's ``fit_from``: a finished run of the same recipe reused; ``rerun``;
+#: ``ckpt_path=last``: a killed job resumed from its own last checkpoint — another ``ckpt_path``, a start from
+#: some other run's weights, is another job)
 JOB_ONLY = ("fit_from", "rerun")
+JOB_ONLY_OVERRIDES = ("ckpt_path=last",)
+
+
+def _job_only(override: str) -> bool:
+    return _key(override) in JOB_ONLY or override in JOB_ONLY_OVERRIDES
 
 
 def _job_identity(overrides: Sequence[str]) -> frozenset[str]:
-    return frozenset(o for o in overrides if _key(o) not in JOB_ONLY)
+    return frozenset(o for o in overrides if not _job_only(o))
 
 
 def _read_overrides(job_dir: Path) -> list[str] | None:
@@ -206,8 +213,7 @@ def _group_key(overrides: Sequence[str], group_by: Sequence[str] | None, ignore:
     if group_by is not None:
         wanted = set(group_by)
         return tuple(sorted(o for o in overrides if _key(o) in wanted))
-    drop = set(ignore) | set(JOB_ONLY)
-    return tuple(sorted(o for o in overrides if _key(o) not in drop))
+    return tuple(sorted(o for o in overrides if _key(o) not in set(ignore) and not _job_only(o)))
 
 
 #: ``model/tokenizer=none``: the same VLA with the bridge switched off, App. C's baseline row (its label, last)
