@@ -10,7 +10,7 @@
 #                                                   # zoo/<method>.sim (gala.sim ships), ~12 min each on 2 cores
 #   python run.py experiment=app_c_sim              # 6 rows x seed 42; ~1 h a job on 2 cores (47 min of training)
 #   python run.py experiment=app_c_sim seed=42,43,44 'model/tokenizer=gala_sim,gala_wo_pc_sim,none'
-# Table alone: python -m gala_exp.eval.tables logs/app_c_sim/sweep
+# Table alone (the sweep's own: its metrics from multirun.yaml): python -m gala_exp.eval.tables logs/app_c_sim/sweep
 defaults:
   - app_c                  # the job (task stage2_sim), the offline evaluator, sim_mini, the table callback
   - stage2                 # ... on the recipe's model, data, optimisation and sampling (after app_c: they win)

@@ -296,3 +296,22 @@ def test_the_cli_puts_several_sweeps_in_one_table_rows_kept_apart_by_their_exper
         == ("216", "2")
     assert got["GALA (experiment=app_c_sim_multi)"]["pooled_successes"] == "150"
     assert "app_c_sim + app_c_sim_multi" in (out / "table.md").read_text()
+
+
+def test_the_cli_alone_writes_the_table_the_sweeps_callback_writes(sweep, tmp_path):
+    """``python -m gala_exp.eval.tables <sweep>`` with no options: the metrics, ignore list and title of the
+    sweep's own TableCallback (its multirun.yaml), so the table it rewrites is the sweep's; options still win; a
+    sweep whose multirun.yaml names no table callback gets every numeric metric."""
+    settings = {"_target_": "gala_exp.eval.tables.TableCallback", "metrics": ["rot_err_deg"], "ignore": ["seed"]}
+    OmegaConf.save(OmegaConf.create({"task_name": "probe_table", "hydra": {"callbacks": {"t": settings}}}),
+                   sweep / "multirun.yaml")
+    cb = TableCallback(metrics=["rot_err_deg"], ignore=["seed"], out_dir=str(tmp_path / "cb"))
+    cb.on_multirun_end(OmegaConf.create({"hydra": {"sweep": {"dir": str(sweep)}}, "task_name": "probe_table"}))
+    assert tables.main([str(sweep), "--out", str(tmp_path / "cli")]) == 0
+    assert (tmp_path / "cli" / "table.md").read_text() == (tmp_path / "cb" / "table.md").read_text()
+    assert (tmp_path / "cli" / "table.csv").read_text() == (tmp_path / "cb" / "table.csv").read_text()
+    assert tables.main([str(sweep), "--out", str(tmp_path / "pos"), "--metrics", "pos_err_m"]) == 0
+    assert "position error" in (tmp_path / "pos" / "table.md").read_text().lower()
+    assert "rotation error" not in (tmp_path / "pos" / "table.md").read_text().lower()
+    OmegaConf.save(OmegaConf.create({"hydra": {"callbacks": {}}}), sweep / "multirun.yaml")
+    assert tables.sweep_table_settings(sweep) == {}

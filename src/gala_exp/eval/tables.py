@@ -149,9 +149,10 @@ def expected_jobs(sweep_dir: str | Path) -> list[list[str]] | None:
     if not str(sweeper.get("_target_", "BasicSweeper")).endswith("BasicSweeper"):
         log.info("%s: sweeper %s is not the basic one: missing jobs are not listed", path, sweeper.get("_target_"))
         return None
-    params = OmegaConf.to_container(sweeper.get("params") or {}, resolve=False)
+    params = sweeper.get("params") or {}
+    params = OmegaConf.to_container(params, resolve=False) if OmegaConf.is_config(params) else dict(params)
     args = [f"{k}={v}" for k, v in params.items()]
-    args += [str(o) for o in OmegaConf.to_container(hydra_cfg.get("overrides", {}).get("task") or [])]
+    args += [str(o) for o in (hydra_cfg.get("overrides", {}).get("task") or [])]  # none in a hand-written file
     try:
         # Hydra's own expansion (its cartesian product and override precedence), not a re-implementation.
         from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
@@ -483,6 +484,25 @@ class TableCallback(_HydraCallback):
         log.info("sweep table: %s", self._write(config))
 
 
+def sweep_table_settings(sweep_dir: str | Path) -> dict[str, Any]:
+    """The table the sweep's own :class:`TableCallback` writes — its metrics, group_by, ignore and title (the
+    task name) — from the sweep's ``multirun.yaml``; {} when it names none (an older sweep, another callback)."""
+    from omegaconf import OmegaConf
+
+    path = Path(sweep_dir) / "multirun.yaml"
+    if not path.is_file():
+        return {}
+    cfg = OmegaConf.load(path)
+    callbacks = OmegaConf.select(cfg, "hydra.callbacks") or {}
+    for node in callbacks.values():
+        if str(node.get("_target_", "")).endswith("tables.TableCallback"):
+            out = {k: list(node[k]) for k in ("metrics", "group_by", "ignore") if node.get(k) is not None}
+            if cfg.get("task_name"):
+                out["title"] = str(cfg.task_name)
+            return out
+    return {}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m gala_exp.eval.tables", description=__doc__.split("\n")[0])
     p.add_argument("sweep_dir", nargs="+", help="Hydra sweep directories (one subdirectory per job; several: one "
@@ -490,10 +510,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--robocasa", action="store_true", help="App. C's per-task table of closed-loop runs beside "
                                                            "GR00T N1.6's published success rates")
     p.add_argument("--out", default=None, help="where table.md/csv/png go (default: the sweep directory)")
-    p.add_argument("--metrics", nargs="*", default=None, help="metrics to tabulate (default: all numeric ones)")
-    p.add_argument("--group-by", nargs="*", default=None, help="override keys defining a row (default: all "
-                                                                "overrides minus --ignore)")
-    p.add_argument("--ignore", nargs="*", default=["seed"], help="override keys averaged over (default: seed)")
+    p.add_argument("--metrics", nargs="*", default=None, help="metrics to tabulate (default: the sweep's own table's, "
+                                                              "from its multirun.yaml; else all numeric ones)")
+    p.add_argument("--group-by", nargs="*", default=None, help="override keys defining a row (default: the sweep's "
+                                                                "own; else all overrides minus --ignore)")
+    p.add_argument("--ignore", nargs="*", default=None, help="override keys averaged over (default: the sweep's own; "
+                                                             "else seed)")
     args = p.parse_args(argv)
     if args.robocasa:
         paths = robocasa_table(args.sweep_dir, args.out)
@@ -503,9 +525,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     # several sweeps make one table (App. C's multi-embodiment rows beside the GR-1-only ones): their jobs' overrides
     # (experiment=...) keep the rows apart
     records = [r for d in args.sweep_dir for r in collect(d)]
-    rows = aggregate(records, args.group_by, ignore=args.ignore, metrics=args.metrics)
     first = Path(args.sweep_dir[0])
-    title = first.name if len(args.sweep_dir) == 1 else " + ".join(Path(d).parent.name or d for d in args.sweep_dir)
+    own = sweep_table_settings(first)  # the table the sweep itself writes, unless told otherwise
+    rows = aggregate(records, args.group_by if args.group_by is not None else own.get("group_by"),
+                     ignore=args.ignore if args.ignore is not None else own.get("ignore", ["seed"]),
+                     metrics=args.metrics if args.metrics is not None else own.get("metrics"))
+    title = (own.get("title", first.name) if len(args.sweep_dir) == 1
+             else " + ".join(Path(d).parent.name or d for d in args.sweep_dir))
     paths = write_table(rows, args.out or first, title=title)
     print(paths["md"].read_text())
     bad = sum(r.status != "ok" for r in records)
