@@ -107,3 +107,8 @@ def test_the_manifest_separates_the_engines_start_up_from_its_steady_rate(tmp_pa
     assert m["ok"] == 5 and m["first_result_s"] >= 0.7
     assert m["steady_frames_per_s"] <= max(frames) / 0.1
     assert m["steady_frames_per_s"] > m["convert_frames_per_s"]
+    from gala_exp.prepare.pipeline import _steady_rate
+
+    # two workers: each one's first result carries its start-up, so the rate starts from the second result
+    assert _steady_rate([(5.0, 10), (5.1, 10), (6.1, 10), (7.1, 10)], 2) == pytest.approx(20 / 2.0)
+    assert _steady_rate([(5.0, 10), (5.1, 10), (6.1, 10)], 2) is None  # too few results to tell

@@ -92,10 +92,10 @@ def prepare(converter, release_root, dataset_root, work_root, *, engine: str = "
         "convert_frames_per_s": (sum(by_id[j["unit"]["id"]].frames for j in jobs) / convert_s
                                  if jobs and convert_s > 0 else None),
         # the engine's start-up (workers made, the converter built in each) before the first result, and the rate
-        # after it: the frames of every later result over the time from the first result to the last
+        # once every worker has delivered once (its own start-up behind it): the frames of the later results over
+        # the time from the w-th result to the last
         "first_result_s": arrivals[0][0] if arrivals else None,
-        "steady_frames_per_s": (sum(f for _, f in arrivals[1:]) / (arrivals[-1][0] - arrivals[0][0])
-                                if len(arrivals) > 2 and arrivals[-1][0] > arrivals[0][0] else None),
+        "steady_frames_per_s": _steady_rate(arrivals, 1 if engine == "local" else workers),
         "episodes": [r.to_dict() for r in ordered],
     }
     digests = [r.digest for r in ok]
@@ -108,6 +108,15 @@ def prepare(converter, release_root, dataset_root, work_root, *, engine: str = "
     if ok:
         write_json(dataset_root / "meta" / "prepare_manifest.json", manifest)
     return manifest
+
+
+def _steady_rate(arrivals: list[tuple[float, int]], workers: int) -> float | None:
+    """Frames per second after the ``workers``-th result (each worker's first result carries its start-up): the
+    frames of the results after it over the time from it to the last; None with too few results to tell."""
+    w = max(1, int(workers))
+    if len(arrivals) < w + 2 or arrivals[-1][0] <= arrivals[w - 1][0]:
+        return None
+    return sum(f for _, f in arrivals[w:]) / (arrivals[-1][0] - arrivals[w - 1][0])
 
 
 def _read_manifest(dataset_root: Path) -> dict | None:
