@@ -315,3 +315,28 @@ def test_the_cli_alone_writes_the_table_the_sweeps_callback_writes(sweep, tmp_pa
     assert "rotation error" not in (tmp_path / "pos" / "table.md").read_text().lower()
     OmegaConf.save(OmegaConf.create({"hydra": {"callbacks": {}}}), sweep / "multirun.yaml")
     assert tables.sweep_table_settings(sweep) == {}
+
+
+def test_the_picture_draws_a_spread_only_where_there_are_two_jobs_and_says_n(tmp_path):
+    """table.png: one error bar per row with n >= 2 (its sample std), none for a single job (a zero-length bar
+    would read as no spread) nor for a row without the metric (labelled n/a, not a bar at 0)."""
+    s = tmp_path / "sweep"
+    for choice, seeds in {"gala_sim": (42, 43, 44), "none": (42,)}.items():
+        for seed in seeds:
+            d = s / f"{choice}_seed{seed}"
+            (d / ".hydra").mkdir(parents=True)
+            over = [f"model/tokenizer={choice}", f"seed={seed}"]
+            OmegaConf.save(OmegaConf.create(over), d / ".hydra" / "overrides.yaml")
+            metrics = {"success_rate_mean": 0.5 + 0.1 * (seed - 42)}
+            if choice != "none":
+                metrics["offline/bridge_accuracy"] = 0.37
+            (d / "metrics.json").write_text(json.dumps({"status": "ok", "metrics": metrics, "overrides": over}))
+    rows = aggregate(collect(s), metrics=["success_rate_mean", "offline/bridge_accuracy"])
+    fig = tables._bar_figure(rows, ["success_rate_mean", "offline/bridge_accuracy"], "app_c")
+    success, bridge = fig.axes
+    (bars,) = [c for c in success.containers if type(c).__name__ == "ErrorbarContainer"]
+    seg = bars.lines[2][0].get_segments()
+    assert len(seg) == 1 and seg[0][:, 0].tolist() == [0.0, 0.0]  # GALA's only
+    assert seg[0][1, 1] - seg[0][0, 1] == pytest.approx(2 * statistics.stdev([0.5, 0.6, 0.7]))
+    assert [t.get_text() for t in success.texts] == ["n=3", "n=1"]
+    assert [t.get_text() for t in bridge.texts] == ["n=3", "n/a"]

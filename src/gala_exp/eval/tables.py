@@ -363,6 +363,12 @@ def write_table(rows: Sequence[Row], out_dir: str | Path, *, title: str = "Sweep
             w.writerow([r.label, " ".join(r.key), r.n_ok, len(r.failed),
                         *[v for m in metrics for v in r.stats[m]], *extra])
 
+    _bar_figure(rows, metrics, title).savefig(paths["png"], dpi=120)
+    return paths
+
+
+def _bar_figure(rows: Sequence[Row], metrics: Sequence[str], title: str):
+    """table.png's figure: a panel per metric, a bar per row (its mean), the sample std where n >= 2."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)
@@ -373,14 +379,22 @@ def write_table(rows: Sequence[Row], out_dir: str | Path, *, title: str = "Sweep
     x = list(range(len(rows)))
     for ax, m in zip(axes, metrics):
         means = [r.stats[m][0] for r in rows]
-        stds = [0.0 if math.isnan(r.stats[m][1]) else r.stats[m][1] for r in rows]  # n < 2: no error bar
-        ax.bar(x, [0.0 if math.isnan(v) else v for v in means], yerr=stds, capsize=4, color="tab:blue")
+        ax.bar(x, [0.0 if math.isnan(v) else v for v in means], color="tab:blue")
+        # the sample std only where there is one (n >= 2): a zero-length bar would read as no spread; a row
+        # without the metric says so instead of standing at 0; every bar says how many jobs it averages
+        spread = [i for i, r in enumerate(rows) if r.stats[m][2] >= 2 and not math.isnan(r.stats[m][1])]
+        if spread:
+            ax.errorbar(spread, [means[i] for i in spread], yerr=[rows[i].stats[m][1] for i in spread], fmt="none",
+                        ecolor="black", capsize=4)
+        for i, r in enumerate(rows):  # at the bar's foot, inside it: clear of the error bars
+            missing = math.isnan(means[i])
+            ax.annotate("n/a" if missing else f"n={r.stats[m][2]}", (i, 0.0), xytext=(0, 3), textcoords="offset points",
+                        ha="center", va="bottom", fontsize=7, color="dimgray" if missing else "white")
         ax.set_xticks(x, [r.label for r in rows], rotation=30, ha="right", fontsize=8)
         # wrapped: a long label ("gripper opening error (normalised, [0, 1])") ran past its panel and was clipped
         ax.set_title(textwrap.fill(METRIC_LABELS.get(m, m), 30), fontsize=10)
     fig.suptitle(title, fontsize=10)
-    fig.savefig(paths["png"], dpi=120)
-    return paths
+    return fig
 
 
 # ---------------------------------------------------------------------------------------------------- simulation
