@@ -69,3 +69,31 @@ def test_a_finished_job_of_the_same_inputs_is_returned_without_training(tmp_path
     (out / "metrics.json").write_text(json.dumps({**record, "status": "failed"}))
     with pytest.raises(Trained):  # a failed job: trained again
         stage2_sim.run(cfg)
+
+
+def test_a_reused_jobs_record_keeps_the_run_that_computed_it(tmp_path, monkeypatch):
+    """Found done by a later sweep, a job's metrics.json is rewritten with the code version and the seconds of
+    the run that computed it (not the 0.1 s and the commit of the run that found it), and a job computed anew
+    records its own."""
+    from gala_exp import tasks
+
+    cfg = _cfg(tmp_path)
+    out = tmp_path / "out"
+    out.mkdir(parents=True, exist_ok=True)
+    record = {"status": "ok", "metrics": {"success_rate_mean": 0.25}, "checkpoint": "ckpt/last.ckpt",
+              "git_sha": "0123abc", "seconds": 5079.6}
+    (out / "metrics.json").write_text(json.dumps(record))
+    (out / stage2_sim.INPUTS_FILE).write_text(json.dumps(stage2_sim.job_inputs(cfg)))
+    monkeypatch.setattr(tasks, "git_sha", lambda *a, **k: "fedcba9")
+    assert tasks.main(cfg) == {"success_rate_mean": 0.25}
+    got = json.loads((out / "metrics.json").read_text())
+    assert (got["git_sha"], got["seconds"], got["metrics"]) == ("0123abc", 5079.6, {"success_rate_mean": 0.25})
+
+    def fit(_cfg):  # computed anew: its own version
+        raise RuntimeError("trained")
+
+    monkeypatch.setattr(stage2_sim.fit_task, "fit", fit)
+    with pytest.raises(RuntimeError, match="trained"):
+        tasks.main(_cfg(tmp_path, "rerun=true"))
+    got = json.loads((out / "metrics.json").read_text())
+    assert got["status"] == "failed" and got["git_sha"] == "fedcba9"

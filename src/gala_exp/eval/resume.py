@@ -30,6 +30,17 @@ def completed_metrics(output_dir: str | Path) -> dict | None:
     return record if record.get("status") == "ok" and isinstance(record.get("metrics"), dict) else None
 
 
+#: the records :func:`resumable` handed back, by output directory, until :func:`take_reused` collects them: the
+#: run wrapper (``gala_exp.tasks.main``) rewrites a reused job's metrics.json with the code version and the
+#: seconds of the run that computed it, not of the one that found it done
+_REUSED: dict[str, dict] = {}
+
+
+def take_reused(output_dir: str | Path) -> dict | None:
+    """The record :func:`resumable` returned for ``output_dir`` in this process (once), or None."""
+    return _REUSED.pop(str(Path(output_dir).resolve()), None)
+
+
 def resumable(output_dir: str | Path, inputs: Mapping[str, Any], *, inputs_file: str, what: str,
               rerun_flag: str) -> dict | None:
     """The finished record of ``output_dir`` if it was computed from exactly ``inputs`` (as recorded in
@@ -49,6 +60,7 @@ def resumable(output_dir: str | Path, inputs: Mapping[str, Any], *, inputs_file:
         return None
     log.info("%s: %s already holds an ok metrics.json of the same inputs: returning it (%s recomputes)", what,
              output_dir, rerun_flag)
+    _REUSED[str(Path(output_dir).resolve())] = done
     return done
 
 

@@ -58,7 +58,14 @@ def main(cfg: DictConfig) -> dict:
     metrics, checkpoint = (result or {}), None
     if isinstance(metrics, tuple):
         metrics, checkpoint = metrics
-    path = write_metrics(output_dir, metrics, cfg, checkpoint=checkpoint, seconds=time.time() - start,
-                         code_version=sha)
+    from gala_exp.eval.resume import take_reused
+
+    reused = take_reused(output_dir)  # a finished job found done: its record keeps the run that computed it
+    seconds, code_version = time.time() - start, sha
+    if reused is not None:
+        seconds, code_version = reused.get("seconds"), reused.get("git_sha")
+        log.info("%s: reused (computed by code %s in %s s; found done by %s)", output_dir, code_version, seconds, sha)
+    path = write_metrics(output_dir, metrics, cfg, checkpoint=checkpoint, seconds=seconds,
+                         code_version=code_version)
     log.info("wrote %s", path)
     return metrics
