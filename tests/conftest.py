@@ -12,6 +12,17 @@ from gala_testing import compose_config  # also sets the environment every test 
 pytest_plugins = ["fixtures.datasets"]
 
 
+@pytest.fixture(autouse=True)
+def _each_test_is_its_own_process_for_provenance():
+    """``gala_exp.tasks.main`` remembers the commit its process's first run started from (a multirun's later jobs
+    run that code): each test starts as a fresh process would."""
+    import gala_exp.tasks as tasks
+
+    tasks._PROCESS_SHA = None
+    yield
+    tasks._PROCESS_SHA = None
+
+
 @pytest.fixture(scope="module")
 def one_thread():
     """Single-threaded torch for a module of small-model tests, restored afterwards: on a shared 2-core machine two

@@ -97,3 +97,21 @@ def test_a_reused_jobs_record_keeps_the_run_that_computed_it(tmp_path, monkeypat
         tasks.main(_cfg(tmp_path, "rerun=true"))
     got = json.loads((out / "metrics.json").read_text())
     assert got["status"] == "failed" and got["git_sha"] == "fedcba9"
+
+
+def test_a_multiruns_later_job_records_the_commit_its_process_started_from(tmp_path, monkeypatch):
+    """Jobs of one process (a Hydra multirun) run the code it imported first: a checkout that moved between jobs
+    is recorded as ``<first commit>-moved``, not as the new HEAD, and an unmoved one as itself."""
+    from gala_exp import tasks
+
+    def fit(_cfg):
+        raise RuntimeError("trained")
+
+    monkeypatch.setattr(stage2_sim.fit_task, "fit", fit)
+    out = tmp_path / "out"
+    heads = iter(["aaa111", "aaa111", "bbb222"])
+    monkeypatch.setattr(tasks, "git_sha", lambda *a, **k: next(heads))
+    for want in ("aaa111", "aaa111", "aaa111-moved"):
+        with pytest.raises(RuntimeError, match="trained"):
+            tasks.main(_cfg(tmp_path))
+        assert json.loads((out / "metrics.json").read_text())["git_sha"] == want

@@ -34,6 +34,25 @@ log = logging.getLogger(__name__)
 
 __all__ = ["main"]
 
+#: the commit the first run of this process started from: a multirun's later jobs run the code the process
+#: imported then, so a checkout that moved since is recorded as ``<that commit>-moved``, not as the new HEAD
+_PROCESS_SHA: str | None = None
+
+
+def _code_version() -> str | None:
+    """The code this job runs: HEAD now for the process's first job; for a later one (a multirun's), the first
+    job's commit, marked ``-moved`` if HEAD has changed since (the modules already imported are the old ones)."""
+    global _PROCESS_SHA
+    sha = git_sha()
+    if _PROCESS_SHA is None:
+        _PROCESS_SHA = sha
+        return sha
+    if sha != _PROCESS_SHA:
+        log.warning("the checkout moved to %s since this process started from %s: recording %s-moved", sha,
+                    _PROCESS_SHA, _PROCESS_SHA)
+        return f"{_PROCESS_SHA}-moved"
+    return sha
+
 
 def main(cfg: DictConfig) -> dict:
     """Seed everything, run `cfg.task`, write metrics.json. Returns the metrics dict."""
@@ -48,7 +67,7 @@ def main(cfg: DictConfig) -> dict:
         torch.set_num_threads(int(cfg.torch_threads))
     task = hydra.utils.instantiate(cfg.task)
     start = time.time()
-    sha = git_sha()  # the code the run starts from: a checkout edited while it runs must not relabel it
+    sha = _code_version()  # the code the run starts from: a checkout edited while it runs must not relabel it
     try:
         result = task(cfg)
     except BaseException as exc:  # record the failure (sweeps list it as failed), then re-raise
