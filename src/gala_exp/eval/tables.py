@@ -214,7 +214,8 @@ def _group_key(overrides: Sequence[str], group_by: Sequence[str] | None, ignore:
     if group_by is not None:
         wanted = set(group_by)
         return tuple(sorted(o for o in overrides if _key(o) in wanted))
-    return tuple(sorted(o for o in overrides if _key(o) not in set(ignore) and not _job_only(o)))
+    drop = set(ignore)
+    return tuple(sorted(o for o in overrides if _key(o) not in drop and not _job_only(o)))
 
 
 #: ``model/tokenizer=none``: the same VLA with the bridge switched off, App. C's baseline row (its label, last)

@@ -68,17 +68,18 @@ def main(cfg: DictConfig) -> dict:
     task = hydra.utils.instantiate(cfg.task)
     start = time.time()
     sha = _code_version()  # the code the run starts from: a checkout edited while it runs must not relabel it
+    from gala_exp.eval.resume import take_reused
+
     try:
         result = task(cfg)
     except BaseException as exc:  # record the failure (sweeps list it as failed), then re-raise
+        take_reused(output_dir)  # a record found done and then failed on is not this run's: never carried over
         write_metrics(output_dir, {}, cfg, status="failed", error=f"{type(exc).__name__}: {exc}",
                       seconds=time.time() - start, code_version=sha)
         raise
     metrics, checkpoint = (result or {}), None
     if isinstance(metrics, tuple):
         metrics, checkpoint = metrics
-    from gala_exp.eval.resume import take_reused
-
     reused = take_reused(output_dir)  # a finished job found done: its record keeps the run that computed it
     seconds, code_version = time.time() - start, sha
     if reused is not None:
