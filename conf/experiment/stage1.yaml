@@ -22,7 +22,9 @@ data:
   num_points: 256
   num_workers: 1
 trainer:
-  max_steps: 1000           # ~9 min for GALA on 2 cores (the visual latent needs it: see recipe/stage1_cpu)
+  precision: ${gala:cpu_precision}  # Table VI's bf16-mixed where the CPU computes bf16 natively (AVX512-BF16/AMX:
+                            # 10% off the run here), else 32-true (emulated bf16 is slower); the zoo publishes in fp32
+  max_steps: 1000           # ~8 min for GALA on 2 cores (the visual latent needs it: see recipe/stage1_cpu)
   max_epochs: -1
   val_check_interval: 200    # steps between validations
   check_val_every_n_epoch: null

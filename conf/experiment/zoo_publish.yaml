@@ -8,6 +8,10 @@ defaults:
   - /evaluator: recon      # the metrics the card records
   - override /task: publish
 task_name: zoo_publish
+trainer:
+  precision: 32-true       # every published entry is trained in fp32 (the *.mini and *.sim entries share one
+                           # recipe on any CPU, so App. C's rows differ by method only; experiment=stage1 alone
+                           # takes bf16-mixed where the CPU has it)
 publish:
   arch: null               # null = the model group choice (gala | gala_wo_pc | opfa | metis | native_kinematics)
   tag: mini                # recipe + data: <arch>.mini = stage 1 on the embedded mini corpus

@@ -4,8 +4,10 @@
     ${gala:num_embodiments}    its length
     ${gala:methods}            the registered methods as one sweep value, ``gala,gala_wo_pc,...``
     ${gala:methods,sim}        their tokenizer choices of one zoo tag, ``gala_sim,gala_wo_pc_sim,...``
-    (gala_exp.models.methods) ${gala:zoo_checkpoints}    {method: "zoo:<method>.<tag>"}, the published entry of every
-    method ${gala:gr1_released_order} the GR-1 body parts in the released key order (gala_exp.contracts.gr1)
+    ${gala:zoo_checkpoints}    {method: "zoo:<method>.<tag>"}, the published entry of every method
+                               (these three: gala_exp.models.methods)
+    ${gala:gr1_released_order} the GR-1 body parts in the released key order (gala_exp.contracts.gr1)
+    ${gala:cpu_precision}      bf16-mixed where the CPU computes bf16 natively, else 32-true (gala_exp.trainer)
 
 Each registry adds its keys with :func:`add` when it is imported; :func:`register_resolver` installs the resolver
 once. Values are computed at resolution time, so a config resolved after a registration sees it. Standard library

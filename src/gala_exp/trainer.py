@@ -13,9 +13,30 @@ from typing import Any
 
 import hydra
 
+from gala_exp import resolvers
+
 log = logging.getLogger(__name__)
 
-__all__ = ["build_trainer", "compatible_callbacks", "instantiate_nodes"]
+__all__ = ["build_trainer", "compatible_callbacks", "instantiate_nodes", "native_bf16_precision"]
+
+
+def native_bf16_precision(fallback: str = "32-true") -> str:
+    """``"bf16-mixed"`` where this machine's CPU has bfloat16 instructions (AVX512-BF16, or AMX), else ``fallback``.
+    Table VI trains stage 1 in bf16-mixed; on a CPU without the instructions oneDNN emulates bf16 (and reports it
+    "supported"), and the mixed step is slower than fp32, so there the run stays in ``fallback``.
+
+    ``${gala:cpu_precision}`` in a config (experiment=stage1): resolved where the run resolves its config, and
+    written to the run's ``.hydra/config.yaml`` like every other value.
+    """
+    import torch
+
+    cpu = getattr(torch, "cpu", None)
+    checks = [getattr(cpu, name, None) for name in ("_is_avx512_bf16_supported", "_is_amx_tile_supported")]
+    native = any(bool(check()) for check in checks if check is not None)
+    return "bf16-mixed" if native else str(fallback)
+
+
+resolvers.add("cpu_precision", native_bf16_precision)
 
 
 def instantiate_nodes(nodes: Mapping | None) -> list:

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import json
 import sys
-from pathlib import Path
 
 import pytest
+import torch
 
 from gala_testing import REPO
 
@@ -41,6 +41,16 @@ NEW_KEYS: dict[str, str] = {
     "paths.sim_demos": "where the embedded suite's demonstrations are read from",
     # how a robot frame draws its N of the bank: uniform (the stream before, the default) or stratified
     "data.robot_draw": "the robot clouds' per-frame draw, uniform as before by default",
+}
+# Values a later change set on purpose, per experiment: dotted key -> (the value now, computed independently, why).
+VALUES_CHANGED: dict[str, dict[str, tuple]] = {
+    "stage1": {
+        # Table VI's precision on a CPU with bf16 instructions (torch's cpuinfo), fp32 elsewhere as before;
+        # zoo_publish keeps 32-true (its golden value, compared unchanged)
+        "trainer.precision": (lambda: "bf16-mixed" if torch.cpu._is_avx512_bf16_supported()
+                              or torch.cpu._is_amx_tile_supported() else "32-true",
+                              "bf16-mixed where the CPU has bf16 instructions"),
+    },
 }
 # `_target_` strings (and any other string value) that moved: old -> new.
 TARGETS_MOVED: dict[str, str] = {
@@ -104,5 +114,12 @@ def test_resolved_config_matches_golden(experiment, model):
     for key in NEW_KEYS:
         _drop(now, key)
     golden = _rename_strings(golden)
+    for dotted, (expected, _why) in VALUES_CHANGED.get(experiment, {}).items():
+        *parents, leaf = dotted.split(".")
+        g, n = golden, now
+        for k in parents:
+            g, n = g[k], n[k]
+        assert n[leaf] == expected(), f"{dotted}: {n[leaf]!r}, expected {expected()!r}"
+        g[leaf] = n[leaf]
     diffs = _diff(golden, now)
     assert not diffs, f"{' '.join(make_golden.overrides(experiment, model))}: " + "; ".join(diffs[:20])

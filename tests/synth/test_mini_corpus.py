@@ -489,3 +489,19 @@ def test_ensure_warns_before_replacing_another_corpus(tiny, monkeypatch, caplog)
     (record,) = [r for r in caplog.records if "REPLACING" in r.getMessage()]
     assert record.levelno == logging.WARNING
     assert f"data.mini_scale={manifest['scale']}" in record.getMessage()
+
+
+@pytest.mark.parametrize("workers", [1, 2, 3, 4])
+def test_schedule_balances_the_sources_as_well_as_brute_force(workers):
+    """The greedy split (longest first, to the lightest group) of the default corpus reaches the makespan of the best
+    of every assignment of sources to workers (brute force), and each source is built exactly once."""
+    import itertools
+
+    specs = B.SCALES["default"]
+    cost = {n: B._COST[n] * specs[n].episodes * sum(specs[n].frames) for n in B.SOURCES}
+    groups = B._schedule(list(B.SOURCES), specs, workers)
+    assert sorted(n for g in groups for n in g) == sorted(B.SOURCES) and len(groups) <= workers
+    makespan = max(sum(cost[n] for n in g) for g in groups)
+    best = min(max(sum(cost[n] for n, w in zip(B.SOURCES, assign) if w == k) for k in range(workers))
+               for assign in itertools.product(range(workers), repeat=len(B.SOURCES)))
+    assert makespan == pytest.approx(best)

@@ -251,8 +251,10 @@ def _manifest_ok(manifest: dict | None, seed: int, scale: str) -> bool:
         and set(manifest.get("sources", {})) == set(SOURCES)
 
 
-#: Relative rendering cost per frame (cameras x scene weight), measured on llvmpipe at 128 px.
-_COST = {"inspire": 1.0, "robotiq": 2.6, "gr1": 1.6, "human": 1.2}
+#: Relative cost per frame (rendering, encoding, the human hand sidecar's meshes), measured building the default
+#: corpus on 2 cores, one source per core (llvmpipe, 128 px): inspire 9.8 ms, robotiq 27 ms (two cameras), gr1 17 ms,
+#: human 31.5 ms. The schedule then pairs human + gr1 and robotiq + inspire (107 s / 109 s, against 121 s / 95 s).
+_COST = {"inspire": 1.0, "robotiq": 2.8, "gr1": 1.7, "human": 3.2}
 
 
 def is_complete(root: str | os.PathLike, seed: int, scale: str) -> bool:
