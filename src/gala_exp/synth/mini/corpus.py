@@ -211,8 +211,16 @@ def _one_cpu(slot: int | None):
 
 def _build_group(names: Sequence[str], root: str, seed: int, scale: str, progress: bool,
                  slot: int | None) -> list[dict]:
-    """Worker entry point (top level so it pickles under spawn): build `names` one after another, on CPU `slot`."""
+    """Worker entry point (top level so it pickles under spawn): build `names` one after another, on CPU `slot`.
+
+    A pinned worker runs torch on one thread: torch sizes its pool from the machine's cores, and two spinning threads
+    on one CPU made the procedural hand's batched FK 60x slower (0.25 s a call instead of 4 ms; half the human
+    source's build)."""
     logging.getLogger("robosuite").setLevel(logging.ERROR)
+    if slot is not None:
+        import torch
+
+        torch.set_num_threads(1)
     with _one_cpu(slot):
         return [_build_source(n, root, seed, scale, progress, slot or 0) for n in names]
 
@@ -251,10 +259,10 @@ def _manifest_ok(manifest: dict | None, seed: int, scale: str) -> bool:
         and set(manifest.get("sources", {})) == set(SOURCES)
 
 
-#: Relative cost per frame (rendering, encoding, the human hand sidecar's meshes), measured building the default
-#: corpus on 2 cores, one source per core (llvmpipe, 128 px): inspire 9.8 ms, robotiq 27 ms (two cameras), gr1 17 ms,
-#: human 31.5 ms. The schedule then pairs human + gr1 and robotiq + inspire (107 s / 109 s, against 121 s / 95 s).
-_COST = {"inspire": 1.0, "robotiq": 2.8, "gr1": 1.7, "human": 3.2}
+#: Relative cost per frame (rendering, encoding, the human hand sidecar's meshes), measured per source on one pinned
+#: core (llvmpipe, 128 px; 6-episode builds): inspire 8.4 ms, human 13.1 ms, gr1 17.5 ms, robotiq 20.3 ms (two
+#: cameras). On 2 workers the schedule pairs gr1 + human and robotiq + inspire.
+_COST = {"inspire": 1.0, "robotiq": 2.4, "gr1": 2.1, "human": 1.6}
 
 
 def is_complete(root: str | os.PathLike, seed: int, scale: str) -> bool:
