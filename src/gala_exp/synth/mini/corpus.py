@@ -259,10 +259,10 @@ def _manifest_ok(manifest: dict | None, seed: int, scale: str) -> bool:
         and set(manifest.get("sources", {})) == set(SOURCES)
 
 
-#: Relative cost per frame (rendering, encoding, the human hand sidecar's meshes), measured per source on one pinned
-#: core (llvmpipe, 128 px; 6-episode builds): inspire 8.4 ms, human 13.1 ms, gr1 17.5 ms, robotiq 20.3 ms (two
-#: cameras). On 2 workers the schedule pairs gr1 + human and robotiq + inspire.
-_COST = {"inspire": 1.0, "robotiq": 2.4, "gr1": 2.1, "human": 1.6}
+#: Relative cost per frame (rendering, encoding, the human hand sidecar's meshes), measured building the default
+#: corpus on 2 idle cores, one pinned worker each (llvmpipe, 128 px): inspire 5.5 ms, human 6.9 ms, gr1 12.5 ms,
+#: robotiq 18.7 ms (two cameras). On 2 workers the schedule pairs robotiq + human and gr1 + inspire (~54 s / ~61 s).
+_COST = {"inspire": 1.0, "robotiq": 3.4, "gr1": 2.3, "human": 1.25}
 
 
 def is_complete(root: str | os.PathLike, seed: int, scale: str) -> bool:
