@@ -7,3 +7,6 @@ defaults:
   - stage1
   - override /data: mini_sim
 task_name: stage1_sim
+trainer:
+  precision: 32-true       # the recipe of the published gala.sim (fp32, as every zoo entry; experiment=stage1
+                           # alone takes bf16-mixed where the CPU has it)

@@ -1,6 +1,6 @@
 """`${gala:cpu_precision}` (gala_exp.trainer.native_bf16_precision): experiment=stage1 trains at Table VI's
 bf16-mixed exactly where the CPU has bf16 instructions — checked against the kernel's own CPU flags, not torch's
-cpuinfo the function reads — and the zoo's publishing recipe stays fp32 on every machine."""
+cpuinfo the function reads — and the zoo's publishing recipes (and stage1_sim, gala.sim's) stay fp32 on every machine."""
 
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ def test_bf16_exactly_where_the_cpu_has_the_instructions():
 
 def test_stage1_takes_it_and_the_zoo_publishes_in_fp32(tmp_path):
     assert compose_config(["experiment=stage1"], tmp_path=tmp_path).trainer.precision == native_bf16_precision()
-    for experiment in ("zoo_publish", "zoo_publish_sim"):
+    for experiment in ("zoo_publish", "zoo_publish_sim", "stage1_sim"):
         assert compose_config([f"experiment={experiment}"], tmp_path=tmp_path).trainer.precision == "32-true"
     # an explicit choice wins over the resolver
     cfg = compose_config(["experiment=stage1", "trainer.precision=32-true"], tmp_path=tmp_path)
