@@ -6,7 +6,8 @@ also measures `stage1_paper` shapes (per-GPU batch 8, 1,024 points, bf16-mixed) 
     python bench/stage1.py --quick         # fewer steps, two models
     python bench/stage1.py data.frame_cache=false   # any config override (here: decode every pair's frames)
 
-Per model, in the run's own settings (`torch_threads` from the config, as `tasks.main` sets it; the data config's
+Per model, in the run's own settings (`torch_threads` and `trainer.precision` from the config, as the run takes them
+— bf16-mixed where the CPU has bf16 instructions; the data config's
 `num_workers` DataLoader workers at 1 thread each, decoding beside the step on the same cores):
 
 - in memory: forward + backward + AdamW on batches made beforehand, `dm.make_geometry` already applied;
@@ -116,9 +117,9 @@ def with_loader(one, dm, it, n_steps: int) -> dict:
             "step_s": step / n_steps}
 
 
-def measure_model(dm, model, batches, n_steps: int, rounds: int, warmup: int) -> dict:
+def measure_model(dm, model, batches, n_steps: int, rounds: int, warmup: int, precision: str | None = None) -> dict:
     """In-memory step vs the real-loader iteration of one model (module docstring), after a warm-up."""
-    one = make_step(model)
+    one = make_step(model, precision=precision)
     it = iter(dm.train_dataloader())
     for _ in range(warmup):  # worker start-up, its prefetched batches, first calls of the step and the geometry
         one(dm.make_geometry(next(it), train=True))
@@ -174,7 +175,8 @@ def main(argv=None) -> dict:
     threads = args.threads or cfg.get("torch_threads")
     if threads:  # as tasks.main does for the run
         torch.set_num_threads(int(threads))
-    results = {"threads": torch.get_num_threads(), "num_workers": int(cfg.data.num_workers),
+    precision = str(cfg.trainer.precision)  # the run's (experiment=stage1: ${gala:cpu_precision})
+    results = {"threads": torch.get_num_threads(), "precision": precision, "num_workers": int(cfg.data.num_workers),
                "frame_cache": bool(cfg.data.get("frame_cache", False)), "overrides": list(args.overrides),
                "n_steps": n_steps, "rounds": rounds, "warmup": warmup, "cpus": os.cpu_count(), "models": {}}
     dm = hydra.utils.instantiate(cfg.data)
@@ -202,14 +204,15 @@ def main(argv=None) -> dict:
             mit = iter(mdm.train_dataloader())
             mbatches = [mdm.make_geometry(next(mit), train=True) for _ in range(4)]
             del mit
-        r = measure_model(mdm, model, mbatches, n_steps, rounds, warmup)
+        r = measure_model(mdm, model, mbatches, n_steps, rounds, warmup, precision)
         r["samples_per_s"] = bs / r["real_loader_s"]
         results["models"][name] = r
     results["load_avg"] = os.getloadavg()
     if torch.cuda.is_available():
         results["gpu"] = paper_shapes_on_gpu(models, n_steps)
     la = results["load_avg"]
-    print(f"threads={results['threads']} workers={results['num_workers']} frame_cache={results['frame_cache']} "
+    print(f"threads={results['threads']} precision={precision} workers={results['num_workers']} "
+          f"frame_cache={results['frame_cache']} "
           f"batch={bs} cpus={results['cpus']} load avg (1/5/15 min) at the end {la[0]:.2f} {la[1]:.2f} {la[2]:.2f} "
           f"(other processes share the cores)")
     print(f"{'model':<19}{'in memory':>10}{'real':>9}{'gap':>8}   {'= wait':>7}{'+ geom':>8}{'+ step slower':>14}  (s/step)")
