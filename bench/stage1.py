@@ -136,6 +136,23 @@ def measure_model(dm, model, batches, n_steps: int, rounds: int, warmup: int, pr
             "step_beside_loader_s": r["step_s"], "step_slowdown_s": r["step_s"] - m}
 
 
+def precision_pair(model, batches, n_steps: int, rounds: int, precision: str) -> dict:
+    """The in-memory step in the run's precision and in fp32, in alternating blocks (medians): what the run's
+    precision buys. The two copies start from the same weights and see the same batches."""
+    import copy
+
+    runs = {precision: make_step(copy.deepcopy(model), precision=precision),
+            "32-true": make_step(copy.deepcopy(model), precision=None)}
+    for one in runs.values():
+        one(batches[0])
+    times = {k: [] for k in runs}
+    for _ in range(rounds):
+        for k, one in runs.items():
+            times[k].append(in_memory(one, batches, n_steps))
+    run_s, fp32_s = float(np.median(times[precision])), float(np.median(times["32-true"]))
+    return {"in_memory_fp32_s": fp32_s, "in_memory_run_precision_s": run_s, "precision_speedup": fp32_s / run_s}
+
+
 def paper_shapes_on_gpu(models, n_steps: int) -> dict:
     """`stage1_paper` shapes on one GPU: per-GPU batch 8, 2 views of 224x224, 1,024 points per hand, bf16-mixed,
     DINOv2-S/14 (randomly initialised: the timing does not depend on the weights), on synthetic contract batches."""
@@ -206,6 +223,8 @@ def main(argv=None) -> dict:
             del mit
         r = measure_model(mdm, model, mbatches, n_steps, rounds, warmup, precision)
         r["samples_per_s"] = bs / r["real_loader_s"]
+        if precision != "32-true":  # the peer path: the same in-memory step in fp32, alternating with the run's
+            r.update(precision_pair(model, mbatches, n_steps, rounds, precision))
         results["models"][name] = r
     results["load_avg"] = os.getloadavg()
     if torch.cuda.is_available():
@@ -219,6 +238,10 @@ def main(argv=None) -> dict:
     for name, r in results["models"].items():
         print(f"{name:<19}{r['in_memory_step_s']:>10.3f}{r['real_loader_s']:>9.3f}{100 * r['gap_fraction']:>7.1f}%"
               f"   {r['wait_s']:>7.3f}{r['geometry_s']:>8.3f}{r['step_slowdown_s']:>14.3f}")
+    for name, r in results["models"].items():
+        if "precision_speedup" in r:
+            print(f"{name:<19}in memory, {precision} {r['in_memory_run_precision_s']:.3f} vs fp32 "
+                  f"{r['in_memory_fp32_s']:.3f} s/step: {r['precision_speedup']:.2f}x")
     out = REPO / "bench" / "results" / "stage1.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(results, indent=2))

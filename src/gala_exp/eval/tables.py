@@ -332,7 +332,7 @@ def write_table(rows: Sequence[Row], out_dir: str | Path, *, title: str = "Sweep
     from gala_exp.eval.rollout import wilson_interval
 
     pooled = any(r.pooled is not None for r in rows)  # closed-loop rows: the pooled count and its interval
-    header = ["Method", "jobs ok", "jobs failed", *(METRIC_LABELS.get(m, m) for m in metrics),
+    header = ["Method", "jobs ok", "jobs failed or missing", *(METRIC_LABELS.get(m, m) for m in metrics),
               *(["pooled success [Wilson 95%]"] if pooled else [])]
     note = " Pooled: every episode of a row's ok jobs (seeds) together." if pooled else ""
     lines = [f"# {title}", "", f"Mean ± sample std (ddof = 1) over seeds; (n) = jobs with that metric.{note}", "",
