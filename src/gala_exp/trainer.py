@@ -25,8 +25,9 @@ def native_bf16_precision(fallback: str = "32-true") -> str:
     Table VI trains stage 1 in bf16-mixed; on a CPU without the instructions oneDNN emulates bf16 (and reports it
     "supported"), and the mixed step is slower than fp32, so there the run stays in ``fallback``.
 
-    ``${gala:cpu_precision}`` in a config (experiment=stage1): resolved where the run resolves its config, and
-    written to the run's ``.hydra/config.yaml`` like every other value.
+    ``${gala:cpu_precision}`` in a config (experiment=stage1): resolved on the machine that runs it. The run's
+    ``.hydra/config.yaml`` keeps the interpolation (Hydra writes the config unresolved); the value the run took is
+    in its logger's resolved hyperparameters (``csv/hparams.yaml``: ``trainer.precision``).
     """
     import torch
 
