@@ -498,10 +498,27 @@ def test_schedule_balances_the_sources_as_well_as_brute_force(workers):
     import itertools
 
     specs = B.SCALES["default"]
-    cost = {n: B._COST[n] * specs[n].episodes * sum(specs[n].frames) for n in B.SOURCES}
+    cost = B._costs(B.SOURCES, specs)
     groups = B._schedule(list(B.SOURCES), specs, workers)
     assert sorted(n for g in groups for n in g) == sorted(B.SOURCES) and len(groups) <= workers
     makespan = max(sum(cost[n] for n in g) for g in groups)
     best = min(max(sum(cost[n] for n, w in zip(B.SOURCES, assign) if w == k) for k in range(workers))
                for assign in itertools.product(range(workers), repeat=len(B.SOURCES)))
     assert makespan == pytest.approx(best)
+
+
+def test_one_cpu_pins_the_worker_and_runs_torch_on_one_thread_then_restores_both():
+    import os
+
+    before_threads = torch.get_num_threads()
+    getter = getattr(os, "sched_getaffinity", None)
+    before_cpus = getter(0) if getter is not None else None
+    with B._one_cpu(1):
+        assert torch.get_num_threads() == 1
+        if before_cpus is not None:
+            assert os.sched_getaffinity(0) == {sorted(before_cpus)[1 % len(before_cpus)]}
+    assert torch.get_num_threads() == before_threads
+    if before_cpus is not None:
+        assert os.sched_getaffinity(0) == before_cpus
+    with B._one_cpu(None):  # in-process: untouched
+        assert torch.get_num_threads() == before_threads

@@ -192,35 +192,36 @@ def _build_source(name: str, root: str, seed: int, scale: str, progress: bool, p
 
 @contextlib.contextmanager
 def _one_cpu(slot: int | None):
-    """Run on one CPU (of those allowed; None = leave the affinity alone), restoring the affinity afterwards.
+    """Run on one CPU (of those allowed) with torch on one thread (None = leave both alone), restoring both afterwards.
 
     Parallel workers each get their own core, so llvmpipe's and libx264's thread pools (sized from the CPUs a
-    process may use) do not fight over the same cores.
+    process may use) do not fight over the same cores. Torch sizes its pool from the machine's cores instead, and
+    two spinning threads on one CPU made the procedural hand's batched FK 60x slower (0.25 s a call instead of
+    4 ms; half the human source's build), so a pinned worker runs it on one thread.
     """
-    getter = getattr(os, "sched_getaffinity", None)
-    if getter is None or slot is None:  # not Linux, or in-process: nothing to pin
+    if slot is None:  # in-process: nothing to pin
         yield
         return
-    allowed = sorted(getter(0))
-    os.sched_setaffinity(0, {allowed[slot % len(allowed)]})
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    getter = getattr(os, "sched_getaffinity", None)  # not on every OS: then only the thread count
+    allowed = sorted(getter(0)) if getter is not None else None
+    if allowed is not None:
+        os.sched_setaffinity(0, {allowed[slot % len(allowed)]})
     try:
         yield
     finally:
-        os.sched_setaffinity(0, allowed)
+        if allowed is not None:
+            os.sched_setaffinity(0, allowed)
+        torch.set_num_threads(threads)
 
 
 def _build_group(names: Sequence[str], root: str, seed: int, scale: str, progress: bool,
                  slot: int | None) -> list[dict]:
-    """Worker entry point (top level so it pickles under spawn): build `names` one after another, on CPU `slot`.
-
-    A pinned worker runs torch on one thread: torch sizes its pool from the machine's cores, and two spinning threads
-    on one CPU made the procedural hand's batched FK 60x slower (0.25 s a call instead of 4 ms; half the human
-    source's build)."""
+    """Worker entry point (top level so it pickles under spawn): build `names` one after another, on CPU `slot`."""
     logging.getLogger("robosuite").setLevel(logging.ERROR)
-    if slot is not None:
-        import torch
-
-        torch.set_num_threads(1)
     with _one_cpu(slot):
         return [_build_source(n, root, seed, scale, progress, slot or 0) for n in names]
 
@@ -273,9 +274,14 @@ def is_complete(root: str | os.PathLike, seed: int, scale: str) -> bool:
     return _manifest_ok(load_manifest(root), seed, scale) and all(_source_ok(root, n, specs[n], seed) for n in SOURCES)
 
 
+def _costs(names: Sequence[str], specs: Mapping[str, SourceBudget]) -> dict[str, float]:
+    """Each source's expected build cost: `_COST` per frame x its episodes x its mean frames (up to a factor 2)."""
+    return {n: _COST[n] * specs[n].episodes * sum(specs[n].frames) for n in names}
+
+
 def _schedule(names: Sequence[str], specs: Mapping[str, SourceBudget], workers: int) -> list[list[str]]:
     """Split sources into <= `workers` groups of similar total cost (longest first, to the lightest group)."""
-    cost = {n: _COST[n] * specs[n].episodes * sum(specs[n].frames) for n in names}
+    cost = _costs(names, specs)
     groups: list[list[str]] = [[] for _ in range(min(workers, len(names)))]
     load = [0.0] * len(groups)
     for n in sorted(names, key=lambda n: -cost[n]):
