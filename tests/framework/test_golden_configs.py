@@ -10,8 +10,8 @@ import json
 import sys
 
 import pytest
-import torch
 
+from gala_exp.trainer import native_bf16_precision
 from gala_testing import REPO
 
 sys.path.insert(0, str(REPO / "tests" / "artifacts" / "golden_configs"))
@@ -42,14 +42,13 @@ NEW_KEYS: dict[str, str] = {
     # how a robot frame draws its N of the bank: uniform (the stream before, the default) or stratified
     "data.robot_draw": "the robot clouds' per-frame draw, uniform as before by default",
 }
-# Values a later change set on purpose, per experiment: dotted key -> (the value now, computed independently, why).
+# Values a later change set on purpose, per experiment: dotted key -> (the value now, why). The value's own test
+# is elsewhere (tests/framework/test_precision.py checks the precision against the kernel's CPU flags).
 VALUES_CHANGED: dict[str, dict[str, tuple]] = {
     "stage1": {
-        # Table VI's precision on a CPU with bf16 instructions (torch's cpuinfo), fp32 elsewhere as before;
-        # zoo_publish keeps 32-true (its golden value, compared unchanged)
-        "trainer.precision": (lambda: "bf16-mixed" if torch.cpu._is_avx512_bf16_supported()
-                              or torch.cpu._is_amx_tile_supported() else "32-true",
-                              "bf16-mixed where the CPU has bf16 instructions"),
+        # Table VI's precision on a CPU with bf16 instructions, fp32 elsewhere as before; zoo_publish keeps
+        # 32-true (its golden value, compared unchanged)
+        "trainer.precision": (native_bf16_precision, "bf16-mixed where the CPU has bf16 instructions"),
     },
 }
 # `_target_` strings (and any other string value) that moved: old -> new.
