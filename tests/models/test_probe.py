@@ -399,3 +399,45 @@ def test_finger_metrics_need_the_units_and_the_ids():
         module.fit_normalizer(torch.zeros(1, 18), torch.ones(1, 3, dtype=torch.bool), None)
         with pytest.raises(err):
             module.test_step(b, 0)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_constant_baselines_are_the_training_mean_and_no_motion_scored_like_the_probe(seed):
+    """``eval.probe.constant_baselines`` against a brute-force loop: the mean of each dimension over its valid
+    training entries, and zeros, scored on the test rows — wrist error as a norm, rotation as scipy's angle between
+    the rotation vectors, the finger block per unit (inspire: rad; robotiq: its one opening slot)."""
+
+    from gala_exp import embodiments
+    from gala_exp.eval.probe import constant_baselines
+
+    vocab = embodiments.vocabulary()
+    g = torch.Generator().manual_seed(seed)
+
+    def split(n):
+        y = torch.randn(n, 18, generator=g, dtype=torch.float64) * 0.2
+        emb = torch.randint(0, 2, (n,), generator=g)  # 0 inspire (everything), 1 robotiq (slot 6 only)
+        dm = torch.zeros(n, 18, dtype=torch.bool)
+        dm[emb == 0] = True
+        dm[emb == 1, 6] = True
+        mm = torch.stack([dm[:, 0:3].any(1), dm[:, 3:6].any(1), dm[:, 6:].any(1)], 1)
+        ids = torch.where(emb == 0, vocab.index("inspire"), vocab.index("robotiq_2f85"))
+        return {"motion_target": y.float(), "motion_mask": mm, "motion_dim_mask": dm}, ids
+
+    train, _ = split(40)
+    test, ids = split(30)
+    got = constant_baselines(train, test, ids, vocab)
+    yt, mt = train["motion_target"].double().numpy(), train["motion_dim_mask"].numpy()
+    mean = np.array([yt[mt[:, d], d].mean() for d in range(18)])
+    y, m = test["motion_target"].double().numpy(), test["motion_dim_mask"].numpy()
+    full = m[:, 0]
+    for name, pred in (("mean", mean), ("zero", np.zeros(18))):
+        pos = np.mean([np.linalg.norm(pred[:3] - r[:3]) for r in y[full]])
+        rot = np.mean([np.degrees((Rotation.from_rotvec(pred[3:6]).inv() * Rotation.from_rotvec(r[3:6])).magnitude())
+                       for r in y[full]])
+        rad = np.mean(np.abs(pred[6:] - y[full, 6:]))
+        opening = np.mean(np.abs(pred[6] - y[~full, 6]))
+        assert got[f"baseline_{name}_pos_err_m"] == pytest.approx(pos, rel=1e-5)
+        assert got[f"baseline_{name}_rot_err_deg"] == pytest.approx(rot, rel=1e-4)
+        assert got[f"baseline_{name}_finger_err_rad"] == pytest.approx(rad, rel=1e-5)
+        assert got[f"baseline_{name}_gripper_err_opening"] == pytest.approx(opening, rel=1e-5)
+    assert "baseline_mean_finger_err_m" not in got  # no entry of that unit: absent, not 0 or NaN

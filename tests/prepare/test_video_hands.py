@@ -161,3 +161,58 @@ def test_the_embedded_default_reconstructs_rendered_hands_through_the_converter(
     uvw = stored @ K.T
     err = np.linalg.norm(uvw[..., :2] / uvw[..., 2:] - pix, axis=-1)[..., 5:]  # fingers (the thumb's convention
     assert np.median(err) < 6.0, np.median(err)                              # differs, results §6)
+
+
+def test_a_dataset_made_again_with_reconstructed_hands_keeps_every_other_byte_and_resumes(tiny_data_dir, tmp_path):
+    """``reconstruct_dataset``: the tiny mini corpus's human source again, its sidecar the stand-in's answer for each
+    episode's own frame count and size with the K given; its video and data the original's (linked), so a source
+    opened on it decodes the same frames; a re-run redoes nothing, other settings are refused."""
+    import json
+    import os
+
+    from gala_exp.data.sources import PairSource, SourceConfig
+    from gala_exp.lerobot import open_dataset
+    from gala_exp.prepare.video_hands import MANIFEST, reconstruct_dataset
+
+    human = tiny_data_dir / "mini" / "human"
+    out = tmp_path / "video" / "human"
+    K = np.array([[100.0, 0, 63.5], [0, 100.0, 63.5], [0, 0, 1]])
+    m = reconstruct_dataset(human, out, K, reconstructor=STAND_IN, progress=False)
+    reader = open_dataset(str(human))
+    H, W = reader.features[reader.video_keys[0]]["shape"][:2]
+    hands = HandSidecar(out)
+    assert (hands.topology, hands.num_vertices) == ("stand_in", 5)
+    assert m["totals"]["episodes"] == reader.num_episodes and m["totals"]["frames"] == reader.num_frames
+    for ep in reader.episodes:
+        got = hands.episode(ep.episode_index)
+        T = ep.length
+        want = StandInReconstructor.keypoints(K, W, H, T, 0.5)
+        valid = np.zeros((T, 2), bool)
+        valid[:, 1], valid[::2, 0] = True, True
+        assert np.array_equal(got["valid"], valid)
+        np.testing.assert_allclose(got["keypoints"][valid], want[valid], atol=1e-6)
+        assert m["episodes"][str(ep.episode_index)]["hands_found"] == valid.sum()
+    assert (out / "videos").is_symlink() and (out / "data").is_symlink() and not (out / "meta").is_symlink()
+    assert (out / "meta" / "procedural_hand_pose.npz").read_bytes() == (human / "meta" /
+                                                                         "procedural_hand_pose.npz").read_bytes()
+
+    def source(root):
+        from gala_exp import embodiments
+
+        cfg = SourceConfig.from_config({"embodiment": "human_hand", "root": str(root),
+                                        "cameras": {"observation.images.ego_view": 0}}, name="human")
+        return PairSource(cfg, dataset_id=0, embodiment_id=embodiments.vocabulary().index("human_hand"))
+
+    a, b = source(human), source(out)
+    assert np.array_equal(a.camera_frames(0, [0, 3], reader.video_keys[0], (32, 32)),
+                          b.camera_frames(0, [0, 3], reader.video_keys[0], (32, 32)))
+    assert b.hands.topology == "stand_in" and a.hands.topology != "stand_in"
+
+    stamps = {p: os.stat(p).st_mtime_ns for p in (out / "hands").rglob("*.npz")}
+    again = reconstruct_dataset(human, out, K, reconstructor=STAND_IN, progress=False)
+    assert again["episodes"] == json.loads((out / MANIFEST).read_text())["episodes"] == m["episodes"]
+    assert {p: os.stat(p).st_mtime_ns for p in (out / "hands").rglob("*.npz")} == stamps
+    with pytest.raises(ValueError, match="other"):
+        reconstruct_dataset(human, out, K, reconstructor={**STAND_IN, "depth": 0.6}, progress=False)
+    with pytest.raises(ValueError, match="outside the dataset"):
+        reconstruct_dataset(human, human / "again", K, reconstructor=STAND_IN, progress=False)

@@ -169,7 +169,9 @@ class GalaDataModule(pl.LightningDataModule):
     Args:
         sources: the sources, a mapping name -> source keys or a list of mappings with "name" (keys:
             `sources.SourceConfig`: embodiment, root, cameras {video key: view slot}, weight, frames, version,
-            state_key, action_key, fps, hands, state_groups, action_groups).
+            state_key, action_key, fps, hands, state_groups, action_groups, privileged_key, actions,
+            motion_truth); in the mapping, a source set to null is left out (``data.sources.<name>=null`` drops
+            one of a config's sources).
         stage: "stage1" | "probe" | "stage2".
         weighting: "frames" (Table VIII shares; sources without `frames` use their own frame count), "uniform" or
             "explicit" (`weight`).
@@ -390,14 +392,14 @@ class GalaDataModule(pl.LightningDataModule):
     @staticmethod
     def _parse_sources(sources) -> list[SourceConfig]:
         if isinstance(sources, Mapping):
-            configs = [SourceConfig.from_config(v, name=str(k)) for k, v in sources.items()]
+            configs = [SourceConfig.from_config(v, name=str(k)) for k, v in sources.items() if v is not None]
         elif isinstance(sources, Sequence) and not isinstance(sources, (str, bytes)):
             configs = [SourceConfig.from_config(v) for v in sources]
         else:
             raise ValueError(f"GalaDataModule: sources must be a mapping name -> source or a list of sources, got "
                              f"{type(sources).__name__}")
         if not configs:
-            raise ValueError("GalaDataModule: no sources")
+            raise ValueError("GalaDataModule: no sources (every one is null or none is given)")
         names = [c.name for c in configs]
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:

@@ -12,7 +12,13 @@
   gripper position), and supervises this block only. Unused finger dims are zero and false in
   ``motion_dim_mask`` (an addition to the docs/design.md §3 contract: the finger block of a 1-d gripper has 11 padded
   dims).
-- Humans: no target (all masks false).
+- Humans: no target (all masks false) — unless the source names a ground-truth pose file (``motion_truth``, the
+  mini corpus's ``meta/procedural_hand_pose.npz``: a renderer's, which no reconstructor has): then
+  :func:`human_motion_target` gives the right hand's wrist motion and the 12 joint angles of
+  :data:`HUMAN_FINGER_JOINTS` (*reading*: the procedural hand's thumb CMC flexion/abduction, MCP and IP, and per
+  finger MCP flexion and PIP — the Inspire hand's 12-joint layout, 4 thumb + 2 per finger; the four abductions and
+  four DIPs are left out). It is what measures stage 1 on reconstructed instead of true hands: the target stays the
+  truth, only the hands the model reads change.
 
 *Reading*: a bimanual full-pose state supervises one hand, the right one (the paper's probe embodiment, XHand, is a
 single right hand).
@@ -27,9 +33,12 @@ from gala_exp.geometry.rotations import matrix_to_rotvec
 
 __all__ = [
     "FINGER_DIMS",
+    "HUMAN_FINGER_JOINTS",
+    "HUMAN_FINGER_UNITS",
     "MOTION_DIM",
     "MOTION_SIDE",
     "finger_slot_units",
+    "human_motion_target",
     "motion_target",
 ]
 
@@ -37,6 +46,14 @@ MOTION_DIM = 18
 FINGER_DIMS = 12
 #: The hand whose wrist a bimanual full-pose state supervises.
 MOTION_SIDE = "right"
+#: The finger block of a human target (module docstring): 12 of the procedural hand's 20 joints, in this order.
+HUMAN_FINGER_JOINTS: tuple[str, ...] = (
+    "thumb_cmc_flex", "thumb_cmc_abd", "thumb_mcp", "thumb_ip",
+    "index_mcp_flex", "index_pip", "middle_mcp_flex", "middle_pip",
+    "ring_mcp_flex", "ring_pip", "pinky_mcp_flex", "pinky_pip",
+)
+#: ... each a hinge angle
+HUMAN_FINGER_UNITS: tuple[str, ...] = ("rad",) * len(HUMAN_FINGER_JOINTS)
 
 
 def finger_slot_units(native_units, num_hands: int = len(SIDES)) -> tuple[str | None, ...]:
@@ -101,3 +118,26 @@ def motion_target(
     target = torch.where(dim_mask, target, torch.zeros_like(target))
     block_mask = torch.stack([dim_mask[:, b].any(dim=-1) for b in blocks], dim=-1)
     return target, block_mask, dim_mask
+
+
+def human_motion_target(joints_t: torch.Tensor, joints_g: torch.Tensor, pose_t: torch.Tensor, pose_g: torch.Tensor,
+                        joint_names) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """:func:`motion_target` of human pairs from their true hand poses (module docstring): the right hand's
+    ``joints`` (B, J) named ``joint_names`` (the procedural hand's ``JOINT_NAMES``) and wrist ``pose`` (B, 7)
+    ``[x, y, z, qw, qx, qy, qz]`` (any common frame: dp and dr are relative to the start wrist), at the start and the
+    goal. Raises a ValueError naming the joints the names lack."""
+    from gala_exp.geometry.rotations import quaternion_to_matrix
+
+    names = list(joint_names)
+    missing = [j for j in HUMAN_FINGER_JOINTS if j not in names]
+    if missing:
+        raise ValueError(f"human motion target: the pose's joints {names} lack {missing}")
+    idx = torch.tensor([names.index(j) for j in HUMAN_FINGER_JOINTS])
+
+    def pose(p):
+        p = torch.as_tensor(p, dtype=torch.float64)
+        return quaternion_to_matrix(p[:, 3:7]), p[:, :3]
+
+    q_t, q_g = (torch.as_tensor(q, dtype=torch.float64)[:, idx] for q in (joints_t, joints_g))
+    return motion_target({MOTION_SIDE: q_t}, {MOTION_SIDE: q_g}, {MOTION_SIDE: pose(pose_t)},
+                         {MOTION_SIDE: pose(pose_g)})

@@ -15,6 +15,11 @@ action_key, fps) plus the keys only the DataModule needs::
                                            in stage 2 the source trains the bridge alone, ``has_action`` false —
                                            another embodiment co-trained without its own action head); default
                                            true
+    motion_truth:   meta/procedural_hand_pose.npz | null
+                                           human sources only: the true hand poses that made the video (a
+                                           renderer's; relative to the root, or absolute), which give the human
+                                           pairs a motion target (`motion.human_motion_target`); null: none
+                                           (App. B's probe has no human target)
 
 Opening (`PairSource(...)`, in the main process at `setup()`) checks everything a worker would otherwise trip over
 mid-epoch and raises one clear error naming the source: a missing root (with where to put it), a Hub id, an unknown
@@ -39,14 +44,14 @@ import torch
 from gala_exp.batch import SIDES
 from gala_exp.data.episodes import EpisodeTable
 from gala_exp.data.mixture import SourceSpec
-from gala_exp.data.motion import FINGER_DIMS, MOTION_DIM, motion_target
+from gala_exp.data.motion import FINGER_DIMS, MOTION_DIM, MOTION_SIDE, human_motion_target, motion_target
 
 __all__ = ["BatchLayout", "PairSource", "SourceConfig", "resize_frames"]
 
 DEFAULT_STATE_KEY = "observation.state"
 DEFAULT_ACTION_KEY = "action"
 _HUB_ID = re.compile(r"^[A-Za-z0-9][\w.-]*/[\w.-]+$")
-_EXTRA_KEYS = ("hands", "state_groups", "action_groups", "privileged_key", "actions")
+_EXTRA_KEYS = ("hands", "state_groups", "action_groups", "privileged_key", "actions", "motion_truth")
 #: the state key a source's ``privileged_key`` feature takes (stage 2's per-key state encoding)
 PRIVILEGED_STATE = "environment"
 
@@ -61,6 +66,7 @@ class SourceConfig:
     action_groups: tuple[str, ...] | None = None
     privileged_key: str | None = None
     actions: bool = True
+    motion_truth: str | None = None
 
     @property
     def name(self) -> str:
@@ -109,7 +115,10 @@ class SourceConfig:
         if not actions and groups["action_groups"] is not None:
             raise ValueError(f"source {spec.name!r}: action_groups {list(groups['action_groups'])} name actions the "
                              "source does not read (actions: false)")
-        return cls(spec, hands=hands, privileged_key=privileged, actions=actions, **groups)
+        truth = extra.get("motion_truth")
+        if truth is not None and (not isinstance(truth, str) or not truth):
+            raise ValueError(f"source {spec.name!r}: motion_truth must be a file path or null, got {truth!r}")
+        return cls(spec, hands=hands, privileged_key=privileged, actions=actions, motion_truth=truth, **groups)
 
 
 @dataclass(frozen=True)
@@ -265,6 +274,35 @@ class PairSource:
         rows = {int(e): i for i, e in enumerate(self.table.episode_index)}
         self._task_of = {e.episode_index: int(self.table.task_index[rows[e.episode_index]]) for e in eps}
         self._language = {e.episode_index: (e.tasks[0] if e.tasks else "") for e in eps}
+        self.truth = self._load_truth(cfg.motion_truth, eps)
+
+    def _load_truth(self, path: str | None, eps) -> dict[int, tuple[np.ndarray, np.ndarray]] | None:
+        """``motion_truth``'s poses, {episode: (joints (T, 2, 20), wrist_pose (T, 2, 7))} (module docstring), checked
+        against every episode here, or None."""
+        if path is None:
+            return None
+        from gala_exp.embodiments.procedural_hand import JOINT_NAMES
+
+        if self.kind != "human":
+            raise ValueError(f"source {self.name!r}: motion_truth is for human sources; {self.embodiment.name!r} "
+                             "has its target in its state")
+        file = Path(path) if Path(path).is_absolute() else Path(self.reader.root) / path
+        if not file.is_file():
+            raise FileNotFoundError(f"source {self.name!r}: motion_truth {file} is missing")
+        out = {}
+        with np.load(file) as z:
+            for e in eps:
+                key = f"episode_{e.episode_index:06d}"
+                if f"{key}/joints" not in z or f"{key}/wrist_pose" not in z:
+                    raise KeyError(f"source {self.name!r}: motion_truth {file} has no {key}/joints and "
+                                   f"{key}/wrist_pose")
+                q, p = np.asarray(z[f"{key}/joints"]), np.asarray(z[f"{key}/wrist_pose"])
+                if q.shape != (e.length, 2, len(JOINT_NAMES)) or p.shape != (e.length, 2, 7):
+                    raise ValueError(f"source {self.name!r}: motion_truth {file}: {key} has joints {q.shape} and "
+                                     f"wrist_pose {p.shape}, the episode {e.length} frames: expected "
+                                     f"({e.length}, 2, {len(JOINT_NAMES)}) and ({e.length}, 2, 7)")
+                out[int(e.episode_index)] = (q, p)
+        return out
 
     # ------------------------------------------------------------------------------------------------ validation
     def _feature_key(self, configured, default, numeric, what, *, required) -> str | None:
@@ -460,6 +498,13 @@ class PairSource:
                 pg = None if poses is None else {s: (R[1:], p[1:]) for s, (R, p) in poses.items()}
                 y, bm, dm = motion_target(first, second, pt, pg)
                 target, motion_mask, dim_mask = y[0].numpy(), bm[0].numpy(), dm[0].numpy()
+        elif self.truth is not None:  # a human pair's target from the true poses (motion_truth)
+            from gala_exp.embodiments.procedural_hand import JOINT_NAMES
+
+            q, p = self.truth[int(episode)]
+            h = SIDES.index(MOTION_SIDE)
+            y, bm, dm = human_motion_target(q[[t], h], q[[g], h], p[[t], h], p[[g], h], JOINT_NAMES)
+            target, motion_mask, dim_mask = y[0].numpy(), bm[0].numpy(), dm[0].numpy()
         joints[~joints_mask] = 0.0
         native[~native_mask] = 0.0
         out.update(joints=joints, joints_mask=joints_mask, native=native, native_mask=native_mask,

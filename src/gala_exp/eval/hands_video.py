@@ -3,6 +3,7 @@ hands (the mini corpus's human source renders the procedural hand from known pos
 alone (`gala_exp.hands.landmarks`), scored per hand and frame.
 
     python -m gala_exp.eval.hands_video data/mini/human --out DIR [--stride 3] [--episodes 36]
+    python -m gala_exp.eval.hands_video data/mini/human --out DIR --skip-measure --dataset-out data/mini_video/human
 
 Routes (each a labelled *reading* of App. A-a's WiLoR step, which needs weights this machine cannot have):
   ``lift``        MediaPipe's metric landmarks translated onto its image landmarks (its own hand size), then the
@@ -267,7 +268,15 @@ def main(argv=None) -> int:
     p.add_argument("--episodes", type=int, default=None)
     p.add_argument("--fovy", type=float, default=None, help="the camera's vertical field of view, degrees "
                                                             "(default: the mini corpus's human camera)")
+    p.add_argument("--dataset-out", default=None,
+                   help="also write the dataset again here with the hands reconstructed from every frame "
+                        "(prepare.video_hands.reconstruct_dataset; resumable): what the probe reads to measure "
+                        "stage 1 on reconstructed instead of true hands")
+    p.add_argument("--route", default="lift", help="the --dataset-out reconstruction's route (hands.landmarks)")
+    p.add_argument("--skip-measure", action="store_true", help="only write --dataset-out")
     args = p.parse_args(argv)
+    if args.skip_measure and not args.dataset_out:
+        p.error("--skip-measure needs --dataset-out")
     from gala_exp.lerobot import open_dataset
 
     reader = open_dataset(args.root)
@@ -280,14 +289,21 @@ def main(argv=None) -> int:
     else:
         f = 0.5 * H / np.tan(np.radians(args.fovy) / 2)
         K = np.array([[f, 0, W / 2], [0, f, H / 2], [0, 0, 1.0]])
-    res, arrays = measure(args.root, K=K, stride=args.stride, episodes=args.episodes)
-    res["K"] = K.tolist()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "hands_vs_truth.json").write_text(json.dumps(res, indent=2))
-    (out / "hands_vs_truth.md").write_text(_markdown(res))
-    contact_sheet(arrays, out / "contact_sheet.png", K=K)
-    print(_markdown(res))
+    if not args.skip_measure:
+        res, arrays = measure(args.root, K=K, stride=args.stride, episodes=args.episodes)
+        res["K"] = K.tolist()
+        (out / "hands_vs_truth.json").write_text(json.dumps(res, indent=2))
+        (out / "hands_vs_truth.md").write_text(_markdown(res))
+        contact_sheet(arrays, out / "contact_sheet.png", K=K)
+        print(_markdown(res))
+    if args.dataset_out:
+        from gala_exp.prepare.video_hands import reconstruct_dataset
+
+        made = reconstruct_dataset(args.root, args.dataset_out, K, reconstructor={
+            "_target_": "gala_exp.hands.landmarks.LandmarkReconstructor", "route": args.route})
+        print(f"{args.dataset_out}: {made['totals']}")
     return 0
 
 

@@ -46,7 +46,7 @@ from gala_exp.trainer import build_trainer, instantiate_nodes
 
 log = logging.getLogger(__name__)
 
-__all__ = ["INPUTS_FILE", "ZOO_PREFIX", "build_datamodule", "completed_metrics", "finger_units",
+__all__ = ["INPUTS_FILE", "ZOO_PREFIX", "build_datamodule", "completed_metrics", "constant_baselines", "finger_units",
            "fit_probe", "resumable", "run_probe", "stage1_sources"]
 
 #: Beside a probe job's metrics.json: the digests of what it was computed from (see :func:`resumable`).
@@ -116,12 +116,45 @@ def _drop_untargeted(cache: dict[str, Any], split: str) -> tuple[dict[str, Any],
 
 def finger_units(vocabulary) -> list[list[str | None]]:
     """Per embodiment id (position in the data's ``embodiments`` vocabulary), the unit of each finger slot of its
-    targets: ``gala_exp.data.motion.finger_slot_units`` of the registry's ``native_units`` (rad | m | opening)."""
+    targets: ``gala_exp.data.motion.finger_slot_units`` of the registry's ``native_units`` (rad | m | opening); a
+    human hand's are those of the target its true poses give (``motion.HUMAN_FINGER_UNITS``, where a source has
+    them: ``motion_truth``)."""
     from gala_exp import embodiments
-    from gala_exp.data.motion import finger_slot_units
+    from gala_exp.data.motion import HUMAN_FINGER_UNITS, finger_slot_units
 
     embs = [embodiments.get(str(name)) for name in vocabulary]
-    return [list(finger_slot_units(e.native_units, len(e.sides))) for e in embs]
+    return [list(HUMAN_FINGER_UNITS) if e.kind == "human" else list(finger_slot_units(e.native_units, len(e.sides)))
+            for e in embs]
+
+
+def constant_baselines(train: Mapping[str, torch.Tensor], test: Mapping[str, torch.Tensor],
+                       embodiment: torch.Tensor, vocabulary=None) -> dict[str, float]:
+    """The test errors of two predictors that read nothing, beside every probe's (a *reading*: App. B reports
+    none): ``baseline_mean_<metric>``, the training targets' mean per dimension (over its valid entries), and
+    ``baseline_zero_<metric>``, no motion at all. A latent carries a block's motion only where its probe beats
+    both. ``train`` / ``test``: the splits' targets (``motion_target``, ``motion_dim_mask``); ``embodiment``: the
+    test rows' ids, whose :func:`finger_units` give each finger entry's unit (the data's ``vocabulary``)."""
+    from gala_exp import embodiments
+    from gala_exp.models.probe.module import (FINGER_METRICS, FINGER_UNITS, entry_mask, finger_unit_codes,
+                                              motion_error_sums)
+
+    y, m = train["motion_target"].double(), entry_mask(train["motion_mask"], train["motion_dim_mask"])
+    mean = torch.where(m, y, 0.0).sum(0) / m.sum(0).clamp(min=1)
+    target, mask = test["motion_target"].double(), entry_mask(test["motion_mask"], test["motion_dim_mask"])
+    codes = finger_unit_codes(finger_units(list(vocabulary) if vocabulary else embodiments.vocabulary()))
+    units = codes[torch.as_tensor(embodiment).long()]
+    out: dict[str, float] = {}
+    for name, pred in (("mean", mean.expand_as(target)), ("zero", torch.zeros_like(target))):
+        sums = motion_error_sums(pred, target, mask, units)
+        if float(sums["pos_n"]) > 0:
+            out[f"baseline_{name}_pos_err_m"] = float(sums["pos_sum"] / sums["pos_n"])
+        if float(sums["rot_n"]) > 0:
+            out[f"baseline_{name}_rot_err_deg"] = float(sums["rot_sum"] / sums["rot_n"])
+        for unit in FINGER_UNITS:
+            if float(sums[f"finger_n_{unit}"]) > 0:
+                out[f"baseline_{name}_{FINGER_METRICS[unit]}"] = float(sums[f"finger_sum_{unit}"] /
+                                                                       sums[f"finger_n_{unit}"])
+    return out
 
 
 def _data_overrides(cfg: DictConfig, model: torch.nn.Module | None) -> dict[str, Any]:
@@ -197,6 +230,8 @@ def run_probe(cfg: DictConfig) -> tuple[dict[str, Any], str | None]:
         raise RuntimeError(f"method {method!r}: assembled streams {list(shapes)} != {list(streams_for(method))}")
     metrics, best = fit_probe(cfg, datasets, method=method, vocabulary=data_node.get("embodiments"))
     metrics["n_dropped_no_target"] = int(sum(dropped.values()))
+    metrics.update(constant_baselines(datasets["train"].targets, datasets["test"].targets,
+                                      datasets["test"].ids["embodiment"], data_node.get("embodiments")))
     log.info("probe %s seed %s: %s", method, cfg.seed, metrics)
     return metrics, best
 

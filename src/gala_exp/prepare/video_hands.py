@@ -14,13 +14,21 @@ config only.
 
 from __future__ import annotations
 
+import json
+import os
+import shutil
+import time
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from omegaconf import OmegaConf
 
-__all__ = ["DEFAULT_RECONSTRUCTOR", "HAND_ROUTES", "VideoHands", "scaled_intrinsics"]
+__all__ = ["DEFAULT_RECONSTRUCTOR", "HAND_ROUTES", "MANIFEST", "VideoHands", "reconstruct_dataset", "scaled_intrinsics"]
+
+#: the manifest :func:`reconstruct_dataset` keeps beside the sidecar it writes
+MANIFEST = "hands/reconstruction.json"
 
 #: where a human converter's hands come from
 HAND_ROUTES = ("annotations", "video")
@@ -113,3 +121,83 @@ class VideoHands:
                            "video_vs_annotation_mm_p90": float(np.percentile(d, 90))})
         return checks
 
+
+
+def reconstruct_dataset(root: str | os.PathLike, out: str | os.PathLike, K: np.ndarray, *,
+                        reconstructor: Mapping[str, Any] | None = None, camera: str | None = None,
+                        progress: bool = True) -> dict:
+    """The human-video LeRobot dataset ``root`` again at ``out``, its hand sidecar replaced by ``reconstructor``'s
+    hands (a config, default :data:`DEFAULT_RECONSTRUCTOR`) from every frame of ``camera`` (default its first video)
+    with ``K``, the (3, 3) intrinsics of the stored frames: what a user runs to train or probe on reconstructed
+    instead of annotated hands, every other byte the same. ``meta/`` is copied (small, and the dataset's own);
+    every other entry of ``root`` but ``hands/`` (``data/``, ``videos/``) is linked, not copied.
+
+    Resumable: ``out/hands/reconstruction.json`` (:data:`MANIFEST`) records the settings and each finished
+    episode; a re-run skips those and does the rest, and refuses an ``out`` made from other settings. Returns the
+    manifest: per episode its frames, hands found and seconds, and the totals.
+    """
+    from tqdm import tqdm
+
+    from gala_exp.lerobot import open_dataset
+    from gala_exp.lerobot.hands import HANDS_DIR, HandSidecarWriter
+
+    root, out = Path(root).resolve(), Path(out).absolute()
+    if out == root or root in out.parents:
+        raise ValueError(f"reconstruct_dataset: out {out} must lie outside the dataset {root}")
+    reader = open_dataset(str(root))
+    key = camera or reader.video_keys[0]
+    if key not in reader.all_video_keys:
+        raise KeyError(f"reconstruct_dataset: camera {key!r} is not a video of {root}: {reader.all_video_keys}")
+    K = np.asarray(K, float)
+    if K.shape != (3, 3) or not np.isfinite(K).all():
+        raise ValueError(f"reconstruct_dataset: K must be a finite (3, 3) matrix, got {K.shape}")
+    H, W = reader.features[key]["shape"][:2]
+    hands = VideoHands("video", reconstructor, intrinsics_size=(int(W), int(H)))  # K is already the frames'
+    settings = {"source_root": str(root), "camera": key, "K": K.tolist(), "reconstructor": hands.config}
+    manifest_path = out / MANIFEST
+    manifest = {**settings, "episodes": {}}
+    if manifest_path.is_file():
+        old = json.loads(manifest_path.read_text())
+        differ = [k for k in settings if old.get(k) != settings[k]]
+        if differ:
+            raise ValueError(f"reconstruct_dataset: {out} was made with other {differ}; write to another folder "
+                             "or remove it")
+        manifest["episodes"] = dict(old.get("episodes", {}))
+    out.mkdir(parents=True, exist_ok=True)
+    for entry in sorted(root.iterdir()):
+        if entry.name == HANDS_DIR:
+            continue
+        target = out / entry.name
+        if entry.name == "meta":
+            shutil.copytree(entry, target, dirs_exist_ok=True)
+        elif target.is_symlink() or target.exists():
+            if not target.is_symlink() or Path(os.readlink(target)) != entry:
+                raise ValueError(f"reconstruct_dataset: {target} exists and is not a link to {entry}")
+        else:
+            target.symlink_to(entry, target_is_directory=entry.is_dir())
+
+    rec = hands.reconstructor()
+    writer = HandSidecarWriter(out, rec.faces(), topology=rec.topology, frame="camera",
+                               source=f"reconstructed from {root}'s {key} ({hands.config['_target_']})")
+    todo = [e for e in reader.episodes if str(e.episode_index) not in manifest["episodes"]
+            or not writer.episode_path(e.episode_index).is_file()]
+    for e in tqdm(todo, desc="hands from video", unit="episode", disable=not progress):
+        t0 = time.perf_counter()
+        frames = reader.get_video_frames(e.episode_index, np.arange(e.length), key)
+        got = hands(frames, K)
+        writer.write_episode(e.episode_index, got["vertices"], got["keypoints"], got["valid"])
+        manifest["episodes"][str(e.episode_index)] = {"frames": int(e.length), "hands_found": int(got["valid"].sum()),
+                                                      "seconds": round(time.perf_counter() - t0, 3)}
+        _write_json(manifest_path, manifest)
+    eps = manifest["episodes"].values()
+    manifest["totals"] = {"episodes": len(manifest["episodes"]), "frames": sum(v["frames"] for v in eps),
+                          "hands_found": sum(v["hands_found"] for v in eps),
+                          "seconds": round(sum(v["seconds"] for v in eps), 1)}
+    _write_json(manifest_path, manifest)
+    return manifest
+
+
+def _write_json(path: Path, obj: dict) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp.write_text(json.dumps(obj, indent=2) + "\n")
+    os.replace(tmp, path)
