@@ -340,3 +340,31 @@ def test_the_picture_draws_a_spread_only_where_there_are_two_jobs_and_says_n(tmp
     assert seg[0][1, 1] - seg[0][0, 1] == pytest.approx(2 * statistics.stdev([0.5, 0.6, 0.7]))
     assert [t.get_text() for t in success.texts] == ["n=3", "n=1"]
     assert [t.get_text() for t in bridge.texts] == ["n=3", "n/a"]
+
+
+def test_a_probes_constant_baselines_are_lines_on_their_metrics_panel_not_panels(tmp_path):
+    """``baseline_mean_<m>`` / ``baseline_zero_<m>`` beside ``<m>``: no panel of their own in table.png, a dashed
+    line over each row's bar at that row's mean baseline instead; the md keeps every column."""
+    s = tmp_path / "sweep"
+    for method, err in {"gala": 0.4, "gala_wo_pc": 0.5}.items():
+        for seed in (42, 43):
+            d = s / f"{method}_seed{seed}"
+            (d / ".hydra").mkdir(parents=True)
+            over = [f"probe.method={method}", f"seed={seed}"]
+            OmegaConf.save(OmegaConf.create(over), d / ".hydra" / "overrides.yaml")
+            metrics = {"finger_err_rad": err + 0.01 * (seed - 42), "baseline_mean_finger_err_rad": 0.48,
+                       "baseline_zero_finger_err_rad": 0.46 if method == "gala" else 0.47}
+            (d / "metrics.json").write_text(json.dumps({"status": "ok", "metrics": metrics, "overrides": over}))
+    names = ["finger_err_rad", "baseline_mean_finger_err_rad", "baseline_zero_finger_err_rad"]
+    rows = aggregate(collect(s), metrics=names)
+    fig = tables._bar_figure(rows, names, "probe")
+    (ax,) = fig.axes
+    dashed = [c for c in ax.collections if type(c).__name__ == "LineCollection" and c.get_linestyle()[0][1]]
+    labelled = {c.get_label(): [round(float(seg[0, 1]), 6) for seg in c.get_segments()] for c in dashed
+                if not c.get_label().startswith("_")}
+    assert labelled == {"training mean": [0.48], "no motion": [0.46]}  # the first row's lines carry the labels
+    every = sorted(round(float(seg[0, 1]), 6) for c in dashed for seg in c.get_segments())
+    assert every == [0.46, 0.47, 0.48, 0.48]  # one per row and baseline, at that row's value
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["training mean", "no motion"]
+    md = tables.write_table(rows, tmp_path / "out", title="probe")["md"].read_text()
+    assert "training-mean baseline: finger (rad)" in md and "no-motion baseline: finger (rad)" in md

@@ -58,6 +58,13 @@ METRIC_LABELS = {"pos_err_m": "wrist position error (m)", "rot_err_deg": "rotati
                  "finger_err_rad": "finger error (rad, revolute joints)",
                  "finger_err_m": "finger error (m, prismatic joints)",
                  "gripper_err_opening": "gripper opening error (normalised, [0, 1])",
+                 # the probe's constant predictors (gala_exp.eval.probe.constant_baselines)
+                 "baseline_mean_pos_err_m": "training-mean baseline: wrist (m)",
+                 "baseline_mean_rot_err_deg": "training-mean baseline: rotation (deg)",
+                 "baseline_mean_finger_err_rad": "training-mean baseline: finger (rad)",
+                 "baseline_zero_pos_err_m": "no-motion baseline: wrist (m)",
+                 "baseline_zero_rot_err_deg": "no-motion baseline: rotation (deg)",
+                 "baseline_zero_finger_err_rad": "no-motion baseline: finger (rad)",
                  # App. C (experiment=app_c): closed loop, then the offline stage-2 numbers (gala_exp.eval.vla_offline)
                  "success_rate_mean": "closed-loop success rate",
                  "offline/denoised_action_mse": "denoised action MSE (normalised)",
@@ -368,17 +375,32 @@ def write_table(rows: Sequence[Row], out_dir: str | Path, *, title: str = "Sweep
     return paths
 
 
+#: a probe's constant predictors (``eval.probe.constant_baselines``): ``<prefix><metric>``, drawn on the metric's
+#: panel as a dashed line per row instead of a panel of their own
+BASELINE_PREFIXES = {"baseline_mean_": ("training mean", "tab:orange"), "baseline_zero_": ("no motion", "tab:red")}
+
+
+def _baseline_of(metric: str, metrics: Sequence[str]) -> str | None:
+    """The metric whose baseline ``metric`` is (when that metric has a panel too), else None."""
+    for prefix in BASELINE_PREFIXES:
+        if metric.startswith(prefix) and metric[len(prefix):] in metrics:
+            return metric[len(prefix):]
+    return None
+
+
 def _bar_figure(rows: Sequence[Row], metrics: Sequence[str], title: str):
-    """table.png's figure: a panel per metric, a bar per row (its mean), the sample std where n >= 2."""
+    """table.png's figure: a panel per metric, a bar per row (its mean), the sample std where n >= 2; a metric's
+    constant baselines (:data:`BASELINE_PREFIXES`) as dashed lines over each row's bar."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(max(4.0, 3.2 * len(metrics)), 3.6), layout="constrained")
-    axes = fig.subplots(1, max(1, len(metrics)), squeeze=False)[0]
+    panels = [m for m in metrics if _baseline_of(m, metrics) is None]
+    fig = Figure(figsize=(max(4.0, 3.2 * len(panels)), 3.6), layout="constrained")
+    axes = fig.subplots(1, max(1, len(panels)), squeeze=False)[0]
     x = list(range(len(rows)))
-    for ax, m in zip(axes, metrics):
+    for ax, m in zip(axes, panels):
         means = [r.stats[m][0] for r in rows]
         ax.bar(x, [0.0 if math.isnan(v) else v for v in means], color="tab:blue")
         # the sample std only where there is one (n >= 2): a zero-length bar would read as no spread; a row
@@ -391,6 +413,14 @@ def _bar_figure(rows: Sequence[Row], metrics: Sequence[str], title: str):
             missing = math.isnan(means[i])
             ax.annotate("n/a" if missing else f"n={r.stats[m][2]}", (i, 0.0), xytext=(0, 3), textcoords="offset points",
                         ha="center", va="bottom", fontsize=7, color="dimgray" if missing else "white")
+        for b in (b for b in metrics if _baseline_of(b, metrics) == m):
+            label, colour = next(v for p, v in BASELINE_PREFIXES.items() if b.startswith(p))
+            for i, r in enumerate(rows):
+                if not math.isnan(r.stats[b][0]):
+                    ax.hlines(r.stats[b][0], i - 0.42, i + 0.42, colors=colour, linestyles="--", linewidth=1.5,
+                              label=label if i == 0 else None)
+            ax.set_ylim(top=ax.get_ylim()[1] * 1.25)  # headroom: the legend above the bars, clear of their counts
+            ax.legend(fontsize=7, loc="upper left", ncol=2, framealpha=0.85)
         ax.set_xticks(x, [r.label for r in rows], rotation=30, ha="right", fontsize=8)
         # wrapped: a long label ("gripper opening error (normalised, [0, 1])") ran past its panel and was clipped
         ax.set_title(textwrap.fill(METRIC_LABELS.get(m, m), 30), fontsize=10)
