@@ -299,7 +299,7 @@ class PairSource:
                 q, p = np.asarray(z[f"{key}/joints"]), np.asarray(z[f"{key}/wrist_pose"])
                 if q.shape != (e.length, 2, len(JOINT_NAMES)) or p.shape != (e.length, 2, 7):
                     raise ValueError(f"source {self.name!r}: motion_truth {file}: {key} has joints {q.shape} and "
-                                     f"wrist_pose {p.shape}, the episode {e.length} frames: expected "
+                                     f"wrist_pose {p.shape}, but the episode has {e.length} frames: expected "
                                      f"({e.length}, 2, {len(JOINT_NAMES)}) and ({e.length}, 2, 7)")
                 out[int(e.episode_index)] = (q, p)
         return out
