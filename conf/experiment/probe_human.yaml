@@ -6,17 +6,18 @@
 # frames (human_hands=video; docs/results.md §6). The target is the truth either way: only the hands stage 1 reads
 # change. Make the reconstructed copy first (resumable, ~4 min on 2 cores):
 #   python -m gala_exp.eval.hands_video data/mini/human --out logs/hands_video --skip-measure \
-#       --dataset-out data/mini_video/human
-#   python run.py experiment=probe_human            # gala, gala_wo_pc x truth, video x seeds 42, 43, 44 + table
+#       --dataset-out data/mini_video/human     # (--route reproject --dataset-out data/mini_video_reproject/human)
+#   python run.py experiment=probe_human            # gala, gala_wo_pc x the 3 sidecars x seeds 42-44 + table
 defaults:
   - probe_table_zoo
   - override /data: mini_human
   - _self_
 task_name: probe_human
-human_hands: truth          # truth | video: the hand sidecar stage 1 reads
+human_hands: truth          # truth | video | video_reproject: the hand sidecar stage 1 reads
 human_roots:
   truth: ${paths.data_dir}/mini/human
-  video: ${paths.data_dir}/mini_video/human
+  video: ${paths.data_dir}/mini_video/human                       # the `lift` route (the converters' default)
+  video_reproject: ${paths.data_dir}/mini_video_reproject/human   # ... `reproject`: --route reproject
 data:
   build_if_missing: false   # the mini corpus is made by the main job; the video copy by the command above
   sources:
@@ -29,7 +30,7 @@ hydra:
   sweeper:
     params:
       probe.method: gala,gala_wo_pc   # GALA reads the hands; w/o PC does not (its rows must agree: the control)
-      human_hands: truth,video
+      human_hands: truth,video,video_reproject
       seed: 42,43,44
   callbacks:
     probe_table:           # the probe's errors beside two predictors that read nothing (eval.probe.constant_baselines)
