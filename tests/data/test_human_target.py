@@ -70,6 +70,13 @@ def test_probe_human_gives_every_human_pair_the_truths_target_and_leaves_the_oth
     video = compose_config(["experiment=probe_human", "human_hands=video"], tmp_path=tmp_path,
                            data_dir=tiny_data_dir)
     assert video.data.sources.human.root == str(tiny_data_dir / "mini_video" / "human")
+    swept = compose_config(["experiment=probe_human"], tmp_path=tmp_path, return_hydra_config=True)
+    choices = str(swept.hydra.sweeper.params.human_hands).split(",")
+    assert choices[0] == "truth" and len(choices) >= 2  # every sweep value names a root
+    for c in choices:
+        one = compose_config(["experiment=probe_human", f"human_hands={c}"], tmp_path=tmp_path,
+                             data_dir=tiny_data_dir)
+        assert one.data.sources.human.root == str(one.human_roots[c])
 
     dm = hydra.utils.instantiate(cfg.data)
     dm.setup()
