@@ -4,8 +4,8 @@
 # wrist's dp/dr and 12 joint angles, data.motion.human_motion_target) on the mini human source, whose stage-1
 # input is its hand sidecar — the true hands (human_hands=truth) or those MediaPipe + the fit reconstruct from its
 # frames (human_hands=video; docs/results.md §6). The target is the truth either way: only the hands stage 1 reads
-# change. Make the reconstructed copy first (resumable, ~4 min on 2 cores):
-#   python -m gala_exp.eval.hands_video data/mini/human --out logs/hands_video --skip-measure \
+# change. Make the reconstructed copy first (resumable, ~2 min on 2 cores):
+#   python -m gala_exp.eval.hands_video data/mini/human --skip-measure \
 #       --dataset-out data/mini_video/human     # (--route reproject --dataset-out data/mini_video_reproject/human)
 #   python run.py experiment=probe_human            # gala, gala_wo_pc x the 3 sidecars x seeds 42-44 + table
 defaults:

@@ -82,3 +82,14 @@ def test_the_measurement_with_a_landmarker_that_reports_the_truth(tmp_path):
     # the lift is exact; the fit then puts the procedural hand on the fixture's (other) hand model's keypoints
     np.testing.assert_allclose(arrays["true_kp"][valid], kp[valid])
     assert lift["keypoint_mm"]["all"]["median"] < 30.0
+
+
+@pytest.mark.parametrize("argv, message", [(["--skip-measure"], "needs --dataset-out"),
+                                           ([], "needs --out"),
+                                           (["--out", "x", "--route", "guess"], "invalid choice")])
+def test_the_command_line_refuses_what_it_cannot_do(argv, message, capsys):
+    from gala_exp.eval.hands_video import main
+
+    with pytest.raises(SystemExit):
+        main(["some/dataset", *argv])
+    assert message in capsys.readouterr().err

@@ -3,7 +3,7 @@ hands (the mini corpus's human source renders the procedural hand from known pos
 alone (`gala_exp.hands.landmarks`), scored per hand and frame.
 
     python -m gala_exp.eval.hands_video data/mini/human --out DIR [--stride 3] [--episodes 36]
-    python -m gala_exp.eval.hands_video data/mini/human --out DIR --skip-measure --dataset-out data/mini_video/human
+    python -m gala_exp.eval.hands_video data/mini/human --skip-measure --dataset-out data/mini_video/human
 
 Routes (each a labelled *reading* of App. A-a's WiLoR step, which needs weights this machine cannot have):
   ``lift``        MediaPipe's metric landmarks translated onto its image landmarks (its own hand size), then the
@@ -261,9 +261,11 @@ def contact_sheet(arrays: dict, path: Path, *, route: str = "reproject", K: np.n
 
 
 def main(argv=None) -> int:
+    from gala_exp.hands.landmarks import ROUTES
+
     p = argparse.ArgumentParser(prog="python -m gala_exp.eval.hands_video", description=__doc__.split("\n")[0])
     p.add_argument("root", help="a human-video LeRobot dataset with its true hand sidecar (data/mini/human)")
-    p.add_argument("--out", required=True)
+    p.add_argument("--out", default=None, help="where the measurement's json, md and contact sheet go")
     p.add_argument("--stride", type=int, default=3, help="every n-th frame")
     p.add_argument("--episodes", type=int, default=None)
     p.add_argument("--fovy", type=float, default=None, help="the camera's vertical field of view, degrees "
@@ -272,11 +274,14 @@ def main(argv=None) -> int:
                    help="also write the dataset again here with the hands reconstructed from every frame "
                         "(prepare.video_hands.reconstruct_dataset; resumable): what the probe reads to measure "
                         "stage 1 on reconstructed instead of true hands")
-    p.add_argument("--route", default="lift", help="the --dataset-out reconstruction's route (hands.landmarks)")
+    p.add_argument("--route", default="lift", choices=ROUTES,
+                   help="the --dataset-out reconstruction's route (hands.landmarks)")
     p.add_argument("--skip-measure", action="store_true", help="only write --dataset-out")
     args = p.parse_args(argv)
     if args.skip_measure and not args.dataset_out:
         p.error("--skip-measure needs --dataset-out")
+    if not args.skip_measure and not args.out:
+        p.error("the measurement needs --out")
     from gala_exp.lerobot import open_dataset
 
     reader = open_dataset(args.root)
@@ -289,9 +294,9 @@ def main(argv=None) -> int:
     else:
         f = 0.5 * H / np.tan(np.radians(args.fovy) / 2)
         K = np.array([[f, 0, W / 2], [0, f, H / 2], [0, 0, 1.0]])
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     if not args.skip_measure:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
         res, arrays = measure(args.root, K=K, stride=args.stride, episodes=args.episodes)
         res["K"] = K.tolist()
         (out / "hands_vs_truth.json").write_text(json.dumps(res, indent=2))
