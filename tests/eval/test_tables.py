@@ -231,9 +231,10 @@ def test_closed_loop_rows_pool_their_episodes_into_one_wilson_interval(tmp_path)
     rec = json.loads((d / "metrics.json").read_text())
     (d / "metrics.json").write_text(json.dumps({**rec, "overrides": ["model/tokenizer=gala_sim", "seed=44",
                                                                      "fit_from=/runs/s44/last.ckpt", "rerun=true"]}))
-    for seed in (42, 43):  # the baseline's jobs resumed from their own last checkpoints: still its row
-        d = s / f"none_seed{seed}"
-        over = ["model/tokenizer=none", f"seed={seed}", "ckpt_path=last"]
+    for seed in (42, 43):  # the baseline's jobs resumed from their own last checkpoints (one without its progress
+        d = s / f"none_seed{seed}"  # bar): still its row
+        over = ["model/tokenizer=none", f"seed={seed}", "ckpt_path=last",
+                *(["trainer.enable_progress_bar=false"] if seed == 42 else [])]
         OmegaConf.save(OmegaConf.create(over), d / ".hydra" / "overrides.yaml")
         rec = json.loads((d / "metrics.json").read_text())
         (d / "metrics.json").write_text(json.dumps({**rec, "overrides": over}))

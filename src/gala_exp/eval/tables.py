@@ -110,8 +110,9 @@ def _key(override: str) -> str:
 #: overrides that say how a job was computed, not which: a row never splits on them, and a job given one is the
 #: job the sweep launched without it (App. C's ``fit_from``: a finished run of the same recipe reused; ``rerun``;
 #: ``ckpt_path=last``: a killed job resumed from its own last checkpoint — another ``ckpt_path``, a start from
-#: some other run's weights, is another job)
-JOB_ONLY = ("fit_from", "rerun")
+#: some other run's weights, is another job; the trainer's display settings, which a job's input digest leaves out)
+JOB_ONLY = ("fit_from", "rerun", "trainer.enable_progress_bar", "trainer.enable_model_summary",
+            "trainer.log_every_n_steps")
 JOB_ONLY_OVERRIDES = ("ckpt_path=last",)
 
 
