@@ -18,7 +18,8 @@ from gala_exp.models import methods
 REPO_ZOO = REPO / "zoo"
 #: The entries the repository ships (zoo/README.md: one rebuild command each).
 EXPECTED_CARDS: tuple[str, ...] = ("gala.mini", "gala_wo_pc.mini", "metis.mini", "native_kinematics.mini",
-                                   "opfa.mini", "gala.sim", "gala_vla.mini")
+                                   "opfa.mini", "gala.sim", "gala_wo_pc.sim", "opfa.sim", "metis.sim",
+                                   "native_kinematics.sim", "gala_vla.mini")
 CARDS = zoo.list(zoo_dir=REPO_ZOO)
 NO_CARDS = "no cards published yet (zoo/ is empty; publish with `python run.py experiment=zoo_publish model=<arch>`)"
 #: (rel_tol, abs_tol) per evaluator for re-measured card metrics. recon is a deterministic pass (fixed batch order,
