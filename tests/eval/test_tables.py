@@ -369,3 +369,18 @@ def test_a_probes_constant_baselines_are_lines_on_their_metrics_panel_not_panels
     assert [t.get_text() for t in ax.get_legend().get_texts()] == ["training mean", "no motion"]
     md = tables.write_table(rows, tmp_path / "out", title="probe")["md"].read_text()
     assert "training-mean baseline: finger (rad)" in md and "no-motion baseline: finger (rad)" in md
+
+
+def test_a_sweep_whose_params_use_the_projects_resolver_lists_its_missing_jobs_by_name(tmp_path):
+    """multirun.yaml keeps ``${gala:methods,sim},none`` unresolved (as app_c_sim's sweeper writes it): the expected
+    jobs are the registry's methods' tokenizer choices and the baseline, not the interpolation's text."""
+    from gala_exp.models import methods
+
+    s = tmp_path / "sweep"
+    s.mkdir()
+    OmegaConf.save(OmegaConf.create({"hydra": {"sweeper": {"params": {"model/tokenizer": "${gala:methods,sim},none"}},
+                                               "overrides": {"task": ["seed=42"]}}}), s / "multirun.yaml")
+    jobs = tables.expected_jobs(s)
+    want = [f"{m}_sim" for m in methods.names()] + ["none"]
+    assert [j[0] for j in jobs] == [f"model/tokenizer={c}" for c in want]
+    assert all(j[1] == "seed=42" for j in jobs)

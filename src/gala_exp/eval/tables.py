@@ -142,6 +142,22 @@ def _job_dirs(root: Path) -> Iterable[Path]:
             yield from _job_dirs(child)
 
 
+def _resolved(value: Any) -> Any:
+    """A sweeper parameter as Hydra swept it: ``multirun.yaml`` keeps ``${gala:methods,sim},none`` unresolved, and
+    the project's resolver gives its values; one that does not resolve here is kept as written."""
+    if not (isinstance(value, str) and "${" in value):
+        return value
+    from omegaconf import OmegaConf
+
+    from gala_exp.resolvers import register_resolver
+
+    register_resolver()
+    try:
+        return str(OmegaConf.create({"v": value}).v)
+    except Exception:  # another resolver (hydra:...) that exists only inside a Hydra run
+        return value
+
+
 def expected_jobs(sweep_dir: str | Path) -> list[list[str]] | None:
     """The override lists of every job the sweep launched, from its ``multirun.yaml`` (None if absent).
 
@@ -159,7 +175,7 @@ def expected_jobs(sweep_dir: str | Path) -> list[list[str]] | None:
         return None
     params = sweeper.get("params") or {}
     params = OmegaConf.to_container(params, resolve=False) if OmegaConf.is_config(params) else dict(params)
-    args = [f"{k}={v}" for k, v in params.items()]
+    args = [f"{k}={_resolved(v)}" for k, v in params.items()]
     args += [str(o) for o in (hydra_cfg.get("overrides", {}).get("task") or [])]  # none in a hand-written file
     try:
         # Hydra's own expansion (its cartesian product and override precedence), not a re-implementation.
