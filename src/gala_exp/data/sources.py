@@ -275,6 +275,12 @@ class PairSource:
         self._task_of = {e.episode_index: int(self.table.task_index[rows[e.episode_index]]) for e in eps}
         self._language = {e.episode_index: (e.tasks[0] if e.tasks else "") for e in eps}
         self.truth = self._load_truth(cfg.motion_truth, eps)
+        #: the names of the true poses' joints (the procedural hand's), when there are true poses
+        self.truth_joints: tuple[str, ...] = ()
+        if self.truth is not None:
+            from gala_exp.embodiments.procedural_hand import JOINT_NAMES
+
+            self.truth_joints = JOINT_NAMES
 
     def _load_truth(self, path: str | None, eps) -> dict[int, tuple[np.ndarray, np.ndarray]] | None:
         """``motion_truth``'s poses, {episode: (joints (T, 2, 20), wrist_pose (T, 2, 7))} (module docstring), checked
@@ -499,11 +505,9 @@ class PairSource:
                 y, bm, dm = motion_target(first, second, pt, pg)
                 target, motion_mask, dim_mask = y[0].numpy(), bm[0].numpy(), dm[0].numpy()
         elif self.truth is not None:  # a human pair's target from the true poses (motion_truth)
-            from gala_exp.embodiments.procedural_hand import JOINT_NAMES
-
             q, p = self.truth[int(episode)]
             h = SIDES.index(MOTION_SIDE)
-            y, bm, dm = human_motion_target(q[[t], h], q[[g], h], p[[t], h], p[[g], h], JOINT_NAMES)
+            y, bm, dm = human_motion_target(q[[t], h], q[[g], h], p[[t], h], p[[g], h], self.truth_joints)
             target, motion_mask, dim_mask = y[0].numpy(), bm[0].numpy(), dm[0].numpy()
         joints[~joints_mask] = 0.0
         native[~native_mask] = 0.0

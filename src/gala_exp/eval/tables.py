@@ -110,7 +110,8 @@ def _key(override: str) -> str:
 #: overrides that say how a job was computed, not which: a row never splits on them, and a job given one is the
 #: job the sweep launched without it (App. C's ``fit_from``: a finished run of the same recipe reused; ``rerun``;
 #: ``ckpt_path=last``: a killed job resumed from its own last checkpoint — another ``ckpt_path``, a start from
-#: some other run's weights, is another job; the trainer's display settings, which a job's input digest leaves out)
+#: some other run's weights, is another job; the trainer's display settings — which App. C's job digest,
+#: ``tasks.stage2_sim.job_inputs``, still counts, so a finished job re-run with another one is computed again)
 JOB_ONLY = ("fit_from", "rerun", "trainer.enable_progress_bar", "trainer.enable_model_summary",
             "trainer.log_every_n_steps")
 JOB_ONLY_OVERRIDES = ("ckpt_path=last",)
@@ -397,11 +398,11 @@ def write_table(rows: Sequence[Row], out_dir: str | Path, *, title: str = "Sweep
 BASELINE_PREFIXES = {"baseline_mean_": ("training mean", "tab:orange"), "baseline_zero_": ("no motion", "tab:red")}
 
 
-def _baseline_of(metric: str, metrics: Sequence[str]) -> str | None:
-    """The metric whose baseline ``metric`` is (when that metric has a panel too), else None."""
+def _baseline_of(metric: str, metrics: Sequence[str]) -> tuple[str, str] | None:
+    """(the metric whose baseline ``metric`` is, its prefix) when that metric has a panel too, else None."""
     for prefix in BASELINE_PREFIXES:
         if metric.startswith(prefix) and metric[len(prefix):] in metrics:
-            return metric[len(prefix):]
+            return metric[len(prefix):], prefix
     return None
 
 
@@ -430,12 +431,13 @@ def _bar_figure(rows: Sequence[Row], metrics: Sequence[str], title: str):
             missing = math.isnan(means[i])
             ax.annotate("n/a" if missing else f"n={r.stats[m][2]}", (i, 0.0), xytext=(0, 3), textcoords="offset points",
                         ha="center", va="bottom", fontsize=7, color="dimgray" if missing else "white")
-        for b in (b for b in metrics if _baseline_of(b, metrics) == m):
-            label, colour = next(v for p, v in BASELINE_PREFIXES.items() if b.startswith(p))
+        lines = [(b, BASELINE_PREFIXES[o[1]]) for b in metrics if (o := _baseline_of(b, metrics)) and o[0] == m]
+        for b, (label, colour) in lines:
             for i, r in enumerate(rows):
                 if not math.isnan(r.stats[b][0]):
                     ax.hlines(r.stats[b][0], i - 0.42, i + 0.42, colors=colour, linestyles="--", linewidth=1.5,
                               label=label if i == 0 else None)
+        if lines:
             ax.set_ylim(top=ax.get_ylim()[1] * 1.25)  # headroom: the legend above the bars, clear of their counts
             ax.legend(fontsize=7, loc="upper left", ncol=2, framealpha=0.85)
         ax.set_xticks(x, [r.label for r in rows], rotation=30, ha="right", fontsize=8)

@@ -140,6 +140,7 @@ def reconstruct_dataset(root: str | os.PathLike, out: str | os.PathLike, K: np.n
 
     from gala_exp.lerobot import open_dataset
     from gala_exp.lerobot.hands import HANDS_DIR, HandSidecarWriter
+    from gala_exp.prepare.units import write_json
 
     root, out = Path(root).resolve(), Path(out).absolute()
     if out == root or root in out.parents:
@@ -188,16 +189,10 @@ def reconstruct_dataset(root: str | os.PathLike, out: str | os.PathLike, K: np.n
         writer.write_episode(e.episode_index, got["vertices"], got["keypoints"], got["valid"])
         manifest["episodes"][str(e.episode_index)] = {"frames": int(e.length), "hands_found": int(got["valid"].sum()),
                                                       "seconds": round(time.perf_counter() - t0, 3)}
-        _write_json(manifest_path, manifest)
+        write_json(manifest_path, manifest)
     eps = manifest["episodes"].values()
     manifest["totals"] = {"episodes": len(manifest["episodes"]), "frames": sum(v["frames"] for v in eps),
                           "hands_found": sum(v["hands_found"] for v in eps),
                           "seconds": round(sum(v["seconds"] for v in eps), 1)}
-    _write_json(manifest_path, manifest)
+    write_json(manifest_path, manifest)
     return manifest
-
-
-def _write_json(path: Path, obj: dict) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(obj, indent=2) + "\n")
-    os.replace(tmp, path)
